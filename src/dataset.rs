@@ -1,0 +1,145 @@
+//! A dataset is a directory `<root>/<task>/<recording>.csv`. An action of a task is a label
+//! value; its examples are the maximal runs of that label in the task's recordings.
+
+use crate::error::{Error, Result};
+use crate::recording::{Recording, Run};
+use std::path::{Path, PathBuf};
+
+/// Refuse to walk absurd trees (protects against pointing the tool at `/`).
+pub const MAX_RECORDINGS: usize = 100_000;
+
+#[derive(Clone, Debug)]
+pub struct NamedRecording {
+    pub name: String,
+    pub path: PathBuf,
+    pub rec: Recording,
+}
+
+#[derive(Clone, Debug)]
+pub struct Task {
+    pub name: String,
+    pub recordings: Vec<NamedRecording>,
+}
+
+/// One training example: a run of an action's label inside one recording.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Example {
+    pub recording: usize,
+    pub run: Run,
+}
+
+impl Task {
+    /// Actions in order of first appearance across the task's recordings (name order of
+    /// recordings, then time), which is also the order in which they are performed.
+    pub fn actions(&self) -> Vec<String> {
+        let mut names: Vec<String> = Vec::new();
+        for r in &self.recordings {
+            let mut firsts: Vec<(usize, &String)> = r
+                .rec
+                .label_names()
+                .iter()
+                .map(|n| (r.rec.runs_of(n)[0].start, n))
+                .collect();
+            firsts.sort();
+            for (_, n) in firsts {
+                if !names.contains(n) {
+                    names.push(n.clone());
+                }
+            }
+        }
+        names
+    }
+
+    /// Examples of `action` in the recordings whose indices are listed.
+    pub fn examples(&self, action: &str, recordings: &[usize]) -> Vec<Example> {
+        recordings
+            .iter()
+            .flat_map(|&i| {
+                self.recordings[i]
+                    .rec
+                    .runs_of(action)
+                    .into_iter()
+                    .map(move |run| Example { recording: i, run })
+            })
+            .collect()
+    }
+}
+
+/// Warnings found while loading (e.g. irregular time steps); the CLI prints them to stderr.
+pub fn step_warning(path: &Path, rec: &Recording) -> Option<String> {
+    let (n, median) = rec.irregular_steps();
+    (n > 0).then(|| {
+        format!(
+            "warning: {}: {n} time steps differ from the median step {median:.6} s by more than 50%",
+            path.display()
+        )
+    })
+}
+
+fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
+    let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let mut out = Vec::new();
+    for entry in rd {
+        let entry = entry.map_err(|e| Error::io(dir, e))?;
+        out.push(entry.path());
+        if out.len() > MAX_RECORDINGS {
+            return Err(Error::input(dir, format!("more than {MAX_RECORDINGS} entries")));
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Load every task under `root` (or only `only_task`), recordings sorted by file name.
+/// `warn` receives non-fatal warnings.
+pub fn load(root: &Path, only_task: Option<&str>, warn: &mut dyn FnMut(String)) -> Result<Vec<Task>> {
+    if !root.is_dir() {
+        return Err(Error::input(root, "dataset directory not found"));
+    }
+    let mut tasks = Vec::new();
+    let mut total = 0usize;
+    for dir in sorted_entries(root)? {
+        if !dir.is_dir() {
+            continue;
+        }
+        let name = dir.file_name().unwrap_or_default().to_string_lossy().to_string();
+        if name.starts_with('.') || only_task.is_some_and(|t| t != name) {
+            continue;
+        }
+        let mut recordings = Vec::new();
+        for file in sorted_entries(&dir)? {
+            if file.extension().and_then(|e| e.to_str()) != Some("csv") || !file.is_file() {
+                continue;
+            }
+            total += 1;
+            if total > MAX_RECORDINGS {
+                return Err(Error::input(root, format!("more than {MAX_RECORDINGS} recordings")));
+            }
+            let rec = Recording::load(&file)?;
+            if let Some(w) = step_warning(&file, &rec) {
+                warn(w);
+            }
+            let rname = file.file_stem().unwrap_or_default().to_string_lossy().to_string();
+            recordings.push(NamedRecording {
+                name: rname,
+                path: file,
+                rec,
+            });
+        }
+        if !recordings.is_empty() {
+            tasks.push(Task { name, recordings });
+        }
+    }
+    if let Some(t) = only_task {
+        if tasks.is_empty() {
+            return Err(Error::input(root.join(t), "task not found or has no recordings"));
+        }
+    }
+    if tasks.is_empty() {
+        return Err(Error::input(
+            root,
+            "no recordings found (expected <root>/<task>/<recording>.csv)",
+        ));
+    }
+    Ok(tasks)
+}

@@ -1,0 +1,356 @@
+//! The recording format: one CSV file per observation (see README "Data contract").
+//!
+//! Columns, in any order, one header row: `t` (seconds, strictly increasing, finite), `event`
+//! (0 or 1), `x`, `y`, `z` (hand position, finite), optional `label` (ground-truth action, empty
+//! = none). Other columns are ignored. Every defect is reported with file, line and field.
+
+use crate::error::{Error, Result};
+use std::path::Path;
+
+/// Refuse files larger than this before reading them (a 10-hour 30 Hz recording is ~60 MB).
+pub const MAX_RECORDING_BYTES: u64 = 1 << 30;
+
+const NO_LABEL: u32 = u32::MAX;
+
+/// One observation: per-sample time, semantic-event flag, hand position and optional label.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recording {
+    pub t: Vec<f64>,
+    pub event: Vec<bool>,
+    pub xyz: Vec<[f64; 3]>,
+    /// Index into `label_names` per sample, `NO_LABEL` where unlabelled.
+    label: Vec<u32>,
+    label_names: Vec<String>,
+}
+
+/// A maximal run of one label: samples `start..=end`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Run {
+    pub start: usize,
+    pub end: usize,
+}
+
+impl Run {
+    pub fn len(&self) -> usize {
+        self.end - self.start + 1
+    }
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+}
+
+impl Recording {
+    /// Build from columns; labels are `None` for unlabelled samples.
+    pub fn new(
+        t: Vec<f64>,
+        event: Vec<bool>,
+        xyz: Vec<[f64; 3]>,
+        labels: &[Option<&str>],
+    ) -> Self {
+        assert!(t.len() == event.len() && t.len() == xyz.len() && t.len() == labels.len());
+        let mut rec = Recording {
+            t,
+            event,
+            xyz,
+            label: Vec::with_capacity(labels.len()),
+            label_names: Vec::new(),
+        };
+        for l in labels {
+            let id = rec.intern(*l);
+            rec.label.push(id);
+        }
+        rec
+    }
+
+    fn intern(&mut self, label: Option<&str>) -> u32 {
+        match label {
+            None => NO_LABEL,
+            Some(name) => match self.label_names.iter().position(|n| n == name) {
+                Some(i) => i as u32,
+                None => {
+                    self.label_names.push(name.to_string());
+                    (self.label_names.len() - 1) as u32
+                }
+            },
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    pub fn label(&self, k: usize) -> Option<&str> {
+        match self.label[k] {
+            NO_LABEL => None,
+            i => Some(&self.label_names[i as usize]),
+        }
+    }
+
+    /// Distinct label values in order of first appearance.
+    pub fn label_names(&self) -> &[String] {
+        &self.label_names
+    }
+
+    /// Whether any sample carries a label column value.
+    pub fn has_labels(&self) -> bool {
+        !self.label_names.is_empty()
+    }
+
+    /// Maximal runs of `name`, in time order: the action's occurrences (its training examples).
+    pub fn runs_of(&self, name: &str) -> Vec<Run> {
+        let Some(id) = self.label_names.iter().position(|n| n == name) else {
+            return Vec::new();
+        };
+        let id = id as u32;
+        let mut runs = Vec::new();
+        let mut k = 0;
+        while k < self.label.len() {
+            if self.label[k] == id {
+                let start = k;
+                while k + 1 < self.label.len() && self.label[k + 1] == id {
+                    k += 1;
+                }
+                runs.push(Run { start, end: k });
+            }
+            k += 1;
+        }
+        runs
+    }
+
+    /// Per-sample truth mask for one action (used by the evaluation).
+    pub fn mask_of(&self, name: &str) -> Vec<bool> {
+        let id = self.label_names.iter().position(|n| n == name);
+        self.label
+            .iter()
+            .map(|&l| id.is_some_and(|i| l == i as u32))
+            .collect()
+    }
+
+    /// Time-step regularity: the number of steps that differ from the median step by more than
+    /// 50%, and the median. The data contract asks for a warning (not an error) when non-zero.
+    pub fn irregular_steps(&self) -> (usize, f64) {
+        if self.t.len() < 3 {
+            return (0, 0.0);
+        }
+        let mut dt: Vec<f64> = self.t.windows(2).map(|w| w[1] - w[0]).collect();
+        let mut sorted = dt.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        dt.retain(|d| (d - median).abs() > 0.5 * median);
+        (dt.len(), median)
+    }
+
+    /// Load and validate a recording CSV.
+    pub fn load(path: &Path) -> Result<Recording> {
+        let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+        if meta.is_dir() {
+            return Err(Error::input(path, "is a directory, expected a recording CSV file"));
+        }
+        if meta.len() > MAX_RECORDING_BYTES {
+            return Err(Error::input(
+                path,
+                format!(
+                    "file is {} bytes, above the {} byte limit for one recording",
+                    meta.len(),
+                    MAX_RECORDING_BYTES
+                ),
+            ));
+        }
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        Self::parse(&bytes, path)
+    }
+
+    /// Parse CSV bytes; `path` is only used in error messages.
+    pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording> {
+        let text = std::str::from_utf8(bytes).map_err(|e| {
+            let line = bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1;
+            Error::at(path, Some(line as u64), None, "not valid UTF-8")
+        })?;
+        let mut rdr = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .flexible(false)
+            .from_reader(text.as_bytes());
+        let headers = rdr
+            .headers()
+            .map_err(|e| csv_error(path, &e))?
+            .iter()
+            .map(|h| h.trim().to_string())
+            .collect::<Vec<_>>();
+        if headers.iter().all(|h| h.is_empty()) {
+            return Err(Error::at(path, Some(1), None, "empty file: expected a header row"));
+        }
+        let col = |name: &str| -> Result<usize> {
+            let hits: Vec<usize> = (0..headers.len()).filter(|&i| headers[i] == name).collect();
+            match hits.len() {
+                1 => Ok(hits[0]),
+                0 => Err(Error::at(
+                    path,
+                    Some(1),
+                    Some(name),
+                    format!(
+                        "required column missing (header has: {})",
+                        headers.join(",")
+                    ),
+                )),
+                _ => Err(Error::at(path, Some(1), Some(name), "column appears more than once")),
+            }
+        };
+        let (ct, ce, cx, cy, cz) = (col("t")?, col("event")?, col("x")?, col("y")?, col("z")?);
+        let cl = match col("label") {
+            Ok(i) => Some(i),
+            Err(_) if !headers.iter().any(|h| h == "label") => None,
+            Err(e) => return Err(e),
+        };
+
+        let mut t = Vec::new();
+        let mut event = Vec::new();
+        let mut xyz = Vec::new();
+        let mut labels: Vec<Option<String>> = Vec::new();
+        let mut record = csv::StringRecord::new();
+        loop {
+            match rdr.read_record(&mut record) {
+                Ok(false) => break,
+                Ok(true) => {}
+                Err(e) => return Err(csv_error(path, &e)),
+            }
+            let line = record.position().map(|p| p.line()).unwrap_or(0);
+            let get = |i: usize| record.get(i).unwrap_or("").trim();
+            let num = |i: usize, name: &str| -> Result<f64> {
+                let s = get(i);
+                let v: f64 = s.parse().map_err(|_| {
+                    Error::at(path, Some(line), Some(name), format!("not a number: {s:?}"))
+                })?;
+                if !v.is_finite() {
+                    return Err(Error::at(path, Some(line), Some(name), format!("not finite: {s:?}")));
+                }
+                Ok(v)
+            };
+            let tv = num(ct, "t")?;
+            if let Some(&prev) = t.last() {
+                if tv <= prev {
+                    return Err(Error::at(
+                        path,
+                        Some(line),
+                        Some("t"),
+                        format!("time must be strictly increasing: {tv} after {prev}"),
+                    ));
+                }
+            }
+            let ev = match get(ce) {
+                "0" => false,
+                "1" => true,
+                s => {
+                    return Err(Error::at(
+                        path,
+                        Some(line),
+                        Some("event"),
+                        format!("expected 0 or 1, found {s:?}"),
+                    ))
+                }
+            };
+            let p = [num(cx, "x")?, num(cy, "y")?, num(cz, "z")?];
+            let label = cl.map(get).filter(|s| !s.is_empty()).map(str::to_string);
+            t.push(tv);
+            event.push(ev);
+            xyz.push(p);
+            labels.push(label);
+        }
+        let refs: Vec<Option<&str>> = labels.iter().map(|l| l.as_deref()).collect();
+        Ok(Recording::new(t, event, xyz, &refs))
+    }
+
+    /// CSV text in the canonical column order `t,event,x,y,z,label`. Floats use Rust's shortest
+    /// round-trip form, so writing is deterministic and loading gives the same values back.
+    pub fn to_csv(&self) -> String {
+        let mut out = String::with_capacity(self.len() * 48 + 32);
+        out.push_str("t,event,x,y,z,label\n");
+        for k in 0..self.len() {
+            use std::fmt::Write;
+            let [x, y, z] = self.xyz[k];
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{},{}",
+                self.t[k],
+                self.event[k] as u8,
+                x,
+                y,
+                z,
+                self.label(k).unwrap_or("")
+            );
+        }
+        out
+    }
+}
+
+fn csv_error(path: &Path, e: &csv::Error) -> Error {
+    let line = e.position().map(|p| p.line());
+    let msg = match e.kind() {
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => format!("row has {len} fields, the header has {expected_len}"),
+        csv::ErrorKind::Utf8 { .. } => "not valid UTF-8".to_string(),
+        _ => e.to_string(),
+    };
+    Error::at(path, line, None, msg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(s: &str) -> Result<Recording> {
+        Recording::parse(s.as_bytes(), Path::new("r.csv"))
+    }
+
+    #[test]
+    fn columns_in_any_order_and_extra_columns_ignored() {
+        let r = parse("z,foo,label,x,event,y,t\n3,a,grasp,1,1,2,0.0\n6,b,,4,0,5,0.5\n").unwrap();
+        assert_eq!(r.len(), 2);
+        assert_eq!(r.xyz[0], [1.0, 2.0, 3.0]);
+        assert_eq!(r.xyz[1], [4.0, 5.0, 6.0]);
+        assert_eq!(r.event, vec![true, false]);
+        assert_eq!(r.label(0), Some("grasp"));
+        assert_eq!(r.label(1), None);
+    }
+
+    #[test]
+    fn errors_name_line_and_field() {
+        let e = parse("t,event,x,y,z\n0,0,1,1,1\n0.1,2,1,1,1\n").unwrap_err().to_string();
+        assert_eq!(e, "r.csv: line 3, field `event`: expected 0 or 1, found \"2\"");
+        let e = parse("t,event,x,y,z\n0,0,1,1,1\n0,0,1,1,1\n").unwrap_err().to_string();
+        assert!(e.starts_with("r.csv: line 3, field `t`: time must be strictly increasing"), "{e}");
+        let e = parse("t,event,x,y,z\n0,0,1,nan,1\n").unwrap_err().to_string();
+        assert!(e.contains("line 2, field `y`: not finite"), "{e}");
+        let e = parse("t,event,x,y\n0,0,1,1\n").unwrap_err().to_string();
+        assert!(e.contains("line 1, field `z`: required column missing"), "{e}");
+        let e = parse("t,event,x,y,z\n0,0,1,1\n").unwrap_err().to_string();
+        assert!(e.contains("line 2: row has 4 fields"), "{e}");
+        let e = parse("t,event,x,y,z\n0,0,1,abc,1\n").unwrap_err().to_string();
+        assert!(e.contains("field `y`: not a number: \"abc\""), "{e}");
+        assert!(parse("").is_err());
+    }
+
+    #[test]
+    fn runs_are_maximal_and_csv_round_trips() {
+        let r = parse(
+            "t,event,x,y,z,label\n0,0,0,0,0,a\n1,1,0,0,0,a\n2,0,0,0,0,\n3,0,0,0,0,a\n4,0,0.1,0,0,b\n",
+        )
+        .unwrap();
+        assert_eq!(r.runs_of("a"), vec![Run { start: 0, end: 1 }, Run { start: 3, end: 3 }]);
+        assert_eq!(r.runs_of("b"), vec![Run { start: 4, end: 4 }]);
+        assert!(r.runs_of("c").is_empty());
+        let back = parse(&r.to_csv()).unwrap();
+        assert_eq!(back, r);
+    }
+
+    #[test]
+    fn irregular_steps_are_counted() {
+        let r = parse("t,event,x,y,z\n0,0,0,0,0\n1,0,0,0,0\n2,0,0,0,0\n4,0,0,0,0\n5,0,0,0,0\n")
+            .unwrap();
+        assert_eq!(r.irregular_steps(), (1, 1.0));
+    }
+}
