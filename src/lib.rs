@@ -1,13 +1,24 @@
 //! actionspot: find known manipulation actions in long observations.
 //!
-//! Data flows one way: [`recording`]/[`dataset`] (load) -> [`psm`], [`phmm`], [`model`] (model)
-//! -> [`search`] (PSM candidates) -> [`extract`] (PHMM rescoring) -> [`evaluate`] (report).
-//! The compute-heavy kernels sit behind [`backend::Backend`].
+//! Data flows one way: [`recording`]/[`dataset`] (load) -> [`psm`], [`phmm`], [`model`],
+//! [`train`] (model) -> [`search`] (PSM candidates) -> [`extract`] (PHMM rescoring) ->
+//! [`evaluate`] (report). The compute-heavy kernels sit behind [`backend::Backend`].
 
+pub mod backend;
+pub mod cli;
 pub mod dataset;
 pub mod error;
+pub mod evaluate;
+pub mod extract;
 pub mod fsutil;
+pub mod model;
+pub mod phase;
+pub mod phmm;
+pub mod psm;
 pub mod recording;
 pub mod rng;
+pub mod search;
+pub mod testkit;
+pub mod train;
 
 pub use error::{Error, Result};

@@ -1,0 +1,31 @@
+//! The CPU backend (rayon): exact f64, the oracle.
+
+pub mod phmm_forward;
+pub mod psm_search;
+
+use super::{Backend, Window};
+use crate::error::Result;
+use crate::phmm::Phmm;
+use crate::search::{Candidate, SearchSpec};
+
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Cpu;
+
+impl Backend for Cpu {
+    fn name(&self) -> String {
+        format!("cpu (rayon, {} threads)", rayon::current_num_threads())
+    }
+
+    fn psm_search(&self, events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>> {
+        psm_search::psm_search(events, specs)
+    }
+
+    fn phmm_forward(
+        &self,
+        xyz: &[[f64; 3]],
+        models: &[&Phmm],
+        windows: &[Window],
+    ) -> Result<Vec<f64>> {
+        phmm_forward::phmm_forward(xyz, models, windows)
+    }
+}

@@ -1,0 +1,35 @@
+//! CPU twin of `shaders/phmm_forward.wgsl`: log-likelihoods of many windows, in parallel over
+//! windows, each by `Phmm::forward` (f64, log space, banded).
+
+use crate::backend::Window;
+use crate::error::{Error, Result};
+use crate::phmm::Phmm;
+use rayon::prelude::*;
+
+pub fn phmm_forward(xyz: &[[f64; 3]], models: &[&Phmm], windows: &[Window]) -> Result<Vec<f64>> {
+    check_windows(xyz.len(), models.len(), windows)?;
+    Ok(windows
+        .par_iter()
+        .with_min_len(4)
+        .map(|w| models[w.model].forward(&xyz[w.start..w.start + w.len], w.theta))
+        .collect())
+}
+
+/// Shared by every backend: windows must lie inside the observation and name a model.
+pub fn check_windows(t: usize, n_models: usize, windows: &[Window]) -> Result<()> {
+    for (i, w) in windows.iter().enumerate() {
+        if w.model >= n_models {
+            return Err(Error::usage(format!(
+                "window {i} names model {} of {n_models}",
+                w.model
+            )));
+        }
+        if w.len == 0 || w.start.checked_add(w.len).is_none_or(|e| e > t) {
+            return Err(Error::usage(format!(
+                "window {i} [{}, +{}) is empty or outside the observation of {t} samples",
+                w.start, w.len
+            )));
+        }
+    }
+    Ok(())
+}

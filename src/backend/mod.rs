@@ -1,0 +1,33 @@
+//! Compute backends. The two kernels of the engine, the PSM search and the batched PHMM
+//! forward pass, sit behind one small trait; the CPU implementation is the oracle every other
+//! backend is tested against (one test body runs on every backend, see `tests/backends.rs`).
+//!
+//! Each GPU kernel `shaders/<name>.wgsl` has a CPU twin `backend/cpu/<name>.rs`.
+
+pub mod cpu;
+
+use crate::error::Result;
+use crate::phmm::Phmm;
+use crate::search::{Candidate, SearchSpec};
+
+/// One window for the batched forward pass: samples `start .. start + len` of the observation,
+/// scored by `models[model]` with parameter `theta`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Window {
+    pub model: usize,
+    pub start: usize,
+    pub len: usize,
+    pub theta: [f64; 3],
+}
+
+pub trait Backend: Send + Sync {
+    /// Human-readable name, e.g. `cpu (rayon, 2 threads)` or the GPU adapter.
+    fn name(&self) -> String;
+
+    /// Best K per spec over one observation's event flags, in contract order.
+    fn psm_search(&self, events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>>;
+
+    /// ln P(window | model, theta) for every window (forward algorithm, all end states).
+    fn phmm_forward(&self, xyz: &[[f64; 3]], models: &[&Phmm], windows: &[Window])
+        -> Result<Vec<f64>>;
+}

@@ -1,0 +1,525 @@
+//! The command line. Every command reads its inputs, calls the library and prints either a
+//! table or (with `--json`) one JSON document on stdout. Any error is one line on stderr and
+//! exit code 2; output files are written atomically, so a failure leaves none behind.
+
+use crate::backend::cpu::Cpu;
+use crate::backend::Backend;
+use crate::dataset;
+use crate::error::{Error, Result};
+use crate::evaluate::{self, EvalConfig};
+use crate::extract::{self, ExtractOptions, Ranking};
+use crate::model::{self, ActionModel};
+use crate::phmm::theta_of;
+use crate::recording::Recording;
+use crate::search::{SearchSpec, DEFAULT_TOP_K};
+use crate::train::{self, TrainConfig};
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::json;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+/// Seed of the shipped dataset and default seed of the evaluation split.
+pub const DEFAULT_SEED: u64 = 2014;
+
+#[derive(Parser, Debug)]
+#[command(name = "actionspot", version, about = "Find known manipulation actions in long observations (PSM + PHMM).")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct TrainArgs {
+    /// PSM bins N_s.
+    #[arg(long = "states", default_value_t = 10)]
+    pub states: usize,
+    /// PSM probability clamp epsilon.
+    #[arg(long, default_value_t = 0.01)]
+    pub epsilon: f64,
+    /// PHMM states (reduced automatically for short examples).
+    #[arg(long = "phmm-states", default_value_t = 50)]
+    pub phmm_states: usize,
+}
+
+impl TrainArgs {
+    fn config(&self) -> Result<TrainConfig> {
+        let cfg = TrainConfig {
+            psm_states: self.states,
+            epsilon: self.epsilon,
+            phmm_states: self.phmm_states,
+        };
+        cfg.check()?;
+        Ok(cfg)
+    }
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Train one model per action from a dataset <root>/<task>/<recording>.csv.
+    Train {
+        dataset: PathBuf,
+        /// Output directory; models go to <out>/<task>/<action>.json.
+        #[arg(long)]
+        out: PathBuf,
+        /// Only this task.
+        #[arg(long)]
+        task: Option<String>,
+        /// Train only on the recordings listed in FILE (one `<task>/<recording>` per line).
+        #[arg(long)]
+        recordings: Option<PathBuf>,
+        #[command(flatten)]
+        params: TrainArgs,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Score one window of a recording with a model.
+    Score {
+        #[arg(long)]
+        model: PathBuf,
+        recording: PathBuf,
+        /// First sample (inclusive, default 0).
+        #[arg(long)]
+        from: Option<usize>,
+        /// Last sample (inclusive, default the last one).
+        #[arg(long)]
+        to: Option<usize>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// PSM search: the best K subsequences of a recording.
+    Search {
+        #[arg(long)]
+        model: PathBuf,
+        recording: PathBuf,
+        #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
+        top: usize,
+        #[arg(long = "min-len")]
+        min_len: Option<usize>,
+        #[arg(long = "max-len")]
+        max_len: Option<usize>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Two-stage extraction (PSM candidates, PHMM rescoring) of every model's action.
+    Extract {
+        /// A models directory (or one model file).
+        #[arg(long)]
+        models: PathBuf,
+        recording: PathBuf,
+        #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
+        top: usize,
+        /// PHMM ranking: raw log-likelihood (the paper) or mean per sample.
+        #[arg(long, value_enum, default_value_t = extract::DEFAULT_RANKING)]
+        ranking: Ranking,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Reproduce the paper's extraction evaluation (Section 3.1) on a dataset.
+    Evaluate {
+        #[arg(default_value = "data")]
+        dataset: PathBuf,
+        #[arg(long, default_value_t = DEFAULT_SEED)]
+        seed: u64,
+        #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
+        top: usize,
+        /// Ranking of the default method (both are always reported).
+        #[arg(long, value_enum, default_value_t = extract::DEFAULT_RANKING)]
+        ranking: Ranking,
+        #[command(flatten)]
+        params: TrainArgs,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Entry point of the binary: returns the process exit code.
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    match run(cli.command) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e}");
+            2
+        }
+    }
+}
+
+fn warn(msg: String) {
+    eprintln!("{msg}");
+}
+
+fn progress(len: u64, what: &str) -> ProgressBar {
+    let bar = if std::io::stderr().is_terminal() {
+        ProgressBar::new(len)
+    } else {
+        ProgressBar::hidden()
+    };
+    if let Ok(style) = ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos}/{len} {msg}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_prefix(what.to_string());
+    bar
+}
+
+fn print_json(v: &serde_json::Value) {
+    println!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
+}
+
+fn load_recording(path: &Path) -> Result<Recording> {
+    let rec = Recording::load(path)?;
+    if let Some(w) = dataset::step_warning(path, &rec) {
+        warn(w);
+    }
+    if rec.is_empty() {
+        return Err(Error::input(path, "the recording has no samples"));
+    }
+    Ok(rec)
+}
+
+pub fn run(cmd: Command) -> Result<()> {
+    let backend = Cpu;
+    match cmd {
+        Command::Train {
+            dataset,
+            out,
+            task,
+            recordings,
+            params,
+            json,
+        } => cmd_train(&dataset, &out, task.as_deref(), recordings.as_deref(), &params, json),
+        Command::Score {
+            model,
+            recording,
+            from,
+            to,
+            json,
+        } => cmd_score(&model, &recording, from, to, json),
+        Command::Search {
+            model,
+            recording,
+            top,
+            min_len,
+            max_len,
+            json,
+        } => cmd_search(&backend, &model, &recording, top, min_len, max_len, json),
+        Command::Extract {
+            models,
+            recording,
+            top,
+            ranking,
+            json,
+        } => cmd_extract(&backend, &models, &recording, top, ranking, json),
+        Command::Evaluate {
+            dataset,
+            seed,
+            top,
+            ranking,
+            params,
+            json,
+        } => cmd_evaluate(&backend, &dataset, seed, top, ranking, &params, json),
+    }
+}
+
+/// Parse a `--recordings` list: `<task>/<recording>` per line (a `.csv` suffix is optional);
+/// blank lines and `#` comments are skipped. Returns (task, recording) pairs.
+fn read_recording_list(path: &Path) -> Result<Vec<(String, String, u64)>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let name = line.strip_suffix(".csv").unwrap_or(line);
+        match name.split_once('/') {
+            Some((t, r)) if !t.is_empty() && !r.is_empty() && !r.contains('/') => {
+                out.push((t.to_string(), r.to_string(), i as u64 + 1))
+            }
+            _ => {
+                return Err(Error::at(
+                    path,
+                    Some(i as u64 + 1),
+                    None,
+                    format!("expected <task>/<recording>, found {line:?}"),
+                ))
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn cmd_train(
+    root: &Path,
+    out: &Path,
+    only_task: Option<&str>,
+    list: Option<&Path>,
+    params: &TrainArgs,
+    json: bool,
+) -> Result<()> {
+    let cfg = params.config()?;
+    let tasks = dataset::load(root, only_task, &mut warn)?;
+    let selection = list.map(read_recording_list).transpose()?;
+    if let (Some(sel), Some(list)) = (&selection, list) {
+        for (t, r, line) in sel {
+            let known = tasks
+                .iter()
+                .any(|task| &task.name == t && task.recordings.iter().any(|x| &x.name == r));
+            if !known && only_task.is_none_or(|o| o == t) {
+                return Err(Error::at(
+                    list,
+                    Some(*line),
+                    None,
+                    format!("recording {t}/{r} is not in {}", root.display()),
+                ));
+            }
+        }
+    }
+    let bar = progress(tasks.len() as u64, "train");
+    let mut models: Vec<ActionModel> = Vec::new();
+    for task in &tasks {
+        bar.set_message(task.name.clone());
+        let idx: Vec<usize> = (0..task.recordings.len())
+            .filter(|&i| {
+                selection.as_ref().is_none_or(|sel| {
+                    sel.iter()
+                        .any(|(t, r, _)| t == &task.name && r == &task.recordings[i].name)
+                })
+            })
+            .collect();
+        if idx.is_empty() {
+            bar.inc(1);
+            continue;
+        }
+        let (ms, warnings) = train::train_task(task, &idx, &cfg)?;
+        warnings.into_iter().for_each(|w| bar.suspend(|| warn(w)));
+        models.extend(ms);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    if models.is_empty() {
+        return Err(Error::usage("no recordings selected for training"));
+    }
+    // Everything trained: only now write, each file atomically.
+    for m in &models {
+        crate::fsutil::write_atomic(&out.join(m.rel_path()), m.to_json().as_bytes())?;
+    }
+    if json {
+        print_json(&json!({"models": models.iter().map(|m| json!({
+            "task": m.task, "action": m.action,
+            "path": out.join(m.rel_path()).display().to_string(),
+            "psm_states": m.psm.states(), "phmm_states": m.phmm.states(),
+            "length": {"min": m.min_len, "max": m.max_len},
+        })).collect::<Vec<_>>()}));
+    } else {
+        println!("{:<16} {:<10} {:>5} {:>5} {:>12}  path", "task", "action", "Ns", "Ms", "length");
+        for m in &models {
+            println!(
+                "{:<16} {:<10} {:>5} {:>5} {:>12}  {}",
+                m.task,
+                m.action,
+                m.psm.states(),
+                m.phmm.states(),
+                format!("{}..{}", m.min_len, m.max_len),
+                out.join(m.rel_path()).display()
+            );
+        }
+    }
+    Ok(())
+}
+
+fn cmd_score(
+    model: &Path,
+    recording: &Path,
+    from: Option<usize>,
+    to: Option<usize>,
+    json: bool,
+) -> Result<()> {
+    let m = ActionModel::load(model)?;
+    let rec = load_recording(recording)?;
+    let a = from.unwrap_or(0);
+    let b = to.unwrap_or(rec.len() - 1);
+    if b >= rec.len() || a >= b {
+        return Err(Error::usage(format!(
+            "need 0 <= --from < --to < {} (the recording's samples), found --from {a} --to {b}",
+            rec.len()
+        )));
+    }
+    let psm = m.psm.score(&rec.event[a..=b]);
+    let xs = &rec.xyz[a..=b];
+    let theta = theta_of(xs);
+    let phmm = m.phmm.forward(xs, theta);
+    if json {
+        print_json(&json!({"psm_log_likelihood": psm, "phmm_log_likelihood": phmm, "theta": theta}));
+    } else {
+        println!("window            [{a}, {b}] ({} samples)", b - a + 1);
+        println!("psm log-lik       {psm:.6}");
+        println!("phmm log-lik      {phmm:.6}");
+        println!("theta             {:.5} {:.5} {:.5}", theta[0], theta[1], theta[2]);
+    }
+    Ok(())
+}
+
+fn cmd_search(
+    backend: &dyn Backend,
+    model: &Path,
+    recording: &Path,
+    k: usize,
+    min_len: Option<usize>,
+    max_len: Option<usize>,
+    json: bool,
+) -> Result<()> {
+    let m = ActionModel::load(model)?;
+    let rec = load_recording(recording)?;
+    let spec = SearchSpec {
+        psm: &m.psm,
+        min_len: min_len.unwrap_or(m.min_len),
+        max_len: max_len.unwrap_or(m.max_len),
+        k,
+    };
+    let cands = backend
+        .psm_search(&rec.event, &[spec])
+        .map_err(|e| Error::usage(format!("{}: {e}", recording.display())))?
+        .remove(0);
+    if json {
+        print_json(&json!({ "candidates": cands }));
+    } else {
+        println!("{:>4} {:>8} {:>8} {:>12}", "rank", "start", "end", "psm score");
+        for (i, c) in cands.iter().enumerate() {
+            println!("{:>4} {:>8} {:>8} {:>12.6}", i + 1, c.start, c.end, c.score);
+        }
+    }
+    Ok(())
+}
+
+fn cmd_extract(
+    backend: &dyn Backend,
+    models: &Path,
+    recording: &Path,
+    k: usize,
+    ranking: Ranking,
+    json: bool,
+) -> Result<()> {
+    let models = model::load_all(models)?;
+    let rec = load_recording(recording)?;
+    let refs: Vec<&ActionModel> = models.iter().collect();
+    let opts = ExtractOptions {
+        k,
+        ranking,
+        ..Default::default()
+    };
+    let results = extract::extract(backend, &rec, &refs, &opts)
+        .map_err(|e| Error::usage(format!("{}: {e}", recording.display())))?;
+    let actions: Vec<serde_json::Value> = models
+        .iter()
+        .zip(&results)
+        .filter_map(|(m, r)| {
+            r.winner().map(|w| {
+                json!({"task": m.task, "action": m.action, "start": w.start, "end": w.end,
+                       "psm_score": w.psm_score, "phmm_score": w.phmm_score,
+                       "phmm_mean": w.phmm_mean})
+            })
+        })
+        .collect();
+    if json {
+        print_json(&json!({ "ranking": ranking, "actions": actions }));
+    } else {
+        println!(
+            "{:<16} {:<10} {:>8} {:>8} {:>10} {:>14} {:>10}",
+            "task", "action", "start", "end", "psm", "phmm", "phmm/n"
+        );
+        for a in &actions {
+            println!(
+                "{:<16} {:<10} {:>8} {:>8} {:>10.4} {:>14.3} {:>10.4}",
+                a["task"].as_str().unwrap_or(""),
+                a["action"].as_str().unwrap_or(""),
+                a["start"],
+                a["end"],
+                a["psm_score"].as_f64().unwrap_or(f64::NAN),
+                a["phmm_score"].as_f64().unwrap_or(f64::NAN),
+                a["phmm_mean"].as_f64().unwrap_or(f64::NAN),
+            );
+        }
+    }
+    Ok(())
+}
+
+fn cmd_evaluate(
+    backend: &dyn Backend,
+    root: &Path,
+    seed: u64,
+    k: usize,
+    ranking: Ranking,
+    params: &TrainArgs,
+    json: bool,
+) -> Result<()> {
+    let cfg = EvalConfig {
+        seed,
+        train: params.config()?,
+        k,
+        ranking,
+    };
+    let tasks = dataset::load(root, None, &mut warn)?;
+    let bar = progress(tasks.len() as u64, "evaluate");
+    let mut first = true;
+    let report = evaluate::evaluate(
+        backend,
+        &tasks,
+        &cfg,
+        &mut |w| bar.suspend(|| warn(w)),
+        &mut |name| {
+            if !first {
+                bar.inc(1);
+            }
+            first = false;
+            bar.set_message(name.to_string());
+        },
+    )?;
+    bar.finish_and_clear();
+    if json {
+        print_json(&serde_json::to_value(&report).unwrap_or_default());
+        return Ok(());
+    }
+    print_report(&report);
+    Ok(())
+}
+
+fn print_report(r: &evaluate::Report) {
+    println!(
+        "Extraction on {} tasks, seed {}, K = {}, default PHMM ranking: {:?}",
+        r.tasks.len(),
+        r.seed,
+        r.k,
+        r.ranking
+    );
+    println!("Eq. (18) accuracy / mean IoU of the extracted segment, per method:");
+    println!();
+    let head: Vec<String> = r.methods.iter().map(|(n, _)| format!("{n:>15}")).collect();
+    println!("{:<16} {:>5} {:>6}  {}", "task", "test", "paper", head.join(" "));
+    for t in &r.tasks {
+        let cells: Vec<String> = t
+            .methods
+            .iter()
+            .map(|(_, m)| format!("{:>7.3} / {:.3}", m.accuracy, m.mean_iou))
+            .collect();
+        let paper = t.paper_accuracy.map_or("-".to_string(), |p| format!("{p:.2}"));
+        println!("{:<16} {:>5} {:>6}  {}", t.task, t.test_recordings, paper, cells.join(" "));
+    }
+    let cells: Vec<String> = r
+        .methods
+        .iter()
+        .map(|(_, m)| format!("{:>7.3} / {:.3}", m.accuracy, m.mean_iou))
+        .collect();
+    println!("{:<16} {:>5} {:>6}  {}", "mean", "", "0.90", cells.join(" "));
+    println!();
+    println!("paper_raw: the paper's protocol (K best PSM windows, best raw PHMM log-likelihood);");
+    println!("paper_mean: the same, PHMM ranked by mean log-likelihood per sample;");
+    println!("psm_only: the best PSM window; label_nothing: the trivial baseline.");
+}

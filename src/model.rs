@@ -1,0 +1,262 @@
+//! The model file: one JSON document per action, `<models>/<task>/<action>.json`.
+//!
+//! [`ModelFile`] is the unchecked, serde-shaped document; [`ActionModel`] is the validated
+//! model (linfa's params/checked split): `ModelFile::check` is the only way from one to the
+//! other, so an invalid model cannot reach the search.
+
+use crate::error::{Error, Result};
+use crate::phmm::Phmm;
+use crate::psm::Psm;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub const FORMAT: &str = "actionspot.model.v1";
+/// Model files are small (a 50-state PHMM is ~40 kB); refuse anything absurd before parsing.
+pub const MAX_MODEL_BYTES: u64 = 64 << 20;
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LengthBounds {
+    pub min: usize,
+    pub max: usize,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PsmFile {
+    pub states: usize,
+    pub epsilon: f64,
+    pub p_event: Vec<f64>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PhmmFile {
+    pub states: usize,
+    pub dim: usize,
+    pub param_dim: usize,
+    pub theta: String,
+    pub initial: Vec<f64>,
+    pub transition: Vec<Vec<f64>>,
+    pub w: Vec<Vec<Vec<f64>>>,
+    pub b: Vec<Vec<f64>>,
+    pub cov: Vec<Vec<Vec<f64>>>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ModelFile {
+    pub format: String,
+    pub task: String,
+    pub action: String,
+    pub length: LengthBounds,
+    pub psm: PsmFile,
+    pub phmm: PhmmFile,
+}
+
+/// A validated action model: PSM, PHMM and the default search length bounds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActionModel {
+    pub task: String,
+    pub action: String,
+    pub min_len: usize,
+    pub max_len: usize,
+    pub psm: Psm,
+    pub phmm: Phmm,
+}
+
+fn shape3<const N: usize>(v: &[f64], what: &str) -> std::result::Result<[f64; N], String> {
+    v.try_into()
+        .map_err(|_| format!("{what} has {} entries, expected {N}", v.len()))
+}
+
+fn matrix3(v: &[Vec<f64>], what: &str) -> std::result::Result<[[f64; 3]; 3], String> {
+    if v.len() != 3 {
+        return Err(format!("{what} has {} rows, expected 3", v.len()));
+    }
+    Ok([
+        shape3(&v[0], &format!("{what}[0]"))?,
+        shape3(&v[1], &format!("{what}[1]"))?,
+        shape3(&v[2], &format!("{what}[2]"))?,
+    ])
+}
+
+impl ModelFile {
+    /// Validate everything; the error names the field.
+    pub fn check(self) -> std::result::Result<ActionModel, (String, String)> {
+        let fail = |field: &str, msg: String| (field.to_string(), msg);
+        if self.format != FORMAT {
+            return Err(fail(
+                "format",
+                format!("unsupported model format {:?}, expected {FORMAT:?}", self.format),
+            ));
+        }
+        if self.task.is_empty() || self.action.is_empty() {
+            return Err(fail("action", "task and action must be non-empty".into()));
+        }
+        let LengthBounds { min, max } = self.length;
+        if min < 2 || max < min {
+            return Err(fail(
+                "length",
+                format!("need 2 <= min <= max, found min {min}, max {max}"),
+            ));
+        }
+        if self.psm.states != self.psm.p_event.len() {
+            return Err(fail(
+                "psm.p_event",
+                format!(
+                    "has {} entries, psm.states is {}",
+                    self.psm.p_event.len(),
+                    self.psm.states
+                ),
+            ));
+        }
+        let psm = Psm::new(self.psm.epsilon, self.psm.p_event).map_err(|m| fail("psm", m))?;
+        let p = self.phmm;
+        if p.dim != 3 || p.param_dim != 3 {
+            return Err(fail(
+                "phmm.dim",
+                format!("dim and param_dim must be 3, found {} and {}", p.dim, p.param_dim),
+            ));
+        }
+        if p.theta != "mean_xyz" {
+            return Err(fail(
+                "phmm.theta",
+                format!("unsupported theta {:?}, expected \"mean_xyz\"", p.theta),
+            ));
+        }
+        if p.initial.len() != p.states {
+            return Err(fail(
+                "phmm.initial",
+                format!("has {} entries, phmm.states is {}", p.initial.len(), p.states),
+            ));
+        }
+        let w = p
+            .w
+            .iter()
+            .enumerate()
+            .map(|(i, m)| matrix3(m, &format!("w[{i}]")))
+            .collect::<std::result::Result<Vec<_>, _>>()
+            .map_err(|m| fail("phmm.w", m))?;
+        let b = p
+            .b
+            .iter()
+            .enumerate()
+            .map(|(i, v)| shape3::<3>(v, &format!("b[{i}]")))
+            .collect::<std::result::Result<Vec<_>, _>>()
+            .map_err(|m| fail("phmm.b", m))?;
+        let cov = p
+            .cov
+            .iter()
+            .enumerate()
+            .map(|(i, m)| matrix3(m, &format!("cov[{i}]")))
+            .collect::<std::result::Result<Vec<_>, _>>()
+            .map_err(|m| fail("phmm.cov", m))?;
+        let phmm = Phmm::new(p.initial, p.transition, w, b, cov).map_err(|m| fail("phmm", m))?;
+        Ok(ActionModel {
+            task: self.task,
+            action: self.action,
+            min_len: min,
+            max_len: max,
+            psm,
+            phmm,
+        })
+    }
+}
+
+impl ActionModel {
+    pub fn to_file(&self) -> ModelFile {
+        let p = &self.phmm;
+        ModelFile {
+            format: FORMAT.to_string(),
+            task: self.task.clone(),
+            action: self.action.clone(),
+            length: LengthBounds {
+                min: self.min_len,
+                max: self.max_len,
+            },
+            psm: PsmFile {
+                states: self.psm.states(),
+                epsilon: self.psm.epsilon(),
+                p_event: self.psm.p_event().to_vec(),
+            },
+            phmm: PhmmFile {
+                states: p.states(),
+                dim: 3,
+                param_dim: 3,
+                theta: "mean_xyz".to_string(),
+                initial: p.initial().to_vec(),
+                transition: p.transition().to_vec(),
+                w: p.w().iter().map(|m| m.iter().map(|r| r.to_vec()).collect()).collect(),
+                b: p.b().iter().map(|v| v.to_vec()).collect(),
+                cov: p.cov().iter().map(|m| m.iter().map(|r| r.to_vec()).collect()).collect(),
+            },
+        }
+    }
+
+    /// Pretty JSON; serde_json writes the shortest round-trip form of every f64, so saving
+    /// and loading gives back the identical model.
+    pub fn to_json(&self) -> String {
+        let mut s = serde_json::to_string_pretty(&self.to_file()).expect("model serialises");
+        s.push('\n');
+        s
+    }
+
+    pub fn from_json(text: &str, path: &Path) -> Result<ActionModel> {
+        let file: ModelFile = serde_json::from_str(text).map_err(|e| {
+            Error::at(path, Some(e.line() as u64), None, format!("invalid model JSON: {e}"))
+        })?;
+        file.check()
+            .map_err(|(field, msg)| Error::at(path, None, Some(&field), msg))
+    }
+
+    pub fn load(path: &Path) -> Result<ActionModel> {
+        let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+        if meta.len() > MAX_MODEL_BYTES {
+            return Err(Error::input(path, "model file is too large"));
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
+            std::io::ErrorKind::InvalidData => Error::input(path, "not valid UTF-8"),
+            _ => Error::io(path, e),
+        })?;
+        Self::from_json(&text, path)
+    }
+
+    /// Relative path inside a models directory.
+    pub fn rel_path(&self) -> PathBuf {
+        Path::new(&self.task).join(format!("{}.json", self.action))
+    }
+}
+
+/// Load every `<models>/<task>/<action>.json` (sorted), or a single file.
+pub fn load_all(path: &Path) -> Result<Vec<ActionModel>> {
+    if path.is_file() {
+        return Ok(vec![ActionModel::load(path)?]);
+    }
+    if !path.is_dir() {
+        return Err(Error::input(path, "models directory not found"));
+    }
+    let mut files = Vec::new();
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(path)
+        .map_err(|e| Error::io(path, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir())
+        .collect();
+    dirs.sort();
+    for d in dirs {
+        let mut fs: Vec<PathBuf> = std::fs::read_dir(&d)
+            .map_err(|e| Error::io(&d, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("json"))
+            .collect();
+        fs.sort();
+        files.extend(fs);
+    }
+    if files.is_empty() {
+        return Err(Error::input(
+            path,
+            "no models found (expected <models>/<task>/<action>.json)",
+        ));
+    }
+    files.iter().map(|f| ActionModel::load(f)).collect()
+}
