@@ -9,5 +9,6 @@ pub mod error;
 pub mod fsutil;
 pub mod recording;
 pub mod rng;
+pub mod synth;
 
 pub use error::{Error, Result};
