@@ -18,6 +18,7 @@ pub mod psm;
 pub mod recording;
 pub mod rng;
 pub mod search;
+pub mod synth;
 pub mod testkit;
 pub mod train;
 
