@@ -56,6 +56,16 @@ impl TrainArgs {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Generate the synthetic five-task dataset (the shipped data/ is `--seed 2014`).
+    Synth {
+        #[arg(long, default_value_t = DEFAULT_SEED)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace OUT if it exists.
+        #[arg(long)]
+        force: bool,
+    },
     /// Train one model per action from a dataset <root>/<task>/<recording>.csv.
     Train {
         dataset: PathBuf,
@@ -187,6 +197,17 @@ fn load_recording(path: &Path) -> Result<Recording> {
 pub fn run(cmd: Command) -> Result<()> {
     let backend = Cpu;
     match cmd {
+        Command::Synth { seed, out, force } => {
+            let files = crate::synth::files(seed);
+            let bytes: usize = files.iter().map(|f| f.1.len()).sum();
+            crate::fsutil::write_dir_atomic(&out, &files, force)?;
+            eprintln!(
+                "wrote {} recordings ({bytes} bytes) to {}",
+                files.len(),
+                out.display()
+            );
+            Ok(())
+        }
         Command::Train {
             dataset,
             out,
