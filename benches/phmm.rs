@@ -13,7 +13,10 @@ fn forward(c: &mut Criterion) {
     g.sample_size(10);
     for n in [30usize, 1_000] {
         let windows = testkit::windows(&xyz, n, 100, 300, 1, 5);
-        let updates: u64 = windows.iter().map(|w| (w.len * model.states()) as u64).sum();
+        let updates: u64 = windows
+            .iter()
+            .map(|w| (w.len * model.states()) as u64)
+            .sum();
         g.throughput(Throughput::Elements(updates));
         g.bench_with_input(BenchmarkId::new(backend.name(), n), &windows, |b, w| {
             b.iter(|| backend.phmm_forward(&xyz, &[&model], w).unwrap())

@@ -23,7 +23,11 @@ use std::path::{Path, PathBuf};
 pub const DEFAULT_SEED: u64 = 2014;
 
 #[derive(Parser, Debug)]
-#[command(name = "actionspot", version, about = "Find known manipulation actions in long observations (PSM + PHMM).")]
+#[command(
+    name = "actionspot",
+    version,
+    about = "Find known manipulation actions in long observations (PSM + PHMM)."
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -194,6 +198,13 @@ fn load_recording(path: &Path) -> Result<Recording> {
     Ok(rec)
 }
 
+fn check_top(k: usize) -> Result<()> {
+    if k == 0 {
+        return Err(Error::usage("--top must be at least 1"));
+    }
+    Ok(())
+}
+
 pub fn run(cmd: Command) -> Result<()> {
     let backend = Cpu;
     match cmd {
@@ -215,7 +226,14 @@ pub fn run(cmd: Command) -> Result<()> {
             recordings,
             params,
             json,
-        } => cmd_train(&dataset, &out, task.as_deref(), recordings.as_deref(), &params, json),
+        } => cmd_train(
+            &dataset,
+            &out,
+            task.as_deref(),
+            recordings.as_deref(),
+            &params,
+            json,
+        ),
         Command::Score {
             model,
             recording,
@@ -340,7 +358,10 @@ fn cmd_train(
             "length": {"min": m.min_len, "max": m.max_len},
         })).collect::<Vec<_>>()}));
     } else {
-        println!("{:<16} {:<10} {:>5} {:>5} {:>12}  path", "task", "action", "Ns", "Ms", "length");
+        println!(
+            "{:<16} {:<10} {:>5} {:>5} {:>12}  path",
+            "task", "action", "Ns", "Ms", "length"
+        );
         for m in &models {
             println!(
                 "{:<16} {:<10} {:>5} {:>5} {:>12}  {}",
@@ -378,12 +399,17 @@ fn cmd_score(
     let theta = theta_of(xs);
     let phmm = m.phmm.forward(xs, theta);
     if json {
-        print_json(&json!({"psm_log_likelihood": psm, "phmm_log_likelihood": phmm, "theta": theta}));
+        print_json(
+            &json!({"psm_log_likelihood": psm, "phmm_log_likelihood": phmm, "theta": theta}),
+        );
     } else {
         println!("window            [{a}, {b}] ({} samples)", b - a + 1);
         println!("psm log-lik       {psm:.6}");
         println!("phmm log-lik      {phmm:.6}");
-        println!("theta             {:.5} {:.5} {:.5}", theta[0], theta[1], theta[2]);
+        println!(
+            "theta             {:.5} {:.5} {:.5}",
+            theta[0], theta[1], theta[2]
+        );
     }
     Ok(())
 }
@@ -397,6 +423,7 @@ fn cmd_search(
     max_len: Option<usize>,
     json: bool,
 ) -> Result<()> {
+    check_top(k)?;
     let m = ActionModel::load(model)?;
     let rec = load_recording(recording)?;
     let spec = SearchSpec {
@@ -412,7 +439,10 @@ fn cmd_search(
     if json {
         print_json(&json!({ "candidates": cands }));
     } else {
-        println!("{:>4} {:>8} {:>8} {:>12}", "rank", "start", "end", "psm score");
+        println!(
+            "{:>4} {:>8} {:>8} {:>12}",
+            "rank", "start", "end", "psm score"
+        );
         for (i, c) in cands.iter().enumerate() {
             println!("{:>4} {:>8} {:>8} {:>12.6}", i + 1, c.start, c.end, c.score);
         }
@@ -428,6 +458,7 @@ fn cmd_extract(
     ranking: Ranking,
     json: bool,
 ) -> Result<()> {
+    check_top(k)?;
     let models = model::load_all(models)?;
     let rec = load_recording(recording)?;
     let refs: Vec<&ActionModel> = models.iter().collect();
@@ -461,8 +492,8 @@ fn cmd_extract(
                 "{:<16} {:<10} {:>8} {:>8} {:>10.4} {:>14.3} {:>10.4}",
                 a["task"].as_str().unwrap_or(""),
                 a["action"].as_str().unwrap_or(""),
-                a["start"],
-                a["end"],
+                a["start"].as_u64().unwrap_or(0),
+                a["end"].as_u64().unwrap_or(0),
                 a["psm_score"].as_f64().unwrap_or(f64::NAN),
                 a["phmm_score"].as_f64().unwrap_or(f64::NAN),
                 a["phmm_mean"].as_f64().unwrap_or(f64::NAN),
@@ -481,6 +512,7 @@ fn cmd_evaluate(
     params: &TrainArgs,
     json: bool,
 ) -> Result<()> {
+    check_top(k)?;
     let cfg = EvalConfig {
         seed,
         train: params.config()?,
@@ -523,22 +555,42 @@ fn print_report(r: &evaluate::Report) {
     println!("Eq. (18) accuracy / mean IoU of the extracted segment, per method:");
     println!();
     let head: Vec<String> = r.methods.iter().map(|(n, _)| format!("{n:>15}")).collect();
-    println!("{:<16} {:>5} {:>6}  {}", "task", "test", "paper", head.join(" "));
+    println!(
+        "{:<16} {:>5} {:>6}  {}",
+        "task",
+        "test",
+        "paper",
+        head.join(" ")
+    );
     for t in &r.tasks {
         let cells: Vec<String> = t
             .methods
             .iter()
             .map(|(_, m)| format!("{:>7.3} / {:.3}", m.accuracy, m.mean_iou))
             .collect();
-        let paper = t.paper_accuracy.map_or("-".to_string(), |p| format!("{p:.2}"));
-        println!("{:<16} {:>5} {:>6}  {}", t.task, t.test_recordings, paper, cells.join(" "));
+        let paper = t
+            .paper_accuracy
+            .map_or("-".to_string(), |p| format!("{p:.2}"));
+        println!(
+            "{:<16} {:>5} {:>6}  {}",
+            t.task,
+            t.test_recordings,
+            paper,
+            cells.join(" ")
+        );
     }
     let cells: Vec<String> = r
         .methods
         .iter()
         .map(|(_, m)| format!("{:>7.3} / {:.3}", m.accuracy, m.mean_iou))
         .collect();
-    println!("{:<16} {:>5} {:>6}  {}", "mean", "", "0.90", cells.join(" "));
+    println!(
+        "{:<16} {:>5} {:>6}  {}",
+        "mean",
+        "",
+        "0.90",
+        cells.join(" ")
+    );
     println!();
     println!("paper_raw: the paper's protocol (K best PSM windows, best raw PHMM log-likelihood);");
     println!("paper_mean: the same, PHMM ranked by mean log-likelihood per sample;");

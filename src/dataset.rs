@@ -83,7 +83,10 @@ fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
         let entry = entry.map_err(|e| Error::io(dir, e))?;
         out.push(entry.path());
         if out.len() > MAX_RECORDINGS {
-            return Err(Error::input(dir, format!("more than {MAX_RECORDINGS} entries")));
+            return Err(Error::input(
+                dir,
+                format!("more than {MAX_RECORDINGS} entries"),
+            ));
         }
     }
     out.sort();
@@ -92,7 +95,11 @@ fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
 
 /// Load every task under `root` (or only `only_task`), recordings sorted by file name.
 /// `warn` receives non-fatal warnings.
-pub fn load(root: &Path, only_task: Option<&str>, warn: &mut dyn FnMut(String)) -> Result<Vec<Task>> {
+pub fn load(
+    root: &Path,
+    only_task: Option<&str>,
+    warn: &mut dyn FnMut(String),
+) -> Result<Vec<Task>> {
     if !root.is_dir() {
         return Err(Error::input(root, "dataset directory not found"));
     }
@@ -102,7 +109,11 @@ pub fn load(root: &Path, only_task: Option<&str>, warn: &mut dyn FnMut(String)) 
         if !dir.is_dir() {
             continue;
         }
-        let name = dir.file_name().unwrap_or_default().to_string_lossy().to_string();
+        let name = dir
+            .file_name()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .to_string();
         if name.starts_with('.') || only_task.is_some_and(|t| t != name) {
             continue;
         }
@@ -113,13 +124,20 @@ pub fn load(root: &Path, only_task: Option<&str>, warn: &mut dyn FnMut(String)) 
             }
             total += 1;
             if total > MAX_RECORDINGS {
-                return Err(Error::input(root, format!("more than {MAX_RECORDINGS} recordings")));
+                return Err(Error::input(
+                    root,
+                    format!("more than {MAX_RECORDINGS} recordings"),
+                ));
             }
             let rec = Recording::load(&file)?;
             if let Some(w) = step_warning(&file, &rec) {
                 warn(w);
             }
-            let rname = file.file_stem().unwrap_or_default().to_string_lossy().to_string();
+            let rname = file
+                .file_stem()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .to_string();
             recordings.push(NamedRecording {
                 name: rname,
                 path: file,
@@ -132,7 +150,10 @@ pub fn load(root: &Path, only_task: Option<&str>, warn: &mut dyn FnMut(String)) 
     }
     if let Some(t) = only_task {
         if tasks.is_empty() {
-            return Err(Error::input(root.join(t), "task not found or has no recordings"));
+            return Err(Error::input(
+                root.join(t),
+                "task not found or has no recordings",
+            ));
         }
     }
     if tasks.is_empty() {

@@ -18,7 +18,10 @@ pub enum Error {
     /// Bad arguments or an impossible request (e.g. min_len > T).
     Usage(String),
     /// The operating system refused (missing file, permissions, disk full).
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// The GPU backend could not run (no adapter, limits, shader failure).
     Gpu(String),
 }

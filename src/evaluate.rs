@@ -31,8 +31,9 @@ pub fn paper_accuracy(task: &str) -> Option<f64> {
 
 /// Stable 64-bit FNV-1a of a name: the split of a task depends on the seed and its name only.
 fn fnv1a(s: &str) -> u64 {
-    s.bytes()
-        .fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    })
 }
 
 /// Seeded split of `n` recordings into (train, test) index lists, both sorted.
@@ -66,7 +67,11 @@ pub fn score_segment(truth: &[bool], pred: Option<(usize, usize)>) -> (f64, f64)
     }
     let acc = correct as f64 / t.max(1) as f64;
     // Both empty: nothing to find and nothing claimed, a perfect answer.
-    let iou = if union == 0 { 1.0 } else { inter as f64 / union as f64 };
+    let iou = if union == 0 {
+        1.0
+    } else {
+        inter as f64 / union as f64
+    };
     (acc, iou)
 }
 
@@ -127,9 +132,8 @@ fn evaluate_recording(
         k,
         ..Default::default()
     };
-    let results = extract(backend, rec, &refs, &opts).map_err(|e| {
-        Error::usage(format!("{}: {e}", task.recordings[rec_idx].path.display()))
-    })?;
+    let results = extract(backend, rec, &refs, &opts)
+        .map_err(|e| Error::usage(format!("{}: {e}", task.recordings[rec_idx].path.display())))?;
     Ok(models
         .iter()
         .zip(&results)
@@ -137,8 +141,14 @@ fn evaluate_recording(
             let truth = rec.mask_of(&m.action);
             let seg = |i: Option<usize>| i.map(|i| (r.candidates[i].start, r.candidates[i].end));
             [
-                score_segment(&truth, seg(crate::extract::pick(&r.candidates, Ranking::Raw))),
-                score_segment(&truth, seg(crate::extract::pick(&r.candidates, Ranking::Mean))),
+                score_segment(
+                    &truth,
+                    seg(crate::extract::pick(&r.candidates, Ranking::Raw)),
+                ),
+                score_segment(
+                    &truth,
+                    seg(crate::extract::pick(&r.candidates, Ranking::Mean)),
+                ),
                 score_segment(&truth, seg((!r.candidates.is_empty()).then_some(0))),
                 score_segment(&truth, None),
             ]
@@ -171,7 +181,8 @@ pub fn evaluate_task(
         }
         per_rec.push(acc);
     }
-    let mean = |v: &[[f64; 4]], m: usize| v.iter().map(|r| r[m]).sum::<f64>() / v.len().max(1) as f64;
+    let mean =
+        |v: &[[f64; 4]], m: usize| v.iter().map(|r| r[m]).sum::<f64>() / v.len().max(1) as f64;
     let methods: Vec<(String, Metrics)> = METHODS
         .iter()
         .enumerate()

@@ -23,7 +23,7 @@ pub enum Ranking {
 }
 
 /// The default ranking of the PHMM stage (chosen by measurement, see README).
-pub const DEFAULT_RANKING: Ranking = Ranking::Mean;
+pub const DEFAULT_RANKING: Ranking = Ranking::Raw;
 
 impl Ranking {
     pub fn key(self, log_likelihood: f64, len: usize) -> f64 {

@@ -4,6 +4,9 @@
 //! [`train`] (model) -> [`search`] (PSM candidates) -> [`extract`] (PHMM rescoring) ->
 //! [`evaluate`] (report). The compute-heavy kernels sit behind [`backend::Backend`].
 
+// Numeric code indexes several parallel arrays by state or bin; index loops read clearer there.
+#![allow(clippy::needless_range_loop)]
+
 pub mod backend;
 pub mod cli;
 pub mod dataset;

@@ -88,7 +88,10 @@ impl ModelFile {
         if self.format != FORMAT {
             return Err(fail(
                 "format",
-                format!("unsupported model format {:?}, expected {FORMAT:?}", self.format),
+                format!(
+                    "unsupported model format {:?}, expected {FORMAT:?}",
+                    self.format
+                ),
             ));
         }
         if self.task.is_empty() || self.action.is_empty() {
@@ -116,7 +119,10 @@ impl ModelFile {
         if p.dim != 3 || p.param_dim != 3 {
             return Err(fail(
                 "phmm.dim",
-                format!("dim and param_dim must be 3, found {} and {}", p.dim, p.param_dim),
+                format!(
+                    "dim and param_dim must be 3, found {} and {}",
+                    p.dim, p.param_dim
+                ),
             ));
         }
         if p.theta != "mean_xyz" {
@@ -128,23 +134,25 @@ impl ModelFile {
         if p.initial.len() != p.states {
             return Err(fail(
                 "phmm.initial",
-                format!("has {} entries, phmm.states is {}", p.initial.len(), p.states),
+                format!(
+                    "has {} entries, phmm.states is {}",
+                    p.initial.len(),
+                    p.states
+                ),
             ));
         }
-        let w = p
-            .w
-            .iter()
-            .enumerate()
-            .map(|(i, m)| matrix3(m, &format!("w[{i}]")))
-            .collect::<std::result::Result<Vec<_>, _>>()
-            .map_err(|m| fail("phmm.w", m))?;
-        let b = p
-            .b
-            .iter()
-            .enumerate()
-            .map(|(i, v)| shape3::<3>(v, &format!("b[{i}]")))
-            .collect::<std::result::Result<Vec<_>, _>>()
-            .map_err(|m| fail("phmm.b", m))?;
+        let w =
+            p.w.iter()
+                .enumerate()
+                .map(|(i, m)| matrix3(m, &format!("w[{i}]")))
+                .collect::<std::result::Result<Vec<_>, _>>()
+                .map_err(|m| fail("phmm.w", m))?;
+        let b =
+            p.b.iter()
+                .enumerate()
+                .map(|(i, v)| shape3::<3>(v, &format!("b[{i}]")))
+                .collect::<std::result::Result<Vec<_>, _>>()
+                .map_err(|m| fail("phmm.b", m))?;
         let cov = p
             .cov
             .iter()
@@ -187,9 +195,16 @@ impl ActionModel {
                 theta: "mean_xyz".to_string(),
                 initial: p.initial().to_vec(),
                 transition: p.transition().to_vec(),
-                w: p.w().iter().map(|m| m.iter().map(|r| r.to_vec()).collect()).collect(),
+                w: p.w()
+                    .iter()
+                    .map(|m| m.iter().map(|r| r.to_vec()).collect())
+                    .collect(),
                 b: p.b().iter().map(|v| v.to_vec()).collect(),
-                cov: p.cov().iter().map(|m| m.iter().map(|r| r.to_vec()).collect()).collect(),
+                cov: p
+                    .cov()
+                    .iter()
+                    .map(|m| m.iter().map(|r| r.to_vec()).collect())
+                    .collect(),
             },
         }
     }
@@ -204,7 +219,12 @@ impl ActionModel {
 
     pub fn from_json(text: &str, path: &Path) -> Result<ActionModel> {
         let file: ModelFile = serde_json::from_str(text).map_err(|e| {
-            Error::at(path, Some(e.line() as u64), None, format!("invalid model JSON: {e}"))
+            Error::at(
+                path,
+                Some(e.line() as u64),
+                None,
+                format!("invalid model JSON: {e}"),
+            )
         })?;
         file.check()
             .map_err(|(field, msg)| Error::at(path, None, Some(&field), msg))

@@ -25,7 +25,9 @@ pub fn bin_offsets(len: usize, ns: usize) -> Vec<usize> {
     debug_assert!(len >= 2 && ns >= 1);
     let l = (len - 1) as u128;
     let n = ns as u128;
-    let mut off: Vec<usize> = (0..ns).map(|i| (i as u128 * l).div_ceil(n) as usize).collect();
+    let mut off: Vec<usize> = (0..ns)
+        .map(|i| (i as u128 * l).div_ceil(n) as usize)
+        .collect();
     off.push(len);
     off
 }
@@ -83,7 +85,10 @@ mod tests {
                 assert_eq!(off.len(), ns + 1);
                 for d in 0..len {
                     let i = bin_of(d, 0, len - 1, ns);
-                    assert!(off[i] <= d && d < off[i + 1], "ns {ns} len {len} d {d} bin {i} {off:?}");
+                    assert!(
+                        off[i] <= d && d < off[i + 1],
+                        "ns {ns} len {len} d {d} bin {i} {off:?}"
+                    );
                 }
             }
         }
@@ -110,7 +115,10 @@ mod tests {
             for len in 2..40 {
                 let off = bin_offsets(len, ns);
                 for a in 0..=ev.len() - len {
-                    assert_eq!(mask_from_prefix(&c, a, &off), occupancy(&ev[a..a + len], ns));
+                    assert_eq!(
+                        mask_from_prefix(&c, a, &off),
+                        occupancy(&ev[a..a + len], ns)
+                    );
                 }
             }
         }

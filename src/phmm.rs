@@ -67,14 +67,19 @@ impl Phmm {
             ("cov", cov.len()),
         ] {
             if len != s {
-                return Err(format!("{name} has {len} rows, expected {s} (one per state)"));
+                return Err(format!(
+                    "{name} has {len} rows, expected {s} (one per state)"
+                ));
             }
         }
         check_distribution("initial", &initial)?;
         let mut band = 0;
         for (i, row) in transition.iter().enumerate() {
             if row.len() != s {
-                return Err(format!("transition[{i}] has {} entries, expected {s}", row.len()));
+                return Err(format!(
+                    "transition[{i}] has {} entries, expected {s}",
+                    row.len()
+                ));
             }
             check_distribution(&format!("transition[{i}]"), row)?;
             for (j, &a) in row.iter().enumerate() {
@@ -195,7 +200,8 @@ impl Phmm {
         (0..self.states())
             .map(|i| {
                 let (w, b) = (&self.w[i], &self.b[i]);
-                [0, 1, 2].map(|r| w[r][0] * theta[0] + w[r][1] * theta[1] + w[r][2] * theta[2] + b[r])
+                [0, 1, 2]
+                    .map(|r| w[r][0] * theta[0] + w[r][1] * theta[1] + w[r][2] * theta[2] + b[r])
             })
             .collect()
     }
@@ -231,7 +237,10 @@ impl Phmm {
             .map(|j| self.ln_init[j] + self.ln_emission(j, &mu[j], x0))
             .collect();
         // States above `hi` are unreachable so far (alpha = -inf); skip them.
-        let mut hi = (0..s).rev().find(|&j| alpha[j] > f64::NEG_INFINITY).unwrap_or(0);
+        let mut hi = (0..s)
+            .rev()
+            .find(|&j| alpha[j] > f64::NEG_INFINITY)
+            .unwrap_or(0);
         for xt in &x[1..] {
             hi = (hi + bw).min(s - 1);
             // In place, high to low: alpha[j] needs the previous alpha[j - d] only.
@@ -244,7 +253,10 @@ impl Phmm {
                         continue;
                     }
                     // Streaming log-sum-exp: acc = sum exp(v - m).
-                    if v > m {
+                    if m == f64::NEG_INFINITY {
+                        m = v;
+                        acc = 1.0;
+                    } else if v > m {
                         acc = acc * (m - v).exp() + 1.0;
                         m = v;
                     } else {
@@ -501,7 +513,9 @@ fn posteriors(model: &Phmm, x: &[[f64; 3]], theta: [f64; 3]) -> Posteriors {
         for (i, row) in xi.iter_mut().enumerate() {
             for (d, slot) in row.iter_mut().enumerate() {
                 if i + d < s {
-                    let v = alpha[t][i] + model.ln_trans(i, d) + ln_b[t + 1][i + d]
+                    let v = alpha[t][i]
+                        + model.ln_trans(i, d)
+                        + ln_b[t + 1][i + d]
                         + beta[t + 1][i + d]
                         - ll;
                     if v.is_finite() {
@@ -674,7 +688,12 @@ mod tests {
     #[test]
     fn forward_equals_sum_over_all_paths() {
         let m = tiny();
-        let x = [[0.1, 0.2, 0.3], [0.9, 1.1, -0.1], [0.4, 0.0, 0.2], [-0.3, 0.1, 0.6]];
+        let x = [
+            [0.1, 0.2, 0.3],
+            [0.9, 1.1, -0.1],
+            [0.4, 0.0, 0.2],
+            [-0.3, 0.1, 0.6],
+        ];
         let theta = [0.3, -0.2, 0.5];
         let mu = m.means(theta);
         let s = m.states();
@@ -747,7 +766,11 @@ mod tests {
         let mut data = Vec::new();
         let mut n_ex = 0;
         while n_ex < 100 {
-            let theta = [rng.range(-0.2, 0.2), rng.range(-0.2, 0.2), rng.range(0.7, 0.9)];
+            let theta = [
+                rng.range(-0.2, 0.2),
+                rng.range(-0.2, 0.2),
+                rng.range(0.7, 0.9),
+            ];
             let mut x = Vec::new();
             let mut state = 0;
             loop {
@@ -778,7 +801,11 @@ mod tests {
             for r in 0..3 {
                 for c in 0..3 {
                     let expect = if r == c { 1.0 } else { 0.0 };
-                    assert!((m.w()[j][r][c] - expect).abs() < 0.2, "W[{j}] = {:?}", m.w()[j]);
+                    assert!(
+                        (m.w()[j][r][c] - expect).abs() < 0.2,
+                        "W[{j}] = {:?}",
+                        m.w()[j]
+                    );
                 }
             }
             // mu at the mean theta of a centred example vs truth
@@ -797,7 +824,11 @@ mod tests {
     #[test]
     fn short_examples_reduce_states_and_single_example_is_an_error() {
         let ex: Vec<Vec<[f64; 3]>> = (0..4)
-            .map(|n| (0..12).map(|t| [t as f64 * 0.01, n as f64 * 0.1, 0.8]).collect())
+            .map(|n| {
+                (0..12)
+                    .map(|t| [t as f64 * 0.01, n as f64 * 0.1, 0.8])
+                    .collect()
+            })
             .collect();
         let refs: Vec<&[[f64; 3]]> = ex.iter().map(|v| v.as_slice()).collect();
         let (m, rep) = train(&refs, &TrainOptions::default()).unwrap();

@@ -104,8 +104,11 @@ impl Psm {
 pub const MAX_TABLE_BINS: usize = 16;
 
 pub fn score_table(psm: &Psm) -> Option<Vec<f64>> {
-    (psm.states() <= MAX_TABLE_BINS)
-        .then(|| (0..1u64 << psm.states()).map(|m| psm.score_mask(m)).collect())
+    (psm.states() <= MAX_TABLE_BINS).then(|| {
+        (0..1u64 << psm.states())
+            .map(|m| psm.score_mask(m))
+            .collect()
+    })
 }
 
 #[cfg(test)]

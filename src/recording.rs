@@ -41,12 +41,7 @@ impl Run {
 
 impl Recording {
     /// Build from columns; labels are `None` for unlabelled samples.
-    pub fn new(
-        t: Vec<f64>,
-        event: Vec<bool>,
-        xyz: Vec<[f64; 3]>,
-        labels: &[Option<&str>],
-    ) -> Self {
+    pub fn new(t: Vec<f64>, event: Vec<bool>, xyz: Vec<[f64; 3]>, labels: &[Option<&str>]) -> Self {
         assert!(t.len() == event.len() && t.len() == xyz.len() && t.len() == labels.len());
         let mut rec = Recording {
             t,
@@ -148,7 +143,10 @@ impl Recording {
     pub fn load(path: &Path) -> Result<Recording> {
         let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
         if meta.is_dir() {
-            return Err(Error::input(path, "is a directory, expected a recording CSV file"));
+            return Err(Error::input(
+                path,
+                "is a directory, expected a recording CSV file",
+            ));
         }
         if meta.len() > MAX_RECORDING_BYTES {
             return Err(Error::input(
@@ -167,7 +165,11 @@ impl Recording {
     /// Parse CSV bytes; `path` is only used in error messages.
     pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording> {
         let text = std::str::from_utf8(bytes).map_err(|e| {
-            let line = bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1;
+            let line = bytes[..e.valid_up_to()]
+                .iter()
+                .filter(|&&b| b == b'\n')
+                .count()
+                + 1;
             Error::at(path, Some(line as u64), None, "not valid UTF-8")
         })?;
         let mut rdr = csv::ReaderBuilder::new()
@@ -181,7 +183,12 @@ impl Recording {
             .map(|h| h.trim().to_string())
             .collect::<Vec<_>>();
         if headers.iter().all(|h| h.is_empty()) {
-            return Err(Error::at(path, Some(1), None, "empty file: expected a header row"));
+            return Err(Error::at(
+                path,
+                Some(1),
+                None,
+                "empty file: expected a header row",
+            ));
         }
         let col = |name: &str| -> Result<usize> {
             let hits: Vec<usize> = (0..headers.len()).filter(|&i| headers[i] == name).collect();
@@ -196,7 +203,12 @@ impl Recording {
                         headers.join(",")
                     ),
                 )),
-                _ => Err(Error::at(path, Some(1), Some(name), "column appears more than once")),
+                _ => Err(Error::at(
+                    path,
+                    Some(1),
+                    Some(name),
+                    "column appears more than once",
+                )),
             }
         };
         let (ct, ce, cx, cy, cz) = (col("t")?, col("event")?, col("x")?, col("y")?, col("z")?);
@@ -225,7 +237,12 @@ impl Recording {
                     Error::at(path, Some(line), Some(name), format!("not a number: {s:?}"))
                 })?;
                 if !v.is_finite() {
-                    return Err(Error::at(path, Some(line), Some(name), format!("not finite: {s:?}")));
+                    return Err(Error::at(
+                        path,
+                        Some(line),
+                        Some(name),
+                        format!("not finite: {s:?}"),
+                    ));
                 }
                 Ok(v)
             };
@@ -319,17 +336,34 @@ mod tests {
 
     #[test]
     fn errors_name_line_and_field() {
-        let e = parse("t,event,x,y,z\n0,0,1,1,1\n0.1,2,1,1,1\n").unwrap_err().to_string();
-        assert_eq!(e, "r.csv: line 3, field `event`: expected 0 or 1, found \"2\"");
-        let e = parse("t,event,x,y,z\n0,0,1,1,1\n0,0,1,1,1\n").unwrap_err().to_string();
-        assert!(e.starts_with("r.csv: line 3, field `t`: time must be strictly increasing"), "{e}");
-        let e = parse("t,event,x,y,z\n0,0,1,nan,1\n").unwrap_err().to_string();
+        let e = parse("t,event,x,y,z\n0,0,1,1,1\n0.1,2,1,1,1\n")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "r.csv: line 3, field `event`: expected 0 or 1, found \"2\""
+        );
+        let e = parse("t,event,x,y,z\n0,0,1,1,1\n0,0,1,1,1\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("r.csv: line 3, field `t`: time must be strictly increasing"),
+            "{e}"
+        );
+        let e = parse("t,event,x,y,z\n0,0,1,nan,1\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("line 2, field `y`: not finite"), "{e}");
         let e = parse("t,event,x,y\n0,0,1,1\n").unwrap_err().to_string();
-        assert!(e.contains("line 1, field `z`: required column missing"), "{e}");
+        assert!(
+            e.contains("line 1, field `z`: required column missing"),
+            "{e}"
+        );
         let e = parse("t,event,x,y,z\n0,0,1,1\n").unwrap_err().to_string();
         assert!(e.contains("line 2: row has 4 fields"), "{e}");
-        let e = parse("t,event,x,y,z\n0,0,1,abc,1\n").unwrap_err().to_string();
+        let e = parse("t,event,x,y,z\n0,0,1,abc,1\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("field `y`: not a number: \"abc\""), "{e}");
         assert!(parse("").is_err());
     }
@@ -340,7 +374,10 @@ mod tests {
             "t,event,x,y,z,label\n0,0,0,0,0,a\n1,1,0,0,0,a\n2,0,0,0,0,\n3,0,0,0,0,a\n4,0,0.1,0,0,b\n",
         )
         .unwrap();
-        assert_eq!(r.runs_of("a"), vec![Run { start: 0, end: 1 }, Run { start: 3, end: 3 }]);
+        assert_eq!(
+            r.runs_of("a"),
+            vec![Run { start: 0, end: 1 }, Run { start: 3, end: 3 }]
+        );
         assert_eq!(r.runs_of("b"), vec![Run { start: 4, end: 4 }]);
         assert!(r.runs_of("c").is_empty());
         let back = parse(&r.to_csv()).unwrap();

@@ -189,9 +189,24 @@ mod tests {
     #[test]
     fn order_is_score_desc_start_asc_end_asc() {
         let c = |start, end, score| Candidate { start, end, score };
-        let mut v = vec![c(3, 9, -1.0), c(1, 5, -2.0), c(1, 4, -1.0), c(0, 8, -1.0), c(0, 2, -1.0)];
+        let mut v = vec![
+            c(3, 9, -1.0),
+            c(1, 5, -2.0),
+            c(1, 4, -1.0),
+            c(0, 8, -1.0),
+            c(0, 2, -1.0),
+        ];
         v.sort_by(rank_order);
-        assert_eq!(v, vec![c(0, 2, -1.0), c(0, 8, -1.0), c(1, 4, -1.0), c(3, 9, -1.0), c(1, 5, -2.0)]);
+        assert_eq!(
+            v,
+            vec![
+                c(0, 2, -1.0),
+                c(0, 8, -1.0),
+                c(1, 4, -1.0),
+                c(3, 9, -1.0),
+                c(1, 5, -2.0)
+            ]
+        );
     }
 
     #[test]
@@ -212,7 +227,12 @@ mod tests {
         items.iter().for_each(|&(a, b, s)| fwd.offer(a, b, s));
         let mut halves = (TopK::new(17), TopK::new(17));
         for (i, &(a, b, s)) in items.iter().rev().enumerate() {
-            if i % 2 == 0 { &mut halves.0 } else { &mut halves.1 }.offer(a, b, s);
+            if i % 2 == 0 {
+                &mut halves.0
+            } else {
+                &mut halves.1
+            }
+            .offer(a, b, s);
         }
         assert_eq!(fwd.into_sorted(), expect);
         assert_eq!(halves.0.merge(halves.1).into_sorted(), expect);

@@ -15,11 +15,19 @@ fn check(events: &[bool], p: &[f64], min_len: usize, max_len: usize, k: usize) {
         k,
     };
     let fast = psm_search(events, &[spec]).unwrap().remove(0);
-    let slow = brute_force(events, &SearchSpec {
-        max_len: max_len.min(events.len()),
-        ..spec
-    });
-    assert_eq!(fast, slow, "T {} bounds {min_len}..{max_len} k {k}", events.len());
+    let slow = brute_force(
+        events,
+        &SearchSpec {
+            max_len: max_len.min(events.len()),
+            ..spec
+        },
+    );
+    assert_eq!(
+        fast,
+        slow,
+        "T {} bounds {min_len}..{max_len} k {k}",
+        events.len()
+    );
 }
 
 fn probs(ns: usize) -> impl Strategy<Value = Vec<f64>> {
@@ -27,7 +35,7 @@ fn probs(ns: usize) -> impl Strategy<Value = Vec<f64>> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
 
     #[test]
     fn search_equals_brute_force(
@@ -40,6 +48,20 @@ proptest! {
         let t = events.len();
         let lo = lo.min(t);
         check(&events, &p, lo, lo + span, k);
+    }
+
+    /// Longer observations: several 64-start blocks per length, sparse and dense survivors.
+    #[test]
+    fn longer_observations_equal_brute_force(
+        density in 0.0f64..0.6,
+        t in 60usize..260,
+        seed in any::<u64>(),
+        p in (1usize..12).prop_flat_map(probs),
+        lo in 2usize..40,
+        k in prop::sample::select(vec![1usize, 5, 30, 500]),
+    ) {
+        let events = actionspot::testkit::events(t, density, seed);
+        check(&events, &p, lo, lo + 120, k);
     }
 
     /// Scores take few distinct values when p is coarse: ties must break by (start, end).
@@ -75,7 +97,9 @@ fn adversarial_cases() {
 fn many_bins_use_the_direct_sum() {
     let ev: Vec<bool> = (0..90).map(|k| (k * 13 % 7) == 0).collect();
     for ns in [17usize, 33, 64] {
-        let p: Vec<f64> = (0..ns).map(|i| 0.02 + 0.96 * ((i * 37 % ns) as f64) / ns as f64).collect();
+        let p: Vec<f64> = (0..ns)
+            .map(|i| 0.02 + 0.96 * ((i * 37 % ns) as f64) / ns as f64)
+            .collect();
         check(&ev, &p, 2, 90, 40);
     }
 }
@@ -84,7 +108,12 @@ fn many_bins_use_the_direct_sum() {
 fn bad_bounds_are_errors() {
     let psm = Psm::new(0.01, vec![0.5; 4]).unwrap();
     let ev = vec![false; 10];
-    let spec = |min_len, max_len| SearchSpec { psm: &psm, min_len, max_len, k: 3 };
+    let spec = |min_len, max_len| SearchSpec {
+        psm: &psm,
+        min_len,
+        max_len,
+        k: 3,
+    };
     assert!(psm_search(&ev, &[spec(1, 5)]).is_err());
     assert!(psm_search(&ev, &[spec(11, 12)]).is_err());
     assert!(psm_search(&[], &[spec(2, 5)]).is_err());

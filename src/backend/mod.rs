@@ -28,6 +28,10 @@ pub trait Backend: Send + Sync {
     fn psm_search(&self, events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>>;
 
     /// ln P(window | model, theta) for every window (forward algorithm, all end states).
-    fn phmm_forward(&self, xyz: &[[f64; 3]], models: &[&Phmm], windows: &[Window])
-        -> Result<Vec<f64>>;
+    fn phmm_forward(
+        &self,
+        xyz: &[[f64; 3]],
+        models: &[&Phmm],
+        windows: &[Window],
+    ) -> Result<Vec<f64>>;
 }

@@ -1,0 +1,421 @@
+//! The command line as a user meets it: the happy path on generated data, and every kind of bad
+//! input giving a one-line error that names the file (line, field), exit code 2, no panic and
+//! no partial output.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_actionspot"))
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+/// Assert a clean failure: exit 2, one `error:` line naming `needle`, no panic.
+fn fails_with(args: &[&str], needles: &[&str]) {
+    let o = run(args);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "args {args:?}\nstderr: {err}");
+    assert!(!err.contains("panicked"), "panic for {args:?}: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
+    assert_eq!(
+        lines.len(),
+        1,
+        "expected one error line for {args:?}: {err}"
+    );
+    for n in needles {
+        assert!(lines[0].contains(n), "{args:?}: {:?} lacks {n:?}", lines[0]);
+    }
+    assert!(
+        o.stdout.is_empty(),
+        "stdout not empty for a failure: {args:?}"
+    );
+}
+
+struct Fixture {
+    dir: tempfile::TempDir,
+}
+
+impl Fixture {
+    fn path(&self, rel: &str) -> PathBuf {
+        self.dir.path().join(rel)
+    }
+    fn s(&self, rel: &str) -> String {
+        self.path(rel).display().to_string()
+    }
+}
+
+/// One generated dataset (milk + peg, to keep debug runs short) and its trained models.
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let full = dir.path().join("full");
+        let o = run(&["synth", "--seed", "3", "--out", full.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let data = dir.path().join("data");
+        for t in ["milk_pouring", "peg_in_hole"] {
+            std::fs::create_dir_all(data.join(t)).unwrap();
+            for e in std::fs::read_dir(full.join(t)).unwrap() {
+                let e = e.unwrap();
+                std::fs::copy(e.path(), data.join(t).join(e.file_name())).unwrap();
+            }
+        }
+        let f = Fixture { dir };
+        let o = run(&[
+            "train",
+            &f.s("data"),
+            "--out",
+            &f.s("models"),
+            "--phmm-states",
+            "12",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        f
+    })
+}
+
+fn write(f: &Fixture, rel: &str, text: &str) -> String {
+    let p = f.path(rel);
+    std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+fn json(o: &Output) -> serde_json::Value {
+    assert!(o.status.success(), "{}", stderr(o));
+    serde_json::from_slice(&o.stdout).expect("stdout is JSON")
+}
+
+#[test]
+fn happy_path_json_shapes() {
+    let f = fixture();
+    let model = f.s("models/milk_pouring/grasp.json");
+    let rec = f.s("data/milk_pouring/rec_000.csv");
+    let v = json(&run(&[
+        "search", "--model", &model, &rec, "--top", "7", "--json",
+    ]));
+    let c = v["candidates"].as_array().unwrap();
+    assert_eq!(c.len(), 7);
+    for w in c.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        let (sa, sb) = (a["score"].as_f64().unwrap(), b["score"].as_f64().unwrap());
+        assert!(sa > sb || (sa == sb && a["start"].as_u64() <= b["start"].as_u64()));
+    }
+    let v = json(&run(&[
+        "score", "--model", &model, &rec, "--from", "10", "--to", "90", "--json",
+    ]));
+    assert!(v["psm_log_likelihood"].as_f64().unwrap() < 0.0);
+    assert!(v["phmm_log_likelihood"].as_f64().unwrap().is_finite());
+    assert_eq!(v["theta"].as_array().unwrap().len(), 3);
+    let v = json(&run(&[
+        "extract",
+        "--models",
+        &f.s("models"),
+        &rec,
+        "--json",
+    ]));
+    let acts = v["actions"].as_array().unwrap();
+    assert_eq!(acts.len(), 6, "3 actions x 2 tasks");
+    for a in acts {
+        assert!(a["start"].as_u64().unwrap() <= a["end"].as_u64().unwrap());
+        for k in ["task", "action", "psm_score", "phmm_score"] {
+            assert!(!a[k].is_null(), "{k} missing");
+        }
+    }
+    let v = json(&run(&[
+        "evaluate",
+        &f.s("data"),
+        "--phmm-states",
+        "12",
+        "--json",
+    ]));
+    let tasks = v["tasks"].as_array().unwrap();
+    assert_eq!(tasks.len(), 2);
+    for t in tasks {
+        let acc = t["accuracy"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&acc));
+        assert!(t["mean_iou"].as_f64().unwrap() >= 0.0);
+        assert!(t["test_recordings"].as_u64().unwrap() >= 1);
+    }
+    assert!(v["mean_accuracy"].as_f64().is_some() && v["mean_iou"].as_f64().is_some());
+    // Tables print without --json.
+    let o = run(&["evaluate", &f.s("data"), "--phmm-states", "12"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("label_nothing"));
+}
+
+#[test]
+fn bad_recordings() {
+    let f = fixture();
+    let model = f.s("models/milk_pouring/grasp.json");
+    let cases: &[(&str, &[&str])] = &[
+        (
+            "t,event,x,y,z\n0,0,1,1,1\n0.1,0,1,oops,1\n",
+            &["line 3", "field `y`", "not a number"],
+        ),
+        (
+            "t,event,x,y\n0,0,1,1\n",
+            &["line 1", "field `z`", "missing"],
+        ),
+        (
+            "t,event,x,y,z\n0,0,1,1,1\n0,0,1,1,1\n",
+            &["line 3", "field `t`", "strictly increasing"],
+        ),
+        ("t,event,x,y,z\n0,5,1,1,1\n", &["line 2", "field `event`"]),
+        (
+            "t,event,x,y,z\n0,0,1,1,inf\n",
+            &["line 2", "field `z`", "not finite"],
+        ),
+        ("t,event,x,y,z\n0,0,1,1\n", &["line 2", "fields"]),
+        ("", &["empty"]),
+        ("t,event,x,y,z\n", &["no samples"]),
+        (
+            "t,event,x,y,z\n0,0,1,1,1\n1,0,1,1,1\n",
+            &["fewer than the min length"],
+        ),
+    ];
+    for (i, (text, needles)) in cases.iter().enumerate() {
+        let p = write(f, &format!("bad/rec{i}.csv"), text);
+        let mut n = needles.to_vec();
+        n.push(&p);
+        fails_with(&["search", "--model", &model, &p], &n);
+    }
+    fails_with(
+        &["search", "--model", &model, &f.s("nope.csv")],
+        &["nope.csv"],
+    );
+    let bin = write(f, "bad/binary.csv", "t,event,x,y,z\n0,0,1,1,\u{0}\u{1}");
+    fails_with(&["search", "--model", &model, &bin], &["binary.csv"]);
+    let mut bytes = b"t,event,x,y,z\n0,0,1,1,1\n".to_vec();
+    bytes.extend([0xff, 0xfe, b'\n']);
+    let p = f.path("bad/latin1.csv");
+    std::fs::write(&p, bytes).unwrap();
+    fails_with(
+        &["search", "--model", &model, p.to_str().unwrap()],
+        &["UTF-8"],
+    );
+}
+
+fn model_text(f: &Fixture) -> serde_json::Value {
+    let text = std::fs::read_to_string(f.path("models/milk_pouring/grasp.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+#[test]
+fn bad_models() {
+    let f = fixture();
+    let rec = f.s("data/milk_pouring/rec_000.csv");
+    let edit = |name: &str, change: &dyn Fn(&mut serde_json::Value)| -> String {
+        let mut v = model_text(f);
+        change(&mut v);
+        write(f, &format!("badmodels/{name}.json"), &v.to_string())
+    };
+    let cases: Vec<(String, Vec<&str>)> = vec![
+        (
+            edit("format", &|v| v["format"] = "actionspot.model.v0".into()),
+            vec!["field `format`", "v0"],
+        ),
+        (
+            edit("pdim", &|v| v["psm"]["p_event"][3] = 1.5.into()),
+            vec!["field `psm`", "p_event[3]"],
+        ),
+        (
+            edit("pcount", &|v| v["psm"]["states"] = 11.into()),
+            vec!["psm.p_event"],
+        ),
+        (
+            edit("rows", &|v| v["phmm"]["transition"][0][0] = 0.2.into()),
+            vec!["field `phmm`", "sums to"],
+        ),
+        (
+            edit("cov", &|v| v["phmm"]["cov"][1][0][0] = (-1.0).into()),
+            vec!["cov[1]"],
+        ),
+        (
+            edit("shape", &|v| {
+                v["phmm"]["b"][2] = serde_json::json!([1.0, 2.0])
+            }),
+            vec!["b[2]"],
+        ),
+        (
+            edit("len", &|v| v["length"]["min"] = 1.into()),
+            vec!["field `length`"],
+        ),
+        (
+            edit("extra", &|v| v["surprise"] = 1.into()),
+            vec!["unknown field"],
+        ),
+    ];
+    for (p, needles) in &cases {
+        let mut n = needles.clone();
+        n.push(p);
+        fails_with(&["search", "--model", p, &rec], &n);
+    }
+    let nan = write(
+        f,
+        "badmodels/nan.json",
+        &model_text(f).to_string().replacen("0.", "NaN", 1),
+    );
+    fails_with(
+        &["search", "--model", &nan, &rec],
+        &["nan.json", "line 1", "invalid model JSON"],
+    );
+    let trunc = write(
+        f,
+        "badmodels/trunc.json",
+        "{\"format\": \"actionspot.model.v1\",\n\"task\"",
+    );
+    fails_with(
+        &["extract", "--models", &trunc, &rec],
+        &["trunc.json", "line 2"],
+    );
+    fails_with(
+        &["extract", "--models", &f.s("empty-models"), &rec],
+        &["empty-models"],
+    );
+}
+
+#[test]
+fn bad_flags_and_requests() {
+    let f = fixture();
+    let model = f.s("models/milk_pouring/grasp.json");
+    let rec = f.s("data/milk_pouring/rec_000.csv");
+    fails_with(
+        &["search", "--model", &model, &rec, "--min-len", "1"],
+        &["min length"],
+    );
+    fails_with(
+        &[
+            "search",
+            "--model",
+            &model,
+            &rec,
+            "--min-len",
+            "9",
+            "--max-len",
+            "5",
+        ],
+        &["below"],
+    );
+    fails_with(
+        &["search", "--model", &model, &rec, "--top", "0"],
+        &["--top"],
+    );
+    fails_with(
+        &["score", "--model", &model, &rec, "--from", "5", "--to", "5"],
+        &["--from"],
+    );
+    fails_with(
+        &["score", "--model", &model, &rec, "--to", "999999"],
+        &["--to"],
+    );
+    let o = run(&["search", "--model", &model, &rec, "--bogus"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = run(&["search", "--model", &model, &rec, "--top", "x"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn bad_datasets_write_nothing() {
+    let f = fixture();
+    let out = f.s("never");
+    fails_with(
+        &["train", &f.s("missing"), "--out", &out],
+        &["missing", "not found"],
+    );
+    std::fs::create_dir_all(f.path("emptyset/task")).unwrap();
+    fails_with(
+        &["train", &f.s("emptyset"), "--out", &out],
+        &["emptyset", "no recordings"],
+    );
+    // A task whose only recording gives one example per action.
+    let one = f.path("one/milk_pouring");
+    std::fs::create_dir_all(&one).unwrap();
+    std::fs::copy(
+        f.path("data/milk_pouring/rec_000.csv"),
+        one.join("rec_000.csv"),
+    )
+    .unwrap();
+    fails_with(
+        &["train", &f.s("one"), "--out", &out],
+        &["1 training example", "at least 2"],
+    );
+    fails_with(&["evaluate", &f.s("one")], &["at least 2"]);
+    // A bad recording anywhere in the dataset stops training before anything is written.
+    let mixed = f.path("mixed/milk_pouring");
+    std::fs::create_dir_all(&mixed).unwrap();
+    for r in ["rec_000.csv", "rec_001.csv", "rec_002.csv"] {
+        std::fs::copy(f.path("data/milk_pouring").join(r), mixed.join(r)).unwrap();
+    }
+    write(
+        f,
+        "mixed/milk_pouring/rec_009.csv",
+        "t,event,x,y,z\n0,0,1,1,1\n-1,0,1,1,1\n",
+    );
+    fails_with(
+        &["train", &f.s("mixed"), "--out", &out],
+        &["rec_009.csv", "line 3"],
+    );
+    let list = write(
+        f,
+        "list.txt",
+        "# train on these\nmilk_pouring/rec_000\nmilk_pouring/rec_404\n",
+    );
+    fails_with(
+        &["train", &f.s("data"), "--out", &out, "--recordings", &list],
+        &["list.txt", "line 3", "rec_404"],
+    );
+    let list = write(f, "list2.txt", "milk_pouring\n");
+    fails_with(
+        &["train", &f.s("data"), "--out", &out, "--recordings", &list],
+        &["line 1"],
+    );
+    fails_with(
+        &["train", &f.s("data"), "--out", &out, "--states", "0"],
+        &["--states"],
+    );
+    fails_with(
+        &["train", &f.s("data"), "--out", &out, "--epsilon", "0.7"],
+        &["--epsilon"],
+    );
+    assert!(
+        !Path::new(&out).exists(),
+        "a failed command left output behind"
+    );
+    // synth refuses to overwrite without --force.
+    fails_with(&["synth", "--out", &f.s("data")], &["already exists"]);
+}
+
+#[test]
+fn train_on_a_listed_subset() {
+    let f = fixture();
+    let list = write(
+        f,
+        "subset.txt",
+        "milk_pouring/rec_000.csv\nmilk_pouring/rec_001\nmilk_pouring/rec_002\n",
+    );
+    let out = f.s("subset-models");
+    let v = json(&run(&[
+        "train",
+        &f.s("data"),
+        "--out",
+        &out,
+        "--recordings",
+        &list,
+        "--task",
+        "milk_pouring",
+        "--phmm-states",
+        "8",
+        "--json",
+    ]));
+    assert_eq!(v["models"].as_array().unwrap().len(), 3);
+    assert!(f.path("subset-models/milk_pouring/pour.json").is_file());
+    assert!(!f.path("subset-models/peg_in_hole").exists());
+}
