@@ -123,9 +123,20 @@ pub enum Command {
         recording: PathBuf,
         #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
         top: usize,
-        /// PHMM ranking: raw log-likelihood (the paper) or mean per sample.
+        /// PHMM ranking of `--mode paper`: raw log-likelihood (the paper) or mean per sample.
         #[arg(long, value_enum, default_value_t = extract::DEFAULT_RANKING)]
         ranking: Ranking,
+        /// paper: K best PSM windows rescored by the PHMM (Section 3.1); diverse: an NMS-diverse
+        /// PSM pool; combined: PSM + PHMM-grid pool and the calibrated combined score.
+        #[arg(long, value_enum, default_value_t = ExtractMode::Combined)]
+        mode: ExtractMode,
+        /// Every non-overlapping occurrence whose combined score passes the model's calibrated
+        /// threshold (implies the combined pool).
+        #[arg(long, conflicts_with = "task")]
+        all: bool,
+        /// Decode the whole observation as task TASK's actions in their trained order.
+        #[arg(long)]
+        task: Option<String>,
         #[arg(long)]
         json: bool,
     },
@@ -137,9 +148,13 @@ pub enum Command {
         seed: u64,
         #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
         top: usize,
-        /// Ranking of the default method (both are always reported).
+        /// Ranking of the paper protocol's headline (both are always reported).
         #[arg(long, value_enum, default_value_t = extract::DEFAULT_RANKING)]
         ranking: Ranking,
+        /// paper: the paper's protocol exactly and its baselines; full: also every extraction
+        /// mode of actionspot (pools, combined score, occurrences, task decoding).
+        #[arg(long, value_enum, default_value_t = evaluate::Mode::Full)]
+        mode: evaluate::Mode,
         #[command(flatten)]
         params: TrainArgs,
         #[arg(long)]
@@ -254,16 +269,27 @@ pub fn run(cmd: Command) -> Result<()> {
             recording,
             top,
             ranking,
+            mode,
+            all,
+            task,
             json,
-        } => cmd_extract(&backend, &models, &recording, top, ranking, json),
+        } => {
+            let how = match (all, task) {
+                (true, _) => How::All,
+                (false, Some(t)) => How::Task(t),
+                (false, None) => How::Best(mode),
+            };
+            cmd_extract(&backend, &models, &recording, top, ranking, how, json)
+        }
         Command::Evaluate {
             dataset,
             seed,
             top,
             ranking,
+            mode,
             params,
             json,
-        } => cmd_evaluate(&backend, &dataset, seed, top, ranking, &params, json),
+        } => cmd_evaluate(&backend, &dataset, seed, top, ranking, mode, &params, json),
     }
 }
 
@@ -450,46 +476,123 @@ fn cmd_search(
     Ok(())
 }
 
+/// Extraction modes of `extract` (`--all` and `--task` are separate).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExtractMode {
+    Paper,
+    Diverse,
+    Combined,
+}
+
+/// What `extract` reports.
+enum How {
+    Best(ExtractMode),
+    All,
+    Task(String),
+}
+
+fn feature_row(m: &ActionModel, f: &crate::pool::Features, score: Option<f64>) -> serde_json::Value {
+    let mut v = json!({"task": m.task, "action": m.action, "start": f.start, "end": f.end,
+        "psm_score": f.psm, "phmm_score": f.phmm_raw, "phmm_mean": f.phmm_mean});
+    if let Some(s) = score {
+        v["score"] = json!(s);
+        v["log_duration_prior"] = json!(f.log_prior);
+    }
+    v
+}
+
 fn cmd_extract(
     backend: &dyn Backend,
     models: &Path,
     recording: &Path,
     k: usize,
     ranking: Ranking,
+    how: How,
     json: bool,
 ) -> Result<()> {
+    use crate::extract::modes;
     check_top(k)?;
-    let models = model::load_all(models)?;
+    let mut models = model::load_all(models)?;
+    if let How::Task(t) = &how {
+        models.retain(|m| &m.task == t);
+        if models.is_empty() {
+            return Err(Error::usage(format!("no models of task {t:?} were found")));
+        }
+        models.sort_by_key(|m| m.calibration.as_ref().map_or(0, |c| c.order));
+    }
     let rec = load_recording(recording)?;
     let refs: Vec<&ActionModel> = models.iter().collect();
-    let opts = ExtractOptions {
-        k,
-        ranking,
-        ..Default::default()
+    let in_rec = |e: Error| Error::usage(format!("{}: {e}", recording.display()));
+    let pool_cfg = crate::pool::PoolConfig::default();
+    let actions: Vec<serde_json::Value> = match &how {
+        How::Best(ExtractMode::Paper) => {
+            let opts = ExtractOptions {
+                k,
+                ranking,
+                ..Default::default()
+            };
+            let results = extract::extract(backend, &rec, &refs, &opts).map_err(in_rec)?;
+            models
+                .iter()
+                .zip(&results)
+                .filter_map(|(m, r)| {
+                    r.winner().map(|w| {
+                        json!({"task": m.task, "action": m.action, "start": w.start, "end": w.end,
+                               "psm_score": w.psm_score, "phmm_score": w.phmm_score,
+                               "phmm_mean": w.phmm_mean})
+                    })
+                })
+                .collect()
+        }
+        How::Best(ExtractMode::Diverse) => {
+            let best = modes::diverse(backend, &rec, &refs, &pool_cfg).map_err(in_rec)?;
+            models
+                .iter()
+                .zip(&best)
+                .filter_map(|(m, f)| f.as_ref().map(|f| feature_row(m, f, None)))
+                .collect()
+        }
+        How::Best(ExtractMode::Combined) => {
+            let pools = modes::pools(backend, &rec, &refs, &pool_cfg).map_err(in_rec)?;
+            models
+                .iter()
+                .zip(modes::best(&pools, &refs))
+                .filter_map(|(m, d)| d.map(|d| feature_row(m, &d.features, Some(d.score))))
+                .collect()
+        }
+        How::All => {
+            let pools = modes::pools(backend, &rec, &refs, &pool_cfg).map_err(in_rec)?;
+            models
+                .iter()
+                .zip(modes::all(&pools, &refs))
+                .flat_map(|(m, ds)| {
+                    ds.into_iter()
+                        .map(|d| feature_row(m, &d.features, Some(d.score)))
+                        .collect::<Vec<_>>()
+                })
+                .collect()
+        }
+        How::Task(_) => {
+            let pools = modes::pools(backend, &rec, &refs, &pool_cfg).map_err(in_rec)?;
+            modes::task(&pools, &refs, rec.len())
+                .into_iter()
+                .map(|(i, d)| feature_row(&models[i], &d.features, Some(d.score)))
+                .collect()
+        }
     };
-    let results = extract::extract(backend, &rec, &refs, &opts)
-        .map_err(|e| Error::usage(format!("{}: {e}", recording.display())))?;
-    let actions: Vec<serde_json::Value> = models
-        .iter()
-        .zip(&results)
-        .filter_map(|(m, r)| {
-            r.winner().map(|w| {
-                json!({"task": m.task, "action": m.action, "start": w.start, "end": w.end,
-                       "psm_score": w.psm_score, "phmm_score": w.phmm_score,
-                       "phmm_mean": w.phmm_mean})
-            })
-        })
-        .collect();
     if json {
-        print_json(&json!({ "ranking": ranking, "actions": actions }));
+        print_json(&json!({ "actions": actions }));
     } else {
         println!(
-            "{:<16} {:<10} {:>8} {:>8} {:>10} {:>14} {:>10}",
-            "task", "action", "start", "end", "psm", "phmm", "phmm/n"
+            "{:<16} {:<10} {:>8} {:>8} {:>10} {:>14} {:>10} {:>10}",
+            "task", "action", "start", "end", "psm", "phmm", "phmm/n", "score"
         );
         for a in &actions {
+            let score = a["score"]
+                .as_f64()
+                .map_or("-".to_string(), |v| format!("{v:.4}"));
             println!(
-                "{:<16} {:<10} {:>8} {:>8} {:>10.4} {:>14.3} {:>10.4}",
+                "{:<16} {:<10} {:>8} {:>8} {:>10.4} {:>14.3} {:>10.4} {:>10}",
                 a["task"].as_str().unwrap_or(""),
                 a["action"].as_str().unwrap_or(""),
                 a["start"].as_u64().unwrap_or(0),
@@ -497,6 +600,7 @@ fn cmd_extract(
                 a["psm_score"].as_f64().unwrap_or(f64::NAN),
                 a["phmm_score"].as_f64().unwrap_or(f64::NAN),
                 a["phmm_mean"].as_f64().unwrap_or(f64::NAN),
+                score,
             );
         }
     }
@@ -509,6 +613,7 @@ fn cmd_evaluate(
     seed: u64,
     k: usize,
     ranking: Ranking,
+    mode: evaluate::Mode,
     params: &TrainArgs,
     json: bool,
 ) -> Result<()> {
@@ -518,6 +623,8 @@ fn cmd_evaluate(
         train: params.config()?,
         k,
         ranking,
+        mode,
+        pool: crate::pool::PoolConfig::default(),
     };
     let tasks = dataset::load(root, None, &mut warn)?;
     let bar = progress(tasks.len() as u64, "evaluate");
@@ -546,53 +653,61 @@ fn cmd_evaluate(
 
 fn print_report(r: &evaluate::Report) {
     println!(
-        "Extraction on {} tasks, seed {}, K = {}, default PHMM ranking: {:?}",
+        "Extraction on {} tasks, seed {}, K = {} (mode {:?}; headline: {})",
         r.tasks.len(),
         r.seed,
         r.k,
-        r.ranking
+        r.mode,
+        r.headline
     );
-    println!("Eq. (18) accuracy / mean IoU of the extracted segment, per method:");
+    println!("Eq. (18) accuracy / mean IoU of the extracted segments, per method and task:");
     println!();
-    let head: Vec<String> = r.methods.iter().map(|(n, _)| format!("{n:>15}")).collect();
-    println!(
-        "{:<16} {:>5} {:>6}  {}",
-        "task",
-        "test",
-        "paper",
-        head.join(" ")
-    );
+    let mut head = format!("{:<14}", "method");
     for t in &r.tasks {
-        let cells: Vec<String> = t
-            .methods
-            .iter()
-            .map(|(_, m)| format!("{:>7.3} / {:.3}", m.accuracy, m.mean_iou))
-            .collect();
-        let paper = t
-            .paper_accuracy
-            .map_or("-".to_string(), |p| format!("{p:.2}"));
+        let name: String = t.task.chars().take(13).collect();
+        head.push_str(&format!(" {name:>13}"));
+    }
+    head.push_str(&format!(" {:>13}", "mean"));
+    println!("{head}");
+    let mut paper = format!("{:<14}", "paper (Eq.18)");
+    for t in &r.tasks {
+        let p = t.paper_accuracy.map_or("-".to_string(), |p| format!("{p:.2}"));
+        paper.push_str(&format!(" {p:>13}"));
+    }
+    let known: Vec<f64> = r.tasks.iter().filter_map(|t| t.paper_accuracy).collect();
+    let pm = if known.is_empty() {
+        "-".to_string()
+    } else {
+        format!("{:.2}", known.iter().sum::<f64>() / known.len() as f64)
+    };
+    paper.push_str(&format!(" {pm:>13}"));
+    println!("{paper}");
+    for (i, (name, overall)) in r.methods.iter().enumerate() {
+        let mut line = format!("{name:<14}");
+        for t in &r.tasks {
+            let m = &t.methods[i].1;
+            line.push_str(&format!(" {:>6.3}/{:.3}", m.accuracy, m.mean_iou));
+        }
+        line.push_str(&format!(" {:>6.3}/{:.3}", overall.accuracy, overall.mean_iou));
+        println!("{line}");
+    }
+    println!();
+    println!("Detections over all test recordings (hit: IoU >= 0.5 with a true occurrence):");
+    println!(
+        "{:<14} {:>6} {:>7} {:>7} {:>10} {:>7}",
+        "method", "hits", "false", "misses", "precision", "recall"
+    );
+    for (name, m) in &r.methods {
+        let p = m.precision.map_or("-".to_string(), |p| format!("{p:.3}"));
         println!(
-            "{:<16} {:>5} {:>6}  {}",
-            t.task,
-            t.test_recordings,
-            paper,
-            cells.join(" ")
+            "{:<14} {:>6} {:>7} {:>7} {:>10} {:>7.3}",
+            name, m.hits, m.false_alarms, m.misses, p, m.recall
         );
     }
-    let cells: Vec<String> = r
-        .methods
-        .iter()
-        .map(|(_, m)| format!("{:>7.3} / {:.3}", m.accuracy, m.mean_iou))
-        .collect();
-    println!(
-        "{:<16} {:>5} {:>6}  {}",
-        "mean",
-        "",
-        "0.90",
-        cells.join(" ")
-    );
     println!();
-    println!("paper_raw: the paper's protocol (K best PSM windows, best raw PHMM log-likelihood);");
-    println!("paper_mean: the same, PHMM ranked by mean log-likelihood per sample;");
-    println!("psm_only: the best PSM window; label_nothing: the trivial baseline.");
+    for (name, what) in evaluate::METHODS {
+        if r.methods.iter().any(|(n, _)| n == name) {
+            println!("{name:<14} {what}");
+        }
+    }
 }

@@ -10,7 +10,11 @@
 use crate::backend::Backend;
 use crate::dataset::Task;
 use crate::error::{Error, Result};
-use crate::extract::{extract, ExtractOptions, Ranking};
+use crate::calibrate::train_calibrated;
+use crate::combine::match_detections;
+use crate::extract::{extract, modes, pick, ExtractOptions, Ranking};
+use crate::pool::PoolConfig;
+use crate::recording::{Recording, Run};
 use crate::model::ActionModel;
 use crate::rng::Rng;
 use crate::train::{train_task, TrainConfig};
@@ -53,17 +57,21 @@ pub fn split(n: usize, seed: u64, task: &str) -> Result<(Vec<usize>, Vec<usize>)
     Ok((train, test))
 }
 
-/// Samples labelled correctly when `[start, end]` (or nothing) is labelled as the action:
+/// Samples labelled correctly when the union of `pred` intervals is labelled as the action:
 /// the inner term of Eq. (18), and the IoU of the prediction with the truth.
-pub fn score_segment(truth: &[bool], pred: Option<(usize, usize)>) -> (f64, f64) {
+pub fn score_detections(truth: &[bool], pred: &[(usize, usize)]) -> (f64, f64) {
     let t = truth.len();
-    let inside = |k: usize| pred.is_some_and(|(a, b)| a <= k && k <= b);
+    let mut p = vec![false; t];
+    for &(a, b) in pred {
+        for v in &mut p[a.min(t)..(b + 1).min(t)] {
+            *v = true;
+        }
+    }
     let (mut correct, mut inter, mut union) = (0usize, 0usize, 0usize);
-    for (k, &y) in truth.iter().enumerate() {
-        let p = inside(k);
-        correct += (p == y) as usize;
-        inter += (p && y) as usize;
-        union += (p || y) as usize;
+    for (&y, &q) in truth.iter().zip(&p) {
+        correct += (q == y) as usize;
+        inter += (q && y) as usize;
+        union += (q || y) as usize;
     }
     let acc = correct as f64 / t.max(1) as f64;
     // Both empty: nothing to find and nothing claimed, a perfect answer.
@@ -75,39 +83,92 @@ pub fn score_segment(truth: &[bool], pred: Option<(usize, usize)>) -> (f64, f64)
     (acc, iou)
 }
 
-/// Accuracy (Eq. 18) and mean IoU of one method.
+/// One segment or nothing: the paper's case.
+pub fn score_segment(truth: &[bool], pred: Option<(usize, usize)>) -> (f64, f64) {
+    score_detections(truth, pred.as_slice())
+}
+
+/// Which methods an evaluation runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// The paper's protocol exactly (K best PSM windows, PHMM rescoring), with its baselines.
+    Paper,
+    /// Every method: the paper's and the extraction that works (pools, combined score,
+    /// multiple occurrences, task decoding).
+    Full,
+}
+
+/// Methods in report order, with a one-line description.
+pub const METHODS: [(&str, &str); 8] = [
+    ("paper_raw", "the paper's protocol: K best PSM windows, best raw PHMM log-likelihood"),
+    ("paper_mean", "the same K windows, best mean PHMM log-likelihood per sample"),
+    ("psm_only", "the best PSM window"),
+    ("diverse", "NMS-diverse PSM pool, best raw PHMM log-likelihood"),
+    ("combined", "PSM + PHMM-grid pool, refined, best calibrated combined score"),
+    ("all", "every non-overlapping occurrence above the calibrated threshold"),
+    ("decode", "task decoding: best ordered segmentation of the whole observation"),
+    ("label_nothing", "the trivial baseline"),
+];
+
+fn runs_in(mode: Mode) -> Vec<usize> {
+    match mode {
+        Mode::Paper => vec![0, 1, 2, 7],
+        Mode::Full => (0..METHODS.len()).collect(),
+    }
+}
+
+/// The headline method of each mode (`accuracy`/`mean_iou` at the top of the report).
+pub fn headline(mode: Mode, ranking: Ranking) -> &'static str {
+    match (mode, ranking) {
+        (Mode::Paper, Ranking::Raw) => "paper_raw",
+        (Mode::Paper, Ranking::Mean) => "paper_mean",
+        (Mode::Full, _) => HEADLINE_FULL,
+    }
+}
+
+/// The best method on the shipped data (see README), reported first in full mode.
+pub const HEADLINE_FULL: &str = "decode";
+
+/// Eq. (18) accuracy, mean IoU and detection counts (hit: IoU >= 0.5, one-to-one).
 #[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
 pub struct Metrics {
     pub accuracy: f64,
     pub mean_iou: f64,
+    /// hits / (hits + false alarms); None when nothing was detected.
+    pub precision: Option<f64>,
+    /// hits / (hits + misses).
+    pub recall: f64,
+    pub hits: usize,
+    pub false_alarms: usize,
+    pub misses: usize,
 }
-
-/// The methods compared side by side.
-pub const METHODS: [&str; 4] = ["paper_raw", "paper_mean", "psm_only", "label_nothing"];
 
 #[derive(Clone, Debug, Serialize)]
 pub struct TaskReport {
     pub task: String,
     pub train_recordings: usize,
     pub test_recordings: usize,
-    /// Eq. (18) of the default method (paper protocol, default ranking).
+    /// Eq. (18) and mean IoU of the headline method.
     pub accuracy: f64,
     pub mean_iou: f64,
     pub paper_accuracy: Option<f64>,
-    /// Every method, in `METHODS` order.
+    /// Every method run, in `METHODS` order.
     pub methods: Vec<(String, Metrics)>,
 }
 
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
     pub seed: u64,
+    pub mode: Mode,
+    pub headline: String,
     pub ranking: Ranking,
     pub k: usize,
     pub tasks: Vec<TaskReport>,
-    /// Means over tasks of the default method.
+    /// Means over tasks of the headline method.
     pub mean_accuracy: f64,
     pub mean_iou: f64,
-    /// Means over tasks, per method.
+    /// Means over tasks (accuracy, IoU) and sums (counts), per method.
     pub methods: Vec<(String, Metrics)>,
 }
 
@@ -116,47 +177,64 @@ pub struct EvalConfig {
     pub train: TrainConfig,
     pub k: usize,
     pub ranking: Ranking,
+    pub mode: Mode,
+    pub pool: PoolConfig,
 }
 
-/// Per test recording and action: (accuracy, IoU) for each method in `METHODS` order.
-fn evaluate_recording(
+/// Per method: (Eq. 18 term, IoU, hits, false alarms, misses) of one (recording, action).
+type Row = (f64, f64, usize, usize, usize);
+
+fn row(truth_mask: &[bool], truth: &[Run], det: &[(usize, usize)]) -> Row {
+    let (acc, iou) = score_detections(truth_mask, det);
+    let (h, fa, mi) = match_detections(det, truth);
+    (acc, iou, h, fa, mi)
+}
+
+/// Detections per method (indices into `METHODS`) for every model, on one test recording.
+fn detect(
     backend: &dyn Backend,
-    task: &Task,
-    rec_idx: usize,
+    rec: &Recording,
     models: &[ActionModel],
-    k: usize,
-) -> Result<Vec<[(f64, f64); 4]>> {
-    let rec = &task.recordings[rec_idx].rec;
+    cfg: &EvalConfig,
+) -> Result<Vec<Vec<Vec<(usize, usize)>>>> {
     let refs: Vec<&ActionModel> = models.iter().collect();
+    let n = models.len();
+    let mut out = vec![vec![Vec::new(); n]; METHODS.len()];
     let opts = ExtractOptions {
-        k,
+        k: cfg.k,
         ..Default::default()
     };
-    let results = extract(backend, rec, &refs, &opts)
-        .map_err(|e| Error::usage(format!("{}: {e}", task.recordings[rec_idx].path.display())))?;
-    Ok(models
-        .iter()
-        .zip(&results)
-        .map(|(m, r)| {
-            let truth = rec.mask_of(&m.action);
-            let seg = |i: Option<usize>| i.map(|i| (r.candidates[i].start, r.candidates[i].end));
-            [
-                score_segment(
-                    &truth,
-                    seg(crate::extract::pick(&r.candidates, Ranking::Raw)),
-                ),
-                score_segment(
-                    &truth,
-                    seg(crate::extract::pick(&r.candidates, Ranking::Mean)),
-                ),
-                score_segment(&truth, seg((!r.candidates.is_empty()).then_some(0))),
-                score_segment(&truth, None),
-            ]
-        })
-        .collect())
+    let paper = extract(backend, rec, &refs, &opts)?;
+    for (m, r) in paper.iter().enumerate() {
+        let seg = |i: Option<usize>| -> Vec<(usize, usize)> {
+            i.map(|i| (r.candidates[i].start, r.candidates[i].end))
+                .into_iter()
+                .collect()
+        };
+        out[0][m] = seg(pick(&r.candidates, Ranking::Raw));
+        out[1][m] = seg(pick(&r.candidates, Ranking::Mean));
+        out[2][m] = seg((!r.candidates.is_empty()).then_some(0));
+    }
+    if cfg.mode == Mode::Full {
+        for (m, d) in modes::diverse(backend, rec, &refs, &cfg.pool)?.iter().enumerate() {
+            out[3][m] = d.iter().map(|f| (f.start, f.end)).collect();
+        }
+        let pools = modes::pools(backend, rec, &refs, &cfg.pool)?;
+        for (m, d) in modes::best(&pools, &refs).iter().enumerate() {
+            out[4][m] = d.iter().map(|d| (d.features.start, d.features.end)).collect();
+        }
+        for (m, ds) in modes::all(&pools, &refs).iter().enumerate() {
+            out[5][m] = ds.iter().map(|d| (d.features.start, d.features.end)).collect();
+        }
+        for (m, d) in modes::task(&pools, &refs, rec.len()) {
+            out[6][m].push((d.features.start, d.features.end));
+        }
+    }
+    Ok(out)
 }
 
-/// Train on the split's training recordings and evaluate every method on its test recordings.
+/// Train (and calibrate, in full mode) on the split's training recordings and evaluate every
+/// method on its test recordings.
 pub fn evaluate_task(
     backend: &dyn Backend,
     task: &Task,
@@ -164,55 +242,82 @@ pub fn evaluate_task(
     warn: &mut dyn FnMut(String),
 ) -> Result<TaskReport> {
     let (train, test) = split(task.recordings.len(), cfg.seed, &task.name)?;
-    let (models, warnings) = train_task(task, &train, &cfg.train)?;
-    warnings.into_iter().for_each(&mut *warn);
-    // Eq. (18): mean over actions per recording, then mean over recordings.
-    let mut per_rec: Vec<[f64; 4]> = Vec::new();
-    let mut ious: Vec<[f64; 4]> = Vec::new();
-    for &r in &test {
-        let rows = evaluate_recording(backend, task, r, &models, cfg.k)?;
-        let n = rows.len() as f64;
-        let mut acc = [0.0; 4];
-        for row in &rows {
-            for m in 0..4 {
-                acc[m] += row[m].0 / n;
-            }
-            ious.push(row.map(|x| x.1));
+    let mut models = match cfg.mode {
+        Mode::Paper => {
+            let (m, w) = train_task(task, &train, &cfg.train)?;
+            w.into_iter().for_each(&mut *warn);
+            m
         }
-        per_rec.push(acc);
+        Mode::Full => {
+            train_calibrated(backend, task, &train, &cfg.train, &cfg.pool, cfg.seed, warn)?.0
+        }
+    };
+    // Task order, for decoding.
+    models.sort_by_key(|m| m.calibration.as_ref().map_or(0, |c| c.order));
+    let methods_run = runs_in(cfg.mode);
+    // rows[method] = per (recording, action) rows; acc[method] = per-recording Eq. (18).
+    let mut rows: Vec<Vec<Row>> = vec![Vec::new(); METHODS.len()];
+    let mut per_rec: Vec<Vec<f64>> = vec![Vec::new(); METHODS.len()];
+    for &r in &test {
+        let rec = &task.recordings[r].rec;
+        let det = detect(backend, rec, &models, cfg)
+            .map_err(|e| Error::usage(format!("{}: {e}", task.recordings[r].path.display())))?;
+        for &meth in &methods_run {
+            let mut acc = 0.0;
+            for (m, model) in models.iter().enumerate() {
+                let truth = rec.runs_of(&model.action);
+                let x = row(&rec.mask_of(&model.action), &truth, &det[meth][m]);
+                acc += x.0 / models.len() as f64;
+                rows[meth].push(x);
+            }
+            per_rec[meth].push(acc);
+        }
     }
-    let mean =
-        |v: &[[f64; 4]], m: usize| v.iter().map(|r| r[m]).sum::<f64>() / v.len().max(1) as f64;
-    let methods: Vec<(String, Metrics)> = METHODS
+    let methods: Vec<(String, Metrics)> = methods_run
         .iter()
-        .enumerate()
-        .map(|(m, name)| {
-            (
-                name.to_string(),
-                Metrics {
-                    accuracy: mean(&per_rec, m),
-                    mean_iou: mean(&ious, m),
-                },
-            )
-        })
+        .map(|&m| (METHODS[m].0.to_string(), metrics(&per_rec[m], &rows[m])))
         .collect();
-    let default = &methods[default_method(cfg.ranking)].1;
+    let head = methods
+        .iter()
+        .find(|(n, _)| n == headline(cfg.mode, cfg.ranking))
+        .map(|x| x.1)
+        .unwrap_or_default();
     Ok(TaskReport {
         task: task.name.clone(),
         train_recordings: train.len(),
         test_recordings: test.len(),
-        accuracy: default.accuracy,
-        mean_iou: default.mean_iou,
+        accuracy: head.accuracy,
+        mean_iou: head.mean_iou,
         paper_accuracy: paper_accuracy(&task.name),
         methods,
     })
 }
 
-fn default_method(r: Ranking) -> usize {
-    match r {
-        Ranking::Raw => 0,
-        Ranking::Mean => 1,
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    s / n.max(1) as f64
+}
+
+fn with_counts(accuracy: f64, mean_iou: f64, hits: usize, fa: usize, misses: usize) -> Metrics {
+    Metrics {
+        accuracy,
+        mean_iou,
+        precision: (hits + fa > 0).then(|| hits as f64 / (hits + fa) as f64),
+        recall: hits as f64 / (hits + misses).max(1) as f64,
+        hits,
+        false_alarms: fa,
+        misses,
     }
+}
+
+fn metrics(per_rec: &[f64], rows: &[Row]) -> Metrics {
+    with_counts(
+        mean(per_rec.iter().copied()),
+        mean(rows.iter().map(|r| r.1)),
+        rows.iter().map(|r| r.2).sum(),
+        rows.iter().map(|r| r.3).sum(),
+        rows.iter().map(|r| r.4).sum(),
+    )
 }
 
 pub fn evaluate(
@@ -227,28 +332,39 @@ pub fn evaluate(
         progress(&task.name);
         reports.push(evaluate_task(backend, task, cfg, warn)?);
     }
-    let n = reports.len().max(1) as f64;
-    let methods: Vec<(String, Metrics)> = METHODS
+    let names: Vec<String> = reports
+        .first()
+        .map(|r| r.methods.iter().map(|m| m.0.clone()).collect())
+        .unwrap_or_default();
+    let methods: Vec<(String, Metrics)> = names
         .iter()
         .enumerate()
-        .map(|(m, name)| {
-            (
-                name.to_string(),
-                Metrics {
-                    accuracy: reports.iter().map(|r| r.methods[m].1.accuracy).sum::<f64>() / n,
-                    mean_iou: reports.iter().map(|r| r.methods[m].1.mean_iou).sum::<f64>() / n,
-                },
-            )
+        .map(|(i, name)| {
+            let ms: Vec<&Metrics> = reports.iter().map(|r| &r.methods[i].1).collect();
+            let m = with_counts(
+                mean(ms.iter().map(|m| m.accuracy)),
+                mean(ms.iter().map(|m| m.mean_iou)),
+                ms.iter().map(|m| m.hits).sum(),
+                ms.iter().map(|m| m.false_alarms).sum(),
+                ms.iter().map(|m| m.misses).sum(),
+            );
+            (name.clone(), m)
         })
         .collect();
-    let d = methods[default_method(cfg.ranking)].1;
+    let head = methods
+        .iter()
+        .find(|(n, _)| n == headline(cfg.mode, cfg.ranking))
+        .map(|x| x.1)
+        .unwrap_or_default();
     Ok(Report {
         seed: cfg.seed,
+        mode: cfg.mode,
+        headline: headline(cfg.mode, cfg.ranking).to_string(),
         ranking: cfg.ranking,
         k: cfg.k,
         tasks: reports,
-        mean_accuracy: d.accuracy,
-        mean_iou: d.mean_iou,
+        mean_accuracy: head.accuracy,
+        mean_iou: head.mean_iou,
         methods,
     })
 }

@@ -154,3 +154,127 @@ pub fn pick(candidates: &[Scored], ranking: Ranking) -> Option<usize> {
     }
     best.map(|(i, _)| i)
 }
+
+/// The extraction modes beyond the paper's (see README "Extraction that works").
+pub mod modes {
+    use crate::backend::Backend;
+    use crate::combine::{self, DEFAULT_WEIGHTS};
+    use crate::decode::{decode, Segment};
+    use crate::error::Result;
+    use crate::model::{ActionModel, Weights};
+    use crate::pool::{self, combined, Features, PoolConfig};
+    use crate::recording::Recording;
+
+    /// Most occurrences `--all` reports per action.
+    pub const MAX_OCCURRENCES: usize = 64;
+
+    pub fn weights(m: &ActionModel) -> Weights {
+        m.calibration.as_ref().map_or(DEFAULT_WEIGHTS, |c| c.weights)
+    }
+
+    pub fn threshold(m: &ActionModel) -> f64 {
+        m.calibration.as_ref().map_or(0.0, |c| c.threshold)
+    }
+
+    /// A detected occurrence with its combined score.
+    #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+    pub struct Detection {
+        pub features: Features,
+        pub score: f64,
+    }
+
+    /// Diverse pool: the NMS-thinned PSM windows, best by the paper's raw PHMM log-likelihood.
+    pub fn diverse(
+        backend: &dyn Backend,
+        rec: &Recording,
+        models: &[&ActionModel],
+        cfg: &PoolConfig,
+    ) -> Result<Vec<Option<Features>>> {
+        let psm = pool::psm_proposals(backend, rec, models, cfg)?;
+        let windows: Vec<Vec<(usize, usize)>> = psm
+            .iter()
+            .map(|l| l.iter().map(|c| (c.start, c.end)).collect())
+            .collect();
+        let scored = pool::score_windows(backend, rec, models, &windows)?;
+        Ok(scored
+            .into_iter()
+            .map(|p| {
+                p.into_iter()
+                    .reduce(|a, b| if b.phmm_raw > a.phmm_raw { b } else { a })
+            })
+            .collect())
+    }
+
+    /// The full pools (PSM proposals, PHMM grid, refinement) of every model.
+    pub fn pools(
+        backend: &dyn Backend,
+        rec: &Recording,
+        models: &[&ActionModel],
+        cfg: &PoolConfig,
+    ) -> Result<Vec<Vec<Features>>> {
+        let w: Vec<Weights> = models.iter().map(|m| weights(m)).collect();
+        pool::pool(backend, rec, models, &w, cfg)
+    }
+
+    /// Best window per model by the combined score.
+    pub fn best(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Option<Detection>> {
+        pools
+            .iter()
+            .zip(models)
+            .map(|(p, m)| {
+                let w = weights(m);
+                combine::best_index(p, &w, m).map(|i| Detection {
+                    features: p[i],
+                    score: combined(&w, &p[i], m),
+                })
+            })
+            .collect()
+    }
+
+    /// Every non-overlapping occurrence above the model's threshold, per model.
+    pub fn all(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Vec<Detection>> {
+        pools
+            .iter()
+            .zip(models)
+            .map(|(p, m)| {
+                let mut v: Vec<Detection> =
+                    combine::occurrences(p, &weights(m), m, threshold(m), MAX_OCCURRENCES)
+                        .into_iter()
+                        .map(|(features, score)| Detection { features, score })
+                        .collect();
+                v.sort_by_key(|d| d.features.start);
+                v
+            })
+            .collect()
+    }
+
+    /// Task decoding over the pools; `models` must be one task's actions in task order.
+    /// Returns (model index, detection) in time order.
+    pub fn task(
+        pools: &[Vec<Features>],
+        models: &[&ActionModel],
+        t: usize,
+    ) -> Vec<(usize, Detection)> {
+        let mut segs = Vec::new();
+        let mut back = Vec::new();
+        for (i, (p, m)) in pools.iter().zip(models).enumerate() {
+            let w = weights(m);
+            let tau = threshold(m);
+            for f in p {
+                let score = combined(&w, f, m);
+                segs.push(Segment {
+                    action: i,
+                    start: f.start,
+                    end: f.end,
+                    value: score - tau,
+                });
+                back.push(Detection {
+                    features: *f,
+                    score,
+                });
+            }
+        }
+        let (chain, _) = decode(&segs, t, models.len());
+        chain.iter().map(|&i| (segs[i].action, back[i])).collect()
+    }
+}

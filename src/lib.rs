@@ -8,8 +8,11 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod backend;
+pub mod calibrate;
+pub mod combine;
 pub mod cli;
 pub mod dataset;
+pub mod decode;
 pub mod error;
 pub mod evaluate;
 pub mod extract;
@@ -17,6 +20,7 @@ pub mod fsutil;
 pub mod model;
 pub mod phase;
 pub mod phmm;
+pub mod pool;
 pub mod psm;
 pub mod recording;
 pub mod rng;

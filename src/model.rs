@@ -43,6 +43,63 @@ pub struct PhmmFile {
     pub cov: Vec<Vec<Vec<f64>>>,
 }
 
+/// Log-normal duration prior of the action (samples), from the training examples. Optional in
+/// the file: models without it get one derived from `length`.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Duration {
+    pub log_mean: f64,
+    pub log_sd: f64,
+}
+
+impl Duration {
+    /// ln of the log-normal density of a length `n` (samples).
+    pub fn log_prior(&self, n: usize) -> f64 {
+        let x = (n as f64).ln();
+        let z = (x - self.log_mean) / self.log_sd;
+        -0.5 * z * z - self.log_sd.ln() - x - 0.918_938_533_204_672_8
+    }
+
+    /// Fallback for models without a stored prior: the trainer's bounds are
+    /// [0.5 * shortest, 1.5 * longest], so shortest..longest spans about +-2 sd.
+    pub fn from_bounds(min_len: usize, max_len: usize) -> Duration {
+        let lo = (2.0 * min_len as f64).ln();
+        let hi = (max_len as f64 / 1.5).max(2.0 * min_len as f64 + 1.0).ln();
+        Duration {
+            log_mean: 0.5 * (lo + hi),
+            log_sd: ((hi - lo) / 4.0).max(0.05),
+        }
+    }
+}
+
+/// Weights of the combined candidate score (see `combine`).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Weights {
+    /// On the PHMM mean log-likelihood per sample.
+    pub phmm_mean: f64,
+    /// On the raw PHMM log-likelihood divided by the median training length.
+    pub phmm_raw: f64,
+    /// On the PSM score (Eq. 15).
+    pub psm: f64,
+    /// On the log duration prior.
+    pub duration: f64,
+}
+
+/// What the calibration on the training recordings chose for this action. Optional in the
+/// file: models without it use the defaults of `combine`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Calibration {
+    /// Position of the action in its task's sequence (the order seen in training).
+    pub order: usize,
+    pub weights: Weights,
+    /// Combined score an occurrence must reach (`extract --all`, task decoding).
+    pub threshold: f64,
+    /// How the threshold was set, for the user.
+    pub threshold_rule: String,
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ModelFile {
@@ -52,6 +109,10 @@ pub struct ModelFile {
     pub length: LengthBounds,
     pub psm: PsmFile,
     pub phmm: PhmmFile,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duration: Option<Duration>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
 }
 
 /// A validated action model: PSM, PHMM and the default search length bounds.
@@ -63,6 +124,8 @@ pub struct ActionModel {
     pub max_len: usize,
     pub psm: Psm,
     pub phmm: Phmm,
+    pub duration: Duration,
+    pub calibration: Option<Calibration>,
 }
 
 fn shape3<const N: usize>(v: &[f64], what: &str) -> std::result::Result<[f64; N], String> {
@@ -161,6 +224,23 @@ impl ModelFile {
             .collect::<std::result::Result<Vec<_>, _>>()
             .map_err(|m| fail("phmm.cov", m))?;
         let phmm = Phmm::new(p.initial, p.transition, w, b, cov).map_err(|m| fail("phmm", m))?;
+        let duration = match self.duration {
+            Some(d) if d.log_mean.is_finite() && d.log_sd.is_finite() && d.log_sd > 0.0 => d,
+            Some(d) => {
+                return Err(fail(
+                    "duration",
+                    format!("log_mean must be finite and log_sd > 0, found {d:?}"),
+                ))
+            }
+            None => Duration::from_bounds(min, max),
+        };
+        if let Some(c) = &self.calibration {
+            let w = c.weights;
+            let all = [w.phmm_mean, w.phmm_raw, w.psm, w.duration, c.threshold];
+            if all.iter().any(|v| !v.is_finite()) {
+                return Err(fail("calibration", "weights and threshold must be finite".into()));
+            }
+        }
         Ok(ActionModel {
             task: self.task,
             action: self.action,
@@ -168,6 +248,8 @@ impl ModelFile {
             max_len: max,
             psm,
             phmm,
+            duration,
+            calibration: self.calibration,
         })
     }
 }
@@ -206,6 +288,8 @@ impl ActionModel {
                     .map(|m| m.iter().map(|r| r.to_vec()).collect())
                     .collect(),
             },
+            duration: Some(self.duration),
+            calibration: self.calibration.clone(),
         }
     }
 

@@ -12,6 +12,10 @@ use serde::Serialize;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+/// Starts per tile of the tiled search (`Backend::psm_search_tiled`); a multiple of 64 and the
+/// GPU kernel's workgroup width.
+pub const TILE_STARTS: usize = 256;
+
 /// The paper's K (Section 3.1: "Thirty best matches were passed to the lower level").
 pub const DEFAULT_TOP_K: usize = 30;
 
@@ -158,6 +162,28 @@ impl TopK {
         v.sort_by(rank_order);
         v
     }
+}
+
+/// Greedy non-maximum suppression: walk `ranked` in order, keep a candidate only if its IoU
+/// with every kept one is below `max_iou`, stop at `limit`. O(n * kept).
+pub fn nms(ranked: &[Candidate], max_iou: f64, limit: usize) -> Vec<Candidate> {
+    let mut kept: Vec<Candidate> = Vec::new();
+    for c in ranked {
+        if kept.len() >= limit {
+            break;
+        }
+        if kept.iter().all(|k| interval_iou(k.start, k.end, c.start, c.end) < max_iou) {
+            kept.push(*c);
+        }
+    }
+    kept
+}
+
+/// IoU of two inclusive sample intervals.
+pub fn interval_iou(a0: usize, a1: usize, b0: usize, b1: usize) -> f64 {
+    let inter = (a1.min(b1) + 1).saturating_sub(a0.max(b0));
+    let union = (a1 - a0 + 1) + (b1 - b0 + 1) - inter;
+    inter as f64 / union as f64
 }
 
 /// The definition, executed literally: score every subsequence with `Psm::score`, sort, take K.

@@ -89,6 +89,14 @@ pub fn train_action(
     let longest = examples.iter().map(|e| e.run.len()).max().unwrap_or(2);
     let min_len = (shortest / 2).max(2);
     let max_len = (3 * longest).div_ceil(2).max(min_len);
+    let logs: Vec<f64> = examples.iter().map(|e| (e.run.len() as f64).ln()).collect();
+    let log_mean = logs.iter().sum::<f64>() / logs.len() as f64;
+    let var = logs.iter().map(|l| (l - log_mean).powi(2)).sum::<f64>() / (logs.len() - 1) as f64;
+    // A floor on the spread: a handful of examples understates how durations vary.
+    let duration = crate::model::Duration {
+        log_mean,
+        log_sd: var.sqrt().max(0.05),
+    };
     let warnings = report
         .warnings
         .into_iter()
@@ -102,6 +110,8 @@ pub fn train_action(
             max_len,
             psm,
             phmm,
+            duration,
+            calibration: None,
         },
         warnings,
     ))

@@ -27,6 +27,17 @@ pub trait Backend: Send + Sync {
     /// Best K per spec over one observation's event flags, in contract order.
     fn psm_search(&self, events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>>;
 
+    /// Per tile of `search::TILE_STARTS` starts, each spec's best `k` windows starting in the
+    /// tile, tiles in start order (the raw material of diverse candidate pools). The default
+    /// runs the CPU twin; a backend whose kernel already works per tile overrides it.
+    fn psm_search_tiled(
+        &self,
+        events: &[bool],
+        specs: &[SearchSpec],
+    ) -> Result<Vec<Vec<Candidate>>> {
+        cpu::psm_search::psm_search_tiled(events, specs)
+    }
+
     /// ln P(window | model, theta) for every window (forward algorithm, all end states).
     fn phmm_forward(
         &self,

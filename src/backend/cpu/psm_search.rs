@@ -21,7 +21,7 @@
 use crate::error::{Error, Result};
 use crate::phase::{bin_offsets, prefix_counts};
 use crate::psm::{score_table, Psm};
-use crate::search::{resolve_bounds, Candidate, SearchSpec, TopK};
+use crate::search::{resolve_bounds, Candidate, SearchSpec, TopK, TILE_STARTS};
 use rayon::prelude::*;
 
 /// Surviving starts in a 64-start block above which the block is scored densely.
@@ -76,6 +76,79 @@ fn search_one(
         .map(|(top, _)| top)
         .reduce(|| TopK::new(spec.k), TopK::merge);
     top.into_sorted()
+}
+
+/// Where scored candidates go: one top list, or one per tile of starts (the GPU's layout).
+trait Sink {
+    /// The score floor that applies to the 64 starts from `a0` (a multiple of 64).
+    fn floor_at(&self, a0: usize) -> f64;
+    fn offer(&mut self, start: usize, end: usize, score: f64);
+}
+
+impl Sink for TopK {
+    #[inline]
+    fn floor_at(&self, _a0: usize) -> f64 {
+        self.floor()
+    }
+    #[inline]
+    fn offer(&mut self, start: usize, end: usize, score: f64) {
+        TopK::offer(self, start, end, score)
+    }
+}
+
+/// One top list per tile of `TILE_STARTS` consecutive starts.
+struct Tiles(Vec<TopK>);
+
+impl Sink for Tiles {
+    #[inline]
+    fn floor_at(&self, a0: usize) -> f64 {
+        self.0[a0 / TILE_STARTS].floor()
+    }
+    #[inline]
+    fn offer(&mut self, start: usize, end: usize, score: f64) {
+        self.0[start / TILE_STARTS].offer(start, end, score)
+    }
+}
+
+/// Per tile of `TILE_STARTS` starts, the best `spec.k` windows starting in it (all lengths),
+/// tiles in start order, each list in contract order. A pool spread over the whole observation
+/// for non-maximum suppression, without materialising all scores.
+pub fn psm_search_tiled(events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>> {
+    let c = prefix_counts(events);
+    specs
+        .iter()
+        .map(|spec| {
+            let t = events.len();
+            let (min_len, max_len) = resolve_bounds(spec.min_len, spec.max_len, t)?;
+            let bits = Dilations::new(events, max_len);
+            let table = score_table(spec.psm);
+            let bounds = Bounds::new(spec.psm);
+            let n_tiles = (t + 1 - min_len).div_ceil(TILE_STARTS);
+            let new = || Tiles((0..n_tiles).map(|_| TopK::new(spec.k)).collect());
+            let tiles = (min_len..=max_len)
+                .into_par_iter()
+                .fold(
+                    || (new(), Scratch::default()),
+                    |(mut tiles, mut scratch), len| {
+                        let mut scan = Scan {
+                            c: &c,
+                            bits: &bits,
+                            psm: spec.psm,
+                            table: table.as_deref(),
+                            bounds: &bounds,
+                            scratch: &mut scratch,
+                        };
+                        scan.length(len, &mut tiles);
+                        (tiles, scratch)
+                    },
+                )
+                .map(|(tiles, _)| tiles)
+                .reduce(new, |a, b| {
+                    Tiles(a.0.into_iter().zip(b.0).map(|(x, y)| x.merge(y)).collect())
+                });
+            Ok(tiles.0.into_iter().flat_map(TopK::into_sorted).collect())
+        })
+        .collect()
 }
 
 /// Per-bin facts for the filter: the best mask and what disagreeing with it costs.
@@ -229,7 +302,7 @@ impl Scan<'_> {
     }
 
     /// All starts of one length.
-    fn length(&mut self, len: usize, top: &mut TopK) {
+    fn length<S: Sink>(&mut self, len: usize, top: &mut S) {
         let t = self.c.len() - 1;
         let ns = self.psm.states();
         let off = bin_offsets(len, ns);
@@ -246,7 +319,7 @@ impl Scan<'_> {
             .iter()
             .map(|w| w.map_or(0, |w| self.scratch.slot(w)))
             .collect();
-        let mut floor = top.floor();
+        let mut floor = top.floor_at(0);
         let mut strong = std::mem::take(&mut self.scratch.strong);
         self.bounds.strong(floor, &mut strong);
         let mut words = [0u64; 64];
@@ -264,6 +337,10 @@ impl Scan<'_> {
                     word_at(&self.scratch.widths[slot[i]].1, a0 + off[i])
                 }
             };
+            if top.floor_at(a0) != floor {
+                floor = top.floor_at(a0);
+                self.bounds.strong(floor, &mut strong);
+            }
             let mut possible = valid;
             for &(i, expect) in &strong {
                 let w = word(i);
@@ -291,8 +368,8 @@ impl Scan<'_> {
                         top.offer(a, a + len - 1, self.score(mask));
                     }
                 }
-                if top.floor() != floor {
-                    floor = top.floor();
+                if top.floor_at(a0) != floor {
+                    floor = top.floor_at(a0);
                     self.bounds.strong(floor, &mut strong);
                 }
             }
@@ -302,7 +379,14 @@ impl Scan<'_> {
     }
 
     /// Score `n` consecutive starts from `a0` by the vectorised prefix-count loop.
-    fn dense_block(&mut self, a0: usize, n: usize, len: usize, off: &[usize], top: &mut TopK) {
+    fn dense_block<S: Sink>(
+        &mut self,
+        a0: usize,
+        n: usize,
+        len: usize,
+        off: &[usize],
+        top: &mut S,
+    ) {
         let ns = self.psm.states();
         let c = self.c;
         let mut masks = std::mem::take(&mut self.scratch.masks);
@@ -318,7 +402,7 @@ impl Scan<'_> {
             }
             for (k, &mk) in masks.iter().enumerate() {
                 let s = self.score(mk as u64);
-                if s >= top.floor() {
+                if s >= top.floor_at(a0) {
                     top.offer(a0 + k, a0 + k + len - 1, s);
                 }
             }

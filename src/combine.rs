@@ -1,0 +1,245 @@
+//! The combined candidate score, its weights and the rejection threshold, fitted by
+//! cross-validation on the training recordings only.
+//!
+//! Score of a window for an action: `w_mean * mean PHMM log-likelihood per sample
+//! + w_raw * raw PHMM log-likelihood / typical length + w_psm * PSM score (Eq. 15)
+//! + w_dur * ln log-normal duration prior` (`pool::combined`). The weights maximise the mean IoU
+//! of the best window on held-out training recordings (seeded random search, then coordinate
+//! refinement). The threshold, the score an occurrence must reach, maximises the F1 of
+//! `extract --all` detections (IoU >= 0.5) on the same held-out recordings; Section 2.3's rule
+//! (the lowest score of a held-out true occurrence) is reported beside it.
+
+use crate::model::{ActionModel, Weights};
+use crate::pool::{combined, Features};
+use crate::recording::Run;
+use crate::rng::Rng;
+use crate::search::interval_iou;
+
+/// Used when a model carries no calibration.
+pub const DEFAULT_WEIGHTS: Weights = Weights {
+    phmm_mean: 1.0,
+    phmm_raw: 0.0,
+    psm: 0.1,
+    duration: 0.5,
+};
+
+/// IoU at which a detection counts as a hit.
+pub const HIT_IOU: f64 = 0.5;
+
+/// One held-out (recording, action): its pool and the true occurrences.
+#[derive(Clone, Debug)]
+pub struct Sample {
+    pub pool: Vec<Features>,
+    pub truth: Vec<Run>,
+}
+
+/// Best IoU of a window with any true occurrence (0 when there is none).
+pub fn best_iou(f: &Features, truth: &[Run]) -> f64 {
+    truth
+        .iter()
+        .map(|r| interval_iou(f.start, f.end, r.start, r.end))
+        .fold(0.0, f64::max)
+}
+
+/// Index of the highest combined score (ties: the earlier window).
+pub fn best_index(pool: &[Features], w: &Weights, model: &ActionModel) -> Option<usize> {
+    let mut best: Option<(usize, f64)> = None;
+    for (i, f) in pool.iter().enumerate() {
+        let s = combined(w, f, model);
+        if best.is_none_or(|(_, b)| s > b) {
+            best = Some((i, s));
+        }
+    }
+    best.map(|(i, _)| i)
+}
+
+fn objective(samples: &[(Vec<[f64; 4]>, Vec<f64>)], w: &Weights) -> f64 {
+    let v = [w.phmm_mean, w.phmm_raw, w.psm, w.duration];
+    let mut total = 0.0;
+    for (feats, ious) in samples {
+        let mut best = (f64::NEG_INFINITY, 0.0);
+        for (f, &iou) in feats.iter().zip(ious) {
+            let s = v[0] * f[0] + v[1] * f[1] + v[2] * f[2] + v[3] * f[3];
+            if s > best.0 {
+                best = (s, iou);
+            }
+        }
+        total += best.1;
+    }
+    total / samples.len().max(1) as f64
+}
+
+/// Fit the weights on held-out samples; returns them and the mean IoU they reach.
+pub fn fit_weights(samples: &[Sample], model: &ActionModel, seed: u64) -> (Weights, f64) {
+    let typical = model.duration.log_mean.exp();
+    // Precompute per-window feature vectors and IoUs; samples without truth carry no signal.
+    let prepared: Vec<(Vec<[f64; 4]>, Vec<f64>)> = samples
+        .iter()
+        .filter(|s| !s.truth.is_empty() && !s.pool.is_empty())
+        .map(|s| {
+            let feats = s
+                .pool
+                .iter()
+                .map(|f| [f.phmm_mean, f.phmm_raw / typical, f.psm, f.log_prior])
+                .collect();
+            let ious = s.pool.iter().map(|f| best_iou(f, &s.truth)).collect();
+            (feats, ious)
+        })
+        .collect();
+    if prepared.is_empty() {
+        return (DEFAULT_WEIGHTS, 0.0);
+    }
+    let mut rng = Rng::new(seed);
+    let mut best = (DEFAULT_WEIGHTS, objective(&prepared, &DEFAULT_WEIGHTS));
+    let consider = |w: Weights, best: &mut (Weights, f64)| {
+        let v = objective(&prepared, &w);
+        if v > best.1 {
+            *best = (w, v);
+        }
+    };
+    for _ in 0..300 {
+        let w = Weights {
+            phmm_mean: rng.uniform(),
+            phmm_raw: rng.uniform() * rng.uniform(),
+            psm: 0.5 * rng.uniform() * rng.uniform(),
+            duration: 3.0 * rng.uniform() * rng.uniform(),
+        };
+        consider(w, &mut best);
+    }
+    // Coordinate refinement around the best point.
+    for _ in 0..4 {
+        for coord in 0..4 {
+            for f in [0.0, 0.5, 0.8, 1.25, 2.0] {
+                let mut w = best.0;
+                let c = match coord {
+                    0 => &mut w.phmm_mean,
+                    1 => &mut w.phmm_raw,
+                    2 => &mut w.psm,
+                    _ => &mut w.duration,
+                };
+                *c = if f == 0.0 { 0.0 } else { (*c * f).max(1e-3 * f) };
+                consider(w, &mut best);
+            }
+        }
+    }
+    best
+}
+
+/// Non-overlapping occurrences in decreasing combined score (greedy), at most `limit`.
+pub fn occurrences(
+    pool: &[Features],
+    w: &Weights,
+    model: &ActionModel,
+    threshold: f64,
+    limit: usize,
+) -> Vec<(Features, f64)> {
+    let mut ranked: Vec<(Features, f64)> = pool.iter().map(|f| (*f, combined(w, f, model))).collect();
+    ranked.sort_by(|a, b| {
+        b.1.total_cmp(&a.1)
+            .then(a.0.start.cmp(&b.0.start))
+            .then(a.0.end.cmp(&b.0.end))
+    });
+    let mut kept: Vec<(Features, f64)> = Vec::new();
+    for (f, s) in ranked {
+        if s < threshold || kept.len() >= limit {
+            break;
+        }
+        if kept.iter().all(|(k, _)| f.end < k.start || f.start > k.end) {
+            kept.push((f, s));
+        }
+    }
+    kept
+}
+
+/// Hits, false alarms and misses of detections against true occurrences (one-to-one, in
+/// detection order, hit at IoU >= `HIT_IOU`).
+pub fn match_detections(detections: &[(usize, usize)], truth: &[Run]) -> (usize, usize, usize) {
+    let mut used = vec![false; truth.len()];
+    let mut hits = 0;
+    for &(a, b) in detections {
+        let best = truth
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !used[*i])
+            .map(|(i, r)| (i, interval_iou(a, b, r.start, r.end)))
+            .max_by(|x, y| x.1.total_cmp(&y.1));
+        if let Some((i, iou)) = best {
+            if iou >= HIT_IOU {
+                used[i] = true;
+                hits += 1;
+            }
+        }
+    }
+    (hits, detections.len() - hits, truth.len() - hits)
+}
+
+/// Threshold maximising F1 of greedy detections on held-out samples, and the rule's text.
+pub fn fit_threshold(samples: &[Sample], w: &Weights, model: &ActionModel) -> (f64, String) {
+    const LIMIT: usize = 16;
+    let lists: Vec<Vec<(Features, f64)>> = samples
+        .iter()
+        .map(|s| occurrences(&s.pool, w, model, f64::NEG_INFINITY, LIMIT))
+        .collect();
+    // Section 2.3: the lowest score of a held-out true occurrence (its best-matching window).
+    let lowest_true = samples
+        .iter()
+        .filter_map(|s| {
+            s.truth
+                .iter()
+                .filter_map(|r| {
+                    s.pool
+                        .iter()
+                        .filter(|f| interval_iou(f.start, f.end, r.start, r.end) >= HIT_IOU)
+                        .map(|f| combined(w, f, model))
+                        .reduce(f64::max)
+                })
+                .reduce(f64::min)
+        })
+        .reduce(f64::min);
+    let mut cuts: Vec<f64> = lists.iter().flatten().map(|(_, s)| *s).collect();
+    cuts.sort_by(|a, b| b.total_cmp(a));
+    cuts.dedup();
+    let mut best = (f64::INFINITY, -1.0);
+    for &tau in &cuts {
+        let (mut h, mut fa, mut mi) = (0, 0, 0);
+        for (list, s) in lists.iter().zip(samples) {
+            let det: Vec<(usize, usize)> = list
+                .iter()
+                .filter(|(_, sc)| *sc >= tau)
+                .map(|(f, _)| (f.start, f.end))
+                .collect();
+            let (x, y, z) = match_detections(&det, &s.truth);
+            h += x;
+            fa += y;
+            mi += z;
+        }
+        let f1 = 2.0 * h as f64 / (2 * h + fa + mi).max(1) as f64;
+        if f1 > best.1 {
+            best = (tau, f1);
+        }
+    }
+    if !best.0.is_finite() {
+        let tau = lowest_true.unwrap_or(0.0);
+        return (tau, format!("no held-out detections; lowest held-out true occurrence {tau:.4}"));
+    }
+    let rule = format!(
+        "max F1 of extract --all on held-out training recordings (F1 {:.3}); Section 2.3's lowest held-out true occurrence: {}",
+        best.1,
+        lowest_true.map_or("none".into(), |v| format!("{v:.4}"))
+    );
+    (best.0, rule)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matching_is_one_to_one_at_half_iou() {
+        let truth = [Run { start: 10, end: 19 }, Run { start: 40, end: 49 }];
+        // [12, 21]: IoU 8/12 hit; [10, 19] again: truth already used -> false alarm;
+        // [60, 70]: false alarm; second truth missed.
+        assert_eq!(match_detections(&[(12, 21), (10, 19), (60, 70)], &truth), (1, 2, 1));
+        assert_eq!(match_detections(&[], &truth), (0, 0, 2));
+    }
+}
