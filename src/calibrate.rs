@@ -7,6 +7,7 @@
 use crate::backend::Backend;
 use crate::combine::{self, Sample, DEFAULT_WEIGHTS};
 use crate::dataset::Task;
+use crate::decode::{decode, Segment};
 use crate::error::Result;
 use crate::model::{ActionModel, Calibration};
 use crate::pool::{coarse_pool, PoolConfig};
@@ -72,6 +73,7 @@ pub fn train_calibrated(
                     samples[i].push(Sample {
                         pool,
                         truth: rec.runs_of(&models[i].action),
+                        t: rec.len(),
                     });
                 }
             }
@@ -89,11 +91,13 @@ pub fn train_calibrated(
             combine::fit_weights(&samples[i], m, seed ^ i as u64)
         };
         let (threshold, threshold_rule) = combine::fit_threshold(&samples[i], &weights, m);
+        let decode_logit = combine::fit_logit(&samples[i], &weights, m);
         let cal = Calibration {
             order: order.iter().position(|a| a == &m.action).unwrap_or(i),
             weights,
             threshold,
             threshold_rule,
+            decode_logit,
         };
         m.calibration = Some(cal.clone());
         report.push(ActionCalibration {
@@ -103,5 +107,71 @@ pub fn train_calibrated(
             calibration: cal,
         });
     }
+    tune_decode_offset(&mut models, &samples, &mut report);
     Ok((models, report))
+}
+
+/// The task's "no action" offset: subtracted from every segment's log-odds, chosen to maximise
+/// the mean IoU of task decoding on the held-out recordings, then folded into each logit.
+fn tune_decode_offset(
+    models: &mut [ActionModel],
+    samples: &[Vec<Sample>],
+    report: &mut [ActionCalibration],
+) {
+    let n_rec = samples.first().map_or(0, |s| s.len());
+    if n_rec == 0 || samples.iter().any(|s| s.len() != n_rec) {
+        return;
+    }
+    // Models in task order, as decoding sees them.
+    let mut by_order: Vec<usize> = (0..models.len()).collect();
+    by_order.sort_by_key(|&i| models[i].calibration.as_ref().map_or(i, |c| c.order));
+    let value = |i: usize, f: &crate::pool::Features, delta: f64| -> f64 {
+        let m = &models[i];
+        let c = m.calibration.as_ref().expect("calibrated above");
+        c.decode_logit[0] * crate::pool::combined(&c.weights, f, m) + c.decode_logit[1] - delta
+    };
+    let mut best = (0.0, f64::NEG_INFINITY);
+    for step in -8..=16 {
+        let delta = step as f64 * 0.5;
+        let mut total = 0.0;
+        let mut count = 0;
+        for r in 0..n_rec {
+            let t = samples[0][r].t;
+            let mut segs = Vec::new();
+            for (pos, &i) in by_order.iter().enumerate() {
+                for f in &samples[i][r].pool {
+                    segs.push(Segment {
+                        action: pos,
+                        start: f.start,
+                        end: f.end,
+                        value: value(i, f, delta),
+                    });
+                }
+            }
+            let (chain, _) = decode(&segs, t, by_order.len());
+            for (pos, &i) in by_order.iter().enumerate() {
+                let det: Vec<(usize, usize)> = chain
+                    .iter()
+                    .filter(|&&k| segs[k].action == pos)
+                    .map(|&k| (segs[k].start, segs[k].end))
+                    .collect();
+                let mut truth = vec![false; t];
+                for run in &samples[i][r].truth {
+                    truth[run.start..=run.end].iter_mut().for_each(|v| *v = true);
+                }
+                total += crate::evaluate::score_detections(&truth, &det).1;
+                count += 1;
+            }
+        }
+        let mean = total / count.max(1) as f64;
+        if mean > best.1 {
+            best = (delta, mean);
+        }
+    }
+    for (m, r) in models.iter_mut().zip(report.iter_mut()) {
+        if let Some(c) = m.calibration.as_mut() {
+            c.decode_logit[1] -= best.0;
+            r.calibration = c.clone();
+        }
+    }
 }

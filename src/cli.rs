@@ -12,7 +12,7 @@ use crate::model::{self, ActionModel};
 use crate::phmm::theta_of;
 use crate::recording::Recording;
 use crate::search::{SearchSpec, DEFAULT_TOP_K};
-use crate::train::{self, TrainConfig};
+use crate::train::TrainConfig;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
@@ -363,7 +363,16 @@ fn cmd_train(
             bar.inc(1);
             continue;
         }
-        let (ms, warnings) = train::train_task(task, &idx, &cfg)?;
+        let mut warnings = Vec::new();
+        let (ms, _) = crate::calibrate::train_calibrated(
+            &Cpu,
+            task,
+            &idx,
+            &cfg,
+            &crate::pool::PoolConfig::default(),
+            DEFAULT_SEED,
+            &mut |w| warnings.push(w),
+        )?;
         warnings.into_iter().for_each(|w| bar.suspend(|| warn(w)));
         models.extend(ms);
         bar.inc(1);

@@ -87,6 +87,7 @@ impl ModelResult {
 fn window_of(rec: &Recording, model: usize, c: &Candidate) -> Window {
     let xs = &rec.xyz[c.start..=c.end];
     Window {
+        end: crate::backend::EndStates::All,
         model,
         start: c.start,
         len: c.len(),
@@ -259,14 +260,18 @@ pub mod modes {
         let mut back = Vec::new();
         for (i, (p, m)) in pools.iter().zip(models).enumerate() {
             let w = weights(m);
-            let tau = threshold(m);
+            // Log-odds of a true occurrence; uncalibrated models fall back to score - threshold.
+            let [a, b] = m
+                .calibration
+                .as_ref()
+                .map_or([1.0, -threshold(m)], |c| c.decode_logit);
             for f in p {
                 let score = combined(&w, f, m);
                 segs.push(Segment {
                     action: i,
                     start: f.start,
                     end: f.end,
-                    value: score - tau,
+                    value: a * score + b,
                 });
                 back.push(Detection {
                     features: *f,

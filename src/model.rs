@@ -98,6 +98,10 @@ pub struct Calibration {
     pub threshold: f64,
     /// How the threshold was set, for the user.
     pub threshold_rule: String,
+    /// Task decoding's segment value `a * score + b`: the log-odds that a window with this
+    /// combined score is a true occurrence (IoU >= 0.5), fitted on held-out recordings, with
+    /// the task's "no action" offset folded into b.
+    pub decode_logit: [f64; 2],
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -236,7 +240,15 @@ impl ModelFile {
         };
         if let Some(c) = &self.calibration {
             let w = c.weights;
-            let all = [w.phmm_mean, w.phmm_raw, w.psm, w.duration, c.threshold];
+            let all = [
+                w.phmm_mean,
+                w.phmm_raw,
+                w.psm,
+                w.duration,
+                c.threshold,
+                c.decode_logit[0],
+                c.decode_logit[1],
+            ];
             if all.iter().any(|v| !v.is_finite()) {
                 return Err(fail("calibration", "weights and threshold must be finite".into()));
             }

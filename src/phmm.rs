@@ -10,6 +10,7 @@
 //! M-step solves a weighted least-squares problem for `[W_i b_i]` with `Omega = [theta; 1]`,
 //! re-estimates full covariances (plus a ridge) and the banded transitions.
 
+use crate::backend::EndStates;
 use crate::error::{Error, Result};
 use nalgebra::{Matrix3, Matrix3x4, Matrix4, Vector3, Vector4};
 
@@ -224,9 +225,19 @@ impl Phmm {
         self.forward(x, theta_of(x))
     }
 
+    /// First state of the "tail" (the last fifth of the states) that `EndStates::Tail` ends in.
+    pub fn tail_start(&self) -> usize {
+        (4 * (self.states() - 1)) / 5
+    }
+
     /// Forward algorithm in log space: ln P(x | theta), summed over all end states.
     /// Returns -inf for an empty window.
     pub fn forward(&self, x: &[[f64; 3]], theta: [f64; 3]) -> f64 {
+        self.forward_to(x, theta, EndStates::All)
+    }
+
+    /// The forward algorithm, summed over the chosen end states.
+    pub fn forward_to(&self, x: &[[f64; 3]], theta: [f64; 3], end: EndStates) -> f64 {
         let mu = self.means(theta);
         let s = self.states();
         let bw = self.band;
@@ -270,7 +281,11 @@ impl Phmm {
                 };
             }
         }
-        log_sum_exp(&alpha[..=hi])
+        match end {
+            EndStates::All => log_sum_exp(&alpha[..=hi]),
+            EndStates::Tail if hi >= self.tail_start() => log_sum_exp(&alpha[self.tail_start()..=hi]),
+            EndStates::Tail => f64::NEG_INFINITY,
+        }
     }
 }
 

@@ -13,7 +13,7 @@
 //! Every window gets the features of the combined score (`combine`): PSM score, raw and mean
 //! PHMM log-likelihood, log duration prior.
 
-use crate::backend::{Backend, Window};
+use crate::backend::{Backend, EndStates, Window};
 use crate::error::Result;
 use crate::model::{ActionModel, Weights};
 use crate::phase::{bin_offsets, mask_from_prefix, prefix_counts};
@@ -173,6 +173,7 @@ pub fn score_windows(
             let n = (b - a + 1) as f64;
             let theta = [0, 1, 2].map(|k| (ps[b + 1][k] - ps[a][k]) / n);
             batch.push(Window {
+                end: EndStates::Tail,
                 model: m,
                 start: a,
                 len: b - a + 1,

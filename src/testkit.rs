@@ -105,6 +105,7 @@ pub fn windows(
             let len = rng.int_range(min_len as i64, max_len.min(xyz.len()) as i64) as usize;
             let start = rng.below((xyz.len() - len + 1) as u64) as usize;
             Window {
+                end: crate::backend::EndStates::All,
                 model: i % n_models.max(1),
                 start,
                 len,

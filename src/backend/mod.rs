@@ -14,10 +14,23 @@ use crate::search::{Candidate, SearchSpec};
 /// scored by `models[model]` with parameter `theta`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Window {
+    /// Which end states the log-likelihood sums over.
+    pub end: EndStates,
     pub model: usize,
     pub start: usize,
     pub len: usize,
     pub theta: [f64; 3],
+}
+
+/// End states of a forward pass. The paper sums over all of them; the combined extraction
+/// requires the window to reach the model's last fifth, so a window cannot score well by
+/// matching only the first states (a hand at rest matches the start of every reach).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EndStates {
+    #[default]
+    All,
+    /// States `>= Phmm::tail_start()`.
+    Tail,
 }
 
 pub trait Backend: Send + Sync {

@@ -11,7 +11,7 @@ pub fn phmm_forward(xyz: &[[f64; 3]], models: &[&Phmm], windows: &[Window]) -> R
     Ok(windows
         .par_iter()
         .with_min_len(4)
-        .map(|w| models[w.model].forward(&xyz[w.start..w.start + w.len], w.theta))
+        .map(|w| models[w.model].forward_to(&xyz[w.start..w.start + w.len], w.theta, w.end))
         .collect())
 }
 
