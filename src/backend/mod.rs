@@ -5,8 +5,9 @@
 //! Each GPU kernel `shaders/<name>.wgsl` has a CPU twin `backend/cpu/<name>.rs`.
 
 pub mod cpu;
+pub mod gpu;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::phmm::Phmm;
 use crate::search::{Candidate, SearchSpec};
 
@@ -30,4 +31,60 @@ pub trait Backend: Send + Sync {
     /// ln P(window | model, theta) for every window (forward algorithm, all end states).
     fn phmm_forward(&self, xyz: &[[f64; 3]], models: &[&Phmm], windows: &[Window])
         -> Result<Vec<f64>>;
+}
+
+/// Which backend [`select`] builds (the CLI's `--backend`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendKind {
+    /// The rayon CPU engine (the oracle).
+    Cpu,
+    /// A hardware GPU adapter, or an error if there is none.
+    Gpu,
+    /// A hardware GPU if one exists, else the CPU; silent, `name()` tells which.
+    Auto,
+    /// The software Vulkan/GL adapter (lavapipe/llvmpipe): for tests and machines without a GPU.
+    Software,
+}
+
+/// Build the backend of `kind`. GPU failures are `Error::Gpu`.
+pub fn select(kind: BackendKind) -> Result<Box<dyn Backend>> {
+    Ok(match kind {
+        BackendKind::Cpu => Box::new(cpu::Cpu),
+        BackendKind::Gpu => Box::new(gpu::Gpu::new(gpu::GpuRequest::Hardware)?),
+        BackendKind::Software => Box::new(gpu::Gpu::new(gpu::GpuRequest::Software)?),
+        BackendKind::Auto => match gpu::Gpu::new(gpu::GpuRequest::Hardware) {
+            Ok(g) => Box::new(CpuFallback(g)),
+            Err(_) => Box::new(cpu::Cpu),
+        },
+    })
+}
+
+/// `auto` with a GPU: requests the GPU cannot serve (`Error::Gpu`, e.g. Ns > 16 or more PHMM
+/// states than fit in workgroup memory) run on the CPU instead; results are the same.
+struct CpuFallback(gpu::Gpu);
+
+impl Backend for CpuFallback {
+    fn name(&self) -> String {
+        format!("{} (cpu fallback)", self.0.name())
+    }
+
+    fn psm_search(&self, events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>> {
+        match self.0.psm_search(events, specs) {
+            Err(Error::Gpu(_)) => cpu::Cpu.psm_search(events, specs),
+            r => r,
+        }
+    }
+
+    fn phmm_forward(
+        &self,
+        xyz: &[[f64; 3]],
+        models: &[&Phmm],
+        windows: &[Window],
+    ) -> Result<Vec<f64>> {
+        match self.0.phmm_forward(xyz, models, windows) {
+            Err(Error::Gpu(_)) => cpu::Cpu.phmm_forward(xyz, models, windows),
+            r => r,
+        }
+    }
 }
