@@ -82,6 +82,18 @@ pub fn psm_search(
     events: &[bool],
     specs: &[SearchSpec],
 ) -> Result<(Vec<Vec<Candidate>>, Phases)> {
+    psm_search_with_budget(gpu, events, specs, OUT_BUDGET)
+}
+
+/// [`psm_search`] with `out_budget` bytes of tile results per dispatch; tests pass a small
+/// budget to exercise the multi-dispatch path on small inputs.
+#[doc(hidden)]
+pub fn psm_search_with_budget(
+    gpu: &Gpu,
+    events: &[bool],
+    specs: &[SearchSpec],
+    out_budget: u64,
+) -> Result<(Vec<Vec<Candidate>>, Phases)> {
     if events.len() > u32::MAX as usize - 1 {
         return Err(Error::usage(
             "observations longer than 2^32 - 2 samples are not supported",
@@ -136,7 +148,7 @@ pub fn psm_search(
     }
     let mut phases = Phases::default();
     if !jobs.is_empty() {
-        let tops = run(gpu, events, &jobs, &ranks, &params, &mut phases)?;
+        let tops = run(gpu, events, &jobs, &ranks, &params, out_budget, &mut phases)?;
         for (job, top) in jobs.iter().zip(tops) {
             results[job.spec_index] = Some(top.into_sorted());
         }
@@ -150,6 +162,7 @@ fn run(
     jobs: &[Job],
     ranks: &[u32],
     params: &[ModelParams],
+    out_budget: u64,
     phases: &mut Phases,
 ) -> Result<Vec<TopK>> {
     let t = events.len();
@@ -165,7 +178,7 @@ fn run(
         jobs.len(),
     ];
     let slot_bytes = (k_stride * 8) as u64;
-    let budget = (OUT_BUDGET.min(gpu.max_binding()) / slot_bytes).max(1) as usize;
+    let budget = (out_budget.min(gpu.max_binding()) / slot_bytes).max(1) as usize;
     let passes = split_grid(grid, budget);
     let out_tiles = passes.iter().map(|p| p.1.iter().product::<usize>()).max().unwrap_or(1);
 

@@ -1,0 +1,272 @@
+//! One test body per kernel property, stamped for every backend by `on_every_backend!`: the
+//! CPU (checked against the brute-force definition where inputs are small) and the GPU on the
+//! software adapter (checked against the CPU oracle: identical PSM candidates and score bits,
+//! PHMM log-likelihoods within `PHMM_REL_TOL`).
+//!
+//! GPU tests share one device. Without a software adapter they print why and pass, unless
+//! `ACTIONSPOT_REQUIRE_GPU=1`. `ACTIONSPOT_TEST_ADAPTER=hardware` runs them on a real GPU
+//! instead (see scripts/gpu-check.sh).
+
+use actionspot::backend::cpu::Cpu;
+use actionspot::backend::gpu::{psm_search::psm_search_with_budget, Gpu, GpuRequest};
+use actionspot::backend::{Backend, Window};
+use actionspot::error::Error;
+use actionspot::phmm::{theta_of, Phmm};
+use actionspot::psm::Psm;
+use actionspot::search::{brute_force, Candidate, SearchSpec};
+use actionspot::testkit;
+use std::sync::OnceLock;
+
+/// Relative tolerance of GPU (f32) vs CPU (f64) forward log-likelihoods, relative to
+/// max(|cpu|, 1).
+const PHMM_REL_TOL: f64 = 1e-4;
+
+fn gpu() -> Option<&'static Gpu> {
+    static GPU: OnceLock<Option<Gpu>> = OnceLock::new();
+    GPU.get_or_init(|| {
+        if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+            // lavapipe warns without it; a private directory silences it.
+            let dir = std::env::temp_dir().join(format!("actionspot-xdg-{}", std::process::id()));
+            if std::fs::create_dir_all(&dir).is_ok() {
+                std::env::set_var("XDG_RUNTIME_DIR", dir);
+            }
+        }
+        let req = match std::env::var("ACTIONSPOT_TEST_ADAPTER").as_deref() {
+            Ok("hardware") => GpuRequest::Hardware,
+            _ => GpuRequest::Software,
+        };
+        let require = std::env::var("ACTIONSPOT_REQUIRE_GPU").as_deref() == Ok("1");
+        match Gpu::new(req) {
+            Ok(g) => {
+                eprintln!("GPU tests run on {}", g.name());
+                Some(g)
+            }
+            Err(e) if require => panic!("ACTIONSPOT_REQUIRE_GPU=1 but no adapter: {e}"),
+            Err(e) => {
+                eprintln!("skipping GPU tests: {e}");
+                None
+            }
+        }
+    })
+    .as_ref()
+}
+
+macro_rules! on_every_backend {
+    ($($name:ident),* $(,)?) => {
+        mod cpu {
+            $(#[test] fn $name() { super::$name(&super::Cpu); })*
+        }
+        mod gpu_software {
+            $(#[test] fn $name() {
+                match super::gpu() {
+                    Some(g) => super::$name(g),
+                    None => eprintln!("skipped: no GPU adapter"),
+                }
+            })*
+        }
+    };
+}
+
+on_every_backend!(
+    psm_random_inputs,
+    psm_ties_everywhere,
+    psm_empty_bins_and_fixed_length,
+    psm_bounds_and_tiles,
+    psm_several_models_one_call,
+    psm_k_beyond_subsequences,
+    psm_adversarial_patterns,
+    psm_errors,
+    phmm_ragged_windows,
+);
+
+fn key(v: &[Candidate]) -> Vec<(usize, usize, u64)> {
+    v.iter().map(|c| (c.start, c.end, c.score.to_bits())).collect()
+}
+
+/// `b`'s lists equal the CPU oracle's; on small inputs also the brute-force definition.
+fn check(b: &dyn Backend, events: &[bool], specs: &[SearchSpec], what: &str) {
+    let got = b.psm_search(events, specs).unwrap_or_else(|e| panic!("{what}: {e}"));
+    let want = Cpu.psm_search(events, specs).unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert_eq!(got.len(), specs.len(), "{what}");
+    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+        assert_eq!(key(g), key(w), "{what}: model {i} differs from the CPU oracle");
+        if events.len() <= 400 {
+            let bf = brute_force(events, &specs[i]);
+            assert_eq!(key(g), key(&bf), "{what}: model {i} differs from brute force");
+        }
+    }
+}
+
+fn spec(psm: &Psm, min_len: usize, max_len: usize, k: usize) -> SearchSpec<'_> {
+    SearchSpec { psm, min_len, max_len, k }
+}
+
+fn psm_random_inputs(b: &dyn Backend) {
+    for (t, ns, seed) in [(300, 5, 1), (3_000, 10, 2), (2_345, 16, 3)] {
+        let ev = testkit::events(t, 0.03, seed);
+        let psm = testkit::psm(ns, seed + 10);
+        check(b, &ev, &[spec(&psm, 20, 300, 30)], &format!("random T={t} Ns={ns}"));
+    }
+    let ev = testkit::events(300, 0.05, 9);
+    let psm = testkit::psm(7, 9);
+    check(b, &ev, &[spec(&psm, 2, 300, 100)], "random all lengths");
+}
+
+fn psm_ties_everywhere(b: &dyn Backend) {
+    let psm = testkit::psm(8, 4);
+    for (what, ev) in [("no events", vec![false; 1_000]), ("all events", vec![true; 1_000])] {
+        check(b, &ev, &[spec(&psm, 2, 1_000, 50)], what);
+        check(b, &ev, &[spec(&psm, 2, 1_000, 256)], what);
+    }
+    // Equal p in every bin: every mask with the same event count ties.
+    let flat = Psm::new(0.01, vec![0.4; 6]).unwrap_or_else(|e| panic!("{e}"));
+    check(b, &testkit::events(700, 0.1, 5), &[spec(&flat, 2, 200, 200)], "flat psm");
+}
+
+fn psm_empty_bins_and_fixed_length(b: &dyn Backend) {
+    let ev = testkit::events(500, 0.1, 6);
+    let psm = testkit::psm(12, 6);
+    check(b, &ev, &[spec(&psm, 2, 11, 40)], "lengths below Ns");
+    check(b, &ev, &[spec(&psm, 7, 7, 30)], "min = max");
+    check(b, &ev, &[spec(&psm, 2, 2, 30)], "length 2 only");
+    check(b, &ev, &[spec(&psm, 500, 500, 5)], "length T only");
+}
+
+fn psm_bounds_and_tiles(b: &dyn Backend) {
+    // T not a multiple of 256, bounds at 2 and T, several length chunks.
+    let ev = testkit::events(777, 0.04, 7);
+    let psm = testkit::psm(10, 7);
+    check(b, &ev, &[spec(&psm, 2, 777, 64)], "T=777 all lengths");
+    check(b, &ev, &[spec(&psm, 2, 10_000, 64)], "max above T is clamped");
+    let ev = testkit::events(2_100, 0.02, 8);
+    check(b, &ev, &[spec(&psm, 2, 2_100, 30)], "T=2100 all lengths");
+    // Many start tiles.
+    let ev = testkit::events(60_001, 0.03, 9);
+    check(b, &ev, &[spec(&psm, 20, 100, 30)], "T=60001");
+}
+
+fn psm_several_models_one_call(b: &dyn Backend) {
+    let ev = testkit::events(1_500, 0.03, 10);
+    let psms: Vec<Psm> = [3, 10, 16, 1, 10].iter().map(|&ns| testkit::psm(ns, ns as u64)).collect();
+    let specs = [
+        spec(&psms[0], 2, 40, 1),
+        spec(&psms[1], 20, 600, 30),
+        spec(&psms[2], 100, 1_500, 256),
+        spec(&psms[3], 2, 1_500, 17),
+        spec(&psms[4], 300, 310, 0),
+    ];
+    check(b, &ev, &specs, "five models");
+}
+
+fn psm_k_beyond_subsequences(b: &dyn Backend) {
+    let ev = testkit::events(20, 0.2, 11);
+    let psm = testkit::psm(4, 11);
+    // 190 subsequences, K = 256 (GPU path) and K = 1000 (beyond the GPU's K: CPU twin).
+    check(b, &ev, &[spec(&psm, 2, 20, 256)], "K=256 > count");
+    check(b, &ev, &[spec(&psm, 2, 20, 1_000)], "K=1000 > count");
+    let ev = testkit::events(300, 0.05, 12);
+    check(b, &ev, &[spec(&psm, 2, 300, 1_000)], "K=1000");
+}
+
+fn psm_adversarial_patterns(b: &dyn Backend) {
+    let psm = testkit::psm(9, 13);
+    let mut edges = vec![false; 600];
+    edges[0] = true;
+    edges[599] = true;
+    check(b, &edges, &[spec(&psm, 2, 600, 100)], "events at both ends");
+    let periodic: Vec<bool> = (0..1_000).map(|k| k % 37 == 0).collect();
+    check(b, &periodic, &[spec(&psm, 10, 400, 128)], "periodic");
+    let alternating: Vec<bool> = (0..513).map(|k| k % 2 == 0).collect();
+    check(b, &alternating, &[spec(&psm, 2, 513, 256)], "alternating");
+    // A small out budget forces several dispatches per search (GPU only).
+    if let Some(g) = gpu() {
+        let ev = testkit::events(5_000, 0.03, 14);
+        let psm2 = testkit::psm(10, 14);
+        let specs = [spec(&psm, 20, 1_300, 30), spec(&psm2, 2, 200, 256)];
+        let got = psm_search_with_budget(g, &ev, &specs, 64 * 1024)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .0;
+        let want = Cpu.psm_search(&ev, &specs).unwrap_or_else(|e| panic!("{e}"));
+        for (gv, wv) in got.iter().zip(&want) {
+            assert_eq!(key(gv), key(wv), "multi-dispatch");
+        }
+    }
+}
+
+fn psm_errors(b: &dyn Backend) {
+    let ev = testkit::events(100, 0.1, 15);
+    let psm = testkit::psm(5, 15);
+    for (lo, hi) in [(1, 10), (20, 10), (101, 200)] {
+        assert!(matches!(b.psm_search(&ev, &[spec(&psm, lo, hi, 5)]), Err(Error::Usage(_))));
+    }
+    assert!(matches!(b.psm_search(&[], &[spec(&psm, 2, 5, 5)]), Err(Error::Usage(_))));
+    let big = testkit::psm(20, 16);
+    let r = b.psm_search(&ev, &[spec(&big, 2, 50, 5)]);
+    if b.name().starts_with("gpu") {
+        assert!(matches!(r, Err(Error::Gpu(_))), "Ns = 20 must be a clear GPU error");
+    } else {
+        assert!(r.is_ok());
+    }
+}
+
+/// A 7-state model with band 2 and two possible initial states.
+fn band2_model() -> Phmm {
+    let base = testkit::phmm(7, 21);
+    let s = 7;
+    let transition = (0..s)
+        .map(|i| {
+            let mut row = vec![0.0; s];
+            let w = [0.6, 0.3, 0.1];
+            let tot: f64 = (0..3).filter(|d| i + d < s).map(|d| w[d]).sum();
+            for d in 0..3 {
+                if i + d < s {
+                    row[i + d] = w[d] / tot;
+                }
+            }
+            row
+        })
+        .collect();
+    let mut initial = vec![0.0; s];
+    initial[0] = 0.7;
+    initial[1] = 0.3;
+    Phmm::new(initial, transition, base.w().to_vec(), base.b().to_vec(), base.cov().to_vec())
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn phmm_ragged_windows(b: &dyn Backend) {
+    let xyz = testkit::trajectory(6_000, 31);
+    let m50 = testkit::phmm(50, 32);
+    let m7 = band2_model();
+    let m1 = testkit::phmm(1, 33);
+    let models = [&m50, &m7, &m1];
+    let mut windows = testkit::windows(&xyz, 60, 100, 300, 3, 34);
+    for (model, start, len) in [(0, 0, 1), (1, 17, 1), (2, 5, 1), (0, 3, 2), (0, 1_000, 5_000), (1, 0, 5_000), (2, 999, 5_000), (0, 5_999, 1)] {
+        let x = &xyz[start..start + len];
+        windows.push(Window { model, start, len, theta: theta_of(x) });
+    }
+    // A theta far from the samples: very negative log-likelihoods.
+    windows.push(Window { model: 0, start: 10, len: 300, theta: [0.3, -0.2, 1.1] });
+    let got = b.phmm_forward(&xyz, &models, &windows).unwrap_or_else(|e| panic!("{e}"));
+    let want = Cpu.phmm_forward(&xyz, &models, &windows).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(got.len(), windows.len());
+    let mut worst = (0.0f64, 0usize);
+    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+        let rel = (g - w).abs() / w.abs().max(1.0);
+        assert!(rel <= PHMM_REL_TOL, "window {i} {:?}: {g} vs cpu {w} (rel {rel:e})", windows[i]);
+        if rel > worst.0 {
+            worst = (rel, i);
+        }
+    }
+    println!(
+        "{}: worst PHMM relative error {:.3e} (window len {}), tolerance {PHMM_REL_TOL:e}",
+        b.name(),
+        worst.0,
+        windows[worst.1].len
+    );
+    // Errors: a window outside the observation, a missing model.
+    let bad = [Window { model: 0, start: 5_990, len: 20, theta: [0.0; 3] }];
+    assert!(matches!(b.phmm_forward(&xyz, &models, &bad), Err(Error::Usage(_))));
+    let bad = [Window { model: 3, start: 0, len: 20, theta: [0.0; 3] }];
+    assert!(matches!(b.phmm_forward(&xyz, &models, &bad), Err(Error::Usage(_))));
+    assert!(b.phmm_forward(&xyz, &models, &[]).unwrap_or_else(|e| panic!("{e}")).is_empty());
+}
