@@ -2,8 +2,7 @@
 //! table or (with `--json`) one JSON document on stdout. Any error is one line on stderr and
 //! exit code 2; output files are written atomically, so a failure leaves none behind.
 
-use crate::backend::cpu::Cpu;
-use crate::backend::Backend;
+use crate::backend::{self, Backend, BackendKind};
 use crate::dataset;
 use crate::error::{Error, Result};
 use crate::evaluate::{self, EvalConfig};
@@ -108,6 +107,9 @@ pub enum Command {
         min_len: Option<usize>,
         #[arg(long = "max-len")]
         max_len: Option<usize>,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
         #[arg(long)]
         json: bool,
     },
@@ -122,6 +124,9 @@ pub enum Command {
         /// PHMM ranking: raw log-likelihood (the paper) or mean per sample.
         #[arg(long, value_enum, default_value_t = extract::DEFAULT_RANKING)]
         ranking: Ranking,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
         #[arg(long)]
         json: bool,
     },
@@ -138,6 +143,18 @@ pub enum Command {
         ranking: Ranking,
         #[command(flatten)]
         params: TrainArgs,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Throughput of PSM search and PHMM forward: the chosen backend against the CPU.
+    Bench {
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
+        #[arg(long, value_enum, default_value_t = crate::bench::BenchSize::Small)]
+        size: crate::bench::BenchSize,
         #[arg(long)]
         json: bool,
     },
@@ -195,7 +212,13 @@ fn load_recording(path: &Path) -> Result<Recording> {
 }
 
 pub fn run(cmd: Command) -> Result<()> {
-    let backend = Cpu;
+    let kind = match &cmd {
+        Command::Search { backend, .. }
+        | Command::Extract { backend, .. }
+        | Command::Evaluate { backend, .. } => *backend,
+        _ => BackendKind::Cpu,
+    };
+    let backend = backend::select(kind)?;
     match cmd {
         Command::Synth { seed, out, force } => {
             let files = crate::synth::files(seed);
@@ -230,6 +253,7 @@ pub fn run(cmd: Command) -> Result<()> {
             min_len,
             max_len,
             json,
+            ..
         } => cmd_search(&backend, &model, &recording, top, min_len, max_len, json),
         Command::Extract {
             models,
@@ -237,6 +261,7 @@ pub fn run(cmd: Command) -> Result<()> {
             top,
             ranking,
             json,
+            ..
         } => cmd_extract(&backend, &models, &recording, top, ranking, json),
         Command::Evaluate {
             dataset,
@@ -245,7 +270,13 @@ pub fn run(cmd: Command) -> Result<()> {
             ranking,
             params,
             json,
+            ..
         } => cmd_evaluate(&backend, &dataset, seed, top, ranking, &params, json),
+        Command::Bench {
+            backend,
+            size,
+            json,
+        } => cmd_bench(backend, size, json),
     }
 }
 
@@ -543,4 +574,23 @@ fn print_report(r: &evaluate::Report) {
     println!("paper_raw: the paper's protocol (K best PSM windows, best raw PHMM log-likelihood);");
     println!("paper_mean: the same, PHMM ranked by mean log-likelihood per sample;");
     println!("psm_only: the best PSM window; label_nothing: the trivial baseline.");
+}
+
+fn cmd_bench(kind: BackendKind, size: crate::bench::BenchSize, json: bool) -> Result<()> {
+    let gpu = crate::bench::gpu_for(kind)?;
+    let mut targets = vec![crate::bench::Target::Cpu];
+    if let Some(g) = &gpu {
+        targets.push(crate::bench::Target::Gpu(g));
+    }
+    let opts = crate::bench::BenchOptions {
+        size,
+        ..Default::default()
+    };
+    let report = crate::bench::bench(&targets, &opts)?;
+    if json {
+        print_json(&serde_json::to_value(&report).unwrap_or_default());
+    } else {
+        print!("{}", report.table());
+    }
+    Ok(())
 }

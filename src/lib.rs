@@ -5,6 +5,7 @@
 //! [`evaluate`] (report). The compute-heavy kernels sit behind [`backend::Backend`].
 
 pub mod backend;
+pub mod bench;
 pub mod cli;
 pub mod dataset;
 pub mod error;

@@ -88,3 +88,23 @@ impl Backend for CpuFallback {
         }
     }
 }
+
+/// So a `Box<dyn Backend>` from [`select`] goes wherever a backend is expected.
+impl<B: Backend + ?Sized> Backend for Box<B> {
+    fn name(&self) -> String {
+        (**self).name()
+    }
+
+    fn psm_search(&self, events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>> {
+        (**self).psm_search(events, specs)
+    }
+
+    fn phmm_forward(
+        &self,
+        xyz: &[[f64; 3]],
+        models: &[&Phmm],
+        windows: &[Window],
+    ) -> Result<Vec<f64>> {
+        (**self).phmm_forward(xyz, models, windows)
+    }
+}
