@@ -1,23 +1,46 @@
-//! Batched PHMM forward throughput (state-sample updates per second): 30 and 1,000 windows of
-//! 100-300 samples, 50 states.
+//! Batched PHMM forward throughput (state-sample updates per second), CPU and GPU on the same
+//! inputs: 30, 1,000 and 100,000 windows of 100-300 samples, 50 states. The GPU runs when a
+//! hardware adapter exists, or on the software adapter with ACTIONSPOT_BENCH_SOFTWARE=1.
 
+use actionspot::backend::gpu::{Gpu, GpuRequest};
 use actionspot::backend::{cpu::Cpu, Backend};
 use actionspot::testkit;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 
+fn gpu() -> Option<Gpu> {
+    let req = if std::env::var("ACTIONSPOT_BENCH_SOFTWARE").as_deref() == Ok("1") {
+        GpuRequest::Software
+    } else {
+        GpuRequest::Hardware
+    };
+    Gpu::new(req)
+        .map_err(|e| eprintln!("GPU benches skipped: {e}"))
+        .ok()
+}
+
 fn forward(c: &mut Criterion) {
-    let backend = Cpu;
+    let cpu = Cpu;
+    let gpu = gpu();
+    let mut backends: Vec<&dyn Backend> = vec![&cpu];
+    if let Some(g) = &gpu {
+        backends.push(g);
+    }
     let model = testkit::phmm(50, 3);
     let xyz = testkit::trajectory(20_000, 4);
     let mut g = c.benchmark_group("phmm_forward");
     g.sample_size(10);
-    for n in [30usize, 1_000] {
+    for n in [30usize, 1_000, 100_000] {
         let windows = testkit::windows(&xyz, n, 100, 300, 1, 5);
-        let updates: u64 = windows.iter().map(|w| (w.len * model.states()) as u64).sum();
+        let updates: u64 = windows
+            .iter()
+            .map(|w| (w.len * model.states()) as u64)
+            .sum();
         g.throughput(Throughput::Elements(updates));
-        g.bench_with_input(BenchmarkId::new(backend.name(), n), &windows, |b, w| {
-            b.iter(|| backend.phmm_forward(&xyz, &[&model], w).unwrap())
-        });
+        for b in &backends {
+            g.bench_with_input(BenchmarkId::new(b.name(), n), &windows, |bch, w| {
+                bch.iter(|| b.phmm_forward(&xyz, &[&model], w).unwrap())
+            });
+        }
     }
     g.finish();
 }

@@ -144,20 +144,48 @@ pub fn bench(targets: &[Target], opts: &BenchOptions) -> Result<BenchReport> {
     let reps = opts.reps.max(1);
     for case in psm_cases(opts.size) {
         let ev = testkit::events(case.t, 0.03, opts.seed);
-        let psms: Vec<Psm> = (0..case.models).map(|m| testkit::psm(10, opts.seed + m as u64)).collect();
+        let psms: Vec<Psm> = (0..case.models)
+            .map(|m| testkit::psm(10, opts.seed + m as u64))
+            .collect();
         let specs: Vec<SearchSpec> = psms
             .iter()
-            .map(|psm| SearchSpec { psm, min_len: 20, max_len: case.max_len, k: 30 })
+            .map(|psm| SearchSpec {
+                psm,
+                min_len: 20,
+                max_len: case.max_len,
+                k: 30,
+            })
             .collect();
         let elements = count_subsequences(case.t, 20, case.max_len) * case.models as u64;
-        let name = format!("T={} len=20..{} Ns=10 models={}", case.t, case.max_len, case.models);
+        let name = format!(
+            "T={} len=20..{} Ns=10 models={}",
+            case.t, case.max_len, case.models
+        );
         let r = if elements > 2_000_000_000 { 1 } else { reps };
-        let (cpu_s, want) = fastest(r, || Cpu.psm_search(&ev, &specs).map(|v| (v, Phases::default())))?;
-        rows.push(row("psm_search", &name, elements, Cpu.name(), cpu_s, None, None));
+        let (cpu_s, want) = fastest(r, || {
+            Cpu.psm_search(&ev, &specs).map(|v| (v, Phases::default()))
+        })?;
+        rows.push(row(
+            "psm_search",
+            &name,
+            elements,
+            Cpu.name(),
+            cpu_s,
+            None,
+            None,
+        ));
         for g in &gpus {
             let (s, got) = fastest(r, || g.psm_search_timed(&ev, &specs))?;
             let same = key(&got.0) == key(&want.0);
-            let mut rw = row("psm_search", &name, elements, g.name(), s, Some(got.1), Some(cpu_s));
+            let mut rw = row(
+                "psm_search",
+                &name,
+                elements,
+                g.name(),
+                s,
+                Some(got.1),
+                Some(cpu_s),
+            );
             rw.matches_cpu = Some(same);
             rows.push(rw);
         }
@@ -166,13 +194,25 @@ pub fn bench(targets: &[Target], opts: &BenchOptions) -> Result<BenchReport> {
     let model: Phmm = testkit::phmm(50, opts.seed + 101);
     for n in phmm_cases(opts.size) {
         let windows: Vec<Window> = testkit::windows(&xyz, n, 100, 300, 1, opts.seed + 102);
-        let elements: u64 = windows.iter().map(|w| (w.len * model.states()) as u64).sum();
+        let elements: u64 = windows
+            .iter()
+            .map(|w| (w.len * model.states()) as u64)
+            .sum();
         let name = format!("{n} windows of 100..300, 50 states");
         let r = if n > 10_000 { 1 } else { reps };
         let (cpu_s, want) = fastest(r, || {
-            Cpu.phmm_forward(&xyz, &[&model], &windows).map(|v| (v, Phases::default()))
+            Cpu.phmm_forward(&xyz, &[&model], &windows)
+                .map(|v| (v, Phases::default()))
         })?;
-        rows.push(row("phmm_forward", &name, elements, Cpu.name(), cpu_s, None, None));
+        rows.push(row(
+            "phmm_forward",
+            &name,
+            elements,
+            Cpu.name(),
+            cpu_s,
+            None,
+            None,
+        ));
         for g in &gpus {
             let (s, got) = fastest(r, || g.phmm_forward_timed(&xyz, &[&model], &windows))?;
             let err = got
@@ -181,7 +221,15 @@ pub fn bench(targets: &[Target], opts: &BenchOptions) -> Result<BenchReport> {
                 .zip(&want.0)
                 .map(|(a, b)| (a - b).abs() / b.abs().max(1.0))
                 .fold(0.0, f64::max);
-            let mut rw = row("phmm_forward", &name, elements, g.name(), s, Some(got.1), Some(cpu_s));
+            let mut rw = row(
+                "phmm_forward",
+                &name,
+                elements,
+                g.name(),
+                s,
+                Some(got.1),
+                Some(cpu_s),
+            );
             rw.max_rel_err = Some(err);
             rw.matches_cpu = Some(err <= 1e-4);
             rows.push(rw);
@@ -200,12 +248,19 @@ pub fn bench(targets: &[Target], opts: &BenchOptions) -> Result<BenchReport> {
 
 fn key(v: &[Vec<Candidate>]) -> Vec<Vec<(usize, usize, u64)>> {
     v.iter()
-        .map(|l| l.iter().map(|c| (c.start, c.end, c.score.to_bits())).collect())
+        .map(|l| {
+            l.iter()
+                .map(|c| (c.start, c.end, c.score.to_bits()))
+                .collect()
+        })
         .collect()
 }
 
 /// Run `f` `reps` times; the fastest wall time and its result.
-fn fastest<T>(reps: usize, mut f: impl FnMut() -> Result<(T, Phases)>) -> Result<(f64, (T, Phases))> {
+fn fastest<T>(
+    reps: usize,
+    mut f: impl FnMut() -> Result<(T, Phases)>,
+) -> Result<(f64, (T, Phases))> {
     let mut best: Option<(Duration, (T, Phases))> = None;
     for _ in 0..reps {
         let t0 = Instant::now();
@@ -264,10 +319,22 @@ impl BenchReport {
         }
         s.push_str(&format!(
             "{:<13} {:<42} {:<5} {:>10} {:>10} {:>10} {:>26} {:>8} {:>6}\n",
-            "kernel", "case", "dev", "elements", "wall s", "elem/s", "upload/kernel/readback s", "gpu/cpu", "check"
+            "kernel",
+            "case",
+            "dev",
+            "elements",
+            "wall s",
+            "elem/s",
+            "upload/kernel/readback s",
+            "gpu/cpu",
+            "check"
         ));
         for r in &self.rows {
-            let dev = if r.backend.starts_with("gpu") { "gpu" } else { "cpu" };
+            let dev = if r.backend.starts_with("gpu") {
+                "gpu"
+            } else {
+                "cpu"
+            };
             let phases = match (r.upload_s, r.kernel_s, r.readback_s) {
                 (Some(u), Some(k), Some(b)) => format!("{u:.4}/{k:.4}/{b:.4}"),
                 _ => "-".into(),
@@ -280,7 +347,15 @@ impl BenchReport {
             };
             s.push_str(&format!(
                 "{:<13} {:<42} {:<5} {:>10.3e} {:>10.4} {:>10.3e} {:>26} {:>8} {:>6}\n",
-                r.kernel, r.case, dev, r.elements as f64, r.seconds, r.throughput, phases, ratio, check
+                r.kernel,
+                r.case,
+                dev,
+                r.elements as f64,
+                r.seconds,
+                r.throughput,
+                phases,
+                ratio,
+                check
             ));
         }
         s

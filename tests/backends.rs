@@ -80,32 +80,56 @@ on_every_backend!(
 );
 
 fn key(v: &[Candidate]) -> Vec<(usize, usize, u64)> {
-    v.iter().map(|c| (c.start, c.end, c.score.to_bits())).collect()
+    v.iter()
+        .map(|c| (c.start, c.end, c.score.to_bits()))
+        .collect()
 }
 
 /// `b`'s lists equal the CPU oracle's; on small inputs also the brute-force definition.
 fn check(b: &dyn Backend, events: &[bool], specs: &[SearchSpec], what: &str) {
-    let got = b.psm_search(events, specs).unwrap_or_else(|e| panic!("{what}: {e}"));
-    let want = Cpu.psm_search(events, specs).unwrap_or_else(|e| panic!("{what}: {e}"));
+    let got = b
+        .psm_search(events, specs)
+        .unwrap_or_else(|e| panic!("{what}: {e}"));
+    let want = Cpu
+        .psm_search(events, specs)
+        .unwrap_or_else(|e| panic!("{what}: {e}"));
     assert_eq!(got.len(), specs.len(), "{what}");
     for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-        assert_eq!(key(g), key(w), "{what}: model {i} differs from the CPU oracle");
+        assert_eq!(
+            key(g),
+            key(w),
+            "{what}: model {i} differs from the CPU oracle"
+        );
         if events.len() <= 400 {
             let bf = brute_force(events, &specs[i]);
-            assert_eq!(key(g), key(&bf), "{what}: model {i} differs from brute force");
+            assert_eq!(
+                key(g),
+                key(&bf),
+                "{what}: model {i} differs from brute force"
+            );
         }
     }
 }
 
 fn spec(psm: &Psm, min_len: usize, max_len: usize, k: usize) -> SearchSpec<'_> {
-    SearchSpec { psm, min_len, max_len, k }
+    SearchSpec {
+        psm,
+        min_len,
+        max_len,
+        k,
+    }
 }
 
 fn psm_random_inputs(b: &dyn Backend) {
     for (t, ns, seed) in [(300, 5, 1), (3_000, 10, 2), (2_345, 16, 3)] {
         let ev = testkit::events(t, 0.03, seed);
         let psm = testkit::psm(ns, seed + 10);
-        check(b, &ev, &[spec(&psm, 20, 300, 30)], &format!("random T={t} Ns={ns}"));
+        check(
+            b,
+            &ev,
+            &[spec(&psm, 20, 300, 30)],
+            &format!("random T={t} Ns={ns}"),
+        );
     }
     let ev = testkit::events(300, 0.05, 9);
     let psm = testkit::psm(7, 9);
@@ -114,13 +138,21 @@ fn psm_random_inputs(b: &dyn Backend) {
 
 fn psm_ties_everywhere(b: &dyn Backend) {
     let psm = testkit::psm(8, 4);
-    for (what, ev) in [("no events", vec![false; 1_000]), ("all events", vec![true; 1_000])] {
+    for (what, ev) in [
+        ("no events", vec![false; 1_000]),
+        ("all events", vec![true; 1_000]),
+    ] {
         check(b, &ev, &[spec(&psm, 2, 1_000, 50)], what);
         check(b, &ev, &[spec(&psm, 2, 1_000, 256)], what);
     }
     // Equal p in every bin: every mask with the same event count ties.
     let flat = Psm::new(0.01, vec![0.4; 6]).unwrap_or_else(|e| panic!("{e}"));
-    check(b, &testkit::events(700, 0.1, 5), &[spec(&flat, 2, 200, 200)], "flat psm");
+    check(
+        b,
+        &testkit::events(700, 0.1, 5),
+        &[spec(&flat, 2, 200, 200)],
+        "flat psm",
+    );
 }
 
 fn psm_empty_bins_and_fixed_length(b: &dyn Backend) {
@@ -137,7 +169,12 @@ fn psm_bounds_and_tiles(b: &dyn Backend) {
     let ev = testkit::events(777, 0.04, 7);
     let psm = testkit::psm(10, 7);
     check(b, &ev, &[spec(&psm, 2, 777, 64)], "T=777 all lengths");
-    check(b, &ev, &[spec(&psm, 2, 10_000, 64)], "max above T is clamped");
+    check(
+        b,
+        &ev,
+        &[spec(&psm, 2, 10_000, 64)],
+        "max above T is clamped",
+    );
     let ev = testkit::events(2_100, 0.02, 8);
     check(b, &ev, &[spec(&psm, 2, 2_100, 30)], "T=2100 all lengths");
     // Many start tiles.
@@ -147,7 +184,10 @@ fn psm_bounds_and_tiles(b: &dyn Backend) {
 
 fn psm_several_models_one_call(b: &dyn Backend) {
     let ev = testkit::events(1_500, 0.03, 10);
-    let psms: Vec<Psm> = [3, 10, 16, 1, 10].iter().map(|&ns| testkit::psm(ns, ns as u64)).collect();
+    let psms: Vec<Psm> = [3, 10, 16, 1, 10]
+        .iter()
+        .map(|&ns| testkit::psm(ns, ns as u64))
+        .collect();
     let specs = [
         spec(&psms[0], 2, 40, 1),
         spec(&psms[1], 20, 600, 30),
@@ -186,7 +226,9 @@ fn psm_adversarial_patterns(b: &dyn Backend) {
         let got = psm_search_with_budget(g, &ev, &specs, 64 * 1024)
             .unwrap_or_else(|e| panic!("{e}"))
             .0;
-        let want = Cpu.psm_search(&ev, &specs).unwrap_or_else(|e| panic!("{e}"));
+        let want = Cpu
+            .psm_search(&ev, &specs)
+            .unwrap_or_else(|e| panic!("{e}"));
         for (gv, wv) in got.iter().zip(&want) {
             assert_eq!(key(gv), key(wv), "multi-dispatch");
         }
@@ -197,13 +239,22 @@ fn psm_errors(b: &dyn Backend) {
     let ev = testkit::events(100, 0.1, 15);
     let psm = testkit::psm(5, 15);
     for (lo, hi) in [(1, 10), (20, 10), (101, 200)] {
-        assert!(matches!(b.psm_search(&ev, &[spec(&psm, lo, hi, 5)]), Err(Error::Usage(_))));
+        assert!(matches!(
+            b.psm_search(&ev, &[spec(&psm, lo, hi, 5)]),
+            Err(Error::Usage(_))
+        ));
     }
-    assert!(matches!(b.psm_search(&[], &[spec(&psm, 2, 5, 5)]), Err(Error::Usage(_))));
+    assert!(matches!(
+        b.psm_search(&[], &[spec(&psm, 2, 5, 5)]),
+        Err(Error::Usage(_))
+    ));
     let big = testkit::psm(20, 16);
     let r = b.psm_search(&ev, &[spec(&big, 2, 50, 5)]);
     if b.name().starts_with("gpu") {
-        assert!(matches!(r, Err(Error::Gpu(_))), "Ns = 20 must be a clear GPU error");
+        assert!(
+            matches!(r, Err(Error::Gpu(_))),
+            "Ns = 20 must be a clear GPU error"
+        );
     } else {
         assert!(r.is_ok());
     }
@@ -229,8 +280,14 @@ fn band2_model() -> Phmm {
     let mut initial = vec![0.0; s];
     initial[0] = 0.7;
     initial[1] = 0.3;
-    Phmm::new(initial, transition, base.w().to_vec(), base.b().to_vec(), base.cov().to_vec())
-        .unwrap_or_else(|e| panic!("{e}"))
+    Phmm::new(
+        initial,
+        transition,
+        base.w().to_vec(),
+        base.b().to_vec(),
+        base.cov().to_vec(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn phmm_ragged_windows(b: &dyn Backend) {
@@ -240,19 +297,46 @@ fn phmm_ragged_windows(b: &dyn Backend) {
     let m1 = testkit::phmm(1, 33);
     let models = [&m50, &m7, &m1];
     let mut windows = testkit::windows(&xyz, 60, 100, 300, 3, 34);
-    for (model, start, len) in [(0, 0, 1), (1, 17, 1), (2, 5, 1), (0, 3, 2), (0, 1_000, 5_000), (1, 0, 5_000), (2, 999, 5_000), (0, 5_999, 1)] {
+    for (model, start, len) in [
+        (0, 0, 1),
+        (1, 17, 1),
+        (2, 5, 1),
+        (0, 3, 2),
+        (0, 1_000, 5_000),
+        (1, 0, 5_000),
+        (2, 999, 5_000),
+        (0, 5_999, 1),
+    ] {
         let x = &xyz[start..start + len];
-        windows.push(Window { model, start, len, theta: theta_of(x) });
+        windows.push(Window {
+            model,
+            start,
+            len,
+            theta: theta_of(x),
+        });
     }
     // A theta far from the samples: very negative log-likelihoods.
-    windows.push(Window { model: 0, start: 10, len: 300, theta: [0.3, -0.2, 1.1] });
-    let got = b.phmm_forward(&xyz, &models, &windows).unwrap_or_else(|e| panic!("{e}"));
-    let want = Cpu.phmm_forward(&xyz, &models, &windows).unwrap_or_else(|e| panic!("{e}"));
+    windows.push(Window {
+        model: 0,
+        start: 10,
+        len: 300,
+        theta: [0.3, -0.2, 1.1],
+    });
+    let got = b
+        .phmm_forward(&xyz, &models, &windows)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let want = Cpu
+        .phmm_forward(&xyz, &models, &windows)
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(got.len(), windows.len());
     let mut worst = (0.0f64, 0usize);
     for (i, (g, w)) in got.iter().zip(&want).enumerate() {
         let rel = (g - w).abs() / w.abs().max(1.0);
-        assert!(rel <= PHMM_REL_TOL, "window {i} {:?}: {g} vs cpu {w} (rel {rel:e})", windows[i]);
+        assert!(
+            rel <= PHMM_REL_TOL,
+            "window {i} {:?}: {g} vs cpu {w} (rel {rel:e})",
+            windows[i]
+        );
         if rel > worst.0 {
             worst = (rel, i);
         }
@@ -264,9 +348,28 @@ fn phmm_ragged_windows(b: &dyn Backend) {
         windows[worst.1].len
     );
     // Errors: a window outside the observation, a missing model.
-    let bad = [Window { model: 0, start: 5_990, len: 20, theta: [0.0; 3] }];
-    assert!(matches!(b.phmm_forward(&xyz, &models, &bad), Err(Error::Usage(_))));
-    let bad = [Window { model: 3, start: 0, len: 20, theta: [0.0; 3] }];
-    assert!(matches!(b.phmm_forward(&xyz, &models, &bad), Err(Error::Usage(_))));
-    assert!(b.phmm_forward(&xyz, &models, &[]).unwrap_or_else(|e| panic!("{e}")).is_empty());
+    let bad = [Window {
+        model: 0,
+        start: 5_990,
+        len: 20,
+        theta: [0.0; 3],
+    }];
+    assert!(matches!(
+        b.phmm_forward(&xyz, &models, &bad),
+        Err(Error::Usage(_))
+    ));
+    let bad = [Window {
+        model: 3,
+        start: 0,
+        len: 20,
+        theta: [0.0; 3],
+    }];
+    assert!(matches!(
+        b.phmm_forward(&xyz, &models, &bad),
+        Err(Error::Usage(_))
+    ));
+    assert!(b
+        .phmm_forward(&xyz, &models, &[])
+        .unwrap_or_else(|e| panic!("{e}"))
+        .is_empty());
 }

@@ -60,7 +60,8 @@ impl Gpu {
     /// Open an adapter of the requested kind and build both pipelines. Honours `WGPU_BACKEND`.
     pub fn new(req: GpuRequest) -> Result<Gpu> {
         let t0 = Instant::now();
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
             force_fallback_adapter: req == GpuRequest::Software,
@@ -86,7 +87,9 @@ impl Gpu {
             name: ai.name.clone(),
             backend: format!("{:?}", ai.backend),
             device_type: format!("{:?}", ai.device_type),
-            driver: format!("{} {}", ai.driver, ai.driver_info).trim().to_string(),
+            driver: format!("{} {}", ai.driver, ai.driver_info)
+                .trim()
+                .to_string(),
         };
         // Everything the adapter offers: the PSM kernel needs just over 16 KiB of workgroup
         // memory, above the WebGPU default.
@@ -99,8 +102,16 @@ impl Gpu {
         }))
         .map_err(|e| Error::Gpu(format!("cannot open `{}`: {e}", info.name)))?;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let psm = pipeline(&device, "psm_search", include_str!("../../../shaders/psm_search.wgsl"));
-        let phmm = pipeline(&device, "phmm_forward", include_str!("../../../shaders/phmm_forward.wgsl"));
+        let psm = pipeline(
+            &device,
+            "psm_search",
+            include_str!("../../../shaders/psm_search.wgsl"),
+        );
+        let phmm = pipeline(
+            &device,
+            "phmm_forward",
+            include_str!("../../../shaders/phmm_forward.wgsl"),
+        );
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("shader pipeline creation failed: {e}")));
         }
@@ -126,7 +137,9 @@ impl Gpu {
 
     /// Largest storage binding, in bytes (128 MiB on the machines we know).
     fn max_binding(&self) -> u64 {
-        self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size)
+        self.limits
+            .max_storage_buffer_binding_size
+            .min(self.limits.max_buffer_size)
     }
 
     /// [`Backend::psm_search`] plus the time per phase.

@@ -68,7 +68,9 @@ pub fn phmm_forward(
         return Ok((Vec::new(), phases));
     }
     if xyz.len() > u32::MAX as usize {
-        return Err(Error::usage("observations longer than 2^32 - 1 samples are not supported"));
+        return Err(Error::usage(
+            "observations longer than 2^32 - 1 samples are not supported",
+        ));
     }
     for (i, m) in models.iter().enumerate() {
         if m.states() > MAX_GPU_STATES {
@@ -84,7 +86,14 @@ pub fn phmm_forward(
     let t_up = Instant::now();
     let samples: Vec<[f32; 4]> = xyz
         .iter()
-        .map(|p| [(p[0] - r[0]) as f32, (p[1] - r[1]) as f32, (p[2] - r[2]) as f32, 0.0])
+        .map(|p| {
+            [
+                (p[0] - r[0]) as f32,
+                (p[1] - r[1]) as f32,
+                (p[2] - r[2]) as f32,
+                0.0,
+            ]
+        })
         .collect();
     let mut states = Vec::new();
     let mut trans = Vec::new();
@@ -108,7 +117,12 @@ pub fn phmm_forward(
             states.push(StateParams {
                 w: [row(0), row(1), row(2)],
                 l0: [l[0] as f32, l[1] as f32, l[2] as f32, l[3] as f32],
-                l1: [l[4] as f32, l[5] as f32, m.ln_norm(j) as f32, f32_or_neg(m.ln_init(j))],
+                l1: [
+                    l[4] as f32,
+                    l[5] as f32,
+                    m.ln_norm(j) as f32,
+                    f32_or_neg(m.ln_init(j)),
+                ],
             });
             for d in 0..=m.band() {
                 trans.push(f32_or_neg(m.ln_trans(j, d)));

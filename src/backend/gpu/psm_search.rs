@@ -57,7 +57,9 @@ struct PassParams {
 /// Rank of every mask (`ranks[mask]`, higher = better, equal scores share a rank) and the
 /// distinct scores in ascending order (`scores[rank]`), all from `Psm::score_mask`.
 pub fn rank_table(psm: &Psm) -> (Vec<u32>, Vec<f64>) {
-    let all: Vec<f64> = (0..1u64 << psm.states()).map(|m| psm.score_mask(m)).collect();
+    let all: Vec<f64> = (0..1u64 << psm.states())
+        .map(|m| psm.score_mask(m))
+        .collect();
     let mut distinct = all.clone();
     distinct.sort_by(f64::total_cmp);
     distinct.dedup_by(|a, b| a.total_cmp(b).is_eq());
@@ -153,7 +155,10 @@ pub fn psm_search_with_budget(
             results[job.spec_index] = Some(top.into_sorted());
         }
     }
-    Ok((results.into_iter().map(Option::unwrap_or_default).collect(), phases))
+    Ok((
+        results.into_iter().map(Option::unwrap_or_default).collect(),
+        phases,
+    ))
 }
 
 fn run(
@@ -180,7 +185,11 @@ fn run(
     let slot_bytes = (k_stride * 8) as u64;
     let budget = (out_budget.min(gpu.max_binding()) / slot_bytes).max(1) as usize;
     let passes = split_grid(grid, budget);
-    let out_tiles = passes.iter().map(|p| p.1.iter().product::<usize>()).max().unwrap_or(1);
+    let out_tiles = passes
+        .iter()
+        .map(|p| p.1.iter().product::<usize>())
+        .max()
+        .unwrap_or(1);
 
     gpu.scoped("psm search", || {
         let t_up = Instant::now();
@@ -263,7 +272,10 @@ fn run(
                         break; // empty slots come last
                     }
                     let score = *scores.get(rank1 as usize - 1).ok_or_else(|| {
-                        Error::Gpu(format!("the PSM kernel returned rank {} out of range", rank1 - 1))
+                        Error::Gpu(format!(
+                            "the PSM kernel returned rank {} out of range",
+                            rank1 - 1
+                        ))
                     })?;
                     let start = tile_start + (code >> 16) as usize;
                     let len = chunk_len0 + (code & 0xffff) as usize;
@@ -287,7 +299,11 @@ fn entry(binding: u32, buf: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
 /// dimension: (origin, size) per dispatch, x fastest.
 fn split_grid(grid: [usize; 3], budget: usize) -> Vec<([usize; 3], [usize; 3])> {
     let nx = grid[0].min(MAX_GROUPS).min(budget).max(1);
-    let ny = if nx < grid[0] { 1 } else { grid[1].min(MAX_GROUPS).min(budget / nx).max(1) };
+    let ny = if nx < grid[0] {
+        1
+    } else {
+        grid[1].min(MAX_GROUPS).min(budget / nx).max(1)
+    };
     let nz = if ny < grid[1] || nx < grid[0] {
         1
     } else {
@@ -299,7 +315,11 @@ fn split_grid(grid: [usize; 3], budget: usize) -> Vec<([usize; 3], [usize; 3])> 
             for x0 in (0..grid[0]).step_by(nx) {
                 out.push((
                     [x0, y0, z0],
-                    [nx.min(grid[0] - x0), ny.min(grid[1] - y0), nz.min(grid[2] - z0)],
+                    [
+                        nx.min(grid[0] - x0),
+                        ny.min(grid[1] - y0),
+                        nz.min(grid[2] - z0),
+                    ],
                 ));
             }
         }
@@ -342,7 +362,10 @@ mod tests {
         let psm = crate::testkit::psm(6, 3);
         let (ranks, scores) = rank_table(&psm);
         for m in 0..64u64 {
-            assert_eq!(scores[ranks[m as usize] as usize].to_bits(), psm.score_mask(m).to_bits());
+            assert_eq!(
+                scores[ranks[m as usize] as usize].to_bits(),
+                psm.score_mask(m).to_bits()
+            );
         }
         // Equal p in every bin: scores depend on the event count only.
         let flat = Psm::new(0.01, vec![0.3; 4]).unwrap_or_else(|e| panic!("{e}"));
