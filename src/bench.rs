@@ -123,6 +123,9 @@ fn phmm_cases(size: BenchSize) -> Vec<usize> {
 
 /// The GPU `kind` asks for: `None` for `cpu` (and for `auto` without a hardware adapter).
 pub fn gpu_for(kind: BackendKind) -> Result<Option<Gpu>> {
+    if kind != BackendKind::Cpu {
+        crate::backend::quiet_mesa();
+    }
     match kind {
         BackendKind::Cpu => Ok(None),
         BackendKind::Gpu => Gpu::new(GpuRequest::Hardware).map(Some),

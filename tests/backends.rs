@@ -373,3 +373,28 @@ fn phmm_ragged_windows(b: &dyn Backend) {
         .unwrap_or_else(|e| panic!("{e}"))
         .is_empty());
 }
+
+/// T = 10^6 with lengths up to 5,000 (thousands of start tiles): slow on lavapipe in the CPU
+/// oracle's debug build, so run it on demand:
+/// `cargo test --release --test backends -- --ignored million`.
+#[test]
+#[ignore]
+fn gpu_million_samples() {
+    let Some(g) = gpu() else {
+        eprintln!("skipped: no GPU adapter");
+        return;
+    };
+    let ev = testkit::events(1_000_000, 0.03, 41);
+    let psms = [testkit::psm(10, 42), testkit::psm(15, 43)];
+    let specs = [
+        spec(&psms[0], 4_990, 5_000, 30),
+        spec(&psms[1], 20, 24, 256),
+    ];
+    let got = g.psm_search(&ev, &specs).unwrap_or_else(|e| panic!("{e}"));
+    let want = Cpu
+        .psm_search(&ev, &specs)
+        .unwrap_or_else(|e| panic!("{e}"));
+    for (gv, wv) in got.iter().zip(&want) {
+        assert_eq!(key(gv), key(wv), "T = 10^6");
+    }
+}

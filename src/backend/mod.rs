@@ -48,7 +48,15 @@ pub enum BackendKind {
 }
 
 /// Build the backend of `kind`. GPU failures are `Error::Gpu`.
+///
+/// Mesa's software Vulkan driver prints `XDG_RUNTIME_DIR is invalid or not set` whenever an
+/// instance enumerates it, which would break `auto`'s silence on machines without a GPU; so
+/// for the GPU kinds an unset `XDG_RUNTIME_DIR` is pointed at the temp directory first. Call
+/// this before starting threads that read the environment (the CLI does so at start-up).
 pub fn select(kind: BackendKind) -> Result<Box<dyn Backend>> {
+    if kind != BackendKind::Cpu {
+        quiet_mesa();
+    }
     Ok(match kind {
         BackendKind::Cpu => Box::new(cpu::Cpu),
         BackendKind::Gpu => Box::new(gpu::Gpu::new(gpu::GpuRequest::Hardware)?),
@@ -58,6 +66,13 @@ pub fn select(kind: BackendKind) -> Result<Box<dyn Backend>> {
             Err(_) => Box::new(cpu::Cpu),
         },
     })
+}
+
+/// Point an unset `XDG_RUNTIME_DIR` at the temp directory (see [`select`]).
+pub fn quiet_mesa() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
 }
 
 /// `auto` with a GPU: requests the GPU cannot serve (`Error::Gpu`, e.g. Ns > 16 or more PHMM
