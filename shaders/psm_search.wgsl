@@ -186,8 +186,10 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) l
         count_u = atomicLoad(&wg_count);
     }
     let n = workgroupUniformLoad(&count_u);
-    let size = pow2_at_least(max(n, pass_.k_stride));
-    bitonic(n, size, lid);
+    // Only the filled prefix needs sorting; slots from min(n, k) on are written empty.
+    if (n > 1u) {
+        bitonic(n, pow2_at_least(n), lid);
+    }
     let base = ((wg.z * pass_.ny + wg.y) * pass_.nx + wg.x) * pass_.k_stride;
     for (var i = lid; i < pass_.k_stride; i += WG) {
         var e = vec2<u32>(0u, EMPTY_LO);
