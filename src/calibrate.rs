@@ -157,7 +157,9 @@ fn tune_decode_offset(
                     .collect();
                 let mut truth = vec![false; t];
                 for run in &samples[i][r].truth {
-                    truth[run.start..=run.end].iter_mut().for_each(|v| *v = true);
+                    truth[run.start..=run.end]
+                        .iter_mut()
+                        .for_each(|v| *v = true);
                 }
                 total += crate::evaluate::score_detections(&truth, &det).1;
                 count += 1;

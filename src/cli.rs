@@ -2,8 +2,7 @@
 //! table or (with `--json`) one JSON document on stdout. Any error is one line on stderr and
 //! exit code 2; output files are written atomically, so a failure leaves none behind.
 
-use crate::backend::cpu::Cpu;
-use crate::backend::Backend;
+use crate::backend::{self, Backend, BackendKind};
 use crate::dataset;
 use crate::error::{Error, Result};
 use crate::evaluate::{self, EvalConfig};
@@ -84,6 +83,9 @@ pub enum Command {
         recordings: Option<PathBuf>,
         #[command(flatten)]
         params: TrainArgs,
+        /// Compute backend of the calibration (pools on held-out recordings).
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
         #[arg(long)]
         json: bool,
     },
@@ -112,6 +114,9 @@ pub enum Command {
         min_len: Option<usize>,
         #[arg(long = "max-len")]
         max_len: Option<usize>,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
         #[arg(long)]
         json: bool,
     },
@@ -137,6 +142,9 @@ pub enum Command {
         /// Decode the whole observation as task TASK's actions in their trained order.
         #[arg(long)]
         task: Option<String>,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
         #[arg(long)]
         json: bool,
     },
@@ -157,6 +165,18 @@ pub enum Command {
         mode: evaluate::Mode,
         #[command(flatten)]
         params: TrainArgs,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Throughput of PSM search and PHMM forward: the chosen backend against the CPU.
+    Bench {
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
+        #[arg(long, value_enum, default_value_t = crate::bench::BenchSize::Small)]
+        size: crate::bench::BenchSize,
         #[arg(long)]
         json: bool,
     },
@@ -221,7 +241,14 @@ fn check_top(k: usize) -> Result<()> {
 }
 
 pub fn run(cmd: Command) -> Result<()> {
-    let backend = Cpu;
+    let kind = match &cmd {
+        Command::Search { backend, .. }
+        | Command::Train { backend, .. }
+        | Command::Extract { backend, .. }
+        | Command::Evaluate { backend, .. } => *backend,
+        _ => BackendKind::Cpu,
+    };
+    let backend = backend::select(kind)?;
     match cmd {
         Command::Synth { seed, out, force } => {
             let files = crate::synth::files(seed);
@@ -241,7 +268,9 @@ pub fn run(cmd: Command) -> Result<()> {
             recordings,
             params,
             json,
+            ..
         } => cmd_train(
+            &*backend,
             &dataset,
             &out,
             task.as_deref(),
@@ -263,6 +292,7 @@ pub fn run(cmd: Command) -> Result<()> {
             min_len,
             max_len,
             json,
+            ..
         } => cmd_search(&backend, &model, &recording, top, min_len, max_len, json),
         Command::Extract {
             models,
@@ -273,13 +303,14 @@ pub fn run(cmd: Command) -> Result<()> {
             all,
             task,
             json,
+            ..
         } => {
             let how = match (all, task) {
                 (true, _) => How::All,
                 (false, Some(t)) => How::Task(t),
                 (false, None) => How::Best(mode),
             };
-            cmd_extract(&backend, &models, &recording, top, ranking, how, json)
+            cmd_extract(&*backend, &models, &recording, top, ranking, how, json)
         }
         Command::Evaluate {
             dataset,
@@ -289,7 +320,13 @@ pub fn run(cmd: Command) -> Result<()> {
             mode,
             params,
             json,
-        } => cmd_evaluate(&backend, &dataset, seed, top, ranking, mode, &params, json),
+            ..
+        } => cmd_evaluate(&*backend, &dataset, seed, top, ranking, mode, &params, json),
+        Command::Bench {
+            backend,
+            size,
+            json,
+        } => cmd_bench(backend, size, json),
     }
 }
 
@@ -322,6 +359,7 @@ fn read_recording_list(path: &Path) -> Result<Vec<(String, String, u64)>> {
 }
 
 fn cmd_train(
+    backend: &dyn Backend,
     root: &Path,
     out: &Path,
     only_task: Option<&str>,
@@ -365,7 +403,7 @@ fn cmd_train(
         }
         let mut warnings = Vec::new();
         let (ms, _) = crate::calibrate::train_calibrated(
-            &Cpu,
+            backend,
             task,
             &idx,
             &cfg,
@@ -500,7 +538,11 @@ enum How {
     Task(String),
 }
 
-fn feature_row(m: &ActionModel, f: &crate::pool::Features, score: Option<f64>) -> serde_json::Value {
+fn feature_row(
+    m: &ActionModel,
+    f: &crate::pool::Features,
+    score: Option<f64>,
+) -> serde_json::Value {
     let mut v = json!({"task": m.task, "action": m.action, "start": f.start, "end": f.end,
         "psm_score": f.psm, "phmm_score": f.phmm_raw, "phmm_mean": f.phmm_mean});
     if let Some(s) = score {
@@ -680,7 +722,9 @@ fn print_report(r: &evaluate::Report) {
     println!("{head}");
     let mut paper = format!("{:<14}", "paper (Eq.18)");
     for t in &r.tasks {
-        let p = t.paper_accuracy.map_or("-".to_string(), |p| format!("{p:.2}"));
+        let p = t
+            .paper_accuracy
+            .map_or("-".to_string(), |p| format!("{p:.2}"));
         paper.push_str(&format!(" {p:>13}"));
     }
     let known: Vec<f64> = r.tasks.iter().filter_map(|t| t.paper_accuracy).collect();
@@ -697,7 +741,10 @@ fn print_report(r: &evaluate::Report) {
             let m = &t.methods[i].1;
             line.push_str(&format!(" {:>6.3}/{:.3}", m.accuracy, m.mean_iou));
         }
-        line.push_str(&format!(" {:>6.3}/{:.3}", overall.accuracy, overall.mean_iou));
+        line.push_str(&format!(
+            " {:>6.3}/{:.3}",
+            overall.accuracy, overall.mean_iou
+        ));
         println!("{line}");
     }
     println!();
@@ -719,4 +766,23 @@ fn print_report(r: &evaluate::Report) {
             println!("{name:<14} {what}");
         }
     }
+}
+
+fn cmd_bench(kind: BackendKind, size: crate::bench::BenchSize, json: bool) -> Result<()> {
+    let gpu = crate::bench::gpu_for(kind)?;
+    let mut targets = vec![crate::bench::Target::Cpu];
+    if let Some(g) = &gpu {
+        targets.push(crate::bench::Target::Gpu(g));
+    }
+    let opts = crate::bench::BenchOptions {
+        size,
+        ..Default::default()
+    };
+    let report = crate::bench::bench(&targets, &opts)?;
+    if json {
+        print_json(&serde_json::to_value(&report).unwrap_or_default());
+    } else {
+        print!("{}", report.table());
+    }
+    Ok(())
 }

@@ -119,7 +119,11 @@ pub fn fit_weights(samples: &[Sample], model: &ActionModel, seed: u64) -> (Weigh
                     2 => &mut w.psm,
                     _ => &mut w.duration,
                 };
-                *c = if f == 0.0 { 0.0 } else { (*c * f).max(1e-3 * f) };
+                *c = if f == 0.0 {
+                    0.0
+                } else {
+                    (*c * f).max(1e-3 * f)
+                };
                 consider(w, &mut best);
             }
         }
@@ -135,7 +139,8 @@ pub fn occurrences(
     threshold: f64,
     limit: usize,
 ) -> Vec<(Features, f64)> {
-    let mut ranked: Vec<(Features, f64)> = pool.iter().map(|f| (*f, combined(w, f, model))).collect();
+    let mut ranked: Vec<(Features, f64)> =
+        pool.iter().map(|f| (*f, combined(w, f, model))).collect();
     ranked.sort_by(|a, b| {
         b.1.total_cmp(&a.1)
             .then(a.0.start.cmp(&b.0.start))
@@ -222,7 +227,10 @@ pub fn fit_threshold(samples: &[Sample], w: &Weights, model: &ActionModel) -> (f
     }
     if !best.0.is_finite() {
         let tau = lowest_true.unwrap_or(0.0);
-        return (tau, format!("no held-out detections; lowest held-out true occurrence {tau:.4}"));
+        return (
+            tau,
+            format!("no held-out detections; lowest held-out true occurrence {tau:.4}"),
+        );
     }
     let rule = format!(
         "max F1 of extract --all on held-out training recordings (F1 {:.3}); Section 2.3's lowest held-out true occurrence: {}",
@@ -238,9 +246,12 @@ pub fn fit_logit(samples: &[Sample], w: &Weights, model: &ActionModel) -> [f64; 
     let data: Vec<(f64, f64)> = samples
         .iter()
         .flat_map(|s| {
-            s.pool
-                .iter()
-                .map(|f| (combined(w, f, model), (best_iou(f, &s.truth) >= HIT_IOU) as u8 as f64))
+            s.pool.iter().map(|f| {
+                (
+                    combined(w, f, model),
+                    (best_iou(f, &s.truth) >= HIT_IOU) as u8 as f64,
+                )
+            })
         })
         .collect();
     let positives = data.iter().filter(|d| d.1 > 0.0).count();
@@ -250,7 +261,9 @@ pub fn fit_logit(samples: &[Sample], w: &Weights, model: &ActionModel) -> [f64; 
     // Standardise for a well-conditioned Newton step.
     let n = data.len() as f64;
     let mu = data.iter().map(|d| d.0).sum::<f64>() / n;
-    let sd = (data.iter().map(|d| (d.0 - mu).powi(2)).sum::<f64>() / n).sqrt().max(1e-12);
+    let sd = (data.iter().map(|d| (d.0 - mu).powi(2)).sum::<f64>() / n)
+        .sqrt()
+        .max(1e-12);
     let (mut a, mut b) = (0.0f64, 0.0f64);
     for _ in 0..50 {
         let (mut ga, mut gb, mut haa, mut hab, mut hbb) = (0.0, 0.0, 1e-3, 0.0, 1e-3);
@@ -295,7 +308,10 @@ mod tests {
         let truth = [Run { start: 10, end: 19 }, Run { start: 40, end: 49 }];
         // [12, 21]: IoU 8/12 hit; [10, 19] again: truth already used -> false alarm;
         // [60, 70]: false alarm; second truth missed.
-        assert_eq!(match_detections(&[(12, 21), (10, 19), (60, 70)], &truth), (1, 2, 1));
+        assert_eq!(
+            match_detections(&[(12, 21), (10, 19), (60, 70)], &truth),
+            (1, 2, 1)
+        );
         assert_eq!(match_detections(&[], &truth), (0, 0, 2));
     }
 }

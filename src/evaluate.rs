@@ -8,14 +8,14 @@
 //! high when actions are short), so we also report the IoU of extracted vs true samples.
 
 use crate::backend::Backend;
-use crate::dataset::Task;
-use crate::error::{Error, Result};
 use crate::calibrate::train_calibrated;
 use crate::combine::match_detections;
+use crate::dataset::Task;
+use crate::error::{Error, Result};
 use crate::extract::{extract, modes, pick, ExtractOptions, Ranking};
+use crate::model::ActionModel;
 use crate::pool::PoolConfig;
 use crate::recording::{Recording, Run};
-use crate::model::ActionModel;
 use crate::rng::Rng;
 use crate::train::{train_task, TrainConfig};
 use serde::Serialize;
@@ -101,13 +101,31 @@ pub enum Mode {
 
 /// Methods in report order, with a one-line description.
 pub const METHODS: [(&str, &str); 8] = [
-    ("paper_raw", "the paper's protocol: K best PSM windows, best raw PHMM log-likelihood"),
-    ("paper_mean", "the same K windows, best mean PHMM log-likelihood per sample"),
+    (
+        "paper_raw",
+        "the paper's protocol: K best PSM windows, best raw PHMM log-likelihood",
+    ),
+    (
+        "paper_mean",
+        "the same K windows, best mean PHMM log-likelihood per sample",
+    ),
     ("psm_only", "the best PSM window"),
-    ("diverse", "NMS-diverse PSM pool, best raw PHMM log-likelihood"),
-    ("combined", "PSM + PHMM-grid pool, refined, best calibrated combined score"),
-    ("all", "every non-overlapping occurrence above the calibrated threshold"),
-    ("decode", "task decoding: best ordered segmentation of the whole observation"),
+    (
+        "diverse",
+        "NMS-diverse PSM pool, best raw PHMM log-likelihood",
+    ),
+    (
+        "combined",
+        "PSM + PHMM-grid pool, refined, best calibrated combined score",
+    ),
+    (
+        "all",
+        "every non-overlapping occurrence above the calibrated threshold",
+    ),
+    (
+        "decode",
+        "task decoding: best ordered segmentation of the whole observation",
+    ),
     ("label_nothing", "the trivial baseline"),
 ];
 
@@ -216,15 +234,24 @@ fn detect(
         out[2][m] = seg((!r.candidates.is_empty()).then_some(0));
     }
     if cfg.mode == Mode::Full {
-        for (m, d) in modes::diverse(backend, rec, &refs, &cfg.pool)?.iter().enumerate() {
+        for (m, d) in modes::diverse(backend, rec, &refs, &cfg.pool)?
+            .iter()
+            .enumerate()
+        {
             out[3][m] = d.iter().map(|f| (f.start, f.end)).collect();
         }
         let pools = modes::pools(backend, rec, &refs, &cfg.pool)?;
         for (m, d) in modes::best(&pools, &refs).iter().enumerate() {
-            out[4][m] = d.iter().map(|d| (d.features.start, d.features.end)).collect();
+            out[4][m] = d
+                .iter()
+                .map(|d| (d.features.start, d.features.end))
+                .collect();
         }
         for (m, ds) in modes::all(&pools, &refs).iter().enumerate() {
-            out[5][m] = ds.iter().map(|d| (d.features.start, d.features.end)).collect();
+            out[5][m] = ds
+                .iter()
+                .map(|d| (d.features.start, d.features.end))
+                .collect();
         }
         for (m, d) in modes::task(&pools, &refs, rec.len()) {
             out[6][m].push((d.features.start, d.features.end));

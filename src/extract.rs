@@ -170,7 +170,9 @@ pub mod modes {
     pub const MAX_OCCURRENCES: usize = 64;
 
     pub fn weights(m: &ActionModel) -> Weights {
-        m.calibration.as_ref().map_or(DEFAULT_WEIGHTS, |c| c.weights)
+        m.calibration
+            .as_ref()
+            .map_or(DEFAULT_WEIGHTS, |c| c.weights)
     }
 
     pub fn threshold(m: &ActionModel) -> f64 {

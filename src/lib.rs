@@ -8,9 +8,10 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod backend;
+pub mod bench;
 pub mod calibrate;
-pub mod combine;
 pub mod cli;
+pub mod combine;
 pub mod dataset;
 pub mod decode;
 pub mod error;

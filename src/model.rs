@@ -250,7 +250,10 @@ impl ModelFile {
                 c.decode_logit[1],
             ];
             if all.iter().any(|v| !v.is_finite()) {
-                return Err(fail("calibration", "weights and threshold must be finite".into()));
+                return Err(fail(
+                    "calibration",
+                    "weights and threshold must be finite".into(),
+                ));
             }
         }
         Ok(ActionModel {

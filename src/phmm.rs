@@ -283,7 +283,9 @@ impl Phmm {
         }
         match end {
             EndStates::All => log_sum_exp(&alpha[..=hi]),
-            EndStates::Tail if hi >= self.tail_start() => log_sum_exp(&alpha[self.tail_start()..=hi]),
+            EndStates::Tail if hi >= self.tail_start() => {
+                log_sum_exp(&alpha[self.tail_start()..=hi])
+            }
             EndStates::Tail => f64::NEG_INFINITY,
         }
     }

@@ -89,7 +89,9 @@ fn bounds(model: &ActionModel, t: usize) -> Option<(usize, usize)> {
 
 /// Grid step for a model: a fraction of its shortest typical length.
 fn stride(model: &ActionModel, cfg: &PoolConfig) -> usize {
-    ((2 * model.min_len) as f64 * cfg.grid_stride).round().max(1.0) as usize
+    ((2 * model.min_len) as f64 * cfg.grid_stride)
+        .round()
+        .max(1.0) as usize
 }
 
 fn grid(model: &ActionModel, t: usize, cfg: &PoolConfig) -> Vec<(usize, usize)> {
@@ -99,8 +101,14 @@ fn grid(model: &ActionModel, t: usize, cfg: &PoolConfig) -> Vec<(usize, usize)> 
     let n = cfg.grid_lengths.max(1);
     let mut lens: Vec<usize> = (0..n)
         .map(|k| {
-            let f = if n == 1 { 0.5 } else { k as f64 / (n - 1) as f64 };
-            ((lo as f64).ln() + f * ((hi as f64).ln() - (lo as f64).ln())).exp().round() as usize
+            let f = if n == 1 {
+                0.5
+            } else {
+                k as f64 / (n - 1) as f64
+            };
+            ((lo as f64).ln() + f * ((hi as f64).ln() - (lo as f64).ln()))
+                .exp()
+                .round() as usize
         })
         .map(|l| l.clamp(lo, hi))
         .collect();
@@ -193,7 +201,9 @@ pub fn score_windows(
             ws.iter()
                 .map(|&(a, b)| {
                     let len = b - a + 1;
-                    let psm = model.psm.score_mask(mask_from_prefix(&c, a, &bin_offsets(len, ns)));
+                    let psm = model
+                        .psm
+                        .score_mask(mask_from_prefix(&c, a, &bin_offsets(len, ns)));
                     let raw = ll[at];
                     at += 1;
                     Features {

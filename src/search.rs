@@ -172,7 +172,10 @@ pub fn nms(ranked: &[Candidate], max_iou: f64, limit: usize) -> Vec<Candidate> {
         if kept.len() >= limit {
             break;
         }
-        if kept.iter().all(|k| interval_iou(k.start, k.end, c.start, c.end) < max_iou) {
+        if kept
+            .iter()
+            .all(|k| interval_iou(k.start, k.end, c.start, c.end) < max_iou)
+        {
             kept.push(*c);
         }
     }

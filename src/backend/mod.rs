@@ -5,8 +5,9 @@
 //! Each GPU kernel `shaders/<name>.wgsl` has a CPU twin `backend/cpu/<name>.rs`.
 
 pub mod cpu;
+pub mod gpu;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::phmm::Phmm;
 use crate::search::{Candidate, SearchSpec};
 
@@ -58,4 +59,114 @@ pub trait Backend: Send + Sync {
         models: &[&Phmm],
         windows: &[Window],
     ) -> Result<Vec<f64>>;
+}
+
+/// Which backend [`select`] builds (the CLI's `--backend`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendKind {
+    /// The rayon CPU engine (the oracle).
+    Cpu,
+    /// A hardware GPU adapter, or an error if there is none.
+    Gpu,
+    /// A hardware GPU if one exists, else the CPU; silent, `name()` tells which.
+    Auto,
+    /// The software Vulkan/GL adapter (lavapipe/llvmpipe): for tests and machines without a GPU.
+    Software,
+}
+
+/// Build the backend of `kind`. GPU failures are `Error::Gpu`.
+///
+/// Mesa's software Vulkan driver prints `XDG_RUNTIME_DIR is invalid or not set` whenever an
+/// instance enumerates it, which would break `auto`'s silence on machines without a GPU; so
+/// for the GPU kinds an unset `XDG_RUNTIME_DIR` is pointed at the temp directory first. Call
+/// this before starting threads that read the environment (the CLI does so at start-up).
+pub fn select(kind: BackendKind) -> Result<Box<dyn Backend>> {
+    if kind != BackendKind::Cpu {
+        quiet_mesa();
+    }
+    Ok(match kind {
+        BackendKind::Cpu => Box::new(cpu::Cpu),
+        BackendKind::Gpu => Box::new(gpu::Gpu::new(gpu::GpuRequest::Hardware)?),
+        BackendKind::Software => Box::new(gpu::Gpu::new(gpu::GpuRequest::Software)?),
+        BackendKind::Auto => match gpu::Gpu::new(gpu::GpuRequest::Hardware) {
+            Ok(g) => Box::new(CpuFallback(g)),
+            Err(_) => Box::new(cpu::Cpu),
+        },
+    })
+}
+
+/// Point an unset `XDG_RUNTIME_DIR` at the temp directory (see [`select`]).
+pub fn quiet_mesa() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
+}
+
+/// `auto` with a GPU: requests the GPU cannot serve (`Error::Gpu`, e.g. Ns > 16 or more PHMM
+/// states than fit in workgroup memory) run on the CPU instead; results are the same.
+struct CpuFallback(gpu::Gpu);
+
+impl Backend for CpuFallback {
+    fn name(&self) -> String {
+        format!("{} (cpu fallback)", self.0.name())
+    }
+
+    fn psm_search(&self, events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>> {
+        match self.0.psm_search(events, specs) {
+            Err(Error::Gpu(_)) => cpu::Cpu.psm_search(events, specs),
+            r => r,
+        }
+    }
+
+    fn psm_search_tiled(
+        &self,
+        events: &[bool],
+        specs: &[SearchSpec],
+    ) -> Result<Vec<Vec<Candidate>>> {
+        match self.0.psm_search_tiled(events, specs) {
+            Err(Error::Gpu(_)) => cpu::Cpu.psm_search_tiled(events, specs),
+            r => r,
+        }
+    }
+
+    fn phmm_forward(
+        &self,
+        xyz: &[[f64; 3]],
+        models: &[&Phmm],
+        windows: &[Window],
+    ) -> Result<Vec<f64>> {
+        match self.0.phmm_forward(xyz, models, windows) {
+            Err(Error::Gpu(_)) => cpu::Cpu.phmm_forward(xyz, models, windows),
+            r => r,
+        }
+    }
+}
+
+/// So a `Box<dyn Backend>` from [`select`] goes wherever a backend is expected.
+impl<B: Backend + ?Sized> Backend for Box<B> {
+    fn name(&self) -> String {
+        (**self).name()
+    }
+
+    fn psm_search(&self, events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>> {
+        (**self).psm_search(events, specs)
+    }
+
+    fn psm_search_tiled(
+        &self,
+        events: &[bool],
+        specs: &[SearchSpec],
+    ) -> Result<Vec<Vec<Candidate>>> {
+        (**self).psm_search_tiled(events, specs)
+    }
+
+    fn phmm_forward(
+        &self,
+        xyz: &[[f64; 3]],
+        models: &[&Phmm],
+        windows: &[Window],
+    ) -> Result<Vec<f64>> {
+        (**self).phmm_forward(xyz, models, windows)
+    }
 }
