@@ -321,7 +321,18 @@ pub fn run(cmd: Command) -> Result<()> {
             params,
             json,
             ..
-        } => cmd_evaluate(&*backend, &dataset, seed, top, ranking, mode, &params, json),
+        } => {
+            check_top(top)?;
+            let cfg = EvalConfig {
+                seed,
+                train: params.config()?,
+                k: top,
+                ranking,
+                mode,
+                pool: crate::pool::PoolConfig::default(),
+            };
+            cmd_evaluate(&*backend, &dataset, &cfg, json)
+        }
         Command::Bench {
             backend,
             size,
@@ -658,32 +669,14 @@ fn cmd_extract(
     Ok(())
 }
 
-fn cmd_evaluate(
-    backend: &dyn Backend,
-    root: &Path,
-    seed: u64,
-    k: usize,
-    ranking: Ranking,
-    mode: evaluate::Mode,
-    params: &TrainArgs,
-    json: bool,
-) -> Result<()> {
-    check_top(k)?;
-    let cfg = EvalConfig {
-        seed,
-        train: params.config()?,
-        k,
-        ranking,
-        mode,
-        pool: crate::pool::PoolConfig::default(),
-    };
+fn cmd_evaluate(backend: &dyn Backend, root: &Path, cfg: &EvalConfig, json: bool) -> Result<()> {
     let tasks = dataset::load(root, None, &mut warn)?;
     let bar = progress(tasks.len() as u64, "evaluate");
     let mut first = true;
     let report = evaluate::evaluate(
         backend,
         &tasks,
-        &cfg,
+        cfg,
         &mut |w| bar.suspend(|| warn(w)),
         &mut |name| {
             if !first {

@@ -1,9 +1,10 @@
 //! The combined candidate score, its weights and the rejection threshold, fitted by
 //! cross-validation on the training recordings only.
 //!
-//! Score of a window for an action: `w_mean * mean PHMM log-likelihood per sample
-//! + w_raw * raw PHMM log-likelihood / typical length + w_psm * PSM score (Eq. 15)
-//! + w_dur * ln log-normal duration prior` (`pool::combined`). The weights maximise the mean IoU
+//! Score of a window for an action (`pool::combined`): `w_mean` times the mean PHMM
+//! log-likelihood per sample, plus `w_raw` times the raw PHMM log-likelihood over the typical
+//! length, plus `w_psm` times the PSM score (Eq. 15), plus `w_dur` times the ln log-normal
+//! duration prior. The weights maximise the mean IoU
 //! of the best window on held-out training recordings (seeded random search, then coordinate
 //! refinement). The threshold, the score an occurrence must reach, maximises the F1 of
 //! `extract --all` detections (IoU >= 0.5) on the same held-out recordings; Section 2.3's rule

@@ -208,13 +208,16 @@ fn row(truth_mask: &[bool], truth: &[Run], det: &[(usize, usize)]) -> Row {
     (acc, iou, h, fa, mi)
 }
 
+/// `[method][model]` -> detected intervals.
+type Detections = Vec<Vec<Vec<(usize, usize)>>>;
+
 /// Detections per method (indices into `METHODS`) for every model, on one test recording.
 fn detect(
     backend: &dyn Backend,
     rec: &Recording,
     models: &[ActionModel],
     cfg: &EvalConfig,
-) -> Result<Vec<Vec<Vec<(usize, usize)>>>> {
+) -> Result<Detections> {
     let refs: Vec<&ActionModel> = models.iter().collect();
     let n = models.len();
     let mut out = vec![vec![Vec::new(); n]; METHODS.len()];

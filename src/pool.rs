@@ -122,7 +122,7 @@ fn grid(model: &ActionModel, t: usize, cfg: &PoolConfig) -> Vec<(usize, usize)> 
             a += s;
         }
         // The last start, so windows touching the end of the observation exist.
-        if (t - len) % s != 0 {
+        if !(t - len).is_multiple_of(s) {
             out.push((t - len, t - 1));
         }
     }
