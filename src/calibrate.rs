@@ -7,7 +7,7 @@
 use crate::backend::Backend;
 use crate::combine::{self, Sample, DEFAULT_WEIGHTS};
 use crate::dataset::Task;
-use crate::decode::{decode, Segment};
+use crate::decode::{decode, Grammar, Segment};
 use crate::error::Result;
 use crate::model::{ActionModel, Calibration};
 use crate::pool::{coarse_pool, PoolConfig};
@@ -91,13 +91,14 @@ pub fn train_calibrated(
             combine::fit_weights(&samples[i], m, seed ^ i as u64)
         };
         let (threshold, threshold_rule) = combine::fit_threshold(&samples[i], &weights, m);
-        let decode_logit = combine::fit_logit(&samples[i], &weights, m);
+        let decode_value = combine::fit_decode_value(&samples[i], &weights, m, threshold);
         let cal = Calibration {
             order: order.iter().position(|a| a == &m.action).unwrap_or(i),
             weights,
             threshold,
             threshold_rule,
-            decode_logit,
+            decode_value,
+            restart_cost: 0.0,
         };
         m.calibration = Some(cal.clone());
         report.push(ActionCalibration {
@@ -111,8 +112,9 @@ pub fn train_calibrated(
     Ok((models, report))
 }
 
-/// The task's "no action" offset: subtracted from every segment's log-odds, chosen to maximise
-/// the mean IoU of task decoding on the held-out recordings, then folded into each logit.
+/// The task's "no action" offset (subtracted from every segment's value, folded into
+/// `decode_value`) and restart cost, chosen together to maximise the mean IoU of task decoding
+/// on the held-out recordings.
 fn tune_decode_offset(
     models: &mut [ActionModel],
     samples: &[Vec<Sample>],
@@ -128,11 +130,16 @@ fn tune_decode_offset(
     let value = |i: usize, f: &crate::pool::Features, delta: f64| -> f64 {
         let m = &models[i];
         let c = m.calibration.as_ref().expect("calibrated above");
-        c.decode_logit[0] * crate::pool::combined(&c.weights, f, m) + c.decode_logit[1] - delta
+        c.decode_value[0] * crate::pool::combined(&c.weights, f, m) + c.decode_value[1] - delta
     };
-    let mut best = (0.0, f64::NEG_INFINITY);
-    for step in -8..=16 {
+    let mut best = (0.0, 0.0, f64::NEG_INFINITY);
+    let costs = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 64.0];
+    for (step, &restart_cost) in (-8..=16).flat_map(|s| costs.iter().map(move |c| (s, c))) {
         let delta = step as f64 * 0.5;
+        let grammar = Grammar {
+            repeat: false,
+            restart_cost,
+        };
         let mut total = 0.0;
         let mut count = 0;
         for r in 0..n_rec {
@@ -148,7 +155,7 @@ fn tune_decode_offset(
                     });
                 }
             }
-            let (chain, _) = decode(&segs, t, by_order.len());
+            let (chain, _) = decode(&segs, t, by_order.len(), &grammar);
             for (pos, &i) in by_order.iter().enumerate() {
                 let det: Vec<(usize, usize)> = chain
                     .iter()
@@ -166,13 +173,14 @@ fn tune_decode_offset(
             }
         }
         let mean = total / count.max(1) as f64;
-        if mean > best.1 {
-            best = (delta, mean);
+        if mean > best.2 {
+            best = (delta, restart_cost, mean);
         }
     }
     for (m, r) in models.iter_mut().zip(report.iter_mut()) {
         if let Some(c) = m.calibration.as_mut() {
-            c.decode_logit[1] -= best.0;
+            c.decode_value[1] -= best.0;
+            c.restart_cost = best.1;
             r.calibration = c.clone();
         }
     }

@@ -241,63 +241,40 @@ pub fn fit_threshold(samples: &[Sample], w: &Weights, model: &ActionModel) -> (f
     (best.0, rule)
 }
 
-/// Logistic regression of "window is a true occurrence (IoU >= 0.5)" on the combined score,
-/// by Newton's method with a small ridge: returns (a, b) of the log-odds `a * score + b`.
-pub fn fit_logit(samples: &[Sample], w: &Weights, model: &ActionModel) -> [f64; 2] {
-    let data: Vec<(f64, f64)> = samples
+/// Task decoding's segment value `a * score + b` before the task offset: the score's margin
+/// over the threshold in units of the spread of held-out true occurrences' scores, so the
+/// actions of a task contribute on one scale.
+pub fn fit_decode_value(
+    samples: &[Sample],
+    w: &Weights,
+    model: &ActionModel,
+    tau: f64,
+) -> [f64; 2] {
+    let trues: Vec<f64> = samples
         .iter()
         .flat_map(|s| {
-            s.pool.iter().map(|f| {
-                (
-                    combined(w, f, model),
-                    (best_iou(f, &s.truth) >= HIT_IOU) as u8 as f64,
-                )
+            s.truth.iter().filter_map(|r| {
+                s.pool
+                    .iter()
+                    .filter(|f| interval_iou(f.start, f.end, r.start, r.end) >= HIT_IOU)
+                    .map(|f| combined(w, f, model))
+                    .reduce(f64::max)
             })
         })
         .collect();
-    let positives = data.iter().filter(|d| d.1 > 0.0).count();
-    if data.is_empty() || positives == 0 || positives == data.len() {
-        return [1.0, -threshold_or_zero(samples, w, model)];
-    }
-    // Standardise for a well-conditioned Newton step.
-    let n = data.len() as f64;
-    let mu = data.iter().map(|d| d.0).sum::<f64>() / n;
-    let sd = (data.iter().map(|d| (d.0 - mu).powi(2)).sum::<f64>() / n)
-        .sqrt()
-        .max(1e-12);
-    let (mut a, mut b) = (0.0f64, 0.0f64);
-    for _ in 0..50 {
-        let (mut ga, mut gb, mut haa, mut hab, mut hbb) = (0.0, 0.0, 1e-3, 0.0, 1e-3);
-        for &(x, y) in &data {
-            let z = (x - mu) / sd;
-            let p = 1.0 / (1.0 + (-(a * z + b)).exp());
-            ga += (p - y) * z;
-            gb += p - y;
-            let h = p * (1.0 - p);
-            haa += h * z * z;
-            hab += h * z;
-            hbb += h;
-        }
-        ga += 1e-3 * a;
-        gb += 1e-3 * b;
-        let det = haa * hbb - hab * hab;
-        if det.abs() < 1e-300 {
-            break;
-        }
-        let da = (hbb * ga - hab * gb) / det;
-        let db = (haa * gb - hab * ga) / det;
-        a -= da;
-        b -= db;
-        if da.abs() + db.abs() < 1e-10 {
-            break;
-        }
-    }
-    // Back to raw scores: a z + b = (a / sd) x + (b - a mu / sd).
-    [a / sd, b - a * mu / sd]
-}
-
-fn threshold_or_zero(samples: &[Sample], w: &Weights, model: &ActionModel) -> f64 {
-    fit_threshold(samples, w, model).0
+    let n = trues.len() as f64;
+    let spread = if trues.len() >= 2 {
+        let mean = trues.iter().sum::<f64>() / n;
+        (trues.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else {
+        1.0
+    };
+    let spread = if spread.is_finite() && spread > 1e-6 {
+        spread
+    } else {
+        1.0
+    };
+    [1.0 / spread, -tau / spread]
 }
 
 #[cfg(test)]

@@ -2,8 +2,8 @@
 //!
 //! When the task's action sequence is known (the order seen in training, e.g. grasp -> pour ->
 //! withdraw), the observation is explained as a chain of segments whose actions follow that
-//! order, each action possibly repeated and the whole task possibly performed again
-//! (transitions i -> i, i -> i + 1, last -> first), with gaps of unrelated activity anywhere.
+//! order, the whole task possibly performed again (transitions i -> i + 1 and last -> first;
+//! with `repeat`, also i -> i for actions performed several times in a row), with gaps of unrelated activity anywhere.
 //! A segment of action i is worth its combined score minus the action's rejection threshold
 //! (the score of "no action" over the same samples), gaps are worth 0, and the chain may start
 //! with any action. Dynamic programming over time finds the best chain exactly over the given
@@ -24,14 +24,44 @@ pub struct Segment {
     pub value: f64,
 }
 
-/// Can action `to` follow action `from` in a task of `n` actions?
-fn follows(from: usize, to: usize, n: usize) -> bool {
-    to == from || to == from + 1 || (from + 1 == n && to == 0)
+/// What may follow what.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Grammar {
+    /// An action may follow itself (performed several times in a row).
+    pub repeat: bool,
+    /// Value subtracted when the task starts again after its last action (a second
+    /// instance must be worth more than this to be reported).
+    pub restart_cost: f64,
+}
+
+impl Default for Grammar {
+    fn default() -> Self {
+        Grammar {
+            repeat: false,
+            restart_cost: 0.0,
+        }
+    }
+}
+
+/// Can action `to` follow action `from` in a task of `n` actions, and at what cost?
+fn follows(from: usize, to: usize, n: usize, g: &Grammar) -> Option<f64> {
+    if from + 1 == n && to == 0 {
+        Some(g.restart_cost)
+    } else if to == from + 1 || (g.repeat && to == from) {
+        Some(0.0)
+    } else {
+        None
+    }
 }
 
 /// The best chain (indices into `segments`, in time order) and its total value. `t` is the observation length,
 /// `n_actions` the task's action count.
-pub fn decode(segments: &[Segment], t: usize, n_actions: usize) -> (Vec<usize>, f64) {
+pub fn decode(
+    segments: &[Segment],
+    t: usize,
+    n_actions: usize,
+    grammar: &Grammar,
+) -> (Vec<usize>, f64) {
     if segments.is_empty() || n_actions == 0 || t == 0 {
         return (Vec::new(), 0.0);
     }
@@ -63,8 +93,8 @@ pub fn decode(segments: &[Segment], t: usize, n_actions: usize) -> (Vec<usize>, 
             let mut p = NONE;
             if s.start > 0 {
                 for from in 0..n_actions {
-                    if follows(from, s.action, n_actions) {
-                        let b = best[from][s.start - 1];
+                    if let Some(cost) = follows(from, s.action, n_actions, grammar) {
+                        let b = best[from][s.start - 1] - cost;
                         if b > f64::NEG_INFINITY && b + s.value > v {
                             v = b + s.value;
                             p = arg[from][s.start - 1];
@@ -112,37 +142,56 @@ mod tests {
     }
 
     /// Every ordered, non-overlapping chain, the slow way.
-    fn brute(segments: &[Segment], n: usize) -> f64 {
-        fn go(segments: &[Segment], n: usize, last: Option<usize>, free_from: usize) -> f64 {
+    fn brute(segments: &[Segment], n: usize, g: &Grammar) -> f64 {
+        fn go(
+            segments: &[Segment],
+            n: usize,
+            g: &Grammar,
+            last: Option<usize>,
+            free: usize,
+        ) -> f64 {
             let mut best = 0.0f64;
             for (i, s) in segments.iter().enumerate() {
-                let ok = s.start >= free_from
-                    && last.is_none_or(|l| follows(segments[l].action, s.action, n));
-                if ok {
-                    best = best.max(s.value + go(segments, n, Some(i), s.end + 1));
+                let cost = match last {
+                    None => Some(0.0),
+                    Some(l) => follows(segments[l].action, s.action, n, g),
+                };
+                if let (true, Some(c)) = (s.start >= free, cost) {
+                    best = best.max(s.value - c + go(segments, n, g, Some(i), s.end + 1));
                 }
             }
             best
         }
-        go(segments, n, None, 0)
+        go(segments, n, g, None, 0)
     }
 
     #[test]
     fn order_is_enforced_and_gaps_are_free() {
         // grasp [0,9] +2, pour [12,20] -1, withdraw [22,30] +3: the chain needs the pour.
         let s = [seg(0, 0, 9, 2.0), seg(1, 12, 20, -1.0), seg(2, 22, 30, 3.0)];
-        let (chain, v) = decode(&s, 40, 3);
+        let g = Grammar::default();
+        let (chain, v) = decode(&s, 40, 3, &g);
         assert_eq!(v, 4.0);
         assert_eq!(chain.len(), 3);
         // Without the pour, grasp -> withdraw is not allowed: best is withdraw alone (3).
-        let (chain, v) = decode(&[s[0], s[2]], 40, 3);
+        let (chain, v) = decode(&[s[0], s[2]], 40, 3, &g);
         assert_eq!((chain.len(), v), (1, 3.0));
         // Overlapping segments cannot both be used.
-        let (_, v) = decode(&[seg(0, 0, 10, 1.0), seg(0, 10, 20, 1.0)], 30, 1);
+        let rep = Grammar { repeat: true, ..g };
+        let (_, v) = decode(&[seg(0, 0, 10, 1.0), seg(0, 10, 20, 1.0)], 30, 1, &rep);
         assert_eq!(v, 1.0);
-        // Repetition and wrap-around: grasp, pour, withdraw, grasp.
+        // Wrap-around: grasp, pour, withdraw, grasp; a restart cost can veto it.
         let s2 = [s[0], s[1], s[2], seg(0, 31, 39, 1.0)];
-        assert_eq!(decode(&s2, 40, 3).1, 5.0);
+        assert_eq!(decode(&s2, 40, 3, &g).1, 5.0);
+        let costly = Grammar {
+            restart_cost: 2.0,
+            ..g
+        };
+        assert_eq!(decode(&s2, 40, 3, &costly).1, 4.0);
+        // An action repeated in a row only with `repeat`.
+        let twice = [seg(0, 0, 9, 1.0), seg(0, 10, 19, 1.0)];
+        assert_eq!(decode(&twice, 20, 3, &g).1, 1.0);
+        assert_eq!(decode(&twice, 20, 3, &rep).1, 2.0);
     }
 
     #[test]
@@ -158,14 +207,24 @@ mod tests {
                     seg(rng.below(n as u64) as usize, a, b, rng.range(-2.0, 3.0))
                 })
                 .collect();
-            let (chain, v) = decode(&segs, t, n);
-            assert!((v - brute(&segs, n)).abs() < 1e-9, "{segs:?}");
+            let g = Grammar {
+                repeat: rng.bernoulli(0.5),
+                restart_cost: if rng.bernoulli(0.5) {
+                    0.0
+                } else {
+                    rng.range(0.0, 2.0)
+                },
+            };
+            let (chain, v) = decode(&segs, t, n, &g);
+            assert!((v - brute(&segs, n, &g)).abs() < 1e-9, "{segs:?}");
             let chain: Vec<Segment> = chain.iter().map(|&i| segs[i]).collect();
-            let sum: f64 = chain.iter().map(|s| s.value).sum();
-            assert!((sum - v).abs() < 1e-9);
+            let mut sum: f64 = chain.iter().map(|s| s.value).sum();
             for w in chain.windows(2) {
-                assert!(w[0].end < w[1].start && follows(w[0].action, w[1].action, n));
+                let cost = follows(w[0].action, w[1].action, n, &g);
+                assert!(w[0].end < w[1].start && cost.is_some());
+                sum -= cost.unwrap_or(0.0);
             }
+            assert!((sum - v).abs() < 1e-9);
         }
     }
 }

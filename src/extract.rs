@@ -160,7 +160,7 @@ pub fn pick(candidates: &[Scored], ranking: Ranking) -> Option<usize> {
 pub mod modes {
     use crate::backend::Backend;
     use crate::combine::{self, DEFAULT_WEIGHTS};
-    use crate::decode::{decode, Segment};
+    use crate::decode::{decode, Grammar, Segment};
     use crate::error::Result;
     use crate::model::{ActionModel, Weights};
     use crate::pool::{self, combined, Features, PoolConfig};
@@ -262,11 +262,11 @@ pub mod modes {
         let mut back = Vec::new();
         for (i, (p, m)) in pools.iter().zip(models).enumerate() {
             let w = weights(m);
-            // Log-odds of a true occurrence; uncalibrated models fall back to score - threshold.
+            // Calibrated margin over "no action"; uncalibrated models use score - threshold.
             let [a, b] = m
                 .calibration
                 .as_ref()
-                .map_or([1.0, -threshold(m)], |c| c.decode_logit);
+                .map_or([1.0, -threshold(m)], |c| c.decode_value);
             for f in p {
                 let score = combined(&w, f, m);
                 segs.push(Segment {
@@ -281,7 +281,14 @@ pub mod modes {
                 });
             }
         }
-        let (chain, _) = decode(&segs, t, models.len());
+        let grammar = Grammar {
+            repeat: false,
+            restart_cost: models
+                .iter()
+                .filter_map(|m| m.calibration.as_ref().map(|c| c.restart_cost))
+                .fold(0.0, f64::max),
+        };
+        let (chain, _) = decode(&segs, t, models.len(), &grammar);
         chain.iter().map(|&i| (segs[i].action, back[i])).collect()
     }
 }

@@ -98,10 +98,13 @@ pub struct Calibration {
     pub threshold: f64,
     /// How the threshold was set, for the user.
     pub threshold_rule: String,
-    /// Task decoding's segment value `a * score + b`: the log-odds that a window with this
-    /// combined score is a true occurrence (IoU >= 0.5), fitted on held-out recordings, with
-    /// the task's "no action" offset folded into b.
-    pub decode_logit: [f64; 2],
+    /// Task decoding's segment value `a * score + b`: the margin over the threshold in units
+    /// of the spread of held-out true occurrences' scores, minus the task's "no action" offset
+    /// (tuned on held-out recordings), so a segment is worth adding when positive.
+    pub decode_value: [f64; 2],
+    /// Task decoding's cost of starting the task again after its last action (tuned with the
+    /// offset on held-out recordings; the same for every action of a task).
+    pub restart_cost: f64,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -246,8 +249,9 @@ impl ModelFile {
                 w.psm,
                 w.duration,
                 c.threshold,
-                c.decode_logit[0],
-                c.decode_logit[1],
+                c.decode_value[0],
+                c.decode_value[1],
+                c.restart_cost,
             ];
             if all.iter().any(|v| !v.is_finite()) {
                 return Err(fail(
