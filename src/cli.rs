@@ -43,6 +43,35 @@ pub struct TrainArgs {
     /// PHMM states (reduced automatically for short examples).
     #[arg(long = "phmm-states", default_value_t = 50)]
     pub phmm_states: usize,
+    #[command(flatten)]
+    pub pool: PoolArgs,
+}
+
+/// Candidate pools of the combined extraction (also used by calibration during training).
+#[derive(clap::Args, Debug, Clone)]
+pub struct PoolArgs {
+    /// PSM windows kept after non-maximum suppression.
+    #[arg(long = "pool-size", default_value_t = crate::pool::PoolConfig::default().psm_pool)]
+    pub pool_size: usize,
+    /// NMS overlap limit (IoU) between kept PSM windows.
+    #[arg(long = "nms-iou", default_value_t = crate::pool::PoolConfig::default().nms_iou)]
+    pub nms_iou: f64,
+}
+
+impl PoolArgs {
+    fn config(&self) -> Result<crate::pool::PoolConfig> {
+        if !(self.nms_iou > 0.0 && self.nms_iou <= 1.0) {
+            return Err(Error::usage(format!(
+                "--nms-iou must be in (0, 1], found {}",
+                self.nms_iou
+            )));
+        }
+        Ok(crate::pool::PoolConfig {
+            psm_pool: self.pool_size,
+            nms_iou: self.nms_iou,
+            ..Default::default()
+        })
+    }
 }
 
 impl TrainArgs {
@@ -53,6 +82,7 @@ impl TrainArgs {
             phmm_states: self.phmm_states,
         };
         cfg.check()?;
+        self.pool.config()?;
         Ok(cfg)
     }
 }
@@ -142,6 +172,8 @@ pub enum Command {
         /// Decode the whole observation as task TASK's actions in their trained order.
         #[arg(long)]
         task: Option<String>,
+        #[command(flatten)]
+        pool: PoolArgs,
         /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
         #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
         backend: BackendKind,
@@ -302,6 +334,7 @@ pub fn run(cmd: Command) -> Result<()> {
             mode,
             all,
             task,
+            pool,
             json,
             ..
         } => {
@@ -310,7 +343,12 @@ pub fn run(cmd: Command) -> Result<()> {
                 (false, Some(t)) => How::Task(t),
                 (false, None) => How::Best(mode),
             };
-            cmd_extract(&*backend, &models, &recording, top, ranking, how, json)
+            let opts = ExtractOptions {
+                k: top,
+                ranking,
+                ..Default::default()
+            };
+            cmd_extract(&*backend, &models, &recording, &opts, &pool, how, json)
         }
         Command::Evaluate {
             dataset,
@@ -329,7 +367,7 @@ pub fn run(cmd: Command) -> Result<()> {
                 k: top,
                 ranking,
                 mode,
-                pool: crate::pool::PoolConfig::default(),
+                pool: params.pool.config()?,
             };
             cmd_evaluate(&*backend, &dataset, &cfg, json)
         }
@@ -398,6 +436,7 @@ fn cmd_train(
     }
     let bar = progress(tasks.len() as u64, "train");
     let mut models: Vec<ActionModel> = Vec::new();
+    let mut calibrations = Vec::new();
     for task in &tasks {
         bar.set_message(task.name.clone());
         let idx: Vec<usize> = (0..task.recordings.len())
@@ -413,17 +452,18 @@ fn cmd_train(
             continue;
         }
         let mut warnings = Vec::new();
-        let (ms, _) = crate::calibrate::train_calibrated(
+        let (ms, reports) = crate::calibrate::train_calibrated(
             backend,
             task,
             &idx,
             &cfg,
-            &crate::pool::PoolConfig::default(),
+            &params.pool.config()?,
             DEFAULT_SEED,
             &mut |w| warnings.push(w),
         )?;
         warnings.into_iter().for_each(|w| bar.suspend(|| warn(w)));
         models.extend(ms);
+        calibrations.extend(reports);
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -435,12 +475,15 @@ fn cmd_train(
         crate::fsutil::write_atomic(&out.join(m.rel_path()), m.to_json().as_bytes())?;
     }
     if json {
-        print_json(&json!({"models": models.iter().map(|m| json!({
+        print_json(
+            &json!({"models": models.iter().zip(&calibrations).map(|(m, c)| json!({
             "task": m.task, "action": m.action,
             "path": out.join(m.rel_path()).display().to_string(),
             "psm_states": m.psm.states(), "phmm_states": m.phmm.states(),
             "length": {"min": m.min_len, "max": m.max_len},
-        })).collect::<Vec<_>>()}));
+            "calibration": c,
+        })).collect::<Vec<_>>()}),
+        );
     } else {
         println!(
             "{:<16} {:<10} {:>5} {:>5} {:>12}  path",
@@ -567,13 +610,13 @@ fn cmd_extract(
     backend: &dyn Backend,
     models: &Path,
     recording: &Path,
-    k: usize,
-    ranking: Ranking,
+    opts: &ExtractOptions,
+    pool: &PoolArgs,
     how: How,
     json: bool,
 ) -> Result<()> {
     use crate::extract::modes;
-    check_top(k)?;
+    check_top(opts.k)?;
     let mut models = model::load_all(models)?;
     if let How::Task(t) = &how {
         models.retain(|m| &m.task == t);
@@ -585,15 +628,10 @@ fn cmd_extract(
     let rec = load_recording(recording)?;
     let refs: Vec<&ActionModel> = models.iter().collect();
     let in_rec = |e: Error| Error::usage(format!("{}: {e}", recording.display()));
-    let pool_cfg = crate::pool::PoolConfig::default();
+    let pool_cfg = pool.config()?;
     let actions: Vec<serde_json::Value> = match &how {
         How::Best(ExtractMode::Paper) => {
-            let opts = ExtractOptions {
-                k,
-                ranking,
-                ..Default::default()
-            };
-            let results = extract::extract(backend, &rec, &refs, &opts).map_err(in_rec)?;
+            let results = extract::extract(backend, &rec, &refs, opts).map_err(in_rec)?;
             models
                 .iter()
                 .zip(&results)

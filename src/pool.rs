@@ -3,7 +3,7 @@
 //! The paper's 30 best PSM windows are near-copies of one window, so the PHMM chooses among
 //! almost identical candidates. A pool here is the union of
 //! 1. PSM windows spread over the observation: each tile of `search::TILE_STARTS` starts
-//!    contributes its best few (`Backend::psm_search_tiled`), then greedy non-maximum
+//!    contributes its best windows (`Backend::psm_search_tiled`), then greedy non-maximum
 //!    suppression keeps up to `psm_pool` windows whose pairwise IoU stays below `nms_iou`;
 //! 2. windows proposed by the trajectory model: a strided grid of (start, length) over the
 //!    model's length bounds, all scored by the batched PHMM forward pass;
@@ -23,8 +23,10 @@ use serde::Serialize;
 
 #[derive(Clone, Debug)]
 pub struct PoolConfig {
-    /// Best windows kept per tile of starts by the PSM pass.
-    pub psm_per_tile: usize,
+    /// Oversampling of the PSM pass: each tile of starts keeps its best
+    /// `psm_oversample * psm_pool * TILE_STARTS / T` windows (4..=256), so NMS has enough
+    /// distinct windows to choose `psm_pool` from.
+    pub psm_oversample: usize,
     /// PSM windows kept after non-maximum suppression.
     pub psm_pool: usize,
     /// NMS overlap limit (IoU) for the PSM windows.
@@ -41,7 +43,7 @@ pub struct PoolConfig {
 impl Default for PoolConfig {
     fn default() -> Self {
         PoolConfig {
-            psm_per_tile: 4,
+            psm_oversample: 4,
             psm_pool: 200,
             nms_iou: 0.5,
             grid_stride: 0.1,
@@ -137,6 +139,9 @@ pub fn psm_proposals(
     cfg: &PoolConfig,
 ) -> Result<Vec<Vec<Candidate>>> {
     let t = rec.len();
+    let per_tile = (cfg.psm_oversample * cfg.psm_pool * crate::search::TILE_STARTS)
+        .div_ceil(t.max(1))
+        .clamp(4, 256);
     let specs: Vec<SearchSpec> = models
         .iter()
         .filter_map(|m| {
@@ -144,7 +149,7 @@ pub fn psm_proposals(
                 psm: &m.psm,
                 min_len: lo,
                 max_len: hi,
-                k: cfg.psm_per_tile,
+                k: per_tile,
             })
         })
         .collect();
