@@ -9,20 +9,27 @@
 
 pub mod backend;
 pub mod cli;
+pub mod cli_analysis;
+pub mod compare;
 pub mod dataset;
+pub mod dtw;
 pub mod error;
 pub mod evaluate;
 pub mod extract;
+pub mod figures;
 pub mod fsutil;
 pub mod model;
 pub mod phase;
 pub mod phmm;
 pub mod psm;
+pub mod recognize;
 pub mod recording;
+pub mod report;
 pub mod rng;
 pub mod search;
 pub mod synth;
 pub mod testkit;
 pub mod train;
+pub mod tune;
 
 pub use error::{Error, Result};
