@@ -84,6 +84,10 @@ pub enum Command {
         recordings: Option<PathBuf>,
         #[command(flatten)]
         params: TrainArgs,
+        /// Phase mapping of the PSM: uniform (Eq. 2) or dtw (Section 3.3; search still maps
+        /// windows uniformly, so dtw models are for analysis).
+        #[arg(long, value_enum, default_value_t = crate::recognize::PhaseMode::Uniform)]
+        phase: crate::recognize::PhaseMode,
         #[arg(long)]
         json: bool,
     },
@@ -144,6 +148,70 @@ pub enum Command {
         params: TrainArgs,
         #[arg(long)]
         json: bool,
+    },
+    /// Recognition of presegmented actions by every model (Section 3.2, Figs. 18, 20).
+    Recognize {
+        dataset: PathBuf,
+        #[arg(long, default_value_t = DEFAULT_SEED)]
+        seed: u64,
+        /// PSM likelihood: exact average over all 3/4 subsets (the paper) or leave-one-out.
+        #[arg(long, value_enum, default_value_t = crate::recognize::Protocol::Subsets)]
+        protocol: crate::recognize::Protocol,
+        /// dtw also scores DTW-warped PSMs and compares them with the uniform ones (Sec. 3.3).
+        #[arg(long, value_enum, default_value_t = crate::recognize::PhaseMode::Uniform)]
+        phase: crate::recognize::PhaseMode,
+        /// Only these tasks (repeatable; default all).
+        #[arg(long = "task")]
+        tasks: Vec<String>,
+        #[command(flatten)]
+        params: TrainArgs,
+        /// Sakoe-Chiba band half-width, a fraction of the reference length.
+        #[arg(long, default_value_t = crate::dtw::DEFAULT_BAND)]
+        band: f64,
+        /// Write the matrices (CSV) and recognize.json to DIR.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace OUT if it exists.
+        #[arg(long)]
+        force: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Choose Ns and eps per action by cross-validation and write models trained with them.
+    Tune {
+        dataset: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = DEFAULT_SEED)]
+        seed: u64,
+        #[arg(long, default_value_t = crate::tune::DEFAULT_FOLDS)]
+        folds: usize,
+        /// Only these tasks (repeatable; default all).
+        #[arg(long = "task")]
+        tasks: Vec<String>,
+        #[arg(long = "phmm-states", default_value_t = 50)]
+        phmm_states: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Histogram distances between models' PSMs (Section 3.2.1, Fig. 19).
+    Compare {
+        models: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a self-contained HTML report (figures, evaluation, recognition, models).
+    Report {
+        dataset: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = DEFAULT_SEED)]
+        seed: u64,
+        #[arg(long = "phmm-states", default_value_t = 50)]
+        phmm_states: usize,
+        /// Replace OUT if it exists.
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -225,6 +293,7 @@ pub fn run(cmd: Command) -> Result<()> {
             task,
             recordings,
             params,
+            phase,
             json,
         } => cmd_train(
             &dataset,
@@ -232,6 +301,7 @@ pub fn run(cmd: Command) -> Result<()> {
             task.as_deref(),
             recordings.as_deref(),
             &params,
+            phase,
             json,
         ),
         Command::Score {
@@ -264,6 +334,50 @@ pub fn run(cmd: Command) -> Result<()> {
             params,
             json,
         } => cmd_evaluate(&backend, &dataset, seed, top, ranking, &params, json),
+        Command::Recognize {
+            dataset,
+            seed,
+            protocol,
+            phase,
+            tasks,
+            params,
+            band,
+            out,
+            force,
+            json,
+        } => crate::cli_analysis::cmd_recognize(
+            &dataset,
+            &tasks,
+            &crate::cli_analysis::RecognizeArgs {
+                seed,
+                protocol,
+                phase,
+                states: params.states,
+                epsilon: params.epsilon,
+                phmm_states: params.phmm_states,
+                band,
+            },
+            out.as_deref(),
+            force,
+            json,
+        ),
+        Command::Tune {
+            dataset,
+            out,
+            seed,
+            folds,
+            tasks,
+            phmm_states,
+            json,
+        } => crate::cli_analysis::cmd_tune(&dataset, &out, &tasks, seed, folds, phmm_states, json),
+        Command::Compare { models, json } => crate::cli_analysis::cmd_compare(&models, json),
+        Command::Report {
+            dataset,
+            out,
+            seed,
+            phmm_states,
+            force,
+        } => crate::cli_analysis::cmd_report(&dataset, &out, seed, phmm_states, force),
     }
 }
 
@@ -301,6 +415,7 @@ fn cmd_train(
     only_task: Option<&str>,
     list: Option<&Path>,
     params: &TrainArgs,
+    phase: crate::recognize::PhaseMode,
     json: bool,
 ) -> Result<()> {
     let cfg = params.config()?;
@@ -338,6 +453,7 @@ fn cmd_train(
             continue;
         }
         let (ms, warnings) = train::train_task(task, &idx, &cfg)?;
+        let ms = crate::cli_analysis::apply_phase(task, &idx, ms, phase, &cfg)?;
         warnings.into_iter().for_each(|w| bar.suspend(|| warn(w)));
         models.extend(ms);
         bar.inc(1);

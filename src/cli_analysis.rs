@@ -1,0 +1,423 @@
+//! Handlers of the analysis subcommands (`recognize`, `tune`, `compare`, `report`): kept apart
+//! from `cli.rs` so that file only routes. Same conventions: a table, or one JSON document with
+//! `--json`; errors are one line and exit code 2; outputs are written atomically.
+
+use crate::compare::{self, DISTANCES};
+use crate::dataset::{self, Task};
+use crate::error::{Error, Result};
+use crate::fsutil::{write_atomic, write_dir_atomic};
+use crate::model::{self, ActionModel};
+use crate::recognize::{self, Classification, Corpus, Matrix, PhaseMode, Protocol, Rejection};
+use crate::train::{self, TrainConfig};
+use crate::tune;
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+
+fn warn(msg: String) {
+    eprintln!("{msg}");
+}
+
+fn print_json(v: &Value) {
+    println!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
+}
+
+fn to_value<T: serde::Serialize>(t: &T) -> Value {
+    serde_json::to_value(t).unwrap_or(Value::Null)
+}
+
+/// Load a dataset, keeping only the tasks named (all when empty).
+pub fn load_tasks(root: &Path, only: &[String]) -> Result<Vec<Task>> {
+    let tasks = dataset::load(root, None, &mut warn)?;
+    for t in only {
+        if !tasks.iter().any(|x| &x.name == t) {
+            return Err(Error::input(
+                root.join(t),
+                "task not found or has no recordings",
+            ));
+        }
+    }
+    Ok(tasks
+        .into_iter()
+        .filter(|t| only.is_empty() || only.contains(&t.name))
+        .collect())
+}
+
+/// Settings of `recognize`.
+#[derive(Clone, Debug)]
+pub struct RecognizeArgs {
+    pub seed: u64,
+    pub protocol: Protocol,
+    pub phase: PhaseMode,
+    pub states: usize,
+    pub epsilon: f64,
+    pub phmm_states: usize,
+    pub band: f64,
+}
+
+impl RecognizeArgs {
+    pub fn check(&self) -> Result<()> {
+        TrainConfig {
+            psm_states: self.states,
+            epsilon: self.epsilon,
+            phmm_states: self.phmm_states,
+        }
+        .check()?;
+        if !(self.band > 0.0 && self.band <= 1.0) {
+            return Err(Error::usage(format!(
+                "--band must be in (0, 1], found {}",
+                self.band
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Everything `recognize` computes, as one JSON document plus the matrices.
+pub struct Recognition {
+    pub json: Value,
+    pub psm: Matrix,
+    pub dtw: Option<Matrix>,
+    pub phmm_raw: Matrix,
+    pub phmm_mean: Matrix,
+    pub class_task: Vec<usize>,
+}
+
+fn section(m: &Matrix, class_task: &[usize]) -> (Classification, Rejection) {
+    (
+        recognize::classify(m, class_task),
+        recognize::rejection(m, class_task),
+    )
+}
+
+pub fn run_recognition(tasks: &[Task], a: &RecognizeArgs) -> Result<Recognition> {
+    a.check()?;
+    // PHMM needs 2 training examples and 1 held out.
+    let corpus = Corpus::new(tasks, 3)?;
+    let ct = corpus.class_task.clone();
+    let psm = recognize::psm_matrix(
+        &corpus,
+        a.states,
+        a.epsilon,
+        a.protocol,
+        PhaseMode::Uniform,
+        a.band,
+    );
+    let (pc, pr) = section(&psm, &ct);
+    let mut doc = json!({
+        "settings": {"seed": a.seed, "protocol": a.protocol, "phase": a.phase, "states": a.states,
+                     "epsilon": a.epsilon, "phmm_states": a.phmm_states, "band": a.band,
+                     "rejection": "threshold = lowest held-out own-action likelihood; FRR by \
+                      leave-one-out over those scores; FAR with the other tasks' examples"},
+        "models": corpus.class_labels(),
+        "psm": {"phase": "uniform", "protocol": a.protocol, "classification": to_value(&pc),
+                "rejection": to_value(&pr), "matrix": to_value(&psm)},
+    });
+    let mut dtw = None;
+    if a.phase == PhaseMode::Dtw {
+        let m = recognize::psm_matrix(
+            &corpus,
+            a.states,
+            a.epsilon,
+            a.protocol,
+            PhaseMode::Dtw,
+            a.band,
+        );
+        let (dc, dr) = section(&m, &ct);
+        let uni = recognize::full_models(&corpus, a.states, a.epsilon, PhaseMode::Uniform, a.band);
+        let war = recognize::full_models(&corpus, a.states, a.epsilon, PhaseMode::Dtw, a.band);
+        let mut emd = Vec::new();
+        for (c, label) in corpus.class_labels().iter().enumerate() {
+            let d = compare::model_distance(compare::Distance::Emd, &uni[c], &war[c])?;
+            emd.push(json!({"model": label, "emd": d, "uniform_p_event": uni[c],
+                            "warped_p_event": war[c]}));
+        }
+        doc["dtw"] = json!({"phase": "dtw", "protocol": a.protocol, "classification": to_value(&dc),
+                            "rejection": to_value(&dr), "emd_uniform_vs_warped": emd,
+                            "matrix": to_value(&m)});
+        dtw = Some(m);
+    }
+    let ph = recognize::phmm_recognition(&corpus, a.seed, a.phmm_states, &mut warn)?;
+    let (rc, rr) = section(&ph.raw, &ct);
+    let (mc, mr) = section(&ph.mean, &ct);
+    doc["phmm"] = json!({
+        "split": "seeded random 3/4 of each action's examples for training, the rest scored",
+        "phmm_states": ph.phmm_states, "train_examples": ph.train_examples,
+        "raw": {"classification": to_value(&rc), "rejection": to_value(&rr), "matrix": to_value(&ph.raw)},
+        "mean": {"classification": to_value(&mc), "rejection": to_value(&mr), "matrix": to_value(&ph.mean)},
+    });
+    Ok(Recognition {
+        json: doc,
+        psm,
+        dtw,
+        phmm_raw: ph.raw,
+        phmm_mean: ph.mean,
+        class_task: ct,
+    })
+}
+
+fn print_section(name: &str, m: &Matrix, class_task: &[usize]) {
+    let (c, r) = section(m, class_task);
+    println!(
+        "{name}: {} examples x {} models; accuracy {:.3} (argmax over all models), {:.3} (within task); \
+         FRR {:.3}, FAR {:.3} (any other-task model), {:.3} (mean per model)",
+        m.rows.len(),
+        m.columns.len(),
+        c.accuracy,
+        c.within_task_accuracy,
+        r.frr,
+        r.system_far,
+        r.mean_model_far
+    );
+}
+
+fn print_confusion(m: &Matrix, class_task: &[usize]) {
+    let c = recognize::classify(m, class_task);
+    let r = recognize::rejection(m, class_task);
+    println!("  confusion (rows true, columns predicted by index), threshold, FRR, FAR:");
+    let head: Vec<String> = (0..m.columns.len()).map(|j| format!("{j:>3}")).collect();
+    println!("  {:>3} {:<28} {}", "#", "action", head.join(""));
+    for (i, row) in c.confusion.iter().enumerate() {
+        let cells: Vec<String> = row.iter().map(|v| format!("{v:>3}")).collect();
+        let pm = &r.per_model[i];
+        println!(
+            "  {i:>3} {:<28} {}  {:>9.3} {:>5.2} {:>5.2}",
+            m.columns[i],
+            cells.join(""),
+            pm.threshold,
+            pm.frr,
+            pm.far
+        );
+    }
+}
+
+pub fn cmd_recognize(
+    root: &Path,
+    only: &[String],
+    args: &RecognizeArgs,
+    out: Option<&Path>,
+    force: bool,
+    json_out: bool,
+) -> Result<()> {
+    args.check()?;
+    let tasks = load_tasks(root, only)?;
+    let r = run_recognition(&tasks, args)?;
+    if let Some(dir) = out {
+        let mut files = vec![
+            ("psm_matrix.csv".to_string(), r.psm.to_csv()),
+            ("phmm_matrix.csv".to_string(), r.phmm_raw.to_csv()),
+            ("phmm_mean_matrix.csv".to_string(), r.phmm_mean.to_csv()),
+            (
+                "recognize.json".to_string(),
+                serde_json::to_vec_pretty(&r.json).unwrap_or_default(),
+            ),
+        ];
+        if let Some(d) = &r.dtw {
+            files.push(("psm_dtw_matrix.csv".to_string(), d.to_csv()));
+        }
+        write_dir_atomic(dir, &files, force)?;
+    }
+    if json_out {
+        print_json(&r.json);
+        return Ok(());
+    }
+    println!(
+        "Recognition of presegmented actions (Section 3.2), seed {}, protocol {:?}, Ns {}, eps {}",
+        args.seed, args.protocol, args.states, args.epsilon
+    );
+    print_section("psm (uniform phase)", &r.psm, &r.class_task);
+    print_confusion(&r.psm, &r.class_task);
+    if let Some(d) = &r.dtw {
+        print_section("psm (dtw phase)", d, &r.class_task);
+        if let Some(list) = r.json["dtw"]["emd_uniform_vs_warped"].as_array() {
+            for e in list {
+                println!(
+                    "  EMD uniform vs warped {:<28} {:.4}",
+                    e["model"].as_str().unwrap_or(""),
+                    e["emd"].as_f64().unwrap_or(f64::NAN)
+                );
+            }
+        }
+    }
+    print_section("phmm (raw log-likelihood)", &r.phmm_raw, &r.class_task);
+    print_section("phmm (mean per sample)", &r.phmm_mean, &r.class_task);
+    print_confusion(&r.phmm_mean, &r.class_task);
+    if let Some(dir) = out {
+        println!("wrote matrices and recognize.json to {}", dir.display());
+    }
+    Ok(())
+}
+
+/// Models' p_event with labels, for `compare` and the report.
+pub fn distance_matrices(models: &[ActionModel]) -> Result<Value> {
+    let labels: Vec<String> = models
+        .iter()
+        .map(|m| format!("{}/{}", m.task, m.action))
+        .collect();
+    let ps: Vec<&[f64]> = models.iter().map(|m| m.psm.p_event()).collect();
+    let mut doc = json!({"models": labels,
+        "normalisation": "h_i = p_i / sum p; EMD = sum |cumulative difference| / Ns; \
+         chi_squared = 0.5 sum (h-g)^2/(h+g); quadratic_form = sqrt(d^T A d), A_ij = 1 - |i-j|/(Ns-1); \
+         different Ns: both resampled to lcm(Ns) bins"});
+    for d in DISTANCES {
+        doc[d.name()] = to_value(&compare::matrix(d, &ps)?);
+    }
+    Ok(doc)
+}
+
+pub fn cmd_compare(models_path: &Path, json_out: bool) -> Result<()> {
+    let models = model::load_all(models_path)?;
+    let doc = distance_matrices(&models)?;
+    if json_out {
+        print_json(&doc);
+        return Ok(());
+    }
+    let labels: Vec<String> = models
+        .iter()
+        .map(|m| format!("{}/{}", m.task, m.action))
+        .collect();
+    for d in DISTANCES {
+        println!("{} distance (Section 3.2.1):", d.name());
+        let head: Vec<String> = (0..labels.len()).map(|j| format!("{j:>7}")).collect();
+        println!("{:>3} {:<28} {}", "#", "model", head.join(""));
+        if let Some(rows) = doc[d.name()].as_array() {
+            for (i, row) in rows.iter().enumerate() {
+                let cells: Vec<String> = row
+                    .as_array()
+                    .map(|r| {
+                        r.iter()
+                            .map(|v| format!("{:>7.4}", v.as_f64().unwrap_or(f64::NAN)))
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                println!("{i:>3} {:<28} {}", labels[i], cells.join(""));
+            }
+        }
+        println!();
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn cmd_tune(
+    root: &Path,
+    out: &Path,
+    only: &[String],
+    seed: u64,
+    folds: usize,
+    phmm_states: usize,
+    json_out: bool,
+) -> Result<()> {
+    if folds < 2 {
+        return Err(Error::usage(format!(
+            "--folds must be at least 2, found {folds}"
+        )));
+    }
+    TrainConfig {
+        phmm_states,
+        ..Default::default()
+    }
+    .check()?;
+    let tasks = load_tasks(root, only)?;
+    let mut tunings = Vec::new();
+    let mut models = Vec::new();
+    for task in &tasks {
+        let all: Vec<usize> = (0..task.recordings.len()).collect();
+        let t = tune::tune_task(task, &all, seed, folds)?;
+        for c in &t.choices {
+            let cfg = TrainConfig {
+                psm_states: c.states,
+                epsilon: c.epsilon,
+                phmm_states,
+            };
+            let (m, w) = train::train_action(task, &c.action, &all, &cfg)?;
+            w.into_iter().for_each(warn);
+            models.push(m);
+        }
+        tunings.push(t);
+    }
+    let doc = json!({
+        "seed": seed, "folds": folds,
+        "criterion": "held-out within-task classification accuracy (ties: mean held-out own log-likelihood per bin)",
+        "grid": {"states": tune::NS_GRID, "epsilon": tune::EPS_GRID},
+        "defaults": {"states": tune::DEFAULT_NS, "epsilon": tune::DEFAULT_EPS},
+        "tasks": to_value(&tunings),
+    });
+    // Everything tuned and trained: only now write, each file atomically.
+    for m in &models {
+        write_atomic(&out.join(m.rel_path()), m.to_json().as_bytes())?;
+    }
+    write_atomic(
+        &out.join("tune.json"),
+        &serde_json::to_vec_pretty(&doc).unwrap_or_default(),
+    )?;
+    if json_out {
+        print_json(&doc);
+        return Ok(());
+    }
+    println!(
+        "Cross-validated selection of Ns and eps ({folds} folds, seed {seed}); criterion: held-out accuracy"
+    );
+    println!(
+        "{:<16} {:<10} {:>4} {:>7} {:>10} {:>10} {:>10} {:>10}",
+        "task", "action", "Ns", "eps", "acc def", "acc tuned", "ll/bin def", "ll/bin tun"
+    );
+    for t in &tunings {
+        for c in &t.choices {
+            println!(
+                "{:<16} {:<10} {:>4} {:>7} {:>10.3} {:>10.3} {:>10.4} {:>10.4}",
+                t.task,
+                c.action,
+                c.states,
+                c.epsilon,
+                t.default_accuracy,
+                t.tuned_accuracy,
+                t.default_loglik_per_bin,
+                t.tuned_loglik_per_bin
+            );
+        }
+    }
+    println!("wrote {} models to {}", models.len(), out.display());
+    Ok(())
+}
+
+/// `train --phase dtw`: replace each model's PSM by one trained on DTW-warped phases.
+pub fn apply_phase(
+    task: &Task,
+    recordings: &[usize],
+    models: Vec<ActionModel>,
+    phase: PhaseMode,
+    cfg: &TrainConfig,
+) -> Result<Vec<ActionModel>> {
+    if phase == PhaseMode::Uniform {
+        return Ok(models);
+    }
+    models
+        .into_iter()
+        .map(|mut m| {
+            m.psm = crate::dtw::warped_psm(
+                task,
+                &m.action,
+                recordings,
+                cfg.psm_states,
+                cfg.epsilon,
+                crate::dtw::DEFAULT_BAND,
+            )?;
+            Ok(m)
+        })
+        .collect()
+}
+
+pub fn cmd_report(
+    root: &Path,
+    out: &Path,
+    seed: u64,
+    phmm_states: usize,
+    force: bool,
+) -> Result<()> {
+    let tasks = load_tasks(root, &[])?;
+    let files = crate::report::build(&tasks, root, seed, phmm_states, &mut warn)?;
+    write_dir_atomic(out, &files, force)?;
+    let index: PathBuf = out.join("index.html");
+    eprintln!("wrote {} ({} files)", index.display(), files.len());
+    Ok(())
+}

@@ -157,6 +157,61 @@ pub fn medoid(cost: &[Vec<f64>], candidates: &[usize]) -> usize {
     best.1
 }
 
+/// A PSM of one action trained on DTW-warped phases (for `train --phase dtw`): the examples in
+/// `recordings` are aligned to their medoid and Eq. (8)-(10) count the warped occupancy.
+pub fn warped_psm(
+    task: &crate::dataset::Task,
+    action: &str,
+    recordings: &[usize],
+    ns: usize,
+    eps: f64,
+    band: f64,
+) -> crate::Result<crate::psm::Psm> {
+    use rayon::prelude::*;
+    let exs = task.examples(action, recordings);
+    if exs.is_empty() {
+        return Err(crate::Error::usage(format!(
+            "task {:?}, action {action:?}: no training examples",
+            task.name
+        )));
+    }
+    let rec = |e: &crate::dataset::Example| &task.recordings[e.recording].rec;
+    let cen: Vec<Vec<[f64; 3]>> = exs
+        .iter()
+        .map(|e| centred(&rec(e).xyz[e.run.start..=e.run.end]))
+        .collect();
+    let n = cen.len();
+    let rows: Vec<Vec<f64>> = (0..n)
+        .into_par_iter()
+        .map(|a| {
+            (0..n)
+                .map(|b| {
+                    if a == b {
+                        0.0
+                    } else {
+                        align(&cen[a], &cen[b], band).normalised_cost
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let all: Vec<usize> = (0..n).collect();
+    let r = medoid(&rows, &all);
+    let masks: Vec<u64> = (0..n)
+        .into_par_iter()
+        .map(|a| {
+            let e = &exs[a];
+            let al = align(&cen[a], &cen[r], band);
+            warped_mask(&rec(e).event[e.run.start..=e.run.end], &al.path, cen[r].len(), ns)
+        })
+        .collect();
+    let p: Vec<f64> = crate::recognize::bin_counts(&masks, ns)
+        .iter()
+        .map(|&k| (k as f64 / n as f64).clamp(eps, 1.0 - eps))
+        .collect();
+    crate::psm::Psm::new(eps, p).map_err(crate::Error::usage)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
