@@ -202,7 +202,12 @@ pub fn warped_psm(
         .map(|a| {
             let e = &exs[a];
             let al = align(&cen[a], &cen[r], band);
-            warped_mask(&rec(e).event[e.run.start..=e.run.end], &al.path, cen[r].len(), ns)
+            warped_mask(
+                &rec(e).event[e.run.start..=e.run.end],
+                &al.path,
+                cen[r].len(),
+                ns,
+            )
         })
         .collect();
     let p: Vec<f64> = crate::recognize::bin_counts(&masks, ns)

@@ -148,7 +148,11 @@ fn text<DB: DrawingBackend>(
         .map_err(e)
 }
 
-fn legend<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, names: &[String], at: (i32, i32)) -> R {
+fn legend<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    names: &[String],
+    at: (i32, i32),
+) -> R {
     let mut x = at.0;
     for (k, n) in names.iter().enumerate() {
         root.draw(&Rectangle::new(
@@ -194,7 +198,14 @@ fn draw<DB: DrawingBackend>(plot: &Plot, root: &DrawingArea<DB, Shift>) -> R {
                     .x_desc("phase bin")
                     .y_desc("P(event)")
                     .x_labels(ns.min(10))
-                    .x_label_formatter(&|v| format!("{}", (*v as usize) + 1))
+                    .x_label_formatter(&|v| {
+                        let i = *v as usize;
+                        if i < ns {
+                            format!("{}", i + 1)
+                        } else {
+                            String::new()
+                        }
+                    })
                     .draw()
                     .map_err(e)?;
                 chart
@@ -360,12 +371,20 @@ fn draw<DB: DrawingBackend>(plot: &Plot, root: &DrawingArea<DB, Shift>) -> R {
             for d in 0..3 {
                 chart
                     .draw_series(std::iter::once(PathElement::new(
-                        t.iter().zip(xyz).map(|(&x, p)| (x, p[d])).collect::<Vec<_>>(),
+                        t.iter()
+                            .zip(xyz)
+                            .map(|(&x, p)| (x, p[d]))
+                            .collect::<Vec<_>>(),
                         axis_colour[d].stroke_width(1),
                     )))
                     .map_err(e)?;
             }
-            let band = |row: f64| (lo - (0.12 + 0.15 * row) * span, lo - (0.02 + 0.15 * row) * span);
+            let band = |row: f64| {
+                (
+                    lo - (0.12 + 0.15 * row) * span,
+                    lo - (0.02 + 0.15 * row) * span,
+                )
+            };
             for (row, segs) in [(0.0, truth), (1.0, extracted)] {
                 let (ya, yb) = band(row);
                 chart
@@ -425,7 +444,10 @@ fn draw<DB: DrawingBackend>(plot: &Plot, root: &DrawingArea<DB, Shift>) -> R {
                 for (c, &v) in row.iter().enumerate() {
                     let x0 = left + c as i32 * cw;
                     root.draw(&Rectangle::new(
-                        [(x0, ry(r as f64)), (x0 + cw, ry(r as f64 + 1.0).max(ry(r as f64) + 1))],
+                        [
+                            (x0, ry(r as f64)),
+                            (x0 + cw, ry(r as f64 + 1.0).max(ry(r as f64) + 1)),
+                        ],
                         colour(scale(v)).filled(),
                     ))
                     .map_err(e)?;
@@ -641,7 +663,10 @@ mod tests {
 
     #[test]
     fn robust_range_ignores_the_lowest_tail() {
-        let v = vec![vec![-1000.0, -1.0, -2.0, -3.0], vec![-4.0, f64::NEG_INFINITY, -5.0, -6.0]];
+        let v = vec![
+            vec![-1000.0, -1.0, -2.0, -3.0],
+            vec![-4.0, f64::NEG_INFINITY, -5.0, -6.0],
+        ];
         let (lo, hi) = robust_range(&v, 0.2);
         assert_eq!(hi, -1.0);
         assert!(lo > -1000.0);

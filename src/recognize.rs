@@ -552,7 +552,13 @@ pub fn bin_counts(masks: &[u64], ns: usize) -> Vec<usize> {
 
 /// Clamped event probabilities of a PSM trained on all examples of each class under a phase
 /// mapping (the reference is the medoid of all examples in DTW mode).
-pub fn full_models(corpus: &Corpus, ns: usize, eps: f64, mode: PhaseMode, band: f64) -> Vec<Vec<f64>> {
+pub fn full_models(
+    corpus: &Corpus,
+    ns: usize,
+    eps: f64,
+    mode: PhaseMode,
+    band: f64,
+) -> Vec<Vec<f64>> {
     let mut ph = Phases::new(corpus, ns, mode, band);
     (0..corpus.classes.len())
         .map(|c| {
@@ -712,8 +718,7 @@ mod tests {
         for n in 2..=9usize {
             for eps in [0.01, 0.1] {
                 let masks: Vec<u64> = (0..n).map(|_| rng.below(1 << ns)).collect();
-                let events: Vec<Vec<bool>> =
-                    masks.iter().map(|&m| events_for(m, ns, 23)).collect();
+                let events: Vec<Vec<bool>> = masks.iter().map(|&m| events_for(m, ns, 23)).collect();
                 for m in 1..=n {
                     let obs = rng.below(1 << ns);
                     let subs = subsets(n, m);
@@ -789,7 +794,10 @@ mod tests {
         assert_eq!((a.unknown_examples, a.false_accepts), (2, 1));
         // Model c: own -1, -3 -> threshold -3; unknown rows 0..4: -2, -1, -9, -0.5 -> 3 accepted.
         let cm = &r.per_model[2];
-        assert_eq!((cm.threshold, cm.false_accepts, cm.unknown_examples), (-3.0, 3, 4));
+        assert_eq!(
+            (cm.threshold, cm.false_accepts, cm.unknown_examples),
+            (-3.0, 3, 4)
+        );
         // FRR pooled: a 1, b (-1,-2: -2 rejected) 1, c (-1,-3) 1 of 6.
         assert!((r.frr - 0.5).abs() < 1e-12);
         // System FAR: row 0 by c? -2 >= -3 yes ... every row accepted except row 2 (c: -9) and

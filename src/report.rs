@@ -153,9 +153,7 @@ pub fn build(
             let segs = actions
                 .iter()
                 .enumerate()
-                .flat_map(|(ai, a)| {
-                    r.rec.runs_of(a).into_iter().map(move |run| (ai, run))
-                })
+                .flat_map(|(ai, a)| r.rec.runs_of(a).into_iter().map(move |run| (ai, run)))
                 .map(|(ai, run)| Segment {
                     from: r.rec.t[run.start],
                     to: r.rec.t[run.end],
@@ -168,7 +166,10 @@ pub fn build(
     figs.push(figures::render(
         "fig5_events",
         &Plot::Events {
-            title: format!("Semantic events (x) and labelled actions, {} (Fig. 5)", ft.name),
+            title: format!(
+                "Semantic events (x) and labelled actions, {} (Fig. 5)",
+                ft.name
+            ),
             x_label: "time (s)".into(),
             legend: actions.clone(),
             rows,
@@ -236,7 +237,10 @@ pub fn build(
     figs.push(figures::render(
         "fig8_trajectory",
         &Plot::Trajectory {
-            title: format!("Trajectory of {}/{}: true vs extracted (Fig. 8)", ft.name, r.name),
+            title: format!(
+                "Trajectory of {}/{}: true vs extracted (Fig. 8)",
+                ft.name, r.name
+            ),
             t: r.rec.t.clone(),
             xyz: r.rec.xyz.clone(),
             legend: actions.clone(),
@@ -369,7 +373,15 @@ pub fn build(
          held-out own-action likelihood; FRR by leave-one-out over those scores; FAR: examples of \
          the other tasks presented as unknown (system: accepted by any other-task model).</p>",
         table(
-            &["scores", "examples", "accuracy", "within task", "FRR", "FAR (system)", "FAR (per model)"],
+            &[
+                "scores",
+                "examples",
+                "accuracy",
+                "within task",
+                "FRR",
+                "FAR (system)",
+                "FAR (per model)"
+            ],
             &rrows
         )
     );
@@ -403,7 +415,10 @@ pub fn build(
     let _ = write!(
         h,
         "<h2>Models (trained on each task's training split)</h2>{}",
-        table(&["model", "Ns", "eps", "p_event", "PHMM states", "length"], &mrows)
+        table(
+            &["model", "Ns", "eps", "p_event", "PHMM states", "length"],
+            &mrows
+        )
     );
     h.push_str("</body></html>\n");
     let mut files = vec![("index.html".to_string(), h.into_bytes())];
@@ -420,6 +435,9 @@ mod tests {
 
     #[test]
     fn escaping() {
-        assert_eq!(esc("<a href=\"x\">&</a>"), "&lt;a href=&quot;x&quot;&gt;&amp;&lt;/a&gt;");
+        assert_eq!(
+            esc("<a href=\"x\">&</a>"),
+            "&lt;a href=&quot;x&quot;&gt;&amp;&lt;/a&gt;"
+        );
     }
 }
