@@ -386,9 +386,9 @@ pub fn build(
         )
     );
     for f in &figs {
-        let _ = write!(
+        let _ = writeln!(
             h,
-            "<figure id=\"{}\">{}<figcaption>{}</figcaption></figure>\n",
+            "<figure id=\"{}\">{}<figcaption>{}</figcaption></figure>",
             esc(&f.name),
             f.svg,
             esc(&f.title)

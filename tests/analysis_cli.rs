@@ -1,6 +1,8 @@
 //! The analysis commands as a user meets them (recognize, tune, compare, train --phase dtw),
 //! on a small generated dataset (two tasks, six recordings each) to keep debug runs short.
 
+#![allow(clippy::needless_range_loop)]
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
