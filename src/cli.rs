@@ -2,8 +2,7 @@
 //! table or (with `--json`) one JSON document on stdout. Any error is one line on stderr and
 //! exit code 2; output files are written atomically, so a failure leaves none behind.
 
-use crate::backend::cpu::Cpu;
-use crate::backend::Backend;
+use crate::backend::{self, Backend, BackendKind};
 use crate::dataset;
 use crate::error::{Error, Result};
 use crate::evaluate::{self, EvalConfig};
@@ -12,7 +11,7 @@ use crate::model::{self, ActionModel};
 use crate::phmm::theta_of;
 use crate::recording::Recording;
 use crate::search::{SearchSpec, DEFAULT_TOP_K};
-use crate::train::{self, TrainConfig};
+use crate::train::TrainConfig;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
@@ -88,6 +87,9 @@ pub enum Command {
         /// windows uniformly, so dtw models are for analysis).
         #[arg(long, value_enum, default_value_t = crate::recognize::PhaseMode::Uniform)]
         phase: crate::recognize::PhaseMode,
+        /// Compute backend of the calibration (pools on held-out recordings).
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
         #[arg(long)]
         json: bool,
     },
@@ -116,6 +118,9 @@ pub enum Command {
         min_len: Option<usize>,
         #[arg(long = "max-len")]
         max_len: Option<usize>,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
         #[arg(long)]
         json: bool,
     },
@@ -127,9 +132,23 @@ pub enum Command {
         recording: PathBuf,
         #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
         top: usize,
-        /// PHMM ranking: raw log-likelihood (the paper) or mean per sample.
+        /// PHMM ranking of `--mode paper`: raw log-likelihood (the paper) or mean per sample.
         #[arg(long, value_enum, default_value_t = extract::DEFAULT_RANKING)]
         ranking: Ranking,
+        /// paper: K best PSM windows rescored by the PHMM (Section 3.1); diverse: an NMS-diverse
+        /// PSM pool; combined: PSM + PHMM-grid pool and the calibrated combined score.
+        #[arg(long, value_enum, default_value_t = ExtractMode::Combined)]
+        mode: ExtractMode,
+        /// Every non-overlapping occurrence whose combined score passes the model's calibrated
+        /// threshold (implies the combined pool).
+        #[arg(long, conflicts_with = "task")]
+        all: bool,
+        /// Decode the whole observation as task TASK's actions in their trained order.
+        #[arg(long)]
+        task: Option<String>,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
         #[arg(long)]
         json: bool,
     },
@@ -141,11 +160,27 @@ pub enum Command {
         seed: u64,
         #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
         top: usize,
-        /// Ranking of the default method (both are always reported).
+        /// Ranking of the paper protocol's headline (both are always reported).
         #[arg(long, value_enum, default_value_t = extract::DEFAULT_RANKING)]
         ranking: Ranking,
+        /// paper: the paper's protocol exactly and its baselines; full: also every extraction
+        /// mode of actionspot (pools, combined score, occurrences, task decoding).
+        #[arg(long, value_enum, default_value_t = evaluate::Mode::Full)]
+        mode: evaluate::Mode,
         #[command(flatten)]
         params: TrainArgs,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Throughput of PSM search and PHMM forward: the chosen backend against the CPU.
+    Bench {
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
+        #[arg(long, value_enum, default_value_t = crate::bench::BenchSize::Small)]
+        size: crate::bench::BenchSize,
         #[arg(long)]
         json: bool,
     },
@@ -274,7 +309,14 @@ fn check_top(k: usize) -> Result<()> {
 }
 
 pub fn run(cmd: Command) -> Result<()> {
-    let backend = Cpu;
+    let kind = match &cmd {
+        Command::Search { backend, .. }
+        | Command::Train { backend, .. }
+        | Command::Extract { backend, .. }
+        | Command::Evaluate { backend, .. } => *backend,
+        _ => BackendKind::Cpu,
+    };
+    let backend = backend::select(kind)?;
     match cmd {
         Command::Synth { seed, out, force } => {
             let files = crate::synth::files(seed);
@@ -295,7 +337,9 @@ pub fn run(cmd: Command) -> Result<()> {
             params,
             phase,
             json,
+            ..
         } => cmd_train(
+            &*backend,
             &dataset,
             &out,
             task.as_deref(),
@@ -318,22 +362,52 @@ pub fn run(cmd: Command) -> Result<()> {
             min_len,
             max_len,
             json,
+            ..
         } => cmd_search(&backend, &model, &recording, top, min_len, max_len, json),
         Command::Extract {
             models,
             recording,
             top,
             ranking,
+            mode,
+            all,
+            task,
             json,
-        } => cmd_extract(&backend, &models, &recording, top, ranking, json),
+            ..
+        } => {
+            let how = match (all, task) {
+                (true, _) => How::All,
+                (false, Some(t)) => How::Task(t),
+                (false, None) => How::Best(mode),
+            };
+            cmd_extract(&*backend, &models, &recording, top, ranking, how, json)
+        }
         Command::Evaluate {
             dataset,
             seed,
             top,
             ranking,
+            mode,
             params,
             json,
-        } => cmd_evaluate(&backend, &dataset, seed, top, ranking, &params, json),
+            ..
+        } => {
+            check_top(top)?;
+            let cfg = EvalConfig {
+                seed,
+                train: params.config()?,
+                k: top,
+                ranking,
+                mode,
+                pool: crate::pool::PoolConfig::default(),
+            };
+            cmd_evaluate(&*backend, &dataset, &cfg, json)
+        }
+        Command::Bench {
+            backend,
+            size,
+            json,
+        } => cmd_bench(backend, size, json),
         Command::Recognize {
             dataset,
             seed,
@@ -409,7 +483,9 @@ fn read_recording_list(path: &Path) -> Result<Vec<(String, String, u64)>> {
     Ok(out)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn cmd_train(
+    backend: &dyn Backend,
     root: &Path,
     out: &Path,
     only_task: Option<&str>,
@@ -452,7 +528,16 @@ fn cmd_train(
             bar.inc(1);
             continue;
         }
-        let (ms, warnings) = train::train_task(task, &idx, &cfg)?;
+        let mut warnings = Vec::new();
+        let (ms, _) = crate::calibrate::train_calibrated(
+            backend,
+            task,
+            &idx,
+            &cfg,
+            &crate::pool::PoolConfig::default(),
+            DEFAULT_SEED,
+            &mut |w| warnings.push(w),
+        )?;
         let ms = crate::cli_analysis::apply_phase(task, &idx, ms, phase, &cfg)?;
         warnings.into_iter().for_each(|w| bar.suspend(|| warn(w)));
         models.extend(ms);
@@ -566,46 +651,127 @@ fn cmd_search(
     Ok(())
 }
 
+/// Extraction modes of `extract` (`--all` and `--task` are separate).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExtractMode {
+    Paper,
+    Diverse,
+    Combined,
+}
+
+/// What `extract` reports.
+enum How {
+    Best(ExtractMode),
+    All,
+    Task(String),
+}
+
+fn feature_row(
+    m: &ActionModel,
+    f: &crate::pool::Features,
+    score: Option<f64>,
+) -> serde_json::Value {
+    let mut v = json!({"task": m.task, "action": m.action, "start": f.start, "end": f.end,
+        "psm_score": f.psm, "phmm_score": f.phmm_raw, "phmm_mean": f.phmm_mean});
+    if let Some(s) = score {
+        v["score"] = json!(s);
+        v["log_duration_prior"] = json!(f.log_prior);
+    }
+    v
+}
+
 fn cmd_extract(
     backend: &dyn Backend,
     models: &Path,
     recording: &Path,
     k: usize,
     ranking: Ranking,
+    how: How,
     json: bool,
 ) -> Result<()> {
+    use crate::extract::modes;
     check_top(k)?;
-    let models = model::load_all(models)?;
+    let mut models = model::load_all(models)?;
+    if let How::Task(t) = &how {
+        models.retain(|m| &m.task == t);
+        if models.is_empty() {
+            return Err(Error::usage(format!("no models of task {t:?} were found")));
+        }
+        models.sort_by_key(|m| m.calibration.as_ref().map_or(0, |c| c.order));
+    }
     let rec = load_recording(recording)?;
     let refs: Vec<&ActionModel> = models.iter().collect();
-    let opts = ExtractOptions {
-        k,
-        ranking,
-        ..Default::default()
+    let in_rec = |e: Error| Error::usage(format!("{}: {e}", recording.display()));
+    let pool_cfg = crate::pool::PoolConfig::default();
+    let actions: Vec<serde_json::Value> = match &how {
+        How::Best(ExtractMode::Paper) => {
+            let opts = ExtractOptions {
+                k,
+                ranking,
+                ..Default::default()
+            };
+            let results = extract::extract(backend, &rec, &refs, &opts).map_err(in_rec)?;
+            models
+                .iter()
+                .zip(&results)
+                .filter_map(|(m, r)| {
+                    r.winner().map(|w| {
+                        json!({"task": m.task, "action": m.action, "start": w.start, "end": w.end,
+                               "psm_score": w.psm_score, "phmm_score": w.phmm_score,
+                               "phmm_mean": w.phmm_mean})
+                    })
+                })
+                .collect()
+        }
+        How::Best(ExtractMode::Diverse) => {
+            let best = modes::diverse(backend, &rec, &refs, &pool_cfg).map_err(in_rec)?;
+            models
+                .iter()
+                .zip(&best)
+                .filter_map(|(m, f)| f.as_ref().map(|f| feature_row(m, f, None)))
+                .collect()
+        }
+        How::Best(ExtractMode::Combined) => {
+            let pools = modes::pools(backend, &rec, &refs, &pool_cfg).map_err(in_rec)?;
+            models
+                .iter()
+                .zip(modes::best(&pools, &refs))
+                .filter_map(|(m, d)| d.map(|d| feature_row(m, &d.features, Some(d.score))))
+                .collect()
+        }
+        How::All => {
+            let pools = modes::pools(backend, &rec, &refs, &pool_cfg).map_err(in_rec)?;
+            models
+                .iter()
+                .zip(modes::all(&pools, &refs))
+                .flat_map(|(m, ds)| {
+                    ds.into_iter()
+                        .map(|d| feature_row(m, &d.features, Some(d.score)))
+                        .collect::<Vec<_>>()
+                })
+                .collect()
+        }
+        How::Task(_) => {
+            let pools = modes::pools(backend, &rec, &refs, &pool_cfg).map_err(in_rec)?;
+            modes::task(&pools, &refs, rec.len())
+                .into_iter()
+                .map(|(i, d)| feature_row(&models[i], &d.features, Some(d.score)))
+                .collect()
+        }
     };
-    let results = extract::extract(backend, &rec, &refs, &opts)
-        .map_err(|e| Error::usage(format!("{}: {e}", recording.display())))?;
-    let actions: Vec<serde_json::Value> = models
-        .iter()
-        .zip(&results)
-        .filter_map(|(m, r)| {
-            r.winner().map(|w| {
-                json!({"task": m.task, "action": m.action, "start": w.start, "end": w.end,
-                       "psm_score": w.psm_score, "phmm_score": w.phmm_score,
-                       "phmm_mean": w.phmm_mean})
-            })
-        })
-        .collect();
     if json {
-        print_json(&json!({ "ranking": ranking, "actions": actions }));
+        print_json(&json!({ "actions": actions }));
     } else {
         println!(
-            "{:<16} {:<10} {:>8} {:>8} {:>10} {:>14} {:>10}",
-            "task", "action", "start", "end", "psm", "phmm", "phmm/n"
+            "{:<16} {:<10} {:>8} {:>8} {:>10} {:>14} {:>10} {:>10}",
+            "task", "action", "start", "end", "psm", "phmm", "phmm/n", "score"
         );
         for a in &actions {
+            let score = a["score"]
+                .as_f64()
+                .map_or("-".to_string(), |v| format!("{v:.4}"));
             println!(
-                "{:<16} {:<10} {:>8} {:>8} {:>10.4} {:>14.3} {:>10.4}",
+                "{:<16} {:<10} {:>8} {:>8} {:>10.4} {:>14.3} {:>10.4} {:>10}",
                 a["task"].as_str().unwrap_or(""),
                 a["action"].as_str().unwrap_or(""),
                 a["start"].as_u64().unwrap_or(0),
@@ -613,35 +779,21 @@ fn cmd_extract(
                 a["psm_score"].as_f64().unwrap_or(f64::NAN),
                 a["phmm_score"].as_f64().unwrap_or(f64::NAN),
                 a["phmm_mean"].as_f64().unwrap_or(f64::NAN),
+                score,
             );
         }
     }
     Ok(())
 }
 
-fn cmd_evaluate(
-    backend: &dyn Backend,
-    root: &Path,
-    seed: u64,
-    k: usize,
-    ranking: Ranking,
-    params: &TrainArgs,
-    json: bool,
-) -> Result<()> {
-    check_top(k)?;
-    let cfg = EvalConfig {
-        seed,
-        train: params.config()?,
-        k,
-        ranking,
-    };
+fn cmd_evaluate(backend: &dyn Backend, root: &Path, cfg: &EvalConfig, json: bool) -> Result<()> {
     let tasks = dataset::load(root, None, &mut warn)?;
     let bar = progress(tasks.len() as u64, "evaluate");
     let mut first = true;
     let report = evaluate::evaluate(
         backend,
         &tasks,
-        &cfg,
+        cfg,
         &mut |w| bar.suspend(|| warn(w)),
         &mut |name| {
             if !first {
@@ -662,53 +814,85 @@ fn cmd_evaluate(
 
 fn print_report(r: &evaluate::Report) {
     println!(
-        "Extraction on {} tasks, seed {}, K = {}, default PHMM ranking: {:?}",
+        "Extraction on {} tasks, seed {}, K = {} (mode {:?}; headline: {})",
         r.tasks.len(),
         r.seed,
         r.k,
-        r.ranking
+        r.mode,
+        r.headline
     );
-    println!("Eq. (18) accuracy / mean IoU of the extracted segment, per method:");
+    println!("Eq. (18) accuracy / mean IoU of the extracted segments, per method and task:");
     println!();
-    let head: Vec<String> = r.methods.iter().map(|(n, _)| format!("{n:>15}")).collect();
-    println!(
-        "{:<16} {:>5} {:>6}  {}",
-        "task",
-        "test",
-        "paper",
-        head.join(" ")
-    );
+    let mut head = format!("{:<14}", "method");
     for t in &r.tasks {
-        let cells: Vec<String> = t
-            .methods
-            .iter()
-            .map(|(_, m)| format!("{:>7.3} / {:.3}", m.accuracy, m.mean_iou))
-            .collect();
-        let paper = t
+        let name: String = t.task.chars().take(13).collect();
+        head.push_str(&format!(" {name:>13}"));
+    }
+    head.push_str(&format!(" {:>13}", "mean"));
+    println!("{head}");
+    let mut paper = format!("{:<14}", "paper (Eq.18)");
+    for t in &r.tasks {
+        let p = t
             .paper_accuracy
             .map_or("-".to_string(), |p| format!("{p:.2}"));
+        paper.push_str(&format!(" {p:>13}"));
+    }
+    let known: Vec<f64> = r.tasks.iter().filter_map(|t| t.paper_accuracy).collect();
+    let pm = if known.is_empty() {
+        "-".to_string()
+    } else {
+        format!("{:.2}", known.iter().sum::<f64>() / known.len() as f64)
+    };
+    paper.push_str(&format!(" {pm:>13}"));
+    println!("{paper}");
+    for (i, (name, overall)) in r.methods.iter().enumerate() {
+        let mut line = format!("{name:<14}");
+        for t in &r.tasks {
+            let m = &t.methods[i].1;
+            line.push_str(&format!(" {:>6.3}/{:.3}", m.accuracy, m.mean_iou));
+        }
+        line.push_str(&format!(
+            " {:>6.3}/{:.3}",
+            overall.accuracy, overall.mean_iou
+        ));
+        println!("{line}");
+    }
+    println!();
+    println!("Detections over all test recordings (hit: IoU >= 0.5 with a true occurrence):");
+    println!(
+        "{:<14} {:>6} {:>7} {:>7} {:>10} {:>7}",
+        "method", "hits", "false", "misses", "precision", "recall"
+    );
+    for (name, m) in &r.methods {
+        let p = m.precision.map_or("-".to_string(), |p| format!("{p:.3}"));
         println!(
-            "{:<16} {:>5} {:>6}  {}",
-            t.task,
-            t.test_recordings,
-            paper,
-            cells.join(" ")
+            "{:<14} {:>6} {:>7} {:>7} {:>10} {:>7.3}",
+            name, m.hits, m.false_alarms, m.misses, p, m.recall
         );
     }
-    let cells: Vec<String> = r
-        .methods
-        .iter()
-        .map(|(_, m)| format!("{:>7.3} / {:.3}", m.accuracy, m.mean_iou))
-        .collect();
-    println!(
-        "{:<16} {:>5} {:>6}  {}",
-        "mean",
-        "",
-        "0.90",
-        cells.join(" ")
-    );
     println!();
-    println!("paper_raw: the paper's protocol (K best PSM windows, best raw PHMM log-likelihood);");
-    println!("paper_mean: the same, PHMM ranked by mean log-likelihood per sample;");
-    println!("psm_only: the best PSM window; label_nothing: the trivial baseline.");
+    for (name, what) in evaluate::METHODS {
+        if r.methods.iter().any(|(n, _)| n == name) {
+            println!("{name:<14} {what}");
+        }
+    }
+}
+
+fn cmd_bench(kind: BackendKind, size: crate::bench::BenchSize, json: bool) -> Result<()> {
+    let gpu = crate::bench::gpu_for(kind)?;
+    let mut targets = vec![crate::bench::Target::Cpu];
+    if let Some(g) = &gpu {
+        targets.push(crate::bench::Target::Gpu(g));
+    }
+    let opts = crate::bench::BenchOptions {
+        size,
+        ..Default::default()
+    };
+    let report = crate::bench::bench(&targets, &opts)?;
+    if json {
+        print_json(&serde_json::to_value(&report).unwrap_or_default());
+    } else {
+        print!("{}", report.table());
+    }
+    Ok(())
 }

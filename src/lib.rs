@@ -8,10 +8,14 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod backend;
+pub mod bench;
+pub mod calibrate;
 pub mod cli;
 pub mod cli_analysis;
+pub mod combine;
 pub mod compare;
 pub mod dataset;
+pub mod decode;
 pub mod dtw;
 pub mod error;
 pub mod evaluate;
@@ -21,6 +25,7 @@ pub mod fsutil;
 pub mod model;
 pub mod phase;
 pub mod phmm;
+pub mod pool;
 pub mod psm;
 pub mod recognize;
 pub mod recording;

@@ -98,6 +98,8 @@ pub fn build(
         train: cfg.clone(),
         k: DEFAULT_TOP_K,
         ranking: extract::DEFAULT_RANKING,
+        mode: evaluate::Mode::Full,
+        pool: crate::pool::PoolConfig::default(),
     };
     let report = evaluate::evaluate(&backend, tasks, &eval_cfg, warn, &mut |_| {})?;
     let rargs = RecognizeArgs {
@@ -343,7 +345,7 @@ pub fn build(
     }
     rows.push(row);
     let mut head = vec!["task", "test", "paper"];
-    head.extend(evaluate::METHODS);
+    head.extend(report.methods.iter().map(|(n, _)| n.as_str()));
     let _ = write!(
         h,
         "<h2>Extraction (Section 3.1)</h2><p>Eq. (18) accuracy / mean IoU per method.</p>{}",
