@@ -2,6 +2,7 @@
 //! table or (with `--json`) one JSON document on stdout. Any error is one line on stderr and
 //! exit code 2; output files are written atomically, so a failure leaves none behind.
 
+use crate::backend::cpu::Cpu;
 use crate::backend::{self, Backend, BackendKind};
 use crate::dataset;
 use crate::error::{Error, Result};
@@ -213,6 +214,13 @@ pub enum Command {
         backend: BackendKind,
         #[arg(long, value_enum, default_value_t = crate::bench::BenchSize::Small)]
         size: crate::bench::BenchSize,
+        /// Instead of the kernels: the whole extraction of one long observation (15 models),
+        /// stage by stage, on the CPU and the chosen backend.
+        #[arg(long)]
+        extraction: bool,
+        /// Samples of the observation of `--extraction` (default 30 minutes at 30 Hz).
+        #[arg(long, default_value_t = crate::bench_extraction::DEFAULT_SAMPLES)]
+        samples: usize,
         #[arg(long)]
         json: bool,
     },
@@ -443,8 +451,16 @@ pub fn run(cmd: Command) -> Result<()> {
         }
         Command::Bench {
             backend,
+            extraction: true,
+            samples,
+            json,
+            ..
+        } => cmd_bench_extraction(backend, samples, json),
+        Command::Bench {
+            backend,
             size,
             json,
+            ..
         } => cmd_bench(backend, size, json),
         Command::Recognize {
             dataset,
@@ -914,6 +930,29 @@ fn print_report(r: &evaluate::Report) {
             println!("{name:<14} {what}");
         }
     }
+}
+
+fn cmd_bench_extraction(kind: BackendKind, samples: usize, json: bool) -> Result<()> {
+    use crate::bench_extraction as be;
+    if samples < 1_000 {
+        return Err(Error::usage("--samples must be at least 1000"));
+    }
+    let (tasks, rec) = be::workload(samples);
+    let models = be::models(&tasks, &TrainConfig::default())?;
+    let cfg = crate::pool::PoolConfig::default();
+    let mut rows = vec![be::run(&Cpu, &rec, &models, &cfg)?];
+    if kind != BackendKind::Cpu {
+        let other = backend::select(kind)?;
+        if other.name() != Cpu.name() {
+            rows.push(be::run(&*other, &rec, &models, &cfg)?);
+        }
+    }
+    if json {
+        print_json(&json!({ "extraction": rows }));
+    } else {
+        print!("{}", be::table(&rows));
+    }
+    Ok(())
 }
 
 fn cmd_bench(kind: BackendKind, size: crate::bench::BenchSize, json: bool) -> Result<()> {

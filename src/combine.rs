@@ -293,3 +293,82 @@ mod tests {
         assert_eq!(match_detections(&[], &truth), (0, 0, 2));
     }
 }
+
+#[cfg(test)]
+mod fit_tests {
+    use super::*;
+
+    fn f(start: usize, end: usize, mean: f64, prior: f64) -> Features {
+        Features {
+            start,
+            end,
+            psm: -5.0,
+            phmm_raw: mean * (end - start + 1) as f64,
+            phmm_mean: mean,
+            log_prior: prior,
+        }
+    }
+
+    fn model() -> ActionModel {
+        let file: crate::model::ModelFile = serde_json::from_str(&tiny_model_json()).unwrap();
+        file.check().unwrap()
+    }
+
+    fn tiny_model_json() -> String {
+        serde_json::json!({
+            "format": "actionspot.model.v1", "task": "t", "action": "a",
+            "length": {"min": 5, "max": 40},
+            "psm": {"states": 2, "epsilon": 0.01, "p_event": [0.5, 0.5]},
+            "phmm": {"states": 1, "dim": 3, "param_dim": 3, "theta": "mean_xyz",
+                     "initial": [1.0], "transition": [[1.0]],
+                     "w": [[[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]],
+                     "b": [[0.0, 0.0, 0.0]],
+                     "cov": [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]]}
+        })
+        .to_string()
+    }
+
+    /// The PHMM mean alone prefers a short wrong window; the duration prior points at the
+    /// true one. Fitting must find weights that pick the truth.
+    #[test]
+    fn fitted_weights_beat_a_misleading_feature() {
+        let m = model();
+        let samples: Vec<Sample> = (0..6)
+            .map(|k| Sample {
+                pool: vec![f(100 + k, 110 + k, 3.0, -9.0), f(10, 29, 2.0, -1.0)],
+                truth: vec![Run { start: 10, end: 29 }],
+                t: 200,
+            })
+            .collect();
+        let only_mean = Weights {
+            phmm_mean: 1.0,
+            phmm_raw: 0.0,
+            psm: 0.0,
+            duration: 0.0,
+        };
+        assert_eq!(best_index(&samples[0].pool, &only_mean, &m), Some(0));
+        let (w, iou) = fit_weights(&samples, &m, 1);
+        assert_eq!(iou, 1.0);
+        assert_eq!(best_index(&samples[0].pool, &w, &m), Some(1));
+        let (tau, rule) = fit_threshold(&samples, &w, &m);
+        assert!(rule.contains("F1 1.000"), "{rule}");
+        let occ = occurrences(&samples[0].pool, &w, &m, tau, 8);
+        assert_eq!(occ.len(), 1);
+        assert_eq!((occ[0].0.start, occ[0].0.end), (10, 29));
+    }
+
+    #[test]
+    fn occurrences_never_overlap() {
+        let m = model();
+        let pool: Vec<Features> = (0..40)
+            .map(|k| f(3 * k, 3 * k + 9, (k % 7) as f64, 0.0))
+            .collect();
+        let occ = occurrences(&pool, &DEFAULT_WEIGHTS, &m, f64::NEG_INFINITY, 100);
+        for (i, a) in occ.iter().enumerate() {
+            for b in &occ[i + 1..] {
+                assert!(a.0.end < b.0.start || b.0.end < a.0.start);
+            }
+        }
+        assert!(occ.windows(2).all(|w| w[0].1 >= w[1].1));
+    }
+}

@@ -9,6 +9,7 @@
 
 pub mod backend;
 pub mod bench;
+pub mod bench_extraction;
 pub mod calibrate;
 pub mod cli;
 pub mod cli_analysis;

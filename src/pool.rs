@@ -138,6 +138,17 @@ pub fn psm_proposals(
     models: &[&ActionModel],
     cfg: &PoolConfig,
 ) -> Result<Vec<Vec<Candidate>>> {
+    Ok(thin(psm_tiles(backend, rec, models, cfg)?, cfg))
+}
+
+/// The PSM pass: per model, the best windows of every tile of starts (empty for a model whose
+/// minimum length exceeds the observation).
+pub fn psm_tiles(
+    backend: &dyn Backend,
+    rec: &Recording,
+    models: &[&ActionModel],
+    cfg: &PoolConfig,
+) -> Result<Vec<Vec<Candidate>>> {
     let t = rec.len();
     let per_tile = (cfg.psm_oversample * cfg.psm_pool * crate::search::TILE_STARTS)
         .div_ceil(t.max(1))
@@ -158,13 +169,20 @@ pub fn psm_proposals(
         .iter()
         .map(|m| match bounds(m, t) {
             None => Vec::new(),
-            Some(_) => {
-                let mut l = lists.next().unwrap_or_default();
-                l.sort_by(rank_order);
-                nms(&l, cfg.nms_iou, cfg.psm_pool)
-            }
+            Some(_) => lists.next().unwrap_or_default(),
         })
         .collect())
+}
+
+/// Rank each model's tile lists and keep `psm_pool` mutually distinct windows (NMS).
+pub fn thin(lists: Vec<Vec<Candidate>>, cfg: &PoolConfig) -> Vec<Vec<Candidate>> {
+    lists
+        .into_iter()
+        .map(|mut l| {
+            l.sort_by(rank_order);
+            nms(&l, cfg.nms_iou, cfg.psm_pool)
+        })
+        .collect()
 }
 
 /// Score windows `(start, end)` of each model: one batched forward pass for all of them.
@@ -238,17 +256,27 @@ pub fn coarse_pool(
     cfg: &PoolConfig,
 ) -> Result<Vec<Vec<Features>>> {
     let psm = psm_proposals(backend, rec, models, cfg)?;
-    let windows: Vec<Vec<(usize, usize)>> = models
+    let windows = coarse_windows(&psm, models, rec.len(), cfg);
+    score_windows(backend, rec, models, &windows)
+}
+
+/// The PSM proposals merged with each model's PHMM grid, deduplicated.
+pub fn coarse_windows(
+    psm: &[Vec<Candidate>],
+    models: &[&ActionModel],
+    t: usize,
+    cfg: &PoolConfig,
+) -> Vec<Vec<(usize, usize)>> {
+    models
         .iter()
-        .zip(&psm)
+        .zip(psm)
         .map(|(m, p)| {
             let mut ws: Vec<(usize, usize)> = p.iter().map(|c| (c.start, c.end)).collect();
-            ws.extend(grid(m, rec.len(), cfg));
+            ws.extend(grid(m, t, cfg));
             dedup(&mut ws);
             ws
         })
-        .collect();
-    score_windows(backend, rec, models, &windows)
+        .collect()
 }
 
 /// The full pool: coarse pool, then a finer grid around the best windows by `weights[m]`.
@@ -260,8 +288,24 @@ pub fn pool(
     cfg: &PoolConfig,
 ) -> Result<Vec<Vec<Features>>> {
     let mut pools = coarse_pool(backend, rec, models, cfg)?;
-    let t = rec.len();
-    let extra: Vec<Vec<(usize, usize)>> = models
+    let extra = refinement_windows(&pools, models, weights, rec.len(), cfg);
+    let refined = score_windows(backend, rec, models, &extra)?;
+    for (p, r) in pools.iter_mut().zip(refined) {
+        p.extend(r);
+    }
+    Ok(pools)
+}
+
+/// Windows of the refinement: a local grid of starts and ends (half the grid step) around the
+/// `refine_top` best windows of each pool by the combined score, minus those already scored.
+pub fn refinement_windows(
+    pools: &[Vec<Features>],
+    models: &[&ActionModel],
+    weights: &[Weights],
+    t: usize,
+    cfg: &PoolConfig,
+) -> Vec<Vec<(usize, usize)>> {
+    models
         .iter()
         .enumerate()
         .map(|(m, model)| {
@@ -302,10 +346,88 @@ pub fn pool(
             ws.retain(|w| !have.contains(w));
             ws
         })
-        .collect();
-    let refined = score_windows(backend, rec, models, &extra)?;
-    for (p, r) in pools.iter_mut().zip(refined) {
-        p.extend(r);
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::cpu::Cpu;
+    use crate::search::interval_iou;
+
+    fn model() -> ActionModel {
+        let synth = crate::synth::generate(5);
+        let recs: Vec<crate::dataset::NamedRecording> = synth
+            .into_iter()
+            .filter(|r| r.task == "milk_pouring")
+            .take(6)
+            .map(|r| crate::dataset::NamedRecording {
+                name: r.name,
+                path: "x".into(),
+                rec: r.rec,
+            })
+            .collect();
+        let task = crate::dataset::Task {
+            name: "milk_pouring".into(),
+            recordings: recs,
+        };
+        let cfg = crate::train::TrainConfig {
+            phmm_states: 8,
+            ..Default::default()
+        };
+        crate::train::train_action(&task, "grasp", &[0, 1, 2, 3, 4, 5], &cfg)
+            .unwrap()
+            .0
     }
-    Ok(pools)
+
+    #[test]
+    fn grid_windows_respect_bounds_and_reach_the_end() {
+        let m = model();
+        let cfg = PoolConfig::default();
+        let t = 700;
+        let g = grid(&m, t, &cfg);
+        assert!(!g.is_empty());
+        for &(a, b) in &g {
+            let len = b - a + 1;
+            assert!(
+                b < t && len >= m.min_len && len <= m.max_len.min(t),
+                "{a} {b}"
+            );
+        }
+        assert!(
+            g.iter().any(|&(_, b)| b == t - 1),
+            "no window ends at the last sample"
+        );
+        assert!(grid(&m, m.min_len - 1, &cfg).is_empty());
+    }
+
+    #[test]
+    fn pools_are_diverse_scored_and_refined() {
+        let m = model();
+        let rec = &crate::synth::generate(6)[3].rec;
+        let cfg = PoolConfig::default();
+        let psm = psm_proposals(&Cpu, rec, &[&m], &cfg).unwrap();
+        for (i, a) in psm[0].iter().enumerate() {
+            for b in &psm[0][i + 1..] {
+                assert!(interval_iou(a.start, a.end, b.start, b.end) < cfg.nms_iou);
+            }
+        }
+        let coarse = coarse_pool(&Cpu, rec, &[&m], &cfg).unwrap();
+        let full = pool(&Cpu, rec, &[&m], &[crate::combine::DEFAULT_WEIGHTS], &cfg).unwrap();
+        assert!(
+            full[0].len() > coarse[0].len(),
+            "refinement added no window"
+        );
+        for f in &full[0] {
+            let direct = m.phmm.forward_to(
+                &rec.xyz[f.start..=f.end],
+                crate::phmm::theta_of(&rec.xyz[f.start..=f.end]),
+                EndStates::Tail,
+            );
+            assert!(
+                (f.phmm_raw - direct).abs() <= 1e-9 * direct.abs().max(1.0) || f.phmm_raw == direct
+            );
+            assert_eq!(f.psm, m.psm.score(&rec.event[f.start..=f.end]));
+        }
+    }
 }

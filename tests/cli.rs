@@ -146,6 +146,101 @@ fn happy_path_json_shapes() {
         assert!(t["test_recordings"].as_u64().unwrap() >= 1);
     }
     assert!(v["mean_accuracy"].as_f64().is_some() && v["mean_iou"].as_f64().is_some());
+    // Every extraction mode; --all and --task report non-overlapping segments.
+    for mode in ["paper", "diverse", "combined"] {
+        let v = json(&run(&[
+            "extract",
+            "--models",
+            &f.s("models"),
+            &rec,
+            "--mode",
+            mode,
+            "--json",
+        ]));
+        assert_eq!(v["actions"].as_array().unwrap().len(), 6, "mode {mode}");
+    }
+    let v = json(&run(&[
+        "extract",
+        "--models",
+        &f.s("models"),
+        &rec,
+        "--all",
+        "--json",
+    ]));
+    let all = v["actions"].as_array().unwrap();
+    for a in all {
+        assert!(a["score"].as_f64().is_some());
+        for b in all {
+            let same = a["action"] == b["action"] && a["task"] == b["task"] && a != b;
+            if same {
+                let (s1, e1) = (a["start"].as_u64().unwrap(), a["end"].as_u64().unwrap());
+                let (s2, e2) = (b["start"].as_u64().unwrap(), b["end"].as_u64().unwrap());
+                assert!(e1 < s2 || e2 < s1, "overlapping occurrences {a} {b}");
+            }
+        }
+    }
+    let v = json(&run(&[
+        "extract",
+        "--models",
+        &f.s("models"),
+        &rec,
+        "--task",
+        "milk_pouring",
+        "--json",
+    ]));
+    let chain = v["actions"].as_array().unwrap();
+    assert!(!chain.is_empty());
+    let order = ["grasp", "pour", "withdraw"];
+    for w in chain.windows(2) {
+        assert!(
+            w[0]["end"].as_u64() < w[1]["start"].as_u64(),
+            "decoded segments overlap"
+        );
+        let i = order.iter().position(|o| w[0]["action"] == *o).unwrap();
+        assert_eq!(w[1]["action"], order[(i + 1) % 3], "decoded order broken");
+    }
+    fails_with(
+        &[
+            "extract",
+            "--models",
+            &f.s("models"),
+            &rec,
+            "--task",
+            "juggling",
+        ],
+        &["juggling"],
+    );
+    fails_with(
+        &[
+            "extract",
+            "--models",
+            &f.s("models"),
+            &rec,
+            "--nms-iou",
+            "0",
+        ],
+        &["--nms-iou"],
+    );
+    // The paper mode of evaluate runs the paper's methods only.
+    let v = json(&run(&[
+        "evaluate",
+        &f.s("data"),
+        "--phmm-states",
+        "12",
+        "--mode",
+        "paper",
+        "--json",
+    ]));
+    let names: Vec<&str> = v["methods"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m[0].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        ["paper_raw", "paper_mean", "psm_only", "label_nothing"]
+    );
     // Tables print without --json.
     let o = run(&["evaluate", &f.s("data"), "--phmm-states", "12"]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("label_nothing"));

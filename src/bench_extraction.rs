@@ -1,0 +1,192 @@
+//! `actionspot bench --extraction`: the whole extraction of one long observation, stage by
+//! stage, on the CPU and (when there is one) the GPU.
+//!
+//! The observation is the shipped dataset's recordings (`synth --seed 2014`) laid end to end
+//! and cut to `samples` (default 54,000 = 30 minutes at 30 Hz); the models are every action of
+//! the five tasks (15), trained on all of it. Calibration does not change the work done, so the
+//! models are trained without it (default weights) to keep the setup short. Stages:
+//! `psm_pass` (tiled PSM search of all models), `pool_building` (NMS, PHMM grid, theta),
+//! `phmm_rescoring` (batched forward of the pool), `refinement` (local grid, scored), and
+//! `decoding` (per task) plus the per-model best and `--all` occurrences.
+
+use crate::backend::Backend;
+use crate::dataset::{NamedRecording, Task};
+use crate::error::Result;
+use crate::extract::modes;
+use crate::model::{ActionModel, Weights};
+use crate::pool::{self, PoolConfig};
+use crate::recording::Recording;
+use crate::train::{train_task, TrainConfig};
+use serde::Serialize;
+use std::time::Instant;
+
+/// 30 minutes at 30 Hz.
+pub const DEFAULT_SAMPLES: usize = 54_000;
+
+#[derive(Clone, Debug, Serialize)]
+pub struct StageTimes {
+    pub backend: String,
+    pub samples: usize,
+    pub models: usize,
+    pub windows_scored: usize,
+    pub state_sample_updates: u64,
+    pub psm_pass_s: f64,
+    pub pool_building_s: f64,
+    pub phmm_rescoring_s: f64,
+    pub refinement_s: f64,
+    pub decoding_s: f64,
+    pub total_s: f64,
+}
+
+/// The shipped dataset as tasks, and one long observation made of its recordings.
+pub fn workload(samples: usize) -> (Vec<Task>, Recording) {
+    let mut tasks: Vec<Task> = Vec::new();
+    for r in crate::synth::generate(crate::cli::DEFAULT_SEED) {
+        let named = NamedRecording {
+            name: r.name.clone(),
+            path: format!("{}/{}.csv", r.task, r.name).into(),
+            rec: r.rec,
+        };
+        match tasks.iter_mut().find(|t| t.name == r.task) {
+            Some(t) => t.recordings.push(named),
+            None => tasks.push(Task {
+                name: r.task,
+                recordings: vec![named],
+            }),
+        }
+    }
+    let (mut t, mut ev, mut xyz) = (Vec::new(), Vec::new(), Vec::new());
+    'outer: loop {
+        for task in &tasks {
+            for r in &task.recordings {
+                for k in 0..r.rec.len() {
+                    if t.len() == samples {
+                        break 'outer;
+                    }
+                    t.push(t.len() as f64 / 30.0);
+                    ev.push(r.rec.event[k]);
+                    xyz.push(r.rec.xyz[k]);
+                }
+            }
+        }
+    }
+    let labels = vec![None; t.len()];
+    (tasks, Recording::new(t, ev, xyz, &labels))
+}
+
+/// Every action model of every task, trained on all recordings (no calibration).
+pub fn models(tasks: &[Task], cfg: &TrainConfig) -> Result<Vec<(String, Vec<ActionModel>)>> {
+    tasks
+        .iter()
+        .map(|task| {
+            let all: Vec<usize> = (0..task.recordings.len()).collect();
+            Ok((task.name.clone(), train_task(task, &all, cfg)?.0))
+        })
+        .collect()
+}
+
+/// Run the whole extraction once, timing each stage.
+pub fn run(
+    backend: &dyn Backend,
+    rec: &Recording,
+    by_task: &[(String, Vec<ActionModel>)],
+    cfg: &PoolConfig,
+) -> Result<StageTimes> {
+    let models: Vec<&ActionModel> = by_task.iter().flat_map(|(_, ms)| ms.iter()).collect();
+    let weights: Vec<Weights> = models.iter().map(|m| modes::weights(m)).collect();
+    let start = Instant::now();
+
+    let t0 = Instant::now();
+    let tiles = pool::psm_tiles(backend, rec, &models, cfg)?;
+    let psm_pass_s = t0.elapsed().as_secs_f64();
+
+    let t0 = Instant::now();
+    let proposals = pool::thin(tiles, cfg);
+    let windows = pool::coarse_windows(&proposals, &models, rec.len(), cfg);
+    let pool_building_s = t0.elapsed().as_secs_f64();
+
+    let t0 = Instant::now();
+    let mut pools = pool::score_windows(backend, rec, &models, &windows)?;
+    let phmm_rescoring_s = t0.elapsed().as_secs_f64();
+
+    let t0 = Instant::now();
+    let extra = pool::refinement_windows(&pools, &models, &weights, rec.len(), cfg);
+    let refined = pool::score_windows(backend, rec, &models, &extra)?;
+    let refinement_s = t0.elapsed().as_secs_f64();
+
+    let scored: Vec<&Vec<(usize, usize)>> = windows.iter().chain(&extra).collect();
+    let windows_scored = scored.iter().map(|w| w.len()).sum();
+    let mut updates = 0u64;
+    for (m, model) in models.iter().enumerate() {
+        for ws in [&windows[m], &extra[m]] {
+            updates += ws
+                .iter()
+                .map(|(a, b)| ((b - a + 1) * model.phmm.states()) as u64)
+                .sum::<u64>();
+        }
+    }
+    for (p, r) in pools.iter_mut().zip(refined) {
+        p.extend(r);
+    }
+
+    let t0 = Instant::now();
+    let _best = modes::best(&pools, &models);
+    let _all = modes::all(&pools, &models);
+    let mut at = 0;
+    for (_, ms) in by_task {
+        let refs: Vec<&ActionModel> = ms.iter().collect();
+        let _chain = modes::task(&pools[at..at + ms.len()], &refs, rec.len());
+        at += ms.len();
+    }
+    let decoding_s = t0.elapsed().as_secs_f64();
+
+    Ok(StageTimes {
+        backend: backend.name(),
+        samples: rec.len(),
+        models: models.len(),
+        windows_scored,
+        state_sample_updates: updates,
+        psm_pass_s,
+        pool_building_s,
+        phmm_rescoring_s,
+        refinement_s,
+        decoding_s,
+        total_s: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// A plain-text table of stage times, one column per backend.
+pub fn table(rows: &[StageTimes]) -> String {
+    let mut s = String::new();
+    let Some(first) = rows.first() else {
+        return s;
+    };
+    s.push_str(&format!(
+        "Extraction of one observation of {} samples with {} models ({} windows, {:.3e} state-sample updates)\n\n",
+        first.samples, first.models, first.windows_scored, first.state_sample_updates as f64
+    ));
+    s.push_str(&format!("{:<16}", "stage (s)"));
+    for r in rows {
+        s.push_str(&format!(
+            " {:>28}",
+            r.backend.chars().take(28).collect::<String>()
+        ));
+    }
+    s.push('\n');
+    let stages: [(&str, fn(&StageTimes) -> f64); 6] = [
+        ("psm_pass", |r| r.psm_pass_s),
+        ("pool_building", |r| r.pool_building_s),
+        ("phmm_rescoring", |r| r.phmm_rescoring_s),
+        ("refinement", |r| r.refinement_s),
+        ("decoding", |r| r.decoding_s),
+        ("total", |r| r.total_s),
+    ];
+    for (name, f) in stages {
+        s.push_str(&format!("{name:<16}"));
+        for r in rows {
+            s.push_str(&format!(" {:>28.3}", f(r)));
+        }
+        s.push('\n');
+    }
+    s
+}
