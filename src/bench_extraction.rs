@@ -173,7 +173,8 @@ pub fn table(rows: &[StageTimes]) -> String {
         ));
     }
     s.push('\n');
-    let stages: [(&str, fn(&StageTimes) -> f64); 6] = [
+    type Stage = (&'static str, fn(&StageTimes) -> f64);
+    let stages: [Stage; 6] = [
         ("psm_pass", |r| r.psm_pass_s),
         ("pool_building", |r| r.pool_building_s),
         ("phmm_rescoring", |r| r.phmm_rescoring_s),
