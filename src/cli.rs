@@ -879,17 +879,16 @@ fn print_report(r: &evaluate::Report) {
     println!();
     let mut head = format!("{:<14}", "method");
     for t in &r.tasks {
-        let name: String = t.task.chars().take(13).collect();
-        head.push_str(&format!(" {name:>13}"));
+        head.push_str(&format!(" {:>14}", t.task));
     }
-    head.push_str(&format!(" {:>13}", "mean"));
+    head.push_str(&format!(" {:>14}", "mean"));
     println!("{head}");
     let mut paper = format!("{:<14}", "paper (Eq.18)");
     for t in &r.tasks {
         let p = t
             .paper_accuracy
             .map_or("-".to_string(), |p| format!("{p:.2}"));
-        paper.push_str(&format!(" {p:>13}"));
+        paper.push_str(&format!(" {p:>14}"));
     }
     let known: Vec<f64> = r.tasks.iter().filter_map(|t| t.paper_accuracy).collect();
     let pm = if known.is_empty() {
@@ -897,16 +896,16 @@ fn print_report(r: &evaluate::Report) {
     } else {
         format!("{:.2}", known.iter().sum::<f64>() / known.len() as f64)
     };
-    paper.push_str(&format!(" {pm:>13}"));
+    paper.push_str(&format!(" {pm:>14}"));
     println!("{paper}");
     for (i, (name, overall)) in r.methods.iter().enumerate() {
         let mut line = format!("{name:<14}");
         for t in &r.tasks {
             let m = &t.methods[i].1;
-            line.push_str(&format!(" {:>6.3}/{:.3}", m.accuracy, m.mean_iou));
+            line.push_str(&format!(" {:>8.3}/{:.3}", m.accuracy, m.mean_iou));
         }
         line.push_str(&format!(
-            " {:>6.3}/{:.3}",
+            " {:>8.3}/{:.3}",
             overall.accuracy, overall.mean_iou
         ));
         println!("{line}");
