@@ -30,52 +30,61 @@ const DENSE: u32 = 12;
 const WIDTH_CACHE: usize = 6;
 
 pub fn psm_search(events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>> {
+    search_each(
+        events,
+        specs,
+        |_, spec| TopK::new(spec.k),
+        TopK::merge,
+        TopK::into_sorted,
+    )
+}
+
+/// Resolve each spec's bounds and scan all its lengths in parallel into sinks made by `new`
+/// (one per rayon job, merged by `merge`), then turn the final sink into the result.
+fn search_each<S: Sink + Send>(
+    events: &[bool],
+    specs: &[SearchSpec],
+    new: impl Fn(usize, &SearchSpec) -> S + Sync,
+    merge: impl Fn(S, S) -> S + Sync,
+    finish: impl Fn(S) -> Vec<Candidate>,
+) -> Result<Vec<Vec<Candidate>>> {
     if events.len() > u32::MAX as usize - 1 {
         return Err(Error::usage(
             "observations longer than 2^32 - 2 samples are not supported",
         ));
     }
     let c = prefix_counts(events);
+    let t = events.len();
     specs
         .iter()
         .map(|spec| {
-            let t = events.len();
             let (min_len, max_len) = resolve_bounds(spec.min_len, spec.max_len, t)?;
             let bits = Dilations::new(events, max_len);
-            Ok(search_one(&c, &bits, spec, min_len, max_len))
+            let table = score_table(spec.psm);
+            let bounds = Bounds::new(spec.psm);
+            let n_starts = t + 1 - min_len;
+            let sink = (min_len..=max_len)
+                .into_par_iter()
+                .fold(
+                    || (new(n_starts, spec), Scratch::default()),
+                    |(mut sink, mut scratch), len| {
+                        let mut scan = Scan {
+                            c: &c,
+                            bits: &bits,
+                            psm: spec.psm,
+                            table: table.as_deref(),
+                            bounds: &bounds,
+                            scratch: &mut scratch,
+                        };
+                        scan.length(len, &mut sink);
+                        (sink, scratch)
+                    },
+                )
+                .map(|(sink, _)| sink)
+                .reduce(|| new(n_starts, spec), &merge);
+            Ok(finish(sink))
         })
         .collect()
-}
-
-fn search_one(
-    c: &[u32],
-    bits: &Dilations,
-    spec: &SearchSpec,
-    min_len: usize,
-    max_len: usize,
-) -> Vec<Candidate> {
-    let table = score_table(spec.psm);
-    let bounds = Bounds::new(spec.psm);
-    let top = (min_len..=max_len)
-        .into_par_iter()
-        .fold(
-            || (TopK::new(spec.k), Scratch::default()),
-            |(mut top, mut scratch), len| {
-                let mut scan = Scan {
-                    c,
-                    bits,
-                    psm: spec.psm,
-                    table: table.as_deref(),
-                    bounds: &bounds,
-                    scratch: &mut scratch,
-                };
-                scan.length(len, &mut top);
-                (top, scratch)
-            },
-        )
-        .map(|(top, _)| top)
-        .reduce(|| TopK::new(spec.k), TopK::merge);
-    top.into_sorted()
 }
 
 /// Where scored candidates go: one top list, or one per tile of starts (the GPU's layout).
@@ -114,41 +123,16 @@ impl Sink for Tiles {
 /// tiles in start order, each list in contract order. A pool spread over the whole observation
 /// for non-maximum suppression, without materialising all scores.
 pub fn psm_search_tiled(events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>> {
-    let c = prefix_counts(events);
-    specs
-        .iter()
-        .map(|spec| {
-            let t = events.len();
-            let (min_len, max_len) = resolve_bounds(spec.min_len, spec.max_len, t)?;
-            let bits = Dilations::new(events, max_len);
-            let table = score_table(spec.psm);
-            let bounds = Bounds::new(spec.psm);
-            let n_tiles = (t + 1 - min_len).div_ceil(TILE_STARTS);
-            let new = || Tiles((0..n_tiles).map(|_| TopK::new(spec.k)).collect());
-            let tiles = (min_len..=max_len)
-                .into_par_iter()
-                .fold(
-                    || (new(), Scratch::default()),
-                    |(mut tiles, mut scratch), len| {
-                        let mut scan = Scan {
-                            c: &c,
-                            bits: &bits,
-                            psm: spec.psm,
-                            table: table.as_deref(),
-                            bounds: &bounds,
-                            scratch: &mut scratch,
-                        };
-                        scan.length(len, &mut tiles);
-                        (tiles, scratch)
-                    },
-                )
-                .map(|(tiles, _)| tiles)
-                .reduce(new, |a, b| {
-                    Tiles(a.0.into_iter().zip(b.0).map(|(x, y)| x.merge(y)).collect())
-                });
-            Ok(tiles.0.into_iter().flat_map(TopK::into_sorted).collect())
-        })
-        .collect()
+    search_each(
+        events,
+        specs,
+        |n_starts, spec| {
+            let n_tiles = n_starts.div_ceil(TILE_STARTS);
+            Tiles((0..n_tiles).map(|_| TopK::new(spec.k)).collect())
+        },
+        |a, b| Tiles(a.0.into_iter().zip(b.0).map(|(x, y)| x.merge(y)).collect()),
+        |tiles| tiles.0.into_iter().flat_map(TopK::into_sorted).collect(),
+    )
 }
 
 /// Per-bin facts for the filter: the best mask and what disagreeing with it costs.
