@@ -2,25 +2,13 @@
 //! inputs: 30, 1,000 and 100,000 windows of 100-300 samples, 50 states. The GPU runs when a
 //! hardware adapter exists, or on the software adapter with ACTIONSPOT_BENCH_SOFTWARE=1.
 
-use actionspot::backend::gpu::{Gpu, GpuRequest};
 use actionspot::backend::{cpu::Cpu, Backend};
 use actionspot::testkit;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 
-fn gpu() -> Option<Gpu> {
-    let req = if std::env::var("ACTIONSPOT_BENCH_SOFTWARE").as_deref() == Ok("1") {
-        GpuRequest::Software
-    } else {
-        GpuRequest::Hardware
-    };
-    Gpu::new(req)
-        .map_err(|e| eprintln!("GPU benches skipped: {e}"))
-        .ok()
-}
-
 fn forward(c: &mut Criterion) {
     let cpu = Cpu;
-    let gpu = gpu();
+    let gpu = actionspot::bench::criterion_gpu();
     let mut backends: Vec<&dyn Backend> = vec![&cpu];
     if let Some(g) = &gpu {
         backends.push(g);

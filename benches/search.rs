@@ -4,7 +4,6 @@
 //! models (Ns = 10, K = 30). The GPU runs when a hardware adapter exists, or on the software
 //! adapter with ACTIONSPOT_BENCH_SOFTWARE=1 (lavapipe is slow: expect a long run).
 
-use actionspot::backend::gpu::{Gpu, GpuRequest};
 use actionspot::backend::{cpu::Cpu, Backend};
 use actionspot::psm::Psm;
 use actionspot::search::{count_subsequences, SearchSpec};
@@ -12,20 +11,9 @@ use actionspot::testkit;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use std::time::Duration;
 
-fn gpu() -> Option<Gpu> {
-    let req = if std::env::var("ACTIONSPOT_BENCH_SOFTWARE").as_deref() == Ok("1") {
-        GpuRequest::Software
-    } else {
-        GpuRequest::Hardware
-    };
-    Gpu::new(req)
-        .map_err(|e| eprintln!("GPU benches skipped: {e}"))
-        .ok()
-}
-
 fn search(c: &mut Criterion) {
     let cpu = Cpu;
-    let gpu = gpu();
+    let gpu = actionspot::bench::criterion_gpu();
     let mut backends: Vec<&dyn Backend> = vec![&cpu];
     if let Some(g) = &gpu {
         backends.push(g);

@@ -134,6 +134,19 @@ pub fn gpu_for(kind: BackendKind) -> Result<Option<Gpu>> {
     }
 }
 
+/// The GPU of the criterion benches: a hardware adapter, or the software one with
+/// `ACTIONSPOT_BENCH_SOFTWARE=1` (lavapipe is slow, so it is opt-in); None, saying so, if absent.
+pub fn criterion_gpu() -> Option<Gpu> {
+    let req = if std::env::var("ACTIONSPOT_BENCH_SOFTWARE").as_deref() == Ok("1") {
+        GpuRequest::Software
+    } else {
+        GpuRequest::Hardware
+    };
+    Gpu::new(req)
+        .map_err(|e| eprintln!("GPU benches skipped: {e}"))
+        .ok()
+}
+
 /// Measure every target on the same seeded inputs.
 pub fn bench(targets: &[Target], opts: &BenchOptions) -> Result<BenchReport> {
     let gpus: Vec<&Gpu> = targets

@@ -449,7 +449,7 @@ fn phmm_ragged_windows(b: &dyn Backend) {
 /// oracle's debug build, so run it on demand:
 /// `cargo test --release --test backends -- --ignored million`.
 #[test]
-#[ignore]
+#[ignore = "slow on lavapipe with the debug CPU oracle; run with --release -- --ignored million"]
 fn gpu_million_samples() {
     let Some(g) = gpu() else {
         eprintln!("skipped: no GPU adapter");
