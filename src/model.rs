@@ -351,7 +351,8 @@ impl ActionModel {
     }
 }
 
-/// Load every `<models>/<task>/<action>.json` (sorted), or a single file.
+/// Load every `<models>/<task>/<action>.json` (sorted), the `*.json` of one task directory, or
+/// a single file.
 pub fn load_all(path: &Path) -> Result<Vec<ActionModel>> {
     if path.is_file() {
         return Ok(vec![ActionModel::load(path)?]);
@@ -360,6 +361,14 @@ pub fn load_all(path: &Path) -> Result<Vec<ActionModel>> {
         return Err(Error::input(path, "models directory not found"));
     }
     let mut files = Vec::new();
+    // A task directory of model files is accepted too.
+    let mut direct: Vec<PathBuf> = std::fs::read_dir(path)
+        .map_err(|e| Error::io(path, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && p.extension().and_then(|e| e.to_str()) == Some("json"))
+        .collect();
+    direct.sort();
+    files.extend(direct);
     let mut dirs: Vec<PathBuf> = std::fs::read_dir(path)
         .map_err(|e| Error::io(path, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
