@@ -759,6 +759,17 @@ fn cmd_extract(
         models.sort_by_key(|m| m.calibration.as_ref().map_or(0, |c| c.order));
     }
     let rec = load_recording(recording)?;
+    // Every mode needs every model's shortest window to fit (as the paper's search requires).
+    if let Some(m) = models.iter().find(|m| m.min_len > rec.len()) {
+        return Err(Error::usage(format!(
+            "{}: the observation has {} samples, fewer than the min length {} of {}/{}",
+            recording.display(),
+            rec.len(),
+            m.min_len,
+            m.task,
+            m.action
+        )));
+    }
     let refs: Vec<&ActionModel> = models.iter().collect();
     let in_rec = |e: Error| Error::usage(format!("{}: {e}", recording.display()));
     let pool_cfg = pool.config()?;
