@@ -275,6 +275,26 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Import real recordings into a dataset (one CSV per take and hand; docs/kit.md).
+    Import {
+        #[arg(value_enum)]
+        format: ImportFormat,
+        /// The source tree (for kit-bimacs: the folder holding *derived_data and *ground_truth).
+        src: PathBuf,
+        /// Output dataset directory.
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, value_enum, default_value_t = crate::kit::HandChoice::Both)]
+        hand: crate::kit::HandChoice,
+        /// Frame rate: t = frame / fps.
+        #[arg(long, default_value_t = 60.0)]
+        fps: f64,
+        /// Replace OUT if it exists.
+        #[arg(long)]
+        force: bool,
+        #[arg(long)]
+        json: bool,
+    },
     /// Write a self-contained HTML report (figures, evaluation, recognition, models).
     Report {
         dataset: PathBuf,
@@ -288,6 +308,13 @@ pub enum Command {
         #[arg(long)]
         force: bool,
     },
+}
+
+/// Source formats of `import`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ImportFormat {
+    /// The KIT Bimanual Actions Dataset's derived data (3d_objects + ground truth).
+    KitBimacs,
 }
 
 /// Entry point of the binary: returns the process exit code.
@@ -506,6 +533,22 @@ pub fn run(cmd: Command) -> Result<()> {
             phmm_states,
             force,
         } => crate::cli_analysis::cmd_report(&dataset, &out, seed, phmm_states, force),
+        Command::Import {
+            format: ImportFormat::KitBimacs,
+            src,
+            out,
+            hand,
+            fps,
+            force,
+            json,
+        } => {
+            let opts = crate::kit::ImportOptions {
+                hands: hand,
+                fps,
+                rule: crate::kit::DEFAULT_TOUCH,
+            };
+            crate::kit::cmd_import(&src, &out, &opts, force, json)
+        }
     }
 }
 

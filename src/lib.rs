@@ -23,6 +23,7 @@ pub mod evaluate;
 pub mod extract;
 pub mod figures;
 pub mod fsutil;
+pub mod kit;
 pub mod model;
 pub mod phase;
 pub mod phmm;

@@ -1,0 +1,924 @@
+//! Importer for the KIT Bimanual Actions Dataset's derived-data format (see docs/kit.md).
+//!
+//! Source layout (as published, and as in `../shared/kit-bimacs/`):
+//! `<src>/*derived_data/<subject>/<task>/take_K/3d_objects/frame_N.json` (one JSON list of
+//! tracked objects per frame, bounding boxes in millimetres) and
+//! `<src>/*ground_truth/<subject>/<task>/take_K.json` (per hand a flat list
+//! `[f0, [action_id, object_id, object_name], f1, ..., f_last]`; action i covers frames
+//! `[f_i, f_{i+1})`). The subject folder is spelled `subject0` on one side and `subject_0` on
+//! the other, so subjects are matched with underscores removed.
+//!
+//! Output: one recording CSV per take and hand, `<out>/kit_<task>_<hand>/<subject>_take_K.csv`,
+//! with `t = frame / fps`, the hand's box centre in metres, semantic events and KIT labels.
+//!
+//! Semantic events (the paper's Section 1.1): a change of the touching relation between the
+//! hand and any other tracked object (the other hand included), or a track appearing or
+//! disappearing. The touching rule is [`TouchRule`]; its thresholds were chosen from the
+//! geometry of all frames without labels (docs/kit.md).
+
+use crate::error::{Error, Result};
+use crate::recording::Recording;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// One frame file lists a handful of objects (a few kB); anything this big is not a frame.
+pub const MAX_FRAME_BYTES: u64 = 4 << 20;
+/// A ground-truth file is a few hundred bytes per hand.
+pub const MAX_GROUND_TRUTH_BYTES: u64 = 16 << 20;
+/// Frames per take (about 4.6 hours at 60 Hz): bounds memory and the output size.
+pub const MAX_FRAMES: usize = 1_000_000;
+/// Objects in one frame.
+pub const MAX_OBJECTS: usize = 10_000;
+/// Takes over the whole source tree.
+pub const MAX_TAKES: usize = 10_000;
+/// Segments in one hand's ground-truth list.
+pub const MAX_SEGMENTS: usize = 100_000;
+/// A track whose `certainty` is below this is absent (the tracker's "invalid"). In the shipped
+/// recordings every certainty is above 0.99, so no track ever disappears there.
+pub const MIN_CERTAINTY: f64 = 0.5;
+
+/// KIT action ids 1..=13 (0 is idle, which is no label).
+pub const ACTIONS: [&str; 13] = [
+    "approach", "retreat", "lift", "place", "hold", "pour", "cut", "hammer", "saw", "stir",
+    "screw", "drink", "wipe",
+];
+
+/// Label name of a KIT action id: `None` for idle, an error for an unknown id.
+pub fn action_name(id: u64) -> Option<Option<&'static str>> {
+    match id {
+        0 => Some(None),
+        1..=13 => Some(Some(ACTIONS[id as usize - 1])),
+        _ => None,
+    }
+}
+
+/// Touching with hysteresis on the distance between box centres (mm): a pair starts touching
+/// when the distance drops below `on` and stops when it rises above `off`.
+///
+/// Why centres and not overlap: the boxes have nominal sizes centred on the tracked poses, so
+/// a grasped object sits at a fixed centre distance (the rigid-grasp mode of the histograms:
+/// hand-whisk 110-139 mm, hand-bottle 100-129 mm) while its box may not overlap the hand's box
+/// at all (hand-whisk boxes are 60-70 mm apart during whisking), and a hand resting beside an
+/// object overlaps it without touching (hand-bottle boxes overlap in 69% of all frames).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TouchRule {
+    pub on: f64,
+    pub off: f64,
+}
+
+/// The rule of docs/kit.md: the upper edge of the rigid-grasp modes (140 mm), 10 mm hysteresis.
+pub const DEFAULT_TOUCH: TouchRule = TouchRule {
+    on: 140.0,
+    off: 150.0,
+};
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+pub struct BoundingBox {
+    pub x0: f64,
+    pub x1: f64,
+    pub y0: f64,
+    pub y1: f64,
+    pub z0: f64,
+    pub z1: f64,
+}
+
+impl BoundingBox {
+    /// Centre in millimetres.
+    pub fn centre(&self) -> [f64; 3] {
+        [
+            0.5 * (self.x0 + self.x1),
+            0.5 * (self.y0 + self.y1),
+            0.5 * (self.z0 + self.z1),
+        ]
+    }
+}
+
+/// One tracked object of a frame (other fields of the format are ignored).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+pub struct Object {
+    pub bounding_box: BoundingBox,
+    pub certainty: f64,
+    #[serde(default)]
+    pub class_name: String,
+    pub instance_name: String,
+}
+
+/// Parse one `frame_N.json`. Objects with non-finite coordinates or certainty are errors (they
+/// would poison the CSV). The same instance may appear twice in one frame (two tracker messages
+/// merged; 878 of 7,597 shipped frames): the entry with the highest certainty is kept.
+pub fn parse_frame(bytes: &[u8], path: &Path) -> Result<Vec<Object>> {
+    let objs: Vec<Object> = serde_json::from_slice(bytes).map_err(|e| json_error(path, &e))?;
+    if objs.len() > MAX_OBJECTS {
+        return Err(Error::input(
+            path,
+            format!("{} objects, above the limit of {MAX_OBJECTS}", objs.len()),
+        ));
+    }
+    let mut out: Vec<Object> = Vec::with_capacity(objs.len());
+    for (i, o) in objs.into_iter().enumerate() {
+        let b = &o.bounding_box;
+        let finite = [b.x0, b.x1, b.y0, b.y1, b.z0, b.z1, o.certainty]
+            .iter()
+            .all(|v| v.is_finite());
+        if !finite {
+            return Err(Error::at(
+                path,
+                None,
+                Some(&format!("[{i}].bounding_box")),
+                "coordinates and certainty must be finite",
+            ));
+        }
+        match out.iter_mut().find(|x| x.instance_name == o.instance_name) {
+            Some(prev) if prev.certainty < o.certainty => *prev = o,
+            Some(_) => {}
+            None => out.push(o),
+        }
+    }
+    Ok(out)
+}
+
+fn json_error(path: &Path, e: &serde_json::Error) -> Error {
+    let line = (e.line() > 0).then_some(e.line() as u64);
+    Error::at(path, line, None, e.to_string())
+}
+
+/// Which hand(s) to import.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum HandChoice {
+    Left,
+    Right,
+    Both,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Hand {
+    Left,
+    Right,
+}
+
+impl Hand {
+    pub fn name(self) -> &'static str {
+        match self {
+            Hand::Left => "left",
+            Hand::Right => "right",
+        }
+    }
+    fn key(self) -> &'static str {
+        match self {
+            Hand::Left => "left_hand",
+            Hand::Right => "right_hand",
+        }
+    }
+    fn class(self) -> &'static str {
+        match self {
+            Hand::Left => "LeftHand",
+            Hand::Right => "RightHand",
+        }
+    }
+    /// Whether `o` is this hand's track (by class, or by the `LeftHand_*` instance prefix).
+    pub fn is(self, o: &Object) -> bool {
+        o.class_name == self.class() || o.instance_name.starts_with(&format!("{}_", self.class()))
+    }
+}
+
+impl HandChoice {
+    fn hands(self) -> Vec<Hand> {
+        match self {
+            HandChoice::Left => vec![Hand::Left],
+            HandChoice::Right => vec![Hand::Right],
+            HandChoice::Both => vec![Hand::Left, Hand::Right],
+        }
+    }
+}
+
+/// One hand's ground truth: (first frame, label) segments sorted by frame, and the last frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HandTruth {
+    pub segments: Vec<(u64, Option<&'static str>)>,
+    pub last: u64,
+    /// The list's frames were not in order and were sorted.
+    pub sorted: bool,
+}
+
+impl HandTruth {
+    /// Label of every frame `0..n`: segment i covers `[f_i, f_{i+1})` (the last one up to
+    /// `last`); frames outside every segment are unlabelled.
+    pub fn labels(&self, n: usize) -> Vec<Option<&'static str>> {
+        let mut out = vec![None; n];
+        for (i, &(f, label)) in self.segments.iter().enumerate() {
+            let end = self.segments.get(i + 1).map_or(self.last, |s| s.0);
+            let (a, b) = ((f as usize).min(n), (end as usize).min(n));
+            for v in &mut out[a..b.max(a)] {
+                *v = label;
+            }
+        }
+        out
+    }
+}
+
+/// Parse `take_K.json`: `{"left_hand": [...], "right_hand": [...]}`. A hand missing from the
+/// file has no truth (an error only when that hand is imported).
+pub fn parse_ground_truth(bytes: &[u8], path: &Path) -> Result<BTreeMap<String, HandTruth>> {
+    let v: serde_json::Value = serde_json::from_slice(bytes).map_err(|e| json_error(path, &e))?;
+    let obj = v
+        .as_object()
+        .ok_or_else(|| Error::input(path, "expected a JSON object with left_hand/right_hand"))?;
+    let mut out = BTreeMap::new();
+    for key in ["left_hand", "right_hand"] {
+        let Some(list) = obj.get(key) else { continue };
+        out.insert(key.to_string(), parse_hand(list, path, key)?);
+    }
+    if out.is_empty() {
+        return Err(Error::input(
+            path,
+            "neither `left_hand` nor `right_hand` is present",
+        ));
+    }
+    Ok(out)
+}
+
+fn parse_hand(list: &serde_json::Value, path: &Path, key: &str) -> Result<HandTruth> {
+    let bad = |i: Option<usize>, msg: &str| {
+        let field = match i {
+            Some(i) => format!("{key}[{i}]"),
+            None => key.to_string(),
+        };
+        Error::at(path, None, Some(&field), msg)
+    };
+    let items = list
+        .as_array()
+        .ok_or_else(|| bad(None, "expected a list [frame, [action, object, name], ...]"))?;
+    if items.len() < 3 || items.len() % 2 == 0 {
+        return Err(bad(
+            None,
+            "expected an odd-length list: frame, [action, ...], ..., last frame",
+        ));
+    }
+    if items.len() / 2 > MAX_SEGMENTS {
+        return Err(bad(None, &format!("more than {MAX_SEGMENTS} segments")));
+    }
+    let frame = |i: usize| -> Result<u64> {
+        items[i]
+            .as_u64()
+            .filter(|&f| f < MAX_FRAMES as u64)
+            .ok_or_else(|| {
+                bad(
+                    Some(i),
+                    &format!("expected a frame index in 0..{MAX_FRAMES}"),
+                )
+            })
+    };
+    let mut segments = Vec::with_capacity(items.len() / 2);
+    for i in (0..items.len() - 1).step_by(2) {
+        let f = frame(i)?;
+        let id = items[i + 1]
+            .as_array()
+            .and_then(|a| a.first())
+            .and_then(|x| x.as_u64())
+            .ok_or_else(|| bad(Some(i + 1), "expected [action_id, object_id, object_name]"))?;
+        let label = action_name(id)
+            .ok_or_else(|| bad(Some(i + 1), &format!("unknown KIT action id {id} (0..=13)")))?;
+        segments.push((f, label));
+    }
+    let last = frame(items.len() - 1)?;
+    let sorted = segments.windows(2).any(|w| w[1].0 < w[0].0);
+    // Stable: segments that share a frame keep their order (the later one wins that frame).
+    segments.sort_by_key(|s| s.0);
+    let last = last.max(segments.last().map_or(0, |s| s.0));
+    Ok(HandTruth {
+        segments,
+        last,
+        sorted,
+    })
+}
+
+/// Per-frame input of the event derivation: the frame's objects (`None` = the frame file is
+/// missing, a dropped message).
+pub type Frames = Vec<Option<Vec<Object>>>;
+
+/// What [`hand_recording`] did, for the import summary.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TrackStats {
+    pub events: usize,
+    pub touch_events: usize,
+    pub track_events: usize,
+    /// Frames where the hand's own track was absent (position held).
+    pub hand_missing: usize,
+}
+
+/// Positions (metres), events and statistics of one hand over all frames.
+///
+/// Missing frames and frames without a valid hand track hold the last known position (before
+/// the first sighting: the first known one), so the trajectory has no jumps to the origin;
+/// they produce no touch changes (the state is held too). An object whose track disappears
+/// stops touching without a second event (its disappearance is the event).
+pub fn hand_track(
+    frames: &Frames,
+    hand: Hand,
+    rule: TouchRule,
+) -> (Vec<[f64; 3]>, Vec<bool>, TrackStats) {
+    let n = frames.len();
+    let mut xyz: Vec<Option<[f64; 3]>> = vec![None; n];
+    let mut event = vec![false; n];
+    let mut stats = TrackStats::default();
+    // Present valid tracks of the previous data frame, and the touching state per instance.
+    let mut present: Option<Vec<String>> = None;
+    let mut touching: BTreeMap<String, bool> = BTreeMap::new();
+    for (k, frame) in frames.iter().enumerate() {
+        let Some(objs) = frame else { continue };
+        let valid: Vec<&Object> = objs
+            .iter()
+            .filter(|o| o.certainty >= MIN_CERTAINTY)
+            .collect();
+        let mut names: Vec<String> = valid.iter().map(|o| o.instance_name.clone()).collect();
+        names.sort();
+        if let Some(prev) = &present {
+            if *prev != names {
+                event[k] = true;
+                stats.track_events += 1;
+            }
+        }
+        touching.retain(|name, _| names.binary_search(name).is_ok());
+        let me = valid.iter().find(|o| hand.is(o));
+        if let Some(me) = me {
+            let c = me.bounding_box.centre();
+            xyz[k] = Some([c[0] / 1000.0, c[1] / 1000.0, c[2] / 1000.0]);
+            let mut changed = false;
+            for o in valid.iter().filter(|o| o.instance_name != me.instance_name) {
+                let d = dist(c, o.bounding_box.centre());
+                let was = touching.get(&o.instance_name).copied();
+                let now = match was {
+                    Some(true) => d <= rule.off,
+                    _ => d < rule.on,
+                };
+                // The first sighting sets the state without an event (nothing changed yet),
+                // unless the object has just appeared (counted as a track event above).
+                if was.is_some_and(|w| w != now) {
+                    changed = true;
+                }
+                touching.insert(o.instance_name.clone(), now);
+            }
+            if changed {
+                stats.touch_events += 1;
+                event[k] = true;
+            }
+        } else {
+            stats.hand_missing += 1;
+            // Without the hand no relation is known: forget them, so the hand's reappearance
+            // (a track event) restarts them.
+            touching.clear();
+        }
+        present = Some(names);
+    }
+    stats.events = event.iter().filter(|&&e| e).count();
+    stats.hand_missing += frames.iter().filter(|f| f.is_none()).count();
+    // Hold the last position (the first known one before the first sighting).
+    let first = xyz.iter().flatten().next().copied().unwrap_or([0.0; 3]);
+    let mut last = first;
+    let held = xyz
+        .into_iter()
+        .map(|p| {
+            if let Some(p) = p {
+                last = p;
+            }
+            last
+        })
+        .collect();
+    (held, event, stats)
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Read a file after checking its size against `limit`.
+fn read_capped(path: &Path, limit: u64) -> Result<Vec<u8>> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if !meta.is_file() {
+        return Err(Error::input(path, "expected a file"));
+    }
+    if meta.len() > limit {
+        return Err(Error::input(
+            path,
+            format!("file is {} bytes, above the {limit} byte limit", meta.len()),
+        ));
+    }
+    std::fs::read(path).map_err(|e| Error::io(path, e))
+}
+
+fn sorted_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
+        let p = entry.map_err(|e| Error::io(dir, e))?.path();
+        if p.is_dir() {
+            out.push(p);
+        }
+        if out.len() > MAX_TAKES {
+            return Err(Error::input(dir, format!("more than {MAX_TAKES} entries")));
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+fn name_of(p: &Path) -> String {
+    p.file_name()
+        .unwrap_or_default()
+        .to_string_lossy()
+        .to_string()
+}
+
+/// Frames of one take's `3d_objects/` directory, indexed by N of `frame_N.json`.
+pub fn load_frames(dir: &Path) -> Result<Frames> {
+    let mut files: Vec<(usize, PathBuf)> = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
+        let p = entry.map_err(|e| Error::io(dir, e))?.path();
+        let name = name_of(&p);
+        let Some(n) = name
+            .strip_prefix("frame_")
+            .and_then(|s| s.strip_suffix(".json"))
+        else {
+            continue;
+        };
+        let n: usize = n.parse().ok().filter(|&n| n < MAX_FRAMES).ok_or_else(|| {
+            Error::input(
+                &p,
+                format!("frame number is not an integer in 0..{MAX_FRAMES}"),
+            )
+        })?;
+        files.push((n, p));
+        if files.len() > MAX_FRAMES {
+            return Err(Error::input(dir, format!("more than {MAX_FRAMES} frames")));
+        }
+    }
+    let Some(max) = files.iter().map(|f| f.0).max() else {
+        return Err(Error::input(dir, "no frame_N.json files"));
+    };
+    let mut frames: Frames = vec![None; max + 1];
+    for (n, p) in files {
+        let bytes = read_capped(&p, MAX_FRAME_BYTES)?;
+        frames[n] = Some(parse_frame(&bytes, &p)?);
+    }
+    Ok(frames)
+}
+
+/// Build one hand's recording from a take's frames and ground truth.
+pub fn take_recording(
+    frames: &Frames,
+    truth: &HandTruth,
+    hand: Hand,
+    fps: f64,
+    rule: TouchRule,
+) -> (Recording, TrackStats) {
+    let n = frames.len();
+    let (xyz, event, stats) = hand_track(frames, hand, rule);
+    let t: Vec<f64> = (0..n).map(|k| k as f64 / fps).collect();
+    let labels: Vec<Option<&str>> = truth.labels(n);
+    (Recording::new(t, event, xyz, &labels), stats)
+}
+
+/// One imported recording, for the summary.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Imported {
+    pub task: String,
+    pub recording: String,
+    pub samples: usize,
+    pub events: usize,
+    pub touch_events: usize,
+    pub track_events: usize,
+    pub missing_frames: usize,
+    pub labelled_samples: usize,
+}
+
+/// Options of [`import`].
+#[derive(Clone, Copy, Debug)]
+pub struct ImportOptions {
+    pub hands: HandChoice,
+    pub fps: f64,
+    pub rule: TouchRule,
+}
+
+fn child_ending(src: &Path, suffix: &str) -> Result<PathBuf> {
+    let hits: Vec<PathBuf> = sorted_dirs(src)?
+        .into_iter()
+        .filter(|p| name_of(p).ends_with(suffix))
+        .collect();
+    match hits.len() {
+        1 => Ok(hits[0].clone()),
+        0 => Err(Error::input(
+            src,
+            format!("no *{suffix} directory (expected the KIT derived-data layout)"),
+        )),
+        _ => Err(Error::input(src, format!("several *{suffix} directories"))),
+    }
+}
+
+/// Import a KIT source tree: returns the dataset's files (relative path, CSV bytes) and the
+/// summary rows. `warn` receives non-fatal warnings (sorted ground truth, missing frames).
+pub fn import(
+    src: &Path,
+    opts: &ImportOptions,
+    warn: &mut dyn FnMut(String),
+) -> Result<(Vec<(String, Vec<u8>)>, Vec<Imported>)> {
+    if !(opts.fps.is_finite() && opts.fps > 0.0) {
+        return Err(Error::usage(format!(
+            "--fps must be positive and finite, found {}",
+            opts.fps
+        )));
+    }
+    if !src.is_dir() {
+        return Err(Error::input(src, "KIT source directory not found"));
+    }
+    let derived = child_ending(src, "derived_data")?;
+    let gt_root = child_ending(src, "ground_truth")?;
+    let gt_subjects = sorted_dirs(&gt_root)?;
+    let mut files = Vec::new();
+    let mut rows = Vec::new();
+    let mut takes = 0usize;
+    for subject in sorted_dirs(&derived)? {
+        let sname = name_of(&subject);
+        let key = sname.replace('_', "");
+        let gt_subject = gt_subjects
+            .iter()
+            .find(|p| name_of(p).replace('_', "") == key)
+            .ok_or_else(|| {
+                Error::input(
+                    &gt_root,
+                    format!("no ground truth folder for subject {sname}"),
+                )
+            })?;
+        for task in sorted_dirs(&subject)? {
+            let tname = name_of(&task);
+            for take in sorted_dirs(&task)? {
+                let take_name = name_of(&take);
+                if !take_name.starts_with("take_") {
+                    continue;
+                }
+                takes += 1;
+                if takes > MAX_TAKES {
+                    return Err(Error::input(src, format!("more than {MAX_TAKES} takes")));
+                }
+                let gt_path = gt_subject.join(&tname).join(format!("{take_name}.json"));
+                let truth =
+                    parse_ground_truth(&read_capped(&gt_path, MAX_GROUND_TRUTH_BYTES)?, &gt_path)?;
+                let frames = load_frames(&take.join("3d_objects"))?;
+                let missing = frames.iter().filter(|f| f.is_none()).count();
+                if missing > 0 {
+                    warn(format!(
+                        "warning: {}: {missing} frame files missing; the last position is held",
+                        take.display()
+                    ));
+                }
+                for hand in opts.hands.hands() {
+                    let truth = truth
+                        .get(hand.key())
+                        .ok_or_else(|| Error::at(&gt_path, None, Some(hand.key()), "missing"))?;
+                    if truth.sorted {
+                        warn(format!(
+                            "warning: {sname}/{tname}/{take_name}: {} ground-truth frames go \
+                             backwards; segments sorted by frame",
+                            hand.key()
+                        ));
+                    }
+                    let (rec, stats) = take_recording(&frames, truth, hand, opts.fps, opts.rule);
+                    let task_dir = format!("kit_{tname}_{}", hand.name());
+                    let rname = format!("{sname}_{take_name}");
+                    rows.push(Imported {
+                        task: task_dir.clone(),
+                        recording: rname.clone(),
+                        samples: rec.len(),
+                        events: stats.events,
+                        touch_events: stats.touch_events,
+                        track_events: stats.track_events,
+                        missing_frames: missing,
+                        labelled_samples: (0..rec.len())
+                            .filter(|&k| rec.label(k).is_some())
+                            .count(),
+                    });
+                    files.push((format!("{task_dir}/{rname}.csv"), rec.to_csv().into_bytes()));
+                }
+            }
+        }
+    }
+    if files.is_empty() {
+        return Err(Error::input(
+            &derived,
+            "no takes found (expected <subject>/<task>/take_K/3d_objects/frame_N.json)",
+        ));
+    }
+    Ok((files, rows))
+}
+
+/// `actionspot import kit-bimacs`: import and write the dataset atomically.
+pub fn cmd_import(
+    src: &Path,
+    out: &Path,
+    opts: &ImportOptions,
+    force: bool,
+    json: bool,
+) -> Result<()> {
+    if out.exists() && !force {
+        return Err(Error::usage(format!(
+            "{} already exists (pass --force to replace it)",
+            out.display()
+        )));
+    }
+    let (files, rows) = import(src, opts, &mut |w| eprintln!("{w}"))?;
+    crate::fsutil::write_dir_atomic(out, &files, force)?;
+    if json {
+        let v = serde_json::json!({"out": out.display().to_string(), "recordings": rows});
+        println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+    } else {
+        println!(
+            "{:<34} {:<20} {:>7} {:>7} {:>6} {:>6} {:>8}",
+            "task", "recording", "samples", "events", "touch", "track", "labelled"
+        );
+        for r in &rows {
+            println!(
+                "{:<34} {:<20} {:>7} {:>7} {:>6} {:>6} {:>8}",
+                r.task,
+                r.recording,
+                r.samples,
+                r.events,
+                r.touch_events,
+                r.track_events,
+                r.labelled_samples
+            );
+        }
+        eprintln!("wrote {} recordings to {}", files.len(), out.display());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obj(name: &str, class: &str, c: [f64; 3], certainty: f64) -> String {
+        format!(
+            r#"{{"bounding_box": {{"x0": {}, "x1": {}, "y0": {}, "y1": {}, "z0": {}, "z1": {}}},
+                "certainty": {certainty}, "class_index": 0, "class_name": "{class}",
+                "colour": [0, 0, 0], "instance_name": "{name}"}}"#,
+            c[0] - 50.0,
+            c[0] + 50.0,
+            c[1] - 100.0,
+            c[1] + 100.0,
+            c[2] - 25.0,
+            c[2] + 25.0
+        )
+    }
+
+    /// A take where the right hand reaches the whisk (frame 2), holds it, and lets go (frame 5).
+    fn write_take(dir: &Path, gt: &str, skip: &[usize]) {
+        let frames = dir.join("derived_data/subject0/task_x/take_0/3d_objects");
+        std::fs::create_dir_all(&frames).unwrap();
+        let gt_dir = dir.join("ground_truth/subject_0/task_x");
+        std::fs::create_dir_all(&gt_dir).unwrap();
+        std::fs::write(gt_dir.join("take_0.json"), gt).unwrap();
+        let hand_x = [400.0, 250.0, 100.0, 100.0, 100.0, 300.0, 400.0];
+        for (k, &x) in hand_x.iter().enumerate() {
+            if skip.contains(&k) {
+                continue;
+            }
+            let body = format!(
+                "[{}, {}, {}]",
+                obj("RightHand_4", "RightHand", [x, 0.0, 0.0], 0.99),
+                obj("LeftHand_5", "LeftHand", [-900.0, 0.0, 0.0], 0.99),
+                obj("whisk_2", "whisk", [0.0, 0.0, 0.0], 0.99)
+            );
+            std::fs::write(frames.join(format!("frame_{k}.json")), body).unwrap();
+        }
+    }
+
+    const GT: &str = r#"{"right_hand": [0, [0, null, null], 1, [1, 4, "whisk_2"], 2, [5, 4, "whisk_2"], 5, [2, 4, "whisk_2"], 6],
+                          "left_hand": [0, [0, null, null], 6]}"#;
+
+    fn opts() -> ImportOptions {
+        ImportOptions {
+            hands: HandChoice::Both,
+            fps: 60.0,
+            rule: DEFAULT_TOUCH,
+        }
+    }
+
+    #[test]
+    fn import_derives_events_labels_and_positions() {
+        let dir = tempfile::tempdir().unwrap();
+        write_take(dir.path(), GT, &[]);
+        let mut warnings = Vec::new();
+        let (files, rows) = import(dir.path(), &opts(), &mut |w| warnings.push(w)).unwrap();
+        assert!(warnings.is_empty(), "{warnings:?}");
+        assert_eq!(files.len(), 2);
+        assert_eq!(files[1].0, "kit_task_x_right/subject0_take_0.csv");
+        let rec = Recording::parse(&files[1].1, Path::new("r.csv")).unwrap();
+        assert_eq!(rec.len(), 7);
+        // Touch at frame 2 (100 mm < 140), release at frame 5 (300 mm > 150).
+        assert_eq!(
+            rec.event,
+            vec![false, false, true, false, false, true, false]
+        );
+        assert_eq!(rec.xyz[0], [0.4, 0.0, 0.0]);
+        assert!((rec.t[3] - 3.0 / 60.0).abs() < 1e-15);
+        let labels: Vec<Option<&str>> = (0..7).map(|k| rec.label(k)).collect();
+        assert_eq!(
+            labels,
+            vec![
+                None,
+                Some("approach"),
+                Some("hold"),
+                Some("hold"),
+                Some("hold"),
+                Some("retreat"),
+                None
+            ]
+        );
+        assert_eq!(rows[1].touch_events, 2);
+        // The left hand never comes near anything.
+        let left = Recording::parse(&files[0].1, Path::new("l.csv")).unwrap();
+        assert!(left.event.iter().all(|e| !e));
+        assert!(!left.has_labels());
+    }
+
+    #[test]
+    fn hysteresis_keeps_contact_between_on_and_off() {
+        let o = |x: f64| {
+            Some(vec![
+                Object {
+                    bounding_box: BoundingBox {
+                        x0: x - 1.0,
+                        x1: x + 1.0,
+                        y0: -1.0,
+                        y1: 1.0,
+                        z0: -1.0,
+                        z1: 1.0,
+                    },
+                    certainty: 1.0,
+                    class_name: "RightHand".into(),
+                    instance_name: "RightHand_1".into(),
+                },
+                Object {
+                    bounding_box: BoundingBox {
+                        x0: -1.0,
+                        x1: 1.0,
+                        y0: -1.0,
+                        y1: 1.0,
+                        z0: -1.0,
+                        z1: 1.0,
+                    },
+                    certainty: 1.0,
+                    class_name: "cup".into(),
+                    instance_name: "cup_1".into(),
+                },
+            ])
+        };
+        // 200 (far), 139 (touch), 145 (still touching), 139, 151 (release), 145 (still apart).
+        let frames = vec![o(200.0), o(139.0), o(145.0), o(139.0), o(151.0), o(145.0)];
+        let (_, ev, st) = hand_track(&frames, Hand::Right, DEFAULT_TOUCH);
+        assert_eq!(ev, vec![false, true, false, false, true, false]);
+        assert_eq!(st.touch_events, 2);
+    }
+
+    #[test]
+    fn missing_frames_hold_the_last_position_and_tracks_can_vanish() {
+        let dir = tempfile::tempdir().unwrap();
+        write_take(dir.path(), GT, &[3, 4]);
+        let mut warnings = Vec::new();
+        let (files, rows) = import(dir.path(), &opts(), &mut |w| warnings.push(w)).unwrap();
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(warnings[0].contains("2 frame files missing"));
+        let rec = Recording::parse(&files[1].1, Path::new("r.csv")).unwrap();
+        assert_eq!(rec.len(), 7);
+        assert_eq!(rec.xyz[3], rec.xyz[2]);
+        assert_eq!(rows[1].missing_frames, 2);
+
+        // A low-certainty whisk is absent: its disappearance and reappearance are events.
+        let mk = |c: f64| {
+            let body = format!(
+                "[{}, {}]",
+                obj("RightHand_4", "RightHand", [900.0, 0.0, 0.0], 1.0),
+                obj("whisk_2", "whisk", [0.0, 0.0, 0.0], c)
+            );
+            Some(parse_frame(body.as_bytes(), Path::new("f.json")).unwrap())
+        };
+        let frames: Frames = vec![mk(1.0), mk(0.1), mk(0.1), mk(1.0)];
+        let (_, ev, st) = hand_track(&frames, Hand::Right, DEFAULT_TOUCH);
+        assert_eq!(ev, vec![false, true, false, true]);
+        assert_eq!(st.track_events, 2);
+    }
+
+    #[test]
+    fn backwards_ground_truth_is_sorted_with_a_warning() {
+        let dir = tempfile::tempdir().unwrap();
+        let gt = r#"{"right_hand": [0, [0, null, null], 3, [1, 4, "w"], 2, [3, 4, "w"], 5, [0, null, null], 6],
+                     "left_hand": [0, [0, null, null], 6]}"#;
+        write_take(dir.path(), gt, &[]);
+        let mut warnings = Vec::new();
+        let (files, _) = import(dir.path(), &opts(), &mut |w| warnings.push(w)).unwrap();
+        assert_eq!(warnings.len(), 1);
+        assert!(
+            warnings[0].contains("subject0/task_x/take_0") && warnings[0].contains("right_hand"),
+            "{}",
+            warnings[0]
+        );
+        let rec = Recording::parse(&files[1].1, Path::new("r.csv")).unwrap();
+        assert_eq!(rec.label(2), Some("lift"));
+        assert_eq!(rec.label(3), Some("approach"));
+        assert_eq!(rec.label(5), None);
+    }
+
+    #[test]
+    fn malformed_inputs_name_file_and_field() {
+        let p = Path::new("take_1.json");
+        let e = |s: &str| parse_ground_truth(s.as_bytes(), p).unwrap_err().to_string();
+        assert!(e("{").starts_with("take_1.json: line 1"), "{}", e("{"));
+        assert!(e("[]").contains("expected a JSON object"));
+        assert!(e(r#"{"left_hand": [0, [0], 5, 6]}"#).contains("odd-length"));
+        let m = e(r#"{"left_hand": [0, [14, 1, "x"], 5]}"#);
+        assert!(
+            m.contains("field `left_hand[1]`") && m.contains("unknown KIT action id 14"),
+            "{m}"
+        );
+        let m = e(r#"{"left_hand": [0, [1, 1, "x"], -5]}"#);
+        assert!(m.contains("field `left_hand[2]`"), "{m}");
+        let m = e(r#"{"left_hand": ["a", [1, 1, "x"], 5]}"#);
+        assert!(m.contains("field `left_hand[0]`"), "{m}");
+        assert!(e(r#"{"other": 1}"#).contains("neither"));
+
+        let f = Path::new("frame_3.json");
+        let m = parse_frame(br#"[{"certainty": 1.0, "instance_name": "a"}]"#, f)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            m.starts_with("frame_3.json") && m.contains("bounding_box"),
+            "{m}"
+        );
+        assert!(parse_frame(b"{}", f).is_err());
+
+        // Missing source pieces.
+        let dir = tempfile::tempdir().unwrap();
+        let m = import(dir.path(), &opts(), &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(m.contains("derived_data"), "{m}");
+        write_take(dir.path(), GT, &[]);
+        std::fs::remove_file(dir.path().join("ground_truth/subject_0/task_x/take_0.json")).unwrap();
+        let m = import(dir.path(), &opts(), &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(m.contains("take_0.json"), "{m}");
+        let bad = ImportOptions { fps: 0.0, ..opts() };
+        assert!(import(dir.path(), &bad, &mut |_| {}).is_err());
+    }
+
+    #[test]
+    fn oversized_files_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        write_take(dir.path(), GT, &[]);
+        let f = dir
+            .path()
+            .join("derived_data/subject0/task_x/take_0/3d_objects/frame_1.json");
+        std::fs::write(&f, vec![b' '; MAX_FRAME_BYTES as usize + 1]).unwrap();
+        let m = import(dir.path(), &opts(), &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(
+            m.contains("frame_1.json") && m.contains("byte limit"),
+            "{m}"
+        );
+        let f = dir
+            .path()
+            .join("derived_data/subject0/task_x/take_0/3d_objects/frame_99999999.json");
+        std::fs::write(&f, "[]").unwrap();
+        let m = import(dir.path(), &opts(), &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(m.contains("frame number"), "{m}");
+    }
+
+    /// The shipped real recordings: every take imports, take 5's right hand is sorted.
+    #[test]
+    fn real_kit_data_imports() {
+        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/kit-bimacs");
+        let src = if src.is_dir() {
+            src
+        } else {
+            PathBuf::from("/work/shared/kit-bimacs")
+        };
+        if !src.join("optitrack_derived_data").is_dir() {
+            eprintln!(
+                "skipping real_kit_data_imports: {} is absent",
+                src.display()
+            );
+            return;
+        }
+        let mut warnings = Vec::new();
+        let (files, rows) = import(&src, &opts(), &mut |w| warnings.push(w)).unwrap();
+        assert_eq!(files.len(), 20);
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(warnings[0].contains("take_5") && warnings[0].contains("right_hand"));
+        for r in &rows {
+            assert!(r.samples > 600 && r.events >= 2, "{r:?}");
+        }
+    }
+}
