@@ -296,10 +296,20 @@ impl Recording {
                 x,
                 y,
                 z,
-                self.label(k).unwrap_or("")
+                csv_field(self.label(k).unwrap_or(""))
             );
         }
         out
+    }
+}
+
+/// A label as one CSV field: quoted (with `"` doubled) when it holds a separator, a quote or a
+/// line break, so labels read from a quoted CSV field are written back readable.
+fn csv_field(s: &str) -> std::borrow::Cow<'_, str> {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\"")).into()
+    } else {
+        s.into()
     }
 }
 
