@@ -38,6 +38,9 @@ pub const MAX_SEGMENTS: usize = 100_000;
 /// recordings every certainty is above 0.99, so no track ever disappears there.
 pub const MIN_CERTAINTY: f64 = 0.5;
 
+/// Box coordinates beyond 1,000 km are not a tabletop recording.
+pub const MAX_COORDINATE_MM: f64 = 1e9;
+
 /// KIT action ids 1..=13 (0 is idle, which is no label).
 pub const ACTIONS: [&str; 13] = [
     "approach", "retreat", "lift", "place", "hold", "pour", "cut", "hammer", "saw", "stir",
@@ -118,15 +121,20 @@ pub fn parse_frame(bytes: &[u8], path: &Path) -> Result<Vec<Object>> {
     let mut out: Vec<Object> = Vec::with_capacity(objs.len());
     for (i, o) in objs.into_iter().enumerate() {
         let b = &o.bounding_box;
-        let finite = [b.x0, b.x1, b.y0, b.y1, b.z0, b.z1, o.certainty]
+        // Bounded, not just finite: centres and distances of huge finite coordinates would
+        // overflow to infinity and end up in the CSV (found by fuzz/kit_import).
+        let sane = [b.x0, b.x1, b.y0, b.y1, b.z0, b.z1]
             .iter()
-            .all(|v| v.is_finite());
-        if !finite {
+            .all(|v| v.abs() <= MAX_COORDINATE_MM);
+        if !sane || !o.certainty.is_finite() {
             return Err(Error::at(
                 path,
                 None,
                 Some(&format!("[{i}].bounding_box")),
-                "coordinates and certainty must be finite",
+                format!(
+                    "coordinates must lie within +-{MAX_COORDINATE_MM:e} mm and certainty must \
+                     be finite"
+                ),
             ));
         }
         match out.iter_mut().find(|x| x.instance_name == o.instance_name) {
