@@ -522,13 +522,16 @@ fn child_ending(src: &Path, suffix: &str) -> Result<PathBuf> {
     }
 }
 
+/// A dataset's files: (path relative to the dataset root, bytes).
+pub type DatasetFiles = Vec<(String, Vec<u8>)>;
+
 /// Import a KIT source tree: returns the dataset's files (relative path, CSV bytes) and the
 /// summary rows. `warn` receives non-fatal warnings (sorted ground truth, missing frames).
 pub fn import(
     src: &Path,
     opts: &ImportOptions,
     warn: &mut dyn FnMut(String),
-) -> Result<(Vec<(String, Vec<u8>)>, Vec<Imported>)> {
+) -> Result<(DatasetFiles, Vec<Imported>)> {
     if !(opts.fps.is_finite() && opts.fps > 0.0) {
         return Err(Error::usage(format!(
             "--fps must be positive and finite, found {}",
