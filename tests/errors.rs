@@ -303,3 +303,82 @@ fn import_refuses_to_overwrite_and_bad_fps() {
     );
     assert!(!f.p("fps").exists());
 }
+
+#[test]
+fn kit_frames_with_absurd_coordinates_or_bad_truth() {
+    let f = fx();
+    let frames = f.p("kitbad/derived_data/subject0/task_x/take_0/3d_objects");
+    std::fs::create_dir_all(&frames).unwrap();
+    let obj = |name: &str, x: &str| {
+        format!(
+            r#"{{"bounding_box": {{"x0": {x}, "x1": {x}, "y0": 0, "y1": 1, "z0": 0, "z1": 1}},
+                "certainty": 1.0, "class_name": "{name}", "instance_name": "{name}_1"}}"#
+        )
+    };
+    // Finite, but the centre would overflow to infinity.
+    std::fs::write(
+        frames.join("frame_0.json"),
+        format!("[{}, {}]", obj("RightHand", "1e308"), obj("cup", "0")),
+    )
+    .unwrap();
+    f.write(
+        "kitbad/ground_truth/subject_0/task_x/take_0.json",
+        r#"{"right_hand": [0, [1, 0, "cup"], 1], "left_hand": [0, [0, null, null], 1]}"#,
+    );
+    fails_with(
+        &[
+            "import",
+            "kit-bimacs",
+            &f.s("kitbad"),
+            "--out",
+            &f.s("kitbad_out"),
+        ],
+        &["frame_0.json", "field `[0].bounding_box`"],
+    );
+    std::fs::write(
+        frames.join("frame_0.json"),
+        format!("[{}, {}]", obj("RightHand", "10"), obj("cup", "0")),
+    )
+    .unwrap();
+    f.write(
+        "kitbad/ground_truth/subject_0/task_x/take_0.json",
+        r#"{"right_hand": [0, [99, 0, "cup"], 1], "left_hand": [0, [0, null, null], 1]}"#,
+    );
+    fails_with(
+        &[
+            "import",
+            "kit-bimacs",
+            &f.s("kitbad"),
+            "--out",
+            &f.s("kitbad_out"),
+        ],
+        &[
+            "take_0.json",
+            "field `right_hand[1]`",
+            "unknown KIT action id 99",
+        ],
+    );
+    f.write(
+        "kitbad/ground_truth/subject_0/task_x/take_0.json",
+        r#"{"right_hand": [0, [1, 0, "cup"], 1], "left_hand": [0, [0, null, null], 1]}"#,
+    );
+    let o = run(&[
+        "import",
+        "kit-bimacs",
+        &f.s("kitbad"),
+        "--out",
+        &f.s("kitbad_out"),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["recordings"].as_array().unwrap().len(), 2);
+    assert!(f
+        .p("kitbad_out/kit_task_x_right/subject0_take_0.csv")
+        .is_file());
+    assert!(!f
+        .p("kitbad_out")
+        .join("..")
+        .join(".actionspot-tmp")
+        .exists());
+}
