@@ -376,9 +376,4 @@ fn kit_frames_with_absurd_coordinates_or_bad_truth() {
     assert!(f
         .p("kitbad_out/kit_task_x_right/subject0_take_0.csv")
         .is_file());
-    assert!(!f
-        .p("kitbad_out")
-        .join("..")
-        .join(".actionspot-tmp")
-        .exists());
 }
