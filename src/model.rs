@@ -361,14 +361,6 @@ pub fn load_all(path: &Path) -> Result<Vec<ActionModel>> {
         return Err(Error::input(path, "models directory not found"));
     }
     let mut files = Vec::new();
-    // A task directory of model files is accepted too.
-    let mut direct: Vec<PathBuf> = std::fs::read_dir(path)
-        .map_err(|e| Error::io(path, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_file() && p.extension().and_then(|e| e.to_str()) == Some("json"))
-        .collect();
-    direct.sort();
-    files.extend(direct);
     let mut dirs: Vec<PathBuf> = std::fs::read_dir(path)
         .map_err(|e| Error::io(path, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -383,6 +375,16 @@ pub fn load_all(path: &Path) -> Result<Vec<ActionModel>> {
             .collect();
         fs.sort();
         files.extend(fs);
+    }
+    // No task directories: a task directory of model files itself.
+    if files.is_empty() {
+        let mut direct: Vec<PathBuf> = std::fs::read_dir(path)
+            .map_err(|e| Error::io(path, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.is_file() && p.extension().and_then(|e| e.to_str()) == Some("json"))
+            .collect();
+        direct.sort();
+        files = direct;
     }
     if files.is_empty() {
         return Err(Error::input(
