@@ -4,36 +4,13 @@
 #![allow(clippy::needless_range_loop)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::OnceLock;
 
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_actionspot"))
-        .args(args)
-        .output()
-        .expect("binary runs")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = run(args);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{args:?} failed: {err}");
-    String::from_utf8_lossy(&o.stdout).to_string()
-}
-
-fn json(args: &[&str]) -> serde_json::Value {
-    serde_json::from_str(&ok(args)).expect("one JSON document")
-}
+mod common;
+use common::{json, ok};
 
 fn fails_with(args: &[&str], needle: &str) {
-    let o = run(args);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
-    assert_eq!(lines.len(), 1, "{err}");
-    assert!(lines[0].contains(needle), "{:?} lacks {needle:?}", lines[0]);
-    assert!(o.stdout.is_empty());
+    common::fails_with(args, &[needle]);
 }
 
 /// A dataset of two tasks with six recordings each, generated once.
@@ -41,20 +18,8 @@ fn data() -> &'static (tempfile::TempDir, PathBuf) {
     static D: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
     D.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
-        let full = dir.path().join("full");
-        ok(&["synth", "--seed", "5", "--out", full.to_str().unwrap()]);
-        let small = dir.path().join("small");
-        for t in ["milk_pouring", "peg_in_hole"] {
-            std::fs::create_dir_all(small.join(t)).unwrap();
-            let mut files: Vec<PathBuf> = std::fs::read_dir(full.join(t))
-                .unwrap()
-                .map(|e| e.unwrap().path())
-                .collect();
-            files.sort();
-            for f in files.iter().take(6) {
-                std::fs::copy(f, small.join(t).join(f.file_name().unwrap())).unwrap();
-            }
-        }
+        let small =
+            common::small_dataset(dir.path(), "small", 5, &["milk_pouring", "peg_in_hole"], 6);
         (dir, small)
     })
 }

@@ -3,41 +3,11 @@
 //! no partial output.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use std::sync::OnceLock;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_actionspot"))
-}
-
-fn run(args: &[&str]) -> Output {
-    bin().args(args).output().expect("binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).to_string()
-}
-
-/// Assert a clean failure: exit 2, one `error:` line naming `needle`, no panic.
-fn fails_with(args: &[&str], needles: &[&str]) {
-    let o = run(args);
-    let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "args {args:?}\nstderr: {err}");
-    assert!(!err.contains("panicked"), "panic for {args:?}: {err}");
-    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
-    assert_eq!(
-        lines.len(),
-        1,
-        "expected one error line for {args:?}: {err}"
-    );
-    for n in needles {
-        assert!(lines[0].contains(n), "{args:?}: {:?} lacks {n:?}", lines[0]);
-    }
-    assert!(
-        o.stdout.is_empty(),
-        "stdout not empty for a failure: {args:?}"
-    );
-}
+mod common;
+use common::{fails_with, run, stderr};
 
 struct Fixture {
     dir: tempfile::TempDir,
@@ -57,17 +27,13 @@ fn fixture() -> &'static Fixture {
     static F: OnceLock<Fixture> = OnceLock::new();
     F.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
-        let full = dir.path().join("full");
-        let o = run(&["synth", "--seed", "3", "--out", full.to_str().unwrap()]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let data = dir.path().join("data");
-        for t in ["milk_pouring", "peg_in_hole"] {
-            std::fs::create_dir_all(data.join(t)).unwrap();
-            for e in std::fs::read_dir(full.join(t)).unwrap() {
-                let e = e.unwrap();
-                std::fs::copy(e.path(), data.join(t).join(e.file_name())).unwrap();
-            }
-        }
+        common::small_dataset(
+            dir.path(),
+            "data",
+            3,
+            &["milk_pouring", "peg_in_hole"],
+            usize::MAX,
+        );
         let f = Fixture { dir };
         let o = run(&[
             "train",

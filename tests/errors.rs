@@ -4,32 +4,10 @@
 //! case must be one `error:` line naming the culprit, exit code 2, no panic, nothing on stdout.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::OnceLock;
 
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_actionspot"))
-        .args(args)
-        .output()
-        .expect("binary runs")
-}
-
-fn fails_with(args: &[&str], needles: &[&str]) {
-    let o = run(args);
-    let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert_eq!(o.status.code(), Some(2), "args {args:?}\nstderr: {err}");
-    assert!(!err.contains("panicked"), "panic for {args:?}: {err}");
-    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
-    assert_eq!(
-        lines.len(),
-        1,
-        "expected one error line for {args:?}: {err}"
-    );
-    for n in needles {
-        assert!(lines[0].contains(n), "{args:?}: {:?} lacks {n:?}", lines[0]);
-    }
-    assert!(o.stdout.is_empty(), "stdout not empty for {args:?}");
-}
+mod common;
+use common::{fails_with, run};
 
 struct Fx {
     dir: tempfile::TempDir,
@@ -57,14 +35,7 @@ fn fx() -> &'static Fx {
         let f = Fx {
             dir: tempfile::tempdir().unwrap(),
         };
-        let o = run(&["synth", "--seed", "5", "--out", &f.s("full")]);
-        assert!(o.status.success());
-        let peg = f.p("data/peg_in_hole");
-        std::fs::create_dir_all(&peg).unwrap();
-        for e in std::fs::read_dir(f.p("full/peg_in_hole")).unwrap() {
-            let e = e.unwrap();
-            std::fs::copy(e.path(), peg.join(e.file_name())).unwrap();
-        }
+        common::small_dataset(f.dir.path(), "data", 5, &["peg_in_hole"], usize::MAX);
         let o = run(&[
             "train",
             &f.s("data"),

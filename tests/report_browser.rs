@@ -5,16 +5,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod common;
+
 fn run(args: &[&str]) {
-    let o = Command::new(env!("CARGO_BIN_EXE_actionspot"))
-        .args(args)
-        .output()
-        .expect("binary runs");
-    assert!(
-        o.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    common::ok(args);
 }
 
 fn browser() -> Option<PathBuf> {
@@ -32,21 +26,7 @@ fn browser() -> Option<PathBuf> {
 }
 
 fn small_dataset(dir: &Path) -> PathBuf {
-    let full = dir.join("full");
-    run(&["synth", "--seed", "9", "--out", full.to_str().unwrap()]);
-    let small = dir.join("small");
-    for t in ["milk_pouring", "peg_in_hole"] {
-        std::fs::create_dir_all(small.join(t)).unwrap();
-        let mut files: Vec<PathBuf> = std::fs::read_dir(full.join(t))
-            .unwrap()
-            .map(|e| e.unwrap().path())
-            .collect();
-        files.sort();
-        for f in files.iter().take(6) {
-            std::fs::copy(f, small.join(t).join(f.file_name().unwrap())).unwrap();
-        }
-    }
-    small
+    common::small_dataset(dir, "small", 9, &["milk_pouring", "peg_in_hole"], 6)
 }
 
 #[test]
