@@ -6,15 +6,16 @@
 //! the five tasks (15), trained on all of it. Calibration does not change the work done, so the
 //! models are trained without it (default weights) to keep the setup short. Stages:
 //! `psm_pass` (tiled PSM search of all models), `pool_building` (NMS, PHMM grid, theta),
-//! `phmm_rescoring` (batched forward of the pool), `refinement` (local grid, scored), and
+//! `phmm_rescoring` (batched forward of the pool), `refinement` (local grid, scored), all summed
+//! over the chunks of the observation (`pool::pool_timed`), and
 //! `decoding` (per task) plus the per-model best and `--all` occurrences.
 
 use crate::backend::Backend;
 use crate::dataset::{NamedRecording, Task};
 use crate::error::Result;
 use crate::extract::modes;
-use crate::model::{ActionModel, Weights};
-use crate::pool::{self, PoolConfig};
+use crate::model::ActionModel;
+use crate::pool::PoolConfig;
 use crate::recording::Recording;
 use crate::train::{train_task, TrainConfig};
 use serde::Serialize;
@@ -29,6 +30,8 @@ pub struct StageTimes {
     pub samples: usize,
     pub models: usize,
     pub windows_scored: usize,
+    /// Windows left in the pools after per-block retention (what decoding sees).
+    pub windows_retained: usize,
     pub state_sample_updates: u64,
     pub psm_pass_s: f64,
     pub pool_building_s: f64,
@@ -93,63 +96,31 @@ pub fn run(
     cfg: &PoolConfig,
 ) -> Result<StageTimes> {
     let models: Vec<&ActionModel> = by_task.iter().flat_map(|(_, ms)| ms.iter()).collect();
-    let weights: Vec<Weights> = models.iter().map(|m| modes::weights(m)).collect();
     let start = Instant::now();
-
-    let t0 = Instant::now();
-    let tiles = pool::psm_tiles(backend, rec, &models, cfg)?;
-    let psm_pass_s = t0.elapsed().as_secs_f64();
-
-    let t0 = Instant::now();
-    let proposals = pool::thin(tiles, cfg);
-    let windows = pool::coarse_windows(&proposals, &models, rec.len(), cfg);
-    let pool_building_s = t0.elapsed().as_secs_f64();
-
-    let t0 = Instant::now();
-    let mut pools = pool::score_windows(backend, rec, &models, &windows)?;
-    let phmm_rescoring_s = t0.elapsed().as_secs_f64();
-
-    let t0 = Instant::now();
-    let extra = pool::refinement_windows(&pools, &models, &weights, rec.len(), cfg);
-    let refined = pool::score_windows(backend, rec, &models, &extra)?;
-    let refinement_s = t0.elapsed().as_secs_f64();
-
-    let scored: Vec<&Vec<(usize, usize)>> = windows.iter().chain(&extra).collect();
-    let windows_scored = scored.iter().map(|w| w.len()).sum();
-    let mut updates = 0u64;
-    for (m, model) in models.iter().enumerate() {
-        for ws in [&windows[m], &extra[m]] {
-            updates += ws
-                .iter()
-                .map(|(a, b)| ((b - a + 1) * model.phmm.states()) as u64)
-                .sum::<u64>();
-        }
-    }
-    for (p, r) in pools.iter_mut().zip(refined) {
-        p.extend(r);
-    }
-
-    let t0 = Instant::now();
-    let _best = modes::best(&pools, &models);
-    let _all = modes::all(&pools, &models);
-    let mut at = 0;
+    let mut tasks = Vec::new();
     for (_, ms) in by_task {
-        let refs: Vec<&ActionModel> = ms.iter().collect();
-        let _chain = modes::task(&pools[at..at + ms.len()], &refs, rec.len());
-        at += ms.len();
+        let at = tasks.last().map_or(0, |r: &std::ops::Range<usize>| r.end);
+        tasks.push(at..at + ms.len());
     }
-    let decoding_s = t0.elapsed().as_secs_f64();
+    let scan = modes::scan(backend, rec, &models, &tasks, cfg)?;
+    let times = scan.times;
+
+    let t0 = Instant::now();
+    let _best = modes::best(&scan.pools, &models);
+    let _all = modes::all(&scan.pools, &models);
+    let decoding_s = scan.decoding_s + t0.elapsed().as_secs_f64();
 
     Ok(StageTimes {
         backend: backend.name(),
         samples: rec.len(),
         models: models.len(),
-        windows_scored,
-        state_sample_updates: updates,
-        psm_pass_s,
-        pool_building_s,
-        phmm_rescoring_s,
-        refinement_s,
+        windows_scored: times.windows_scored,
+        windows_retained: times.windows_retained,
+        state_sample_updates: times.state_sample_updates,
+        psm_pass_s: times.psm_pass_s,
+        pool_building_s: times.pool_building_s,
+        phmm_rescoring_s: times.phmm_rescoring_s,
+        refinement_s: times.refinement_s,
         decoding_s,
         total_s: start.elapsed().as_secs_f64(),
     })
@@ -162,8 +133,8 @@ pub fn table(rows: &[StageTimes]) -> String {
         return s;
     };
     s.push_str(&format!(
-        "Extraction of one observation of {} samples with {} models ({} windows, {:.3e} state-sample updates)\n\n",
-        first.samples, first.models, first.windows_scored, first.state_sample_updates as f64
+        "Extraction of one observation of {} samples with {} models ({} windows scored, {} retained, {:.3e} state-sample updates)\n\n",
+        first.samples, first.models, first.windows_scored, first.windows_retained, first.state_sample_updates as f64
     ));
     s.push_str(&format!("{:<16}", "stage (s)"));
     for r in rows {

@@ -1,8 +1,10 @@
 //! Calibration of the combined score on the training recordings only: k-fold
 //! cross-validation over recordings. For each fold, models trained on the other folds build
 //! pools on the fold's recordings; the held-out pools fit each action's weights and threshold
-//! (`combine`). The final models are trained on all training recordings and carry the fitted
-//! values (`model::Calibration`), so `extract --all` and task decoding need nothing else.
+//! (`combine`); the threshold of `--all` is fitted on the pools as extraction keeps them
+//! (`pool::retain`, with the fitted weights), decoding on every window. The final models are trained on all training
+//! recordings and carry the fitted values (`model::Calibration`), so `extract --all` and task
+//! decoding need nothing else.
 
 use crate::backend::Backend;
 use crate::combine::{self, Sample, DEFAULT_WEIGHTS};
@@ -10,7 +12,7 @@ use crate::dataset::Task;
 use crate::decode::{decode, Grammar, Segment};
 use crate::error::Result;
 use crate::model::{ActionModel, Calibration};
-use crate::pool::{coarse_pool, PoolConfig};
+use crate::pool::{coarse_pool, retain, PoolConfig};
 use crate::rng::Rng;
 use crate::train::{train_task, TrainConfig};
 
@@ -22,7 +24,10 @@ pub const FOLDS: usize = 3;
 pub struct ActionCalibration {
     pub action: String,
     pub held_out: usize,
+    /// Held-out mean IoU of the best window by the fitted weights.
     pub mean_iou: f64,
+    /// Held-out mean IoU of task decoding (over the task's actions) with the fitted values.
+    pub decode_iou: f64,
     pub calibration: Calibration,
 }
 
@@ -90,7 +95,17 @@ pub fn train_calibrated(
         } else {
             combine::fit_weights(&samples[i], m, seed ^ i as u64)
         };
-        let (threshold, threshold_rule) = combine::fit_threshold(&samples[i], &weights, m);
+        // The threshold is for `--all`, which chooses from each block's retained windows;
+        // decoding sees every scored window.
+        let retained: Vec<Sample> = samples[i]
+            .iter()
+            .map(|s| Sample {
+                pool: retain(s.pool.clone(), &weights, m, pool_cfg),
+                truth: s.truth.clone(),
+                t: s.t,
+            })
+            .collect();
+        let (threshold, threshold_rule) = combine::fit_threshold(&retained, &weights, m);
         let decode_value = combine::fit_decode_value(&samples[i], &weights, m, threshold);
         let cal = Calibration {
             order: order.iter().position(|a| a == &m.action).unwrap_or(i),
@@ -105,6 +120,7 @@ pub fn train_calibrated(
             action: m.action.clone(),
             held_out: samples[i].len(),
             mean_iou,
+            decode_iou: 0.0,
             calibration: cal,
         });
     }
@@ -182,6 +198,7 @@ fn tune_decode_offset(
             c.decode_value[1] -= best.0;
             c.restart_cost = best.1;
             r.calibration = c.clone();
+            r.decode_iou = best.2;
         }
     }
 }

@@ -57,6 +57,11 @@ pub struct PoolArgs {
     /// NMS overlap limit (IoU) between kept PSM windows.
     #[arg(long = "nms-iou", default_value_t = crate::pool::PoolConfig::default().nms_iou)]
     pub nms_iou: f64,
+    /// Windows kept per block of 1,024 starts and model: this many best by the combined score,
+    /// plus this many best mutually distinct ones. Bounds the memory of long observations;
+    /// `--all` and task decoding choose from what is kept.
+    #[arg(long = "pool-keep", default_value_t = crate::pool::KEEP_PER_BLOCK)]
+    pub pool_keep: usize,
 }
 
 impl PoolArgs {
@@ -67,9 +72,13 @@ impl PoolArgs {
                 self.nms_iou
             )));
         }
+        if self.pool_keep == 0 {
+            return Err(Error::usage("--pool-keep must be at least 1"));
+        }
         Ok(crate::pool::PoolConfig {
             psm_pool: self.pool_size,
             nms_iou: self.nms_iou,
+            keep_per_block: self.pool_keep,
             ..Default::default()
         })
     }
@@ -860,8 +869,10 @@ fn cmd_extract(
                 .collect()
         }
         How::Task(_) => {
-            let pools = modes::pools(backend, &rec, &refs, &pool_cfg).map_err(in_rec)?;
-            modes::task(&pools, &refs, rec.len())
+            let whole = 0..refs.len();
+            let tasks = std::slice::from_ref(&whole);
+            let mut scan = modes::scan(backend, &rec, &refs, tasks, &pool_cfg).map_err(in_rec)?;
+            std::mem::take(&mut scan.chains[0])
                 .into_iter()
                 .map(|(i, d)| feature_row(&models[i], &d.features, Some(d.score)))
                 .collect()

@@ -57,12 +57,11 @@ pub fn best_index(pool: &[Features], w: &Weights, model: &ActionModel) -> Option
 }
 
 fn objective(samples: &[(Vec<[f64; 4]>, Vec<f64>)], w: &Weights) -> f64 {
-    let v = [w.phmm_mean, w.phmm_raw, w.psm, w.duration];
     let mut total = 0.0;
     for (feats, ious) in samples {
         let mut best = (f64::NEG_INFINITY, 0.0);
         for (f, &iou) in feats.iter().zip(ious) {
-            let s = v[0] * f[0] + v[1] * f[1] + v[2] * f[2] + v[3] * f[3];
+            let s = crate::pool::weighted_sum(w, f);
             if s > best.0 {
                 best = (s, iou);
             }
@@ -74,7 +73,6 @@ fn objective(samples: &[(Vec<[f64; 4]>, Vec<f64>)], w: &Weights) -> f64 {
 
 /// Fit the weights on held-out samples; returns them and the mean IoU they reach.
 pub fn fit_weights(samples: &[Sample], model: &ActionModel, seed: u64) -> (Weights, f64) {
-    let typical = model.duration.log_mean.exp();
     // Precompute per-window feature vectors and IoUs; samples without truth carry no signal.
     let prepared: Vec<(Vec<[f64; 4]>, Vec<f64>)> = samples
         .iter()
@@ -83,7 +81,7 @@ pub fn fit_weights(samples: &[Sample], model: &ActionModel, seed: u64) -> (Weigh
             let feats = s
                 .pool
                 .iter()
-                .map(|f| [f.phmm_mean, f.phmm_raw / typical, f.psm, f.log_prior])
+                .map(|f| crate::pool::feature_vector(f, model))
                 .collect();
             let ious = s.pool.iter().map(|f| best_iou(f, &s.truth)).collect();
             (feats, ious)
@@ -148,11 +146,19 @@ pub fn occurrences(
             .then(a.0.end.cmp(&b.0.end))
     });
     let mut kept: Vec<(Features, f64)> = Vec::new();
+    // Kept windows by start: disjoint, so the only one that can overlap [a, b] is the last
+    // one starting at or before b (O(log n) per window on long observations).
+    let mut taken: std::collections::BTreeMap<usize, usize> = Default::default();
     for (f, s) in ranked {
         if s < threshold || kept.len() >= limit {
             break;
         }
-        if kept.iter().all(|(k, _)| f.end < k.start || f.start > k.end) {
+        let free = taken
+            .range(..=f.end)
+            .next_back()
+            .is_none_or(|(_, &end)| end < f.start);
+        if free {
+            taken.insert(f.start, f.end);
             kept.push((f, s));
         }
     }
@@ -326,6 +332,50 @@ mod fit_tests {
                      "cov": [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]]}
         })
         .to_string()
+    }
+
+    /// The interval-map overlap test equals the quadratic one it replaced: greedy by score,
+    /// a window is kept when it overlaps no kept window (random pools, many exact ties).
+    #[test]
+    fn occurrences_equal_the_naive_greedy() {
+        let m = model();
+        let w = DEFAULT_WEIGHTS;
+        for seed in 0..40 {
+            let mut rng = crate::rng::Rng::new(seed);
+            let pool: Vec<Features> = (0..300)
+                .map(|_| {
+                    let a = rng.below(500) as usize;
+                    let len = 5 + rng.below(36) as usize;
+                    f(a, a + len - 1, rng.below(4) as f64, -(rng.below(3) as f64))
+                })
+                .collect();
+            let tau = if seed % 2 == 0 {
+                f64::NEG_INFINITY
+            } else {
+                -3.0
+            };
+            let limit = if seed % 3 == 0 { 7 } else { usize::MAX };
+            let mut ranked: Vec<(Features, f64)> =
+                pool.iter().map(|p| (*p, combined(&w, p, &m))).collect();
+            ranked.sort_by(|a, b| {
+                b.1.total_cmp(&a.1)
+                    .then(a.0.start.cmp(&b.0.start))
+                    .then(a.0.end.cmp(&b.0.end))
+            });
+            let mut naive: Vec<(Features, f64)> = Vec::new();
+            for (p, sc) in ranked {
+                if sc < tau || naive.len() >= limit {
+                    break;
+                }
+                if naive
+                    .iter()
+                    .all(|(k, _)| p.end < k.start || p.start > k.end)
+                {
+                    naive.push((p, sc));
+                }
+            }
+            assert_eq!(occurrences(&pool, &w, &m, tau, limit), naive, "seed {seed}");
+        }
     }
 
     /// The PHMM mean alone prefers a short wrong window; the duration prior points at the

@@ -3,16 +3,26 @@
 //! When the task's action sequence is known (the order seen in training, e.g. grasp -> pour ->
 //! withdraw), the observation is explained as a chain of segments whose actions follow that
 //! order, the whole task possibly performed again (transitions i -> i + 1 and last -> first;
-//! with `repeat`, also i -> i for actions performed several times in a row), with gaps of unrelated activity anywhere.
-//! A segment of action i is worth its combined score minus the action's rejection threshold
-//! (the score of "no action" over the same samples), gaps are worth 0, and the chain may start
-//! with any action. Dynamic programming over time finds the best chain exactly over the given
-//! candidate segments (the pools: PSM proposals, PHMM grid and refinement).
+//! with `repeat`, also i -> i for actions performed several times in a row), with gaps of
+//! unrelated activity anywhere. A segment of action i is worth its combined score minus the
+//! action's rejection threshold (the score of "no action" over the same samples), gaps are worth
+//! 0, and the chain may start with any action. Dynamic programming over time finds the best chain
+//! exactly over the given candidate segments (every window of the pools: PSM proposals, PHMM grid
+//! and refinement).
 //!
-//! Complexity: O(T * A + N * A) time and O(T * A + N) memory for T samples, A actions and N
-//! candidate segments (the predecessor of a segment is read from a per-action running maximum
-//! indexed by time). For T = 100,000 samples, 3 actions and a few hundred thousand candidates
+//! The DP streams (`Decoder`): segments arrive in batches of increasing start, and once every
+//! segment ending before sample k is known, positions before k are final. A segment's best
+//! predecessor is read from a per-action running maximum indexed by time, so only the running
+//! maxima near the current batch and the segments that ever set one (at most one per action and
+//! sample, in practice a few per occurrence) are kept; segments that set no maximum can never be
+//! a predecessor and are dropped as soon as their end is processed.
+//!
+//! Complexity: O(T * A + N * A) time for T samples, A actions and N candidate segments; memory
+//! O(batch) for pending segments and the window of running maxima, plus the kept segments
+//! (at most T * A). For T = 100,000 samples, 3 actions and a few hundred thousand candidates
 //! that is well under a second.
+
+use std::collections::BTreeMap;
 
 /// A candidate segment of action `action` (index in task order), inclusive bounds.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -54,78 +64,192 @@ fn follows(from: usize, to: usize, n: usize, g: &Grammar) -> Option<f64> {
     }
 }
 
-/// The best chain (indices into `segments`, in time order) and its total value. `t` is the observation length,
-/// `n_actions` the task's action count.
+const NONE: u32 = u32::MAX;
+
+/// A segment that set a running maximum, with its payload and its chain's predecessor.
+struct Kept<P> {
+    segment: Segment,
+    payload: P,
+    prev: u32,
+}
+
+/// The streaming DP. Push segments (any order among those not yet final), `advance` to a
+/// position once every segment ending before it has been pushed, `finish` at the end.
+pub struct Decoder<P> {
+    n: usize,
+    t: usize,
+    grammar: Grammar,
+    /// `best[a][k - base]`: best chain value whose last segment is action `a` and ends at or
+    /// before `k`; `arg` the kept segment achieving it.
+    base: usize,
+    best: Vec<Vec<f64>>,
+    arg: Vec<Vec<u32>>,
+    /// Positions below `done` are final.
+    done: usize,
+    pending: BTreeMap<usize, Vec<(Segment, P)>>,
+    kept: Vec<Kept<P>>,
+}
+
+impl<P: Copy> Decoder<P> {
+    /// A decoder for an observation of `t` samples and a task of `n_actions` actions.
+    pub fn new(t: usize, n_actions: usize, grammar: Grammar) -> Self {
+        Decoder {
+            n: n_actions,
+            t,
+            grammar,
+            base: 0,
+            best: vec![Vec::new(); n_actions],
+            arg: vec![Vec::new(); n_actions],
+            done: 0,
+            pending: BTreeMap::new(),
+            kept: Vec::new(),
+        }
+    }
+
+    /// Add a candidate. Segments outside the observation, of an unknown action, or ending at a
+    /// position already final (a caller's ordering error) are ignored (and flagged in debug).
+    pub fn push(&mut self, segment: Segment, payload: P) {
+        let valid = segment.start <= segment.end && segment.end < self.t && segment.action < self.n;
+        debug_assert!(
+            segment.end >= self.done,
+            "segment pushed after its end was final"
+        );
+        debug_assert!(
+            segment.start == 0 || segment.start > self.base,
+            "segment starts before the kept window of running maxima"
+        );
+        if valid && segment.end >= self.done {
+            self.pending
+                .entry(segment.end)
+                .or_default()
+                .push((segment, payload));
+        }
+    }
+
+    fn at(&self, a: usize, k: usize) -> (f64, u32) {
+        if k < self.base {
+            // Dropped by `forget_before`: callers promise not to look there.
+            return (f64::NEG_INFINITY, NONE);
+        }
+        (self.best[a][k - self.base], self.arg[a][k - self.base])
+    }
+
+    /// Make every position below `upto` final (all segments ending there have been pushed).
+    pub fn advance(&mut self, upto: usize) {
+        let upto = upto.min(self.t);
+        while self.done < upto {
+            let k = self.done;
+            for a in 0..self.n {
+                let carry = if k > self.base {
+                    self.at(a, k - 1)
+                } else {
+                    (f64::NEG_INFINITY, NONE)
+                };
+                self.best[a].push(carry.0);
+                self.arg[a].push(carry.1);
+            }
+            let here = self.pending.remove(&k).unwrap_or_default();
+            // The best new chain per action ending exactly here (first wins ties).
+            let mut winner: Vec<Option<(f64, u32, usize)>> = vec![None; self.n];
+            for (i, (s, _)) in here.iter().enumerate() {
+                // Start a new chain here, or continue the best compatible chain before it.
+                let mut v = s.value;
+                let mut p = NONE;
+                if s.start > 0 {
+                    for from in 0..self.n {
+                        if let Some(cost) = follows(from, s.action, self.n, &self.grammar) {
+                            let (b, arg) = self.at(from, s.start - 1);
+                            let b = b - cost;
+                            if b > f64::NEG_INFINITY && b + s.value > v {
+                                v = b + s.value;
+                                p = arg;
+                            }
+                        }
+                    }
+                }
+                if winner[s.action].is_none_or(|(w, _, _)| v > w) {
+                    winner[s.action] = Some((v, p, i));
+                }
+            }
+            for (a, w) in winner.into_iter().enumerate() {
+                if let Some((v, prev, i)) = w {
+                    if v > self.best[a][k - self.base] {
+                        let (segment, payload) = here[i];
+                        self.kept.push(Kept {
+                            segment,
+                            payload,
+                            prev,
+                        });
+                        self.best[a][k - self.base] = v;
+                        self.arg[a][k - self.base] = (self.kept.len() - 1) as u32;
+                    }
+                }
+            }
+            self.done += 1;
+        }
+    }
+
+    /// Drop the running maxima that no segment can read any more: the caller promises that no
+    /// segment pushed from now on starts before `k`; pending ones may start earlier.
+    pub fn forget_before(&mut self, k: usize) {
+        let first_start = self
+            .pending
+            .values()
+            .flatten()
+            .map(|(s, _)| s.start)
+            .fold(k, usize::min);
+        let keep_from = first_start
+            .saturating_sub(1)
+            .min(self.done.saturating_sub(1));
+        if keep_from > self.base {
+            let cut = keep_from - self.base;
+            for a in 0..self.n {
+                self.best[a].drain(..cut);
+                self.arg[a].drain(..cut);
+            }
+            self.base = keep_from;
+        }
+    }
+
+    /// The best chain (segments with their payloads, in time order) and its total value.
+    pub fn finish(mut self) -> (Vec<(Segment, P)>, f64) {
+        self.advance(self.t);
+        let mut end = NONE;
+        let mut total = 0.0;
+        if self.t > 0 {
+            for a in 0..self.n {
+                let (b, arg) = self.at(a, self.t - 1);
+                if b > total {
+                    total = b;
+                    end = arg;
+                }
+            }
+        }
+        let mut chain = Vec::new();
+        while end != NONE {
+            let k = &self.kept[end as usize];
+            chain.push((k.segment, k.payload));
+            end = k.prev;
+        }
+        chain.reverse();
+        (chain, total)
+    }
+}
+
+/// The best chain (indices into `segments`, in time order) and its total value, all segments
+/// at once. `t` is the observation length, `n_actions` the task's action count.
 pub fn decode(
     segments: &[Segment],
     t: usize,
     n_actions: usize,
     grammar: &Grammar,
 ) -> (Vec<usize>, f64) {
-    if segments.is_empty() || n_actions == 0 || t == 0 {
-        return (Vec::new(), 0.0);
-    }
-    // Bucket segments by end.
-    let mut by_end: Vec<Vec<usize>> = vec![Vec::new(); t];
+    let mut d = Decoder::new(t, n_actions, *grammar);
     for (i, s) in segments.iter().enumerate() {
-        if s.end < t && s.start <= s.end && s.action < n_actions {
-            by_end[s.end].push(i);
-        }
+        d.push(*s, i);
     }
-    const NONE: u32 = u32::MAX;
-    // best[a][k]: best chain value whose last segment is action a and ends at or before k,
-    // with the segment achieving it (arg).
-    let mut best = vec![vec![f64::NEG_INFINITY; t]; n_actions];
-    let mut arg = vec![vec![NONE; t]; n_actions];
-    let mut value = vec![f64::NEG_INFINITY; segments.len()];
-    let mut prev = vec![NONE; segments.len()];
-    for k in 0..t {
-        for a in 0..n_actions {
-            if k > 0 {
-                best[a][k] = best[a][k - 1];
-                arg[a][k] = arg[a][k - 1];
-            }
-        }
-        for &i in &by_end[k] {
-            let s = segments[i];
-            // Start a new chain here, or continue the best compatible chain ending before it.
-            let mut v = s.value;
-            let mut p = NONE;
-            if s.start > 0 {
-                for from in 0..n_actions {
-                    if let Some(cost) = follows(from, s.action, n_actions, grammar) {
-                        let b = best[from][s.start - 1] - cost;
-                        if b > f64::NEG_INFINITY && b + s.value > v {
-                            v = b + s.value;
-                            p = arg[from][s.start - 1];
-                        }
-                    }
-                }
-            }
-            value[i] = v;
-            prev[i] = p;
-            if v > best[s.action][k] {
-                best[s.action][k] = v;
-                arg[s.action][k] = i as u32;
-            }
-        }
-    }
-    // The best chain overall (the empty chain is worth 0).
-    let mut end = NONE;
-    let mut total = 0.0;
-    for a in 0..n_actions {
-        if best[a][t - 1] > total {
-            total = best[a][t - 1];
-            end = arg[a][t - 1];
-        }
-    }
-    let mut chain = Vec::new();
-    while end != NONE {
-        chain.push(end as usize);
-        end = prev[end as usize];
-    }
-    chain.reverse();
-    (chain, total)
+    let (chain, total) = d.finish();
+    (chain.into_iter().map(|(_, i)| i).collect(), total)
 }
 
 #[cfg(test)]
@@ -225,6 +349,45 @@ mod tests {
                 sum -= cost.unwrap_or(0.0);
             }
             assert!((sum - v).abs() < 1e-9);
+        }
+    }
+
+    /// Streaming in batches of increasing start (advancing and forgetting between batches, as
+    /// the pools do) gives the same chain and value as all segments at once.
+    #[test]
+    fn streaming_in_batches_equals_one_shot() {
+        let mut rng = crate::rng::Rng::new(21);
+        for case in 0..300 {
+            let t = 20 + rng.below(200) as usize;
+            let n = 1 + rng.below(4) as usize;
+            let mut segs: Vec<Segment> = (0..rng.below(120))
+                .map(|_| {
+                    let a = rng.below(t as u64) as usize;
+                    let b = (a + rng.below(30) as usize).min(t - 1);
+                    seg(rng.below(n as u64) as usize, a, b, rng.range(-2.0, 3.0))
+                })
+                .collect();
+            segs.sort_by_key(|s| s.start);
+            let g = Grammar {
+                repeat: rng.bernoulli(0.5),
+                restart_cost: rng.range(0.0, 2.0),
+            };
+            let (chain, v) = decode(&segs, t, n, &g);
+            let batch = 1 + rng.below(40) as usize;
+            let mut d = Decoder::new(t, n, g);
+            let mut i = 0;
+            for lo in (0..t).step_by(batch) {
+                d.advance(lo);
+                d.forget_before(lo);
+                while i < segs.len() && segs[i].start < lo + batch {
+                    d.push(segs[i], i);
+                    i += 1;
+                }
+            }
+            let (streamed, w) = d.finish();
+            assert_eq!(w, v, "case {case}");
+            let streamed: Vec<usize> = streamed.into_iter().map(|(_, i)| i).collect();
+            assert_eq!(streamed, chain, "case {case}");
         }
     }
 }

@@ -243,20 +243,22 @@ fn detect(
         {
             out[3][m] = d.iter().map(|f| (f.start, f.end)).collect();
         }
-        let pools = modes::pools(backend, rec, &refs, &cfg.pool)?;
-        for (m, d) in modes::best(&pools, &refs).iter().enumerate() {
+        let whole = 0..refs.len();
+        let scan = modes::scan(backend, rec, &refs, std::slice::from_ref(&whole), &cfg.pool)?;
+        let pools = &scan.pools;
+        for (m, d) in modes::best(pools, &refs).iter().enumerate() {
             out[4][m] = d
                 .iter()
                 .map(|d| (d.features.start, d.features.end))
                 .collect();
         }
-        for (m, ds) in modes::all(&pools, &refs).iter().enumerate() {
+        for (m, ds) in modes::all(pools, &refs).iter().enumerate() {
             out[5][m] = ds
                 .iter()
                 .map(|d| (d.features.start, d.features.end))
                 .collect();
         }
-        for (m, d) in modes::task(&pools, &refs, rec.len()) {
+        for &(m, d) in &scan.chains[0] {
             out[6][m].push((d.features.start, d.features.end));
         }
     }

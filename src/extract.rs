@@ -160,14 +160,11 @@ pub fn pick(candidates: &[Scored], ranking: Ranking) -> Option<usize> {
 pub mod modes {
     use crate::backend::Backend;
     use crate::combine::{self, DEFAULT_WEIGHTS};
-    use crate::decode::{decode, Grammar, Segment};
+    use crate::decode::{Decoder, Grammar, Segment};
     use crate::error::Result;
     use crate::model::{ActionModel, Weights};
     use crate::pool::{self, combined, Features, PoolConfig};
     use crate::recording::Recording;
-
-    /// Most occurrences `--all` reports per action.
-    pub const MAX_OCCURRENCES: usize = 64;
 
     pub fn weights(m: &ActionModel) -> Weights {
         m.calibration
@@ -234,14 +231,15 @@ pub mod modes {
             .collect()
     }
 
-    /// Every non-overlapping occurrence above the model's threshold, per model.
+    /// Every non-overlapping occurrence above the model's threshold, per model (no cap: being
+    /// disjoint, there are at most T / min_len of them).
     pub fn all(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Vec<Detection>> {
         pools
             .iter()
             .zip(models)
             .map(|(p, m)| {
                 let mut v: Vec<Detection> =
-                    combine::occurrences(p, &weights(m), m, threshold(m), MAX_OCCURRENCES)
+                    combine::occurrences(p, &weights(m), m, threshold(m), usize::MAX)
                         .into_iter()
                         .map(|(features, score)| Detection { features, score })
                         .collect();
@@ -251,44 +249,115 @@ pub mod modes {
             .collect()
     }
 
-    /// Task decoding over the pools; `models` must be one task's actions in task order.
-    /// Returns (model index, detection) in time order.
-    pub fn task(
-        pools: &[Vec<Features>],
+    /// What one pass of the combined extraction over an observation yields.
+    pub struct Scan {
+        /// Every model's retained pool (`best`, `all`).
+        pub pools: Vec<Vec<Features>>,
+        /// Per requested task, the decoded chain: (model index, detection) in time order.
+        pub chains: Vec<Vec<(usize, Detection)>>,
+        pub times: pool::PoolTimes,
+        /// Time spent in the decoders (inside the pass).
+        pub decoding_s: f64,
+    }
+
+    /// One streaming pass (`pool::stream`): every model's retained pool and, for each task in
+    /// `tasks` (a range of model indices holding one task's actions in task order), the best
+    /// ordered segmentation of the observation over **every** scored window of those models,
+    /// not only the retained ones (`decode::Decoder`, fed chunk by chunk).
+    pub fn scan(
+        backend: &dyn Backend,
+        rec: &Recording,
         models: &[&ActionModel],
-        t: usize,
-    ) -> Vec<(usize, Detection)> {
-        let mut segs = Vec::new();
-        let mut back = Vec::new();
-        for (i, (p, m)) in pools.iter().zip(models).enumerate() {
-            let w = weights(m);
-            // Calibrated margin over "no action"; uncalibrated models use score - threshold.
-            let [a, b] = m
-                .calibration
-                .as_ref()
-                .map_or([1.0, -threshold(m)], |c| c.decode_value);
-            for f in p {
-                let score = combined(&w, f, m);
-                segs.push(Segment {
-                    action: i,
-                    start: f.start,
-                    end: f.end,
-                    value: a * score + b,
-                });
-                back.push(Detection {
-                    features: *f,
-                    score,
-                });
-            }
-        }
-        let grammar = Grammar {
+        tasks: &[std::ops::Range<usize>],
+        cfg: &PoolConfig,
+    ) -> Result<Scan> {
+        let w: Vec<Weights> = models.iter().map(|m| weights(m)).collect();
+        let t = rec.len();
+        let mut decoders: Vec<Decoder<Detection>> = tasks
+            .iter()
+            .map(|r| Decoder::new(t, r.len(), grammar(&models[r.clone()])))
+            .collect();
+        let mut pools: Vec<Vec<Features>> = vec![Vec::new(); models.len()];
+        let mut times = pool::PoolTimes::default();
+        let mut decoding_s = 0.0;
+        pool::stream(
+            backend,
+            rec,
+            models,
+            &w,
+            cfg,
+            &mut times,
+            &mut |starts, chunk| {
+                let clock = std::time::Instant::now();
+                for (d, r) in decoders.iter_mut().zip(tasks) {
+                    d.advance(starts.start);
+                    d.forget_before(starts.start);
+                    for i in r.clone() {
+                        let m = models[i];
+                        let [a, b] = decode_value(m);
+                        for f in &chunk[i] {
+                            let score = combined(&w[i], f, m);
+                            let seg = Segment {
+                                action: i - r.start,
+                                start: f.start,
+                                end: f.end,
+                                value: a * score + b,
+                            };
+                            d.push(
+                                seg,
+                                Detection {
+                                    features: *f,
+                                    score,
+                                },
+                            );
+                        }
+                    }
+                }
+                decoding_s += clock.elapsed().as_secs_f64();
+                for (i, c) in chunk.into_iter().enumerate() {
+                    pools[i].extend(pool::retain(c, &w[i], models[i], cfg));
+                }
+                Ok(())
+            },
+        )?;
+        times.windows_retained += pools.iter().map(Vec::len).sum::<usize>();
+        let clock = std::time::Instant::now();
+        let chains = decoders
+            .into_iter()
+            .zip(tasks)
+            .map(|(d, r)| {
+                d.finish()
+                    .0
+                    .into_iter()
+                    .map(|(s, det)| (r.start + s.action, det))
+                    .collect()
+            })
+            .collect();
+        decoding_s += clock.elapsed().as_secs_f64();
+        Ok(Scan {
+            pools,
+            chains,
+            times,
+            decoding_s,
+        })
+    }
+
+    /// A segment's value: the calibrated margin over "no action"; uncalibrated models use
+    /// score - threshold.
+    fn decode_value(m: &ActionModel) -> [f64; 2] {
+        m.calibration
+            .as_ref()
+            .map_or([1.0, -threshold(m)], |c| c.decode_value)
+    }
+
+    /// The task's grammar: no repeats, the largest calibrated restart cost of its actions.
+    fn grammar(models: &[&ActionModel]) -> Grammar {
+        Grammar {
             repeat: false,
             restart_cost: models
                 .iter()
                 .filter_map(|m| m.calibration.as_ref().map(|c| c.restart_cost))
                 .fold(0.0, f64::max),
-        };
-        let (chain, _) = decode(&segs, t, models.len(), &grammar);
-        chain.iter().map(|&i| (segs[i].action, back[i])).collect()
+        }
     }
 }

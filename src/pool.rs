@@ -12,6 +12,15 @@
 //!
 //! Every window gets the features of the combined score (`combine`): PSM score, raw and mean
 //! PHMM log-likelihood, log duration prior.
+//!
+//! **Memory.** Windows are grouped by start into blocks of `block_starts` samples. Refinement
+//! and retention work per block: each block refines around its own best windows and keeps its
+//! `keep_per_block` best windows by the combined score and as many mutually distinct ones
+//! (`retain`). The observation is processed `chunk_blocks` blocks at a time (`stream`), so the
+//! grid of the whole observation (about 2 windows per sample and model) never exists at once:
+//! memory is the observation, one chunk's windows, and the retained pools. Task decoding is fed
+//! each chunk's windows before retention (`extract::modes::scan`). A block depends only on its
+//! own windows, so the result does not depend on `chunk_blocks` (tested).
 
 use crate::backend::{Backend, EndStates, Window};
 use crate::error::Result;
@@ -20,6 +29,7 @@ use crate::phase::{bin_offsets, mask_from_prefix, prefix_counts};
 use crate::recording::Recording;
 use crate::search::{nms, rank_order, Candidate, SearchSpec};
 use serde::Serialize;
+use std::time::Instant;
 
 #[derive(Clone, Debug)]
 pub struct PoolConfig {
@@ -35,9 +45,15 @@ pub struct PoolConfig {
     pub grid_stride: f64,
     /// Grid: number of lengths between the model's bounds (geometric spacing).
     pub grid_lengths: usize,
-    /// Refinement: windows refined, and the local grid's half-width in steps.
+    /// Refinement: windows refined per block, and the local grid's half-width in steps.
     pub refine_top: usize,
     pub refine_radius: usize,
+    /// Starts per block: the unit of refinement and retention.
+    pub block_starts: usize,
+    /// Windows retained per block and model (best by the combined score).
+    pub keep_per_block: usize,
+    /// Blocks scored together: one batched forward pass per chunk (memory against batching).
+    pub chunk_blocks: usize,
 }
 
 impl Default for PoolConfig {
@@ -50,9 +66,15 @@ impl Default for PoolConfig {
             grid_lengths: 12,
             refine_top: 8,
             refine_radius: 3,
+            block_starts: 1024,
+            keep_per_block: KEEP_PER_BLOCK,
+            chunk_blocks: 8,
         }
     }
 }
+
+/// Default of `PoolConfig::keep_per_block` (chosen by measurement: README "Memory").
+pub const KEEP_PER_BLOCK: usize = 64;
 
 /// One scored window of a pool.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -76,12 +98,34 @@ impl Features {
 
 /// The combined score (see `combine`): a weighted sum of the features, the raw log-likelihood
 /// scaled by the action's typical length so all terms are per-action comparable.
+///
+/// A window the PHMM cannot produce has log-likelihood -inf; a feature with weight 0 then
+/// contributes 0, not NaN (0 * -inf), and the score is never NaN: a NaN would rank above every
+/// number under `total_cmp` and pass every threshold.
 pub fn combined(w: &Weights, f: &Features, model: &ActionModel) -> f64 {
+    weighted_sum(w, &feature_vector(f, model))
+}
+
+/// The features in the order of `weighted_sum`: mean and scaled raw PHMM log-likelihood, PSM
+/// score, log duration prior.
+pub fn feature_vector(f: &Features, model: &ActionModel) -> [f64; 4] {
     let typical = model.duration.log_mean.exp();
-    w.phmm_mean * f.phmm_mean
-        + w.phmm_raw * f.phmm_raw / typical
-        + w.psm * f.psm
-        + w.duration * f.log_prior
+    [f.phmm_mean, f.phmm_raw / typical, f.psm, f.log_prior]
+}
+
+/// `w . x`, where a zero weight ignores its feature (even -inf) and NaN becomes -inf.
+pub fn weighted_sum(w: &Weights, x: &[f64; 4]) -> f64 {
+    let v = [w.phmm_mean, w.phmm_raw, w.psm, w.duration];
+    let s: f64 = v
+        .iter()
+        .zip(x)
+        .map(|(&w, &x)| if w == 0.0 { 0.0 } else { w * x })
+        .sum();
+    if s.is_nan() {
+        f64::NEG_INFINITY
+    } else {
+        s
+    }
 }
 
 /// Bounds of a model clamped to the observation (None when it cannot fit at all).
@@ -96,10 +140,8 @@ fn stride(model: &ActionModel, cfg: &PoolConfig) -> usize {
         .max(1.0) as usize
 }
 
-fn grid(model: &ActionModel, t: usize, cfg: &PoolConfig) -> Vec<(usize, usize)> {
-    let Some((lo, hi)) = bounds(model, t) else {
-        return Vec::new();
-    };
+/// The grid lengths of a model: `grid_lengths` geometrically spaced between its bounds.
+fn grid_lens(lo: usize, hi: usize, cfg: &PoolConfig) -> Vec<usize> {
     let n = cfg.grid_lengths.max(1);
     let mut lens: Vec<usize> = (0..n)
         .map(|k| {
@@ -115,20 +157,39 @@ fn grid(model: &ActionModel, t: usize, cfg: &PoolConfig) -> Vec<(usize, usize)> 
         .map(|l| l.clamp(lo, hi))
         .collect();
     lens.dedup();
+    lens
+}
+
+/// The grid windows whose start lies in `starts`: starts 0, s, 2s, ... for every grid length,
+/// plus the last start of each length, so windows touching the end of the observation exist.
+fn grid_in(
+    model: &ActionModel,
+    t: usize,
+    cfg: &PoolConfig,
+    starts: std::ops::Range<usize>,
+) -> Vec<(usize, usize)> {
+    let Some((lo, hi)) = bounds(model, t) else {
+        return Vec::new();
+    };
     let s = stride(model, cfg);
     let mut out = Vec::new();
-    for &len in &lens {
-        let mut a = 0;
-        while a + len <= t {
+    for len in grid_lens(lo, hi, cfg) {
+        let mut a = starts.start.div_ceil(s) * s;
+        while a < starts.end && a + len <= t {
             out.push((a, a + len - 1));
             a += s;
         }
-        // The last start, so windows touching the end of the observation exist.
-        if !(t - len).is_multiple_of(s) {
-            out.push((t - len, t - 1));
+        let last = t - len;
+        if !last.is_multiple_of(s) && starts.contains(&last) {
+            out.push((last, t - 1));
         }
     }
     out
+}
+
+#[cfg(test)]
+fn grid(model: &ActionModel, t: usize, cfg: &PoolConfig) -> Vec<(usize, usize)> {
+    grid_in(model, t, cfg, 0..t)
 }
 
 /// The PSM part of the pool: per-tile best windows, NMS-thinned.
@@ -185,6 +246,33 @@ pub fn thin(lists: Vec<Vec<Candidate>>, cfg: &PoolConfig) -> Vec<Vec<Candidate>>
         .collect()
 }
 
+/// Prefix sums of one recording, built once: every window's PSM mask and theta in O(1).
+pub struct Prefix {
+    counts: Vec<u32>,
+    pos: Vec<[f64; 3]>,
+}
+
+impl Prefix {
+    pub fn new(rec: &Recording) -> Prefix {
+        let mut pos = Vec::with_capacity(rec.len() + 1);
+        pos.push([0.0f64; 3]);
+        for (k, p) in rec.xyz.iter().enumerate() {
+            let q: [f64; 3] = pos[k];
+            pos.push([q[0] + p[0], q[1] + p[1], q[2] + p[2]]);
+        }
+        Prefix {
+            counts: prefix_counts(&rec.event),
+            pos,
+        }
+    }
+
+    /// Theta of Eq. (17): the mean position over window [a, b].
+    fn theta(&self, a: usize, b: usize) -> [f64; 3] {
+        let n = (b - a + 1) as f64;
+        [0, 1, 2].map(|k| (self.pos[b + 1][k] - self.pos[a][k]) / n)
+    }
+}
+
 /// Score windows `(start, end)` of each model: one batched forward pass for all of them.
 pub fn score_windows(
     backend: &dyn Backend,
@@ -192,28 +280,32 @@ pub fn score_windows(
     models: &[&ActionModel],
     windows: &[Vec<(usize, usize)>],
 ) -> Result<Vec<Vec<Features>>> {
-    let c = prefix_counts(&rec.event);
-    // Prefix sums of positions give every window's theta in O(1).
-    let mut ps = vec![[0.0f64; 3]; rec.len() + 1];
-    for (k, p) in rec.xyz.iter().enumerate() {
-        ps[k + 1] = [ps[k][0] + p[0], ps[k][1] + p[1], ps[k][2] + p[2]];
-    }
-    let mut batch = Vec::new();
+    score_with(backend, rec, &Prefix::new(rec), models, windows)
+}
+
+/// `score_windows` with the recording's prefix sums already built.
+pub fn score_with(
+    backend: &dyn Backend,
+    rec: &Recording,
+    prefix: &Prefix,
+    models: &[&ActionModel],
+    windows: &[Vec<(usize, usize)>],
+) -> Result<Vec<Vec<Features>>> {
+    let mut batch = Vec::with_capacity(windows.iter().map(Vec::len).sum());
     for (m, ws) in windows.iter().enumerate() {
         for &(a, b) in ws {
-            let n = (b - a + 1) as f64;
-            let theta = [0, 1, 2].map(|k| (ps[b + 1][k] - ps[a][k]) / n);
             batch.push(Window {
                 end: EndStates::Tail,
                 model: m,
                 start: a,
                 len: b - a + 1,
-                theta,
+                theta: prefix.theta(a, b),
             });
         }
     }
     let phmms: Vec<_> = models.iter().map(|m| &m.phmm).collect();
     let ll = backend.phmm_forward(&rec.xyz, &phmms, &batch)?;
+    drop(batch);
     let mut at = 0;
     Ok(windows
         .iter()
@@ -224,9 +316,11 @@ pub fn score_windows(
             ws.iter()
                 .map(|&(a, b)| {
                     let len = b - a + 1;
-                    let psm = model
-                        .psm
-                        .score_mask(mask_from_prefix(&c, a, &bin_offsets(len, ns)));
+                    let psm = model.psm.score_mask(mask_from_prefix(
+                        &prefix.counts,
+                        a,
+                        &bin_offsets(len, ns),
+                    ));
                     let raw = ll[at];
                     at += 1;
                     Features {
@@ -248,7 +342,8 @@ fn dedup(ws: &mut Vec<(usize, usize)>) {
     ws.dedup();
 }
 
-/// PSM proposals and the PHMM grid, scored (no refinement): what calibration fits on.
+/// PSM proposals and the PHMM grid, scored (no refinement, no retention): what calibration
+/// fits the weights on.
 pub fn coarse_pool(
     backend: &dyn Backend,
     rec: &Recording,
@@ -256,30 +351,62 @@ pub fn coarse_pool(
     cfg: &PoolConfig,
 ) -> Result<Vec<Vec<Features>>> {
     let psm = psm_proposals(backend, rec, models, cfg)?;
-    let windows = coarse_windows(&psm, models, rec.len(), cfg);
+    let t = rec.len();
+    let windows = coarse_windows(&psm, models, t, cfg, 0..t);
     score_windows(backend, rec, models, &windows)
 }
 
-/// The PSM proposals merged with each model's PHMM grid, deduplicated.
+/// The PSM proposals merged with each model's PHMM grid, for the windows starting in `starts`,
+/// deduplicated and sorted by (start, end).
 pub fn coarse_windows(
     psm: &[Vec<Candidate>],
     models: &[&ActionModel],
     t: usize,
     cfg: &PoolConfig,
+    starts: std::ops::Range<usize>,
 ) -> Vec<Vec<(usize, usize)>> {
     models
         .iter()
         .zip(psm)
         .map(|(m, p)| {
-            let mut ws: Vec<(usize, usize)> = p.iter().map(|c| (c.start, c.end)).collect();
-            ws.extend(grid(m, t, cfg));
+            let mut ws: Vec<(usize, usize)> = p
+                .iter()
+                .filter(|c| starts.contains(&c.start))
+                .map(|c| (c.start, c.end))
+                .collect();
+            ws.extend(grid_in(m, t, cfg, starts.clone()));
             dedup(&mut ws);
             ws
         })
         .collect()
 }
 
-/// The full pool: coarse pool, then a finer grid around the best windows by `weights[m]`.
+/// Where the time and work of building a pool went (`bench --extraction`).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct PoolTimes {
+    pub psm_pass_s: f64,
+    pub pool_building_s: f64,
+    pub phmm_rescoring_s: f64,
+    pub refinement_s: f64,
+    pub windows_scored: usize,
+    pub state_sample_updates: u64,
+    pub windows_retained: usize,
+}
+
+impl PoolTimes {
+    fn count(&mut self, models: &[&ActionModel], windows: &[Vec<(usize, usize)>]) {
+        for (m, ws) in models.iter().zip(windows) {
+            self.windows_scored += ws.len();
+            self.state_sample_updates += ws
+                .iter()
+                .map(|(a, b)| ((b - a + 1) * m.phmm.states()) as u64)
+                .sum::<u64>();
+        }
+    }
+}
+
+/// The full pool: per block, the coarse pool and a finer grid around its best windows by
+/// `weights[m]`, then the block's `keep_per_block` best windows. Sorted by (start, end).
 pub fn pool(
     backend: &dyn Backend,
     rec: &Recording,
@@ -287,24 +414,149 @@ pub fn pool(
     weights: &[Weights],
     cfg: &PoolConfig,
 ) -> Result<Vec<Vec<Features>>> {
-    let mut pools = coarse_pool(backend, rec, models, cfg)?;
-    let extra = refinement_windows(&pools, models, weights, rec.len(), cfg);
-    let refined = score_windows(backend, rec, models, &extra)?;
-    for (p, r) in pools.iter_mut().zip(refined) {
-        p.extend(r);
-    }
-    Ok(pools)
+    pool_timed(
+        backend,
+        rec,
+        models,
+        weights,
+        cfg,
+        &mut PoolTimes::default(),
+    )
 }
 
-/// Windows of the refinement: a local grid of starts and ends (half the grid step) around the
-/// `refine_top` best windows of each pool by the combined score, minus those already scored.
+/// `pool`, adding each stage's time and work to `times`.
+pub fn pool_timed(
+    backend: &dyn Backend,
+    rec: &Recording,
+    models: &[&ActionModel],
+    weights: &[Weights],
+    cfg: &PoolConfig,
+    times: &mut PoolTimes,
+) -> Result<Vec<Vec<Features>>> {
+    let mut out: Vec<Vec<Features>> = vec![Vec::new(); models.len()];
+    stream(
+        backend,
+        rec,
+        models,
+        weights,
+        cfg,
+        times,
+        &mut |_, chunk| {
+            for (m, c) in chunk.into_iter().enumerate() {
+                out[m].extend(retain(c, &weights[m], models[m], cfg));
+            }
+            Ok(())
+        },
+    )?;
+    times.windows_retained += out.iter().map(Vec::len).sum::<usize>();
+    Ok(out)
+}
+
+/// Score the observation chunk by chunk (`chunk_blocks` blocks of starts at a time) and hand
+/// every chunk's windows (coarse and refined, per model, before retention) to `visit`, in
+/// increasing order of starts: every window starting in `starts` comes with that chunk.
+pub fn stream(
+    backend: &dyn Backend,
+    rec: &Recording,
+    models: &[&ActionModel],
+    weights: &[Weights],
+    cfg: &PoolConfig,
+    times: &mut PoolTimes,
+    visit: &mut dyn FnMut(std::ops::Range<usize>, Vec<Vec<Features>>) -> Result<()>,
+) -> Result<()> {
+    let t = rec.len();
+    let clock = Instant::now();
+    let tiles = psm_tiles(backend, rec, models, cfg)?;
+    times.psm_pass_s += clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    let psm = thin(tiles, cfg);
+    let prefix = Prefix::new(rec);
+    times.pool_building_s += clock.elapsed().as_secs_f64();
+
+    let chunk = cfg.block_starts.max(1) * cfg.chunk_blocks.max(1);
+    for lo in (0..t).step_by(chunk) {
+        let starts = lo..(lo + chunk).min(t);
+        let clock = Instant::now();
+        let windows = coarse_windows(&psm, models, t, cfg, starts.clone());
+        times.pool_building_s += clock.elapsed().as_secs_f64();
+
+        let clock = Instant::now();
+        let coarse = score_with(backend, rec, &prefix, models, &windows)?;
+        times.count(models, &windows);
+        drop(windows);
+        times.phmm_rescoring_s += clock.elapsed().as_secs_f64();
+
+        let clock = Instant::now();
+        let extra = refinement_windows(&coarse, models, weights, t, cfg, starts.clone());
+        let refined = score_with(backend, rec, &prefix, models, &extra)?;
+        times.count(models, &extra);
+        times.refinement_s += clock.elapsed().as_secs_f64();
+
+        let all: Vec<Vec<Features>> = coarse
+            .into_iter()
+            .zip(refined)
+            .map(|(mut c, r)| {
+                c.extend(r);
+                c
+            })
+            .collect();
+        visit(starts, all)?;
+    }
+    Ok(())
+}
+
+/// Per block of starts, keep the `keep_per_block` best windows by the combined score, and the
+/// `keep_per_block` best mutually distinct ones (greedy NMS at `nms_iou`), so a second
+/// occurrence in the same block survives beside the near-copies of the best one. Ties by
+/// `rank_order` (earlier start, then earlier end). At most 2 x `keep_per_block` windows per
+/// block, sorted by (start, end).
+pub fn retain(
+    pool: Vec<Features>,
+    w: &Weights,
+    model: &ActionModel,
+    cfg: &PoolConfig,
+) -> Vec<Features> {
+    let block = cfg.block_starts.max(1);
+    let mut ranked: Vec<(usize, Candidate)> = pool
+        .iter()
+        .map(|f| {
+            let c = Candidate {
+                start: f.start,
+                end: f.end,
+                score: combined(w, f, model),
+            };
+            (f.start / block, c)
+        })
+        .collect();
+    ranked.sort_by(|x, y| x.0.cmp(&y.0).then(rank_order(&x.1, &y.1)));
+    let mut keep: std::collections::HashSet<(usize, usize)> = Default::default();
+    for group in ranked.chunk_by(|x, y| x.0 == y.0) {
+        let cands: Vec<Candidate> = group.iter().map(|(_, c)| *c).collect();
+        let top = cands.iter().take(cfg.keep_per_block);
+        let distinct = nms(&cands, cfg.nms_iou, cfg.keep_per_block);
+        keep.extend(top.chain(&distinct).map(|c| (c.start, c.end)));
+    }
+    let mut kept: Vec<Features> = pool
+        .into_iter()
+        .filter(|f| keep.remove(&(f.start, f.end)))
+        .collect();
+    kept.sort_by_key(|f| (f.start, f.end));
+    kept
+}
+
+/// Windows of the refinement: per block of starts within `starts`, a local grid of starts and
+/// ends (half the grid step) around the block's `refine_top` best windows by the combined
+/// score, starting in the same block, minus those already scored.
 pub fn refinement_windows(
     pools: &[Vec<Features>],
     models: &[&ActionModel],
     weights: &[Weights],
     t: usize,
     cfg: &PoolConfig,
+    starts: std::ops::Range<usize>,
 ) -> Vec<Vec<(usize, usize)>> {
+    let block = cfg.block_starts.max(1);
     models
         .iter()
         .enumerate()
@@ -312,30 +564,36 @@ pub fn refinement_windows(
             let Some((lo, hi)) = bounds(model, t) else {
                 return Vec::new();
             };
-            let mut ranked: Vec<Candidate> = pools[m]
-                .iter()
-                .map(|f| Candidate {
-                    start: f.start,
-                    end: f.end,
-                    score: combined(&weights[m], f, model),
-                })
-                .collect();
-            ranked.sort_by(rank_order);
-            let seeds = nms(&ranked, 0.7, cfg.refine_top);
             let step = (stride(model, cfg) / 2).max(1) as i64;
             let r = cfg.refine_radius as i64;
             let mut ws = Vec::new();
-            for s in seeds {
-                for da in -r..=r {
-                    for db in -r..=r {
-                        let a = s.start as i64 + da * step;
-                        let b = s.end as i64 + db * step;
-                        if a < 0 || b >= t as i64 || b < a {
-                            continue;
-                        }
-                        let len = (b - a + 1) as usize;
-                        if len >= lo && len <= hi {
-                            ws.push((a as usize, b as usize));
+            let mut b0 = starts.start / block * block;
+            while b0 < starts.end {
+                let in_block = b0.max(starts.start)..(b0 + block).min(starts.end);
+                b0 += block;
+                let mut ranked: Vec<Candidate> = pools[m]
+                    .iter()
+                    .filter(|f| in_block.contains(&f.start))
+                    .map(|f| Candidate {
+                        start: f.start,
+                        end: f.end,
+                        score: combined(&weights[m], f, model),
+                    })
+                    .collect();
+                ranked.sort_by(rank_order);
+                for s in nms(&ranked, 0.7, cfg.refine_top) {
+                    for da in -r..=r {
+                        for db in -r..=r {
+                            let a = s.start as i64 + da * step;
+                            let b = s.end as i64 + db * step;
+                            if a < 0 || b >= t as i64 || b < a || !in_block.contains(&(a as usize))
+                            {
+                                continue;
+                            }
+                            let len = (b - a + 1) as usize;
+                            if len >= lo && len <= hi {
+                                ws.push((a as usize, b as usize));
+                            }
                         }
                     }
                 }
@@ -353,6 +611,7 @@ pub fn refinement_windows(
 mod tests {
     use super::*;
     use crate::backend::cpu::Cpu;
+    use crate::combine::DEFAULT_WEIGHTS;
     use crate::search::interval_iou;
 
     fn model() -> ActionModel {
@@ -413,7 +672,11 @@ mod tests {
             }
         }
         let coarse = coarse_pool(&Cpu, rec, &[&m], &cfg).unwrap();
-        let full = pool(&Cpu, rec, &[&m], &[crate::combine::DEFAULT_WEIGHTS], &cfg).unwrap();
+        let everything = PoolConfig {
+            keep_per_block: usize::MAX,
+            ..cfg.clone()
+        };
+        let full = pool(&Cpu, rec, &[&m], &[DEFAULT_WEIGHTS], &everything).unwrap();
         assert!(
             full[0].len() > coarse[0].len(),
             "refinement added no window"
@@ -429,5 +692,110 @@ mod tests {
             );
             assert_eq!(f.psm, m.psm.score(&rec.event[f.start..=f.end]));
         }
+    }
+
+    /// Recordings of the synthetic set laid end to end: several blocks, several chunks.
+    fn long_recording(t: usize) -> Recording {
+        let (mut ts, mut ev, mut xyz) = (Vec::new(), Vec::new(), Vec::new());
+        for r in crate::synth::generate(7) {
+            for k in 0..r.rec.len() {
+                if ts.len() == t {
+                    break;
+                }
+                ts.push(ts.len() as f64 / 30.0);
+                ev.push(r.rec.event[k]);
+                xyz.push(r.rec.xyz[k]);
+            }
+        }
+        let labels = vec![None; ts.len()];
+        Recording::new(ts, ev, xyz, &labels)
+    }
+
+    fn small_blocks(keep: usize, chunk_blocks: usize) -> PoolConfig {
+        PoolConfig {
+            block_starts: 300,
+            keep_per_block: keep,
+            chunk_blocks,
+            ..Default::default()
+        }
+    }
+
+    /// A block depends only on its own windows: processing the observation one block at a
+    /// time, a few at a time or all at once gives the same pool, byte for byte. T = 2,050 is
+    /// not a multiple of the block (300) nor of any chunk.
+    #[test]
+    fn pools_do_not_depend_on_chunking() {
+        let m = model();
+        let rec = long_recording(2050);
+        let w = [DEFAULT_WEIGHTS];
+        let one = pool(&Cpu, &rec, &[&m], &w, &small_blocks(20, 1)).unwrap();
+        for chunk_blocks in [2, 3, 100] {
+            let other = pool(&Cpu, &rec, &[&m], &w, &small_blocks(20, chunk_blocks)).unwrap();
+            assert_eq!(one, other, "chunk_blocks {chunk_blocks}");
+        }
+    }
+
+    /// Retention keeps, per block, the `keep` best windows of the unretained pool, unchanged,
+    /// and its best mutually distinct ones: every dropped window overlaps (IoU >= nms_iou) a
+    /// kept window that scores at least as well. So the overall best window survives, and so
+    /// does a second occurrence beside the near-copies of the first.
+    #[test]
+    fn retention_keeps_each_blocks_best_and_distinct_windows() {
+        let m = model();
+        let rec = long_recording(2050);
+        let w = [DEFAULT_WEIGHTS];
+        let cfg = small_blocks(12, 2);
+        let all = pool(&Cpu, &rec, &[&m], &w, &small_blocks(usize::MAX, 2)).unwrap();
+        let kept = pool(&Cpu, &rec, &[&m], &w, &cfg).unwrap();
+        let score = |f: &Features| combined(&w[0], f, &m);
+        let blocks = rec.len().div_ceil(300);
+        assert!(kept[0].len() <= 24 * blocks && kept[0].len() >= blocks);
+        assert!(all[0].len() > kept[0].len());
+        for b in 0..blocks {
+            let in_block = |f: &&Features| f.start / 300 == b;
+            let mut full: Vec<f64> = all[0].iter().filter(in_block).map(score).collect();
+            let mine: Vec<&Features> = kept[0].iter().filter(in_block).collect();
+            full.sort_by(|x, y| y.total_cmp(x));
+            assert!(mine.len() >= full.len().min(12), "block {b}");
+            for s in &full[..full.len().min(12)] {
+                assert!(
+                    mine.iter().any(|f| score(f) == *s),
+                    "block {b}: lost a top score"
+                );
+            }
+            for f in &mine {
+                assert!(all[0].contains(f), "retained window {f:?} changed");
+            }
+            // The block's distinct windows, computed directly: greedy NMS over its ranking.
+            let mut ranked: Vec<Candidate> = all[0]
+                .iter()
+                .filter(in_block)
+                .map(|f| Candidate {
+                    start: f.start,
+                    end: f.end,
+                    score: score(f),
+                })
+                .collect();
+            ranked.sort_by(rank_order);
+            let distinct = nms(&ranked, cfg.nms_iou, usize::MAX);
+            assert!(distinct.len() > 1, "block {b}: one site only, a weak test");
+            for c in distinct.iter().take(12) {
+                assert!(
+                    mine.iter().any(|f| (f.start, f.end) == (c.start, c.end)),
+                    "block {b}: lost distinct window {c:?}"
+                );
+            }
+            if distinct.len() <= 12 {
+                for f in all[0].iter().filter(in_block) {
+                    assert!(mine.iter().any(|g| score(g) >= score(f)
+                        && interval_iou(g.start, g.end, f.start, f.end) >= cfg.nms_iou));
+                }
+            }
+        }
+        let best = |p: &[Features]| p.iter().map(score).fold(f64::NEG_INFINITY, f64::max);
+        assert_eq!(best(&kept[0]), best(&all[0]));
+        assert!(kept[0]
+            .windows(2)
+            .all(|p| (p[0].start, p[0].end) < (p[1].start, p[1].end)));
     }
 }

@@ -187,6 +187,17 @@ fn happy_path_json_shapes() {
         ],
         &["--nms-iou"],
     );
+    fails_with(
+        &[
+            "extract",
+            "--models",
+            &f.s("models"),
+            &rec,
+            "--pool-keep",
+            "0",
+        ],
+        &["--pool-keep"],
+    );
     // The paper mode of evaluate runs the paper's methods only.
     let v = json(&run(&[
         "evaluate",
@@ -479,4 +490,80 @@ fn train_on_a_listed_subset() {
     assert_eq!(v["models"].as_array().unwrap().len(), 3);
     assert!(f.path("subset-models/milk_pouring/pour.json").is_file());
     assert!(!f.path("subset-models/peg_in_hole").exists());
+}
+
+/// Several recordings end to end: an observation of several pool blocks (1,024 starts) with one
+/// occurrence of each action per recording. Task decoding and `--all` must find the grasps in
+/// most of the recordings, not only in the best block.
+#[test]
+fn long_observations_are_searched_block_by_block() {
+    let f = fixture();
+    let (mut csv, mut truth) = (String::from("t,event,x,y,z,label\n"), Vec::new());
+    let mut k = 0usize;
+    for i in 0..5 {
+        let text =
+            std::fs::read_to_string(f.path(&format!("data/milk_pouring/rec_00{i}.csv"))).unwrap();
+        let mut grasp: Option<(usize, usize)> = None;
+        for line in text.lines().skip(1) {
+            let fields: Vec<&str> = line.split(',').collect();
+            if fields[5] == "grasp" {
+                grasp = Some((grasp.map_or(k, |g| g.0), k));
+            }
+            csv.push_str(&format!(
+                "{:.4},{}\n",
+                k as f64 / 30.0,
+                fields[1..].join(",")
+            ));
+            k += 1;
+        }
+        truth.push(grasp.expect("a grasp in every recording"));
+    }
+    assert!(k > 3 * 1024, "only {k} samples: not several blocks");
+    let rec = write(f, "long/five.csv", &csv);
+    let hit = |segs: &[(u64, u64)]| {
+        truth
+            .iter()
+            .filter(|&&(a, b)| {
+                segs.iter().any(|&(s, e)| {
+                    let inter = (e.min(b as u64) + 1).saturating_sub(s.max(a as u64));
+                    let union = (e - s + 1) + (b - a + 1) as u64 - inter;
+                    inter * 2 >= union
+                })
+            })
+            .count()
+    };
+    let grasps = |v: &serde_json::Value| -> Vec<(u64, u64)> {
+        v["actions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|a| a["action"] == "grasp" && a["task"] == "milk_pouring")
+            .map(|a| (a["start"].as_u64().unwrap(), a["end"].as_u64().unwrap()))
+            .collect()
+    };
+    let args = |extra: &[&'static str]| -> Vec<String> {
+        let mut v: Vec<String> = ["extract", "--models", &f.s("models"), &rec, "--json"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let run_json = |extra: &[&'static str]| {
+        let a = args(extra);
+        json(&run(&a.iter().map(String::as_str).collect::<Vec<_>>()))
+    };
+    let chain = grasps(&run_json(&["--task", "milk_pouring"]));
+    // These fixture models have 12 states; decoding hits 4 of 5 and `--all` 5 of 5 today.
+    assert!(
+        hit(&chain) >= 3,
+        "decoding hit {} of 5 grasps: {chain:?}",
+        hit(&chain)
+    );
+    let all = grasps(&run_json(&["--all"]));
+    assert!(
+        hit(&all) >= 4,
+        "--all hit {} of 5 grasps: {all:?}",
+        hit(&all)
+    );
 }
