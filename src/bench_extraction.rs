@@ -6,9 +6,9 @@
 //! the five tasks (15), trained on all of it. Calibration does not change the work done, so the
 //! models are trained without it (default weights) to keep the setup short. Stages:
 //! `psm_pass` (tiled PSM search of all models), `pool_building` (NMS, PHMM grid, theta),
-//! `phmm_rescoring` (batched forward of the pool), `refinement` (local grid, scored), all summed
-//! over the chunks of the observation (`pool::pool_timed`), and
-//! `decoding` (per task) plus the per-model best and `--all` occurrences.
+//! `phmm_rescoring` (batched forward of the pool), `refinement` (local grid, scored), and
+//! `decoding` (the streaming decoder of each task fed every chunk, plus the per-model best and
+//! `--all` occurrences), all summed over the chunks of one pass (`extract::modes::scan`).
 
 use crate::backend::Backend;
 use crate::dataset::{NamedRecording, Task};
