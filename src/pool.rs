@@ -406,7 +406,8 @@ impl PoolTimes {
 }
 
 /// The full pool: per block, the coarse pool and a finer grid around its best windows by
-/// `weights[m]`, then the block's `keep_per_block` best windows. Sorted by (start, end).
+/// `weights[m]`, then the block's retained windows (`retain`). Sorted by (start, end).
+/// (`extract::modes::scan` does the same pass and also feeds task decoding.)
 pub fn pool(
     backend: &dyn Backend,
     rec: &Recording,
@@ -414,41 +415,15 @@ pub fn pool(
     weights: &[Weights],
     cfg: &PoolConfig,
 ) -> Result<Vec<Vec<Features>>> {
-    pool_timed(
-        backend,
-        rec,
-        models,
-        weights,
-        cfg,
-        &mut PoolTimes::default(),
-    )
-}
-
-/// `pool`, adding each stage's time and work to `times`.
-pub fn pool_timed(
-    backend: &dyn Backend,
-    rec: &Recording,
-    models: &[&ActionModel],
-    weights: &[Weights],
-    cfg: &PoolConfig,
-    times: &mut PoolTimes,
-) -> Result<Vec<Vec<Features>>> {
     let mut out: Vec<Vec<Features>> = vec![Vec::new(); models.len()];
-    stream(
-        backend,
-        rec,
-        models,
-        weights,
-        cfg,
-        times,
-        &mut |_, chunk| {
-            for (m, c) in chunk.into_iter().enumerate() {
-                out[m].extend(retain(c, &weights[m], models[m], cfg));
-            }
-            Ok(())
-        },
-    )?;
-    times.windows_retained += out.iter().map(Vec::len).sum::<usize>();
+    let mut keep = |_, chunk: Vec<Vec<Features>>| {
+        for (m, c) in chunk.into_iter().enumerate() {
+            out[m].extend(retain(c, &weights[m], models[m], cfg));
+        }
+        Ok(())
+    };
+    let mut times = PoolTimes::default();
+    stream(backend, rec, models, weights, cfg, &mut times, &mut keep)?;
     Ok(out)
 }
 
