@@ -2,9 +2,9 @@
 //! cross-validation over recordings. For each fold, models trained on the other folds build
 //! pools on the fold's recordings; the held-out pools fit each action's weights and threshold
 //! (`combine`); the threshold of `--all` is fitted on the pools as extraction keeps them
-//! (`pool::retain`, with the fitted weights), decoding on every window. The final models are trained on all training
-//! recordings and carry the fitted values (`model::Calibration`), so `extract --all` and task
-//! decoding need nothing else.
+//! (`pool::retain`, with the fitted weights), decoding on every window. The final models are
+//! trained on all training recordings and carry the fitted values (`model::Calibration`), so
+//! `extract --all` and task decoding need nothing else.
 
 use crate::backend::Backend;
 use crate::combine::{self, Sample, DEFAULT_WEIGHTS};

@@ -247,13 +247,13 @@ pub fn thin(lists: Vec<Vec<Candidate>>, cfg: &PoolConfig) -> Vec<Vec<Candidate>>
 }
 
 /// Prefix sums of one recording, built once: every window's PSM mask and theta in O(1).
-pub struct Prefix {
+struct Prefix {
     counts: Vec<u32>,
     pos: Vec<[f64; 3]>,
 }
 
 impl Prefix {
-    pub fn new(rec: &Recording) -> Prefix {
+    fn new(rec: &Recording) -> Prefix {
         let mut pos = Vec::with_capacity(rec.len() + 1);
         pos.push([0.0f64; 3]);
         for (k, p) in rec.xyz.iter().enumerate() {
@@ -284,7 +284,7 @@ pub fn score_windows(
 }
 
 /// `score_windows` with the recording's prefix sums already built.
-pub fn score_with(
+fn score_with(
     backend: &dyn Backend,
     rec: &Recording,
     prefix: &Prefix,

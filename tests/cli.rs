@@ -520,47 +520,38 @@ fn long_observations_are_searched_block_by_block() {
     }
     assert!(k > 3 * 1024, "only {k} samples: not several blocks");
     let rec = write(f, "long/five.csv", &csv);
-    let hit = |segs: &[(u64, u64)]| {
+    let hit = |segs: &[(usize, usize)]| {
         truth
             .iter()
             .filter(|&&(a, b)| {
-                segs.iter().any(|&(s, e)| {
-                    let inter = (e.min(b as u64) + 1).saturating_sub(s.max(a as u64));
-                    let union = (e - s + 1) + (b - a + 1) as u64 - inter;
-                    inter * 2 >= union
-                })
+                segs.iter()
+                    .any(|&(s, e)| actionspot::search::interval_iou(s, e, a, b) >= 0.5)
             })
             .count()
     };
-    let grasps = |v: &serde_json::Value| -> Vec<(u64, u64)> {
-        v["actions"]
+    let models = f.s("models");
+    let grasps = |extra: &[&str]| -> Vec<(usize, usize)> {
+        let mut args = vec!["extract", "--models", &models, &rec, "--json"];
+        args.extend(extra);
+        json(&run(&args))["actions"]
             .as_array()
             .unwrap()
             .iter()
             .filter(|a| a["action"] == "grasp" && a["task"] == "milk_pouring")
-            .map(|a| (a["start"].as_u64().unwrap(), a["end"].as_u64().unwrap()))
+            .map(|a| {
+                let at = |k: &str| a[k].as_u64().unwrap() as usize;
+                (at("start"), at("end"))
+            })
             .collect()
     };
-    let args = |extra: &[&'static str]| -> Vec<String> {
-        let mut v: Vec<String> = ["extract", "--models", &f.s("models"), &rec, "--json"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        v.extend(extra.iter().map(|s| s.to_string()));
-        v
-    };
-    let run_json = |extra: &[&'static str]| {
-        let a = args(extra);
-        json(&run(&a.iter().map(String::as_str).collect::<Vec<_>>()))
-    };
-    let chain = grasps(&run_json(&["--task", "milk_pouring"]));
+    let chain = grasps(&["--task", "milk_pouring"]);
     // These fixture models have 12 states; decoding hits 4 of 5 and `--all` 5 of 5 today.
     assert!(
         hit(&chain) >= 3,
         "decoding hit {} of 5 grasps: {chain:?}",
         hit(&chain)
     );
-    let all = grasps(&run_json(&["--all"]));
+    let all = grasps(&["--all"]);
     assert!(
         hit(&all) >= 4,
         "--all hit {} of 5 grasps: {all:?}",
