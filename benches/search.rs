@@ -4,9 +4,9 @@
 //! models (Ns = 10, K = 30). The GPU runs when a hardware adapter exists, or on the software
 //! adapter with ACTIONSPOT_BENCH_SOFTWARE=1 (lavapipe is slow: expect a long run).
 
+use actionspot::backend::search::{count_subsequences, SearchSpec};
 use actionspot::backend::{cpu::Cpu, Backend};
-use actionspot::psm::Psm;
-use actionspot::search::{count_subsequences, SearchSpec};
+use actionspot::model::psm::Psm;
 use actionspot::testkit;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use std::time::Duration;

@@ -1,42 +1,39 @@
 //! actionspot: find known manipulation actions in long observations.
 //!
-//! Data flows one way: [`recording`]/[`dataset`] (load) -> [`psm`], [`phmm`], [`model`],
-//! [`train`] (model) -> [`search`] (PSM candidates) -> [`extract`] (PHMM rescoring) ->
-//! [`evaluate`] (report). The compute-heavy kernels sit behind [`backend::Backend`].
+//! Each folder is a layer that only uses the layers listed before it:
+//! [`model`] (what an action model is: phase mapping, PSM, PHMM, the model file) ->
+//! [`data`] (recordings, datasets, synthetic data, importers) -> [`backend`] (where the
+//! numbers are computed: the search contract, CPU oracle, GPU) -> [`train`] (demonstrations
+//! to models) -> [`extract`] (finding actions) -> [`evaluate`], [`analysis`], [`bench`] ->
+//! [`report`] -> [`cli`] (the shell). [`error`], [`rng`], [`metrics`] and [`fsutil`] are used
+//! throughout.
 
 // Numeric code indexes several parallel arrays by state or bin; index loops read clearer there.
 #![allow(clippy::needless_range_loop)]
 
-pub mod backend;
-pub mod bench;
-pub mod bench_extraction;
-pub mod calibrate;
-pub mod cli;
-pub mod cli_analysis;
-pub mod combine;
-pub mod compare;
-pub mod dataset;
-pub mod decode;
-pub mod dtw;
 pub mod error;
-pub mod evaluate;
-pub mod extract;
-pub mod figures;
 pub mod fsutil;
-pub mod kit;
-pub mod model;
-pub mod phase;
-pub mod phmm;
-pub mod pool;
-pub mod psm;
-pub mod recognize;
-pub mod recording;
-pub mod report;
+pub mod metrics;
 pub mod rng;
-pub mod search;
-pub mod synth;
-pub mod testkit;
+
+pub mod model;
+
+pub mod data;
+
+pub mod backend;
+
 pub mod train;
-pub mod tune;
+
+pub mod extract;
+
+pub mod analysis;
+pub mod bench;
+pub mod evaluate;
+
+pub mod report;
+
+pub mod cli;
+
+pub mod testkit;
 
 pub use error::{Error, Result};

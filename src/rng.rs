@@ -5,6 +5,9 @@
 //! across releases, so the generator and its distributions live here, fixed: SplitMix64 for
 //! seeding, xoshiro256** for the stream, Box-Muller for normals.
 
+/// Seed of the shipped dataset and default seed of the evaluation split.
+pub const DEFAULT_SEED: u64 = 2014;
+
 /// xoshiro256** seeded through SplitMix64.
 #[derive(Clone, Debug)]
 pub struct Rng {

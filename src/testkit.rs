@@ -2,8 +2,8 @@
 //! PSMs, PHMMs and candidate windows. Not used on the extraction path.
 
 use crate::backend::Window;
-use crate::phmm::{theta_of, Phmm};
-use crate::psm::Psm;
+use crate::model::phmm::{theta_of, Phmm};
+use crate::model::psm::Psm;
 use crate::rng::Rng;
 
 /// Event flags with clustered events: a background rate plus bursts, like the recordings.

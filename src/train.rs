@@ -2,11 +2,11 @@
 //! PHMM (parametric Baum-Welch) and the default search bounds
 //! `[floor(0.5 * shortest), ceil(1.5 * longest)]`.
 
-use crate::dataset::Task;
+use crate::data::dataset::Task;
 use crate::error::{Error, Result};
+use crate::model::phmm::{self, TrainOptions};
+use crate::model::psm::Psm;
 use crate::model::ActionModel;
-use crate::phmm::{self, TrainOptions};
-use crate::psm::Psm;
 
 #[derive(Clone, Debug)]
 pub struct TrainConfig {
@@ -29,10 +29,10 @@ impl Default for TrainConfig {
 
 impl TrainConfig {
     pub fn check(&self) -> Result<()> {
-        if !(1..=crate::phase::MAX_BINS).contains(&self.psm_states) {
+        if !(1..=crate::model::phase::MAX_BINS).contains(&self.psm_states) {
             return Err(Error::usage(format!(
                 "--states must be in 1..={}, found {}",
-                crate::phase::MAX_BINS,
+                crate::model::phase::MAX_BINS,
                 self.psm_states
             )));
         }

@@ -9,11 +9,11 @@
 
 use actionspot::backend::cpu::Cpu;
 use actionspot::backend::gpu::{psm_search::psm_search_with_budget, Gpu, GpuRequest};
+use actionspot::backend::search::{brute_force, Candidate, SearchSpec, TILE_STARTS};
 use actionspot::backend::{Backend, EndStates, Window};
 use actionspot::error::Error;
-use actionspot::phmm::{theta_of, Phmm};
-use actionspot::psm::Psm;
-use actionspot::search::{brute_force, Candidate, SearchSpec, TILE_STARTS};
+use actionspot::model::phmm::{theta_of, Phmm};
+use actionspot::model::psm::Psm;
 use actionspot::testkit;
 use std::sync::OnceLock;
 

@@ -525,7 +525,7 @@ fn long_observations_are_searched_block_by_block() {
             .iter()
             .filter(|&&(a, b)| {
                 segs.iter()
-                    .any(|&(s, e)| actionspot::search::interval_iou(s, e, a, b) >= 0.5)
+                    .any(|&(s, e)| actionspot::backend::search::interval_iou(s, e, a, b) >= 0.5)
             })
             .count()
     };

@@ -5,7 +5,7 @@ use std::path::Path;
 #[test]
 fn shipped_data_regenerates_from_its_seed() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("data");
-    let files = actionspot::synth::files(actionspot::cli::DEFAULT_SEED);
+    let files = actionspot::data::synth::files(actionspot::rng::DEFAULT_SEED);
     for (rel, bytes) in &files {
         let on_disk = std::fs::read(root.join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"));
         assert!(

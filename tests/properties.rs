@@ -3,9 +3,9 @@
 //! live beside their code: search equals brute force (tests/search.rs) and GPU equals CPU
 //! (tests/backends.rs).
 
-use actionspot::evaluate::score_detections;
+use actionspot::data::recording::Recording;
+use actionspot::metrics::score_detections;
 use actionspot::model::{ActionModel, Calibration, Duration, ModelFile, Weights};
-use actionspot::recording::Recording;
 use actionspot::rng::Rng;
 use actionspot::train::{train_task, TrainConfig};
 use proptest::prelude::*;
@@ -17,7 +17,8 @@ fn trained() -> &'static [ActionModel] {
     static M: OnceLock<Vec<ActionModel>> = OnceLock::new();
     M.get_or_init(|| {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("data");
-        let tasks = actionspot::dataset::load(&root, Some("peg_in_hole"), &mut |_| {}).unwrap();
+        let tasks =
+            actionspot::data::dataset::load(&root, Some("peg_in_hole"), &mut |_| {}).unwrap();
         let cfg = TrainConfig {
             phmm_states: 8,
             ..TrainConfig::default()

@@ -2,8 +2,8 @@
 //! and adversarial observations: ties everywhere, empty bins, bounds at 2 and at T.
 
 use actionspot::backend::cpu::psm_search::psm_search;
-use actionspot::psm::Psm;
-use actionspot::search::{brute_force, SearchSpec};
+use actionspot::backend::search::{brute_force, SearchSpec};
+use actionspot::model::psm::Psm;
 use proptest::prelude::*;
 
 fn check(events: &[bool], p: &[f64], min_len: usize, max_len: usize, k: usize) {

@@ -3,8 +3,8 @@
 //! through the rest of the import (labels per frame, hand tracks and events, CSV).
 #![no_main]
 
-use actionspot::kit::{self, Hand, HandTruth};
-use actionspot::recording::Recording;
+use actionspot::data::import::kit::{self, Hand, HandTruth};
+use actionspot::data::recording::Recording;
 use libfuzzer_sys::fuzz_target;
 use std::path::Path;
 

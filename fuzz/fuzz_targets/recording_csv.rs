@@ -2,7 +2,7 @@
 //! back (`to_csv`) to a CSV that parses to the identical recording.
 #![no_main]
 
-use actionspot::recording::Recording;
+use actionspot::data::recording::Recording;
 use libfuzzer_sys::fuzz_target;
 use std::path::Path;
 

@@ -4,12 +4,15 @@
 //!
 //! Each GPU kernel `shaders/<name>.wgsl` has a CPU twin `backend/cpu/<name>.rs`.
 
+pub mod search;
+
 pub mod cpu;
 pub mod gpu;
 
+use crate::backend::search::{Candidate, SearchSpec};
 use crate::error::{Error, Result};
-use crate::phmm::Phmm;
-use crate::search::{Candidate, SearchSpec};
+pub use crate::model::phmm::EndStates;
+use crate::model::phmm::Phmm;
 
 /// One window for the batched forward pass: samples `start .. start + len` of the observation,
 /// scored by `models[model]` with parameter `theta`.
@@ -21,17 +24,6 @@ pub struct Window {
     pub start: usize,
     pub len: usize,
     pub theta: [f64; 3],
-}
-
-/// End states of a forward pass. The paper sums over all of them; the combined extraction
-/// requires the window to reach the model's last fifth, so a window cannot score well by
-/// matching only the first states (a hand at rest matches the start of every reach).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum EndStates {
-    #[default]
-    All,
-    /// States `>= Phmm::tail_start()`.
-    Tail,
 }
 
 pub trait Backend: Send + Sync {

@@ -4,9 +4,9 @@ pub mod phmm_forward;
 pub mod psm_search;
 
 use super::{Backend, Window};
+use crate::backend::search::{Candidate, SearchSpec};
 use crate::error::Result;
-use crate::phmm::Phmm;
-use crate::search::{Candidate, SearchSpec};
+use crate::model::phmm::Phmm;
 
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Cpu;

@@ -3,7 +3,7 @@
 
 use crate::backend::Window;
 use crate::error::{Error, Result};
-use crate::phmm::Phmm;
+use crate::model::phmm::Phmm;
 use rayon::prelude::*;
 
 pub fn phmm_forward(xyz: &[[f64; 3]], models: &[&Phmm], windows: &[Window]) -> Result<Vec<f64>> {

@@ -18,10 +18,10 @@
 //! is the contract's exact list. Work is split over lengths with rayon; each thread keeps its own
 //! O(K) top list and O(T / 64) words per cached width, so memory is O(T + K * threads).
 
+use crate::backend::search::{resolve_bounds, Candidate, SearchSpec, TopK, TILE_STARTS};
 use crate::error::{Error, Result};
-use crate::phase::{bin_offsets, prefix_counts};
-use crate::psm::{score_table, Psm};
-use crate::search::{resolve_bounds, Candidate, SearchSpec, TopK, TILE_STARTS};
+use crate::model::phase::{bin_offsets, prefix_counts};
+use crate::model::psm::{score_table, Psm};
 use rayon::prelude::*;
 
 /// Surviving starts in a 64-start block above which the block is scored densely.
@@ -393,7 +393,7 @@ impl Scan<'_> {
         } else {
             for k in 0..n {
                 let a = a0 + k;
-                let mask = crate::phase::mask_from_prefix(c, a, off);
+                let mask = crate::model::phase::mask_from_prefix(c, a, off);
                 top.offer(a, a + len - 1, self.psm.score_mask(mask));
             }
         }

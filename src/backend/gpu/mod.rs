@@ -10,9 +10,9 @@ pub mod phmm_forward;
 pub mod psm_search;
 
 use super::{Backend, Window};
+use crate::backend::search::{Candidate, SearchSpec};
 use crate::error::{Error, Result};
-use crate::phmm::Phmm;
-use crate::search::{Candidate, SearchSpec};
+use crate::model::phmm::Phmm;
 use serde::Serialize;
 use std::time::{Duration, Instant};
 

@@ -10,7 +10,7 @@ use crate::backend::cpu::phmm_forward::check_windows;
 use crate::backend::EndStates;
 use crate::backend::Window;
 use crate::error::{Error, Result};
-use crate::phmm::Phmm;
+use crate::model::phmm::Phmm;
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
 

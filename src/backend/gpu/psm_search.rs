@@ -11,10 +11,10 @@
 
 use super::{Gpu, Phases};
 use crate::backend::cpu;
+use crate::backend::search::{resolve_bounds, Candidate, SearchSpec, TopK};
 use crate::error::{Error, Result};
-use crate::phase::prefix_counts;
-use crate::psm::Psm;
-use crate::search::{resolve_bounds, Candidate, SearchSpec, TopK};
+use crate::model::phase::prefix_counts;
+use crate::model::psm::Psm;
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
 

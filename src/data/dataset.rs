@@ -1,8 +1,8 @@
 //! A dataset is a directory `<root>/<task>/<recording>.csv`. An action of a task is a label
 //! value; its examples are the maximal runs of that label in the task's recordings.
 
+use crate::data::recording::{Recording, Run};
 use crate::error::{Error, Result};
-use crate::recording::{Recording, Run};
 use std::path::{Path, PathBuf};
 
 /// Refuse to walk absurd trees (protects against pointing the tool at `/`).

@@ -64,7 +64,7 @@
 //! second hand only shows up in the event stream). Orientation is not simulated (the paper did
 //! not use rotation data). Event detection is simulated statistically, not from a geometric scene.
 
-use crate::recording::Recording;
+use crate::data::recording::Recording;
 use crate::rng::Rng;
 
 /// One generated recording and where it belongs.

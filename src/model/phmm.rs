@@ -10,7 +10,6 @@
 //! M-step solves a weighted least-squares problem for `[W_i b_i]` with `Omega = [theta; 1]`,
 //! re-estimates full covariances (plus a ridge) and the banded transitions.
 
-use crate::backend::EndStates;
 use crate::error::{Error, Result};
 use nalgebra::{Matrix3, Matrix3x4, Matrix4, Vector3, Vector4};
 
@@ -28,6 +27,17 @@ const LN_2PI: f64 = 1.837_877_066_409_345_5;
 /// A validated PHMM. Fields are private: [`Phmm::new`] checks shapes, finiteness, stochastic
 /// rows, left-to-right structure and positive-definite covariances, so an invalid model cannot
 /// exist and scoring never meets a NaN parameter.
+/// End states of a forward pass. The paper sums over all of them; the combined extraction
+/// requires the window to reach the model's last fifth, so a window cannot score well by
+/// matching only the first states (a hand at rest matches the start of every reach).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EndStates {
+    #[default]
+    All,
+    /// States `>= Phmm::tail_start()`.
+    Tail,
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Phmm {
     initial: Vec<f64>,

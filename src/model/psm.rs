@@ -9,7 +9,7 @@
 //! all call it, so every backend orders candidates identically.
 
 use crate::error::{Error, Result};
-use crate::phase::{occupancy, MAX_BINS};
+use crate::model::phase::{occupancy, MAX_BINS};
 
 /// A validated PSM: `states` in 1..=64, `0 < epsilon < 0.5`, `p_event` within
 /// [epsilon, 1 - epsilon]. Construct with [`Psm::train`] or [`Psm::new`].
@@ -109,6 +109,13 @@ pub fn score_table(psm: &Psm) -> Option<Vec<f64>> {
             .map(|m| psm.score_mask(m))
             .collect()
     })
+}
+
+/// Per bin, how many occupancy masks have an event there (Eq. 8's N_i).
+pub fn bin_counts(masks: &[u64], ns: usize) -> Vec<usize> {
+    (0..ns)
+        .map(|i| masks.iter().filter(|&&t| t >> i & 1 == 1).count())
+        .collect()
 }
 
 #[cfg(test)]

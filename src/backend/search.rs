@@ -7,7 +7,7 @@
 //! order is part of the contract: the GPU must return the same list.
 
 use crate::error::{Error, Result};
-use crate::psm::Psm;
+use crate::model::psm::Psm;
 use serde::Serialize;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;

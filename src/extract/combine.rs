@@ -10,11 +10,11 @@
 //! `extract --all` detections (IoU >= 0.5) on the same held-out recordings; Section 2.3's rule
 //! (the lowest score of a held-out true occurrence) is reported beside it.
 
+use crate::backend::search::interval_iou;
+use crate::data::recording::Run;
+use crate::extract::pool::{combined, Features};
 use crate::model::{ActionModel, Weights};
-use crate::pool::{combined, Features};
-use crate::recording::Run;
 use crate::rng::Rng;
-use crate::search::interval_iou;
 
 /// Used when a model carries no calibration.
 pub const DEFAULT_WEIGHTS: Weights = Weights {
@@ -61,7 +61,7 @@ fn objective(samples: &[(Vec<[f64; 4]>, Vec<f64>)], w: &Weights) -> f64 {
     for (feats, ious) in samples {
         let mut best = (f64::NEG_INFINITY, 0.0);
         for (f, &iou) in feats.iter().zip(ious) {
-            let s = crate::pool::weighted_sum(w, f);
+            let s = crate::extract::pool::weighted_sum(w, f);
             if s > best.0 {
                 best = (s, iou);
             }
@@ -81,7 +81,7 @@ pub fn fit_weights(samples: &[Sample], model: &ActionModel, seed: u64) -> (Weigh
             let feats = s
                 .pool
                 .iter()
-                .map(|f| crate::pool::feature_vector(f, model))
+                .map(|f| crate::extract::pool::feature_vector(f, model))
                 .collect();
             let ious = s.pool.iter().map(|f| best_iou(f, &s.truth)).collect();
             (feats, ious)

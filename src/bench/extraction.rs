@@ -11,12 +11,12 @@
 //! `--all` occurrences), all summed over the chunks of one pass (`extract::modes::scan`).
 
 use crate::backend::Backend;
-use crate::dataset::{NamedRecording, Task};
+use crate::data::dataset::{NamedRecording, Task};
+use crate::data::recording::Recording;
 use crate::error::Result;
 use crate::extract::modes;
+use crate::extract::pool::PoolConfig;
 use crate::model::ActionModel;
-use crate::pool::PoolConfig;
-use crate::recording::Recording;
 use crate::train::{train_task, TrainConfig};
 use serde::Serialize;
 use std::time::Instant;
@@ -44,7 +44,7 @@ pub struct StageTimes {
 /// The shipped dataset as tasks, and one long observation made of its recordings.
 pub fn workload(samples: usize) -> (Vec<Task>, Recording) {
     let mut tasks: Vec<Task> = Vec::new();
-    for r in crate::synth::generate(crate::cli::DEFAULT_SEED) {
+    for r in crate::data::synth::generate(crate::rng::DEFAULT_SEED) {
         let named = NamedRecording {
             name: r.name.clone(),
             path: format!("{}/{}.csv", r.task, r.name).into(),

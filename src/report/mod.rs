@@ -3,18 +3,20 @@
 //! the model comparison of Section 3.2.1, the models' parameters and the settings used. Every
 //! figure is also written as `figures/<name>.svg` and `figures/<name>.png`.
 
+pub mod figures;
+
+use crate::analysis::recognition::{distance_matrices, run_recognition, RecognizeArgs};
+use crate::analysis::recognize::{self, Matrix, PhaseMode, Protocol};
 use crate::backend::cpu::Cpu;
+use crate::backend::search::{SearchSpec, DEFAULT_TOP_K};
 use crate::backend::Backend;
-use crate::cli_analysis::{distance_matrices, run_recognition, RecognizeArgs};
-use crate::dataset::Task;
+use crate::data::dataset::Task;
 use crate::error::Result;
 use crate::evaluate::{self, EvalConfig};
 use crate::extract::{self, ExtractOptions};
-use crate::figures::{self, Figure, Plot, Segment};
 use crate::model::ActionModel;
-use crate::recognize::{self, Matrix, PhaseMode, Protocol};
-use crate::search::{SearchSpec, DEFAULT_TOP_K};
 use crate::train::{self, TrainConfig};
+use figures::{Figure, Plot, Segment};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -99,7 +101,7 @@ pub fn build(
         k: DEFAULT_TOP_K,
         ranking: extract::DEFAULT_RANKING,
         mode: evaluate::Mode::Full,
-        pool: crate::pool::PoolConfig::default(),
+        pool: crate::extract::pool::PoolConfig::default(),
     };
     let report = evaluate::evaluate(&backend, tasks, &eval_cfg, warn, &mut |_| {})?;
     let rargs = RecognizeArgs {
@@ -109,9 +111,9 @@ pub fn build(
         states: cfg.psm_states,
         epsilon: cfg.epsilon,
         phmm_states,
-        band: crate::dtw::DEFAULT_BAND,
+        band: crate::analysis::dtw::DEFAULT_BAND,
     };
-    let rec = run_recognition(tasks, &rargs)?;
+    let rec = run_recognition(tasks, &rargs, &mut *warn)?;
     // The evaluation's models: trained on each task's split training part.
     let mut models: Vec<ActionModel> = Vec::new();
     let mut splits = Vec::new();

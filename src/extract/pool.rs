@@ -22,12 +22,12 @@
 //! each chunk's windows before retention (`extract::modes::scan`). A block depends only on its
 //! own windows, so the result does not depend on `chunk_blocks` (tested).
 
+use crate::backend::search::{nms, rank_order, Candidate, SearchSpec};
 use crate::backend::{Backend, EndStates, Window};
+use crate::data::recording::Recording;
 use crate::error::Result;
+use crate::model::phase::{bin_offsets, mask_from_prefix, prefix_counts};
 use crate::model::{ActionModel, Weights};
-use crate::phase::{bin_offsets, mask_from_prefix, prefix_counts};
-use crate::recording::Recording;
-use crate::search::{nms, rank_order, Candidate, SearchSpec};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -211,7 +211,7 @@ pub fn psm_tiles(
     cfg: &PoolConfig,
 ) -> Result<Vec<Vec<Candidate>>> {
     let t = rec.len();
-    let per_tile = (cfg.psm_oversample * cfg.psm_pool * crate::search::TILE_STARTS)
+    let per_tile = (cfg.psm_oversample * cfg.psm_pool * crate::backend::search::TILE_STARTS)
         .div_ceil(t.max(1))
         .clamp(4, 256);
     let specs: Vec<SearchSpec> = models
@@ -586,22 +586,22 @@ pub fn refinement_windows(
 mod tests {
     use super::*;
     use crate::backend::cpu::Cpu;
-    use crate::combine::DEFAULT_WEIGHTS;
-    use crate::search::interval_iou;
+    use crate::backend::search::interval_iou;
+    use crate::extract::combine::DEFAULT_WEIGHTS;
 
     fn model() -> ActionModel {
-        let synth = crate::synth::generate(5);
-        let recs: Vec<crate::dataset::NamedRecording> = synth
+        let synth = crate::data::synth::generate(5);
+        let recs: Vec<crate::data::dataset::NamedRecording> = synth
             .into_iter()
             .filter(|r| r.task == "milk_pouring")
             .take(6)
-            .map(|r| crate::dataset::NamedRecording {
+            .map(|r| crate::data::dataset::NamedRecording {
                 name: r.name,
                 path: "x".into(),
                 rec: r.rec,
             })
             .collect();
-        let task = crate::dataset::Task {
+        let task = crate::data::dataset::Task {
             name: "milk_pouring".into(),
             recordings: recs,
         };
@@ -638,7 +638,7 @@ mod tests {
     #[test]
     fn pools_are_diverse_scored_and_refined() {
         let m = model();
-        let rec = &crate::synth::generate(6)[3].rec;
+        let rec = &crate::data::synth::generate(6)[3].rec;
         let cfg = PoolConfig::default();
         let psm = psm_proposals(&Cpu, rec, &[&m], &cfg).unwrap();
         for (i, a) in psm[0].iter().enumerate() {
@@ -659,7 +659,7 @@ mod tests {
         for f in &full[0] {
             let direct = m.phmm.forward_to(
                 &rec.xyz[f.start..=f.end],
-                crate::phmm::theta_of(&rec.xyz[f.start..=f.end]),
+                crate::model::phmm::theta_of(&rec.xyz[f.start..=f.end]),
                 EndStates::Tail,
             );
             assert!(
@@ -672,7 +672,7 @@ mod tests {
     /// Recordings of the synthetic set laid end to end: several blocks, several chunks.
     fn long_recording(t: usize) -> Recording {
         let (mut ts, mut ev, mut xyz) = (Vec::new(), Vec::new(), Vec::new());
-        for r in crate::synth::generate(7) {
+        for r in crate::data::synth::generate(7) {
             for k in 0..r.rec.len() {
                 if ts.len() == t {
                     break;

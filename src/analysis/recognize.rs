@@ -23,12 +23,13 @@
 //! held-out scores (each own example against the threshold of the others); the false-accept
 //! rate presents the examples of the *other tasks* as unknown actions.
 
-use crate::dataset::Task;
-use crate::dtw;
+use crate::analysis::dtw;
+use crate::data::dataset::Task;
+use crate::data::recording::Run;
 use crate::error::{Error, Result};
-use crate::phase::occupancy;
-use crate::phmm::{self, theta_of, TrainOptions};
-use crate::recording::Run;
+use crate::model::phase::occupancy;
+use crate::model::phmm::{self, theta_of, TrainOptions};
+use crate::model::psm::bin_counts;
 use crate::rng::Rng;
 use serde::Serialize;
 use std::collections::HashMap;
@@ -544,12 +545,6 @@ pub fn psm_matrix(
     }
 }
 
-pub fn bin_counts(masks: &[u64], ns: usize) -> Vec<usize> {
-    (0..ns)
-        .map(|i| masks.iter().filter(|&&t| t >> i & 1 == 1).count())
-        .collect()
-}
-
 /// Clamped event probabilities of a PSM trained on all examples of each class under a phase
 /// mapping (the reference is the medoid of all examples in DTW mode).
 pub fn full_models(
@@ -678,7 +673,7 @@ pub fn phmm_recognition(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::psm::Psm;
+    use crate::model::psm::Psm;
 
     /// All m-subsets of 0..n, in lexicographic order.
     fn subsets(n: usize, m: usize) -> Vec<Vec<usize>> {
@@ -700,7 +695,7 @@ mod tests {
 
     /// An event sequence of `len` samples whose occupancy (Ns bins) is exactly `mask`.
     fn events_for(mask: u64, ns: usize, len: usize) -> Vec<bool> {
-        let off = crate::phase::bin_offsets(len, ns);
+        let off = crate::model::phase::bin_offsets(len, ns);
         let mut ev = vec![false; len];
         for i in 0..ns {
             if mask >> i & 1 == 1 {

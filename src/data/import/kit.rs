@@ -16,8 +16,8 @@
 //! disappearing. The touching rule is [`TouchRule`]; its thresholds were chosen from the
 //! geometry of all frames without labels (docs/kit.md).
 
+use crate::data::recording::Recording;
 use crate::error::{Error, Result};
-use crate::recording::Recording;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

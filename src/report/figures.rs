@@ -11,7 +11,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::FontTransform;
 
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans-ascii.ttf");
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans-ascii.ttf");
 
 fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();

@@ -5,8 +5,8 @@
 //! other, so an invalid model cannot reach the search.
 
 use crate::error::{Error, Result};
-use crate::phmm::Phmm;
-use crate::psm::Psm;
+use crate::model::phmm::Phmm;
+use crate::model::psm::Psm;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 

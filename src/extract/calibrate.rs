@@ -7,12 +7,12 @@
 //! `extract --all` and task decoding need nothing else.
 
 use crate::backend::Backend;
-use crate::combine::{self, Sample, DEFAULT_WEIGHTS};
-use crate::dataset::Task;
-use crate::decode::{decode, Grammar, Segment};
+use crate::data::dataset::Task;
 use crate::error::Result;
+use crate::extract::combine::{self, Sample, DEFAULT_WEIGHTS};
+use crate::extract::decode::{decode, Grammar, Segment};
+use crate::extract::pool::{coarse_pool, retain, PoolConfig};
 use crate::model::{ActionModel, Calibration};
-use crate::pool::{coarse_pool, retain, PoolConfig};
 use crate::rng::Rng;
 use crate::train::{train_task, TrainConfig};
 
@@ -143,10 +143,11 @@ fn tune_decode_offset(
     // Models in task order, as decoding sees them.
     let mut by_order: Vec<usize> = (0..models.len()).collect();
     by_order.sort_by_key(|&i| models[i].calibration.as_ref().map_or(i, |c| c.order));
-    let value = |i: usize, f: &crate::pool::Features, delta: f64| -> f64 {
+    let value = |i: usize, f: &crate::extract::pool::Features, delta: f64| -> f64 {
         let m = &models[i];
         let c = m.calibration.as_ref().expect("calibrated above");
-        c.decode_value[0] * crate::pool::combined(&c.weights, f, m) + c.decode_value[1] - delta
+        c.decode_value[0] * crate::extract::pool::combined(&c.weights, f, m) + c.decode_value[1]
+            - delta
     };
     let mut best = (0.0, 0.0, f64::NEG_INFINITY);
     let costs = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 64.0];
@@ -184,7 +185,7 @@ fn tune_decode_offset(
                         .iter_mut()
                         .for_each(|v| *v = true);
                 }
-                total += crate::evaluate::score_detections(&truth, &det).1;
+                total += crate::metrics::score_detections(&truth, &det).1;
                 count += 1;
             }
         }

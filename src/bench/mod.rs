@@ -6,13 +6,15 @@
 //! and waited for on its own), so the kernel throughput is not hidden behind transfers.
 //! Every GPU result is also checked against the CPU's (identical PSM lists, PHMM within 1e-4).
 
+pub mod extraction;
+
 use crate::backend::cpu::Cpu;
 use crate::backend::gpu::{AdapterInfo, Gpu, GpuRequest, Phases};
+use crate::backend::search::{count_subsequences, Candidate, SearchSpec};
 use crate::backend::{Backend, BackendKind, Window};
 use crate::error::Result;
-use crate::phmm::Phmm;
-use crate::psm::Psm;
-use crate::search::{count_subsequences, Candidate, SearchSpec};
+use crate::model::phmm::Phmm;
+use crate::model::psm::Psm;
 use crate::testkit;
 use serde::Serialize;
 use std::time::{Duration, Instant};

@@ -2,14 +2,15 @@
 //! from `cli.rs` so that file only routes. Same conventions: a table, or one JSON document with
 //! `--json`; errors are one line and exit code 2; outputs are written atomically.
 
-use crate::compare::{self, DISTANCES};
-use crate::dataset::{self, Task};
+use crate::analysis::compare::DISTANCES;
+use crate::analysis::recognition::{distance_matrices, run_recognition, section, RecognizeArgs};
+use crate::analysis::recognize::{self, Matrix};
+use crate::analysis::tune;
+use crate::data::dataset::{self, Task};
 use crate::error::{Error, Result};
 use crate::fsutil::{write_atomic, write_dir_atomic};
-use crate::model::{self, ActionModel};
-use crate::recognize::{self, Classification, Corpus, Matrix, PhaseMode, Protocol, Rejection};
+use crate::model::{self};
 use crate::train::{self, TrainConfig};
-use crate::tune;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 
@@ -40,119 +41,6 @@ pub fn load_tasks(root: &Path, only: &[String]) -> Result<Vec<Task>> {
         .into_iter()
         .filter(|t| only.is_empty() || only.contains(&t.name))
         .collect())
-}
-
-/// Settings of `recognize`.
-#[derive(Clone, Debug)]
-pub struct RecognizeArgs {
-    pub seed: u64,
-    pub protocol: Protocol,
-    pub phase: PhaseMode,
-    pub states: usize,
-    pub epsilon: f64,
-    pub phmm_states: usize,
-    pub band: f64,
-}
-
-impl RecognizeArgs {
-    pub fn check(&self) -> Result<()> {
-        TrainConfig {
-            psm_states: self.states,
-            epsilon: self.epsilon,
-            phmm_states: self.phmm_states,
-        }
-        .check()?;
-        if !(self.band > 0.0 && self.band <= 1.0) {
-            return Err(Error::usage(format!(
-                "--band must be in (0, 1], found {}",
-                self.band
-            )));
-        }
-        Ok(())
-    }
-}
-
-/// Everything `recognize` computes, as one JSON document plus the matrices.
-pub struct Recognition {
-    pub json: Value,
-    pub psm: Matrix,
-    pub dtw: Option<Matrix>,
-    pub phmm_raw: Matrix,
-    pub phmm_mean: Matrix,
-    pub class_task: Vec<usize>,
-}
-
-fn section(m: &Matrix, class_task: &[usize]) -> (Classification, Rejection) {
-    (
-        recognize::classify(m, class_task),
-        recognize::rejection(m, class_task),
-    )
-}
-
-pub fn run_recognition(tasks: &[Task], a: &RecognizeArgs) -> Result<Recognition> {
-    a.check()?;
-    // PHMM needs 2 training examples and 1 held out.
-    let corpus = Corpus::new(tasks, 3)?;
-    let ct = corpus.class_task.clone();
-    let psm = recognize::psm_matrix(
-        &corpus,
-        a.states,
-        a.epsilon,
-        a.protocol,
-        PhaseMode::Uniform,
-        a.band,
-    );
-    let (pc, pr) = section(&psm, &ct);
-    let mut doc = json!({
-        "settings": {"seed": a.seed, "protocol": a.protocol, "phase": a.phase, "states": a.states,
-                     "epsilon": a.epsilon, "phmm_states": a.phmm_states, "band": a.band,
-                     "rejection": "threshold = lowest held-out own-action likelihood; FRR by \
-                      leave-one-out over those scores; FAR with the other tasks' examples"},
-        "models": corpus.class_labels(),
-        "psm": {"phase": "uniform", "protocol": a.protocol, "classification": to_value(&pc),
-                "rejection": to_value(&pr), "matrix": to_value(&psm)},
-    });
-    let mut dtw = None;
-    if a.phase == PhaseMode::Dtw {
-        let m = recognize::psm_matrix(
-            &corpus,
-            a.states,
-            a.epsilon,
-            a.protocol,
-            PhaseMode::Dtw,
-            a.band,
-        );
-        let (dc, dr) = section(&m, &ct);
-        let uni = recognize::full_models(&corpus, a.states, a.epsilon, PhaseMode::Uniform, a.band);
-        let war = recognize::full_models(&corpus, a.states, a.epsilon, PhaseMode::Dtw, a.band);
-        let mut emd = Vec::new();
-        for (c, label) in corpus.class_labels().iter().enumerate() {
-            let d = compare::model_distance(compare::Distance::Emd, &uni[c], &war[c])?;
-            emd.push(json!({"model": label, "emd": d, "uniform_p_event": uni[c],
-                            "warped_p_event": war[c]}));
-        }
-        doc["dtw"] = json!({"phase": "dtw", "protocol": a.protocol, "classification": to_value(&dc),
-                            "rejection": to_value(&dr), "emd_uniform_vs_warped": emd,
-                            "matrix": to_value(&m)});
-        dtw = Some(m);
-    }
-    let ph = recognize::phmm_recognition(&corpus, a.seed, a.phmm_states, &mut warn)?;
-    let (rc, rr) = section(&ph.raw, &ct);
-    let (mc, mr) = section(&ph.mean, &ct);
-    doc["phmm"] = json!({
-        "split": "seeded random 3/4 of each action's examples for training, the rest scored",
-        "phmm_states": ph.phmm_states, "train_examples": ph.train_examples,
-        "raw": {"classification": to_value(&rc), "rejection": to_value(&rr), "matrix": to_value(&ph.raw)},
-        "mean": {"classification": to_value(&mc), "rejection": to_value(&mr), "matrix": to_value(&ph.mean)},
-    });
-    Ok(Recognition {
-        json: doc,
-        psm,
-        dtw,
-        phmm_raw: ph.raw,
-        phmm_mean: ph.mean,
-        class_task: ct,
-    })
 }
 
 fn print_section(name: &str, m: &Matrix, class_task: &[usize]) {
@@ -200,7 +88,7 @@ pub fn cmd_recognize(
 ) -> Result<()> {
     args.check()?;
     let tasks = load_tasks(root, only)?;
-    let r = run_recognition(&tasks, args)?;
+    let r = run_recognition(&tasks, args, &mut warn)?;
     if let Some(dir) = out {
         let mut files = vec![
             ("psm_matrix.csv".to_string(), r.psm.to_csv()),
@@ -245,23 +133,6 @@ pub fn cmd_recognize(
         println!("wrote matrices and recognize.json to {}", dir.display());
     }
     Ok(())
-}
-
-/// Models' p_event with labels, for `compare` and the report.
-pub fn distance_matrices(models: &[ActionModel]) -> Result<Value> {
-    let labels: Vec<String> = models
-        .iter()
-        .map(|m| format!("{}/{}", m.task, m.action))
-        .collect();
-    let ps: Vec<&[f64]> = models.iter().map(|m| m.psm.p_event()).collect();
-    let mut doc = json!({"models": labels,
-        "normalisation": "h_i = p_i / sum p; EMD = sum |cumulative difference| / Ns; \
-         chi_squared = 0.5 sum (h-g)^2/(h+g); quadratic_form = sqrt(d^T A d), A_ij = 1 - |i-j|/(Ns-1); \
-         different Ns: both resampled to lcm(Ns) bins"});
-    for d in DISTANCES {
-        doc[d.name()] = to_value(&compare::matrix(d, &ps)?);
-    }
-    Ok(doc)
 }
 
 pub fn cmd_compare(models_path: &Path, json_out: bool) -> Result<()> {
@@ -378,33 +249,6 @@ pub fn cmd_tune(
     }
     println!("wrote {} models to {}", models.len(), out.display());
     Ok(())
-}
-
-/// `train --phase dtw`: replace each model's PSM by one trained on DTW-warped phases.
-pub fn apply_phase(
-    task: &Task,
-    recordings: &[usize],
-    models: Vec<ActionModel>,
-    phase: PhaseMode,
-    cfg: &TrainConfig,
-) -> Result<Vec<ActionModel>> {
-    if phase == PhaseMode::Uniform {
-        return Ok(models);
-    }
-    models
-        .into_iter()
-        .map(|mut m| {
-            m.psm = crate::dtw::warped_psm(
-                task,
-                &m.action,
-                recordings,
-                cfg.psm_states,
-                cfg.epsilon,
-                crate::dtw::DEFAULT_BAND,
-            )?;
-            Ok(m)
-        })
-        .collect()
 }
 
 pub fn cmd_report(

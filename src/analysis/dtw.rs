@@ -13,7 +13,7 @@
 //!   (i, j), and so to the reference phase `bin_of(j, 0, Lr - 1, Ns)` (the phase convention of
 //!   `phase.rs`). A test segment is aligned to the same reference the same way.
 
-use crate::phase::bin_of;
+use crate::model::phase::bin_of;
 
 /// Default Sakoe-Chiba half-width, as a fraction of the reference length.
 pub const DEFAULT_BAND: f64 = 0.1;
@@ -29,7 +29,7 @@ pub struct Alignment {
 
 /// Each sample minus the mean of all samples.
 pub fn centred(x: &[[f64; 3]]) -> Vec<[f64; 3]> {
-    let m = crate::phmm::theta_of(x);
+    let m = crate::model::phmm::theta_of(x);
     x.iter()
         .map(|p| [p[0] - m[0], p[1] - m[1], p[2] - m[2]])
         .collect()
@@ -132,7 +132,7 @@ pub fn reference_index(path: &[(usize, usize)], lx: usize) -> Vec<usize> {
 /// lands in the bin of its aligned reference index.
 pub fn warped_mask(events: &[bool], path: &[(usize, usize)], ref_len: usize, ns: usize) -> u64 {
     if ref_len < 2 {
-        return crate::phase::occupancy(events, ns);
+        return crate::model::phase::occupancy(events, ns);
     }
     let idx = reference_index(path, events.len());
     let mut mask = 0u64;
@@ -160,13 +160,13 @@ pub fn medoid(cost: &[Vec<f64>], candidates: &[usize]) -> usize {
 /// A PSM of one action trained on DTW-warped phases (for `train --phase dtw`): the examples in
 /// `recordings` are aligned to their medoid and Eq. (8)-(10) count the warped occupancy.
 pub fn warped_psm(
-    task: &crate::dataset::Task,
+    task: &crate::data::dataset::Task,
     action: &str,
     recordings: &[usize],
     ns: usize,
     eps: f64,
     band: f64,
-) -> crate::Result<crate::psm::Psm> {
+) -> crate::Result<crate::model::psm::Psm> {
     use rayon::prelude::*;
     let exs = task.examples(action, recordings);
     if exs.is_empty() {
@@ -175,7 +175,7 @@ pub fn warped_psm(
             task.name
         )));
     }
-    let rec = |e: &crate::dataset::Example| &task.recordings[e.recording].rec;
+    let rec = |e: &crate::data::dataset::Example| &task.recordings[e.recording].rec;
     let cen: Vec<Vec<[f64; 3]>> = exs
         .iter()
         .map(|e| centred(&rec(e).xyz[e.run.start..=e.run.end]))
@@ -210,11 +210,11 @@ pub fn warped_psm(
             )
         })
         .collect();
-    let p: Vec<f64> = crate::recognize::bin_counts(&masks, ns)
+    let p: Vec<f64> = crate::model::psm::bin_counts(&masks, ns)
         .iter()
         .map(|&k| (k as f64 / n as f64).clamp(eps, 1.0 - eps))
         .collect();
-    crate::psm::Psm::new(eps, p).map_err(crate::Error::usage)
+    crate::model::psm::Psm::new(eps, p).map_err(crate::Error::usage)
 }
 
 #[cfg(test)]
@@ -248,7 +248,7 @@ mod tests {
         // Sample 1 differs: uniform phase puts it in bin floor(3*1/4) = 0, the warp maps it
         // to reference index 1 of 0..=3, bin floor(3*1/3) = 1.
         let ev2 = [false, true, false, false, false];
-        assert_eq!(crate::phase::occupancy(&ev2, 3), 1);
+        assert_eq!(crate::model::phase::occupancy(&ev2, 3), 1);
         assert_eq!(warped_mask(&ev2, &a.path, 4, 3), 1 << 1);
     }
 

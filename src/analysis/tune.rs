@@ -10,10 +10,10 @@
 //! defaults (each action in turn, the others fixed; two sweeps). The gain is reported on the
 //! same cross-validated criterion, so it is an optimistic (selection-biased) estimate.
 
-use crate::dataset::Task;
+use crate::data::dataset::Task;
 use crate::error::{Error, Result};
-use crate::phase::occupancy;
-use crate::psm::Psm;
+use crate::model::phase::occupancy;
+use crate::model::psm::Psm;
 use crate::rng::Rng;
 use serde::Serialize;
 
@@ -61,7 +61,7 @@ pub fn tune_task(task: &Task, train: &[usize], seed: u64, folds: usize) -> Resul
         )));
     }
     let mut order = train.to_vec();
-    Rng::derive(seed, crate::recognize::fnv1a(&task.name)).shuffle(&mut order);
+    Rng::derive(seed, crate::analysis::recognize::fnv1a(&task.name)).shuffle(&mut order);
     let actions = task.actions();
     let g = grid();
     let def = g
@@ -187,8 +187,8 @@ pub fn tune_task(task: &Task, train: &[usize], seed: u64, folds: usize) -> Resul
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dataset::NamedRecording;
-    use crate::recording::Recording;
+    use crate::data::dataset::NamedRecording;
+    use crate::data::recording::Recording;
 
     /// A task whose two actions differ only in *where* their single event falls: "a" early,
     /// "b" late. Coarse grids cannot tell them apart as well as fine ones.

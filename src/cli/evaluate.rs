@@ -1,0 +1,104 @@
+//! `evaluate`: the split evaluation and its table.
+
+use super::*;
+use crate::backend::Backend;
+use crate::data::dataset;
+use crate::error::Result;
+use crate::evaluate::{self, EvalConfig};
+use std::path::Path;
+
+pub(super) fn cmd_evaluate(
+    backend: &dyn Backend,
+    root: &Path,
+    cfg: &EvalConfig,
+    json: bool,
+) -> Result<()> {
+    let tasks = dataset::load(root, None, &mut warn)?;
+    let bar = progress(tasks.len() as u64, "evaluate");
+    let mut first = true;
+    let report = evaluate::evaluate(
+        backend,
+        &tasks,
+        cfg,
+        &mut |w| bar.suspend(|| warn(w)),
+        &mut |name| {
+            if !first {
+                bar.inc(1);
+            }
+            first = false;
+            bar.set_message(name.to_string());
+        },
+    )?;
+    bar.finish_and_clear();
+    if json {
+        print_json(&serde_json::to_value(&report).unwrap_or_default());
+        return Ok(());
+    }
+    print_report(&report);
+    Ok(())
+}
+
+pub(super) fn print_report(r: &evaluate::Report) {
+    println!(
+        "Extraction on {} tasks, seed {}, K = {} (mode {:?}; headline: {})",
+        r.tasks.len(),
+        r.seed,
+        r.k,
+        r.mode,
+        r.headline
+    );
+    println!("Eq. (18) accuracy / mean IoU of the extracted segments, per method and task:");
+    println!();
+    let mut head = format!("{:<14}", "method");
+    for t in &r.tasks {
+        head.push_str(&format!(" {:>14}", t.task));
+    }
+    head.push_str(&format!(" {:>14}", "mean"));
+    println!("{head}");
+    let mut paper = format!("{:<14}", "paper (Eq.18)");
+    for t in &r.tasks {
+        let p = t
+            .paper_accuracy
+            .map_or("-".to_string(), |p| format!("{p:.2}"));
+        paper.push_str(&format!(" {p:>14}"));
+    }
+    let known: Vec<f64> = r.tasks.iter().filter_map(|t| t.paper_accuracy).collect();
+    let pm = if known.is_empty() {
+        "-".to_string()
+    } else {
+        format!("{:.2}", known.iter().sum::<f64>() / known.len() as f64)
+    };
+    paper.push_str(&format!(" {pm:>14}"));
+    println!("{paper}");
+    for (i, (name, overall)) in r.methods.iter().enumerate() {
+        let mut line = format!("{name:<14}");
+        for t in &r.tasks {
+            let m = &t.methods[i].1;
+            line.push_str(&format!(" {:>8.3}/{:.3}", m.accuracy, m.mean_iou));
+        }
+        line.push_str(&format!(
+            " {:>8.3}/{:.3}",
+            overall.accuracy, overall.mean_iou
+        ));
+        println!("{line}");
+    }
+    println!();
+    println!("Detections over all test recordings (hit: IoU >= 0.5 with a true occurrence):");
+    println!(
+        "{:<14} {:>6} {:>7} {:>7} {:>10} {:>7}",
+        "method", "hits", "false", "misses", "precision", "recall"
+    );
+    for (name, m) in &r.methods {
+        let p = m.precision.map_or("-".to_string(), |p| format!("{p:.3}"));
+        println!(
+            "{:<14} {:>6} {:>7} {:>7} {:>10} {:>7.3}",
+            name, m.hits, m.false_alarms, m.misses, p, m.recall
+        );
+    }
+    println!();
+    for (name, what) in evaluate::METHODS {
+        if r.methods.iter().any(|(n, _)| n == name) {
+            println!("{name:<14} {what}");
+        }
+    }
+}

@@ -1,0 +1,570 @@
+//! The command line. Every command reads its inputs, calls the library and prints either a
+//! table or (with `--json`) one JSON document on stdout. Any error is one line on stderr and
+//! exit code 2; output files are written atomically, so a failure leaves none behind.
+
+pub mod analysis;
+mod bench;
+mod evaluate;
+mod extract;
+mod search;
+mod train;
+
+use bench::{cmd_bench, cmd_bench_extraction};
+use evaluate::cmd_evaluate;
+use extract::{cmd_extract, ExtractMode, How};
+use search::{cmd_score, cmd_search};
+use train::cmd_train;
+
+use crate::backend::search::DEFAULT_TOP_K;
+use crate::backend::{self, BackendKind};
+use crate::data::dataset;
+use crate::data::recording::Recording;
+use crate::error::{Error, Result};
+use crate::evaluate::EvalConfig;
+use crate::extract::{ExtractOptions, Ranking};
+use crate::train::TrainConfig;
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use crate::rng::DEFAULT_SEED;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "actionspot",
+    version,
+    about = "Find known manipulation actions in long observations (PSM + PHMM)."
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct TrainArgs {
+    /// PSM bins N_s.
+    #[arg(long = "states", default_value_t = 10)]
+    pub states: usize,
+    /// PSM probability clamp epsilon.
+    #[arg(long, default_value_t = 0.01)]
+    pub epsilon: f64,
+    /// PHMM states (reduced automatically for short examples).
+    #[arg(long = "phmm-states", default_value_t = 50)]
+    pub phmm_states: usize,
+    #[command(flatten)]
+    pub pool: PoolArgs,
+}
+
+/// Candidate pools of the combined extraction (also used by calibration during training).
+#[derive(clap::Args, Debug, Clone)]
+pub struct PoolArgs {
+    /// PSM windows kept after non-maximum suppression.
+    #[arg(long = "pool-size", default_value_t = crate::extract::pool::PoolConfig::default().psm_pool)]
+    pub pool_size: usize,
+    /// NMS overlap limit (IoU) between kept PSM windows.
+    #[arg(long = "nms-iou", default_value_t = crate::extract::pool::PoolConfig::default().nms_iou)]
+    pub nms_iou: f64,
+    /// Windows kept per block of 1,024 starts and model: this many best by the combined score,
+    /// plus this many best mutually distinct ones. Bounds the memory of long observations;
+    /// `--all` and task decoding choose from what is kept.
+    #[arg(long = "pool-keep", default_value_t = crate::extract::pool::KEEP_PER_BLOCK)]
+    pub pool_keep: usize,
+}
+
+impl PoolArgs {
+    fn config(&self) -> Result<crate::extract::pool::PoolConfig> {
+        if !(self.nms_iou > 0.0 && self.nms_iou <= 1.0) {
+            return Err(Error::usage(format!(
+                "--nms-iou must be in (0, 1], found {}",
+                self.nms_iou
+            )));
+        }
+        if self.pool_keep == 0 {
+            return Err(Error::usage("--pool-keep must be at least 1"));
+        }
+        Ok(crate::extract::pool::PoolConfig {
+            psm_pool: self.pool_size,
+            nms_iou: self.nms_iou,
+            keep_per_block: self.pool_keep,
+            ..Default::default()
+        })
+    }
+}
+
+impl TrainArgs {
+    fn config(&self) -> Result<TrainConfig> {
+        let cfg = TrainConfig {
+            psm_states: self.states,
+            epsilon: self.epsilon,
+            phmm_states: self.phmm_states,
+        };
+        cfg.check()?;
+        self.pool.config()?;
+        Ok(cfg)
+    }
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Generate the synthetic five-task dataset (the shipped data/ is `--seed 2014`).
+    Synth {
+        #[arg(long, default_value_t = DEFAULT_SEED)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace OUT if it exists.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Train one model per action from a dataset <root>/<task>/<recording>.csv.
+    Train {
+        dataset: PathBuf,
+        /// Output directory; models go to <out>/<task>/<action>.json.
+        #[arg(long)]
+        out: PathBuf,
+        /// Only this task.
+        #[arg(long)]
+        task: Option<String>,
+        /// Train only on the recordings listed in FILE (one `<task>/<recording>` per line).
+        #[arg(long)]
+        recordings: Option<PathBuf>,
+        #[command(flatten)]
+        params: TrainArgs,
+        /// Phase mapping of the PSM: uniform (Eq. 2) or dtw (Section 3.3; search still maps
+        /// windows uniformly, so dtw models are for analysis).
+        #[arg(long, value_enum, default_value_t = crate::analysis::recognize::PhaseMode::Uniform)]
+        phase: crate::analysis::recognize::PhaseMode,
+        /// Compute backend of the calibration (pools on held-out recordings).
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Score one window of a recording with a model.
+    Score {
+        #[arg(long)]
+        model: PathBuf,
+        recording: PathBuf,
+        /// First sample (inclusive, default 0).
+        #[arg(long)]
+        from: Option<usize>,
+        /// Last sample (inclusive, default the last one).
+        #[arg(long)]
+        to: Option<usize>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// PSM search: the best K subsequences of a recording.
+    Search {
+        #[arg(long)]
+        model: PathBuf,
+        recording: PathBuf,
+        #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
+        top: usize,
+        #[arg(long = "min-len")]
+        min_len: Option<usize>,
+        #[arg(long = "max-len")]
+        max_len: Option<usize>,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Two-stage extraction (PSM candidates, PHMM rescoring) of every model's action.
+    Extract {
+        /// A models directory (or one model file).
+        #[arg(long)]
+        models: PathBuf,
+        recording: PathBuf,
+        #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
+        top: usize,
+        /// PHMM ranking of `--mode paper`: raw log-likelihood (the paper) or mean per sample.
+        #[arg(long, value_enum, default_value_t = crate::extract::DEFAULT_RANKING)]
+        ranking: Ranking,
+        /// paper: K best PSM windows rescored by the PHMM (Section 3.1); diverse: an NMS-diverse
+        /// PSM pool; combined: PSM + PHMM-grid pool and the calibrated combined score.
+        #[arg(long, value_enum, default_value_t = ExtractMode::Combined)]
+        mode: ExtractMode,
+        /// Every non-overlapping occurrence whose combined score passes the model's calibrated
+        /// threshold (implies the combined pool).
+        #[arg(long, conflicts_with = "task")]
+        all: bool,
+        /// Decode the whole observation as task TASK's actions in their trained order.
+        #[arg(long)]
+        task: Option<String>,
+        #[command(flatten)]
+        pool: PoolArgs,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Reproduce the paper's extraction evaluation (Section 3.1) on a dataset.
+    Evaluate {
+        #[arg(default_value = "data")]
+        dataset: PathBuf,
+        #[arg(long, default_value_t = DEFAULT_SEED)]
+        seed: u64,
+        #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
+        top: usize,
+        /// Ranking of the paper protocol's headline (both are always reported).
+        #[arg(long, value_enum, default_value_t = crate::extract::DEFAULT_RANKING)]
+        ranking: Ranking,
+        /// paper: the paper's protocol exactly and its baselines; full: also every extraction
+        /// mode of actionspot (pools, combined score, occurrences, task decoding).
+        #[arg(long, value_enum, default_value_t = crate::evaluate::Mode::Full)]
+        mode: crate::evaluate::Mode,
+        #[command(flatten)]
+        params: TrainArgs,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Throughput of PSM search and PHMM forward: the chosen backend against the CPU.
+    Bench {
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
+        #[arg(long, value_enum, default_value_t = crate::bench::BenchSize::Small)]
+        size: crate::bench::BenchSize,
+        /// Instead of the kernels: the whole extraction of one long observation (15 models),
+        /// stage by stage, on the CPU and the chosen backend.
+        #[arg(long)]
+        extraction: bool,
+        /// Samples of the observation of `--extraction` (default 30 minutes at 30 Hz).
+        #[arg(long, default_value_t = crate::bench::extraction::DEFAULT_SAMPLES)]
+        samples: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Recognition of presegmented actions by every model (Section 3.2, Figs. 18, 20).
+    Recognize {
+        dataset: PathBuf,
+        #[arg(long, default_value_t = DEFAULT_SEED)]
+        seed: u64,
+        /// PSM likelihood: exact average over all 3/4 subsets (the paper) or leave-one-out.
+        #[arg(long, value_enum, default_value_t = crate::analysis::recognize::Protocol::Subsets)]
+        protocol: crate::analysis::recognize::Protocol,
+        /// dtw also scores DTW-warped PSMs and compares them with the uniform ones (Sec. 3.3).
+        #[arg(long, value_enum, default_value_t = crate::analysis::recognize::PhaseMode::Uniform)]
+        phase: crate::analysis::recognize::PhaseMode,
+        /// Only these tasks (repeatable; default all).
+        #[arg(long = "task")]
+        tasks: Vec<String>,
+        #[command(flatten)]
+        params: TrainArgs,
+        /// Sakoe-Chiba band half-width, a fraction of the reference length.
+        #[arg(long, default_value_t = crate::analysis::dtw::DEFAULT_BAND)]
+        band: f64,
+        /// Write the matrices (CSV) and recognize.json to DIR.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace OUT if it exists.
+        #[arg(long)]
+        force: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Choose Ns and eps per action by cross-validation and write models trained with them.
+    Tune {
+        dataset: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = DEFAULT_SEED)]
+        seed: u64,
+        #[arg(long, default_value_t = crate::analysis::tune::DEFAULT_FOLDS)]
+        folds: usize,
+        /// Only these tasks (repeatable; default all).
+        #[arg(long = "task")]
+        tasks: Vec<String>,
+        #[arg(long = "phmm-states", default_value_t = 50)]
+        phmm_states: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Histogram distances between models' PSMs (Section 3.2.1, Fig. 19).
+    Compare {
+        models: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Import real recordings into a dataset (one CSV per take and hand; docs/kit.md).
+    Import {
+        #[arg(value_enum)]
+        format: ImportFormat,
+        /// The source tree (for kit-bimacs: the folder holding *derived_data and *ground_truth).
+        src: PathBuf,
+        /// Output dataset directory.
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, value_enum, default_value_t = crate::data::import::kit::HandChoice::Both)]
+        hand: crate::data::import::kit::HandChoice,
+        /// Frame rate: t = frame / fps.
+        #[arg(long, default_value_t = 60.0)]
+        fps: f64,
+        /// Replace OUT if it exists.
+        #[arg(long)]
+        force: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a self-contained HTML report (figures, evaluation, recognition, models).
+    Report {
+        dataset: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = DEFAULT_SEED)]
+        seed: u64,
+        #[arg(long = "phmm-states", default_value_t = 50)]
+        phmm_states: usize,
+        /// Replace OUT if it exists.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+/// Source formats of `import`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ImportFormat {
+    /// The KIT Bimanual Actions Dataset's derived data (3d_objects + ground truth).
+    KitBimacs,
+}
+
+/// Entry point of the binary: returns the process exit code.
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    match run(cli.command) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e}");
+            2
+        }
+    }
+}
+
+pub(crate) fn warn(msg: String) {
+    eprintln!("{msg}");
+}
+
+pub(crate) fn progress(len: u64, what: &str) -> ProgressBar {
+    let bar = if std::io::stderr().is_terminal() {
+        ProgressBar::new(len)
+    } else {
+        ProgressBar::hidden()
+    };
+    if let Ok(style) = ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos}/{len} {msg}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_prefix(what.to_string());
+    bar
+}
+
+pub(crate) fn print_json(v: &serde_json::Value) {
+    println!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
+}
+
+pub(crate) fn load_recording(path: &Path) -> Result<Recording> {
+    let rec = Recording::load(path)?;
+    if let Some(w) = dataset::step_warning(path, &rec) {
+        warn(w);
+    }
+    if rec.is_empty() {
+        return Err(Error::input(path, "the recording has no samples"));
+    }
+    Ok(rec)
+}
+
+pub(crate) fn check_top(k: usize) -> Result<()> {
+    if k == 0 {
+        return Err(Error::usage("--top must be at least 1"));
+    }
+    Ok(())
+}
+
+pub fn run(cmd: Command) -> Result<()> {
+    let kind = match &cmd {
+        Command::Search { backend, .. }
+        | Command::Train { backend, .. }
+        | Command::Extract { backend, .. }
+        | Command::Evaluate { backend, .. } => *backend,
+        _ => BackendKind::Cpu,
+    };
+    let backend = backend::select(kind)?;
+    match cmd {
+        Command::Synth { seed, out, force } => {
+            let files = crate::data::synth::files(seed);
+            let bytes: usize = files.iter().map(|f| f.1.len()).sum();
+            crate::fsutil::write_dir_atomic(&out, &files, force)?;
+            eprintln!(
+                "wrote {} recordings ({bytes} bytes) to {}",
+                files.len(),
+                out.display()
+            );
+            Ok(())
+        }
+        Command::Train {
+            dataset,
+            out,
+            task,
+            recordings,
+            params,
+            phase,
+            json,
+            ..
+        } => cmd_train(
+            &*backend,
+            &dataset,
+            &out,
+            task.as_deref(),
+            recordings.as_deref(),
+            &params,
+            phase,
+            json,
+        ),
+        Command::Score {
+            model,
+            recording,
+            from,
+            to,
+            json,
+        } => cmd_score(&model, &recording, from, to, json),
+        Command::Search {
+            model,
+            recording,
+            top,
+            min_len,
+            max_len,
+            json,
+            ..
+        } => cmd_search(&backend, &model, &recording, top, min_len, max_len, json),
+        Command::Extract {
+            models,
+            recording,
+            top,
+            ranking,
+            mode,
+            all,
+            task,
+            pool,
+            json,
+            ..
+        } => {
+            let how = match (all, task) {
+                (true, _) => How::All,
+                (false, Some(t)) => How::Task(t),
+                (false, None) => How::Best(mode),
+            };
+            let opts = ExtractOptions {
+                k: top,
+                ranking,
+                ..Default::default()
+            };
+            cmd_extract(&*backend, &models, &recording, &opts, &pool, how, json)
+        }
+        Command::Evaluate {
+            dataset,
+            seed,
+            top,
+            ranking,
+            mode,
+            params,
+            json,
+            ..
+        } => {
+            check_top(top)?;
+            let cfg = EvalConfig {
+                seed,
+                train: params.config()?,
+                k: top,
+                ranking,
+                mode,
+                pool: params.pool.config()?,
+            };
+            cmd_evaluate(&*backend, &dataset, &cfg, json)
+        }
+        Command::Bench {
+            backend,
+            extraction: true,
+            samples,
+            json,
+            ..
+        } => cmd_bench_extraction(backend, samples, json),
+        Command::Bench {
+            backend,
+            size,
+            json,
+            ..
+        } => cmd_bench(backend, size, json),
+        Command::Recognize {
+            dataset,
+            seed,
+            protocol,
+            phase,
+            tasks,
+            params,
+            band,
+            out,
+            force,
+            json,
+        } => crate::cli::analysis::cmd_recognize(
+            &dataset,
+            &tasks,
+            &crate::analysis::recognition::RecognizeArgs {
+                seed,
+                protocol,
+                phase,
+                states: params.states,
+                epsilon: params.epsilon,
+                phmm_states: params.phmm_states,
+                band,
+            },
+            out.as_deref(),
+            force,
+            json,
+        ),
+        Command::Tune {
+            dataset,
+            out,
+            seed,
+            folds,
+            tasks,
+            phmm_states,
+            json,
+        } => crate::cli::analysis::cmd_tune(&dataset, &out, &tasks, seed, folds, phmm_states, json),
+        Command::Compare { models, json } => crate::cli::analysis::cmd_compare(&models, json),
+        Command::Report {
+            dataset,
+            out,
+            seed,
+            phmm_states,
+            force,
+        } => crate::cli::analysis::cmd_report(&dataset, &out, seed, phmm_states, force),
+        Command::Import {
+            format: ImportFormat::KitBimacs,
+            src,
+            out,
+            hand,
+            fps,
+            force,
+            json,
+        } => {
+            let opts = crate::data::import::kit::ImportOptions {
+                hands: hand,
+                fps,
+                rule: crate::data::import::kit::DEFAULT_TOUCH,
+            };
+            crate::data::import::kit::cmd_import(&src, &out, &opts, force, json)
+        }
+    }
+}

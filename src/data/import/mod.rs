@@ -1,0 +1,3 @@
+//! Importers of real recorded sources into the recording format.
+
+pub mod kit;

@@ -1,0 +1,8 @@
+//! What an observation is: a recording (time, semantic events, hand position, optional labels),
+//! a dataset of recordings per task, the seeded synthetic stand-in for the paper's data, and
+//! importers of real sources.
+
+pub mod dataset;
+pub mod import;
+pub mod recording;
+pub mod synth;

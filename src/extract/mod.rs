@@ -1,0 +1,13 @@
+//! Finding actions in an observation: the paper's two-stage protocol (`paper`), candidate pools
+//! (`pool`), the combined score and its fitting (`combine`, `calibrate`), task decoding
+//! (`decode`), the extraction modes built on them (`modes`), and the one entry point over all
+//! of them (`method`: [`Method`], [`Extractor`], [`Detection`]).
+
+pub mod calibrate;
+pub mod combine;
+pub mod decode;
+pub mod modes;
+pub mod paper;
+pub mod pool;
+
+pub use paper::{extract, pick, ExtractOptions, ModelResult, Ranking, Scored, DEFAULT_RANKING};

@@ -1,0 +1,205 @@
+//! The extraction modes beyond the paper's (see README "Extraction that works"): diverse
+//! PSM pools, combined-score pools, every occurrence, task decoding.
+
+use crate::backend::Backend;
+use crate::data::recording::Recording;
+use crate::error::Result;
+use crate::extract::combine::{self, DEFAULT_WEIGHTS};
+use crate::extract::decode::{Decoder, Grammar, Segment};
+use crate::extract::pool::{self, combined, Features, PoolConfig};
+use crate::model::{ActionModel, Weights};
+
+pub fn weights(m: &ActionModel) -> Weights {
+    m.calibration
+        .as_ref()
+        .map_or(DEFAULT_WEIGHTS, |c| c.weights)
+}
+
+pub fn threshold(m: &ActionModel) -> f64 {
+    m.calibration.as_ref().map_or(0.0, |c| c.threshold)
+}
+
+/// A detected occurrence with its combined score.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Detection {
+    pub features: Features,
+    pub score: f64,
+}
+
+/// Diverse pool: the NMS-thinned PSM windows, best by the paper's raw PHMM log-likelihood.
+pub fn diverse(
+    backend: &dyn Backend,
+    rec: &Recording,
+    models: &[&ActionModel],
+    cfg: &PoolConfig,
+) -> Result<Vec<Option<Features>>> {
+    let psm = pool::psm_proposals(backend, rec, models, cfg)?;
+    let windows: Vec<Vec<(usize, usize)>> = psm
+        .iter()
+        .map(|l| l.iter().map(|c| (c.start, c.end)).collect())
+        .collect();
+    let scored = pool::score_windows(backend, rec, models, &windows)?;
+    Ok(scored
+        .into_iter()
+        .map(|p| {
+            p.into_iter()
+                .reduce(|a, b| if b.phmm_raw > a.phmm_raw { b } else { a })
+        })
+        .collect())
+}
+
+/// The full pools (PSM proposals, PHMM grid, refinement) of every model.
+pub fn pools(
+    backend: &dyn Backend,
+    rec: &Recording,
+    models: &[&ActionModel],
+    cfg: &PoolConfig,
+) -> Result<Vec<Vec<Features>>> {
+    let w: Vec<Weights> = models.iter().map(|m| weights(m)).collect();
+    pool::pool(backend, rec, models, &w, cfg)
+}
+
+/// Best window per model by the combined score.
+pub fn best(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Option<Detection>> {
+    pools
+        .iter()
+        .zip(models)
+        .map(|(p, m)| {
+            let w = weights(m);
+            combine::best_index(p, &w, m).map(|i| Detection {
+                features: p[i],
+                score: combined(&w, &p[i], m),
+            })
+        })
+        .collect()
+}
+
+/// Every non-overlapping occurrence above the model's threshold, per model (no cap: being
+/// disjoint, there are at most T / min_len of them).
+pub fn all(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Vec<Detection>> {
+    pools
+        .iter()
+        .zip(models)
+        .map(|(p, m)| {
+            let mut v: Vec<Detection> =
+                combine::occurrences(p, &weights(m), m, threshold(m), usize::MAX)
+                    .into_iter()
+                    .map(|(features, score)| Detection { features, score })
+                    .collect();
+            v.sort_by_key(|d| d.features.start);
+            v
+        })
+        .collect()
+}
+
+/// What one pass of the combined extraction over an observation yields.
+pub struct Scan {
+    /// Every model's retained pool (`best`, `all`).
+    pub pools: Vec<Vec<Features>>,
+    /// Per requested task, the decoded chain: (model index, detection) in time order.
+    pub chains: Vec<Vec<(usize, Detection)>>,
+    pub times: pool::PoolTimes,
+    /// Time spent in the decoders (inside the pass).
+    pub decoding_s: f64,
+}
+
+/// One streaming pass (`pool::stream`): every model's retained pool and, for each task in
+/// `tasks` (a range of model indices holding one task's actions in task order), the best
+/// ordered segmentation of the observation over **every** scored window of those models,
+/// not only the retained ones (`decode::Decoder`, fed chunk by chunk).
+pub fn scan(
+    backend: &dyn Backend,
+    rec: &Recording,
+    models: &[&ActionModel],
+    tasks: &[std::ops::Range<usize>],
+    cfg: &PoolConfig,
+) -> Result<Scan> {
+    let w: Vec<Weights> = models.iter().map(|m| weights(m)).collect();
+    let t = rec.len();
+    let mut decoders: Vec<Decoder<Detection>> = tasks
+        .iter()
+        .map(|r| Decoder::new(t, r.len(), grammar(&models[r.clone()])))
+        .collect();
+    let mut pools: Vec<Vec<Features>> = vec![Vec::new(); models.len()];
+    let mut times = pool::PoolTimes::default();
+    let mut decoding_s = 0.0;
+    pool::stream(
+        backend,
+        rec,
+        models,
+        &w,
+        cfg,
+        &mut times,
+        &mut |starts, chunk| {
+            let clock = std::time::Instant::now();
+            for (d, r) in decoders.iter_mut().zip(tasks) {
+                d.advance(starts.start);
+                d.forget_before(starts.start);
+                for i in r.clone() {
+                    let m = models[i];
+                    let [a, b] = decode_value(m);
+                    for f in &chunk[i] {
+                        let score = combined(&w[i], f, m);
+                        let seg = Segment {
+                            action: i - r.start,
+                            start: f.start,
+                            end: f.end,
+                            value: a * score + b,
+                        };
+                        d.push(
+                            seg,
+                            Detection {
+                                features: *f,
+                                score,
+                            },
+                        );
+                    }
+                }
+            }
+            decoding_s += clock.elapsed().as_secs_f64();
+            for (i, c) in chunk.into_iter().enumerate() {
+                pools[i].extend(pool::retain(c, &w[i], models[i], cfg));
+            }
+            Ok(())
+        },
+    )?;
+    times.windows_retained += pools.iter().map(Vec::len).sum::<usize>();
+    let clock = std::time::Instant::now();
+    let chains = decoders
+        .into_iter()
+        .zip(tasks)
+        .map(|(d, r)| {
+            d.finish()
+                .0
+                .into_iter()
+                .map(|(s, det)| (r.start + s.action, det))
+                .collect()
+        })
+        .collect();
+    decoding_s += clock.elapsed().as_secs_f64();
+    Ok(Scan {
+        pools,
+        chains,
+        times,
+        decoding_s,
+    })
+}
+
+/// A segment's value: the calibrated margin over "no action"; uncalibrated models use
+/// score - threshold.
+fn decode_value(m: &ActionModel) -> [f64; 2] {
+    m.calibration
+        .as_ref()
+        .map_or([1.0, -threshold(m)], |c| c.decode_value)
+}
+
+/// The task's grammar: no repeats, the largest calibrated restart cost of its actions.
+fn grammar(models: &[&ActionModel]) -> Grammar {
+    Grammar {
+        repeat: false,
+        restart_cost: models
+            .iter()
+            .filter_map(|m| m.calibration.as_ref().map(|c| c.restart_cost))
+            .fold(0.0, f64::max),
+    }
+}
