@@ -11,7 +11,7 @@ mod train;
 
 use bench::{cmd_bench, cmd_bench_extraction};
 use evaluate::cmd_evaluate;
-use extract::{cmd_extract, ExtractMode, How};
+use extract::{cmd_extract, ExtractMode};
 use search::{cmd_score, cmd_search};
 use train::cmd_train;
 
@@ -21,7 +21,7 @@ use crate::data::dataset;
 use crate::data::recording::Recording;
 use crate::error::{Error, Result};
 use crate::evaluate::EvalConfig;
-use crate::extract::{ExtractOptions, Ranking};
+use crate::extract::{Method, Ranking};
 use crate::train::TrainConfig;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -460,17 +460,15 @@ pub fn run(cmd: Command) -> Result<()> {
             json,
             ..
         } => {
-            let how = match (all, task) {
-                (true, _) => How::All,
-                (false, Some(t)) => How::Task(t),
-                (false, None) => How::Best(mode),
+            check_top(top)?;
+            let method = match (all, task, mode) {
+                (true, _, _) => Method::All,
+                (false, Some(task), _) => Method::Decode { task },
+                (false, None, ExtractMode::Paper) => Method::Paper { ranking, k: top },
+                (false, None, ExtractMode::Diverse) => Method::Diverse,
+                (false, None, ExtractMode::Combined) => Method::Combined,
             };
-            let opts = ExtractOptions {
-                k: top,
-                ranking,
-                ..Default::default()
-            };
-            cmd_extract(&*backend, &models, &recording, &opts, &pool, how, json)
+            cmd_extract(&*backend, &models, &recording, &method, &pool, json)
         }
         Command::Evaluate {
             dataset,

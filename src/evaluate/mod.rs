@@ -14,9 +14,8 @@ use crate::error::{Error, Result};
 use crate::extract::calibrate::train_calibrated;
 use crate::extract::combine::match_detections;
 use crate::extract::pool::PoolConfig;
-use crate::extract::{extract, modes, pick, ExtractOptions, Ranking};
+use crate::extract::{Extractor, Method, Ranking};
 use crate::metrics::score_detections;
-use crate::model::ActionModel;
 use crate::rng::Rng;
 use crate::train::{train_task, TrainConfig};
 use serde::Serialize;
@@ -99,11 +98,31 @@ pub const METHODS: [(&str, &str); 8] = [
     ("label_nothing", "the trivial baseline"),
 ];
 
-fn runs_in(mode: Mode) -> Vec<usize> {
-    match mode {
-        Mode::Paper => vec![0, 1, 2, 7],
-        Mode::Full => (0..METHODS.len()).collect(),
+/// The methods an evaluation of `task` runs, in `METHODS` order (`label_nothing`, the last
+/// row, needs no extraction).
+pub fn methods(mode: Mode, k: usize, task: &str) -> Vec<Method> {
+    let mut v = vec![
+        Method::Paper {
+            ranking: Ranking::Raw,
+            k,
+        },
+        Method::Paper {
+            ranking: Ranking::Mean,
+            k,
+        },
+        Method::PsmOnly,
+    ];
+    if mode == Mode::Full {
+        v.extend([
+            Method::Diverse,
+            Method::Combined,
+            Method::All,
+            Method::Decode {
+                task: task.to_string(),
+            },
+        ]);
     }
+    v
 }
 
 /// The headline method of each mode (`accuracy`/`mean_iou` at the top of the report).
@@ -181,57 +200,22 @@ fn row(truth_mask: &[bool], truth: &[Run], det: &[(usize, usize)]) -> Row {
 /// `[method][model]` -> detected intervals.
 type Detections = Vec<Vec<Vec<(usize, usize)>>>;
 
-/// Detections per method (indices into `METHODS`) for every model, on one test recording.
-fn detect(
-    backend: &dyn Backend,
-    rec: &Recording,
-    models: &[ActionModel],
-    cfg: &EvalConfig,
-) -> Result<Detections> {
-    let refs: Vec<&ActionModel> = models.iter().collect();
-    let n = models.len();
-    let mut out = vec![vec![Vec::new(); n]; METHODS.len()];
-    let opts = ExtractOptions {
-        k: cfg.k,
-        ..Default::default()
-    };
-    let paper = extract(backend, rec, &refs, &opts)?;
-    for (m, r) in paper.iter().enumerate() {
-        let seg = |i: Option<usize>| -> Vec<(usize, usize)> {
-            i.map(|i| (r.candidates[i].start, r.candidates[i].end))
-                .into_iter()
-                .collect()
-        };
-        out[0][m] = seg(pick(&r.candidates, Ranking::Raw));
-        out[1][m] = seg(pick(&r.candidates, Ranking::Mean));
-        out[2][m] = seg((!r.candidates.is_empty()).then_some(0));
-    }
-    if cfg.mode == Mode::Full {
-        for (m, d) in modes::diverse(backend, rec, &refs, &cfg.pool)?
-            .iter()
-            .enumerate()
-        {
-            out[3][m] = d.iter().map(|f| (f.start, f.end)).collect();
-        }
-        let whole = 0..refs.len();
-        let scan = modes::scan(backend, rec, &refs, std::slice::from_ref(&whole), &cfg.pool)?;
-        let pools = &scan.pools;
-        for (m, d) in modes::best(pools, &refs).iter().enumerate() {
-            out[4][m] = d
-                .iter()
-                .map(|d| (d.features.start, d.features.end))
-                .collect();
-        }
-        for (m, ds) in modes::all(pools, &refs).iter().enumerate() {
-            out[5][m] = ds
-                .iter()
-                .map(|d| (d.features.start, d.features.end))
-                .collect();
-        }
-        for &(m, d) in &scan.chains[0] {
-            out[6][m].push((d.features.start, d.features.end));
-        }
-    }
+/// Detections of every method (and an empty `label_nothing` row last) per model of the
+/// extractor, on one test recording.
+fn detect(ex: &Extractor, rec: &Recording, methods: &[Method]) -> Result<Detections> {
+    let n = ex.models().len();
+    let mut out: Detections = ex
+        .run_many(rec, methods)?
+        .into_iter()
+        .map(|found| {
+            let mut per = vec![Vec::new(); n];
+            for d in found {
+                per[d.model].push((d.start, d.end));
+            }
+            per
+        })
+        .collect();
+    out.push(vec![Vec::new(); n]);
     Ok(out)
 }
 
@@ -244,7 +228,7 @@ pub fn evaluate_task(
     warn: &mut dyn FnMut(String),
 ) -> Result<TaskReport> {
     let (train, test) = split(task.recordings.len(), cfg.seed, &task.name)?;
-    let mut models = match cfg.mode {
+    let models = match cfg.mode {
         Mode::Paper => {
             let (m, w) = train_task(task, &train, &cfg.train)?;
             w.into_iter().for_each(&mut *warn);
@@ -254,30 +238,32 @@ pub fn evaluate_task(
             train_calibrated(backend, task, &train, &cfg.train, &cfg.pool, cfg.seed, warn)?.0
         }
     };
-    // Task order, for decoding.
-    models.sort_by_key(|m| m.calibration.as_ref().map_or(0, |c| c.order));
-    let methods_run = runs_in(cfg.mode);
-    // rows[method] = per (recording, action) rows; acc[method] = per-recording Eq. (18).
-    let mut rows: Vec<Vec<Row>> = vec![Vec::new(); METHODS.len()];
-    let mut per_rec: Vec<Vec<f64>> = vec![Vec::new(); METHODS.len()];
+    let ex = Extractor::new(&models, backend, cfg.pool.clone())?;
+    let run = methods(cfg.mode, cfg.k, &task.name);
+    let mut names: Vec<&str> = run.iter().map(Method::name).collect();
+    names.push("label_nothing");
+    // rows[method] = per (recording, action) rows; per_rec[method] = per-recording Eq. (18).
+    let mut rows: Vec<Vec<Row>> = vec![Vec::new(); names.len()];
+    let mut per_rec: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
     for &r in &test {
         let rec = &task.recordings[r].rec;
-        let det = detect(backend, rec, &models, cfg)
+        let det = detect(&ex, rec, &run)
             .map_err(|e| Error::usage(format!("{}: {e}", task.recordings[r].path.display())))?;
-        for &meth in &methods_run {
+        for (meth, det) in det.iter().enumerate() {
             let mut acc = 0.0;
-            for (m, model) in models.iter().enumerate() {
+            for (m, model) in ex.models().iter().enumerate() {
                 let truth = rec.runs_of(&model.action);
-                let x = row(&rec.mask_of(&model.action), &truth, &det[meth][m]);
-                acc += x.0 / models.len() as f64;
+                let x = row(&rec.mask_of(&model.action), &truth, &det[m]);
+                acc += x.0 / ex.models().len() as f64;
                 rows[meth].push(x);
             }
             per_rec[meth].push(acc);
         }
     }
-    let methods: Vec<(String, Metrics)> = methods_run
+    let methods: Vec<(String, Metrics)> = names
         .iter()
-        .map(|&m| (METHODS[m].0.to_string(), metrics(&per_rec[m], &rows[m])))
+        .enumerate()
+        .map(|(m, name)| (name.to_string(), metrics(&per_rec[m], &rows[m])))
         .collect();
     let head = methods
         .iter()

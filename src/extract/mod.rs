@@ -6,8 +6,10 @@
 pub mod calibrate;
 pub mod combine;
 pub mod decode;
+pub mod method;
 pub mod modes;
 pub mod paper;
 pub mod pool;
 
+pub use method::{Detection, Extractor, Method};
 pub use paper::{extract, pick, ExtractOptions, ModelResult, Ranking, Scored, DEFAULT_RANKING};

@@ -19,9 +19,10 @@ pub fn threshold(m: &ActionModel) -> f64 {
     m.calibration.as_ref().map_or(0.0, |c| c.threshold)
 }
 
-/// A detected occurrence with its combined score.
+/// A window chosen by a mode, with its combined score (what becomes a
+/// [`Detection`](crate::extract::Detection)).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
-pub struct Detection {
+pub struct Pick {
     pub features: Features,
     pub score: f64,
 }
@@ -60,13 +61,13 @@ pub fn pools(
 }
 
 /// Best window per model by the combined score.
-pub fn best(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Option<Detection>> {
+pub fn best(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Option<Pick>> {
     pools
         .iter()
         .zip(models)
         .map(|(p, m)| {
             let w = weights(m);
-            combine::best_index(p, &w, m).map(|i| Detection {
+            combine::best_index(p, &w, m).map(|i| Pick {
                 features: p[i],
                 score: combined(&w, &p[i], m),
             })
@@ -76,15 +77,15 @@ pub fn best(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Option<Dete
 
 /// Every non-overlapping occurrence above the model's threshold, per model (no cap: being
 /// disjoint, there are at most T / min_len of them).
-pub fn all(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Vec<Detection>> {
+pub fn all(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Vec<Pick>> {
     pools
         .iter()
         .zip(models)
         .map(|(p, m)| {
-            let mut v: Vec<Detection> =
+            let mut v: Vec<Pick> =
                 combine::occurrences(p, &weights(m), m, threshold(m), usize::MAX)
                     .into_iter()
-                    .map(|(features, score)| Detection { features, score })
+                    .map(|(features, score)| Pick { features, score })
                     .collect();
             v.sort_by_key(|d| d.features.start);
             v
@@ -97,7 +98,7 @@ pub struct Scan {
     /// Every model's retained pool (`best`, `all`).
     pub pools: Vec<Vec<Features>>,
     /// Per requested task, the decoded chain: (model index, detection) in time order.
-    pub chains: Vec<Vec<(usize, Detection)>>,
+    pub chains: Vec<Vec<(usize, Pick)>>,
     pub times: pool::PoolTimes,
     /// Time spent in the decoders (inside the pass).
     pub decoding_s: f64,
@@ -116,7 +117,7 @@ pub fn scan(
 ) -> Result<Scan> {
     let w: Vec<Weights> = models.iter().map(|m| weights(m)).collect();
     let t = rec.len();
-    let mut decoders: Vec<Decoder<Detection>> = tasks
+    let mut decoders: Vec<Decoder<Pick>> = tasks
         .iter()
         .map(|r| Decoder::new(t, r.len(), grammar(&models[r.clone()])))
         .collect();
@@ -148,7 +149,7 @@ pub fn scan(
                         };
                         d.push(
                             seg,
-                            Detection {
+                            Pick {
                                 features: *f,
                                 score,
                             },

@@ -13,7 +13,8 @@ use crate::backend::Backend;
 use crate::data::dataset::Task;
 use crate::error::Result;
 use crate::evaluate::{self, EvalConfig};
-use crate::extract::{self, ExtractOptions};
+use crate::extract::pool::PoolConfig;
+use crate::extract::{self, Extractor, Method};
 use crate::model::ActionModel;
 use crate::train::{self, TrainConfig};
 use figures::{Figure, Plot, Segment};
@@ -214,7 +215,9 @@ pub fn build(
             (960, 420),
         )?);
     }
-    let results = extract::extract(&backend, &r.rec, &task_models, &ExtractOptions::default())
+    let method = Method::paper();
+    let found = Extractor::new(task_models.iter().copied(), &backend, PoolConfig::default())?
+        .run(&r.rec, &method)
         .map_err(|e| crate::Error::usage(format!("{}: {e}", r.path.display())))?;
     let kind = |a: &str| actions.iter().position(|x| x == a).unwrap_or(0);
     let truth: Vec<Segment> = actions
@@ -227,23 +230,22 @@ pub fn build(
             kind: ai,
         })
         .collect();
-    let extracted: Vec<Segment> = task_models
+    let extracted: Vec<Segment> = found
         .iter()
-        .zip(&results)
-        .filter_map(|(m, res)| {
-            res.winner().map(|w| Segment {
-                from: r.rec.t[w.start],
-                to: r.rec.t[w.end],
-                kind: kind(&m.action),
-            })
+        .map(|d| Segment {
+            from: d.start_s,
+            to: d.end_s,
+            kind: kind(&d.action),
         })
         .collect();
     figs.push(figures::render(
         "fig8_trajectory",
         &Plot::Trajectory {
             title: format!(
-                "Trajectory of {}/{}: true vs extracted (Fig. 8)",
-                ft.name, r.name
+                "Trajectory of {}/{}: true vs extracted by {} (Fig. 8)",
+                ft.name,
+                r.name,
+                method.name()
             ),
             t: r.rec.t.clone(),
             xyz: r.rec.xyz.clone(),
