@@ -1,7 +1,9 @@
 //! One error type for the whole engine.
 //!
 //! Bad user input must produce a one-line message that names the file, the line and the field,
-//! so `Input` carries all three; the CLI prints `Display` and exits with code 2.
+//! so `Input` carries all three; the CLI prints `Display` and maps the error to an exit code
+//! (`cli::exit_code`). Wrapping keeps the kind: [`Error::Context`] adds where an error happened
+//! and its cause stays reachable through [`std::error::Error::source`] and [`Error::kind`].
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -24,6 +26,22 @@ pub enum Error {
     },
     /// The GPU backend could not run (no adapter, limits, shader failure).
     Gpu(String),
+    /// An invalid value given to the library in memory: a parameter refused by `check()`
+    /// (`field` is the struct field's name; the CLI renames it to its flag) or an array of a
+    /// recording built from arrays.
+    Invalid { field: &'static str, msg: String },
+    /// `source` happened while doing `context` (e.g. `task "x", action "y"`).
+    Context { context: String, source: Box<Error> },
+}
+
+/// What went wrong, with any [`Error::Context`] wrappers looked through.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ErrorKind {
+    Input,
+    Usage,
+    Io,
+    Gpu,
+    Invalid,
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
@@ -56,6 +74,40 @@ impl Error {
         Error::Usage(msg.into())
     }
 
+    pub fn invalid(field: &'static str, msg: impl Into<String>) -> Self {
+        Error::Invalid {
+            field,
+            msg: msg.into(),
+        }
+    }
+
+    /// Wrap `self` with where it happened; the kind and the cause are kept.
+    pub fn context(self, context: impl Into<String>) -> Self {
+        Error::Context {
+            context: context.into(),
+            source: Box::new(self),
+        }
+    }
+
+    /// The innermost error (the cause), past every [`Error::Context`].
+    pub fn root(&self) -> &Error {
+        match self {
+            Error::Context { source, .. } => source.root(),
+            e => e,
+        }
+    }
+
+    pub fn kind(&self) -> ErrorKind {
+        match self.root() {
+            Error::Input { .. } => ErrorKind::Input,
+            Error::Usage(_) => ErrorKind::Usage,
+            Error::Io { .. } => ErrorKind::Io,
+            Error::Gpu(_) => ErrorKind::Gpu,
+            Error::Invalid { .. } => ErrorKind::Invalid,
+            Error::Context { .. } => unreachable!("root() looks through contexts"),
+        }
+    }
+
     pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
         Error::Io {
             path: path.as_ref().to_path_buf(),
@@ -85,6 +137,8 @@ impl fmt::Display for Error {
             Error::Usage(msg) => write!(f, "{}", one_line(msg)),
             Error::Io { path, source } => write!(f, "{}: {}", path.display(), source),
             Error::Gpu(msg) => write!(f, "gpu: {}", one_line(msg)),
+            Error::Invalid { field, msg } => write!(f, "`{field}` {}", one_line(msg)),
+            Error::Context { context, source } => write!(f, "{}: {source}", one_line(context)),
         }
     }
 }
@@ -97,7 +151,51 @@ impl std::error::Error for Error {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Error::Io { source, .. } => Some(source),
+            Error::Context { source, .. } => Some(source.as_ref()),
             _ => None,
         }
+    }
+}
+
+/// `.context(..)` on results: `phmm::train(..).context(|| format!("task {t:?}"))?`.
+pub trait ResultExt<T> {
+    fn context<C: Into<String>>(self, context: impl FnOnce() -> C) -> Result<T>;
+}
+
+impl<T> ResultExt<T> for Result<T> {
+    fn context<C: Into<String>>(self, context: impl FnOnce() -> C) -> Result<T> {
+        self.map_err(|e| e.context(context()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn context_keeps_kind_and_cause() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
+        let e = Err::<(), _>(Error::io("a.csv", io))
+            .context(|| "task \"t\"")
+            .unwrap_err()
+            .context("extract");
+        assert_eq!(e.kind(), ErrorKind::Io);
+        assert_eq!(e.to_string(), "extract: task \"t\": a.csv: gone");
+        // The chain: Context -> Context -> Io -> io::Error.
+        let mut depth = 0;
+        let mut cur: Option<&dyn std::error::Error> = Some(&e);
+        while let Some(c) = cur {
+            depth += 1;
+            cur = c.source();
+        }
+        assert_eq!(depth, 4);
+        assert!(matches!(e.root(), Error::Io { .. }));
+    }
+
+    #[test]
+    fn invalid_names_the_field() {
+        let e = Error::invalid("psm_states", "must be in 1..=16, found 0");
+        assert_eq!(e.kind(), ErrorKind::Invalid);
+        assert_eq!(e.to_string(), "`psm_states` must be in 1..=16, found 0");
     }
 }

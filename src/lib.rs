@@ -14,6 +14,7 @@
 pub mod error;
 pub mod fsutil;
 pub mod metrics;
+pub mod params;
 pub mod rng;
 
 pub mod model;

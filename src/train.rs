@@ -3,10 +3,11 @@
 //! `[floor(0.5 * shortest), ceil(1.5 * longest)]`.
 
 use crate::data::dataset::Task;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::model::phmm::{self, TrainOptions};
 use crate::model::psm::Psm;
 use crate::model::ActionModel;
+use crate::params::ParamGuard;
 
 #[derive(Clone, Debug)]
 pub struct TrainConfig {
@@ -27,26 +28,29 @@ impl Default for TrainConfig {
     }
 }
 
-impl TrainConfig {
-    pub fn check(&self) -> Result<()> {
+impl ParamGuard for TrainConfig {
+    fn check_ref(&self) -> Result<()> {
         if !(1..=crate::model::phase::MAX_BINS).contains(&self.psm_states) {
-            return Err(Error::usage(format!(
-                "--states must be in 1..={}, found {}",
-                crate::model::phase::MAX_BINS,
-                self.psm_states
-            )));
+            return Err(Error::invalid(
+                "psm_states",
+                format!(
+                    "must be in 1..={}, found {}",
+                    crate::model::phase::MAX_BINS,
+                    self.psm_states
+                ),
+            ));
         }
         if !(self.epsilon > 0.0 && self.epsilon < 0.5) {
-            return Err(Error::usage(format!(
-                "--epsilon must be in (0, 0.5), found {}",
-                self.epsilon
-            )));
+            return Err(Error::invalid(
+                "epsilon",
+                format!("must be in (0, 0.5), found {}", self.epsilon),
+            ));
         }
         if self.phmm_states == 0 || self.phmm_states > 1000 {
-            return Err(Error::usage(format!(
-                "--phmm-states must be in 1..=1000, found {}",
-                self.phmm_states
-            )));
+            return Err(Error::invalid(
+                "phmm_states",
+                format!("must be in 1..=1000, found {}", self.phmm_states),
+            ));
         }
         Ok(())
     }
@@ -60,7 +64,7 @@ pub fn train_action(
     recordings: &[usize],
     cfg: &TrainConfig,
 ) -> Result<(ActionModel, Vec<String>)> {
-    cfg.check()?;
+    cfg.check_ref()?;
     let examples = task.examples(action, recordings);
     let where_ = || format!("task {:?}, action {:?}", task.name, action);
     if examples.len() < 2 {
@@ -83,8 +87,7 @@ pub fn train_action(
         states: cfg.phmm_states,
         ..Default::default()
     };
-    let (phmm, report) =
-        phmm::train(&xyz, &opts).map_err(|e| Error::usage(format!("{}: {e}", where_())))?;
+    let (phmm, report) = phmm::train(&xyz, &opts).context(where_)?;
     let shortest = examples.iter().map(|e| e.run.len()).min().unwrap_or(2);
     let longest = examples.iter().map(|e| e.run.len()).max().unwrap_or(2);
     let min_len = (shortest / 2).max(2);
@@ -123,6 +126,7 @@ pub fn train_task(
     recordings: &[usize],
     cfg: &TrainConfig,
 ) -> Result<(Vec<ActionModel>, Vec<String>)> {
+    cfg.check_ref()?;
     let mut actions = Vec::new();
     for r in recordings {
         for a in task.actions() {
@@ -152,4 +156,67 @@ pub fn train_task(
         warnings.extend(w);
     }
     Ok((models, warnings))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::dataset::{self, Task};
+
+    /// Training needs no files: the shipped data's task built from in-memory recordings (the
+    /// generator's output, never written) gives the same model, to the bit, as the task
+    /// loaded from `data/` (which is `synth::generate(2014)` written as CSV).
+    #[test]
+    fn in_memory_training_equals_training_from_files() {
+        let cfg = TrainConfig {
+            phmm_states: 6,
+            ..Default::default()
+        };
+        let on_disk = dataset::load(
+            std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/data")),
+            Some("peg_in_hole"),
+            &mut |_| {},
+        )
+        .unwrap()
+        .remove(0);
+        let recs: Vec<(String, crate::data::recording::Recording)> =
+            crate::data::synth::generate(crate::rng::DEFAULT_SEED)
+                .into_iter()
+                .filter(|r| r.task == "peg_in_hole")
+                .map(|r| (r.name, r.rec))
+                .collect();
+        let in_memory = Task::from_recordings("peg_in_hole", recs).unwrap();
+        let idx: Vec<usize> = (0..6).collect();
+        let (a, _) = train_task(&on_disk, &idx, &cfg).unwrap();
+        let (b, _) = train_task(&in_memory, &idx, &cfg).unwrap();
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.to_json(), y.to_json());
+        }
+    }
+
+    #[test]
+    fn invalid_values_are_refused_by_the_library_naming_the_field() {
+        let task = Task::from_recordings(
+            "t",
+            vec![(
+                "r".into(),
+                crate::data::recording::Recording::new(vec![0.0], vec![false], vec![[0.0; 3]], &[])
+                    .unwrap(),
+            )],
+        )
+        .unwrap();
+        let bad = TrainConfig {
+            epsilon: 0.7,
+            ..Default::default()
+        };
+        let e = train_task(&task, &[0], &bad).unwrap_err();
+        assert_eq!(e.to_string(), "`epsilon` must be in (0, 0.5), found 0.7");
+        assert!(TrainConfig::default().check().is_ok());
+        let dup = vec![
+            ("r".into(), task.recordings[0].rec.clone()),
+            ("r".into(), task.recordings[0].rec.clone()),
+        ];
+        assert!(Task::from_recordings("t", dup).is_err());
+    }
 }

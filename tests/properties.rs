@@ -157,7 +157,7 @@ proptest! {
         let event = rows.iter().map(|r| r.1).collect();
         let xyz = rows.iter().map(|r| [r.2, r.3, r.4]).collect();
         let labels: Vec<Option<&str>> = rows.iter().map(|r| r.5).collect();
-        let rec = Recording::new(t, event, xyz, &labels);
+        let rec = Recording::new(t, event, xyz, &labels).unwrap();
         let back = Recording::parse(rec.to_csv().as_bytes(), Path::new("r.csv")).unwrap();
         prop_assert_eq!(back, rec);
     }

@@ -9,6 +9,7 @@ use crate::analysis::recognize::{
 use crate::data::dataset::Task;
 use crate::error::{Error, Result};
 use crate::model::ActionModel;
+use crate::params::ParamGuard;
 use crate::train::TrainConfig;
 use serde_json::{json, Value};
 
@@ -35,7 +36,7 @@ impl RecognizeArgs {
             epsilon: self.epsilon,
             phmm_states: self.phmm_states,
         }
-        .check()?;
+        .check_ref()?;
         if !(self.band > 0.0 && self.band <= 1.0) {
             return Err(Error::usage(format!(
                 "--band must be in (0, 1], found {}",

@@ -215,7 +215,7 @@ mod tests {
             recordings.push(NamedRecording {
                 name: format!("r{r}"),
                 path: format!("r{r}.csv").into(),
-                rec: Recording::new(t, ev, xyz, &labels),
+                rec: Recording::new(t, ev, xyz, &labels).unwrap(),
             });
         }
         Task {

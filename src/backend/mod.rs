@@ -10,7 +10,7 @@ pub mod cpu;
 pub mod gpu;
 
 use crate::backend::search::{Candidate, SearchSpec};
-use crate::error::{Error, Result};
+use crate::error::{ErrorKind, Result};
 pub use crate::model::phmm::EndStates;
 use crate::model::phmm::Phmm;
 
@@ -106,7 +106,7 @@ impl Backend for CpuFallback {
 
     fn psm_search(&self, events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>> {
         match self.0.psm_search(events, specs) {
-            Err(Error::Gpu(_)) => cpu::Cpu.psm_search(events, specs),
+            Err(e) if e.kind() == ErrorKind::Gpu => cpu::Cpu.psm_search(events, specs),
             r => r,
         }
     }
@@ -117,7 +117,7 @@ impl Backend for CpuFallback {
         specs: &[SearchSpec],
     ) -> Result<Vec<Vec<Candidate>>> {
         match self.0.psm_search_tiled(events, specs) {
-            Err(Error::Gpu(_)) => cpu::Cpu.psm_search_tiled(events, specs),
+            Err(e) if e.kind() == ErrorKind::Gpu => cpu::Cpu.psm_search_tiled(events, specs),
             r => r,
         }
     }
@@ -129,7 +129,7 @@ impl Backend for CpuFallback {
         windows: &[Window],
     ) -> Result<Vec<f64>> {
         match self.0.phmm_forward(xyz, models, windows) {
-            Err(Error::Gpu(_)) => cpu::Cpu.phmm_forward(xyz, models, windows),
+            Err(e) if e.kind() == ErrorKind::Gpu => cpu::Cpu.phmm_forward(xyz, models, windows),
             r => r,
         }
     }

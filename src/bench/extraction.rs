@@ -74,7 +74,9 @@ pub fn workload(samples: usize) -> (Vec<Task>, Recording) {
         }
     }
     let labels = vec![None; t.len()];
-    (tasks, Recording::new(t, ev, xyz, &labels))
+    let long = Recording::new(t, ev, xyz, &labels)
+        .expect("concatenated shipped recordings meet the data contract");
+    (tasks, long)
 }
 
 /// Every action model of every task, trained on all recordings (no calibration).

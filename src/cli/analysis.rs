@@ -10,6 +10,7 @@ use crate::data::dataset::{self, Task};
 use crate::error::{Error, Result};
 use crate::fsutil::{write_atomic, write_dir_atomic};
 use crate::model::{self};
+use crate::params::ParamGuard;
 use crate::train::{self, TrainConfig};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
@@ -187,7 +188,7 @@ pub fn cmd_tune(
         phmm_states,
         ..Default::default()
     }
-    .check()?;
+    .check_ref()?;
     let tasks = load_tasks(root, only)?;
     let mut tunings = Vec::new();
     let mut models = Vec::new();

@@ -22,6 +22,7 @@ use crate::data::recording::Recording;
 use crate::error::{Error, Result};
 use crate::evaluate::EvalConfig;
 use crate::extract::{ExtractOptions, Ranking};
+use crate::params::ParamGuard;
 use crate::train::TrainConfig;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -74,21 +75,14 @@ pub struct PoolArgs {
 
 impl PoolArgs {
     fn config(&self) -> Result<crate::extract::pool::PoolConfig> {
-        if !(self.nms_iou > 0.0 && self.nms_iou <= 1.0) {
-            return Err(Error::usage(format!(
-                "--nms-iou must be in (0, 1], found {}",
-                self.nms_iou
-            )));
-        }
-        if self.pool_keep == 0 {
-            return Err(Error::usage("--pool-keep must be at least 1"));
-        }
-        Ok(crate::extract::pool::PoolConfig {
+        let cfg = crate::extract::pool::PoolConfig {
             psm_pool: self.pool_size,
             nms_iou: self.nms_iou,
             keep_per_block: self.pool_keep,
             ..Default::default()
-        })
+        };
+        cfg.check_ref()?;
+        Ok(cfg)
     }
 }
 
@@ -99,7 +93,7 @@ impl TrainArgs {
             epsilon: self.epsilon,
             phmm_states: self.phmm_states,
         };
-        cfg.check()?;
+        cfg.check_ref()?;
         self.pool.config()?;
         Ok(cfg)
     }
@@ -347,9 +341,41 @@ pub fn main() -> i32 {
     match run(cli.command) {
         Ok(()) => 0,
         Err(e) => {
+            let e = flag_names(e);
             eprintln!("error: {e}");
-            2
+            exit_code(&e)
         }
+    }
+}
+
+/// The library names an invalid parameter by its field; the CLI user knows it by its flag.
+const FLAGS: &[(&str, &str)] = &[
+    ("psm_states", "--states"),
+    ("epsilon", "--epsilon"),
+    ("phmm_states", "--phmm-states"),
+    ("psm_pool", "--pool-size"),
+    ("nms_iou", "--nms-iou"),
+    ("keep_per_block", "--pool-keep"),
+];
+
+fn flag_names(e: Error) -> Error {
+    match e {
+        Error::Invalid { field, msg } => match FLAGS.iter().find(|(f, _)| *f == field) {
+            Some((_, flag)) => Error::usage(format!("{flag} {msg}")),
+            None => Error::Invalid { field, msg },
+        },
+        Error::Context { context, source } => flag_names(*source).context(context),
+        e => e,
+    }
+}
+
+/// The only place errors become exit codes. Every failure is 2 (the project's contract for bad
+/// input, refused requests, I/O and GPU failures alike); the kind decides it, so a wrapped error
+/// exits as its cause would.
+pub fn exit_code(e: &Error) -> i32 {
+    use crate::error::ErrorKind::*;
+    match e.kind() {
+        Input | Usage | Io | Gpu | Invalid => 2,
     }
 }
 

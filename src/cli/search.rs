@@ -66,7 +66,7 @@ pub(super) fn cmd_search(
     };
     let cands = backend
         .psm_search(&rec.event, &[spec])
-        .map_err(|e| Error::usage(format!("{}: {e}", recording.display())))?
+        .map_err(|e| e.context(recording.display().to_string()))?
         .remove(0);
     if json {
         print_json(&json!({ "candidates": cands }));

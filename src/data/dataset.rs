@@ -29,6 +29,41 @@ pub struct Example {
 }
 
 impl Task {
+    /// A task from recordings held in memory (arrays from numpy, a bag, a simulator): no
+    /// files. Each recording's `path` is `<task>/<name>`, used only in messages.
+    pub fn from_recordings(name: &str, recordings: Vec<(String, Recording)>) -> Result<Task> {
+        if name.is_empty() {
+            return Err(Error::invalid("task", "name is empty"));
+        }
+        if recordings.is_empty() {
+            return Err(Error::invalid(
+                "recordings",
+                format!("task {name:?} has no recordings"),
+            ));
+        }
+        let mut seen = std::collections::HashSet::new();
+        let recordings = recordings
+            .into_iter()
+            .map(|(rname, rec)| {
+                if !seen.insert(rname.clone()) {
+                    return Err(Error::invalid(
+                        "recordings",
+                        format!("task {name:?}: two recordings are named {rname:?}"),
+                    ));
+                }
+                Ok(NamedRecording {
+                    path: PathBuf::from(name).join(&rname),
+                    name: rname,
+                    rec,
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Task {
+            name: name.to_string(),
+            recordings,
+        })
+    }
+
     /// Actions in order of first appearance across the task's recordings (name order of
     /// recordings, then time), which is also the order in which they are performed.
     pub fn actions(&self) -> Vec<String> {

@@ -40,9 +40,55 @@ impl Run {
 }
 
 impl Recording {
-    /// Build from columns; labels are `None` for unlabelled samples.
-    pub fn new(t: Vec<f64>, event: Vec<bool>, xyz: Vec<[f64; 3]>, labels: &[Option<&str>]) -> Self {
-        assert!(t.len() == event.len() && t.len() == xyz.len() && t.len() == labels.len());
+    /// Build from in-memory columns (numpy arrays, a ROS bag, a simulator): the same contract as
+    /// the CSV file, checked. `labels` holds one entry per sample (`None` = unlabelled) or is
+    /// empty for an unlabelled recording. A defect is [`Error::Invalid`] naming the field and
+    /// the sample, never a panic.
+    pub fn new(
+        t: Vec<f64>,
+        event: Vec<bool>,
+        xyz: Vec<[f64; 3]>,
+        labels: &[Option<&str>],
+    ) -> Result<Self> {
+        let n = t.len();
+        let same = |field: &'static str, len: usize| {
+            if len == n {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    field,
+                    format!("has {len} samples, `t` has {n}"),
+                ))
+            }
+        };
+        same("events", event.len())?;
+        same("xyz", xyz.len())?;
+        if !labels.is_empty() {
+            same("labels", labels.len())?;
+        }
+        for (k, &tv) in t.iter().enumerate() {
+            if !tv.is_finite() {
+                return Err(Error::invalid(
+                    "t",
+                    format!("sample {k}: not finite ({tv})"),
+                ));
+            }
+            if k > 0 && tv <= t[k - 1] {
+                return Err(Error::invalid(
+                    "t",
+                    format!(
+                        "sample {k}: time must be strictly increasing: {tv} after {}",
+                        t[k - 1]
+                    ),
+                ));
+            }
+        }
+        if let Some(k) = xyz.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
+            return Err(Error::invalid(
+                "xyz",
+                format!("sample {k}: not finite ({:?})", xyz[k]),
+            ));
+        }
         let mut rec = Recording {
             t,
             event,
@@ -54,7 +100,10 @@ impl Recording {
             let id = rec.intern(*l);
             rec.label.push(id);
         }
-        rec
+        if labels.is_empty() {
+            rec.label = vec![NO_LABEL; n];
+        }
+        Ok(rec)
     }
 
     fn intern(&mut self, label: Option<&str>) -> u32 {
@@ -277,7 +326,8 @@ impl Recording {
             labels.push(label);
         }
         let refs: Vec<Option<&str>> = labels.iter().map(|l| l.as_deref()).collect();
-        Ok(Recording::new(t, event, xyz, &refs))
+        // The rows were checked one by one above, so this only restates what holds.
+        Recording::new(t, event, xyz, &refs).map_err(|e| Error::input(path, e.to_string()))
     }
 
     /// CSV text in the canonical column order `t,event,x,y,z,label`. Floats use Rust's shortest
@@ -331,6 +381,45 @@ mod tests {
 
     fn parse(s: &str) -> Result<Recording> {
         Recording::parse(s.as_bytes(), Path::new("r.csv"))
+    }
+
+    #[test]
+    fn from_arrays_refuses_defects_naming_the_field() {
+        let ok = Recording::new(vec![0.0, 0.1], vec![false, true], vec![[0.0; 3]; 2], &[]).unwrap();
+        assert!(!ok.has_labels());
+        assert_eq!(ok.mask_of("a"), vec![false, false]);
+        let err = |t: Vec<f64>, e: Vec<bool>, x: Vec<[f64; 3]>, l: &[Option<&str>]| {
+            Recording::new(t, e, x, l).unwrap_err().to_string()
+        };
+        assert_eq!(
+            err(vec![0.0, 0.1], vec![false], vec![[0.0; 3]; 2], &[]),
+            "`events` has 1 samples, `t` has 2"
+        );
+        assert_eq!(
+            err(vec![0.0], vec![false], vec![[0.0; 3]], &[None, None]),
+            "`labels` has 2 samples, `t` has 1"
+        );
+        assert_eq!(
+            err(vec![0.0, 0.0], vec![false; 2], vec![[0.0; 3]; 2], &[]),
+            "`t` sample 1: time must be strictly increasing: 0 after 0"
+        );
+        assert_eq!(
+            err(
+                vec![0.0, 1.0],
+                vec![false; 2],
+                vec![[0.0, f64::NAN, 0.0]; 2],
+                &[]
+            ),
+            "`xyz` sample 0: not finite ([0.0, NaN, 0.0])"
+        );
+        let labelled = Recording::new(
+            vec![0.0, 1.0, 2.0],
+            vec![false; 3],
+            vec![[0.0; 3]; 3],
+            &[Some("a"), Some("a"), None],
+        )
+        .unwrap();
+        assert_eq!(labelled.runs_of("a"), vec![Run { start: 0, end: 1 }]);
     }
 
     #[test]

@@ -1015,7 +1015,7 @@ fn generate_recording(task: &TaskProfile, rng: &mut Rng) -> Recording {
         .map(|p| [round4(p[0]), round4(p[1]), round4(p[2])])
         .collect();
     let t = timestamps(n, rng);
-    Recording::new(t, event, xyz, &labels)
+    Recording::new(t, event, xyz, &labels).expect("synthetic recordings meet the data contract")
 }
 
 #[cfg(test)]

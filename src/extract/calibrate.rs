@@ -13,6 +13,7 @@ use crate::extract::combine::{self, Sample, DEFAULT_WEIGHTS};
 use crate::extract::decode::{decode, Grammar, Segment};
 use crate::extract::pool::{coarse_pool, retain, PoolConfig};
 use crate::model::{ActionModel, Calibration};
+use crate::params::ParamGuard;
 use crate::rng::Rng;
 use crate::train::{train_task, TrainConfig};
 
@@ -41,6 +42,7 @@ pub fn train_calibrated(
     seed: u64,
     warn: &mut dyn FnMut(String),
 ) -> Result<(Vec<ActionModel>, Vec<ActionCalibration>)> {
+    let pool_cfg = &pool_cfg.clone().check()?;
     let (mut models, warnings) = train_task(task, train, cfg)?;
     warnings.into_iter().for_each(&mut *warn);
     let order: Vec<String> = task.actions();

@@ -8,6 +8,7 @@ use crate::extract::combine::{self, DEFAULT_WEIGHTS};
 use crate::extract::decode::{Decoder, Grammar, Segment};
 use crate::extract::pool::{self, combined, Features, PoolConfig};
 use crate::model::{ActionModel, Weights};
+use crate::params::ParamGuard;
 
 pub fn weights(m: &ActionModel) -> Weights {
     m.calibration
@@ -55,6 +56,7 @@ pub fn pools(
     models: &[&ActionModel],
     cfg: &PoolConfig,
 ) -> Result<Vec<Vec<Features>>> {
+    let cfg = &cfg.clone().check()?;
     let w: Vec<Weights> = models.iter().map(|m| weights(m)).collect();
     pool::pool(backend, rec, models, &w, cfg)
 }
@@ -114,6 +116,7 @@ pub fn scan(
     tasks: &[std::ops::Range<usize>],
     cfg: &PoolConfig,
 ) -> Result<Scan> {
+    let cfg = &cfg.clone().check()?;
     let w: Vec<Weights> = models.iter().map(|m| weights(m)).collect();
     let t = rec.len();
     let mut decoders: Vec<Decoder<Detection>> = tasks

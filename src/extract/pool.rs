@@ -25,9 +25,10 @@
 use crate::backend::search::{nms, rank_order, Candidate, SearchSpec};
 use crate::backend::{Backend, EndStates, Window};
 use crate::data::recording::Recording;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::model::phase::{bin_offsets, mask_from_prefix, prefix_counts};
 use crate::model::{ActionModel, Weights};
+use crate::params::{Checked, ParamGuard};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -70,6 +71,35 @@ impl Default for PoolConfig {
             keep_per_block: KEEP_PER_BLOCK,
             chunk_blocks: 8,
         }
+    }
+}
+
+impl ParamGuard for PoolConfig {
+    fn check_ref(&self) -> Result<()> {
+        let at_least_1 = [
+            ("psm_oversample", self.psm_oversample),
+            ("psm_pool", self.psm_pool),
+            ("grid_lengths", self.grid_lengths),
+            ("block_starts", self.block_starts),
+            ("keep_per_block", self.keep_per_block),
+            ("chunk_blocks", self.chunk_blocks),
+        ];
+        if let Some((field, _)) = at_least_1.iter().find(|(_, v)| *v == 0) {
+            return Err(Error::invalid(field, "must be at least 1, found 0"));
+        }
+        if !(self.nms_iou > 0.0 && self.nms_iou <= 1.0) {
+            return Err(Error::invalid(
+                "nms_iou",
+                format!("must be in (0, 1], found {}", self.nms_iou),
+            ));
+        }
+        if !(self.grid_stride > 0.0 && self.grid_stride <= 1.0) {
+            return Err(Error::invalid(
+                "grid_stride",
+                format!("must be in (0, 1], found {}", self.grid_stride),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -142,7 +172,7 @@ fn stride(model: &ActionModel, cfg: &PoolConfig) -> usize {
 
 /// The grid lengths of a model: `grid_lengths` geometrically spaced between its bounds.
 fn grid_lens(lo: usize, hi: usize, cfg: &PoolConfig) -> Vec<usize> {
-    let n = cfg.grid_lengths.max(1);
+    let n = cfg.grid_lengths;
     let mut lens: Vec<usize> = (0..n)
         .map(|k| {
             let f = if n == 1 {
@@ -348,7 +378,7 @@ pub fn coarse_pool(
     backend: &dyn Backend,
     rec: &Recording,
     models: &[&ActionModel],
-    cfg: &PoolConfig,
+    cfg: &Checked<PoolConfig>,
 ) -> Result<Vec<Vec<Features>>> {
     let psm = psm_proposals(backend, rec, models, cfg)?;
     let t = rec.len();
@@ -362,7 +392,7 @@ pub fn coarse_windows(
     psm: &[Vec<Candidate>],
     models: &[&ActionModel],
     t: usize,
-    cfg: &PoolConfig,
+    cfg: &Checked<PoolConfig>,
     starts: std::ops::Range<usize>,
 ) -> Vec<Vec<(usize, usize)>> {
     models
@@ -413,7 +443,7 @@ pub fn pool(
     rec: &Recording,
     models: &[&ActionModel],
     weights: &[Weights],
-    cfg: &PoolConfig,
+    cfg: &Checked<PoolConfig>,
 ) -> Result<Vec<Vec<Features>>> {
     let mut out: Vec<Vec<Features>> = vec![Vec::new(); models.len()];
     let mut keep = |_, chunk: Vec<Vec<Features>>| {
@@ -435,7 +465,7 @@ pub fn stream(
     rec: &Recording,
     models: &[&ActionModel],
     weights: &[Weights],
-    cfg: &PoolConfig,
+    cfg: &Checked<PoolConfig>,
     times: &mut PoolTimes,
     visit: &mut dyn FnMut(std::ops::Range<usize>, Vec<Vec<Features>>) -> Result<()>,
 ) -> Result<()> {
@@ -449,7 +479,7 @@ pub fn stream(
     let prefix = Prefix::new(rec);
     times.pool_building_s += clock.elapsed().as_secs_f64();
 
-    let chunk = cfg.block_starts.max(1) * cfg.chunk_blocks.max(1);
+    let chunk = cfg.block_starts * cfg.chunk_blocks;
     for lo in (0..t).step_by(chunk) {
         let starts = lo..(lo + chunk).min(t);
         let clock = Instant::now();
@@ -490,9 +520,9 @@ pub fn retain(
     pool: Vec<Features>,
     w: &Weights,
     model: &ActionModel,
-    cfg: &PoolConfig,
+    cfg: &Checked<PoolConfig>,
 ) -> Vec<Features> {
-    let block = cfg.block_starts.max(1);
+    let block = cfg.block_starts;
     let mut ranked: Vec<(usize, Candidate)> = pool
         .iter()
         .map(|f| {
@@ -528,10 +558,10 @@ pub fn refinement_windows(
     models: &[&ActionModel],
     weights: &[Weights],
     t: usize,
-    cfg: &PoolConfig,
+    cfg: &Checked<PoolConfig>,
     starts: std::ops::Range<usize>,
 ) -> Vec<Vec<(usize, usize)>> {
-    let block = cfg.block_starts.max(1);
+    let block = cfg.block_starts;
     models
         .iter()
         .enumerate()
@@ -639,7 +669,7 @@ mod tests {
     fn pools_are_diverse_scored_and_refined() {
         let m = model();
         let rec = &crate::data::synth::generate(6)[3].rec;
-        let cfg = PoolConfig::default();
+        let cfg = PoolConfig::default().check().unwrap();
         let psm = psm_proposals(&Cpu, rec, &[&m], &cfg).unwrap();
         for (i, a) in psm[0].iter().enumerate() {
             for b in &psm[0][i + 1..] {
@@ -649,8 +679,10 @@ mod tests {
         let coarse = coarse_pool(&Cpu, rec, &[&m], &cfg).unwrap();
         let everything = PoolConfig {
             keep_per_block: usize::MAX,
-            ..cfg.clone()
-        };
+            ..cfg.clone().into_inner()
+        }
+        .check()
+        .unwrap();
         let full = pool(&Cpu, rec, &[&m], &[DEFAULT_WEIGHTS], &everything).unwrap();
         assert!(
             full[0].len() > coarse[0].len(),
@@ -683,16 +715,61 @@ mod tests {
             }
         }
         let labels = vec![None; ts.len()];
-        Recording::new(ts, ev, xyz, &labels)
+        Recording::new(ts, ev, xyz, &labels).unwrap()
     }
 
-    fn small_blocks(keep: usize, chunk_blocks: usize) -> PoolConfig {
+    fn small_blocks(keep: usize, chunk_blocks: usize) -> Checked<PoolConfig> {
         PoolConfig {
             block_starts: 300,
             keep_per_block: keep,
             chunk_blocks,
             ..Default::default()
         }
+        .check()
+        .unwrap()
+    }
+
+    /// The library refuses what it used to patch (`block_starts.max(1)`), naming the field.
+    #[test]
+    fn invalid_pool_values_are_refused_by_name() {
+        let refused = |cfg: PoolConfig| cfg.check().unwrap_err().to_string();
+        let d = PoolConfig::default;
+        assert_eq!(
+            refused(PoolConfig {
+                block_starts: 0,
+                ..d()
+            }),
+            "`block_starts` must be at least 1, found 0"
+        );
+        assert_eq!(
+            refused(PoolConfig {
+                chunk_blocks: 0,
+                ..d()
+            }),
+            "`chunk_blocks` must be at least 1, found 0"
+        );
+        assert_eq!(
+            refused(PoolConfig {
+                grid_lengths: 0,
+                ..d()
+            }),
+            "`grid_lengths` must be at least 1, found 0"
+        );
+        assert_eq!(
+            refused(PoolConfig {
+                nms_iou: f64::NAN,
+                ..d()
+            }),
+            "`nms_iou` must be in (0, 1], found NaN"
+        );
+        assert_eq!(
+            refused(PoolConfig {
+                grid_stride: 0.0,
+                ..d()
+            }),
+            "`grid_stride` must be in (0, 1], found 0"
+        );
+        assert!(d().check().is_ok());
     }
 
     /// A block depends only on its own windows: processing the observation one block at a

@@ -15,6 +15,7 @@ use crate::error::Result;
 use crate::evaluate::{self, EvalConfig};
 use crate::extract::{self, ExtractOptions};
 use crate::model::ActionModel;
+use crate::params::ParamGuard;
 use crate::train::{self, TrainConfig};
 use figures::{Figure, Plot, Segment};
 use std::fmt::Write as _;
@@ -93,7 +94,7 @@ pub fn build(
         phmm_states,
         ..Default::default()
     };
-    cfg.check()?;
+    cfg.check_ref()?;
     let backend = Cpu;
     let eval_cfg = EvalConfig {
         seed,
@@ -193,7 +194,7 @@ pub fn build(
         };
         let cands = backend
             .psm_search(&r.rec.event, &[spec])
-            .map_err(|e| crate::Error::usage(format!("{}: {e}", r.path.display())))?
+            .map_err(|e| e.context(r.path.display().to_string()))?
             .remove(0);
         let truth = r.rec.runs_of(&m0.action).first().map(|x| (x.start, x.end));
         figs.push(figures::render(
@@ -215,7 +216,7 @@ pub fn build(
         )?);
     }
     let results = extract::extract(&backend, &r.rec, &task_models, &ExtractOptions::default())
-        .map_err(|e| crate::Error::usage(format!("{}: {e}", r.path.display())))?;
+        .map_err(|e| e.context(r.path.display().to_string()))?;
     let kind = |a: &str| actions.iter().position(|x| x == a).unwrap_or(0);
     let truth: Vec<Segment> = actions
         .iter()

@@ -478,12 +478,12 @@ pub fn take_recording(
     hand: Hand,
     fps: f64,
     rule: TouchRule,
-) -> (Recording, TrackStats) {
+) -> Result<(Recording, TrackStats)> {
     let n = frames.len();
     let (xyz, event, stats) = hand_track(frames, hand, rule);
     let t: Vec<f64> = (0..n).map(|k| k as f64 / fps).collect();
     let labels: Vec<Option<&str>> = truth.labels(n);
-    (Recording::new(t, event, xyz, &labels), stats)
+    Ok((Recording::new(t, event, xyz, &labels)?, stats))
 }
 
 /// One imported recording, for the summary.
@@ -592,7 +592,8 @@ pub fn import(
                             hand.key()
                         ));
                     }
-                    let (rec, stats) = take_recording(&frames, truth, hand, opts.fps, opts.rule);
+                    let (rec, stats) = take_recording(&frames, truth, hand, opts.fps, opts.rule)
+                        .map_err(|e| e.context(format!("{sname}/{tname}/{take_name}")))?;
                     let task_dir = format!("kit_{tname}_{}", hand.name());
                     let rname = format!("{sname}_{take_name}");
                     rows.push(Imported {
