@@ -7,6 +7,11 @@
 //! to models) -> [`extract`] (finding actions) -> [`evaluate`], [`analysis`], [`bench`] ->
 //! [`report`] -> [`cli`] (the shell). [`error`], [`rng`], [`metrics`] and [`fsutil`] are used
 //! throughout.
+//!
+//! Cargo features (all default): `gpu` (the wgpu backend and `bench`), `figures` (plotters:
+//! `report`), `cli` (clap, indicatif: the `actionspot` binary; needs the other two).
+//! `--no-default-features` builds the core: models, data, CPU backend, training, extraction,
+//! evaluation and analysis.
 
 // Numeric code indexes several parallel arrays by state or bin; index loops read clearer there.
 #![allow(clippy::needless_range_loop)]
@@ -28,11 +33,14 @@ pub mod train;
 pub mod extract;
 
 pub mod analysis;
+#[cfg(feature = "gpu")]
 pub mod bench;
 pub mod evaluate;
 
+#[cfg(feature = "figures")]
 pub mod report;
 
+#[cfg(feature = "cli")]
 pub mod cli;
 
 pub mod testkit;

@@ -143,7 +143,8 @@ impl<'a> Corpus<'a> {
 }
 
 /// How many of the N other examples a training subset holds.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Protocol {
     /// The paper's: every subset of round(3/4 N) of the other examples, averaged exactly.
@@ -162,7 +163,8 @@ impl Protocol {
 }
 
 /// Phase mapping used for the PSM masks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum PhaseMode {
     /// Eq. (2): uniform scaling of time.

@@ -7,10 +7,13 @@
 pub mod search;
 
 pub mod cpu;
+#[cfg(feature = "gpu")]
 pub mod gpu;
 
 use crate::backend::search::{Candidate, SearchSpec};
-use crate::error::{ErrorKind, Result};
+#[cfg(feature = "gpu")]
+use crate::error::ErrorKind;
+use crate::error::Result;
 pub use crate::model::phmm::EndStates;
 use crate::model::phmm::Phmm;
 
@@ -54,7 +57,8 @@ pub trait Backend: Send + Sync {
 }
 
 /// Which backend [`select`] builds (the CLI's `--backend`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum BackendKind {
     /// The rayon CPU engine (the oracle).
@@ -77,7 +81,8 @@ pub fn select(kind: BackendKind) -> Result<Box<dyn Backend>> {
     if kind != BackendKind::Cpu {
         quiet_mesa();
     }
-    Ok(match kind {
+    #[cfg(feature = "gpu")]
+    return Ok(match kind {
         BackendKind::Cpu => Box::new(cpu::Cpu),
         BackendKind::Gpu => Box::new(gpu::Gpu::new(gpu::GpuRequest::Hardware)?),
         BackendKind::Software => Box::new(gpu::Gpu::new(gpu::GpuRequest::Software)?),
@@ -85,7 +90,15 @@ pub fn select(kind: BackendKind) -> Result<Box<dyn Backend>> {
             Ok(g) => Box::new(CpuFallback(g)),
             Err(_) => Box::new(cpu::Cpu),
         },
-    })
+    });
+    // Without the `gpu` feature `auto` is the CPU, as on a machine without a GPU.
+    #[cfg(not(feature = "gpu"))]
+    match kind {
+        BackendKind::Cpu | BackendKind::Auto => Ok(Box::new(cpu::Cpu)),
+        BackendKind::Gpu | BackendKind::Software => Err(crate::Error::Gpu(
+            "this build has no GPU backend (built without the `gpu` feature)".into(),
+        )),
+    }
 }
 
 /// Point an unset `XDG_RUNTIME_DIR` at the temp directory (see [`select`]).
@@ -97,8 +110,10 @@ pub fn quiet_mesa() {
 
 /// `auto` with a GPU: requests the GPU cannot serve (`Error::Gpu`, e.g. Ns > 16 or more PHMM
 /// states than fit in workgroup memory) run on the CPU instead; results are the same.
+#[cfg(feature = "gpu")]
 struct CpuFallback(gpu::Gpu);
 
+#[cfg(feature = "gpu")]
 impl Backend for CpuFallback {
     fn name(&self) -> String {
         format!("{} (cpu fallback)", self.0.name())

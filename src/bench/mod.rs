@@ -21,7 +21,8 @@ use std::time::{Duration, Instant};
 
 /// How much to measure: `small` takes seconds on a CPU; `full` is the grid
 /// (T up to 10^6, lengths up to 5,000, 15 models, 10^5 windows) and is meant for a GPU host.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum BenchSize {
     Small,

@@ -59,7 +59,8 @@ pub fn split(n: usize, seed: u64, task: &str) -> Result<(Vec<usize>, Vec<usize>)
 }
 
 /// Which methods an evaluation runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
     /// The paper's protocol exactly (K best PSM windows, PHMM rescoring), with its baselines.

@@ -13,7 +13,8 @@ use crate::model::phmm::theta_of;
 use crate::model::ActionModel;
 use serde::Serialize;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Ranking {
     /// ln P(window), the paper's criterion.

@@ -152,7 +152,8 @@ fn json_error(path: &Path, e: &serde_json::Error) -> Error {
 }
 
 /// Which hand(s) to import.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum HandChoice {
     Left,
     Right,
