@@ -29,7 +29,7 @@
 //     truncated to K, and the threshold becomes the K-th entry.
 //   * Loop bounds and every branch around a barrier depend only on uniform values.
 
-const WG: u32 = 256u;
+const WG: u32 = 256u; // backend::shared::TILE_STARTS (checked by tests/shaders.rs)
 const G: u32 = 4u;
 const CAP: u32 = 2048u;
 const EMPTY_LO: u32 = 0xffffffffu;
@@ -115,7 +115,7 @@ fn pow2_at_least(n: u32) -> u32 {
     return s;
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let m = models[pass_.z0 + wg.z];
     let t = pass_.t;

@@ -65,3 +65,65 @@ fn workgroup_memory_fits_32_kib() {
         println!("{name}: {bytes} bytes of workgroup memory");
     }
 }
+
+/// A WGSL `const`'s value, as f64 (the shaders' constants are literals, possibly negated).
+fn wgsl_const(module: &naga::Module, name: &str) -> f64 {
+    fn eval(module: &naga::Module, h: naga::Handle<naga::Expression>) -> f64 {
+        match &module.global_expressions[h] {
+            naga::Expression::Literal(l) => match *l {
+                naga::Literal::U32(v) => v as f64,
+                naga::Literal::I32(v) => v as f64,
+                naga::Literal::F32(v) => v as f64,
+                naga::Literal::AbstractInt(v) => v as f64,
+                naga::Literal::AbstractFloat(v) => v,
+                ref other => panic!("unexpected literal {other:?}"),
+            },
+            naga::Expression::Unary {
+                op: naga::UnaryOperator::Negate,
+                expr,
+            } => -eval(module, *expr),
+            other => panic!("not a literal: {other:?}"),
+        }
+    }
+    let (_, c) = module
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("no const {name}"));
+    eval(module, c.init)
+}
+
+/// The element count of a workgroup array.
+fn workgroup_len(module: &naga::Module, name: &str) -> u32 {
+    let (_, g) = module
+        .global_variables
+        .iter()
+        .find(|(_, g)| g.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("no global {name}"));
+    match module.types[g.ty].inner {
+        naga::TypeInner::Array {
+            size: naga::ArraySize::Constant(n),
+            ..
+        } => n.get(),
+        ref other => panic!("{name}: not a sized array: {other:?}"),
+    }
+}
+
+/// The constants the shaders repeat equal the Rust ones (`backend::shared`).
+#[test]
+fn shader_constants_agree_with_rust() {
+    use actionspot::backend::shared::{MAX_GPU_STATES, NEG, TILE_STARTS};
+    let psm = naga::front::wgsl::parse_str(include_str!("../shaders/psm_search.wgsl")).unwrap();
+    assert_eq!(wgsl_const(&psm, "WG"), TILE_STARTS as f64);
+    assert_eq!(
+        psm.entry_points[0].workgroup_size,
+        [TILE_STARTS as u32, 1, 1]
+    );
+
+    let fwd = naga::front::wgsl::parse_str(include_str!("../shaders/phmm_forward.wgsl")).unwrap();
+    assert_eq!(wgsl_const(&fwd, "MAX_STATES"), MAX_GPU_STATES as f64);
+    assert_eq!(workgroup_len(&fwd, "alpha"), 2 * MAX_GPU_STATES as u32);
+    assert_eq!(workgroup_len(&fwd, "mu"), MAX_GPU_STATES as u32);
+    assert_eq!(wgsl_const(&fwd, "NEG") as f32, NEG);
+    assert_eq!(wgsl_const(&fwd, "HALF_NEG") as f32, NEG / 2.0);
+}

@@ -5,6 +5,7 @@
 //! Each GPU kernel `shaders/<name>.wgsl` has a CPU twin `backend/cpu/<name>.rs`.
 
 pub mod search;
+pub mod shared;
 
 pub mod cpu;
 #[cfg(feature = "gpu")]

@@ -12,9 +12,7 @@ use serde::Serialize;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-/// Starts per tile of the tiled search (`Backend::psm_search_tiled`); a multiple of 64 and the
-/// GPU kernel's workgroup width.
-pub const TILE_STARTS: usize = 256;
+pub use crate::backend::shared::TILE_STARTS;
 
 /// The paper's K (Section 3.1: "Thirty best matches were passed to the lower level").
 pub const DEFAULT_TOP_K: usize = 30;

@@ -14,10 +14,8 @@ use crate::model::phmm::Phmm;
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
 
-/// Largest state count: alpha (twice) and the means live in workgroup memory.
-pub const MAX_GPU_STATES: usize = 512;
-/// The shader's stand-in for -inf.
-const NEG: f32 = -1.0e30;
+pub use crate::backend::shared::MAX_GPU_STATES;
+use crate::backend::shared::NEG;
 /// Windows per dispatch (keeps each buffer far below the binding limit).
 const WINDOWS_PER_DISPATCH: usize = 1 << 20;
 const MAX_GROUPS: usize = 65_535;

@@ -23,7 +23,7 @@ pub const MAX_GPU_BINS: usize = 16;
 /// Largest K kept per tile in workgroup memory.
 pub const MAX_GPU_K: usize = 256;
 /// Starts per workgroup (= invocations per workgroup in the shader).
-const TILE_STARTS: usize = 256;
+use crate::backend::shared::TILE_STARTS;
 /// Bytes of per-tile results read back per dispatch.
 const OUT_BUDGET: u64 = 32 << 20;
 const MAX_GROUPS: usize = 65_535;
