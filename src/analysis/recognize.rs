@@ -625,7 +625,7 @@ pub fn phmm_recognition(
         .map(|c| {
             let xs: Vec<&[[f64; 3]]> = splits[c].0.iter().map(|&e| corpus.xyz(e)).collect();
             phmm::train(&xs, &opts)
-                .map_err(|e| Error::usage(format!("{}: {e}", corpus.classes[c].label())))
+                .map_err(|e| e.context(corpus.classes[c].label()))
         })
         .collect();
     let mut models = Vec::new();
