@@ -1,0 +1,117 @@
+# Type stubs of the public API (actionspot/__init__.py), for editors and type checkers.
+from dataclasses import dataclass
+from os import PathLike
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+
+from ._native import Model as Model, load_models as load_models
+
+_Path = Union[str, PathLike[str]]
+
+class Recording:
+    def __init__(
+        self,
+        t: npt.ArrayLike,
+        events: npt.ArrayLike,
+        xyz: npt.ArrayLike,
+        labels: Optional[Sequence[Optional[str]]] = None,
+    ) -> None: ...
+    @classmethod
+    def load(cls, path: _Path) -> Recording: ...
+    @classmethod
+    def from_csv(cls, text: str, name: str = "<string>") -> Recording: ...
+    def to_csv(self) -> str: ...
+    def __len__(self) -> int: ...
+    @property
+    def t(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def events(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def xyz(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def labels(self) -> List[Optional[str]]: ...
+
+@dataclass(frozen=True)
+class Detection:
+    task: str
+    action: str
+    model: int
+    start: int
+    end: int
+    start_s: float
+    end_s: float
+    psm_score: float
+    phmm_score: float
+    phmm_mean: float
+    score: Optional[float]
+    margin: Optional[float]
+    accepted: bool
+    def as_dict(self) -> Dict[str, Any]: ...
+
+@dataclass(frozen=True)
+class Candidate:
+    start: int
+    end: int
+    score: float
+
+def save_models(models: Sequence[Model], out: _Path) -> List[str]: ...
+def train(
+    dataset: Optional[_Path] = None,
+    *,
+    recordings: Optional[Sequence[Tuple[str, Recording]]] = None,
+    task: Optional[str] = None,
+    psm_states: int = 10,
+    epsilon: float = 0.01,
+    phmm_states: int = 50,
+    pool_size: int = 200,
+    nms_iou: float = 0.5,
+    pool_keep: int = 64,
+    seed: int = 2014,
+    backend: str = "cpu",
+) -> List[Model]: ...
+def extract(
+    models: Union[Model, Sequence[Model], _Path],
+    recording: Union[Recording, _Path],
+    method: str = "combined",
+    *,
+    k: int = 30,
+    task: Optional[str] = None,
+    min_len: Optional[int] = None,
+    max_len: Optional[int] = None,
+    pool_size: int = 200,
+    nms_iou: float = 0.5,
+    pool_keep: int = 64,
+    backend: str = "cpu",
+) -> List[Detection]: ...
+def search(
+    model: Model,
+    recording: Union[Recording, _Path],
+    *,
+    k: int = 30,
+    min_len: Optional[int] = None,
+    max_len: Optional[int] = None,
+    backend: str = "cpu",
+) -> List[Candidate]: ...
+def score(
+    model: Model,
+    recording: Union[Recording, _Path],
+    start: Optional[int] = None,
+    end: Optional[int] = None,
+) -> Dict[str, Any]: ...
+def evaluate(
+    dataset: _Path,
+    *,
+    seed: int = 2014,
+    k: int = 30,
+    ranking: str = "raw",
+    mode: str = "full",
+    psm_states: int = 10,
+    epsilon: float = 0.01,
+    phmm_states: int = 50,
+    pool_size: int = 200,
+    nms_iou: float = 0.5,
+    pool_keep: int = 64,
+    backend: str = "cpu",
+) -> Dict[str, Any]: ...

@@ -1,0 +1,469 @@
+//! `actionspot._native`: the Rust engine for Python (PyO3, abi3). Thin by design: every call
+//! goes to the same library function the CLI calls, results cross as JSON text (the CLI's
+//! `--json` shapes, so Python and CLI agree by construction) or numpy arrays, the GIL is
+//! released while the engine computes, and an engine error becomes `ValueError` (`OSError`
+//! for I/O) with the message the CLI prints after `error: `. The Python facade is
+//! `actionspot/__init__.py`; the stubs are `actionspot/_native.pyi`.
+
+use actionspot::backend::search::SearchSpec;
+use actionspot::backend::{self, Backend, BackendKind};
+use actionspot::data::dataset::{self, Task};
+use actionspot::data::recording::Recording as Rec;
+use actionspot::error::{Error, ErrorKind};
+use actionspot::evaluate::{self, EvalConfig, Mode};
+use actionspot::extract::pool::PoolConfig;
+use actionspot::extract::{Extractor, Method, Ranking};
+use actionspot::model::{self, ActionModel};
+use actionspot::train::TrainConfig;
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::{PyOSError, PyValueError};
+use pyo3::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+fn py_err(e: Error) -> PyErr {
+    match e.kind() {
+        ErrorKind::Io => PyOSError::new_err(e.to_string()),
+        _ => PyValueError::new_err(e.to_string()),
+    }
+}
+
+fn json_err(e: serde_json::Error) -> PyErr {
+    PyValueError::new_err(format!("internal: JSON: {e}"))
+}
+
+/// One observation (`t`, `events`, `xyz`, labels), immutable and shared without copies.
+#[pyclass(frozen, module = "actionspot._native")]
+struct Recording {
+    rec: Arc<Rec>,
+    /// The file it came from, named in errors as the CLI names it.
+    path: Option<PathBuf>,
+}
+
+impl Recording {
+    /// Errors about this recording, worded as the CLI words them for a file.
+    fn about(&self, e: Error) -> Error {
+        match &self.path {
+            Some(p) => e.context(p.display().to_string()),
+            None => e,
+        }
+    }
+}
+
+#[pymethods]
+impl Recording {
+    /// From arrays: `t` (float64, n), `events` (bool, n), `xyz` (float64, n x 3), `labels`
+    /// (n entries of str or None, or None for an unlabelled recording).
+    #[new]
+    #[pyo3(signature = (t, events, xyz, labels=None))]
+    fn new(
+        t: PyReadonlyArray1<'_, f64>,
+        events: PyReadonlyArray1<'_, bool>,
+        xyz: PyReadonlyArray2<'_, f64>,
+        labels: Option<Vec<Option<String>>>,
+    ) -> PyResult<Self> {
+        let xyz_view = xyz.as_array();
+        if xyz_view.ncols() != 3 {
+            return Err(py_err(Error::invalid(
+                "xyz",
+                format!("must have 3 columns (x, y, z), found {}", xyz_view.ncols()),
+            )));
+        }
+        let t = t.as_array().to_vec();
+        let events = events.as_array().to_vec();
+        let xyz: Vec<[f64; 3]> = xyz_view
+            .rows()
+            .into_iter()
+            .map(|r| [r[0], r[1], r[2]])
+            .collect();
+        let labels = labels.unwrap_or_default();
+        let refs: Vec<Option<&str>> = labels.iter().map(|l| l.as_deref()).collect();
+        let rec = Rec::new(t, events, xyz, &refs).map_err(py_err)?;
+        Ok(Recording {
+            rec: Arc::new(rec),
+            path: None,
+        })
+    }
+
+    /// Load and validate a recording CSV (the data contract of the README).
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        let rec = py.detach(|| Rec::load(&path)).map_err(py_err)?;
+        Ok(Recording {
+            rec: Arc::new(rec),
+            path: Some(path),
+        })
+    }
+
+    /// Parse CSV text; `name` is used in error messages only.
+    #[staticmethod]
+    #[pyo3(signature = (text, name="<string>"))]
+    fn from_csv(text: &str, name: &str) -> PyResult<Self> {
+        let rec = Rec::parse(text.as_bytes(), Path::new(name)).map_err(py_err)?;
+        Ok(Recording {
+            rec: Arc::new(rec),
+            path: None,
+        })
+    }
+
+    fn to_csv(&self) -> String {
+        self.rec.to_csv()
+    }
+
+    fn __len__(&self) -> usize {
+        self.rec.len()
+    }
+
+    #[getter]
+    fn t<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.rec.t)
+    }
+
+    #[getter]
+    fn events<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        PyArray1::from_slice(py, &self.rec.event)
+    }
+
+    #[getter]
+    fn xyz<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let rows: Vec<Vec<f64>> = self.rec.xyz.iter().map(|p| p.to_vec()).collect();
+        PyArray2::from_vec2(py, &rows).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+
+    /// Per sample, the label or None (None for every sample of an unlabelled recording).
+    #[getter]
+    fn labels(&self) -> Vec<Option<String>> {
+        (0..self.rec.len())
+            .map(|k| self.rec.label(k).map(str::to_string))
+            .collect()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Recording({} samples, {} labels{})",
+            self.rec.len(),
+            self.rec.label_names().len(),
+            self.path
+                .as_ref()
+                .map_or(String::new(), |p| format!(", from {}", p.display()))
+        )
+    }
+}
+
+/// One action model (PSM + PHMM + bounds + calibration), as the model JSON files hold it.
+#[pyclass(frozen, module = "actionspot._native")]
+struct Model {
+    m: ActionModel,
+}
+
+#[pymethods]
+impl Model {
+    /// From the model file's JSON text; `name` is used in error messages only.
+    #[staticmethod]
+    #[pyo3(signature = (text, name="<string>"))]
+    fn from_json(text: &str, name: &str) -> PyResult<Self> {
+        let m = ActionModel::from_json(text, Path::new(name)).map_err(py_err)?;
+        Ok(Model { m })
+    }
+
+    fn to_json(&self) -> String {
+        self.m.to_json()
+    }
+
+    /// The path below a models directory the CLI writes this model to (`<task>/<action>.json`).
+    fn rel_path(&self) -> String {
+        self.m.rel_path().display().to_string()
+    }
+
+    #[getter]
+    fn task(&self) -> String {
+        self.m.task.clone()
+    }
+
+    #[getter]
+    fn action(&self) -> String {
+        self.m.action.clone()
+    }
+
+    #[getter]
+    fn min_len(&self) -> usize {
+        self.m.min_len
+    }
+
+    #[getter]
+    fn max_len(&self) -> usize {
+        self.m.max_len
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Model({}/{}, length {}..{})",
+            self.m.task, self.m.action, self.m.min_len, self.m.max_len
+        )
+    }
+}
+
+/// A model file or a models directory (`<dir>/<task>/<action>.json`), as `--models` takes.
+#[pyfunction]
+fn load_models(py: Python<'_>, path: PathBuf) -> PyResult<Vec<Model>> {
+    let ms = py.detach(|| model::load_all(&path)).map_err(py_err)?;
+    Ok(ms.into_iter().map(|m| Model { m }).collect())
+}
+
+fn backend_of(name: &str) -> PyResult<Box<dyn Backend>> {
+    let kind = match name {
+        "cpu" => BackendKind::Cpu,
+        "gpu" => BackendKind::Gpu,
+        "auto" => BackendKind::Auto,
+        "software" => BackendKind::Software,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "unknown backend {other:?} (cpu, gpu, auto, software)"
+            )))
+        }
+    };
+    backend::select(kind).map_err(py_err)
+}
+
+fn pool_config(pool_size: usize, nms_iou: f64, pool_keep: usize) -> PoolConfig {
+    PoolConfig {
+        psm_pool: pool_size,
+        nms_iou,
+        keep_per_block: pool_keep,
+        ..Default::default()
+    }
+}
+
+/// The CLI's `train` for one dataset (all tasks, or `task`), or for in-memory recordings of
+/// one task (`recordings`: list of (name, Recording)). Returns (models, warnings).
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (dataset=None, recordings=None, task=None, psm_states=10, epsilon=0.01,
+    phmm_states=50, pool_size=200, nms_iou=0.5, pool_keep=64, seed=2014, backend="cpu"))]
+fn train(
+    py: Python<'_>,
+    dataset: Option<PathBuf>,
+    recordings: Option<Vec<(String, Py<Recording>)>>,
+    task: Option<String>,
+    psm_states: usize,
+    epsilon: f64,
+    phmm_states: usize,
+    pool_size: usize,
+    nms_iou: f64,
+    pool_keep: usize,
+    seed: u64,
+    backend: &str,
+) -> PyResult<(Vec<Model>, Vec<String>)> {
+    let cfg = TrainConfig {
+        psm_states,
+        epsilon,
+        phmm_states,
+    };
+    let pool = pool_config(pool_size, nms_iou, pool_keep);
+    let be = backend_of(backend)?;
+    let mut warnings = Vec::new();
+    let tasks: Vec<Task> = match (dataset, recordings) {
+        (Some(root), None) => py
+            .detach(|| dataset::load(&root, task.as_deref(), &mut |w| warnings.push(w)))
+            .map_err(py_err)?,
+        (None, Some(recs)) => {
+            let name = task.ok_or_else(|| {
+                PyValueError::new_err("training from recordings needs `task` (its name)")
+            })?;
+            let recs: Vec<(String, Rec)> = recs
+                .into_iter()
+                .map(|(n, r)| (n, (*r.get().rec).clone()))
+                .collect();
+            vec![Task::from_recordings(&name, recs).map_err(py_err)?]
+        }
+        _ => {
+            return Err(PyValueError::new_err(
+                "give exactly one of `dataset` (a path) and `recordings`",
+            ))
+        }
+    };
+    let models = py
+        .detach(|| -> actionspot::Result<Vec<ActionModel>> {
+            let mut out = Vec::new();
+            for t in &tasks {
+                let idx: Vec<usize> = (0..t.recordings.len()).collect();
+                let (ms, _) = actionspot::extract::calibrate::train_calibrated(
+                    &*be,
+                    t,
+                    &idx,
+                    &cfg,
+                    &pool,
+                    seed,
+                    &mut |w| warnings.push(w),
+                )?;
+                out.extend(ms);
+            }
+            Ok(out)
+        })
+        .map_err(py_err)?;
+    Ok((models.into_iter().map(|m| Model { m }).collect(), warnings))
+}
+
+/// The CLI's `extract --json` `actions`: detections as JSON text.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (models, recording, method="combined", k=30, task=None, min_len=None,
+    max_len=None, pool_size=200, nms_iou=0.5, pool_keep=64, backend="cpu"))]
+fn extract_json(
+    py: Python<'_>,
+    models: Vec<PyRef<'_, Model>>,
+    recording: PyRef<'_, Recording>,
+    method: &str,
+    k: usize,
+    task: Option<&str>,
+    min_len: Option<usize>,
+    max_len: Option<usize>,
+    pool_size: usize,
+    nms_iou: f64,
+    pool_keep: usize,
+    backend: &str,
+) -> PyResult<String> {
+    let method = Method::from_name(method, k, task).map_err(py_err)?;
+    let models: Vec<ActionModel> = models.iter().map(|m| m.m.clone()).collect();
+    let be = backend_of(backend)?;
+    let rec = recording.rec.clone();
+    let pool = pool_config(pool_size, nms_iou, pool_keep);
+    let dets = py
+        .detach(|| {
+            let ex = Extractor::new(&models, &*be, pool)?.with_lengths(min_len, max_len);
+            ex.run(&rec, &method)
+        })
+        .map_err(|e| py_err(recording.about(e)))?;
+    serde_json::to_string(&dets).map_err(json_err)
+}
+
+/// The CLI's `search --json` `candidates` (the PSM stage alone) as JSON text.
+#[pyfunction]
+#[pyo3(signature = (model, recording, k=30, min_len=None, max_len=None, backend="cpu"))]
+fn search_json(
+    py: Python<'_>,
+    model: PyRef<'_, Model>,
+    recording: PyRef<'_, Recording>,
+    k: usize,
+    min_len: Option<usize>,
+    max_len: Option<usize>,
+    backend: &str,
+) -> PyResult<String> {
+    if k == 0 {
+        return Err(py_err(Error::invalid("k", "must be at least 1, found 0")));
+    }
+    let be = backend_of(backend)?;
+    let m = &model.m;
+    let rec = recording.rec.clone();
+    let cands = py
+        .detach(|| {
+            let spec = SearchSpec {
+                psm: &m.psm,
+                min_len: min_len.unwrap_or(m.min_len),
+                max_len: max_len.unwrap_or(m.max_len),
+                k,
+            };
+            be.psm_search(&rec.event, &[spec])
+        })
+        .map_err(|e| py_err(recording.about(e)))?
+        .remove(0);
+    serde_json::to_string(&cands).map_err(json_err)
+}
+
+/// The CLI's `score --json`: PSM and PHMM log-likelihoods of samples `start..=end`.
+#[pyfunction]
+#[pyo3(signature = (model, recording, start=None, end=None))]
+fn score_json(
+    model: PyRef<'_, Model>,
+    recording: PyRef<'_, Recording>,
+    start: Option<usize>,
+    end: Option<usize>,
+) -> PyResult<String> {
+    let rec = &recording.rec;
+    let a = start.unwrap_or(0);
+    let b = end.unwrap_or(rec.len().saturating_sub(1));
+    if b >= rec.len() || a >= b {
+        return Err(py_err(Error::usage(format!(
+            "need 0 <= start < end < {} (the recording's samples), found start {a} end {b}",
+            rec.len()
+        ))));
+    }
+    let m = &model.m;
+    let psm = m.psm.score(&rec.event[a..=b]);
+    let xs = &rec.xyz[a..=b];
+    let theta = actionspot::model::phmm::theta_of(xs);
+    let phmm = m.phmm.forward(xs, theta);
+    serde_json::to_string(&serde_json::json!({
+        "psm_log_likelihood": psm, "phmm_log_likelihood": phmm, "theta": theta
+    }))
+    .map_err(json_err)
+}
+
+/// The CLI's `evaluate --json`: the split evaluation of a dataset, as JSON text.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (dataset, seed=2014, k=30, ranking="raw", mode="full", psm_states=10,
+    epsilon=0.01, phmm_states=50, pool_size=200, nms_iou=0.5, pool_keep=64, backend="cpu"))]
+fn evaluate_json(
+    py: Python<'_>,
+    dataset: PathBuf,
+    seed: u64,
+    k: usize,
+    ranking: &str,
+    mode: &str,
+    psm_states: usize,
+    epsilon: f64,
+    phmm_states: usize,
+    pool_size: usize,
+    nms_iou: f64,
+    pool_keep: usize,
+    backend: &str,
+) -> PyResult<(String, Vec<String>)> {
+    let ranking = match ranking {
+        "raw" => Ranking::Raw,
+        "mean" => Ranking::Mean,
+        o => return Err(PyValueError::new_err(format!("unknown ranking {o:?} (raw, mean)"))),
+    };
+    let mode = match mode {
+        "paper" => Mode::Paper,
+        "full" => Mode::Full,
+        o => return Err(PyValueError::new_err(format!("unknown mode {o:?} (paper, full)"))),
+    };
+    let cfg = EvalConfig {
+        seed,
+        train: TrainConfig {
+            psm_states,
+            epsilon,
+            phmm_states,
+        },
+        k,
+        ranking,
+        mode,
+        pool: pool_config(pool_size, nms_iou, pool_keep),
+    };
+    let be = backend_of(backend)?;
+    let mut warnings = Vec::new();
+    let report = py
+        .detach(|| {
+            let tasks = dataset::load(&dataset, None, &mut |w| warnings.push(w))?;
+            evaluate::evaluate(&*be, &tasks, &cfg, &mut |w| warnings.push(w), &mut |_| {})
+        })
+        .map_err(py_err)?;
+    Ok((
+        serde_json::to_string(&report).map_err(json_err)?,
+        warnings,
+    ))
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Recording>()?;
+    m.add_class::<Model>()?;
+    m.add_function(wrap_pyfunction!(load_models, m)?)?;
+    m.add_function(wrap_pyfunction!(train, m)?)?;
+    m.add_function(wrap_pyfunction!(extract_json, m)?)?;
+    m.add_function(wrap_pyfunction!(search_json, m)?)?;
+    m.add_function(wrap_pyfunction!(score_json, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_json, m)?)?;
+    Ok(())
+}
