@@ -26,7 +26,7 @@ pub(super) fn cmd_extract(
 ) -> Result<()> {
     let models = model::load_all(models)?;
     let rec = load_recording(recording)?;
-    let in_rec = |e: Error| Error::usage(format!("{}: {e}", recording.display()));
+    let in_rec = |e: Error| e.context(recording.display().to_string());
     let extractor = Extractor::new(&models, backend, pool.config()?)?;
     let detections = extractor.run(&rec, method).map_err(in_rec)?;
     if json {

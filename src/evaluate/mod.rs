@@ -58,7 +58,8 @@ pub fn split(n: usize, seed: u64, task: &str) -> Result<(Vec<usize>, Vec<usize>)
 }
 
 /// Which methods an evaluation runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
     /// The paper's protocol exactly (K best PSM windows, PHMM rescoring), with its baselines.
@@ -248,7 +249,7 @@ pub fn evaluate_task(
     for &r in &test {
         let rec = &task.recordings[r].rec;
         let det = detect(&ex, rec, &run)
-            .map_err(|e| Error::usage(format!("{}: {e}", task.recordings[r].path.display())))?;
+            .map_err(|e| e.context(task.recordings[r].path.display().to_string()))?;
         for (meth, det) in det.iter().enumerate() {
             let mut acc = 0.0;
             for (m, model) in ex.models().iter().enumerate() {

@@ -15,6 +15,7 @@ use crate::extract::modes::{self, threshold};
 use crate::extract::paper::{extract, pick, ExtractOptions, Ranking, Scored};
 use crate::extract::pool::{Features, PoolConfig};
 use crate::model::ActionModel;
+use crate::params::ParamGuard;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::ops::Range;
@@ -144,6 +145,7 @@ impl<'a> Extractor<'a> {
         backend: &'a dyn Backend,
         pool: PoolConfig,
     ) -> Result<Extractor<'a>> {
+        pool.check_ref()?;
         let mut refs: Vec<&ActionModel> = models.into_iter().collect();
         if refs.is_empty() {
             return Err(Error::usage("no models to extract with"));
