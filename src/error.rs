@@ -73,7 +73,7 @@ impl fmt::Display for Error {
                 field,
                 msg,
             } => {
-                write!(f, "{}", file.display())?;
+                write!(f, "{}", shown_path(file))?;
                 if let Some(l) = line {
                     write!(f, ": line {l}")?;
                 }
@@ -83,14 +83,59 @@ impl fmt::Display for Error {
                 write!(f, ": {}", one_line(msg))
             }
             Error::Usage(msg) => write!(f, "{}", one_line(msg)),
-            Error::Io { path, source } => write!(f, "{}: {}", path.display(), source),
+            Error::Io { path, source } => write!(f, "{}: {}", shown_path(path), source),
             Error::Gpu(msg) => write!(f, "gpu: {}", one_line(msg)),
         }
     }
 }
 
+/// Longest message body an error prints: a hostile file must not turn into a 10 MB error line.
+pub const MAX_MESSAGE_CHARS: usize = 400;
+/// Longest quoted excerpt of user data in a message.
+pub const MAX_EXCERPT_CHARS: usize = 40;
+
 fn one_line(s: &str) -> String {
-    s.split_whitespace().collect::<Vec<_>>().join(" ")
+    let joined = s.split_whitespace().collect::<Vec<_>>().join(" ");
+    truncate_chars(&escape_controls(&joined), MAX_MESSAGE_CHARS)
+}
+
+/// A short, quoted, escaped excerpt of untrusted text for an error message: at most
+/// `MAX_EXCERPT_CHARS` characters, control characters escaped, the full length noted when cut.
+pub fn excerpt(s: &str) -> String {
+    let n = s.chars().count();
+    if n <= MAX_EXCERPT_CHARS {
+        return format!("{s:?}");
+    }
+    let head: String = s.chars().take(MAX_EXCERPT_CHARS).collect();
+    format!("{head:?}... ({} bytes)", s.len())
+}
+
+/// A path as printed in an error: control characters (a newline in a file name) escaped, so
+/// the message stays one line.
+pub fn shown_path(p: &Path) -> String {
+    escape_controls(&p.display().to_string())
+}
+
+fn escape_controls(s: &str) -> String {
+    if !s.chars().any(char::is_control) {
+        return s.to_string();
+    }
+    s.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
+fn truncate_chars(s: &str, max: usize) -> String {
+    match s.char_indices().nth(max) {
+        None => s.to_string(),
+        Some((cut, _)) => format!("{}... ({} bytes in all)", &s[..cut], s.len()),
+    }
 }
 
 impl std::error::Error for Error {

@@ -5,7 +5,7 @@
 //! [`data`] (recordings, datasets, synthetic data, importers) -> [`backend`] (where the
 //! numbers are computed: the search contract, CPU oracle, GPU) -> [`train`] (demonstrations
 //! to models) -> [`extract`] (finding actions) -> [`evaluate`], [`analysis`], [`bench`] ->
-//! [`report`] -> [`cli`] (the shell). [`error`], [`rng`], [`metrics`] and [`fsutil`] are used
+//! [`report`] -> [`cli`] (the shell). [`error`], [`rng`], [`metrics`], [`names`] and [`fsutil`] are used
 //! throughout.
 
 // Numeric code indexes several parallel arrays by state or bin; index loops read clearer there.
@@ -13,6 +13,7 @@
 
 pub mod error;
 pub mod fsutil;
+pub mod names;
 pub mod metrics;
 pub mod rng;
 

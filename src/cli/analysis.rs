@@ -8,7 +8,7 @@ use crate::analysis::recognize::{self, Matrix};
 use crate::analysis::tune;
 use crate::data::dataset::{self, Task};
 use crate::error::{Error, Result};
-use crate::fsutil::{write_atomic, write_dir_atomic};
+use crate::fsutil::{write_dir_atomic, write_files_atomic};
 use crate::model::{self};
 use crate::train::{self, TrainConfig};
 use serde_json::{json, Value};
@@ -213,14 +213,16 @@ pub fn cmd_tune(
         "defaults": {"states": tune::DEFAULT_NS, "epsilon": tune::DEFAULT_EPS},
         "tasks": to_value(&tunings),
     });
-    // Everything tuned and trained: only now write, each file atomically.
-    for m in &models {
-        write_atomic(&out.join(m.rel_path()), m.to_json().as_bytes())?;
-    }
-    write_atomic(
-        &out.join("tune.json"),
-        &serde_json::to_vec_pretty(&doc).unwrap_or_default(),
-    )?;
+    // Everything tuned and trained: only now write, all files or none.
+    let mut files: Vec<(PathBuf, Vec<u8>)> = models
+        .iter()
+        .map(|m| (m.rel_path(), m.to_json().into_bytes()))
+        .collect();
+    files.push((
+        PathBuf::from("tune.json"),
+        serde_json::to_vec_pretty(&doc).unwrap_or_default(),
+    ));
+    write_files_atomic(out, &files)?;
     if json_out {
         print_json(&doc);
         return Ok(());

@@ -2,10 +2,21 @@
 //! table or (with `--json`) one JSON document on stdout. Any error is one line on stderr and
 //! exit code 2; output files are written atomically, so a failure leaves none behind.
 
+// Every command prints through `out` (a closed pipe or a full disk is not a panic); these
+// shadow std's macros in this module and the command modules below.
+macro_rules! println {
+    () => { $crate::cli::out::write(format_args!(""), true) };
+    ($($arg:tt)*) => { $crate::cli::out::write(format_args!($($arg)*), true) };
+}
+macro_rules! print {
+    ($($arg:tt)*) => { $crate::cli::out::write(format_args!($($arg)*), false) };
+}
+
 pub mod analysis;
 mod bench;
 mod evaluate;
 mod extract;
+mod out;
 mod search;
 mod train;
 
@@ -336,6 +347,7 @@ pub enum ImportFormat {
 
 /// Entry point of the binary: returns the process exit code.
 pub fn main() -> i32 {
+    out::install_panic_hook();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
@@ -345,7 +357,10 @@ pub fn main() -> i32 {
         }
     };
     match run(cli.command) {
-        Ok(()) => 0,
+        Ok(()) => {
+            out::finish();
+            0
+        }
         Err(e) => {
             eprintln!("error: {e}");
             2

@@ -9,10 +9,14 @@ use crate::rng::DEFAULT_SEED;
 use serde_json::json;
 use std::path::Path;
 
+/// A `--recordings` list names at most `dataset::MAX_RECORDINGS` recordings: a few MB.
+const MAX_LIST_BYTES: u64 = 16 << 20;
+
 /// Parse a `--recordings` list: `<task>/<recording>` per line (a `.csv` suffix is optional);
 /// blank lines and `#` comments are skipped. Returns (task, recording) pairs.
 fn read_recording_list(path: &Path) -> Result<Vec<(String, String, u64)>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let bytes = crate::fsutil::read_capped(path, MAX_LIST_BYTES)?;
+    let text = String::from_utf8(bytes).map_err(|_| Error::input(path, "not valid UTF-8"))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -29,7 +33,10 @@ fn read_recording_list(path: &Path) -> Result<Vec<(String, String, u64)>> {
                     path,
                     Some(i as u64 + 1),
                     None,
-                    format!("expected <task>/<recording>, found {line:?}"),
+                    format!(
+                    "expected <task>/<recording>, found {}",
+                    crate::error::excerpt(line)
+                ),
                 ))
             }
         }
@@ -103,10 +110,12 @@ pub(super) fn cmd_train(
     if models.is_empty() {
         return Err(Error::usage("no recordings selected for training"));
     }
-    // Everything trained: only now write, each file atomically.
-    for m in &models {
-        crate::fsutil::write_atomic(&out.join(m.rel_path()), m.to_json().as_bytes())?;
-    }
+    // Everything trained: only now write, all files or none.
+    let files: Vec<_> = models
+        .iter()
+        .map(|m| (m.rel_path(), m.to_json().into_bytes()))
+        .collect();
+    crate::fsutil::write_files_atomic(out, &files)?;
     if json {
         print_json(
             &json!({"models": models.iter().zip(&calibrations).map(|(m, c)| json!({

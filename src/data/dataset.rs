@@ -32,17 +32,12 @@ impl Task {
     /// Actions in order of first appearance across the task's recordings (name order of
     /// recordings, then time), which is also the order in which they are performed.
     pub fn actions(&self) -> Vec<String> {
+        // `label_names` is already in order of first appearance; one pass, linear in labels.
         let mut names: Vec<String> = Vec::new();
+        let mut seen = std::collections::HashSet::new();
         for r in &self.recordings {
-            let mut firsts: Vec<(usize, &String)> = r
-                .rec
-                .label_names()
-                .iter()
-                .map(|n| (r.rec.runs_of(n)[0].start, n))
-                .collect();
-            firsts.sort();
-            for (_, n) in firsts {
-                if !names.contains(n) {
+            for n in r.rec.label_names() {
+                if seen.insert(n.as_str()) {
                     names.push(n.clone());
                 }
             }
@@ -117,6 +112,10 @@ pub fn load(
         if name.starts_with('.') || only_task.is_some_and(|t| t != name) {
             continue;
         }
+        // The directory name becomes the task name, and so an output directory name.
+        if let Some(problem) = crate::names::problem(&name) {
+            return Err(Error::input(&dir, format!("task directory: {problem}")));
+        }
         let mut recordings = Vec::new();
         for file in sorted_entries(&dir)? {
             if file.extension().and_then(|e| e.to_str()) != Some("csv") || !file.is_file() {
@@ -138,6 +137,9 @@ pub fn load(
                 .unwrap_or_default()
                 .to_string_lossy()
                 .to_string();
+            if let Some(problem) = crate::names::problem(&rname) {
+                return Err(Error::input(&file, format!("recording file name: {problem}")));
+            }
             recordings.push(NamedRecording {
                 name: rname,
                 path: file,

@@ -4,16 +4,21 @@
 //! (0 or 1), `x`, `y`, `z` (hand position, finite), optional `label` (ground-truth action, empty
 //! = none). Other columns are ignored. Every defect is reported with file, line and field.
 
-use crate::error::{Error, Result};
+use crate::error::{excerpt, Error, Result};
+use std::collections::HashMap;
 use std::path::Path;
 
 /// Refuse files larger than this before reading them (a 10-hour 30 Hz recording is ~60 MB).
 pub const MAX_RECORDING_BYTES: u64 = 1 << 30;
 
+/// Largest accepted coordinate magnitude (a kilometre in millimetres). Bounding the input keeps
+/// every PHMM and DTW sum finite: a finite 1e308 would overflow to inf and NaN in scoring.
+pub const MAX_ABS_COORD: f64 = 1e6;
+
 const NO_LABEL: u32 = u32::MAX;
 
 /// One observation: per-sample time, semantic-event flag, hand position and optional label.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Recording {
     pub t: Vec<f64>,
     pub event: Vec<bool>,
@@ -21,6 +26,19 @@ pub struct Recording {
     /// Index into `label_names` per sample, `NO_LABEL` where unlabelled.
     label: Vec<u32>,
     label_names: Vec<String>,
+    /// `label_names` inverted, so interning is linear in the number of samples.
+    label_ids: HashMap<String, u32>,
+}
+
+impl PartialEq for Recording {
+    fn eq(&self, o: &Self) -> bool {
+        // `label_ids` is derived from `label_names`.
+        self.t == o.t
+            && self.event == o.event
+            && self.xyz == o.xyz
+            && self.label == o.label
+            && self.label_names == o.label_names
+    }
 }
 
 /// A maximal run of one label: samples `start..=end`.
@@ -49,6 +67,7 @@ impl Recording {
             xyz,
             label: Vec::with_capacity(labels.len()),
             label_names: Vec::new(),
+            label_ids: HashMap::new(),
         };
         for l in labels {
             let id = rec.intern(*l);
@@ -60,11 +79,13 @@ impl Recording {
     fn intern(&mut self, label: Option<&str>) -> u32 {
         match label {
             None => NO_LABEL,
-            Some(name) => match self.label_names.iter().position(|n| n == name) {
-                Some(i) => i as u32,
+            Some(name) => match self.label_ids.get(name) {
+                Some(&i) => i,
                 None => {
+                    let id = self.label_names.len() as u32;
                     self.label_names.push(name.to_string());
-                    (self.label_names.len() - 1) as u32
+                    self.label_ids.insert(name.to_string(), id);
+                    id
                 }
             },
         }
@@ -97,10 +118,9 @@ impl Recording {
 
     /// Maximal runs of `name`, in time order: the action's occurrences (its training examples).
     pub fn runs_of(&self, name: &str) -> Vec<Run> {
-        let Some(id) = self.label_names.iter().position(|n| n == name) else {
+        let Some(&id) = self.label_ids.get(name) else {
             return Vec::new();
         };
-        let id = id as u32;
         let mut runs = Vec::new();
         let mut k = 0;
         while k < self.label.len() {
@@ -118,11 +138,8 @@ impl Recording {
 
     /// Per-sample truth mask for one action (used by the evaluation).
     pub fn mask_of(&self, name: &str) -> Vec<bool> {
-        let id = self.label_names.iter().position(|n| n == name);
-        self.label
-            .iter()
-            .map(|&l| id.is_some_and(|i| l == i as u32))
-            .collect()
+        let id = self.label_ids.get(name).copied();
+        self.label.iter().map(|&l| id == Some(l)).collect()
     }
 
     /// Time-step regularity: the number of steps that differ from the median step by more than
@@ -158,7 +175,9 @@ impl Recording {
                 ),
             ));
         }
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        // The size above is what the file system reports (0 for a pipe or a device): cap the
+        // bytes actually read as well.
+        let bytes = crate::fsutil::read_capped(path, MAX_RECORDING_BYTES)?;
         Self::parse(&bytes, path)
     }
 
@@ -200,7 +219,7 @@ impl Recording {
                     Some(name),
                     format!(
                         "required column missing (header has: {})",
-                        headers.join(",")
+                        excerpt(&headers.join(","))
                     ),
                 )),
                 _ => Err(Error::at(
@@ -234,14 +253,27 @@ impl Recording {
             let num = |i: usize, name: &str| -> Result<f64> {
                 let s = get(i);
                 let v: f64 = s.parse().map_err(|_| {
-                    Error::at(path, Some(line), Some(name), format!("not a number: {s:?}"))
+                    Error::at(
+                        path,
+                        Some(line),
+                        Some(name),
+                        format!("not a number: {}", excerpt(s)),
+                    )
                 })?;
                 if !v.is_finite() {
                     return Err(Error::at(
                         path,
                         Some(line),
                         Some(name),
-                        format!("not finite: {s:?}"),
+                        format!("not finite: {}", excerpt(s)),
+                    ));
+                }
+                if name != "t" && v.abs() > MAX_ABS_COORD {
+                    return Err(Error::at(
+                        path,
+                        Some(line),
+                        Some(name),
+                        format!("coordinate {v:e} is outside +-{MAX_ABS_COORD:e}"),
                     ));
                 }
                 Ok(v)
@@ -265,12 +297,16 @@ impl Recording {
                         path,
                         Some(line),
                         Some("event"),
-                        format!("expected 0 or 1, found {s:?}"),
+                        format!("expected 0 or 1, found {}", excerpt(s)),
                     ))
                 }
             };
             let p = [num(cx, "x")?, num(cy, "y")?, num(cz, "z")?];
             let label = cl.map(get).filter(|s| !s.is_empty()).map(str::to_string);
+            // A label becomes an action name and so a file name (`<task>/<action>.json`).
+            if let Some(problem) = label.as_deref().and_then(crate::names::problem) {
+                return Err(Error::at(path, Some(line), Some("label"), problem));
+            }
             t.push(tv);
             event.push(ev);
             xyz.push(p);

@@ -144,12 +144,13 @@ pub fn extract(
         .collect())
 }
 
-/// Highest PHMM key; ties go to the earlier PSM candidate.
+/// Highest PHMM key; ties go to the earlier PSM candidate. A NaN key ranks below every
+/// number (it is never picked while any candidate has a number).
 pub fn pick(candidates: &[Scored], ranking: Ranking) -> Option<usize> {
     let mut best: Option<(usize, f64)> = None;
     for (i, c) in candidates.iter().enumerate() {
         let key = ranking.key(c.phmm_score, c.end - c.start + 1);
-        if best.is_none_or(|(_, b)| key > b) {
+        if best.is_none_or(|(_, b)| key > b || (b.is_nan() && !key.is_nan())) {
             best = Some((i, key));
         }
     }

@@ -159,14 +159,15 @@ impl ModelFile {
             return Err(fail(
                 "format",
                 format!(
-                    "unsupported model format {:?}, expected {FORMAT:?}",
-                    self.format
+                    "unsupported model format {}, expected {FORMAT:?}",
+                    crate::error::excerpt(&self.format)
                 ),
             ));
         }
         if self.task.is_empty() || self.action.is_empty() {
             return Err(fail("action", "task and action must be non-empty".into()));
         }
+        super::limits::check_file(&self)?;
         let LengthBounds { min, max } = self.length;
         if min < 2 || max < min {
             return Err(fail(
@@ -198,7 +199,10 @@ impl ModelFile {
         if p.theta != "mean_xyz" {
             return Err(fail(
                 "phmm.theta",
-                format!("unsupported theta {:?}, expected \"mean_xyz\"", p.theta),
+                format!(
+                    "unsupported theta {}, expected \"mean_xyz\"",
+                    crate::error::excerpt(&p.theta)
+                ),
             ));
         }
         if p.initial.len() != p.states {
@@ -231,6 +235,7 @@ impl ModelFile {
             .collect::<std::result::Result<Vec<_>, _>>()
             .map_err(|m| fail("phmm.cov", m))?;
         let phmm = Phmm::new(p.initial, p.transition, w, b, cov).map_err(|m| fail("phmm", m))?;
+        super::limits::check_phmm(&phmm)?;
         let duration = match self.duration {
             Some(d) if d.log_mean.is_finite() && d.log_sd.is_finite() && d.log_sd > 0.0 => d,
             Some(d) => {
@@ -338,10 +343,12 @@ impl ActionModel {
         if meta.len() > MAX_MODEL_BYTES {
             return Err(Error::input(path, "model file is too large"));
         }
-        let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
-            std::io::ErrorKind::InvalidData => Error::input(path, "not valid UTF-8"),
-            _ => Error::io(path, e),
-        })?;
+        if meta.is_dir() {
+            return Err(Error::input(path, "is a directory, expected a model file"));
+        }
+        let bytes = crate::fsutil::read_capped(path, MAX_MODEL_BYTES)?;
+        let text =
+            String::from_utf8(bytes).map_err(|_| Error::input(path, "not valid UTF-8"))?;
         Self::from_json(&text, path)
     }
 

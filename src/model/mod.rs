@@ -7,4 +7,5 @@ pub mod phmm;
 pub mod psm;
 
 mod file;
+pub mod limits;
 pub use file::*;

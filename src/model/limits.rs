@@ -1,0 +1,142 @@
+//! What a model file may hold. A model is untrusted input: shapes and finiteness (checked in
+//! `ModelFile::check`, `Phmm::new`, `Psm::new`) are not enough, because a valid but huge model
+//! (1,000 states with a full transition matrix) makes one `score` take seconds and `extract`
+//! minutes, and finite but extreme parameters (a duration spread of 1e-300, a covariance of
+//! 1e-300) overflow to inf and NaN in scoring. Every bound below is far outside what the
+//! trainer writes, so a trained model always loads.
+
+use super::file::ModelFile;
+use super::phmm::Phmm;
+
+/// Most PHMM states: the trainer's own limit (`--phmm-states` 1..=1000).
+pub const MAX_PHMM_STATES: usize = 1000;
+/// Most transitions visited per sample, `states * (band + 1)`: the cost of the largest model
+/// the trainer writes (1,000 states, band 1). The forward pass costs this per sample.
+pub const MAX_PHMM_WORK: usize = 2 * MAX_PHMM_STATES;
+/// Longest action, in samples (55 minutes at 30 Hz); search costs grow with it.
+pub const MAX_ACTION_LEN: usize = 100_000;
+/// Largest |W| entry (state mean per unit of theta) and |b| entry (a position).
+pub const MAX_ABS_W: f64 = 1e6;
+pub const MAX_ABS_B: f64 = 1e7;
+/// Range of covariance eigenvalues (squared position units): with coordinates bounded by
+/// `recording::MAX_ABS_COORD` every Mahalanobis term stays finite.
+pub const MIN_COV_EIGEN: f64 = 1e-12;
+pub const MAX_COV_EIGEN: f64 = 1e14;
+/// Duration prior: log-normal spread and centre (ln samples).
+pub const MIN_LOG_SD: f64 = 1e-3;
+pub const MAX_LOG_SD: f64 = 10.0;
+pub const MAX_ABS_LOG_MEAN: f64 = 50.0;
+/// Largest |calibration weight, threshold or decode value|.
+pub const MAX_ABS_CALIBRATION: f64 = 1e12;
+
+type Fail = (String, String);
+
+fn fail(field: &str, msg: String) -> Fail {
+    (field.to_string(), msg)
+}
+
+/// Checks that need no model built: names, sizes and ranges. Run before anything is built
+/// from the file, so an oversized model costs nothing.
+pub fn check_file(f: &ModelFile) -> Result<(), Fail> {
+    for (field, name) in [("task", &f.task), ("action", &f.action)] {
+        if let Some(p) = crate::names::problem(name) {
+            return Err(fail(field, p));
+        }
+    }
+    if f.length.max > MAX_ACTION_LEN {
+        return Err(fail(
+            "length",
+            format!(
+                "max {} is above the {MAX_ACTION_LEN} samples an action may last",
+                f.length.max
+            ),
+        ));
+    }
+    let p = &f.phmm;
+    let s = p.states.max(p.initial.len()).max(p.transition.len());
+    if s > MAX_PHMM_STATES {
+        return Err(fail(
+            "phmm.states",
+            format!("{s} states, above the {MAX_PHMM_STATES} a model may hold"),
+        ));
+    }
+    for (i, w) in p.w.iter().enumerate() {
+        if w.iter().flatten().any(|v| v.abs() > MAX_ABS_W) {
+            return Err(fail(
+                "phmm.w",
+                format!("w[{i}] has an entry beyond +-{MAX_ABS_W:e}"),
+            ));
+        }
+    }
+    for (i, b) in p.b.iter().enumerate() {
+        if b.iter().any(|v| v.abs() > MAX_ABS_B) {
+            return Err(fail(
+                "phmm.b",
+                format!("b[{i}] has an entry beyond +-{MAX_ABS_B:e}"),
+            ));
+        }
+    }
+    if let Some(d) = &f.duration {
+        if !(MIN_LOG_SD..=MAX_LOG_SD).contains(&d.log_sd)
+            || !(d.log_mean.abs() <= MAX_ABS_LOG_MEAN)
+        {
+            return Err(fail(
+                "duration",
+                format!(
+                    "need log_sd in [{MIN_LOG_SD}, {MAX_LOG_SD}] and |log_mean| <= {MAX_ABS_LOG_MEAN}, found log_sd {:e}, log_mean {:e}",
+                    d.log_sd, d.log_mean
+                ),
+            ));
+        }
+    }
+    if let Some(c) = &f.calibration {
+        let w = c.weights;
+        let all = [
+            w.phmm_mean,
+            w.phmm_raw,
+            w.psm,
+            w.duration,
+            c.threshold,
+            c.decode_value[0],
+            c.decode_value[1],
+            c.restart_cost,
+        ];
+        if !all.iter().all(|v| v.abs() <= MAX_ABS_CALIBRATION) {
+            return Err(fail(
+                "calibration",
+                format!(
+                    "weights, threshold and decode values must be finite and within +-{MAX_ABS_CALIBRATION:e}"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Checks of the built PHMM: its cost per sample and its covariances' eigenvalues.
+pub fn check_phmm(p: &Phmm) -> Result<(), Fail> {
+    let work = p.states() * (p.band() + 1);
+    if work > MAX_PHMM_WORK {
+        return Err(fail(
+            "phmm.transition",
+            format!(
+                "{} states with a transition band of {} cost {work} steps per sample, above the {MAX_PHMM_WORK} allowed",
+                p.states(),
+                p.band()
+            ),
+        ));
+    }
+    for (i, c) in p.cov().iter().enumerate() {
+        let m = nalgebra::Matrix3::from_fn(|r, k| c[r][k]);
+        let ev = m.symmetric_eigenvalues();
+        if ev.iter().any(|&e| !(MIN_COV_EIGEN..=MAX_COV_EIGEN).contains(&e)) {
+            return Err(fail(
+                "phmm.cov",
+                format!(
+                    "cov[{i}] has an eigenvalue outside [{MIN_COV_EIGEN:e}, {MAX_COV_EIGEN:e}]"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
