@@ -51,65 +51,126 @@ fn radius(lx: usize, lr: usize, band: f64) -> usize {
         .max(1)
 }
 
+/// Most cells of one banded alignment (one byte each: 256 MiB). Longer examples are refused
+/// by [`check_lengths`] before any alignment starts.
+pub const MAX_DTW_CELLS: usize = 1 << 28;
+
+/// Cells of the banded table for lengths `lx`, `lr` (exact: the sum of the band's widths).
+pub fn cells(lx: usize, lr: usize, band: f64) -> usize {
+    let rad = radius(lx, lr, band);
+    (0..lx)
+        .map(|i| {
+            let c = centre(i, lx, lr);
+            (c + rad).min(lr - 1) - c.saturating_sub(rad) + 1
+        })
+        .fold(0usize, usize::saturating_add)
+}
+
+/// Refuse example lengths whose pairwise alignment would need more than `MAX_DTW_CELLS`
+/// cells. Every pair of examples of a class is aligned; the two longest are the largest pair
+/// (a short example against a long one needs about twice the long length).
+pub fn check_lengths(lengths: &[usize], band: f64) -> crate::Result<()> {
+    let Some(&longest) = lengths.iter().max() else {
+        return Ok(());
+    };
+    let n = cells(longest, longest, band);
+    if n > MAX_DTW_CELLS {
+        return Err(crate::Error::usage(format!(
+            "DTW phase: examples of {longest} samples need {n} alignment cells with band {band}, above the {MAX_DTW_CELLS} allowed (use a smaller --band or shorter examples)"
+        )));
+    }
+    Ok(())
+}
+
+fn centre(i: usize, lx: usize, lr: usize) -> usize {
+    if lx > 1 {
+        (i as f64 * (lr - 1) as f64 / (lx - 1) as f64).round() as usize
+    } else {
+        0
+    }
+}
+
+/// Predecessor of a cell in the optimal path.
+const DIAG: u8 = 0;
+const UP: u8 = 1;
+const LEFT: u8 = 2;
+
 /// DTW of `x` onto the reference `r` (both non-empty) within the band. Ties in backtracking
 /// prefer the diagonal, then a step in x, so results are deterministic.
+///
+/// Memory is the band only: two rows of costs and one predecessor byte per band cell (a full
+/// `lx * lr` table of 40,000-sample examples would be 12.8 GB).
 pub fn align(x: &[[f64; 3]], r: &[[f64; 3]], band: f64) -> Alignment {
     let (lx, lr) = (x.len(), r.len());
     assert!(lx > 0 && lr > 0, "DTW needs non-empty sequences");
     let rad = radius(lx, lr, band);
-    let centre = |i: usize| {
-        if lx > 1 {
-            (i as f64 * (lr - 1) as f64 / (lx - 1) as f64).round() as usize
-        } else {
-            0
-        }
-    };
     let inf = f64::INFINITY;
-    let mut d = vec![inf; lx * lr];
+    let span = |i: usize| {
+        let c = centre(i, lx, lr);
+        (c.saturating_sub(rad), (c + rad).min(lr - 1))
+    };
+    // Row i covers columns lo[i]..=hi[i]; its predecessors start at offset[i] in `from`.
+    let mut lo = Vec::with_capacity(lx);
+    let mut offset = Vec::with_capacity(lx + 1);
+    offset.push(0usize);
     for i in 0..lx {
-        let c = centre(i);
-        let lo = c.saturating_sub(rad);
-        let hi = (c + rad).min(lr - 1);
-        for j in lo..=hi {
-            let cost = dist(&x[i], &r[j]);
-            let prev = if i == 0 && j == 0 {
-                0.0
-            } else {
-                let diag = if i > 0 && j > 0 {
-                    d[(i - 1) * lr + j - 1]
-                } else {
-                    inf
-                };
-                let up = if i > 0 { d[(i - 1) * lr + j] } else { inf };
-                let left = if j > 0 { d[i * lr + j - 1] } else { inf };
-                diag.min(up).min(left)
-            };
-            d[i * lr + j] = prev + cost;
-        }
+        let (a, b) = span(i);
+        lo.push(a);
+        offset.push(offset[i] + (b - a + 1));
     }
+    let mut from = vec![DIAG; offset[lx]];
+    let (mut prev, mut cur): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+    let mut prev_lo = 0;
+    for i in 0..lx {
+        let (a, b) = span(i);
+        cur.clear();
+        cur.resize(b - a + 1, inf);
+        let at_prev = |prev: &Vec<f64>, j: usize| -> f64 {
+            if i == 0 || j < prev_lo || j - prev_lo >= prev.len() {
+                inf
+            } else {
+                prev[j - prev_lo]
+            }
+        };
+        for j in a..=b {
+            let cost = dist(&x[i], &r[j]);
+            let (best, dir) = if i == 0 && j == 0 {
+                (0.0, DIAG)
+            } else {
+                let diag = if j > 0 { at_prev(&prev, j - 1) } else { inf };
+                let up = at_prev(&prev, j);
+                let left = if j > a { cur[j - 1 - a] } else { inf };
+                // The same choice as backtracking over a full table would make.
+                if diag <= up && diag <= left {
+                    (diag, DIAG)
+                } else if up <= left {
+                    (up, UP)
+                } else {
+                    (left, LEFT)
+                }
+            };
+            cur[j - a] = best + cost;
+            from[offset[i] + j - a] = dir;
+        }
+        std::mem::swap(&mut prev, &mut cur);
+        prev_lo = a;
+    }
+    let cost = prev[lr - 1 - prev_lo];
     // Backtrack from the end.
     let (mut i, mut j) = (lx - 1, lr - 1);
     let mut path = vec![(i, j)];
     while i > 0 || j > 0 {
-        let diag = if i > 0 && j > 0 {
-            d[(i - 1) * lr + j - 1]
-        } else {
-            inf
-        };
-        let up = if i > 0 { d[(i - 1) * lr + j] } else { inf };
-        let left = if j > 0 { d[i * lr + j - 1] } else { inf };
-        if diag <= up && diag <= left {
-            i -= 1;
-            j -= 1;
-        } else if up <= left {
-            i -= 1;
-        } else {
-            j -= 1;
+        match from[offset[i] + j - lo[i]] {
+            DIAG => {
+                i -= 1;
+                j -= 1;
+            }
+            UP => i -= 1,
+            _ => j -= 1,
         }
         path.push((i, j));
     }
     path.reverse();
-    let cost = d[lx * lr - 1];
     Alignment {
         cost,
         normalised_cost: cost / path.len() as f64,
@@ -180,6 +241,7 @@ pub fn warped_psm(
         .iter()
         .map(|e| centred(&rec(e).xyz[e.run.start..=e.run.end]))
         .collect();
+    check_lengths(&cen.iter().map(Vec::len).collect::<Vec<_>>(), band)?;
     let n = cen.len();
     let rows: Vec<Vec<f64>> = (0..n)
         .into_par_iter()
@@ -220,6 +282,78 @@ pub fn warped_psm(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The full-table DTW that `align` replaced: the oracle for the banded one.
+    fn align_full(x: &[[f64; 3]], r: &[[f64; 3]], band: f64) -> Alignment {
+        let (lx, lr) = (x.len(), r.len());
+        let rad = radius(lx, lr, band);
+        let inf = f64::INFINITY;
+        let mut d = vec![inf; lx * lr];
+        for i in 0..lx {
+            let c = centre(i, lx, lr);
+            for j in c.saturating_sub(rad)..=(c + rad).min(lr - 1) {
+                let prev = if i == 0 && j == 0 {
+                    0.0
+                } else {
+                    let diag = if i > 0 && j > 0 { d[(i - 1) * lr + j - 1] } else { inf };
+                    let up = if i > 0 { d[(i - 1) * lr + j] } else { inf };
+                    let left = if j > 0 { d[i * lr + j - 1] } else { inf };
+                    diag.min(up).min(left)
+                };
+                d[i * lr + j] = prev + dist(&x[i], &r[j]);
+            }
+        }
+        let (mut i, mut j) = (lx - 1, lr - 1);
+        let mut path = vec![(i, j)];
+        while i > 0 || j > 0 {
+            let diag = if i > 0 && j > 0 { d[(i - 1) * lr + j - 1] } else { inf };
+            let up = if i > 0 { d[(i - 1) * lr + j] } else { inf };
+            let left = if j > 0 { d[i * lr + j - 1] } else { inf };
+            if diag <= up && diag <= left {
+                i -= 1;
+                j -= 1;
+            } else if up <= left {
+                i -= 1;
+            } else {
+                j -= 1;
+            }
+            path.push((i, j));
+        }
+        path.reverse();
+        let cost = d[lx * lr - 1];
+        Alignment {
+            cost,
+            normalised_cost: cost / path.len() as f64,
+            path,
+        }
+    }
+
+    #[test]
+    fn banded_alignment_equals_the_full_table() {
+        let mut rng = crate::rng::Rng::new(14);
+        for case in 0..200 {
+            let lx = 1 + case % 37;
+            let lr = 1 + (case * 7) % 41;
+            let band = [0.01, 0.1, 0.3, 1.0][case % 4];
+            let mut seq = |n: usize| -> Vec<[f64; 3]> {
+                (0..n)
+                    .map(|_| [rng.uniform(), rng.uniform(), (rng.uniform() * 4.0).round()])
+                    .collect()
+            };
+            let (x, r) = (seq(lx), seq(lr));
+            assert_eq!(align(&x, &r, band), align_full(&x, &r, band), "case {case}");
+            let used: usize = cells(lx, lr, band);
+            assert!(used <= lx * lr);
+        }
+    }
+
+    #[test]
+    fn long_examples_are_refused_before_aligning() {
+        assert!(check_lengths(&[300, 400], 0.1).is_ok());
+        let e = check_lengths(&[40_000, 100], 0.1).unwrap_err().to_string();
+        assert!(e.contains("40000 samples") && e.contains("--band"), "{e}");
+        assert!(check_lengths(&[], 0.1).is_ok());
+    }
 
     fn line(v: &[f64]) -> Vec<[f64; 3]> {
         v.iter().map(|&x| [x, 0.0, 0.0]).collect()

@@ -92,6 +92,10 @@ pub fn run_recognition(
     });
     let mut dtw = None;
     if a.phase == PhaseMode::Dtw {
+        let lengths: Vec<usize> = (0..corpus.examples.len())
+            .map(|e| corpus.xyz(e).len())
+            .collect();
+        crate::analysis::dtw::check_lengths(&lengths, a.band)?;
         let m = recognize::psm_matrix(
             &corpus,
             a.states,

@@ -17,6 +17,7 @@ mod bench;
 mod evaluate;
 mod extract;
 mod out;
+mod ranges;
 mod search;
 mod train;
 
@@ -55,23 +56,41 @@ pub struct Cli {
 #[derive(clap::Args, Debug, Clone)]
 pub struct TrainArgs {
     /// PSM bins N_s.
-    #[arg(long = "states", default_value_t = 10)]
+    #[arg(long = "states", default_value_t = 10, value_parser = ranges::count::<1, { crate::model::phase::MAX_BINS }>)]
     pub states: usize,
     /// PSM probability clamp epsilon.
     #[arg(long, default_value_t = 0.01)]
     pub epsilon: f64,
     /// PHMM states (reduced automatically for short examples).
-    #[arg(long = "phmm-states", default_value_t = 50)]
+    #[arg(long = "phmm-states", default_value_t = 50, value_parser = PHMM_STATES)]
     pub phmm_states: usize,
     #[command(flatten)]
     pub pool: PoolArgs,
+}
+
+/// `--phmm-states`: what a model may hold (`model::limits`).
+const PHMM_STATES: fn(&str) -> std::result::Result<usize, String> =
+    ranges::count::<1, { crate::model::limits::MAX_PHMM_STATES }>;
+
+/// The model parameters of `recognize`, which trains no pools (so takes no pool flags).
+#[derive(clap::Args, Debug, Clone)]
+pub struct ModelArgs {
+    /// PSM bins N_s.
+    #[arg(long = "states", default_value_t = 10, value_parser = ranges::count::<1, { crate::model::phase::MAX_BINS }>)]
+    pub states: usize,
+    /// PSM probability clamp epsilon.
+    #[arg(long, default_value_t = 0.01)]
+    pub epsilon: f64,
+    /// PHMM states (reduced automatically for short examples).
+    #[arg(long = "phmm-states", default_value_t = 50, value_parser = PHMM_STATES)]
+    pub phmm_states: usize,
 }
 
 /// Candidate pools of the combined extraction (also used by calibration during training).
 #[derive(clap::Args, Debug, Clone)]
 pub struct PoolArgs {
     /// PSM windows kept after non-maximum suppression.
-    #[arg(long = "pool-size", default_value_t = crate::extract::pool::PoolConfig::default().psm_pool)]
+    #[arg(long = "pool-size", default_value_t = crate::extract::pool::PoolConfig::default().psm_pool, value_parser = ranges::count::<1, { ranges::MAX_POOL }>)]
     pub pool_size: usize,
     /// NMS overlap limit (IoU) between kept PSM windows.
     #[arg(long = "nms-iou", default_value_t = crate::extract::pool::PoolConfig::default().nms_iou)]
@@ -79,7 +98,7 @@ pub struct PoolArgs {
     /// Windows kept per block of 1,024 starts and model: this many best by the combined score,
     /// plus this many best mutually distinct ones. Bounds the memory of long observations;
     /// `--all` and task decoding choose from what is kept.
-    #[arg(long = "pool-keep", default_value_t = crate::extract::pool::KEEP_PER_BLOCK)]
+    #[arg(long = "pool-keep", default_value_t = crate::extract::pool::KEEP_PER_BLOCK, value_parser = ranges::count::<1, { ranges::MAX_POOL }>)]
     pub pool_keep: usize,
 }
 
@@ -171,7 +190,7 @@ pub enum Command {
         #[arg(long)]
         model: PathBuf,
         recording: PathBuf,
-        #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
+        #[arg(long = "top", default_value_t = DEFAULT_TOP_K, value_parser = ranges::count::<1, { ranges::MAX_TOP_K }>)]
         top: usize,
         #[arg(long = "min-len")]
         min_len: Option<usize>,
@@ -189,7 +208,7 @@ pub enum Command {
         #[arg(long)]
         models: PathBuf,
         recording: PathBuf,
-        #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
+        #[arg(long = "top", default_value_t = DEFAULT_TOP_K, value_parser = ranges::count::<1, { ranges::MAX_TOP_K }>)]
         top: usize,
         /// PHMM ranking of `--mode paper`: raw log-likelihood (the paper) or mean per sample.
         #[arg(long, value_enum, default_value_t = crate::extract::DEFAULT_RANKING)]
@@ -219,7 +238,7 @@ pub enum Command {
         dataset: PathBuf,
         #[arg(long, default_value_t = DEFAULT_SEED)]
         seed: u64,
-        #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
+        #[arg(long = "top", default_value_t = DEFAULT_TOP_K, value_parser = ranges::count::<1, { ranges::MAX_TOP_K }>)]
         top: usize,
         /// Ranking of the paper protocol's headline (both are always reported).
         #[arg(long, value_enum, default_value_t = crate::extract::DEFAULT_RANKING)]
@@ -240,14 +259,15 @@ pub enum Command {
     Bench {
         #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
         backend: BackendKind,
-        #[arg(long, value_enum, default_value_t = crate::bench::BenchSize::Small)]
+        #[arg(long, value_enum, default_value_t = crate::bench::BenchSize::Small, conflicts_with = "extraction")]
         size: crate::bench::BenchSize,
         /// Instead of the kernels: the whole extraction of one long observation (15 models),
         /// stage by stage, on the CPU and the chosen backend.
         #[arg(long)]
         extraction: bool,
         /// Samples of the observation of `--extraction` (default 30 minutes at 30 Hz).
-        #[arg(long, default_value_t = crate::bench::extraction::DEFAULT_SAMPLES)]
+        #[arg(long, default_value_t = crate::bench::extraction::DEFAULT_SAMPLES, requires = "extraction",
+              value_parser = ranges::count::<{ ranges::MIN_BENCH_SAMPLES }, { ranges::MAX_BENCH_SAMPLES }>)]
         samples: usize,
         #[arg(long)]
         json: bool,
@@ -267,7 +287,7 @@ pub enum Command {
         #[arg(long = "task")]
         tasks: Vec<String>,
         #[command(flatten)]
-        params: TrainArgs,
+        params: ModelArgs,
         /// Sakoe-Chiba band half-width, a fraction of the reference length.
         #[arg(long, default_value_t = crate::analysis::dtw::DEFAULT_BAND)]
         band: f64,
@@ -287,12 +307,12 @@ pub enum Command {
         out: PathBuf,
         #[arg(long, default_value_t = DEFAULT_SEED)]
         seed: u64,
-        #[arg(long, default_value_t = crate::analysis::tune::DEFAULT_FOLDS)]
+        #[arg(long, default_value_t = crate::analysis::tune::DEFAULT_FOLDS, value_parser = ranges::count::<2, { ranges::MAX_FOLDS }>)]
         folds: usize,
         /// Only these tasks (repeatable; default all).
         #[arg(long = "task")]
         tasks: Vec<String>,
-        #[arg(long = "phmm-states", default_value_t = 50)]
+        #[arg(long = "phmm-states", default_value_t = 50, value_parser = PHMM_STATES)]
         phmm_states: usize,
         #[arg(long)]
         json: bool,
@@ -330,7 +350,7 @@ pub enum Command {
         out: PathBuf,
         #[arg(long, default_value_t = DEFAULT_SEED)]
         seed: u64,
-        #[arg(long = "phmm-states", default_value_t = 50)]
+        #[arg(long = "phmm-states", default_value_t = 50, value_parser = PHMM_STATES)]
         phmm_states: usize,
         /// Replace OUT if it exists.
         #[arg(long)]
