@@ -164,3 +164,45 @@ pub fn read_capped(path: &Path, cap: u64) -> Result<Vec<u8>> {
     }
     Ok(bytes)
 }
+
+/// `read_capped` for line-oriented text: also refuses, as soon as it is read, a line longer
+/// than `max_line` bytes (naming its line number), so a stream of NUL bytes or a 10 MB field
+/// costs at most `max_line` bytes of reading per line, not the whole cap.
+pub fn read_capped_lines(path: &Path, cap: u64, max_line: usize) -> Result<Vec<u8>> {
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut r = file.take(cap.saturating_add(1));
+    let mut bytes = Vec::new();
+    let mut chunk = vec![0u8; 1 << 16];
+    let (mut line, mut line_start) = (1u64, 0usize);
+    loop {
+        let n = match r.read(&mut chunk) {
+            Ok(0) => break,
+            Ok(n) => n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(Error::io(path, e)),
+        };
+        let base = bytes.len();
+        bytes.extend_from_slice(&chunk[..n]);
+        for (i, &b) in chunk[..n].iter().enumerate() {
+            if b == b'\n' {
+                line += 1;
+                line_start = base + i + 1;
+            }
+        }
+        if bytes.len() - line_start > max_line {
+            return Err(Error::at(
+                path,
+                Some(line),
+                None,
+                format!("line longer than {max_line} bytes: not a line of this format"),
+            ));
+        }
+        if bytes.len() as u64 > cap {
+            return Err(Error::input(
+                path,
+                format!("more than {cap} bytes, above the limit for this kind of file"),
+            ));
+        }
+    }
+    Ok(bytes)
+}

@@ -11,6 +11,10 @@ use std::path::Path;
 /// Refuse files larger than this before reading them (a 10-hour 30 Hz recording is ~60 MB).
 pub const MAX_RECORDING_BYTES: u64 = 1 << 30;
 
+/// Longest line of a recording (a row is six short fields): a stream without line breaks,
+/// such as /dev/zero, is refused after this many bytes instead of after the file limit.
+pub const MAX_LINE_BYTES: usize = 64 << 10;
+
 /// Largest accepted coordinate magnitude (a kilometre in millimetres). Bounding the input keeps
 /// every PHMM and DTW sum finite: a finite 1e308 would overflow to inf and NaN in scoring.
 pub const MAX_ABS_COORD: f64 = 1e6;
@@ -177,7 +181,7 @@ impl Recording {
         }
         // The size above is what the file system reports (0 for a pipe or a device): cap the
         // bytes actually read as well.
-        let bytes = crate::fsutil::read_capped(path, MAX_RECORDING_BYTES)?;
+        let bytes = crate::fsutil::read_capped_lines(path, MAX_RECORDING_BYTES, MAX_LINE_BYTES)?;
         Self::parse(&bytes, path)
     }
 
