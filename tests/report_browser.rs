@@ -37,7 +37,10 @@ fn report_opens_in_a_headless_browser() {
             !required,
             "ACTIONSPOT_REQUIRE_BROWSER=1 but no chromium found"
         );
-        eprintln!("skipping report_opens_in_a_headless_browser: chromium is not installed (apt-get install -y chromium)");
+        common::skip(
+            "report_opens_in_a_headless_browser",
+            "chromium is not installed (apt-get install -y chromium, or set ACTIONSPOT_REQUIRE_BROWSER=1 to fail)",
+        );
         return;
     };
     let dir = tempfile::tempdir().unwrap();

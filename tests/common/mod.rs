@@ -82,3 +82,10 @@ pub fn small_dataset(
     }
     small
 }
+
+/// Say that a test skips itself, visibly: libtest captures `eprintln!` of passing tests (the
+/// message would show only with `--nocapture`), but not writes to the process's stderr.
+pub fn skip(test: &str, why: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "SKIPPED {test}: {why}");
+}
