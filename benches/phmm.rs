@@ -1,7 +1,10 @@
 //! Batched PHMM forward throughput (state-sample updates per second), CPU and GPU on the same
-//! inputs: 30, 1,000 and 100,000 windows of 100-300 samples, 50 states. The GPU runs when a
-//! hardware adapter exists, or on the software adapter with ACTIONSPOT_BENCH_SOFTWARE=1.
+//! inputs: 30, 1,000 and 100,000 windows of 100-300 samples, 50 states. `cpu-oracle` is the
+//! f64 log-space forward (`Phmm::forward_to`) the fast CPU path replaced, measured beside it.
+//! The GPU runs when a hardware adapter exists, or on the software adapter with
+//! ACTIONSPOT_BENCH_SOFTWARE=1.
 
+use actionspot::backend::cpu::phmm_forward::phmm_forward_oracle;
 use actionspot::backend::{cpu::Cpu, Backend};
 use actionspot::testkit;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
@@ -24,6 +27,9 @@ fn forward(c: &mut Criterion) {
             .map(|w| (w.len * model.states()) as u64)
             .sum();
         g.throughput(Throughput::Elements(updates));
+        g.bench_with_input(BenchmarkId::new("cpu-oracle", n), &windows, |bch, w| {
+            bch.iter(|| phmm_forward_oracle(&xyz, &[&model], w).unwrap())
+        });
         for b in &backends {
             g.bench_with_input(BenchmarkId::new(b.name(), n), &windows, |bch, w| {
                 bch.iter(|| b.phmm_forward(&xyz, &[&model], w).unwrap())

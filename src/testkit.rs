@@ -73,6 +73,65 @@ pub fn phmm(states: usize, seed: u64) -> Phmm {
     Phmm::new(initial, transition, w, b, cov).expect("valid by construction")
 }
 
+/// A random left-to-right PHMM for parity tests: any band up to `band`, random initial and
+/// transition probabilities (some exactly zero), random W, and covariances from 1 mm to 10 cm
+/// with random correlations.
+pub fn random_phmm(states: usize, band: usize, seed: u64) -> Phmm {
+    let mut rng = Rng::new(seed);
+    let row = |rng: &mut Rng, from: usize, to: usize| {
+        let mut p: Vec<f64> = (from..to)
+            .map(|_| {
+                if rng.bernoulli(0.2) {
+                    0.0
+                } else {
+                    rng.range(0.01, 1.0)
+                }
+            })
+            .collect();
+        if p.iter().all(|&v| v == 0.0) {
+            p[0] = 1.0;
+        }
+        let sum: f64 = p.iter().sum();
+        p.iter_mut().for_each(|v| *v /= sum);
+        p
+    };
+    let first = (states.min(3)).max(1);
+    let mut initial = vec![0.0; states];
+    initial[..first].copy_from_slice(&row(&mut rng, 0, first));
+    let transition = (0..states)
+        .map(|i| {
+            let to = (i + band + 1).min(states);
+            let mut r = vec![0.0; states];
+            r[i..to].copy_from_slice(&row(&mut rng, i, to));
+            r
+        })
+        .collect();
+    let mut w = Vec::new();
+    let mut b = Vec::new();
+    let mut cov = Vec::new();
+    for _ in 0..states {
+        w.push([0, 1, 2].map(|_| [0, 1, 2].map(|_| rng.range(-1.5, 1.5))));
+        b.push([0, 1, 2].map(|_| rng.range(-0.3, 0.3)));
+        // Sigma = A A^T + ridge, A with entries of a random scale: positive definite.
+        let sd = 10f64.powf(rng.range(-3.0, -1.0));
+        let a = [0, 1, 2].map(|_| [0, 1, 2].map(|_| rng.gauss(0.0, sd)));
+        let mut c = [[0.0; 3]; 3];
+        for r in 0..3 {
+            for k in 0..3 {
+                c[r][k] = (0..3).map(|m| a[r][m] * a[k][m]).sum::<f64>();
+            }
+            c[r][r] += sd * sd * 0.1;
+        }
+        for r in 0..3 {
+            for k in 0..r {
+                c[r][k] = c[k][r];
+            }
+        }
+        cov.push(c);
+    }
+    Phmm::new(initial, transition, w, b, cov).expect("valid by construction")
+}
+
 /// A smooth random trajectory around (0, 0, 0.8) m with 2 mm noise.
 pub fn trajectory(t: usize, seed: u64) -> Vec<[f64; 3]> {
     let mut rng = Rng::new(seed);

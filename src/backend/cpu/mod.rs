@@ -1,5 +1,6 @@
-//! The CPU backend (rayon): exact f64, the oracle.
+//! The CPU backend (rayon), f64: the fast forward path, and the log-space oracle beside it.
 
+pub mod phmm_fast;
 pub mod phmm_forward;
 pub mod psm_search;
 

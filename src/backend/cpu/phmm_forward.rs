@@ -1,12 +1,32 @@
 //! CPU twin of `shaders/phmm_forward.wgsl`: log-likelihoods of many windows, in parallel over
-//! windows, each by `Phmm::forward` (f64, log space, banded).
+//! windows. The backend runs the fast path (`phmm_fast`: linear-domain scaled forward, emission
+//! split, vectorised); `phmm_forward_oracle` runs `Phmm::forward_to` (f64, log space, banded),
+//! the reference every fast path is tested against.
 
+use super::phmm_fast::{self, Prepared, Scratch};
 use crate::backend::Window;
 use crate::error::{Error, Result};
 use crate::phmm::Phmm;
 use rayon::prelude::*;
 
 pub fn phmm_forward(xyz: &[[f64; 3]], models: &[&Phmm], windows: &[Window]) -> Result<Vec<f64>> {
+    check_windows(xyz.len(), models.len(), windows)?;
+    let prepared: Vec<Prepared> = models.iter().map(|m| Prepared::new(m)).collect();
+    Ok(windows
+        .par_iter()
+        .with_min_len(4)
+        .map_init(Scratch::default, |sc, w| {
+            phmm_fast::score(&prepared, xyz, w, sc)
+        })
+        .collect())
+}
+
+/// The oracle: every window by `Phmm::forward_to`.
+pub fn phmm_forward_oracle(
+    xyz: &[[f64; 3]],
+    models: &[&Phmm],
+    windows: &[Window],
+) -> Result<Vec<f64>> {
     check_windows(xyz.len(), models.len(), windows)?;
     Ok(windows
         .par_iter()

@@ -1,0 +1,390 @@
+//! The fast CPU forward pass: the same quantity as `Phmm::forward_to` (the f64 log-space
+//! oracle), in log space too (every state keeps its own magnitude, so observations far from the
+//! means lose nothing), but restructured so the per-state work vectorises:
+//!
+//! * **Emission split.** With `L` the inverse Cholesky factor of state j and Eq. (17)'s mean,
+//!   `L (x - W theta - b) = L x - c_j(theta)` where `c_j = L W theta + L b` is computed once per
+//!   window; per sample and state only `L x - c` and its squared norm remain.
+//! * **Branch-free log-sum-exp** over the band with polynomial `exp` and `ln` (no libm calls):
+//!   for band 1 (what training produces) `max + ln(1 + exp(min - max))`, one `exp` and one `ln`
+//!   per state and sample; double-buffered alpha, so the loop over states has no dependence.
+//!
+//! A linear-domain scaled forward (one `exp` per update) was measured and rejected: it must
+//! flush states below ~1e-300 of the live mass, and on windows moderately far from the means
+//! such a state can later dominate (tests/phmm_fast.rs found log-likelihoods off by 20%).
+//!
+//! The kernel is written once (`forward_impl`) and instantiated twice: portable (the safe
+//! fallback, any target) and with AVX2+FMA enabled when the CPU has them (runtime check), where
+//! LLVM vectorises the loop over states four wide.
+
+use crate::backend::{EndStates, Window};
+use crate::phmm::Phmm;
+
+/// One model in structure-of-arrays form, built once per batch.
+#[derive(Clone, Debug)]
+pub struct Prepared {
+    states: usize,
+    band: usize,
+    tail_start: usize,
+    ln_init: Vec<f64>,
+    /// Rows of L^-1 (lower triangle, row-major), one array per entry.
+    l: [Vec<f64>; 6],
+    ln_norm: Vec<f64>,
+    /// `ln_trans[d][j] = ln a_{j-d, j}` (-inf where j < d or the transition is 0).
+    ln_trans: Vec<Vec<f64>>,
+    /// `L W` and `L b` per state: `c_j(theta) = lw_j theta + lb_j`.
+    lw: Vec<[[f64; 3]; 3]>,
+    lb: Vec<[f64; 3]>,
+}
+
+impl Prepared {
+    pub fn new(m: &Phmm) -> Prepared {
+        let s = m.states();
+        let band = m.band();
+        let mut l: [Vec<f64>; 6] = Default::default();
+        let mut lw = Vec::with_capacity(s);
+        let mut lb = Vec::with_capacity(s);
+        for j in 0..s {
+            let c = m.chol_inv(j);
+            for (k, v) in c.iter().enumerate() {
+                l[k].push(*v);
+            }
+            // Lower-triangular L as a full 3x3.
+            let lm = [[c[0], 0.0, 0.0], [c[1], c[2], 0.0], [c[3], c[4], c[5]]];
+            let (w, b) = (&m.w()[j], &m.b()[j]);
+            lw.push(
+                [0, 1, 2]
+                    .map(|r| [0, 1, 2].map(|k| (0..3).map(|q| lm[r][q] * w[q][k]).sum::<f64>())),
+            );
+            lb.push([0, 1, 2].map(|r| (0..3).map(|q| lm[r][q] * b[q]).sum::<f64>()));
+        }
+        let ln_trans = (0..=band)
+            .map(|d| {
+                (0..s)
+                    .map(|j| {
+                        if j >= d {
+                            m.ln_trans(j - d, d)
+                        } else {
+                            f64::NEG_INFINITY
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        Prepared {
+            states: s,
+            band,
+            tail_start: m.tail_start(),
+            ln_init: (0..s).map(|j| m.ln_init(j)).collect(),
+            l,
+            ln_norm: (0..s).map(|j| m.ln_norm(j)).collect(),
+            ln_trans,
+            lw,
+            lb,
+        }
+    }
+}
+
+/// Per-thread buffers, reused across windows.
+#[derive(Default)]
+pub struct Scratch {
+    /// Two alpha buffers, each padded with `band` leading -inf.
+    a: Vec<f64>,
+    b: Vec<f64>,
+    mx: Vec<f64>,
+    acc: Vec<f64>,
+    c: [Vec<f64>; 3],
+}
+
+/// ln P(x | theta) over the chosen end states, as `Phmm::forward_to`, on the best
+/// instantiation this CPU runs. `prep` must be `Prepared::new(model)`.
+pub fn forward(
+    prep: &Prepared,
+    x: &[[f64; 3]],
+    theta: [f64; 3],
+    end: EndStates,
+    scratch: &mut Scratch,
+) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2_fma() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above), the only requirement of
+        // a `target_feature` function; its body is safe Rust.
+        return unsafe { forward_avx2(prep, x, theta, end, scratch) };
+    }
+    forward_impl::<Plain>(prep, x, theta, end, scratch)
+}
+
+/// Whether `forward` runs the AVX2+FMA instantiation on this CPU.
+pub fn has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The portable instantiation (no CPU features beyond the target's baseline).
+pub fn forward_portable(
+    prep: &Prepared,
+    x: &[[f64; 3]],
+    theta: [f64; 3],
+    end: EndStates,
+    scratch: &mut Scratch,
+) -> f64 {
+    forward_impl::<Plain>(prep, x, theta, end, scratch)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn forward_avx2(
+    prep: &Prepared,
+    x: &[[f64; 3]],
+    theta: [f64; 3],
+    end: EndStates,
+    scratch: &mut Scratch,
+) -> f64 {
+    forward_impl::<Fused>(prep, x, theta, end, scratch)
+}
+
+/// `a * b + c`, fused where the instantiation has FMA (a libm call otherwise, so not there).
+trait Madd {
+    fn madd(a: f64, b: f64, c: f64) -> f64;
+}
+struct Plain;
+struct Fused;
+impl Madd for Plain {
+    #[inline(always)]
+    fn madd(a: f64, b: f64, c: f64) -> f64 {
+        a * b + c
+    }
+}
+impl Madd for Fused {
+    #[inline(always)]
+    fn madd(a: f64, b: f64, c: f64) -> f64 {
+        a.mul_add(b, c)
+    }
+}
+
+/// `exp(x)` for x <= 0, branch-free so loops over it vectorise; below -708 it returns
+/// about 3e-308 (negligible beside the 1 it is added to). Relative error about 2e-16 (degree-12 Taylor on
+/// |r| <= ln2/2 after Cody-Waite reduction).
+#[inline(always)]
+fn exp_lin<M: Madd>(x: f64) -> f64 {
+    const LOG2E: f64 = std::f64::consts::LOG2_E;
+    const LN2_HI: f64 = 6.931_471_803_691_238_164_9e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+    // 1.5 * 2^52: adding it rounds to an integer held in the low mantissa bits.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let x = if x < -708.0 { -708.0 } else { x };
+    let k = M::madd(x, LOG2E, SHIFT);
+    let n = k - SHIFT;
+    let r = M::madd(-n, LN2_LO, M::madd(-n, LN2_HI, x));
+    let mut p = 1.0 / 479_001_600.0;
+    for c in [
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = M::madd(p, r, c);
+    }
+    // 2^n from the integer in k's low bits: the high bits shift out.
+    let scale = f64::from_bits(k.to_bits().wrapping_add(1023) << 52);
+    p * scale
+}
+
+/// `ln(y)` for finite y >= 1 (the sum of a log-sum-exp's terms relative to their maximum),
+/// branch-free: exponent from the bits, mantissa folded into [sqrt(1/2), sqrt(2)), then the
+/// atanh series `2 (s + s^3/3 + ...)`, s = (f-1)/(f+1), |s| <= 0.172 (error below 1e-16).
+#[inline(always)]
+fn ln_ge1<M: Madd>(y: f64) -> f64 {
+    const LN2: f64 = std::f64::consts::LN_2;
+    let bits = y.to_bits();
+    // The biased exponent as a float, without an int-to-float conversion (2^52 trick).
+    let e =
+        f64::from_bits((bits >> 52) | 0x4330_0000_0000_0000) - (4_503_599_627_370_496.0 + 1023.0);
+    let f = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
+    let big = f > std::f64::consts::SQRT_2;
+    let f = if big { f * 0.5 } else { f };
+    let e = if big { e + 1.0 } else { e };
+    let s = (f - 1.0) / (f + 1.0);
+    let s2 = s * s;
+    let mut p = 1.0 / 21.0;
+    for c in [
+        1.0 / 19.0,
+        1.0 / 17.0,
+        1.0 / 15.0,
+        1.0 / 13.0,
+        1.0 / 11.0,
+        1.0 / 9.0,
+        1.0 / 7.0,
+        1.0 / 5.0,
+        1.0 / 3.0,
+        1.0,
+    ] {
+        p = M::madd(p, s2, c);
+    }
+    M::madd(e, LN2, 2.0 * s * p)
+}
+
+#[inline(always)]
+fn forward_impl<M: Madd>(
+    p: &Prepared,
+    x: &[[f64; 3]],
+    theta: [f64; 3],
+    end: EndStates,
+    sc: &mut Scratch,
+) -> f64 {
+    const NEG: f64 = f64::NEG_INFINITY;
+    let s = p.states;
+    let bw = p.band;
+    if x.is_empty() {
+        return NEG;
+    }
+    for v in [&mut sc.a, &mut sc.b] {
+        v.clear();
+        v.resize(s + bw, NEG);
+    }
+    sc.mx.resize(s, 0.0);
+    sc.acc.resize(s, 0.0);
+    for c in &mut sc.c {
+        c.resize(s, 0.0);
+    }
+    for j in 0..s {
+        let (lw, lb) = (&p.lw[j], &p.lb[j]);
+        for r in 0..3 {
+            sc.c[r][j] = lw[r][0] * theta[0] + lw[r][1] * theta[1] + lw[r][2] * theta[2] + lb[r];
+        }
+    }
+    let (mut cur, mut prev) = (&mut sc.a, &mut sc.b);
+    let mut hi = 0;
+    for (t, xt) in x.iter().enumerate() {
+        let [x0, x1, x2] = *xt;
+        let (l0, l1, l2) = (&p.l[0][..s], &p.l[1][..s], &p.l[2][..s]);
+        let (l3, l4, l5) = (&p.l[3][..s], &p.l[4][..s], &p.l[5][..s]);
+        let (c0, c1, c2) = (&sc.c[0][..s], &sc.c[1][..s], &sc.c[2][..s]);
+        let k = &p.ln_norm[..s];
+        // Emission of state i at this sample, split form: ln_norm - |L x - c(theta)|^2 / 2.
+        let emission = |i: usize| {
+            let z0 = M::madd(l0[i], x0, -c0[i]);
+            let z1 = M::madd(l2[i], x1, M::madd(l1[i], x0, -c1[i]));
+            let z2 = M::madd(l5[i], x2, M::madd(l4[i], x1, M::madd(l3[i], x0, -c2[i])));
+            let q = M::madd(z2, z2, M::madd(z1, z1, z0 * z0));
+            M::madd(-0.5, q, k[i])
+        };
+        if t == 0 {
+            let out = &mut cur[bw..bw + s];
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = p.ln_init[i] + emission(i);
+            }
+            hi = out.iter().rposition(|&v| v > NEG).unwrap_or(0);
+            continue;
+        }
+        std::mem::swap(&mut cur, &mut prev);
+        hi = (hi + bw).min(s - 1);
+        let n = hi + 1;
+        let out = &mut cur[bw..bw + n];
+        if bw == 1 {
+            // The trained models' band: lse of two terms = max + ln(1 + exp(min - max)).
+            let (ls, lm) = (&p.ln_trans[0][..n], &p.ln_trans[1][..n]);
+            let (p0, p1) = (&prev[1..1 + n], &prev[..n]);
+            for i in 0..n {
+                let a = p0[i] + ls[i];
+                let b = p1[i] + lm[i];
+                let (hi_v, lo_v) = if a > b { (a, b) } else { (b, a) };
+                let d = if lo_v > NEG { lo_v - hi_v } else { -800.0 };
+                let u = exp_lin::<M>(d);
+                out[i] = hi_v + ln_ge1::<M>(1.0 + u) + emission(i);
+            }
+        } else {
+            // Any band: max over the band, then the sum relative to it.
+            let mx = &mut sc.mx[..n];
+            let acc = &mut sc.acc[..n];
+            mx.fill(NEG);
+            acc.fill(0.0);
+            for d in 0..=bw {
+                let (lt, pd) = (&p.ln_trans[d][..n], &prev[bw - d..bw - d + n]);
+                for i in 0..n {
+                    let v = pd[i] + lt[i];
+                    mx[i] = if v > mx[i] { v } else { mx[i] };
+                }
+            }
+            for d in 0..=bw {
+                let (lt, pd) = (&p.ln_trans[d][..n], &prev[bw - d..bw - d + n]);
+                for i in 0..n {
+                    let v = pd[i] + lt[i];
+                    let e = if v > NEG { v - mx[i] } else { -800.0 };
+                    acc[i] += exp_lin::<M>(e);
+                }
+            }
+            for i in 0..n {
+                out[i] = if mx[i] > NEG {
+                    mx[i] + ln_ge1::<M>(acc[i]) + emission(i)
+                } else {
+                    NEG
+                };
+            }
+        }
+    }
+    let alpha = &cur[bw..bw + hi + 1];
+    match end {
+        EndStates::All => lse(alpha),
+        EndStates::Tail if hi >= p.tail_start => lse(&alpha[p.tail_start..]),
+        EndStates::Tail => NEG,
+    }
+}
+
+fn lse(v: &[f64]) -> f64 {
+    crate::phmm::log_sum_exp(v)
+}
+
+/// `Window` scoring through the fast path (what the CPU backend runs).
+pub fn score(prepared: &[Prepared], xyz: &[[f64; 3]], w: &Window, scratch: &mut Scratch) -> f64 {
+    forward(
+        &prepared[w.model],
+        &xyz[w.start..w.start + w.len],
+        w.theta,
+        w.end,
+        scratch,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_matches_std() {
+        for i in -7080..=6000 {
+            let x = i as f64 * 0.1 + 0.0137;
+            let (a, b) = (exp_lin::<Plain>(x), x.exp());
+            assert!(((a - b) / b).abs() < 1e-15, "{x}: {a} vs {b}");
+            let f = exp_lin::<Fused>(x);
+            assert!(((f - b) / b).abs() < 1e-15, "{x}: {f} vs {b}");
+        }
+        assert!(exp_lin::<Plain>(-1e6) < 1e-300);
+        assert!(exp_lin::<Plain>(f64::NEG_INFINITY) < 1e-300);
+    }
+
+    #[test]
+    fn ln_matches_std() {
+        for i in 0..20_000 {
+            let y = 1.0 + i as f64 * 0.00037 + (i as f64 * 0.1).sin().abs() * 1e-3;
+            let (a, b, f) = (ln_ge1::<Plain>(y), y.ln(), ln_ge1::<Fused>(y));
+            assert!((a - b).abs() < 4e-16 * (1.0 + b), "{y}: {a} vs {b}");
+            assert!((f - b).abs() < 4e-16 * (1.0 + b), "{y}: {f} vs {b}");
+        }
+        assert_eq!(ln_ge1::<Plain>(1.0), 0.0);
+    }
+}
