@@ -93,6 +93,7 @@ pub struct Scratch {
     b: Vec<f64>,
     mx: Vec<f64>,
     acc: Vec<f64>,
+    em: Vec<f64>,
     c: [Vec<f64>; 3],
 }
 
@@ -238,6 +239,25 @@ fn ln_ge1<M: Madd>(y: f64) -> f64 {
     M::madd(e, LN2, 2.0 * s * p)
 }
 
+/// Emission of the first `em.len()` states at one sample, split form (module doc):
+/// `ln_norm - |L x - c(theta)|^2 / 2`.
+#[inline(always)]
+fn emissions<M: Madd>(p: &Prepared, c: &[Vec<f64>; 3], x: [f64; 3], em: &mut [f64]) {
+    let n = em.len();
+    let [x0, x1, x2] = x;
+    let (l0, l1, l2) = (&p.l[0][..n], &p.l[1][..n], &p.l[2][..n]);
+    let (l3, l4, l5) = (&p.l[3][..n], &p.l[4][..n], &p.l[5][..n]);
+    let (c0, c1, c2) = (&c[0][..n], &c[1][..n], &c[2][..n]);
+    let k = &p.ln_norm[..n];
+    for i in 0..n {
+        let z0 = M::madd(l0[i], x0, -c0[i]);
+        let z1 = M::madd(l2[i], x1, M::madd(l1[i], x0, -c1[i]));
+        let z2 = M::madd(l5[i], x2, M::madd(l4[i], x1, M::madd(l3[i], x0, -c2[i])));
+        let q = M::madd(z2, z2, M::madd(z1, z1, z0 * z0));
+        em[i] = M::madd(-0.5, q, k[i]);
+    }
+}
+
 #[inline(always)]
 fn forward_impl<M: Madd>(
     p: &Prepared,
@@ -257,6 +277,7 @@ fn forward_impl<M: Madd>(
         v.resize(s + bw, NEG);
     }
     sc.mx.resize(s, 0.0);
+    sc.em.resize(s, 0.0);
     sc.acc.resize(s, 0.0);
     for c in &mut sc.c {
         c.resize(s, 0.0);
@@ -270,31 +291,20 @@ fn forward_impl<M: Madd>(
     let (mut cur, mut prev) = (&mut sc.a, &mut sc.b);
     let mut hi = 0;
     for (t, xt) in x.iter().enumerate() {
-        let [x0, x1, x2] = *xt;
-        let (l0, l1, l2) = (&p.l[0][..s], &p.l[1][..s], &p.l[2][..s]);
-        let (l3, l4, l5) = (&p.l[3][..s], &p.l[4][..s], &p.l[5][..s]);
-        let (c0, c1, c2) = (&sc.c[0][..s], &sc.c[1][..s], &sc.c[2][..s]);
-        let k = &p.ln_norm[..s];
-        // Emission of state i at this sample, split form: ln_norm - |L x - c(theta)|^2 / 2.
-        let emission = |i: usize| {
-            let z0 = M::madd(l0[i], x0, -c0[i]);
-            let z1 = M::madd(l2[i], x1, M::madd(l1[i], x0, -c1[i]));
-            let z2 = M::madd(l5[i], x2, M::madd(l4[i], x1, M::madd(l3[i], x0, -c2[i])));
-            let q = M::madd(z2, z2, M::madd(z1, z1, z0 * z0));
-            M::madd(-0.5, q, k[i])
-        };
+        let n = if t == 0 { s } else { (hi + bw).min(s - 1) + 1 };
+        emissions::<M>(p, &sc.c, *xt, &mut sc.em[..n]);
         if t == 0 {
             let out = &mut cur[bw..bw + s];
-            for (i, o) in out.iter_mut().enumerate() {
-                *o = p.ln_init[i] + emission(i);
+            for ((o, &a), &e) in out.iter_mut().zip(&p.ln_init).zip(&sc.em[..s]) {
+                *o = a + e;
             }
             hi = out.iter().rposition(|&v| v > NEG).unwrap_or(0);
             continue;
         }
         std::mem::swap(&mut cur, &mut prev);
-        hi = (hi + bw).min(s - 1);
-        let n = hi + 1;
+        hi = n - 1;
         let out = &mut cur[bw..bw + n];
+        let em = &sc.em[..n];
         if bw == 1 {
             // The trained models' band: lse of two terms = max + ln(1 + exp(min - max)).
             let (ls, lm) = (&p.ln_trans[0][..n], &p.ln_trans[1][..n]);
@@ -305,7 +315,7 @@ fn forward_impl<M: Madd>(
                 let (hi_v, lo_v) = if a > b { (a, b) } else { (b, a) };
                 let d = if lo_v > NEG { lo_v - hi_v } else { -800.0 };
                 let u = exp_lin::<M>(d);
-                out[i] = hi_v + ln_ge1::<M>(1.0 + u) + emission(i);
+                out[i] = hi_v + ln_ge1::<M>(1.0 + u) + em[i];
             }
         } else {
             // Any band: max over the band, then the sum relative to it.
@@ -330,7 +340,7 @@ fn forward_impl<M: Madd>(
             }
             for i in 0..n {
                 out[i] = if mx[i] > NEG {
-                    mx[i] + ln_ge1::<M>(acc[i]) + emission(i)
+                    mx[i] + ln_ge1::<M>(acc[i]) + em[i]
                 } else {
                     NEG
                 };

@@ -1,0 +1,103 @@
+#!/usr/bin/env python3
+"""PHMM forward throughput: actionspot's CPU backend against hmmlearn, one run, one table.
+
+The shape is the benchmark's (benches/phmm.rs, `actionspot bench`): a 50-state left-to-right
+model (band 1) with full 3x3 covariances, 1,000 windows of 100-300 samples. hmmlearn scores each
+window with `GaussianHMM.score` (the forward algorithm) in both of its implementations,
+"scaling" and "log"; the means are fixed per model (hmmlearn has no parametric mean), which only
+makes its work smaller. actionspot's figure is the `phmm_forward` row of
+`actionspot bench --backend cpu --json` (same shape, its own seeded windows, all threads).
+Throughput is state-sample updates per second (states x samples summed over windows).
+
+    scripts/compare-hmmlearn.py [--windows 1000] [--binary target/release/actionspot]
+
+Without hmmlearn (pip install hmmlearn) it says so and exits 0.
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+try:
+    import numpy as np
+    from hmmlearn.hmm import GaussianHMM
+except ImportError as e:  # pragma: no cover - depends on the host
+    print(f"compare-hmmlearn: skipped, hmmlearn/numpy not installed ({e}); pip install hmmlearn")
+    sys.exit(0)
+
+STATES = 50
+
+
+def model(seed):
+    rng = np.random.default_rng(seed)
+    s = STATES
+    trans = np.zeros((s, s))
+    for i in range(s):
+        if i + 1 < s:
+            trans[i, i], trans[i, i + 1] = 0.9, 0.1
+        else:
+            trans[i, i] = 1.0
+    start = np.zeros(s)
+    start[0] = 1.0
+    f = np.arange(s) / s - 0.5
+    means = np.stack([0.3 * f, 0.1 * f * f, 0.8 + 0.05 * np.sin(3 * f)], axis=1)
+    covs = []
+    for _ in range(s):
+        s2 = (0.01 + 0.01 * rng.uniform()) ** 2
+        covs.append(np.array([[s2, 0.3 * s2, 0], [0.3 * s2, s2, 0.1 * s2], [0, 0.1 * s2, 1.5 * s2]]))
+    for impl in ("scaling", "log"):
+        m = GaussianHMM(n_components=s, covariance_type="full", implementation=impl,
+                        init_params="", params="")
+        m.startprob_, m.transmat_, m.means_, m.covars_ = start, trans, means, np.array(covs)
+        yield impl, m
+
+
+def trajectory(t, seed):
+    rng = np.random.default_rng(seed)
+    p, v = np.array([0.0, 0.0, 0.8]), np.zeros(3)
+    out = np.empty((t, 3))
+    for k in range(t):
+        v = 0.95 * v + rng.normal(0, 0.002, 3)
+        p = p + v + 0.01 * (np.array([0, 0, 0.8]) - p)
+        out[k] = p + rng.normal(0, 0.002, 3)
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--windows", type=int, default=1000)
+    ap.add_argument("--binary", default=os.path.join(os.path.dirname(__file__), "..",
+                                                     "target", "release", "actionspot"))
+    a = ap.parse_args()
+    rng = np.random.default_rng(5)
+    xyz = trajectory(20_000, 4)
+    lens = rng.integers(100, 301, a.windows)
+    starts = [int(rng.integers(0, len(xyz) - n + 1)) for n in lens]
+    updates = int(lens.sum()) * STATES
+    rows = []
+    for impl, m in model(3):
+        t0 = time.perf_counter()
+        for s0, n in zip(starts, lens):
+            m.score(xyz[s0:s0 + n])
+        dt = time.perf_counter() - t0
+        rows.append((f"hmmlearn {impl}", updates / dt))
+    try:
+        out = subprocess.run([a.binary, "bench", "--backend", "cpu", "--json"], check=True,
+                             capture_output=True, text=True).stdout
+    except (OSError, subprocess.CalledProcessError) as e:
+        print(f"compare-hmmlearn: cannot run {a.binary} ({e}); cargo build --release first")
+        sys.exit(2)
+    ours = [r for r in json.loads(out)["rows"]
+            if r["kernel"] == "phmm_forward" and r["backend"].startswith("cpu")]
+    best = max(ours, key=lambda r: r["elements"])
+    rows.insert(0, (f"actionspot {best['backend']} ({best['case']})", best["throughput"]))
+    print(f"PHMM forward, {STATES} states, full covariance, windows of 100-300 samples")
+    print(f"{'implementation':<48} {'updates/s':>12} {'actionspot x':>13}")
+    for name, thr in rows:
+        print(f"{name:<48} {thr:>12.3e} {rows[0][1] / thr:>13.1f}")
+
+
+if __name__ == "__main__":
+    main()
