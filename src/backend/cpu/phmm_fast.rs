@@ -170,8 +170,9 @@ impl Madd for Fused {
 }
 
 /// `exp(x)` for x <= 0, branch-free so loops over it vectorise; below -708 it returns
-/// about 3e-308 (negligible beside the 1 it is added to). Relative error about 2e-16 (degree-12 Taylor on
-/// |r| <= ln2/2 after Cody-Waite reduction).
+/// about 3e-308 (negligible beside the 1 it is added to). Relative error below 1e-14 (degree-11 Taylor on
+/// |r| <= ln2/2 after Cody-Waite reduction): it only enters through `ln(1 + exp(.))`, where
+/// that is below 1e-14 absolute per sample.
 #[inline(always)]
 fn exp_lin<M: Madd>(x: f64) -> f64 {
     const LOG2E: f64 = std::f64::consts::LOG2_E;
@@ -183,9 +184,8 @@ fn exp_lin<M: Madd>(x: f64) -> f64 {
     let k = M::madd(x, LOG2E, SHIFT);
     let n = k - SHIFT;
     let r = M::madd(-n, LN2_LO, M::madd(-n, LN2_HI, x));
-    let mut p = 1.0 / 479_001_600.0;
+    let mut p = 1.0 / 39_916_800.0;
     for c in [
-        1.0 / 39_916_800.0,
         1.0 / 3_628_800.0,
         1.0 / 362_880.0,
         1.0 / 40_320.0,
@@ -221,11 +221,8 @@ fn ln_ge1<M: Madd>(y: f64) -> f64 {
     let e = if big { e + 1.0 } else { e };
     let s = (f - 1.0) / (f + 1.0);
     let s2 = s * s;
-    let mut p = 1.0 / 21.0;
+    let mut p = 1.0 / 15.0;
     for c in [
-        1.0 / 19.0,
-        1.0 / 17.0,
-        1.0 / 15.0,
         1.0 / 13.0,
         1.0 / 11.0,
         1.0 / 9.0,
@@ -379,9 +376,9 @@ mod tests {
         for i in -7080..=6000 {
             let x = i as f64 * 0.1 + 0.0137;
             let (a, b) = (exp_lin::<Plain>(x), x.exp());
-            assert!(((a - b) / b).abs() < 1e-15, "{x}: {a} vs {b}");
+            assert!(((a - b) / b).abs() < 1e-14, "{x}: {a} vs {b}");
             let f = exp_lin::<Fused>(x);
-            assert!(((f - b) / b).abs() < 1e-15, "{x}: {f} vs {b}");
+            assert!(((f - b) / b).abs() < 1e-14, "{x}: {f} vs {b}");
         }
         assert!(exp_lin::<Plain>(-1e6) < 1e-300);
         assert!(exp_lin::<Plain>(f64::NEG_INFINITY) < 1e-300);
@@ -392,8 +389,8 @@ mod tests {
         for i in 0..20_000 {
             let y = 1.0 + i as f64 * 0.00037 + (i as f64 * 0.1).sin().abs() * 1e-3;
             let (a, b, f) = (ln_ge1::<Plain>(y), y.ln(), ln_ge1::<Fused>(y));
-            assert!((a - b).abs() < 4e-16 * (1.0 + b), "{y}: {a} vs {b}");
-            assert!((f - b).abs() < 4e-16 * (1.0 + b), "{y}: {f} vs {b}");
+            assert!((a - b).abs() < 1e-15 * (1.0 + b), "{y}: {a} vs {b}");
+            assert!((f - b).abs() < 1e-15 * (1.0 + b), "{y}: {f} vs {b}");
         }
         assert_eq!(ln_ge1::<Plain>(1.0), 0.0);
     }
