@@ -151,7 +151,13 @@ pub enum Command {
     Search {
         #[arg(long)]
         model: PathBuf,
-        recording: PathBuf,
+        /// Recordings (CSV files or dataset directories). Several, a directory, or `--out`:
+        /// in parallel, one JSON line per recording (README "Many recordings per call").
+        #[arg(required = true)]
+        recordings: Vec<PathBuf>,
+        /// Write the JSON lines of a batch here instead of stdout.
+        #[arg(long)]
+        out: Option<PathBuf>,
         #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
         top: usize,
         #[arg(long = "min-len")]
@@ -169,7 +175,13 @@ pub enum Command {
         /// A models directory (or one model file).
         #[arg(long)]
         models: PathBuf,
-        recording: PathBuf,
+        /// Recordings (CSV files or dataset directories). Several, a directory, or `--out`:
+        /// in parallel, one JSON line per recording (README "Many recordings per call").
+        #[arg(required = true)]
+        recordings: Vec<PathBuf>,
+        /// Write the JSON lines of a batch here instead of stdout.
+        #[arg(long)]
+        out: Option<PathBuf>,
         #[arg(long = "top", default_value_t = DEFAULT_TOP_K)]
         top: usize,
         /// PHMM ranking of `--mode paper`: raw log-likelihood (the paper) or mean per sample.
@@ -337,7 +349,7 @@ pub fn main() -> i32 {
         }
     };
     match run(cli.command) {
-        Ok(()) => 0,
+        Ok(()) => crate::cli_batch::EXIT_CODE.load(std::sync::atomic::Ordering::Relaxed),
         Err(e) => {
             eprintln!("error: {e}");
             2
@@ -355,7 +367,9 @@ fn progress(len: u64, what: &str) -> ProgressBar {
     } else {
         ProgressBar::hidden()
     };
-    if let Ok(style) = ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos}/{len} {msg}") {
+    if let Ok(style) = ProgressStyle::with_template(
+        "{prefix:>10} [{bar:30}] {pos}/{len} {msg} [{elapsed_precise}, ETA {eta}]",
+    ) {
         bar.set_style(style.progress_chars("=> "));
     }
     bar.set_prefix(what.to_string());
@@ -433,16 +447,31 @@ pub fn run(cmd: Command) -> Result<()> {
         } => cmd_score(&model, &recording, from, to, json),
         Command::Search {
             model,
-            recording,
+            recordings,
+            out,
             top,
             min_len,
             max_len,
             json,
             ..
-        } => cmd_search(&backend, &model, &recording, top, min_len, max_len, json),
+        } => {
+            check_top(top)?;
+            let m = ActionModel::load(&model)?;
+            let one = |p: &Path| search_candidates(&backend, &m, p, top, min_len, max_len);
+            match single(&recordings, &out) {
+                Some(r) => print_search(&one(r)?, json),
+                None => {
+                    let recs = crate::cli_batch::expand(&recordings)?;
+                    let bar = progress(recs.len() as u64, "search");
+                    let each = |p: &Path| Ok(json!({ "candidates": one(p)? }));
+                    crate::cli_batch::run_many(&recs, out.as_deref(), &bar, &each)
+                }
+            }
+        }
         Command::Extract {
             models,
-            recording,
+            recordings,
+            out,
             top,
             ranking,
             mode,
@@ -462,7 +491,33 @@ pub fn run(cmd: Command) -> Result<()> {
                 ranking,
                 ..Default::default()
             };
-            cmd_extract(&*backend, &models, &recording, &opts, &pool, how, json)
+            check_top(opts.k)?;
+            let models = extract_models(&models, &how)?;
+            let pool_cfg = pool.config()?;
+            match single(&recordings, &out) {
+                Some(r) => {
+                    let bar = progress(0, "extract");
+                    let mut cfg = pool_cfg.clone();
+                    let b = bar.clone();
+                    cfg.progress = crate::progress::Progress::new(move |done, total| {
+                        b.set_length(total);
+                        b.set_position(done);
+                    });
+                    let actions = extract_actions(&*backend, &models, r, &opts, &cfg, &how);
+                    bar.finish_and_clear();
+                    print_actions(&actions?, json);
+                    Ok(())
+                }
+                None => {
+                    let recs = crate::cli_batch::expand(&recordings)?;
+                    let bar = progress(recs.len() as u64, "extract");
+                    let each = |p: &Path| {
+                        let a = extract_actions(&*backend, &models, p, &opts, &pool_cfg, &how)?;
+                        Ok(json!({ "actions": a }))
+                    };
+                    crate::cli_batch::run_many(&recs, out.as_deref(), &bar, &each)
+                }
+            }
         }
         Command::Evaluate {
             dataset,
@@ -726,17 +781,22 @@ fn cmd_score(
     Ok(())
 }
 
-fn cmd_search(
+/// The one recording of a plain call (today's output), or None for a batch.
+fn single<'a>(recordings: &'a [PathBuf], out: &Option<PathBuf>) -> Option<&'a Path> {
+    match recordings {
+        [one] if out.is_none() && !one.is_dir() => Some(one),
+        _ => None,
+    }
+}
+
+fn search_candidates(
     backend: &dyn Backend,
-    model: &Path,
+    m: &ActionModel,
     recording: &Path,
     k: usize,
     min_len: Option<usize>,
     max_len: Option<usize>,
-    json: bool,
-) -> Result<()> {
-    check_top(k)?;
-    let m = ActionModel::load(model)?;
+) -> Result<Vec<crate::search::Candidate>> {
     let rec = load_recording(recording)?;
     let spec = SearchSpec {
         psm: &m.psm,
@@ -744,10 +804,13 @@ fn cmd_search(
         max_len: max_len.unwrap_or(m.max_len),
         k,
     };
-    let cands = backend
+    Ok(backend
         .psm_search(&rec.event, &[spec])
         .map_err(|e| Error::usage(format!("{}: {e}", recording.display())))?
-        .remove(0);
+        .remove(0))
+}
+
+fn print_search(cands: &[crate::search::Candidate], json: bool) -> Result<()> {
     if json {
         print_json(&json!({ "candidates": cands }));
     } else {
@@ -791,25 +854,29 @@ fn feature_row(
     v
 }
 
-fn cmd_extract(
-    backend: &dyn Backend,
-    models: &Path,
-    recording: &Path,
-    opts: &ExtractOptions,
-    pool: &PoolArgs,
-    how: How,
-    json: bool,
-) -> Result<()> {
-    use crate::extract::modes;
-    check_top(opts.k)?;
+/// The models of an `extract` call (for `--task`, that task's, in trained order).
+fn extract_models(models: &Path, how: &How) -> Result<Vec<ActionModel>> {
     let mut models = model::load_all(models)?;
-    if let How::Task(t) = &how {
+    if let How::Task(t) = how {
         models.retain(|m| &m.task == t);
         if models.is_empty() {
             return Err(Error::usage(format!("no models of task {t:?} were found")));
         }
         models.sort_by_key(|m| m.calibration.as_ref().map_or(0, |c| c.order));
     }
+    Ok(models)
+}
+
+/// One recording's `extract` result: its detections as JSON rows.
+fn extract_actions(
+    backend: &dyn Backend,
+    models: &[ActionModel],
+    recording: &Path,
+    opts: &ExtractOptions,
+    pool_cfg: &crate::pool::PoolConfig,
+    how: &How,
+) -> Result<Vec<serde_json::Value>> {
+    use crate::extract::modes;
     let rec = load_recording(recording)?;
     // Every mode needs every model's shortest window to fit (as the paper's search requires).
     if let Some(m) = models.iter().find(|m| m.min_len > rec.len()) {
@@ -824,8 +891,8 @@ fn cmd_extract(
     }
     let refs: Vec<&ActionModel> = models.iter().collect();
     let in_rec = |e: Error| Error::usage(format!("{}: {e}", recording.display()));
-    let pool_cfg = pool.config()?;
-    let actions: Vec<serde_json::Value> = match &how {
+    let pool_cfg = pool_cfg.clone();
+    let actions: Vec<serde_json::Value> = match how {
         How::Best(ExtractMode::Paper) => {
             let results = extract::extract(backend, &rec, &refs, opts).map_err(in_rec)?;
             models
@@ -878,6 +945,10 @@ fn cmd_extract(
                 .collect()
         }
     };
+    Ok(actions)
+}
+
+fn print_actions(actions: &[serde_json::Value], json: bool) {
     if json {
         print_json(&json!({ "actions": actions }));
     } else {
@@ -885,7 +956,7 @@ fn cmd_extract(
             "{:<16} {:<10} {:>8} {:>8} {:>10} {:>14} {:>10} {:>10}",
             "task", "action", "start", "end", "psm", "phmm", "phmm/n", "score"
         );
-        for a in &actions {
+        for a in actions {
             let score = a["score"]
                 .as_f64()
                 .map_or("-".to_string(), |v| format!("{v:.4}"));
@@ -902,7 +973,6 @@ fn cmd_extract(
             );
         }
     }
-    Ok(())
 }
 
 fn cmd_evaluate(backend: &dyn Backend, root: &Path, cfg: &EvalConfig, json: bool) -> Result<()> {

@@ -54,6 +54,8 @@ pub struct PoolConfig {
     pub keep_per_block: usize,
     /// Blocks scored together: one batched forward pass per chunk (memory against batching).
     pub chunk_blocks: usize,
+    /// Called after every chunk with (samples of starts done, samples): `stream`'s progress.
+    pub progress: crate::progress::Progress,
 }
 
 impl Default for PoolConfig {
@@ -69,6 +71,7 @@ impl Default for PoolConfig {
             block_starts: 1024,
             keep_per_block: KEEP_PER_BLOCK,
             chunk_blocks: 8,
+            progress: Default::default(),
         }
     }
 }
@@ -476,7 +479,9 @@ pub fn stream(
                 c
             })
             .collect();
+        let done = starts.end as u64;
         visit(starts, all)?;
+        cfg.progress.report(done, t as u64);
     }
     Ok(())
 }

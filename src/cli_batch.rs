@@ -1,0 +1,107 @@
+//! Many recordings per call (`extract` and `search` given several recordings or a dataset
+//! directory, or `--out`): the recordings run in parallel and each one's result is one JSON
+//! line, written as it finishes, `{"recording": PATH, ...result}` or
+//! `{"recording": PATH, "error": MESSAGE}` for one that failed; the others carry on.
+//!
+//! Exit code: 0 when every recording succeeded, 1 when some failed (each named on its line and
+//! on stderr), 2 for errors before any recording runs (models, flags, the output file).
+
+use crate::error::{Error, Result};
+use rayon::prelude::*;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::Mutex;
+
+/// Exit code of a successful `run` (1 after a batch with failures).
+pub(crate) static EXIT_CODE: AtomicI32 = AtomicI32::new(0);
+
+/// The recordings named: files as given, directories searched (recursively, sorted) for
+/// `*.csv`.
+pub(crate) fn expand(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let mut found = Vec::new();
+            walk(p, &mut found)?;
+            if found.is_empty() {
+                return Err(Error::usage(format!(
+                    "{}: no *.csv recordings",
+                    p.display()
+                )));
+            }
+            found.sort();
+            out.extend(found);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}
+
+fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+    let entries =
+        std::fs::read_dir(dir).map_err(|e| Error::usage(format!("{}: {e}", dir.display())))?;
+    for e in entries {
+        let p = e
+            .map_err(|e| Error::usage(format!("{}: {e}", dir.display())))?
+            .path();
+        if p.is_dir() {
+            walk(&p, out)?;
+        } else if p.extension().is_some_and(|x| x == "csv") {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+/// Run `each` on every recording in parallel, streaming one JSON line per recording to `out`
+/// (stdout when None) as each finishes; `each` returns the JSON object of its result.
+pub(crate) fn run_many(
+    recordings: &[PathBuf],
+    out: Option<&Path>,
+    bar: &indicatif::ProgressBar,
+    each: &(dyn Fn(&Path) -> Result<serde_json::Value> + Sync),
+) -> Result<()> {
+    let sink: Box<dyn Write + Send> = match out {
+        Some(p) => Box::new(
+            std::fs::File::create(p).map_err(|e| Error::usage(format!("{}: {e}", p.display())))?,
+        ),
+        None => Box::new(std::io::stdout()),
+    };
+    let sink = Mutex::new(sink);
+    let failed = Mutex::new(0usize);
+    let write_err = Mutex::new(None::<String>);
+    recordings.par_iter().with_max_len(1).for_each(|path| {
+        let mut line = match each(path) {
+            Ok(v) => v,
+            Err(e) => {
+                bar.suspend(|| eprintln!("error: {e}"));
+                *failed.lock().unwrap_or_else(|p| p.into_inner()) += 1;
+                serde_json::json!({ "error": e.to_string() })
+            }
+        };
+        let mut obj = serde_json::Map::new();
+        obj.insert("recording".into(), path.display().to_string().into());
+        if let Some(m) = line.as_object_mut() {
+            obj.append(m);
+        }
+        let text = serde_json::Value::Object(obj).to_string() + "\n";
+        let mut w = sink.lock().unwrap_or_else(|p| p.into_inner());
+        if let Err(e) = w.write_all(text.as_bytes()).and_then(|_| w.flush()) {
+            *write_err.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.to_string());
+        }
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    if let Some(e) = write_err.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        let name = out.map_or("stdout".to_string(), |p| p.display().to_string());
+        return Err(Error::usage(format!("{name}: {e}")));
+    }
+    let failed = failed.into_inner().unwrap_or_else(|p| p.into_inner());
+    if failed > 0 {
+        eprintln!("{failed} of {} recordings failed", recordings.len());
+        EXIT_CODE.store(1, Ordering::Relaxed);
+    }
+    Ok(())
+}
