@@ -95,7 +95,7 @@ pub fn random_phmm(states: usize, band: usize, seed: u64) -> Phmm {
         p.iter_mut().for_each(|v| *v /= sum);
         p
     };
-    let first = (states.min(3)).max(1);
+    let first = states.clamp(1, 3);
     let mut initial = vec![0.0; states];
     initial[..first].copy_from_slice(&row(&mut rng, 0, first));
     let transition = (0..states)
