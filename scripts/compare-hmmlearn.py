@@ -4,8 +4,9 @@
 The shape is the benchmark's (benches/phmm.rs, `actionspot bench`): a 50-state left-to-right
 model (band 1) with full 3x3 covariances, 1,000 windows of 100-300 samples. hmmlearn scores each
 window with `GaussianHMM.score` (the forward algorithm) in both of its implementations,
-"scaling" and "log"; the means are fixed per model (hmmlearn has no parametric mean), which only
-makes its work smaller. actionspot's figure is the `phmm_forward` row of
+"scaling" and "log", on windows sampled from the model (hmmlearn's scaling forward fails with
+underflow on a wandering trajectory); the means are fixed per model (hmmlearn has no parametric
+mean), which only makes its work smaller. actionspot's figure is the `phmm_forward` row of
 `actionspot bench --backend cpu --json` (same shape, its own seeded windows, all threads).
 Throughput is state-sample updates per second (states x samples summed over windows).
 
@@ -54,17 +55,6 @@ def model(seed):
         yield impl, m
 
 
-def trajectory(t, seed):
-    rng = np.random.default_rng(seed)
-    p, v = np.array([0.0, 0.0, 0.8]), np.zeros(3)
-    out = np.empty((t, 3))
-    for k in range(t):
-        v = 0.95 * v + rng.normal(0, 0.002, 3)
-        p = p + v + 0.01 * (np.array([0, 0, 0.8]) - p)
-        out[k] = p + rng.normal(0, 0.002, 3)
-    return out
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--windows", type=int, default=1000)
@@ -72,15 +62,17 @@ def main():
                                                      "target", "release", "actionspot"))
     a = ap.parse_args()
     rng = np.random.default_rng(5)
-    xyz = trajectory(20_000, 4)
     lens = rng.integers(100, 301, a.windows)
-    starts = [int(rng.integers(0, len(xyz) - n + 1)) for n in lens]
     updates = int(lens.sum()) * STATES
     rows = []
+    wins = None
     for impl, m in model(3):
+        if wins is None:
+            # Windows drawn from the model itself, so neither implementation underflows.
+            wins = [m.sample(int(n), random_state=int(rng.integers(1 << 31)))[0] for n in lens]
         t0 = time.perf_counter()
-        for s0, n in zip(starts, lens):
-            m.score(xyz[s0:s0 + n])
+        for x in wins:
+            m.score(x)
         dt = time.perf_counter() - t0
         rows.append((f"hmmlearn {impl}", updates / dt))
     try:

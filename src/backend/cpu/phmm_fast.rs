@@ -221,8 +221,10 @@ fn ln_ge1<M: Madd>(y: f64) -> f64 {
     let e = if big { e + 1.0 } else { e };
     let s = (f - 1.0) / (f + 1.0);
     let s2 = s * s;
-    let mut p = 1.0 / 15.0;
+    let mut p = 1.0 / 19.0;
     for c in [
+        1.0 / 17.0,
+        1.0 / 15.0,
         1.0 / 13.0,
         1.0 / 11.0,
         1.0 / 9.0,
