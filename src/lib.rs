@@ -21,6 +21,7 @@ pub mod fsutil;
 pub mod names;
 pub mod metrics;
 pub mod params;
+pub mod progress;
 pub mod rng;
 
 pub mod model;
