@@ -87,38 +87,42 @@ pub struct ModelArgs {
 }
 
 /// Candidate pools of the combined extraction (also used by calibration during training).
+/// Options, so a command that does not use them (`extract --mode paper`) can refuse them.
 #[derive(clap::Args, Debug, Clone)]
 pub struct PoolArgs {
-    /// PSM windows kept after non-maximum suppression.
-    #[arg(long = "pool-size", default_value_t = crate::extract::pool::PoolConfig::default().psm_pool, value_parser = ranges::count::<1, { ranges::MAX_POOL }>)]
-    pub pool_size: usize,
-    /// NMS overlap limit (IoU) between kept PSM windows.
-    #[arg(long = "nms-iou", default_value_t = crate::extract::pool::PoolConfig::default().nms_iou)]
-    pub nms_iou: f64,
+    /// PSM windows kept after non-maximum suppression [default: 200].
+    #[arg(long = "pool-size", value_parser = ranges::count::<1, { ranges::MAX_POOL }>)]
+    pub pool_size: Option<usize>,
+    /// NMS overlap limit (IoU) between kept PSM windows, in (0, 1] [default: 0.5].
+    #[arg(long = "nms-iou")]
+    pub nms_iou: Option<f64>,
     /// Windows kept per block of 1,024 starts and model: this many best by the combined score,
     /// plus this many best mutually distinct ones. Bounds the memory of long observations;
-    /// `--all` and task decoding choose from what is kept.
-    #[arg(long = "pool-keep", default_value_t = crate::extract::pool::KEEP_PER_BLOCK, value_parser = ranges::count::<1, { ranges::MAX_POOL }>)]
-    pub pool_keep: usize,
+    /// `--all` and task decoding choose from what is kept [default: 64].
+    #[arg(long = "pool-keep", value_parser = ranges::count::<1, { ranges::MAX_POOL }>)]
+    pub pool_keep: Option<usize>,
 }
 
 impl PoolArgs {
     fn config(&self) -> Result<crate::extract::pool::PoolConfig> {
-        if !(self.nms_iou > 0.0 && self.nms_iou <= 1.0) {
+        let d = crate::extract::pool::PoolConfig::default();
+        let nms_iou = self.nms_iou.unwrap_or(d.nms_iou);
+        if !(nms_iou > 0.0 && nms_iou <= 1.0) {
             return Err(Error::usage(format!(
-                "--nms-iou must be in (0, 1], found {}",
-                self.nms_iou
+                "--nms-iou must be in (0, 1], found {nms_iou}"
             )));
         }
-        if self.pool_keep == 0 {
-            return Err(Error::usage("--pool-keep must be at least 1"));
-        }
         Ok(crate::extract::pool::PoolConfig {
-            psm_pool: self.pool_size,
-            nms_iou: self.nms_iou,
-            keep_per_block: self.pool_keep,
-            ..Default::default()
+            psm_pool: self.pool_size.unwrap_or(d.psm_pool),
+            nms_iou,
+            keep_per_block: self.pool_keep.unwrap_or(d.keep_per_block),
+            ..d
         })
+    }
+
+    /// Whether any pool flag was given.
+    fn given(&self) -> bool {
+        self.pool_size.is_some() || self.nms_iou.is_some() || self.pool_keep.is_some()
     }
 }
 
@@ -208,11 +212,13 @@ pub enum Command {
         #[arg(long)]
         models: PathBuf,
         recording: PathBuf,
-        #[arg(long = "top", default_value_t = DEFAULT_TOP_K, value_parser = ranges::count::<1, { ranges::MAX_TOP_K }>)]
-        top: usize,
-        /// PHMM ranking of `--mode paper`: raw log-likelihood (the paper) or mean per sample.
-        #[arg(long, value_enum, default_value_t = crate::extract::DEFAULT_RANKING)]
-        ranking: Ranking,
+        /// K of `--mode paper`: PSM windows rescored by the PHMM [default: 30].
+        #[arg(long = "top", value_parser = ranges::count::<1, { ranges::MAX_TOP_K }>)]
+        top: Option<usize>,
+        /// PHMM ranking of `--mode paper`: raw log-likelihood (the paper) or mean per sample
+        /// [default: raw].
+        #[arg(long, value_enum)]
+        ranking: Option<Ranking>,
         /// paper: K best PSM windows rescored by the PHMM (Section 3.1); diverse: an NMS-diverse
         /// PSM pool; combined: PSM + PHMM-grid pool and the calibrated combined score.
         #[arg(long, value_enum, default_value_t = ExtractMode::Combined)]
@@ -495,14 +501,29 @@ pub fn run(cmd: Command) -> Result<()> {
             json,
             ..
         } => {
-            check_top(top)?;
             let method = match (all, task, mode) {
                 (true, _, _) => Method::All,
                 (false, Some(task), _) => Method::Decode { task },
-                (false, None, ExtractMode::Paper) => Method::Paper { ranking, k: top },
+                (false, None, ExtractMode::Paper) => Method::Paper {
+                    ranking: ranking.unwrap_or(crate::extract::DEFAULT_RANKING),
+                    k: top.unwrap_or(DEFAULT_TOP_K),
+                },
                 (false, None, ExtractMode::Diverse) => Method::Diverse,
                 (false, None, ExtractMode::Combined) => Method::Combined,
             };
+            // A command accepts only the flags it uses.
+            let paper = matches!(method, Method::Paper { .. });
+            if !paper && (top.is_some() || ranking.is_some()) {
+                return Err(Error::usage(format!(
+                    "--top and --ranking apply to --mode paper only, not to {}",
+                    method.name()
+                )));
+            }
+            if paper && pool.given() {
+                return Err(Error::usage(
+                    "--pool-size, --nms-iou and --pool-keep do not apply to --mode paper",
+                ));
+            }
             cmd_extract(&*backend, &models, &recording, &method, &pool, json)
         }
         Command::Evaluate {
