@@ -13,8 +13,8 @@
 
 pub mod error;
 pub mod fsutil;
-pub mod names;
 pub mod metrics;
+pub mod names;
 pub mod rng;
 
 pub mod model;

@@ -77,8 +77,7 @@ pub fn check_file(f: &ModelFile) -> Result<(), Fail> {
         }
     }
     if let Some(d) = &f.duration {
-        if !(MIN_LOG_SD..=MAX_LOG_SD).contains(&d.log_sd)
-            || !(d.log_mean.abs() <= MAX_ABS_LOG_MEAN)
+        if !(MIN_LOG_SD..=MAX_LOG_SD).contains(&d.log_sd) || !(d.log_mean.abs() <= MAX_ABS_LOG_MEAN)
         {
             return Err(fail(
                 "duration",
@@ -129,7 +128,10 @@ pub fn check_phmm(p: &Phmm) -> Result<(), Fail> {
     for (i, c) in p.cov().iter().enumerate() {
         let m = nalgebra::Matrix3::from_fn(|r, k| c[r][k]);
         let ev = m.symmetric_eigenvalues();
-        if ev.iter().any(|&e| !(MIN_COV_EIGEN..=MAX_COV_EIGEN).contains(&e)) {
+        if ev
+            .iter()
+            .any(|&e| !(MIN_COV_EIGEN..=MAX_COV_EIGEN).contains(&e))
+        {
             return Err(fail(
                 "phmm.cov",
                 format!(
