@@ -940,3 +940,31 @@ fn nan_never_ranks_above_a_number() {
         assert_eq!(pick(&[c(f64::NAN)], ranking), Some(0));
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 500, ..Default::default() })]
+
+    /// Class 1: any name the check accepts is one plain path component: joined under an output
+    /// directory (as `<task>/<action>.json`), it cannot leave it.
+    #[test]
+    fn accepted_names_stay_inside(name in "\\PC{0,12}|[./\\\\a-z ]{0,8}|\\.\\.?/.*") {
+        use std::path::Component;
+        if actionspot::names::problem(&name).is_none() {
+            let rel = Path::new(&name).join(format!("{name}.json"));
+            proptest::prop_assert!(rel.components().all(|c| matches!(c, Component::Normal(_))));
+            proptest::prop_assert_eq!(rel.components().count(), 2);
+            proptest::prop_assert!(!name.starts_with('.'));
+        }
+    }
+
+    /// Class 9: an error message stays one short line whatever it quotes.
+    #[test]
+    fn errors_are_one_short_line(field in "\\PC{0,3000}", file in "[a-z\\n\\t]{1,20}") {
+        let msg = format!("not a number: {}", actionspot::error::excerpt(&field));
+        let e = actionspot::Error::at(Path::new(&file), Some(2), Some("x"), msg).to_string();
+        proptest::prop_assert!(!e.contains('\n'), "{}", e);
+        proptest::prop_assert!(e.chars().count() < 500, "{}", e.len());
+        let e = actionspot::Error::usage(field.clone()).to_string();
+        proptest::prop_assert!(!e.contains('\n') && e.chars().count() < 500);
+    }
+}

@@ -66,7 +66,7 @@ pub fn step_warning(path: &Path, rec: &Recording) -> Option<String> {
     (n > 0).then(|| {
         format!(
             "warning: {}: {n} time steps differ from the median step {median:.6} s by more than 50%",
-            path.display()
+            crate::error::shown_path(path)
         )
     })
 }
