@@ -34,6 +34,7 @@ use crate::data::recording::Recording;
 use crate::error::{Error, Result};
 use crate::evaluate::EvalConfig;
 use crate::extract::{Method, Ranking};
+use crate::params::ParamGuard;
 use crate::train::TrainConfig;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -106,18 +107,20 @@ pub struct PoolArgs {
 impl PoolArgs {
     fn config(&self) -> Result<crate::extract::pool::PoolConfig> {
         let d = crate::extract::pool::PoolConfig::default();
-        let nms_iou = self.nms_iou.unwrap_or(d.nms_iou);
-        if !(nms_iou > 0.0 && nms_iou <= 1.0) {
-            return Err(Error::usage(format!(
-                "--nms-iou must be in (0, 1], found {nms_iou}"
-            )));
-        }
-        Ok(crate::extract::pool::PoolConfig {
+        let cfg = crate::extract::pool::PoolConfig {
             psm_pool: self.pool_size.unwrap_or(d.psm_pool),
-            nms_iou,
+            nms_iou: self.nms_iou.unwrap_or(d.nms_iou),
             keep_per_block: self.pool_keep.unwrap_or(d.keep_per_block),
             ..d
-        })
+        };
+        if !(cfg.nms_iou > 0.0 && cfg.nms_iou <= 1.0) {
+            return Err(Error::usage(format!(
+                "--nms-iou must be in (0, 1], found {}",
+                cfg.nms_iou
+            )));
+        }
+        cfg.check_ref()?;
+        Ok(cfg)
     }
 
     /// Whether any pool flag was given.
@@ -133,7 +136,7 @@ impl TrainArgs {
             epsilon: self.epsilon,
             phmm_states: self.phmm_states,
         };
-        cfg.check()?;
+        cfg.check_ref()?;
         self.pool.config()?;
         Ok(cfg)
     }
@@ -388,9 +391,41 @@ pub fn main() -> i32 {
             0
         }
         Err(e) => {
+            let e = flag_names(e);
             eprintln!("error: {e}");
-            2
+            exit_code(&e)
         }
+    }
+}
+
+/// The library names an invalid parameter by its field; the CLI user knows it by its flag.
+const FLAGS: &[(&str, &str)] = &[
+    ("psm_states", "--states"),
+    ("epsilon", "--epsilon"),
+    ("phmm_states", "--phmm-states"),
+    ("psm_pool", "--pool-size"),
+    ("nms_iou", "--nms-iou"),
+    ("keep_per_block", "--pool-keep"),
+];
+
+fn flag_names(e: Error) -> Error {
+    match e {
+        Error::Invalid { field, msg } => match FLAGS.iter().find(|(f, _)| *f == field) {
+            Some((_, flag)) => Error::usage(format!("{flag} {msg}")),
+            None => Error::Invalid { field, msg },
+        },
+        Error::Context { context, source } => flag_names(*source).context(context),
+        e => e,
+    }
+}
+
+/// The only place errors become exit codes. Every failure is 2 (the project's contract for bad
+/// input, refused requests, I/O and GPU failures alike); the kind decides it, so a wrapped error
+/// exits as its cause would.
+pub fn exit_code(e: &Error) -> i32 {
+    use crate::error::ErrorKind::*;
+    match e.kind() {
+        Input | Usage | Io | Gpu | Invalid => 2,
     }
 }
 

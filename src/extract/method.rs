@@ -15,6 +15,7 @@ use crate::extract::modes::{self, threshold};
 use crate::extract::paper::{extract, pick, ExtractOptions, Ranking, Scored};
 use crate::extract::pool::{Features, PoolConfig};
 use crate::model::ActionModel;
+use crate::params::ParamGuard;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::ops::Range;
@@ -144,6 +145,7 @@ impl<'a> Extractor<'a> {
         backend: &'a dyn Backend,
         pool: PoolConfig,
     ) -> Result<Extractor<'a>> {
+        pool.check_ref()?;
         let mut refs: Vec<&ActionModel> = models.into_iter().collect();
         if refs.is_empty() {
             return Err(Error::usage("no models to extract with"));
@@ -490,8 +492,9 @@ mod tests {
             rec.t[..3].to_vec(),
             rec.event[..3].to_vec(),
             rec.xyz[..3].to_vec(),
-            &[None, None, None],
-        );
+            &[],
+        )
+        .unwrap();
         let e = ex.run(&short, &Method::Combined).unwrap_err();
         assert!(e.to_string().contains("fewer than the min length"), "{e}");
         assert!(Extractor::new(&[], &Cpu, PoolConfig::default()).is_err());
