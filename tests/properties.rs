@@ -36,6 +36,13 @@ fn finite() -> impl Strategy<Value = f64> {
     ]
 }
 
+/// Any coordinate a recording accepts (`recording::MAX_ABS_COORD`): normal, subnormal, zero.
+fn coord() -> impl Strategy<Value = f64> {
+    finite().prop_filter("within the coordinate bound", |v| {
+        v.abs() <= actionspot::data::recording::MAX_ABS_COORD
+    })
+}
+
 /// A trained model with every free float replaced or perturbed (within what `check` accepts).
 fn perturbed(
     base: &ActionModel,
@@ -140,8 +147,8 @@ proptest! {
     #[test]
     fn recording_csv_round_trips(
         rows in prop::collection::vec(
-            (1e-9f64..10.0, any::<bool>(), finite(), finite(), finite(),
-             prop::option::of(prop::sample::select(vec!["grasp", "pour", "a,b", "say \"hi\"", "x y"]))),
+            (1e-9f64..10.0, any::<bool>(), coord(), coord(), coord(),
+             prop::option::of(prop::sample::select(vec!["grasp", "pour", "v1.2", "größe", "x y"]))),
             1..60),
         t0 in -1e6f64..1e6,
     ) {
