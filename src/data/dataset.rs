@@ -101,7 +101,7 @@ pub fn step_warning(path: &Path, rec: &Recording) -> Option<String> {
     (n > 0).then(|| {
         format!(
             "warning: {}: {n} time steps differ from the median step {median:.6} s by more than 50%",
-            path.display()
+            crate::error::shown_path(path)
         )
     })
 }
@@ -173,7 +173,10 @@ pub fn load(
                 .to_string_lossy()
                 .to_string();
             if let Some(problem) = crate::names::problem(&rname) {
-                return Err(Error::input(&file, format!("recording file name: {problem}")));
+                return Err(Error::input(
+                    &file,
+                    format!("recording file name: {problem}"),
+                ));
             }
             recordings.push(NamedRecording {
                 name: rname,

@@ -111,6 +111,21 @@ impl Recording {
                 format!("sample {k}: not finite ({:?})", xyz[k]),
             ));
         }
+        if let Some(k) = xyz
+            .iter()
+            .position(|p| p.iter().any(|v| v.abs() > MAX_ABS_COORD))
+        {
+            return Err(Error::invalid(
+                "xyz",
+                format!("sample {k}: a coordinate is outside +-{MAX_ABS_COORD:e}"),
+            ));
+        }
+        // Labels become action names, and so file names.
+        for (k, l) in labels.iter().enumerate() {
+            if let Some(p) = l.and_then(crate::names::problem) {
+                return Err(Error::invalid("labels", format!("sample {k}: {p}")));
+            }
+        }
         let mut rec = Recording {
             t,
             event,
