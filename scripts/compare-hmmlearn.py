@@ -3,7 +3,7 @@
 
 The shape is the benchmark's (benches/phmm.rs, `actionspot bench`): a 50-state left-to-right
 model (band 1) with full 3x3 covariances, 1,000 windows of 100-300 samples. hmmlearn scores each
-window with `GaussianHMM.score` (the forward algorithm) in both of its implementations,
+window with `GaussianHMM.score` (the forward algorithm; one call over all windows via `lengths`) in both of its implementations,
 "scaling" and "log", on windows sampled from the model (hmmlearn's scaling forward fails with
 underflow on a wandering trajectory); the means are fixed per model (hmmlearn has no parametric
 mean), which only makes its work smaller. actionspot's figure is the `phmm_forward` row of
@@ -70,9 +70,11 @@ def main():
         if wins is None:
             # Windows drawn from the model itself, so neither implementation underflows.
             wins = [m.sample(int(n), random_state=int(rng.integers(1 << 31)))[0] for n in lens]
+            cat = np.concatenate(wins)
+        # One call over all windows (`lengths`): hmmlearn's per-call overhead is amortised, as
+        # a user scoring many windows would do; the result is the sum over windows.
         t0 = time.perf_counter()
-        for x in wins:
-            m.score(x)
+        m.score(cat, lengths=[len(x) for x in wins])
         dt = time.perf_counter() - t0
         rows.append((f"hmmlearn {impl}", updates / dt))
     try:
