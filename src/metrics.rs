@@ -49,3 +49,117 @@ mod tests {
         assert_eq!(score_segment(&[false; 4], None), (1.0, 1.0));
     }
 }
+
+/// One scored detection of one class (an action), inclusive sample bounds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scored {
+    pub start: usize,
+    pub end: usize,
+    pub score: f64,
+}
+
+/// IoU of two inclusive intervals.
+fn iou(a: (usize, usize), b: (usize, usize)) -> f64 {
+    let inter = (a.1.min(b.1) + 1).saturating_sub(a.0.max(b.0));
+    let union = (a.1 - a.0 + 1) + (b.1 - b.0 + 1) - inter;
+    inter as f64 / union as f64
+}
+
+/// Detections in decreasing score (ties: earlier start, then earlier end), each marked hit or
+/// not: a detection is a hit when its best-overlapping true occurrence not yet claimed has
+/// IoU >= `min_iou` (one to one, the convention of THUMOS / ActivityNet).
+fn ranked_hits(dets: &[Scored], truth: &[(usize, usize)], min_iou: f64) -> Vec<bool> {
+    let mut order: Vec<&Scored> = dets.iter().collect();
+    order.sort_by(|a, b| {
+        b.score
+            .total_cmp(&a.score)
+            .then(a.start.cmp(&b.start))
+            .then(a.end.cmp(&b.end))
+    });
+    let mut used = vec![false; truth.len()];
+    order
+        .iter()
+        .map(|d| {
+            let best = truth
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| !used[*i])
+                .map(|(i, &t)| (i, iou((d.start, d.end), t)))
+                .max_by(|x, y| x.1.total_cmp(&y.1).then(y.0.cmp(&x.0)));
+            match best {
+                Some((i, v)) if v >= min_iou => {
+                    used[i] = true;
+                    true
+                }
+                _ => false,
+            }
+        })
+        .collect()
+}
+
+/// Hits, false alarms and misses of one class's detections (one to one, best score first).
+pub fn count_hits(dets: &[Scored], truth: &[(usize, usize)], min_iou: f64) -> (usize, usize, usize) {
+    let hits = ranked_hits(dets, truth, min_iou).iter().filter(|&&h| h).count();
+    (hits, dets.len() - hits, truth.len() - hits)
+}
+
+/// Average precision of one class's ranked detections at tIoU `min_iou`, ActivityNet style:
+/// the area under the precision-recall curve with precision made monotone (each recall level
+/// gets the best precision at that recall or beyond). None when there is no true occurrence.
+pub fn average_precision(dets: &[Scored], truth: &[(usize, usize)], min_iou: f64) -> Option<f64> {
+    if truth.is_empty() {
+        return None;
+    }
+    let hits = ranked_hits(dets, truth, min_iou);
+    let (mut tp, mut points) = (0usize, Vec::with_capacity(hits.len()));
+    for (k, &h) in hits.iter().enumerate() {
+        tp += h as usize;
+        points.push((tp as f64 / truth.len() as f64, tp as f64 / (k + 1) as f64));
+    }
+    // Monotone envelope from the right, then sum precision over recall steps.
+    let mut envelope = 0.0f64;
+    for p in points.iter_mut().rev() {
+        envelope = envelope.max(p.1);
+        p.1 = envelope;
+    }
+    let (mut ap, mut last_recall) = (0.0, 0.0);
+    for (r, p) in points {
+        ap += (r - last_recall) * p;
+        last_recall = r;
+    }
+    Some(ap)
+}
+
+#[cfg(test)]
+mod ap_tests {
+    use super::*;
+
+    fn d(start: usize, end: usize, score: f64) -> Scored {
+        Scored { start, end, score }
+    }
+
+    #[test]
+    fn hits_are_one_to_one_best_score_first() {
+        let truth = [(10, 19), (40, 49)];
+        // The lower-scored copy of the first occurrence is a false alarm, not a second hit.
+        let dets = [d(10, 19, 1.0), d(11, 20, 2.0), d(70, 80, 3.0)];
+        assert_eq!(count_hits(&dets, &truth, 0.5), (1, 2, 1));
+        assert_eq!(count_hits(&[], &truth, 0.5), (0, 0, 2));
+    }
+
+    #[test]
+    fn average_precision_by_hand() {
+        let truth = [(10, 19), (40, 49)];
+        // Ranked: FA, hit, hit -> precision 0, 1/2, 2/3 at recall 0, 1/2, 1; envelope 2/3, 2/3.
+        let dets = [d(70, 80, 3.0), d(10, 19, 2.0), d(40, 49, 1.0)];
+        let ap = average_precision(&dets, &truth, 0.5).unwrap();
+        assert!((ap - 2.0 / 3.0).abs() < 1e-12, "{ap}");
+        // Perfect ranking: AP 1; a stricter tIoU can turn a hit into a miss.
+        let good = [d(10, 19, 3.0), d(40, 49, 2.0), d(70, 80, 1.0)];
+        assert_eq!(average_precision(&good, &truth, 0.5), Some(1.0));
+        let loose = [d(10, 25, 3.0)];
+        assert_eq!(average_precision(&loose, &truth, 0.5), Some(0.5));
+        assert_eq!(average_precision(&loose, &truth, 0.7), Some(0.0));
+        assert_eq!(average_precision(&loose, &[], 0.5), None);
+    }
+}

@@ -88,6 +88,7 @@ fn perturbed(
         threshold_rule: format!("rule {seed} \"quoted\" \u{e9}"),
         decode_value: [rng.range(0.0, 5.0), it.next().unwrap_or(-1.0)],
         restart_cost: rng.range(0.0, 50.0),
+        open_world: None,
     });
     f
 }

@@ -11,15 +11,17 @@ pub(super) fn cmd_evaluate(
     backend: &dyn Backend,
     root: &Path,
     cfg: &EvalConfig,
+    repeats: &[usize],
     json: bool,
 ) -> Result<()> {
     let tasks = dataset::load(root, None, &mut warn)?;
     let bar = progress(tasks.len() as u64, "evaluate");
     let mut first = true;
-    let report = evaluate::evaluate(
+    let (report, mixed) = evaluate::evaluate_open(
         backend,
         &tasks,
         cfg,
+        repeats,
         &mut |w| bar.suspend(|| warn(w)),
         &mut |name| {
             if !first {
@@ -31,11 +33,73 @@ pub(super) fn cmd_evaluate(
     )?;
     bar.finish_and_clear();
     if json {
-        print_json(&serde_json::to_value(&report).unwrap_or_default());
+        let mut v = serde_json::to_value(&report).unwrap_or_default();
+        v["mixed"] = serde_json::to_value(&mixed).unwrap_or_default();
+        print_json(&v);
         return Ok(());
     }
     print_report(&report);
+    for m in &mixed {
+        println!();
+        print_mixed(m);
+    }
     Ok(())
+}
+
+pub(super) fn print_mixed(r: &evaluate::mixed::MixedReport) {
+    use evaluate::mixed::{MIXED_METHODS, TIOU};
+    println!(
+        "Open world: the held-out recordings of every task end to end{} ({} recordings, {} samples, {:.0} s, {} true occurrences), all models loaded at once.",
+        if r.repeats > 1 { format!(", {} times in different orders", r.repeats) } else { String::new() },
+        r.recordings,
+        r.samples,
+        r.seconds,
+        r.occurrences
+    );
+    println!("Hit: same task and action, one to one, IoU >= 0.5. mAP: average precision per action over the ranked detections, mean over actions.");
+    let mut head = format!(
+        "{:<14} {:>6} {:>7} {:>7} {:>10} {:>7} {:>6}",
+        "method", "hits", "false", "misses", "precision", "recall", "F1"
+    );
+    for t in TIOU {
+        head.push_str(&format!(" {:>7}", format!("mAP@{t}")));
+    }
+    head.push_str(&format!(" {:>7}", "mAP"));
+    println!("{head}");
+    for m in &r.methods {
+        let c = &m.overall;
+        let p = c.precision.map_or("-".to_string(), |p| format!("{p:.3}"));
+        let mut line = format!(
+            "{:<14} {:>6} {:>7} {:>7} {:>10} {:>7.3} {:>6.3}",
+            m.method, c.hits, c.false_alarms, c.misses, p, c.recall, c.f1
+        );
+        for v in &m.map {
+            line.push_str(&format!(" {v:>7.3}"));
+        }
+        line.push_str(&format!(" {:>7.3}", m.map_mean));
+        println!("{line}");
+    }
+    println!();
+    println!("F1 per task (hits/false alarms/misses):");
+    let tasks: Vec<&String> = r.methods.first().map_or(Vec::new(), |m| m.tasks.iter().map(|t| &t.0).collect());
+    let mut head = format!("{:<14}", "method");
+    for t in &tasks {
+        head.push_str(&format!(" {:>20}", t));
+    }
+    println!("{head}");
+    for m in &r.methods {
+        let mut line = format!("{:<14}", m.method);
+        for (_, c) in &m.tasks {
+            line.push_str(&format!(" {:>20}", format!("{:.2} {}/{}/{}", c.f1, c.hits, c.false_alarms, c.misses)));
+        }
+        println!("{line}");
+    }
+    println!();
+    for (name, what) in MIXED_METHODS {
+        if r.methods.iter().any(|m| m.method == name) {
+            println!("{name:<14} {what}");
+        }
+    }
 }
 
 pub(super) fn print_report(r: &evaluate::Report) {

@@ -219,6 +219,10 @@ pub enum Command {
         mode: crate::evaluate::Mode,
         #[command(flatten)]
         params: TrainArgs,
+        /// Open-world benchmark: also the observation repeating the held-out set 3 times
+        /// (the one-pass observation is always evaluated in full mode).
+        #[arg(long)]
+        mixed: bool,
         /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
         #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
         backend: BackendKind,
@@ -479,6 +483,7 @@ pub fn run(cmd: Command) -> Result<()> {
             ranking,
             mode,
             params,
+            mixed,
             json,
             ..
         } => {
@@ -491,7 +496,8 @@ pub fn run(cmd: Command) -> Result<()> {
                 mode,
                 pool: params.pool.config()?,
             };
-            cmd_evaluate(&*backend, &dataset, &cfg, json)
+            let repeats: &[usize] = if mixed { &[1, 3] } else { &[1] };
+            cmd_evaluate(&*backend, &dataset, &cfg, repeats, json)
         }
         Command::Bench {
             backend,

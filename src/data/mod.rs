@@ -4,5 +4,6 @@
 
 pub mod dataset;
 pub mod import;
+pub mod mixed;
 pub mod recording;
 pub mod synth;

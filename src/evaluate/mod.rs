@@ -7,11 +7,13 @@
 //! recordings. Because Eq. (18) counts true negatives it flatters (labelling nothing scores
 //! high when actions are short), so we also report the IoU of extracted vs true samples.
 
+pub mod mixed;
+
 use crate::backend::Backend;
 use crate::data::dataset::Task;
 use crate::data::recording::{Recording, Run};
 use crate::error::{Error, Result};
-use crate::extract::calibrate::train_calibrated;
+use crate::extract::calibrate::{train_calibrated_cv, CvPools};
 use crate::extract::combine::match_detections;
 use crate::extract::pool::PoolConfig;
 use crate::extract::{extract, modes, pick, ExtractOptions, Ranking};
@@ -243,15 +245,37 @@ pub fn evaluate_task(
     cfg: &EvalConfig,
     warn: &mut dyn FnMut(String),
 ) -> Result<TaskReport> {
+    evaluate_task_trained(backend, task, cfg, warn).map(|t| t.report)
+}
+
+/// A task's evaluation with what it trained: the split, the final models (in task order) and
+/// the calibration's held-out pools (the open-world benchmark reuses them).
+pub struct Trained {
+    pub report: TaskReport,
+    pub train: Vec<usize>,
+    pub test: Vec<usize>,
+    pub models: Vec<ActionModel>,
+    pub cv: CvPools,
+}
+
+/// `evaluate_task`, keeping the models.
+pub fn evaluate_task_trained(
+    backend: &dyn Backend,
+    task: &Task,
+    cfg: &EvalConfig,
+    warn: &mut dyn FnMut(String),
+) -> Result<Trained> {
     let (train, test) = split(task.recordings.len(), cfg.seed, &task.name)?;
-    let mut models = match cfg.mode {
+    let (mut models, cv) = match cfg.mode {
         Mode::Paper => {
             let (m, w) = train_task(task, &train, &cfg.train)?;
             w.into_iter().for_each(&mut *warn);
-            m
+            (m, CvPools::default())
         }
         Mode::Full => {
-            train_calibrated(backend, task, &train, &cfg.train, &cfg.pool, cfg.seed, warn)?.0
+            let (m, _, cv) =
+                train_calibrated_cv(backend, task, &train, &cfg.train, &cfg.pool, cfg.seed, warn)?;
+            (m, cv)
         }
     };
     // Task order, for decoding.
@@ -284,7 +308,7 @@ pub fn evaluate_task(
         .find(|(n, _)| n == headline(cfg.mode, cfg.ranking))
         .map(|x| x.1)
         .unwrap_or_default();
-    Ok(TaskReport {
+    let report = TaskReport {
         task: task.name.clone(),
         train_recordings: train.len(),
         test_recordings: test.len(),
@@ -292,6 +316,13 @@ pub fn evaluate_task(
         mean_iou: head.mean_iou,
         paper_accuracy: paper_accuracy(&task.name),
         methods,
+    };
+    Ok(Trained {
+        report,
+        train,
+        test,
+        models,
+        cv,
     })
 }
 
@@ -334,6 +365,57 @@ pub fn evaluate(
         progress(&task.name);
         reports.push(evaluate_task(backend, task, cfg, warn)?);
     }
+    Ok(summarize(reports, cfg))
+}
+
+/// The per-recording report of every task, and (full mode) the open-world benchmark: the
+/// models calibrated with negatives (`extract::open_calibrate`), then `mixed::run` for each
+/// of `repeats`.
+pub fn evaluate_open(
+    backend: &dyn Backend,
+    tasks: &[Task],
+    cfg: &EvalConfig,
+    repeats: &[usize],
+    warn: &mut dyn FnMut(String),
+    progress: &mut dyn FnMut(&str),
+) -> Result<(Report, Vec<mixed::MixedReport>)> {
+    let mut trained = Vec::new();
+    for task in tasks {
+        progress(&task.name);
+        trained.push(evaluate_task_trained(backend, task, cfg, warn)?);
+    }
+    let reports = trained.iter().map(|t| t.report.clone()).collect();
+    let report = summarize(reports, cfg);
+    if cfg.mode != Mode::Full || repeats.is_empty() {
+        return Ok((report, Vec::new()));
+    }
+    progress("open-world calibration");
+    let training: Vec<crate::extract::open_calibrate::TaskTraining> = tasks
+        .iter()
+        .zip(&trained)
+        .map(|(task, t)| crate::extract::open_calibrate::TaskTraining {
+            task,
+            train: &t.train,
+            models: &t.models,
+            cv: &t.cv,
+        })
+        .collect();
+    let fitted = crate::extract::open_calibrate::calibrate(backend, &training, &cfg.pool, cfg.seed)?;
+    let models: Vec<&ActionModel> = trained.iter().flat_map(|t| t.models.iter()).collect();
+    let open: Vec<[crate::extract::openworld::OpenWorld; 2]> =
+        fitted.into_iter().flatten().collect();
+    let tests: Vec<Vec<usize>> = trained.iter().map(|t| t.test.clone()).collect();
+    let mut out = Vec::new();
+    for &r in repeats {
+        progress(&format!("mixed observation x{r}"));
+        out.push(mixed::run(
+            backend, tasks, &tests, &models, &open, r, cfg.seed, cfg.k, &cfg.pool,
+        )?);
+    }
+    Ok((report, out))
+}
+
+fn summarize(reports: Vec<TaskReport>, cfg: &EvalConfig) -> Report {
     let names: Vec<String> = reports
         .first()
         .map(|r| r.methods.iter().map(|m| m.0.clone()).collect())
@@ -358,7 +440,7 @@ pub fn evaluate(
         .find(|(n, _)| n == headline(cfg.mode, cfg.ranking))
         .map(|x| x.1)
         .unwrap_or_default();
-    Ok(Report {
+    Report {
         seed: cfg.seed,
         mode: cfg.mode,
         headline: headline(cfg.mode, cfg.ranking).to_string(),
@@ -368,7 +450,7 @@ pub fn evaluate(
         mean_accuracy: head.accuracy,
         mean_iou: head.mean_iou,
         methods,
-    })
+    }
 }
 
 #[cfg(test)]

@@ -41,10 +41,33 @@ pub fn train_calibrated(
     seed: u64,
     warn: &mut dyn FnMut(String),
 ) -> Result<(Vec<ActionModel>, Vec<ActionCalibration>)> {
+    train_calibrated_cv(backend, task, train, cfg, pool_cfg, seed, warn).map(|(m, r, _)| (m, r))
+}
+
+/// The held-out pools of the cross-validation: `samples[model][k]` is the pool of held-out
+/// recording `recordings[k]` (an index into the task) by the fold's model.
+#[derive(Clone, Debug, Default)]
+pub struct CvPools {
+    pub samples: Vec<Vec<Sample>>,
+    pub recordings: Vec<usize>,
+}
+
+/// `train_calibrated`, also returning the cross-validation's held-out pools (open-world
+/// calibration reuses them: `open_calibrate`).
+pub fn train_calibrated_cv(
+    backend: &dyn Backend,
+    task: &Task,
+    train: &[usize],
+    cfg: &TrainConfig,
+    pool_cfg: &PoolConfig,
+    seed: u64,
+    warn: &mut dyn FnMut(String),
+) -> Result<(Vec<ActionModel>, Vec<ActionCalibration>, CvPools)> {
     let (mut models, warnings) = train_task(task, train, cfg)?;
     warnings.into_iter().for_each(&mut *warn);
     let order: Vec<String> = task.actions();
     let mut samples: Vec<Vec<Sample>> = vec![Vec::new(); models.len()];
+    let mut held_recordings = Vec::new();
     let folds = FOLDS.min(train.len());
     if folds >= 2 {
         let mut idx = train.to_vec();
@@ -74,6 +97,7 @@ pub fn train_calibrated(
                     continue;
                 }
                 let pools = coarse_pool(backend, rec, &refs, pool_cfg)?;
+                held_recordings.push(r);
                 for (i, pool) in pools.into_iter().enumerate() {
                     samples[i].push(Sample {
                         pool,
@@ -114,6 +138,7 @@ pub fn train_calibrated(
             threshold_rule,
             decode_value,
             restart_cost: 0.0,
+            open_world: None,
         };
         m.calibration = Some(cal.clone());
         report.push(ActionCalibration {
@@ -125,7 +150,11 @@ pub fn train_calibrated(
         });
     }
     tune_decode_offset(&mut models, &samples, &mut report);
-    Ok((models, report))
+    let cv = CvPools {
+        samples,
+        recordings: held_recordings,
+    };
+    Ok((models, report, cv))
 }
 
 /// The task's "no action" offset (subtracted from every segment's value, folded into

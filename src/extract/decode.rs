@@ -77,6 +77,9 @@ struct Kept<P> {
 /// position once every segment ending before it has been pushed, `finish` at the end.
 pub struct Decoder<P> {
     n: usize,
+    /// Joint decoding: per action, (its task's first action, the task's number of actions);
+    /// None for one task.
+    tasks: Option<Vec<(usize, usize)>>,
     t: usize,
     grammar: Grammar,
     /// `best[a][k - base]`: best chain value whose last segment is action `a` and ends at or
@@ -95,6 +98,7 @@ impl<P: Copy> Decoder<P> {
     pub fn new(t: usize, n_actions: usize, grammar: Grammar) -> Self {
         Decoder {
             n: n_actions,
+            tasks: None,
             t,
             grammar,
             base: 0,
@@ -104,6 +108,36 @@ impl<P: Copy> Decoder<P> {
             pending: BTreeMap::new(),
             kept: Vec::new(),
         }
+    }
+
+    /// Joint decoding of several tasks (`task_sizes[i]` actions each, numbered task after
+    /// task): within a task its order as for one task; any action may be followed by the first
+    /// action of any task, at `grammar.restart_cost` (a task switch or restart), so the
+    /// observation is any sequence of any task's action chains with gaps of background.
+    pub fn joint(t: usize, task_sizes: &[usize], grammar: Grammar) -> Self {
+        let mut d = Self::new(t, task_sizes.iter().sum(), grammar);
+        let mut lo = 0;
+        let mut layout = Vec::new();
+        for &n in task_sizes {
+            layout.extend(std::iter::repeat_n((lo, n), n));
+            lo += n;
+        }
+        d.tasks = Some(layout);
+        d
+    }
+
+    fn follows(&self, from: usize, to: usize) -> Option<f64> {
+        let Some(layout) = &self.tasks else {
+            return follows(from, to, self.n, &self.grammar);
+        };
+        // layout[a] = (first action of a's task, its number of actions).
+        let ((lf, nf), (lt, _)) = (layout[from], layout[to]);
+        if lf == lt {
+            if let Some(c) = follows(from - lf, to - lt, nf, &self.grammar) {
+                return Some(c);
+            }
+        }
+        (to == lt).then_some(self.grammar.restart_cost)
     }
 
     /// Add a candidate. Segments outside the observation, of an unknown action, or ending at a
@@ -157,7 +191,7 @@ impl<P: Copy> Decoder<P> {
                 let mut p = NONE;
                 if s.start > 0 {
                     for from in 0..self.n {
-                        if let Some(cost) = follows(from, s.action, self.n, &self.grammar) {
+                        if let Some(cost) = self.follows(from, s.action) {
                             let (b, arg) = self.at(from, s.start - 1);
                             let b = b - cost;
                             if b > f64::NEG_INFINITY && b + s.value > v {
@@ -349,6 +383,57 @@ mod tests {
                 sum -= cost.unwrap_or(0.0);
             }
             assert!((sum - v).abs() < 1e-9);
+        }
+    }
+
+    /// Joint decoding of two tasks equals the brute force over its grammar: in-task order, and
+    /// any action followed by the first action of either task at the switch cost.
+    #[test]
+    fn joint_equals_brute_force() {
+        fn go(segs: &[Segment], ok: &dyn Fn(usize, usize) -> Option<f64>, last: Option<usize>, free: usize) -> f64 {
+            let mut best = 0.0f64;
+            for (i, s) in segs.iter().enumerate() {
+                let cost = match last {
+                    None => Some(0.0),
+                    Some(l) => ok(segs[l].action, s.action),
+                };
+                if let (true, Some(c)) = (s.start >= free, cost) {
+                    best = best.max(s.value - c + go(segs, ok, Some(i), s.end + 1));
+                }
+            }
+            best
+        }
+        let mut rng = crate::rng::Rng::new(5);
+        for case in 0..200 {
+            let t = 40;
+            // Task A: actions 0, 1, 2; task B: actions 3, 4.
+            let segs: Vec<Segment> = (0..rng.below(9))
+                .map(|_| {
+                    let a = rng.below(t as u64) as usize;
+                    let b = (a + rng.below(8) as usize).min(t - 1);
+                    seg(rng.below(5) as usize, a, b, rng.range(-2.0, 3.0))
+                })
+                .collect();
+            let g = Grammar {
+                repeat: false,
+                restart_cost: rng.range(0.0, 1.5),
+            };
+            let ok = |from: usize, to: usize| -> Option<f64> {
+                let first = |a: usize| if a < 3 { 0 } else { 3 };
+                if first(from) == first(to) && to == from + 1 {
+                    Some(0.0)
+                } else if to == first(to) {
+                    Some(g.restart_cost)
+                } else {
+                    None
+                }
+            };
+            let mut d = Decoder::joint(t, &[3, 2], g);
+            for (i, s) in segs.iter().enumerate() {
+                d.push(*s, i);
+            }
+            let (_, v) = d.finish();
+            assert!((v - go(&segs, &ok, None, 0)).abs() < 1e-9, "case {case}: {segs:?}");
         }
     }
 

@@ -3,10 +3,13 @@
 //! (`decode`), the extraction modes built on them (`modes`), and the one entry point over all
 //! of them (`method`: [`Method`], [`Extractor`], [`Detection`]).
 
+pub mod background;
 pub mod calibrate;
 pub mod combine;
 pub mod decode;
 pub mod modes;
+pub mod open_calibrate;
+pub mod openworld;
 pub mod paper;
 pub mod pool;
 

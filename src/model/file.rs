@@ -105,6 +105,10 @@ pub struct Calibration {
     /// Task decoding's cost of starting the task again after its last action (tuned with the
     /// offset on held-out recordings; the same for every action of a task).
     pub restart_cost: f64,
+    /// Open-world calibration (verifier fitted with negatives, background model); absent in
+    /// models calibrated on their own task only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub open_world: Option<crate::model::open::OpenWorld>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -258,6 +262,10 @@ impl ModelFile {
                     "calibration",
                     "weights and threshold must be finite".into(),
                 ));
+            }
+            if let Some(o) = &c.open_world {
+                o.check()
+                    .map_err(|m| fail("calibration.open_world", m))?;
             }
         }
         Ok(ActionModel {

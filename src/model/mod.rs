@@ -3,6 +3,7 @@
 //! both with their calibration.
 
 pub mod phase;
+pub mod open;
 pub mod phmm;
 pub mod psm;
 

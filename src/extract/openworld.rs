@@ -1,0 +1,478 @@
+//! Open-world extraction: say "not here". In a long observation of mixed work most windows
+//! are other tasks and unrelated motion, so a window is accepted only when a verifier,
+//! calibrated with negatives, says the action is more likely than not; windows claimed by
+//! several models go to the best verified one (competition); or the whole observation is
+//! decoded jointly as any sequence of any task's action chains and background.
+//!
+//! **Verifier.** A logistic model of P(the window is a true occurrence) over three features:
+//! the combined score's margin over the per-recording threshold in units of the spread of true
+//! scores (`combine::fit_decode_value`), the per-sample log-likelihood ratio of the PHMM
+//! against the background model (`background`), and the log duration prior. It is fitted on
+//! the candidates (`candidates`: disjoint occurrences at any score) of held-out training
+//! recordings of the task (cross-validation folds: positives and their unlabelled spans) and of
+//! the other tasks' training recordings (negatives only), so the acceptance level (maximum F1
+//! on the same candidates) sees the mix an observation of mixed work has.
+
+use crate::data::recording::{Recording, Run};
+use crate::extract::background::BackgroundScorer;
+pub use crate::model::open::{Background, OpenWorld};
+use crate::extract::combine::{self, HIT_IOU};
+use crate::extract::decode::{Decoder, Grammar, Segment};
+use crate::extract::pool::{combined, Features};
+use crate::model::ActionModel;
+use serde::Serialize;
+
+/// Features beyond this magnitude carry no more information (and keep -inf out of the fit).
+const CLAMP: f64 = 50.0;
+
+/// A candidate's verifier features: calibrated margin, background log-likelihood ratio per
+/// sample, log duration prior.
+pub fn features(m: &ActionModel, f: &Features, score: f64, bg: Option<f64>) -> [f64; 3] {
+    let (scale, tau) = m
+        .calibration
+        .as_ref()
+        .map_or((1.0, 0.0), |c| (c.decode_value[0], c.threshold));
+    let llr = bg.map_or(0.0, |b| f.phmm_mean - b);
+    [(score - tau) * scale, llr, f.log_prior].map(|v| {
+        if v.is_nan() {
+            -CLAMP
+        } else {
+            v.clamp(-CLAMP, CLAMP)
+        }
+    })
+}
+
+/// The verifier's log-odds of a candidate.
+pub fn log_odds(v: &[f64; 4], x: &[f64; 3]) -> f64 {
+    v[0] + v[1] * x[0] + v[2] * x[1] + v[3] * x[2]
+}
+
+fn sigmoid(z: f64) -> f64 {
+    1.0 / (1.0 + (-z).exp())
+}
+
+fn logit(p: f64) -> f64 {
+    let p = p.clamp(1e-12, 1.0 - 1e-12);
+    (p / (1.0 - p)).ln()
+}
+
+/// A verified detection of model `model` (an index into the caller's models).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Verified {
+    pub model: usize,
+    pub features: Features,
+    /// Combined score.
+    pub score: f64,
+    /// Verifier probability.
+    pub p: f64,
+    /// Log-odds over the acceptance level: > 0 is accepted.
+    pub margin: f64,
+}
+
+/// Per-model open-world state over one recording.
+pub struct Verifier<'a> {
+    model: &'a ActionModel,
+    open: &'a OpenWorld,
+    scorer: &'a BackgroundScorer,
+}
+
+impl<'a> Verifier<'a> {
+    pub fn new(model: &'a ActionModel, open: &'a OpenWorld, scorer: &'a BackgroundScorer) -> Self {
+        Verifier {
+            model,
+            open,
+            scorer,
+        }
+    }
+
+    pub fn features(&self, f: &Features) -> [f64; 3] {
+        let w = crate::extract::modes::weights(self.model);
+        let bg = self
+            .open
+            .background
+            .as_ref()
+            .map(|b| self.scorer.mean_log_likelihood(b, f.start, f.end));
+        features(self.model, f, combined(&w, f, self.model), bg)
+    }
+
+    pub fn verify(&self, model: usize, f: &Features) -> Verified {
+        let z = log_odds(&self.open.verifier, &self.features(f));
+        Verified {
+            model,
+            features: *f,
+            score: combined(&crate::extract::modes::weights(self.model), f, self.model),
+            p: sigmoid(z),
+            margin: z - logit(self.open.accept),
+        }
+    }
+}
+
+/// Candidates of one model: its disjoint occurrences at any score (greedy by combined score,
+/// `combine::occurrences`), the windows the verifier judges.
+pub fn candidates(pool: &[Features], m: &ActionModel) -> Vec<Features> {
+    let w = crate::extract::modes::weights(m);
+    combine::occurrences(pool, &w, m, f64::NEG_INFINITY, usize::MAX)
+        .into_iter()
+        .map(|(f, _)| f)
+        .collect()
+}
+
+/// Overlap (intersection over the shorter) above which two detections claim the same time.
+pub const COMPETE_OVERLAP: f64 = 0.5;
+
+fn claims_same(a: &Features, b: &Features) -> bool {
+    let inter = (a.end.min(b.end) + 1).saturating_sub(a.start.max(b.start));
+    inter as f64 > COMPETE_OVERLAP * a.len().min(b.len()) as f64
+}
+
+/// Competition: greedily by decreasing margin, a detection is kept unless it claims the same
+/// time as one already kept (of any model). Returned in time order.
+pub fn compete(mut dets: Vec<Verified>) -> Vec<Verified> {
+    dets.sort_by(|a, b| {
+        b.margin
+            .total_cmp(&a.margin)
+            .then(a.features.start.cmp(&b.features.start))
+            .then(a.model.cmp(&b.model))
+    });
+    let mut kept: Vec<Verified> = Vec::new();
+    for d in dets {
+        if !kept.iter().any(|k| claims_same(&k.features, &d.features)) {
+            kept.push(d);
+        }
+    }
+    kept.sort_by_key(|d| (d.features.start, d.model));
+    kept
+}
+
+/// One labelled training candidate: features, and whether it is a true occurrence.
+#[derive(Clone, Copy, Debug)]
+pub struct Example {
+    pub x: [f64; 3],
+    pub hit: bool,
+}
+
+/// Label a recording's candidates against its true occurrences (hit: IoU >= 0.5).
+pub fn label(cands: &[Features], truth: &[Run], x: impl Fn(&Features) -> [f64; 3]) -> Vec<Example> {
+    cands
+        .iter()
+        .map(|f| Example {
+            x: x(f),
+            hit: combine::best_iou(f, truth) >= HIT_IOU,
+        })
+        .collect()
+}
+
+/// L2-regularised logistic regression (Newton's method on standardised features; the
+/// penalty keeps it finite when the classes separate). Returns raw-feature coefficients.
+pub fn fit_logistic(examples: &[Example], use_bg: bool) -> [f64; 4] {
+    let n = examples.len().max(1) as f64;
+    let mut mu = [0.0; 3];
+    let mut sd = [1.0; 3];
+    for j in 0..3 {
+        mu[j] = examples.iter().map(|e| e.x[j]).sum::<f64>() / n;
+        let var = examples.iter().map(|e| (e.x[j] - mu[j]).powi(2)).sum::<f64>() / n;
+        sd[j] = if var > 1e-12 { var.sqrt() } else { 1.0 };
+    }
+    let active = [true, use_bg, true];
+    let z = |e: &Example| -> [f64; 4] {
+        let mut v = [1.0, 0.0, 0.0, 0.0];
+        for j in 0..3 {
+            if active[j] {
+                v[j + 1] = (e.x[j] - mu[j]) / sd[j];
+            }
+        }
+        v
+    };
+    const LAMBDA: f64 = 1.0;
+    let mut beta = [0.0f64; 4];
+    for _ in 0..50 {
+        let mut g = [0.0; 4];
+        let mut h = [[0.0; 4]; 4];
+        for e in examples {
+            let v = z(e);
+            let p = sigmoid((0..4).map(|i| beta[i] * v[i]).sum());
+            let y = e.hit as u8 as f64;
+            for i in 0..4 {
+                g[i] += (p - y) * v[i];
+                for j in 0..4 {
+                    h[i][j] += p * (1.0 - p) * v[i] * v[j];
+                }
+            }
+        }
+        for i in 1..4 {
+            g[i] += LAMBDA * beta[i];
+            h[i][i] += LAMBDA;
+        }
+        h[0][0] += 1e-9;
+        for (i, &on) in active.iter().enumerate() {
+            if !on {
+                h[i + 1] = [0.0; 4];
+                h[i + 1][i + 1] = 1.0;
+                g[i + 1] = 0.0;
+            }
+        }
+        let Some(step) = solve4(h, g) else { break };
+        let mut change = 0.0f64;
+        for i in 0..4 {
+            beta[i] -= step[i];
+            change = change.max(step[i].abs());
+        }
+        if change < 1e-10 {
+            break;
+        }
+    }
+    // Back to raw features: beta_j (x_j - mu_j) / sd_j.
+    let mut out = [beta[0], 0.0, 0.0, 0.0];
+    for j in 0..3 {
+        out[j + 1] = beta[j + 1] / sd[j];
+        out[0] -= beta[j + 1] * mu[j] / sd[j];
+    }
+    out
+}
+
+/// Gaussian elimination with partial pivoting on a 4x4 system.
+fn solve4(mut a: [[f64; 4]; 4], mut b: [f64; 4]) -> Option<[f64; 4]> {
+    for c in 0..4 {
+        let p = (c..4).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if a[p][c].abs() < 1e-14 {
+            return None;
+        }
+        a.swap(c, p);
+        b.swap(c, p);
+        for r in c + 1..4 {
+            let f = a[r][c] / a[c][c];
+            for k in c..4 {
+                a[r][k] -= f * a[c][k];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    let mut x = [0.0; 4];
+    for r in (0..4).rev() {
+        let s: f64 = (r + 1..4).map(|k| a[r][k] * x[k]).sum();
+        x[r] = (b[r] - s) / a[r][r];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// The acceptance probability maximising F1 on the training candidates (`n_truth` true
+/// occurrences in all; those no candidate hits are misses at every level), and that F1.
+pub fn fit_accept(examples: &[Example], v: &[f64; 4], n_truth: usize) -> (f64, f64) {
+    let mut ranked: Vec<(f64, bool)> = examples
+        .iter()
+        .map(|e| (sigmoid(log_odds(v, &e.x)), e.hit))
+        .collect();
+    ranked.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let (mut best, mut h, mut fa) = ((0.5, 0.0), 0usize, 0usize);
+    for (k, &(p, hit)) in ranked.iter().enumerate() {
+        if hit {
+            h += 1;
+        } else {
+            fa += 1;
+        }
+        // Cut between distinct probabilities only.
+        if ranked.get(k + 1).is_some_and(|n| n.0 == p) {
+            continue;
+        }
+        let f1 = 2.0 * h as f64 / (2 * h + fa + n_truth.saturating_sub(h)).max(1) as f64;
+        if f1 > best.1 {
+            let next = ranked.get(k + 1).map_or(0.0, |n| n.0);
+            best = (0.5 * (p + next), f1);
+        }
+    }
+    best
+}
+
+/// Fit an action's open-world calibration from labelled candidates.
+pub fn fit(
+    examples: &[Example],
+    n_truth: usize,
+    background: Option<Background>,
+    use_bg: bool,
+) -> OpenWorld {
+    let use_bg = use_bg && background.is_some();
+    let verifier = fit_logistic(examples, use_bg);
+    let (accept, train_f1) = fit_accept(examples, &verifier, n_truth);
+    OpenWorld {
+        background: if use_bg { background } else { None },
+        verifier,
+        accept,
+        positives: examples.iter().filter(|e| e.hit).count(),
+        negatives: examples.iter().filter(|e| !e.hit).count(),
+        train_f1,
+    }
+}
+
+/// Open-world detections over one recording from every model's pool: each model's
+/// candidates, verified; accepted ones only (`margin > 0`, or all with `candidates`); then
+/// competition across models when `compete_models`. `open[i]` is model i's calibration.
+pub fn detect(
+    rec: &Recording,
+    pools: &[Vec<Features>],
+    models: &[&ActionModel],
+    open: &[&OpenWorld],
+    compete_models: bool,
+) -> Vec<Verified> {
+    let scorer = BackgroundScorer::new(rec);
+    let mut out = Vec::new();
+    for (i, (pool, m)) in pools.iter().zip(models).enumerate() {
+        let v = Verifier::new(m, open[i], &scorer);
+        out.extend(
+            candidates(pool, m)
+                .iter()
+                .map(|f| v.verify(i, f))
+                .filter(|d| d.margin >= 0.0),
+        );
+    }
+    if compete_models {
+        compete(out)
+    } else {
+        out.sort_by_key(|d| (d.features.start, d.model));
+        out
+    }
+}
+
+/// Joint decoding of an observation with every model (`extract --decode` with all models): the
+/// best sequence of any task's action chains and background, exact over the windows pushed
+/// (`decode::Decoder::joint`), a window worth its verifier margin. Models must be grouped by
+/// task, each task's actions in task order; `task_sizes` gives the group sizes.
+pub struct JointDecoder<'a> {
+    decoder: Decoder<Verified>,
+    verifiers: Vec<Verifier<'a>>,
+}
+
+impl<'a> JointDecoder<'a> {
+    pub fn new(
+        t: usize,
+        models: &[&'a ActionModel],
+        open: &[&'a OpenWorld],
+        scorer: &'a BackgroundScorer,
+        task_sizes: &[usize],
+        switch_cost: f64,
+    ) -> Self {
+        let grammar = Grammar {
+            repeat: false,
+            restart_cost: switch_cost,
+        };
+        JointDecoder {
+            decoder: Decoder::joint(t, task_sizes, grammar),
+            verifiers: models
+                .iter()
+                .zip(open)
+                .map(|(m, o)| Verifier::new(m, o, scorer))
+                .collect(),
+        }
+    }
+
+    /// Feed one chunk of windows (every window starting in `starts`, per model), in
+    /// increasing order of chunks.
+    pub fn push_chunk(&mut self, starts: std::ops::Range<usize>, chunk: &[Vec<Features>]) {
+        self.decoder.advance(starts.start);
+        self.decoder.forget_before(starts.start);
+        for (i, windows) in chunk.iter().enumerate() {
+            for f in windows {
+                let d = self.verifiers[i].verify(i, f);
+                let seg = Segment {
+                    action: i,
+                    start: f.start,
+                    end: f.end,
+                    value: d.margin,
+                };
+                self.decoder.push(seg, d);
+            }
+        }
+    }
+
+    /// The decoded chain, in time order.
+    pub fn finish(self) -> Vec<Verified> {
+        self.decoder.finish().0.into_iter().map(|(_, d)| d).collect()
+    }
+}
+
+/// Joint decoding over already-retained pools (sorted by start), fed chunk by chunk as the
+/// streaming pass would.
+pub fn decode_pools(
+    rec: &Recording,
+    pools: &[Vec<Features>],
+    models: &[&ActionModel],
+    open: &[&OpenWorld],
+    task_sizes: &[usize],
+    chunk: usize,
+) -> Vec<Verified> {
+    let scorer = BackgroundScorer::new(rec);
+    let mut d = JointDecoder::new(rec.len(), models, open, &scorer, task_sizes, 0.0);
+    let chunk = chunk.max(1);
+    for lo in (0..rec.len()).step_by(chunk) {
+        let hi = (lo + chunk).min(rec.len());
+        let part: Vec<Vec<Features>> = pools
+            .iter()
+            .map(|p| {
+                let a = p.partition_point(|f| f.start < lo);
+                let b = p.partition_point(|f| f.start < hi);
+                p[a..b].to_vec()
+            })
+            .collect();
+        d.push_chunk(lo..hi, &part);
+    }
+    d.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn f(start: usize, end: usize) -> Features {
+        Features {
+            start,
+            end,
+            psm: 0.0,
+            phmm_raw: 0.0,
+            phmm_mean: 0.0,
+            log_prior: 0.0,
+        }
+    }
+
+    fn v(model: usize, start: usize, end: usize, margin: f64) -> Verified {
+        Verified {
+            model,
+            features: f(start, end),
+            score: 0.0,
+            p: 0.5,
+            margin,
+        }
+    }
+
+    #[test]
+    fn competition_gives_shared_time_to_the_best_margin() {
+        let kept = compete(vec![
+            v(0, 0, 19, 1.0),
+            v(1, 5, 24, 2.0),  // claims most of model 0's time, better margin: wins
+            v(2, 22, 40, 0.5), // overlaps model 1 by 3 samples only: kept
+            v(0, 60, 70, 0.1),
+        ]);
+        let got: Vec<(usize, usize)> = kept.iter().map(|d| (d.model, d.features.start)).collect();
+        assert_eq!(got, vec![(1, 5), (2, 22), (0, 60)]);
+    }
+
+    #[test]
+    fn logistic_separates_and_accept_maximises_f1() {
+        let mut rng = crate::rng::Rng::new(4);
+        let examples: Vec<Example> = (0..400)
+            .map(|k| {
+                let hit = k % 5 == 0;
+                let shift = if hit { 2.0 } else { -1.0 };
+                Example {
+                    x: [shift + rng.normal(), rng.normal(), 0.0],
+                    hit,
+                }
+            })
+            .collect();
+        let w = fit_logistic(&examples, true);
+        assert!(w[1] > 1.0, "margin is the informative feature: {w:?}");
+        assert!(w[2].abs() < 0.5 * w[1], "noise feature: {w:?}");
+        let (accept, f1) = fit_accept(&examples, &w, 80);
+        assert!(f1 > 0.85 && accept > 0.0 && accept < 1.0, "{accept} {f1}");
+        // Without the background feature its coefficient is exactly 0.
+        assert_eq!(fit_logistic(&examples, false)[2], 0.0);
+    }
+}
