@@ -61,7 +61,7 @@ pub struct Counts {
 }
 
 impl Counts {
-    fn new(hits: usize, false_alarms: usize, misses: usize) -> Counts {
+    pub fn new(hits: usize, false_alarms: usize, misses: usize) -> Counts {
         Counts {
             hits,
             false_alarms,
@@ -72,7 +72,7 @@ impl Counts {
         }
     }
 
-    fn add(self, o: Counts) -> Counts {
+    pub fn add(self, o: Counts) -> Counts {
         Counts::new(
             self.hits + o.hits,
             self.false_alarms + o.false_alarms,

@@ -8,6 +8,7 @@
 //! high when actions are short), so we also report the IoU of extracted vs true samples.
 
 pub mod mixed;
+pub mod truth;
 
 use crate::backend::Backend;
 use crate::data::dataset::Task;

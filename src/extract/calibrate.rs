@@ -45,11 +45,14 @@ pub fn train_calibrated(
 }
 
 /// The held-out pools of the cross-validation: `samples[model][k]` is the pool of held-out
-/// recording `recordings[k]` (an index into the task) by the fold's model.
+/// recording `recordings[k]` (an index into the task) by the model of fold `folds[k]`;
+/// `fold_models[f]` are that fold's models in the order of the final ones.
 #[derive(Clone, Debug, Default)]
 pub struct CvPools {
     pub samples: Vec<Vec<Sample>>,
     pub recordings: Vec<usize>,
+    pub folds: Vec<usize>,
+    pub fold_models: Vec<Vec<ActionModel>>,
 }
 
 /// `train_calibrated`, also returning the cross-validation's held-out pools (open-world
@@ -68,6 +71,7 @@ pub fn train_calibrated_cv(
     let order: Vec<String> = task.actions();
     let mut samples: Vec<Vec<Sample>> = vec![Vec::new(); models.len()];
     let mut held_recordings = Vec::new();
+    let (mut held_folds, mut fold_sets) = (Vec::new(), Vec::new());
     let folds = FOLDS.min(train.len());
     if folds >= 2 {
         let mut idx = train.to_vec();
@@ -86,6 +90,7 @@ pub fn train_calibrated_cv(
                     continue;
                 }
             };
+            let mut set: Option<usize> = None;
             for &r in &held {
                 let rec = &task.recordings[r].rec;
                 // Pools of the fold's models for the actions that the final models have.
@@ -97,7 +102,12 @@ pub fn train_calibrated_cv(
                     continue;
                 }
                 let pools = coarse_pool(backend, rec, &refs, pool_cfg)?;
+                let k = *set.get_or_insert_with(|| {
+                    fold_sets.push(refs.iter().map(|m| (*m).clone()).collect::<Vec<_>>());
+                    fold_sets.len() - 1
+                });
                 held_recordings.push(r);
+                held_folds.push(k);
                 for (i, pool) in pools.into_iter().enumerate() {
                     samples[i].push(Sample {
                         pool,
@@ -153,6 +163,8 @@ pub fn train_calibrated_cv(
     let cv = CvPools {
         samples,
         recordings: held_recordings,
+        folds: held_folds,
+        fold_models: fold_sets,
     };
     Ok((models, report, cv))
 }

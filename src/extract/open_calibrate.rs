@@ -1,7 +1,8 @@
 //! Open-world calibration with negatives, on the training recordings only: each action's
 //! background model and verifier (`openworld`) are fitted on
-//! - its own task's held-out cross-validation pools (`calibrate::CvPools`): true occurrences,
-//!   and the task's unlabelled spans and other actions as negatives;
+//! - its own task's held-out cross-validation recordings (`calibrate::CvPools`), pooled by
+//!   the fold's models as extraction pools them: true occurrences, and the task's unlabelled
+//!   spans and other actions as negatives;
 //! - the other tasks' training recordings, end to end in one seeded mixed observation
 //!   (`data::mixed`) scored by the final models: every candidate there is a negative (the
 //!   model never saw those recordings, so no cross-validation is needed for them).
@@ -60,6 +61,15 @@ pub fn calibrate(
             .filter(|p| p.task == t.task.name)
             .map(|p| (p.start, p.end))
             .collect();
+        // The held-out recordings' full pools (PSM, grid, refinement, retention, as extraction
+        // builds them) by each fold's models, with the final models' weights.
+        let w_final: Vec<_> = t.models.iter().map(modes::weights).collect();
+        let mut own_pools = Vec::new();
+        for (k, &r) in t.cv.recordings.iter().enumerate() {
+            let fold: Vec<&ActionModel> = t.cv.fold_models[t.cv.folds[k]].iter().collect();
+            let rec = &t.task.recordings[r].rec;
+            own_pools.push(pool::pool(backend, rec, &fold, &w_final, pool_cfg)?);
+        }
         let mut per_model = Vec::new();
         for (i, m) in t.models.iter().enumerate() {
             let w = modes::weights(m);
@@ -83,14 +93,14 @@ pub fn calibrate(
             };
             let mut examples: Vec<Example> = Vec::new();
             let mut n_truth = 0;
-            // Own task: held-out CV pools, as extraction keeps them.
-            let samples = t.cv.samples.get(i).map_or(&[][..], |s| s.as_slice());
-            for (s, &r) in samples.iter().zip(&t.cv.recordings) {
-                let scorer = BackgroundScorer::new(&t.task.recordings[r].rec);
-                let kept = pool::retain(s.pool.clone(), &w, m, pool_cfg);
-                let cands = openworld::candidates(&kept, m);
-                examples.extend(openworld::label(&cands, &s.truth, |f| x(&scorer, f)));
-                n_truth += s.truth.len();
+            // Own task: held-out recordings, full pools of the fold's models.
+            for (k, &r) in t.cv.recordings.iter().enumerate() {
+                let rec = &t.task.recordings[r].rec;
+                let scorer = BackgroundScorer::new(rec);
+                let truth = rec.runs_of(&m.action);
+                let cands = openworld::candidates(&own_pools[k][i], m);
+                examples.extend(openworld::label(&cands, &truth, |f| x(&scorer, f)));
+                n_truth += truth.len();
             }
             // Other tasks: every candidate clear of the own task's recordings is a negative.
             let cands = openworld::candidates(&pools[global + i], m);

@@ -25,15 +25,29 @@ use serde::Serialize;
 /// Features beyond this magnitude carry no more information (and keep -inf out of the fit).
 const CLAMP: f64 = 50.0;
 
+/// Number of verifier features.
+pub const NF: usize = 6;
+
 /// A candidate's verifier features: calibrated margin, background log-likelihood ratio per
-/// sample, log duration prior.
-pub fn features(m: &ActionModel, f: &Features, score: f64, bg: Option<f64>) -> [f64; 3] {
+/// sample, log duration prior, PHMM mean log-likelihood, PSM score, log of the length over the
+/// typical length. (The margin's weights were fitted for localisation; the verifier weighs the
+/// same evidence again for detection.)
+pub fn features(m: &ActionModel, f: &Features, score: f64, bg: Option<f64>) -> [f64; NF] {
     let (scale, tau) = m
         .calibration
         .as_ref()
         .map_or((1.0, 0.0), |c| (c.decode_value[0], c.threshold));
     let llr = bg.map_or(0.0, |b| f.phmm_mean - b);
-    [(score - tau) * scale, llr, f.log_prior].map(|v| {
+    let rel_len = (f.len() as f64).ln() - m.duration.log_mean;
+    [
+        (score - tau) * scale,
+        llr,
+        f.log_prior,
+        f.phmm_mean,
+        f.psm,
+        rel_len,
+    ]
+    .map(|v| {
         if v.is_nan() {
             -CLAMP
         } else {
@@ -43,8 +57,8 @@ pub fn features(m: &ActionModel, f: &Features, score: f64, bg: Option<f64>) -> [
 }
 
 /// The verifier's log-odds of a candidate.
-pub fn log_odds(v: &[f64; 4], x: &[f64; 3]) -> f64 {
-    v[0] + v[1] * x[0] + v[2] * x[1] + v[3] * x[2]
+pub fn log_odds(v: &[f64; NF + 1], x: &[f64; NF]) -> f64 {
+    v[0] + v[1..].iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
 }
 
 fn sigmoid(z: f64) -> f64 {
@@ -85,7 +99,7 @@ impl<'a> Verifier<'a> {
         }
     }
 
-    pub fn features(&self, f: &Features) -> [f64; 3] {
+    pub fn features(&self, f: &Features) -> [f64; NF] {
         let w = crate::extract::modes::weights(self.model);
         let bg = self
             .open
@@ -147,12 +161,12 @@ pub fn compete(mut dets: Vec<Verified>) -> Vec<Verified> {
 /// One labelled training candidate: features, and whether it is a true occurrence.
 #[derive(Clone, Copy, Debug)]
 pub struct Example {
-    pub x: [f64; 3],
+    pub x: [f64; NF],
     pub hit: bool,
 }
 
 /// Label a recording's candidates against its true occurrences (hit: IoU >= 0.5).
-pub fn label(cands: &[Features], truth: &[Run], x: impl Fn(&Features) -> [f64; 3]) -> Vec<Example> {
+pub fn label(cands: &[Features], truth: &[Run], x: impl Fn(&Features) -> [f64; NF]) -> Vec<Example> {
     cands
         .iter()
         .map(|f| Example {
@@ -163,20 +177,24 @@ pub fn label(cands: &[Features], truth: &[Run], x: impl Fn(&Features) -> [f64; 3
 }
 
 /// L2-regularised logistic regression (Newton's method on standardised features; the
-/// penalty keeps it finite when the classes separate). Returns raw-feature coefficients.
-pub fn fit_logistic(examples: &[Example], use_bg: bool) -> [f64; 4] {
+/// penalty keeps it finite when the classes separate). Returns raw-feature coefficients
+/// (intercept first). Without `use_bg` the likelihood-ratio feature's coefficient is 0.
+pub fn fit_logistic(examples: &[Example], use_bg: bool) -> [f64; NF + 1] {
+    const D: usize = NF + 1;
     let n = examples.len().max(1) as f64;
-    let mut mu = [0.0; 3];
-    let mut sd = [1.0; 3];
-    for j in 0..3 {
+    let mut mu = [0.0; NF];
+    let mut sd = [1.0; NF];
+    for j in 0..NF {
         mu[j] = examples.iter().map(|e| e.x[j]).sum::<f64>() / n;
         let var = examples.iter().map(|e| (e.x[j] - mu[j]).powi(2)).sum::<f64>() / n;
         sd[j] = if var > 1e-12 { var.sqrt() } else { 1.0 };
     }
-    let active = [true, use_bg, true];
-    let z = |e: &Example| -> [f64; 4] {
-        let mut v = [1.0, 0.0, 0.0, 0.0];
-        for j in 0..3 {
+    let mut active = [true; NF];
+    active[1] = use_bg;
+    let z = |e: &Example| -> [f64; D] {
+        let mut v = [0.0; D];
+        v[0] = 1.0;
+        for j in 0..NF {
             if active[j] {
                 v[j + 1] = (e.x[j] - mu[j]) / sd[j];
             }
@@ -184,36 +202,29 @@ pub fn fit_logistic(examples: &[Example], use_bg: bool) -> [f64; 4] {
         v
     };
     const LAMBDA: f64 = 1.0;
-    let mut beta = [0.0f64; 4];
+    let mut beta = [0.0f64; D];
     for _ in 0..50 {
-        let mut g = [0.0; 4];
-        let mut h = [[0.0; 4]; 4];
+        let mut g = vec![0.0; D];
+        let mut h = vec![vec![0.0; D]; D];
         for e in examples {
             let v = z(e);
-            let p = sigmoid((0..4).map(|i| beta[i] * v[i]).sum());
+            let p = sigmoid((0..D).map(|i| beta[i] * v[i]).sum());
             let y = e.hit as u8 as f64;
-            for i in 0..4 {
+            for i in 0..D {
                 g[i] += (p - y) * v[i];
-                for j in 0..4 {
+                for j in 0..D {
                     h[i][j] += p * (1.0 - p) * v[i] * v[j];
                 }
             }
         }
-        for i in 1..4 {
+        for i in 1..D {
             g[i] += LAMBDA * beta[i];
             h[i][i] += LAMBDA;
         }
         h[0][0] += 1e-9;
-        for (i, &on) in active.iter().enumerate() {
-            if !on {
-                h[i + 1] = [0.0; 4];
-                h[i + 1][i + 1] = 1.0;
-                g[i + 1] = 0.0;
-            }
-        }
-        let Some(step) = solve4(h, g) else { break };
+        let Some(step) = solve(h, g) else { break };
         let mut change = 0.0f64;
-        for i in 0..4 {
+        for i in 0..D {
             beta[i] -= step[i];
             change = change.max(step[i].abs());
         }
@@ -222,34 +233,36 @@ pub fn fit_logistic(examples: &[Example], use_bg: bool) -> [f64; 4] {
         }
     }
     // Back to raw features: beta_j (x_j - mu_j) / sd_j.
-    let mut out = [beta[0], 0.0, 0.0, 0.0];
-    for j in 0..3 {
+    let mut out = [0.0; D];
+    out[0] = beta[0];
+    for j in 0..NF {
         out[j + 1] = beta[j + 1] / sd[j];
         out[0] -= beta[j + 1] * mu[j] / sd[j];
     }
     out
 }
 
-/// Gaussian elimination with partial pivoting on a 4x4 system.
-fn solve4(mut a: [[f64; 4]; 4], mut b: [f64; 4]) -> Option<[f64; 4]> {
-    for c in 0..4 {
-        let p = (c..4).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+/// Gaussian elimination with partial pivoting.
+fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let n = b.len();
+    for c in 0..n {
+        let p = (c..n).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
         if a[p][c].abs() < 1e-14 {
             return None;
         }
         a.swap(c, p);
         b.swap(c, p);
-        for r in c + 1..4 {
+        for r in c + 1..n {
             let f = a[r][c] / a[c][c];
-            for k in c..4 {
+            for k in c..n {
                 a[r][k] -= f * a[c][k];
             }
             b[r] -= f * b[c];
         }
     }
-    let mut x = [0.0; 4];
-    for r in (0..4).rev() {
-        let s: f64 = (r + 1..4).map(|k| a[r][k] * x[k]).sum();
+    let mut x = vec![0.0; n];
+    for r in (0..n).rev() {
+        let s: f64 = (r + 1..n).map(|k| a[r][k] * x[k]).sum();
         x[r] = (b[r] - s) / a[r][r];
     }
     x.iter().all(|v| v.is_finite()).then_some(x)
@@ -257,7 +270,7 @@ fn solve4(mut a: [[f64; 4]; 4], mut b: [f64; 4]) -> Option<[f64; 4]> {
 
 /// The acceptance probability maximising F1 on the training candidates (`n_truth` true
 /// occurrences in all; those no candidate hits are misses at every level), and that F1.
-pub fn fit_accept(examples: &[Example], v: &[f64; 4], n_truth: usize) -> (f64, f64) {
+pub fn fit_accept(examples: &[Example], v: &[f64; NF + 1], n_truth: usize) -> (f64, f64) {
     let mut ranked: Vec<(f64, bool)> = examples
         .iter()
         .map(|e| (sigmoid(log_odds(v, &e.x)), e.hit))
@@ -462,7 +475,7 @@ mod tests {
                 let hit = k % 5 == 0;
                 let shift = if hit { 2.0 } else { -1.0 };
                 Example {
-                    x: [shift + rng.normal(), rng.normal(), 0.0],
+                    x: [shift + rng.normal(), rng.normal(), 0.0, 0.0, 0.0, 0.0],
                     hit,
                 }
             })

@@ -20,8 +20,10 @@ pub struct Background {
 pub struct OpenWorld {
     /// The filler model (None: the likelihood-ratio feature is 0).
     pub background: Option<Background>,
-    /// Log-odds of a true occurrence: `v[0] + v[1..] . features`.
-    pub verifier: [f64; 4],
+    /// Log-odds of a true occurrence: `v[0] + v[1..] . features` (`extract::openworld::features`:
+    /// margin, background log-likelihood ratio, log duration prior, PHMM mean, PSM score, log
+    /// relative length).
+    pub verifier: [f64; 7],
     /// Accept at probability >= this (maximum F1 on the training candidates).
     pub accept: f64,
     /// Training candidates: true occurrences found, negatives, F1 at `accept`.

@@ -4,6 +4,7 @@
 //! figure is also written as `figures/<name>.svg` and `figures/<name>.png`.
 
 pub mod figures;
+pub mod timeline;
 
 use crate::analysis::recognition::{distance_matrices, run_recognition, RecognizeArgs};
 use crate::analysis::recognize::{self, Matrix, PhaseMode, Protocol};

@@ -1,0 +1,98 @@
+//! `extract REC.csv --truth`: score detections against the file's own `label` column, so a user
+//! can check one labelled file without a dataset. A detection of (task, action) is matched to
+//! the label `task/action` (a mixed observation, `data::mixed`) or, when the file has no such
+//! label, to `action` (one task's recording); hits are one to one at IoU >= 0.5.
+
+use crate::data::mixed;
+use crate::data::recording::Recording;
+use crate::evaluate::mixed::Counts;
+use crate::metrics::{count_hits, Scored};
+use serde::Serialize;
+
+/// One action's figures in the file.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ActionTruth {
+    pub task: String,
+    pub action: String,
+    /// The label it was matched against.
+    pub label: String,
+    pub occurrences: usize,
+    pub counts: Counts,
+}
+
+/// Per (task, action) of `models` (in that order), the hits, false alarms and misses of the
+/// detections `(model index, start, end, score)`, and the total over all.
+pub fn score(
+    rec: &Recording,
+    models: &[(String, String)],
+    dets: &[(usize, usize, usize, f64)],
+) -> (Vec<ActionTruth>, Counts) {
+    let mut rows = Vec::new();
+    for (i, (task, action)) in models.iter().enumerate() {
+        let full = mixed::label(task, action);
+        let label = if rec.label_names().contains(&full) {
+            full
+        } else {
+            action.clone()
+        };
+        let truth: Vec<(usize, usize)> = rec
+            .runs_of(&label)
+            .iter()
+            .map(|r| (r.start, r.end))
+            .collect();
+        let mine: Vec<Scored> = dets
+            .iter()
+            .filter(|d| d.0 == i)
+            .map(|d| Scored {
+                start: d.1,
+                end: d.2,
+                score: d.3,
+            })
+            .collect();
+        let (h, fa, mi) = count_hits(&mine, &truth, crate::extract::combine::HIT_IOU);
+        rows.push(ActionTruth {
+            task: task.clone(),
+            action: action.clone(),
+            label,
+            occurrences: truth.len(),
+            counts: Counts::new(h, fa, mi),
+        });
+    }
+    let total = rows.iter().fold(Counts::new(0, 0, 0), |a, r| a.add(r.counts));
+    (rows, total)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_task_action_labels_or_plain_actions() {
+        let n = 100;
+        let labels: Vec<Option<&str>> = (0..n)
+            .map(|k| match k {
+                10..=19 => Some("milk/pour"),
+                40..=49 => Some("pour"),
+                _ => None,
+            })
+            .collect();
+        let rec = Recording::new(
+            (0..n).map(|k| k as f64).collect(),
+            vec![false; n],
+            vec![[0.0; 3]; n],
+            &labels,
+        );
+        let models = vec![
+            ("milk".to_string(), "pour".to_string()),
+            ("cereal".to_string(), "pour".to_string()),
+        ];
+        // milk/pour: a hit and a false alarm; cereal/pour falls back to "pour": one miss.
+        let dets = [(0, 11, 19, 2.0), (0, 60, 70, 1.0)];
+        let (rows, total) = score(&rec, &models, &dets);
+        assert_eq!(rows[0].label, "milk/pour");
+        assert_eq!((rows[0].counts.hits, rows[0].counts.false_alarms), (1, 1));
+        assert_eq!(rows[1].label, "pour");
+        assert_eq!((rows[1].counts.hits, rows[1].counts.misses), (0, 1));
+        assert_eq!((total.hits, total.false_alarms, total.misses), (1, 1, 1));
+    }
+}
