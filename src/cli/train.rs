@@ -69,7 +69,9 @@ pub(super) fn cmd_train(
     let bar = progress(tasks.len() as u64, "train");
     let mut models: Vec<ActionModel> = Vec::new();
     let mut calibrations = Vec::new();
-    for task in &tasks {
+    // Per trained task: (task index, training recordings, its models' range, CV pools).
+    let mut trained = Vec::new();
+    for (ti, task) in tasks.iter().enumerate() {
         bar.set_message(task.name.clone());
         let idx: Vec<usize> = (0..task.recordings.len())
             .filter(|&i| {
@@ -84,7 +86,7 @@ pub(super) fn cmd_train(
             continue;
         }
         let mut warnings = Vec::new();
-        let (ms, reports) = crate::extract::calibrate::train_calibrated(
+        let (ms, reports, cv) = crate::extract::calibrate::train_calibrated_cv(
             backend,
             task,
             &idx,
@@ -95,6 +97,7 @@ pub(super) fn cmd_train(
         )?;
         let ms = crate::analysis::recognition::apply_phase(task, &idx, ms, phase, &cfg)?;
         warnings.into_iter().for_each(|w| bar.suspend(|| warn(w)));
+        trained.push((ti, idx, models.len()..models.len() + ms.len(), cv));
         models.extend(ms);
         calibrations.extend(reports);
         bar.inc(1);
@@ -102,6 +105,29 @@ pub(super) fn cmd_train(
     bar.finish_and_clear();
     if models.is_empty() {
         return Err(Error::usage("no recordings selected for training"));
+    }
+    // With several tasks, each is the others' negatives: open-world calibration.
+    if trained.len() >= 2 {
+        let pool_cfg = params.pool.config()?;
+        let fitted = {
+            let training: Vec<crate::extract::open_calibrate::TaskTraining> = trained
+                .iter()
+                .map(|(ti, idx, range, cv)| crate::extract::open_calibrate::TaskTraining {
+                    task: &tasks[*ti],
+                    train: idx,
+                    models: &models[range.clone()],
+                    cv,
+                })
+                .collect();
+            crate::extract::open_calibrate::calibrate(backend, &training, &pool_cfg, DEFAULT_SEED)?
+        };
+        for ((_, _, range, _), per_model) in trained.iter().zip(fitted) {
+            for (m, [open, _]) in models[range.clone()].iter_mut().zip(per_model) {
+                if let Some(c) = m.calibration.as_mut() {
+                    c.open_world = Some(open);
+                }
+            }
+        }
     }
     // Everything trained: only now write, each file atomically.
     for m in &models {

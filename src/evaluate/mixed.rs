@@ -89,6 +89,18 @@ pub struct MethodResult {
     /// mAP at each of `TIOU`, and their mean.
     pub map: Vec<f64>,
     pub map_mean: f64,
+    /// Per task: false alarms of its models lying mostly inside other tasks' recordings.
+    pub foreign_false_alarms: Vec<(String, usize)>,
+}
+
+/// What open-world calibration fitted for one action (training candidates only).
+#[derive(Clone, Debug, Serialize)]
+pub struct OpenFit {
+    pub label: String,
+    pub positives: usize,
+    pub negatives: usize,
+    pub accept: f64,
+    pub train_f1: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -100,14 +112,22 @@ pub struct MixedReport {
     pub recordings: usize,
     pub occurrences: usize,
     pub methods: Vec<MethodResult>,
+    pub calibration: Vec<OpenFit>,
 }
 
 /// One detection of a method: model index (into the loaded models), bounds, ranking score.
 type Det = (usize, usize, usize, f64);
 
 /// Score a method's detections against the observation's `task/action` truth.
-fn score(obs: &Recording, models: &[&ActionModel], name: &str, dets: &[Det]) -> MethodResult {
+fn score(
+    obs: &Recording,
+    placed: &[mixed::Part],
+    models: &[&ActionModel],
+    name: &str,
+    dets: &[Det],
+) -> MethodResult {
     let mut tasks: Vec<(String, Counts)> = Vec::new();
+    let mut foreign: Vec<(String, usize)> = Vec::new();
     let mut aps: Vec<Vec<f64>> = vec![Vec::new(); TIOU.len()];
     for (i, m) in models.iter().enumerate() {
         let truth: Vec<(usize, usize)> = obs
@@ -126,9 +146,24 @@ fn score(obs: &Recording, models: &[&ActionModel], name: &str, dets: &[Det]) -> 
             .collect();
         let (h, fa, mi) = count_hits(&mine, &truth, crate::extract::combine::HIT_IOU);
         let c = Counts::new(h, fa, mi);
+        // A detection lies in the recording holding its middle sample; none there is a hit.
+        let elsewhere = mine
+            .iter()
+            .filter(|d| {
+                let mid = (d.start + d.end) / 2;
+                placed
+                    .iter()
+                    .find(|p| p.start <= mid && mid <= p.end)
+                    .is_some_and(|p| p.task != m.task)
+            })
+            .count();
         match tasks.iter_mut().find(|(t, _)| t == &m.task) {
             Some((_, acc)) => *acc = acc.add(c),
             None => tasks.push((m.task.clone(), c)),
+        }
+        match foreign.iter_mut().find(|(t, _)| t == &m.task) {
+            Some((_, n)) => *n += elsewhere,
+            None => foreign.push((m.task.clone(), elsewhere)),
         }
         for (k, &tiou) in TIOU.iter().enumerate() {
             if let Some(ap) = average_precision(&mine, &truth, tiou) {
@@ -147,6 +182,7 @@ fn score(obs: &Recording, models: &[&ActionModel], name: &str, dets: &[Det]) -> 
         overall,
         map_mean: map.iter().sum::<f64>() / map.len() as f64,
         map,
+        foreign_false_alarms: foreign,
     }
 }
 
@@ -294,7 +330,7 @@ pub fn run(
     let dets = detect_all(backend, &obs, models, open, k, pool_cfg)?;
     let methods = dets
         .iter()
-        .map(|(name, d)| score(&obs, models, name, d))
+        .map(|(name, d)| score(&obs, &placed, models, name, d))
         .collect();
     let occurrences = models
         .iter()
@@ -307,5 +343,16 @@ pub fn run(
         recordings: placed.len(),
         occurrences,
         methods,
+        calibration: models
+            .iter()
+            .zip(open)
+            .map(|(m, o)| OpenFit {
+                label: mixed::label(&m.task, &m.action),
+                positives: o[0].positives,
+                negatives: o[0].negatives,
+                accept: o[0].accept,
+                train_f1: o[0].train_f1,
+            })
+            .collect(),
     })
 }

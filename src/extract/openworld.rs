@@ -313,6 +313,8 @@ pub fn fit(
         positives: examples.iter().filter(|e| e.hit).count(),
         negatives: examples.iter().filter(|e| !e.hit).count(),
         train_f1,
+        switch_cost: 0.0,
+        joint_train_f1: 0.0,
     }
 }
 
@@ -413,7 +415,8 @@ pub fn decode_pools(
     chunk: usize,
 ) -> Vec<Verified> {
     let scorer = BackgroundScorer::new(rec);
-    let mut d = JointDecoder::new(rec.len(), models, open, &scorer, task_sizes, 0.0);
+    let cost = open.iter().map(|o| o.switch_cost).fold(0.0, f64::max);
+    let mut d = JointDecoder::new(rec.len(), models, open, &scorer, task_sizes, cost);
     let chunk = chunk.max(1);
     for lo in (0..rec.len()).step_by(chunk) {
         let hi = (lo + chunk).min(rec.len());

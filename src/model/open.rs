@@ -30,6 +30,12 @@ pub struct OpenWorld {
     pub positives: usize,
     pub negatives: usize,
     pub train_f1: f64,
+    /// Joint decoding: cost of starting a task's chain (the same for every model; chosen by
+    /// the F1 of joint decoding on the training observation, `joint_train_f1`).
+    #[serde(default)]
+    pub switch_cost: f64,
+    #[serde(default)]
+    pub joint_train_f1: f64,
 }
 
 
@@ -39,6 +45,9 @@ impl OpenWorld {
     pub fn check(&self) -> Result<(), String> {
         if self.verifier.iter().any(|v| !v.is_finite()) {
             return Err("verifier coefficients must be finite".into());
+        }
+        if !(self.switch_cost.is_finite() && self.switch_cost >= 0.0) {
+            return Err(format!("switch_cost must be finite and >= 0, found {}", self.switch_cost));
         }
         if !(self.accept > 0.0 && self.accept < 1.0) {
             return Err(format!("accept must lie in (0, 1), found {}", self.accept));
