@@ -4,6 +4,7 @@
 //! `task/action`.
 
 use crate::data::recording::Recording;
+use crate::error::Result;
 use crate::rng::Rng;
 
 /// One part of a mixed observation: where a recording landed.
@@ -25,8 +26,13 @@ pub fn label(task: &str, action: &str) -> String {
 /// Concatenate `parts` (task, recording index, recording) in a seeded random order, `repeats`
 /// times over (each pass in its own order). Each recording's times are shifted to start one
 /// median step (of the recording before) after the previous end, so `t` stays strictly
-/// increasing and the step stays regular.
-pub fn build(parts: &[(&str, usize, &Recording)], repeats: usize, seed: u64) -> (Recording, Vec<Part>) {
+/// increasing and the step stays regular. (An error only if a part breaks the recording
+/// contract, which a loaded recording cannot.)
+pub fn build(
+    parts: &[(&str, usize, &Recording)],
+    repeats: usize,
+    seed: u64,
+) -> Result<(Recording, Vec<Part>)> {
     let mut rng = Rng::derive(seed, 0x6d69_7865_64);
     let mut order: Vec<usize> = Vec::new();
     for _ in 0..repeats {
@@ -61,7 +67,7 @@ pub fn build(parts: &[(&str, usize, &Recording)], repeats: usize, seed: u64) -> 
         });
     }
     let refs: Vec<Option<&str>> = labels.iter().map(|l| l.as_deref()).collect();
-    (Recording::new(t, event, xyz, &refs), placed)
+    Ok((Recording::new(t, event, xyz, &refs)?, placed))
 }
 
 #[cfg(test)]
@@ -71,7 +77,7 @@ mod tests {
     fn rec(n: usize, t0: f64, label: &str) -> Recording {
         let t = (0..n).map(|k| t0 + k as f64 * 0.1).collect();
         let labels: Vec<Option<&str>> = (0..n).map(|k| (k % 4 == 1).then_some(label)).collect();
-        Recording::new(t, vec![false; n], vec![[k_f(n), 0.0, 0.0]; n], &labels)
+        Recording::new(t, vec![false; n], vec![[k_f(n), 0.0, 0.0]; n], &labels).unwrap()
     }
 
     fn k_f(n: usize) -> f64 {
@@ -82,7 +88,7 @@ mod tests {
     fn times_increase_labels_carry_the_task_and_order_is_seeded() {
         let (a, b, c) = (rec(5, 3.0, "pour"), rec(7, 0.0, "pour"), rec(4, 9.0, "open"));
         let parts = [("milk", 0, &a), ("cereal", 2, &b), ("box", 1, &c)];
-        let (obs, placed) = build(&parts, 3, 7);
+        let (obs, placed) = build(&parts, 3, 7).unwrap();
         assert_eq!(obs.len(), 3 * 16);
         assert_eq!(placed.len(), 9);
         assert!(obs.t.windows(2).all(|w| w[1] > w[0]));
@@ -102,9 +108,9 @@ mod tests {
             assert_eq!(tasks, ["box", "cereal", "milk"]);
         }
         let orders: Vec<Vec<String>> = (0..6)
-            .map(|s| build(&parts, 3, s).1.iter().map(|p| p.task.clone()).collect())
+            .map(|s| build(&parts, 3, s).unwrap().1.iter().map(|p| p.task.clone()).collect())
             .collect();
         assert!(orders.iter().any(|o| o != &orders[0]));
-        assert_eq!(build(&parts, 3, 7).1, placed);
+        assert_eq!(build(&parts, 3, 7).unwrap().1, placed);
     }
 }

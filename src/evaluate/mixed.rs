@@ -326,7 +326,7 @@ pub fn run(
                 .map(move |&r| (t.name.as_str(), r, &t.recordings[r].rec))
         })
         .collect();
-    let (obs, placed) = mixed::build(&parts, repeats, seed);
+    let (obs, placed) = mixed::build(&parts, repeats, seed)?;
     let dets = detect_all(backend, &obs, models, open, k, pool_cfg)?;
     let methods = dets
         .iter()

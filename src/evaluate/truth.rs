@@ -81,7 +81,8 @@ mod tests {
             vec![false; n],
             vec![[0.0; 3]; n],
             &labels,
-        );
+        )
+        .unwrap();
         let models = vec![
             ("milk".to_string(), "pour".to_string()),
             ("cereal".to_string(), "pour".to_string()),

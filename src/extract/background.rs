@@ -127,7 +127,7 @@ mod tests {
 
     fn rec(xyz: Vec<[f64; 3]>, labels: &[Option<&str>]) -> Recording {
         let t = (0..xyz.len()).map(|k| k as f64 / 30.0).collect();
-        Recording::new(t, vec![false; xyz.len()], xyz, labels)
+        Recording::new(t, vec![false; xyz.len()], xyz, labels).unwrap()
     }
 
     /// The O(1) window score equals the direct sum of Gaussian log-densities around the mean.

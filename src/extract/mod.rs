@@ -7,10 +7,12 @@ pub mod background;
 pub mod calibrate;
 pub mod combine;
 pub mod decode;
+pub mod method;
 pub mod modes;
 pub mod open_calibrate;
 pub mod openworld;
 pub mod paper;
 pub mod pool;
 
+pub use method::{Detection, Extractor, Method};
 pub use paper::{extract, pick, ExtractOptions, ModelResult, Ranking, Scored, DEFAULT_RANKING};

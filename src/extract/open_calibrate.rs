@@ -26,6 +26,7 @@ use crate::extract::openworld::{self, Example, OpenWorld};
 use crate::extract::pool::{self, combined, Features, PoolConfig};
 use crate::metrics::{count_hits, Scored};
 use crate::model::ActionModel;
+use crate::params::ParamGuard;
 
 /// One task's training side: its recordings, training split, final models and CV pools.
 pub struct TaskTraining<'a> {
@@ -57,7 +58,8 @@ pub fn calibrate(
                 .map(move |&r| (t.task.name.as_str(), r, &t.task.recordings[r].rec))
         })
         .collect();
-    let (obs, placed) = mixed::build(&parts, 1, seed);
+    let (obs, placed) = mixed::build(&parts, 1, seed)?;
+    let pool_cfg = &pool_cfg.clone().check()?;
     let refs: Vec<&ActionModel> = tasks.iter().flat_map(|t| t.models.iter()).collect();
     let weights: Vec<_> = refs.iter().map(|m| modes::weights(m)).collect();
     let mut pools = pool::pool(backend, &obs, &refs, &weights, pool_cfg)?;

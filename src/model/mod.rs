@@ -8,4 +8,5 @@ pub mod phmm;
 pub mod psm;
 
 mod file;
+pub mod limits;
 pub use file::*;
