@@ -6,7 +6,7 @@ use crate::error::{Error, Result};
 use crate::extract::{Extractor, Method};
 use crate::model;
 use serde_json::json;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Single-window methods of `extract --mode` (`--all` and `--task` choose the others).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -16,25 +16,135 @@ pub enum ExtractMode {
     Combined,
 }
 
+/// What `extract` shows besides the accepted detections.
+pub struct View {
+    /// The rejected best windows too, marked as rejected.
+    pub candidates: bool,
+    /// Hits, false alarms and misses against the file's own labels.
+    pub truth: bool,
+    /// Timeline SVG to write.
+    pub plot: Option<PathBuf>,
+}
+
 pub(super) fn cmd_extract(
     backend: &dyn Backend,
     models: &Path,
     recording: &Path,
     method: &Method,
     pool: &PoolArgs,
+    view: &View,
     json: bool,
 ) -> Result<()> {
     let models = model::load_all(models)?;
     let rec = load_recording(recording)?;
+    if view.truth && !rec.has_labels() {
+        return Err(Error::input(
+            recording,
+            "--truth needs a `label` column with at least one labelled sample",
+        ));
+    }
     let in_rec = |e: Error| e.context(recording.display().to_string());
     let extractor = Extractor::new(&models, backend, pool.config()?)?;
-    let detections = extractor.run(&rec, method).map_err(in_rec)?;
+    let found = extractor.run(&rec, method).map_err(in_rec)?;
+    let names: Vec<(String, String)> = extractor
+        .models()
+        .iter()
+        .map(|m| (m.task.clone(), m.action.clone()))
+        .collect();
+    if let Some(path) = &view.plot {
+        let svg = timeline_svg(&rec, recording, method, &names, &found);
+        crate::fsutil::write_atomic(path, svg.as_bytes())?;
+    }
+    let detections: Vec<&crate::extract::Detection> = found
+        .iter()
+        .filter(|d| d.accepted || view.candidates)
+        .collect();
+    let accepted: Vec<(usize, usize, usize, f64)> = found
+        .iter()
+        .filter(|d| d.accepted)
+        .map(|d| (d.model, d.start, d.end, d.margin.or(d.score).unwrap_or(d.phmm_score)))
+        .collect();
+    let truth = view
+        .truth
+        .then(|| crate::evaluate::truth::score(&rec, &names, &accepted));
     if json {
-        print_json(&json!({ "method": method.name(), "actions": detections }));
+        let mut v = json!({ "method": method.name(), "actions": detections });
+        if let Some((rows, total)) = &truth {
+            v["truth"] = json!({ "actions": rows, "total": total });
+        }
+        print_json(&v);
         return Ok(());
     }
+    if detections.is_empty() {
+        println!(
+            "no accepted detection ({} models, method {}){}",
+            names.len(),
+            method.name(),
+            if view.candidates { "" } else { "; --candidates shows the rejected best windows" }
+        );
+    } else {
+        print_detections(&detections, view.candidates);
+    }
+    if let Some((rows, total)) = &truth {
+        println!();
+        println!("Against the file's labels (hit: same action, one to one, IoU >= 0.5; accepted detections):");
+        println!(
+            "{:<16} {:<10} {:<22} {:>5} {:>5} {:>6} {:>7}",
+            "task", "action", "label", "true", "hits", "false", "misses"
+        );
+        for r in rows {
+            println!(
+                "{:<16} {:<10} {:<22} {:>5} {:>5} {:>6} {:>7}",
+                r.task, r.action, r.label, r.occurrences, r.counts.hits, r.counts.false_alarms, r.counts.misses
+            );
+        }
+        let p = total.precision.map_or("-".to_string(), |p| format!("{p:.3}"));
+        println!(
+            "total: {} hits, {} false alarms, {} misses; precision {p}, recall {:.3}, F1 {:.3}",
+            total.hits, total.false_alarms, total.misses, total.recall, total.f1
+        );
+    }
+    Ok(())
+}
+
+/// The timeline of `extract --plot`: one lane per model, truth from the file's labels.
+fn timeline_svg(
+    rec: &crate::data::recording::Recording,
+    path: &Path,
+    method: &Method,
+    names: &[(String, String)],
+    found: &[crate::extract::Detection],
+) -> String {
+    use crate::report::timeline::{svg, Lane};
+    let lanes: Vec<Lane> = names
+        .iter()
+        .enumerate()
+        .map(|(i, (task, action))| {
+            let full = crate::data::mixed::label(task, action);
+            let label = if rec.label_names().contains(&full) { full } else { action.clone() };
+            let secs = |a: usize, b: usize| (rec.t[a], rec.t[b]);
+            let mine = found.iter().filter(|d| d.model == i);
+            Lane {
+                name: format!("{task}/{action}"),
+                truth: rec.runs_of(&label).iter().map(|r| secs(r.start, r.end)).collect(),
+                accepted: mine.clone().filter(|d| d.accepted).map(|d| secs(d.start, d.end)).collect(),
+                rejected: mine.filter(|d| !d.accepted).map(|d| secs(d.start, d.end)).collect(),
+            }
+        })
+        .collect();
+    let (t0, t1) = (rec.t[0], rec.t[rec.len() - 1]);
+    svg(
+        &format!("{} (method {})", path.display(), method.name()),
+        t0,
+        t1,
+        &lanes,
+        1200,
+    )
+}
+
+fn print_detections(detections: &[&crate::extract::Detection], candidates: bool) {
     println!(
-        "{:<16} {:<10} {:>8} {:>8} {:>9} {:>9} {:>10} {:>14} {:>10} {:>10} {:>9}",
+        "{:<16} {:<10} {:>8} {:>8} {:>9} {:>9} {:>10} {:>14} {:>10} {:>10} {:>9}{}",
         "task",
         "action",
         "start",
@@ -45,12 +155,13 @@ pub(super) fn cmd_extract(
         "phmm",
         "phmm/n",
         "score",
-        "margin"
+        "margin",
+        if candidates { "  status" } else { "" }
     );
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4}"));
-    for d in &detections {
+    for d in detections {
         println!(
-            "{:<16} {:<10} {:>8} {:>8} {:>9.3} {:>9.3} {:>10.4} {:>14.3} {:>10.4} {:>10} {:>9}",
+            "{:<16} {:<10} {:>8} {:>8} {:>9.3} {:>9.3} {:>10.4} {:>14.3} {:>10.4} {:>10} {:>9}{}",
             d.task,
             d.action,
             d.start,
@@ -62,7 +173,11 @@ pub(super) fn cmd_extract(
             d.phmm_mean,
             opt(d.score),
             opt(d.margin),
+            match (candidates, d.accepted) {
+                (false, _) => "",
+                (true, true) => "  accepted",
+                (true, false) => "  rejected",
+            }
         );
     }
-    Ok(())
 }

@@ -218,6 +218,25 @@ pub enum Command {
         /// Decode the whole observation as task TASK's actions in their trained order.
         #[arg(long)]
         task: Option<String>,
+        /// Open world: every model's candidates judged by its verifier (calibrated with
+        /// negatives, background model), competition across models for shared time.
+        #[arg(long, conflicts_with_all = ["all", "task", "decode"])]
+        open: bool,
+        /// Joint decoding with every loaded model: any sequence of any task's action chains
+        /// and background (needs models trained together: `train DATASET`).
+        #[arg(long, conflicts_with_all = ["all", "task"])]
+        decode: bool,
+        /// Also show the rejected best windows, marked as rejected (default: only accepted).
+        #[arg(long)]
+        candidates: bool,
+        /// Score the detections against the recording's own `label` column (hits, false
+        /// alarms, misses per action).
+        #[arg(long)]
+        truth: bool,
+        /// Draw a timeline (one lane per action: true occurrences, accepted and rejected
+        /// detections) to this SVG file.
+        #[arg(long)]
+        plot: Option<PathBuf>,
         #[command(flatten)]
         pool: PoolArgs,
         /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
@@ -521,19 +540,31 @@ pub fn run(cmd: Command) -> Result<()> {
             mode,
             all,
             task,
+            open,
+            decode,
+            candidates,
+            truth,
+            plot,
             pool,
             json,
             ..
         } => {
             check_top(top)?;
             let method = match (all, task, mode) {
+                _ if open => Method::Open,
+                _ if decode => Method::Joint,
                 (true, _, _) => Method::All,
                 (false, Some(task), _) => Method::Decode { task },
                 (false, None, ExtractMode::Paper) => Method::Paper { ranking, k: top },
                 (false, None, ExtractMode::Diverse) => Method::Diverse,
                 (false, None, ExtractMode::Combined) => Method::Combined,
             };
-            cmd_extract(&*backend, &models, &recording, &method, &pool, json)
+            let view = crate::cli::extract::View {
+                candidates,
+                truth,
+                plot,
+            };
+            cmd_extract(&*backend, &models, &recording, &method, &pool, &view, json)
         }
         Command::Evaluate {
             dataset,

@@ -14,6 +14,7 @@ use crate::error::{Error, Result};
 use crate::extract::modes::{self, threshold};
 use crate::extract::paper::{extract, pick, ExtractOptions, Ranking, Scored};
 use crate::extract::pool::{Features, PoolConfig};
+use crate::extract::openworld::{self, OpenWorld, Verified};
 use crate::model::ActionModel;
 use crate::params::ParamGuard;
 use serde::Serialize;
@@ -39,6 +40,13 @@ pub enum Method {
     /// Task decoding: the best ordered segmentation of the observation into `task`'s actions
     /// (`decode`), with gaps of unrelated activity.
     Decode { task: String },
+    /// Open world (`openworld`): every model's candidates judged by its verifier (calibrated
+    /// with negatives, background likelihood ratio); accepted ones compete across models for
+    /// shared time. Needs models with open-world calibration (`train` with several tasks).
+    Open,
+    /// Joint decoding with every loaded model: the observation as any sequence of any task's
+    /// action chains and background (`openworld::JointDecoder`). Needs open-world calibration.
+    Joint,
 }
 
 impl Method {
@@ -67,6 +75,8 @@ impl Method {
             Method::Combined => "combined",
             Method::All => "all",
             Method::Decode { .. } => "decode",
+            Method::Open => "open",
+            Method::Joint => "joint",
         }
     }
 
@@ -85,6 +95,8 @@ impl Method {
             "diverse" => Method::Diverse,
             "combined" => Method::Combined,
             "all" => Method::All,
+            "open" => Method::Open,
+            "joint" => Method::Joint,
             "decode" => Method::Decode {
                 task: task
                     .ok_or_else(|| Error::usage("method decode needs a task"))?
@@ -93,7 +105,7 @@ impl Method {
             other => {
                 return Err(Error::usage(format!(
                     "unknown method {other:?} (paper, paper_mean, psm_only, diverse, combined, \
-                     all, decode)"
+                     all, decode, open, joint)"
                 )))
             }
         })
@@ -120,7 +132,8 @@ pub struct Detection {
     pub phmm_mean: f64,
     /// The calibrated combined score (`combined`, `all`, `decode`).
     pub score: Option<f64>,
-    /// `score` minus the model's threshold: how far the window is from being rejected.
+    /// `score` minus the model's threshold: how far the window is from being rejected (for
+    /// `open` and `joint`: the verifier's log-odds over its acceptance level).
     pub margin: Option<f64>,
     /// Whether the method accepts the window as an occurrence. Methods without a threshold
     /// (the paper's, `psm_only`, `diverse`) always answer one window per model and accept it.
@@ -232,7 +245,16 @@ impl<'a> Extractor<'a> {
         }
         let needs_scan = methods
             .iter()
-            .any(|m| matches!(m, Method::Combined | Method::All | Method::Decode { .. }));
+            .any(|m| {
+                matches!(
+                    m,
+                    Method::Combined
+                        | Method::All
+                        | Method::Decode { .. }
+                        | Method::Open
+                        | Method::Joint
+                )
+            });
         let scan = if needs_scan {
             Some(modes::scan(
                 self.backend,
@@ -300,9 +322,87 @@ impl<'a> Extractor<'a> {
                         v.sort_by_key(|d| (d.model, d.start));
                         v
                     }
+                    Method::Open => {
+                        let scan = scan.as_ref().expect("scanned");
+                        let open = self.open_worlds()?;
+                        let (kept, rejected) =
+                            openworld::detect_with_rejected(rec, &scan.pools, &self.models, &open);
+                        let mut v: Vec<Detection> = kept
+                            .iter()
+                            .chain(&rejected)
+                            .map(|d| self.verified(rec, d))
+                            .collect();
+                        v.sort_by_key(|d| (d.model, d.start));
+                        v
+                    }
+                    Method::Joint => {
+                        let scan = scan.as_ref().expect("scanned");
+                        let open = self.open_worlds()?;
+                        let sizes = self.task_sizes();
+                        let chunk = self.pool.block_starts.max(1) * self.pool.chunk_blocks.max(1);
+                        let chain = openworld::decode_pools(
+                            rec,
+                            &scan.pools,
+                            &self.models,
+                            &open,
+                            &sizes,
+                            chunk,
+                        );
+                        let mut v: Vec<Detection> = chain
+                            .iter()
+                            .map(|d| Detection {
+                                // Part of the best explanation of the observation.
+                                accepted: true,
+                                ..self.verified(rec, d)
+                            })
+                            .collect();
+                        v.sort_by_key(|d| (d.model, d.start));
+                        v
+                    }
                 })
             })
             .collect()
+    }
+
+    /// Every model's open-world calibration, or an error naming the first model without one.
+    fn open_worlds(&self) -> Result<Vec<&'a OpenWorld>> {
+        self.models
+            .iter()
+            .map(|m| {
+                m.calibration
+                    .as_ref()
+                    .and_then(|c| c.open_world.as_ref())
+                    .ok_or_else(|| {
+                        Error::usage(format!(
+                            "model {}/{} has no open-world calibration (train models of several \
+                             tasks together: `actionspot train DATASET`)",
+                            m.task, m.action
+                        ))
+                    })
+            })
+            .collect()
+    }
+
+    /// Number of models of each task, in model order (tasks are contiguous).
+    fn task_sizes(&self) -> Vec<usize> {
+        let mut sizes: Vec<usize> = Vec::new();
+        for (i, m) in self.models.iter().enumerate() {
+            if i > 0 && self.models[i - 1].task == m.task {
+                *sizes.last_mut().expect("not first") += 1;
+            } else {
+                sizes.push(1);
+            }
+        }
+        sizes
+    }
+
+    /// A verified window as a detection: margin in verifier log-odds over the acceptance level.
+    fn verified(&self, rec: &Recording, d: &Verified) -> Detection {
+        Detection {
+            margin: Some(d.margin),
+            accepted: d.margin >= 0.0,
+            ..self.detection(rec, d.model, &d.features, Some(d.score))
+        }
     }
 
     /// The models of `task`, a contiguous range of [`Self::models`].

@@ -347,6 +347,38 @@ pub fn detect(
     }
 }
 
+/// `detect` with competition, and each model's best rejected candidate (`extract
+/// --candidates`) when none of its candidates was kept.
+pub fn detect_with_rejected(
+    rec: &Recording,
+    pools: &[Vec<Features>],
+    models: &[&ActionModel],
+    open: &[&OpenWorld],
+) -> (Vec<Verified>, Vec<Verified>) {
+    let scorer = BackgroundScorer::new(rec);
+    let mut accepted = Vec::new();
+    let mut best: Vec<Option<Verified>> = vec![None; models.len()];
+    for (i, (pool, m)) in pools.iter().zip(models).enumerate() {
+        let v = Verifier::new(m, open[i], &scorer);
+        for f in candidates(pool, m) {
+            let d = v.verify(i, &f);
+            if d.margin >= 0.0 {
+                accepted.push(d);
+            } else if best[i].is_none_or(|b| d.margin > b.margin) {
+                best[i] = Some(d);
+            }
+        }
+    }
+    let kept = compete(accepted);
+    let rejected = best
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| !kept.iter().any(|k| k.model == *i))
+        .filter_map(|(_, b)| b)
+        .collect();
+    (kept, rejected)
+}
+
 /// Joint decoding of an observation with every model (`extract --decode` with all models): the
 /// best sequence of any task's action chains and background, exact over the windows pushed
 /// (`decode::Decoder::joint`), a window worth its verifier margin. Models must be grouped by
