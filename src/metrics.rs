@@ -98,8 +98,15 @@ fn ranked_hits(dets: &[Scored], truth: &[(usize, usize)], min_iou: f64) -> Vec<b
 }
 
 /// Hits, false alarms and misses of one class's detections (one to one, best score first).
-pub fn count_hits(dets: &[Scored], truth: &[(usize, usize)], min_iou: f64) -> (usize, usize, usize) {
-    let hits = ranked_hits(dets, truth, min_iou).iter().filter(|&&h| h).count();
+pub fn count_hits(
+    dets: &[Scored],
+    truth: &[(usize, usize)],
+    min_iou: f64,
+) -> (usize, usize, usize) {
+    let hits = ranked_hits(dets, truth, min_iou)
+        .iter()
+        .filter(|&&h| h)
+        .count();
     (hits, dets.len() - hits, truth.len() - hits)
 }
 

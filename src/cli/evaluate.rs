@@ -80,8 +80,13 @@ pub(super) fn print_mixed(r: &evaluate::mixed::MixedReport) {
         println!("{line}");
     }
     println!();
-    println!("F1 per task (hits/false alarms/misses; false alarms inside other tasks' recordings):");
-    let tasks: Vec<&String> = r.methods.first().map_or(Vec::new(), |m| m.tasks.iter().map(|t| &t.0).collect());
+    println!(
+        "F1 per task (hits/false alarms/misses; false alarms inside other tasks' recordings):"
+    );
+    let tasks: Vec<&String> = r
+        .methods
+        .first()
+        .map_or(Vec::new(), |m| m.tasks.iter().map(|t| &t.0).collect());
     let mut head = format!("{:<14}", "method");
     for t in &tasks {
         head.push_str(&format!(" {:>20}", t));
@@ -90,14 +95,25 @@ pub(super) fn print_mixed(r: &evaluate::mixed::MixedReport) {
     for m in &r.methods {
         let mut line = format!("{:<14}", m.method);
         for ((_, c), (_, f)) in m.tasks.iter().zip(&m.foreign_false_alarms) {
-            line.push_str(&format!(" {:>20}", format!("{:.2} {}/{}/{} ({f})", c.f1, c.hits, c.false_alarms, c.misses)));
+            line.push_str(&format!(
+                " {:>20}",
+                format!(
+                    "{:.2} {}/{}/{} ({f})",
+                    c.f1, c.hits, c.false_alarms, c.misses
+                )
+            ));
         }
         println!("{line}");
     }
     println!();
-    println!("Open-world calibration (training candidates): action, positives, negatives, accept, F1");
+    println!(
+        "Open-world calibration (training candidates): action, positives, negatives, accept, F1"
+    );
     for c in &r.calibration {
-        println!("  {:<34} {:>4} {:>6} {:>6.3} {:>6.3}", c.label, c.positives, c.negatives, c.accept, c.train_f1);
+        println!(
+            "  {:<34} {:>4} {:>6} {:>6.3} {:>6.3}",
+            c.label, c.positives, c.negatives, c.accept, c.train_f1
+        );
     }
     println!();
     for (name, what) in MIXED_METHODS {

@@ -62,7 +62,14 @@ pub(super) fn cmd_extract(
     let accepted: Vec<(usize, usize, usize, f64)> = found
         .iter()
         .filter(|d| d.accepted)
-        .map(|d| (d.model, d.start, d.end, d.margin.or(d.score).unwrap_or(d.phmm_score)))
+        .map(|d| {
+            (
+                d.model,
+                d.start,
+                d.end,
+                d.margin.or(d.score).unwrap_or(d.phmm_score),
+            )
+        })
         .collect();
     let truth = view
         .truth
@@ -80,7 +87,11 @@ pub(super) fn cmd_extract(
             "no accepted detection ({} models, method {}){}",
             names.len(),
             method.name(),
-            if view.candidates { "" } else { "; --candidates shows the rejected best windows" }
+            if view.candidates {
+                ""
+            } else {
+                "; --candidates shows the rejected best windows"
+            }
         );
     } else {
         print_detections(&detections, view.candidates);
@@ -95,10 +106,18 @@ pub(super) fn cmd_extract(
         for r in rows {
             println!(
                 "{:<16} {:<10} {:<22} {:>5} {:>5} {:>6} {:>7}",
-                r.task, r.action, r.label, r.occurrences, r.counts.hits, r.counts.false_alarms, r.counts.misses
+                r.task,
+                r.action,
+                r.label,
+                r.occurrences,
+                r.counts.hits,
+                r.counts.false_alarms,
+                r.counts.misses
             );
         }
-        let p = total.precision.map_or("-".to_string(), |p| format!("{p:.3}"));
+        let p = total
+            .precision
+            .map_or("-".to_string(), |p| format!("{p:.3}"));
         println!(
             "total: {} hits, {} false alarms, {} misses; precision {p}, recall {:.3}, F1 {:.3}",
             total.hits, total.false_alarms, total.misses, total.recall, total.f1
@@ -121,14 +140,29 @@ fn timeline_svg(
         .enumerate()
         .map(|(i, (task, action))| {
             let full = crate::data::mixed::label(task, action);
-            let label = if rec.label_names().contains(&full) { full } else { action.clone() };
+            let label = if rec.label_names().contains(&full) {
+                full
+            } else {
+                action.clone()
+            };
             let secs = |a: usize, b: usize| (rec.t[a], rec.t[b]);
             let mine = found.iter().filter(|d| d.model == i);
             Lane {
                 name: format!("{task}/{action}"),
-                truth: rec.runs_of(&label).iter().map(|r| secs(r.start, r.end)).collect(),
-                accepted: mine.clone().filter(|d| d.accepted).map(|d| secs(d.start, d.end)).collect(),
-                rejected: mine.filter(|d| !d.accepted).map(|d| secs(d.start, d.end)).collect(),
+                truth: rec
+                    .runs_of(&label)
+                    .iter()
+                    .map(|r| secs(r.start, r.end))
+                    .collect(),
+                accepted: mine
+                    .clone()
+                    .filter(|d| d.accepted)
+                    .map(|d| secs(d.start, d.end))
+                    .collect(),
+                rejected: mine
+                    .filter(|d| !d.accepted)
+                    .map(|d| secs(d.start, d.end))
+                    .collect(),
             }
         })
         .collect();

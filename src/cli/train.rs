@@ -34,9 +34,9 @@ fn read_recording_list(path: &Path) -> Result<Vec<(String, String, u64)>> {
                     Some(i as u64 + 1),
                     None,
                     format!(
-                    "expected <task>/<recording>, found {}",
-                    crate::error::excerpt(line)
-                ),
+                        "expected <task>/<recording>, found {}",
+                        crate::error::excerpt(line)
+                    ),
                 ))
             }
         }
@@ -119,12 +119,14 @@ pub(super) fn cmd_train(
         let fitted = {
             let training: Vec<crate::extract::open_calibrate::TaskTraining> = trained
                 .iter()
-                .map(|(ti, idx, range, cv)| crate::extract::open_calibrate::TaskTraining {
-                    task: &tasks[*ti],
-                    train: idx,
-                    models: &models[range.clone()],
-                    cv,
-                })
+                .map(
+                    |(ti, idx, range, cv)| crate::extract::open_calibrate::TaskTraining {
+                        task: &tasks[*ti],
+                        train: idx,
+                        models: &models[range.clone()],
+                        cv,
+                    },
+                )
                 .collect();
             crate::extract::open_calibrate::calibrate(backend, &training, &pool_cfg, DEFAULT_SEED)?
         };

@@ -86,7 +86,11 @@ mod tests {
 
     #[test]
     fn times_increase_labels_carry_the_task_and_order_is_seeded() {
-        let (a, b, c) = (rec(5, 3.0, "pour"), rec(7, 0.0, "pour"), rec(4, 9.0, "open"));
+        let (a, b, c) = (
+            rec(5, 3.0, "pour"),
+            rec(7, 0.0, "pour"),
+            rec(4, 9.0, "open"),
+        );
         let parts = [("milk", 0, &a), ("cereal", 2, &b), ("box", 1, &c)];
         let (obs, placed) = build(&parts, 3, 7).unwrap();
         assert_eq!(obs.len(), 3 * 16);
@@ -108,7 +112,14 @@ mod tests {
             assert_eq!(tasks, ["box", "cereal", "milk"]);
         }
         let orders: Vec<Vec<String>> = (0..6)
-            .map(|s| build(&parts, 3, s).unwrap().1.iter().map(|p| p.task.clone()).collect())
+            .map(|s| {
+                build(&parts, 3, s)
+                    .unwrap()
+                    .1
+                    .iter()
+                    .map(|p| p.task.clone())
+                    .collect()
+            })
             .collect();
         assert!(orders.iter().any(|o| o != &orders[0]));
         assert_eq!(build(&parts, 3, 7).unwrap().1, placed);

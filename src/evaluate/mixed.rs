@@ -46,7 +46,10 @@ pub const MIXED_METHODS: [(&str, &str); 11] = [
         "joint",
         "joint decoding: any task's chains and background, verifier margins",
     ),
-    ("truth", "the true occurrences themselves (checks the scoring)"),
+    (
+        "truth",
+        "the true occurrences themselves (checks the scoring)",
+    ),
 ];
 
 /// Hits, false alarms, misses and the derived rates.
@@ -66,7 +69,8 @@ impl Counts {
             hits,
             false_alarms,
             misses,
-            precision: (hits + false_alarms > 0).then(|| hits as f64 / (hits + false_alarms) as f64),
+            precision: (hits + false_alarms > 0)
+                .then(|| hits as f64 / (hits + false_alarms) as f64),
             recall: hits as f64 / (hits + misses).max(1) as f64,
             f1: 2.0 * hits as f64 / (2 * hits + false_alarms + misses).max(1) as f64,
         }
@@ -113,6 +117,22 @@ pub struct MixedReport {
     pub occurrences: usize,
     pub methods: Vec<MethodResult>,
     pub calibration: Vec<OpenFit>,
+    /// The timeline of `HEADLINE` (`report`): per action, in seconds.
+    #[serde(skip)]
+    pub timeline: Vec<TimelineLane>,
+}
+
+/// The open-world method the report's timeline shows (the best on the shipped data).
+pub const HEADLINE: &str = "joint";
+
+/// One action's lane of the timeline: true occurrences, `HEADLINE`'s detections, and the
+/// `all` detections it did not keep (light: what a per-recording threshold would also report).
+#[derive(Clone, Debug, Default)]
+pub struct TimelineLane {
+    pub name: String,
+    pub truth: Vec<(f64, f64)>,
+    pub accepted: Vec<(f64, f64)>,
+    pub rejected: Vec<(f64, f64)>,
 }
 
 /// One detection of a method: model index (into the loaded models), bounds, ranking score.
@@ -171,7 +191,9 @@ fn score(
             }
         }
     }
-    let overall = tasks.iter().fold(Counts::new(0, 0, 0), |a, (_, c)| a.add(*c));
+    let overall = tasks
+        .iter()
+        .fold(Counts::new(0, 0, 0), |a, (_, c)| a.add(*c));
     let map: Vec<f64> = aps
         .iter()
         .map(|v| v.iter().sum::<f64>() / v.len().max(1) as f64)
@@ -241,7 +263,10 @@ pub fn detect_all(
     let all_dets: Vec<Det> = all
         .iter()
         .enumerate()
-        .flat_map(|(i, ds)| ds.iter().map(move |d| (i, d.features.start, d.features.end, d.score)))
+        .flat_map(|(i, ds)| {
+            ds.iter()
+                .map(move |d| (i, d.features.start, d.features.end, d.score))
+        })
         .collect();
     out.push(("all".into(), all_dets));
     let decode: Vec<Det> = scan
@@ -289,7 +314,9 @@ pub fn detect_all(
     let chunk = pool_cfg.block_starts.max(1) * pool_cfg.chunk_blocks.max(1);
     out.push((
         "joint".into(),
-        verified(&openworld::decode_pools(obs, pools, models, &withbg, &sizes, chunk)),
+        verified(&openworld::decode_pools(
+            obs, pools, models, &withbg, &sizes, chunk,
+        )),
     ));
     let truth: Vec<Det> = models
         .iter()
@@ -336,6 +363,33 @@ pub fn run(
         .iter()
         .map(|m| obs.runs_of(&mixed::label(&m.task, &m.action)).len())
         .sum();
+    let of = |name: &str| {
+        dets.iter()
+            .find(|d| d.0 == name)
+            .map_or(&[][..], |d| &d.1[..])
+    };
+    let secs = |a: usize, b: usize| (obs.t[a], obs.t[b]);
+    let timeline = models
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let kept: Vec<&Det> = of(HEADLINE).iter().filter(|d| d.0 == i).collect();
+            TimelineLane {
+                name: mixed::label(&m.task, &m.action),
+                truth: obs
+                    .runs_of(&mixed::label(&m.task, &m.action))
+                    .iter()
+                    .map(|r| secs(r.start, r.end))
+                    .collect(),
+                accepted: kept.iter().map(|d| secs(d.1, d.2)).collect(),
+                rejected: of("all")
+                    .iter()
+                    .filter(|d| d.0 == i && !kept.iter().any(|k| k.1 <= d.2 && d.1 <= k.2))
+                    .map(|d| secs(d.1, d.2))
+                    .collect(),
+            }
+        })
+        .collect();
     Ok(MixedReport {
         repeats,
         samples: obs.len(),
@@ -354,5 +408,6 @@ pub fn run(
                 train_f1: o[0].train_f1,
             })
             .collect(),
+        timeline,
     })
 }

@@ -391,7 +391,8 @@ pub fn evaluate_open(
             cv: &t.cv,
         })
         .collect();
-    let fitted = crate::extract::open_calibrate::calibrate(backend, &training, &cfg.pool, cfg.seed)?;
+    let fitted =
+        crate::extract::open_calibrate::calibrate(backend, &training, &cfg.pool, cfg.seed)?;
     let models: Vec<&ActionModel> = trained.iter().flat_map(|t| t.models.iter()).collect();
     let open: Vec<[crate::extract::openworld::OpenWorld; 2]> =
         fitted.into_iter().flatten().collect();

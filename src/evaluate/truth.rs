@@ -58,7 +58,9 @@ pub fn score(
             counts: Counts::new(h, fa, mi),
         });
     }
-    let total = rows.iter().fold(Counts::new(0, 0, 0), |a, r| a.add(r.counts));
+    let total = rows
+        .iter()
+        .fold(Counts::new(0, 0, 0), |a, r| a.add(r.counts));
     (rows, total)
 }
 

@@ -137,7 +137,11 @@ mod tests {
         let xyz: Vec<[f64; 3]> = (0..200)
             .map(|k| {
                 let s = k as f64 / 50.0;
-                [s.sin() + 0.01 * rng.normal(), 0.3 * s + 0.02 * rng.normal(), 0.5]
+                [
+                    s.sin() + 0.01 * rng.normal(),
+                    0.3 * s + 0.02 * rng.normal(),
+                    0.5,
+                ]
             })
             .collect();
         let r = rec(xyz.clone(), &[None; 200]);
@@ -146,7 +150,9 @@ mod tests {
         for &(a, b) in &[(0, 39), (17, 120), (150, 199)] {
             let w = &xyz[a..=b];
             let n = w.len() as f64;
-            let mu: Vec<f64> = (0..3).map(|i| w.iter().map(|x| x[i]).sum::<f64>() / n).collect();
+            let mu: Vec<f64> = (0..3)
+                .map(|i| w.iter().map(|x| x[i]).sum::<f64>() / n)
+                .collect();
             let direct: f64 = w
                 .iter()
                 .map(|x| {

@@ -390,7 +390,12 @@ mod tests {
     /// any action followed by the first action of either task at the switch cost.
     #[test]
     fn joint_equals_brute_force() {
-        fn go(segs: &[Segment], ok: &dyn Fn(usize, usize) -> Option<f64>, last: Option<usize>, free: usize) -> f64 {
+        fn go(
+            segs: &[Segment],
+            ok: &dyn Fn(usize, usize) -> Option<f64>,
+            last: Option<usize>,
+            free: usize,
+        ) -> f64 {
             let mut best = 0.0f64;
             for (i, s) in segs.iter().enumerate() {
                 let cost = match last {
@@ -433,7 +438,10 @@ mod tests {
                 d.push(*s, i);
             }
             let (_, v) = d.finish();
-            assert!((v - go(&segs, &ok, None, 0)).abs() < 1e-9, "case {case}: {segs:?}");
+            assert!(
+                (v - go(&segs, &ok, None, 0)).abs() < 1e-9,
+                "case {case}: {segs:?}"
+            );
         }
     }
 

@@ -12,9 +12,9 @@ use crate::backend::Backend;
 use crate::data::recording::Recording;
 use crate::error::{Error, Result};
 use crate::extract::modes::{self, threshold};
+use crate::extract::openworld::{self, OpenWorld, Verified};
 use crate::extract::paper::{extract, pick, ExtractOptions, Ranking, Scored};
 use crate::extract::pool::{Features, PoolConfig};
-use crate::extract::openworld::{self, OpenWorld, Verified};
 use crate::model::ActionModel;
 use crate::params::ParamGuard;
 use serde::Serialize;
@@ -243,18 +243,16 @@ impl<'a> Extractor<'a> {
                 e.insert(extract(self.backend, rec, &self.models, &opts)?);
             }
         }
-        let needs_scan = methods
-            .iter()
-            .any(|m| {
-                matches!(
-                    m,
-                    Method::Combined
-                        | Method::All
-                        | Method::Decode { .. }
-                        | Method::Open
-                        | Method::Joint
-                )
-            });
+        let needs_scan = methods.iter().any(|m| {
+            matches!(
+                m,
+                Method::Combined
+                    | Method::All
+                    | Method::Decode { .. }
+                    | Method::Open
+                    | Method::Joint
+            )
+        });
         let scan = if needs_scan {
             Some(modes::scan(
                 self.backend,
@@ -593,7 +591,8 @@ mod tests {
             rec.event[..3].to_vec(),
             rec.xyz[..3].to_vec(),
             &[None, None, None],
-        );
+        )
+        .unwrap();
         let e = ex.run(&short, &Method::Combined).unwrap_err();
         assert!(e.to_string().contains("fewer than the min length"), "{e}");
         assert!(Extractor::new(&[], &Cpu, PoolConfig::default()).is_err());
@@ -602,7 +601,20 @@ mod tests {
             Method::from_name("paper", 30, None).unwrap(),
             Method::paper()
         );
-        for m in ["paper_mean", "psm_only", "diverse", "combined", "all"] {
+        // Open-world methods need open-world calibration: a one-line error naming the model.
+        for m in [Method::Open, Method::Joint] {
+            let e = ex.run(&rec, &m).unwrap_err().to_string();
+            assert!(e.contains("no open-world calibration"), "{e}");
+        }
+        for m in [
+            "paper_mean",
+            "psm_only",
+            "diverse",
+            "combined",
+            "all",
+            "open",
+            "joint",
+        ] {
             assert_eq!(Method::from_name(m, 30, None).unwrap().name(), m);
         }
     }

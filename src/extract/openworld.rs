@@ -15,10 +15,10 @@
 
 use crate::data::recording::{Recording, Run};
 use crate::extract::background::BackgroundScorer;
-pub use crate::model::open::{Background, OpenWorld};
 use crate::extract::combine::{self, HIT_IOU};
 use crate::extract::decode::{Decoder, Grammar, Segment};
 use crate::extract::pool::{combined, Features};
+pub use crate::model::open::{Background, OpenWorld};
 use crate::model::ActionModel;
 use serde::Serialize;
 
@@ -166,7 +166,11 @@ pub struct Example {
 }
 
 /// Label a recording's candidates against its true occurrences (hit: IoU >= 0.5).
-pub fn label(cands: &[Features], truth: &[Run], x: impl Fn(&Features) -> [f64; NF]) -> Vec<Example> {
+pub fn label(
+    cands: &[Features],
+    truth: &[Run],
+    x: impl Fn(&Features) -> [f64; NF],
+) -> Vec<Example> {
     cands
         .iter()
         .map(|f| Example {
@@ -186,7 +190,11 @@ pub fn fit_logistic(examples: &[Example], use_bg: bool) -> [f64; NF + 1] {
     let mut sd = [1.0; NF];
     for j in 0..NF {
         mu[j] = examples.iter().map(|e| e.x[j]).sum::<f64>() / n;
-        let var = examples.iter().map(|e| (e.x[j] - mu[j]).powi(2)).sum::<f64>() / n;
+        let var = examples
+            .iter()
+            .map(|e| (e.x[j] - mu[j]).powi(2))
+            .sum::<f64>()
+            / n;
         sd[j] = if var > 1e-12 { var.sqrt() } else { 1.0 };
     }
     let mut active = [true; NF];
@@ -432,7 +440,12 @@ impl<'a> JointDecoder<'a> {
 
     /// The decoded chain, in time order.
     pub fn finish(self) -> Vec<Verified> {
-        self.decoder.finish().0.into_iter().map(|(_, d)| d).collect()
+        self.decoder
+            .finish()
+            .0
+            .into_iter()
+            .map(|(_, d)| d)
+            .collect()
     }
 }
 

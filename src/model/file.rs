@@ -269,8 +269,7 @@ impl ModelFile {
                 ));
             }
             if let Some(o) = &c.open_world {
-                o.check()
-                    .map_err(|m| fail("calibration.open_world", m))?;
+                o.check().map_err(|m| fail("calibration.open_world", m))?;
             }
         }
         Ok(ActionModel {
@@ -355,8 +354,7 @@ impl ActionModel {
             return Err(Error::input(path, "is a directory, expected a model file"));
         }
         let bytes = crate::fsutil::read_capped(path, MAX_MODEL_BYTES)?;
-        let text =
-            String::from_utf8(bytes).map_err(|_| Error::input(path, "not valid UTF-8"))?;
+        let text = String::from_utf8(bytes).map_err(|_| Error::input(path, "not valid UTF-8"))?;
         Self::from_json(&text, path)
     }
 

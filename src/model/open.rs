@@ -38,7 +38,6 @@ pub struct OpenWorld {
     pub joint_train_f1: f64,
 }
 
-
 impl OpenWorld {
     /// Every number finite, the acceptance level a probability, the background's precision
     /// symmetric positive definite (its diagonal positive).
@@ -47,7 +46,10 @@ impl OpenWorld {
             return Err("verifier coefficients must be finite".into());
         }
         if !(self.switch_cost.is_finite() && self.switch_cost >= 0.0) {
-            return Err(format!("switch_cost must be finite and >= 0, found {}", self.switch_cost));
+            return Err(format!(
+                "switch_cost must be finite and >= 0, found {}",
+                self.switch_cost
+            ));
         }
         if !(self.accept > 0.0 && self.accept < 1.0) {
             return Err(format!("accept must lie in (0, 1), found {}", self.accept));

@@ -84,6 +84,75 @@ fn f3(x: f64) -> String {
     format!("{x:.3}")
 }
 
+/// The open-world section: the detections table of every method on the mixed observation and
+/// the timeline of `mixed::HEADLINE` (inline); returns the timeline's SVG.
+fn open_world_section(h: &mut String, m: &evaluate::mixed::MixedReport) -> String {
+    let rows: Vec<Vec<String>> = m
+        .methods
+        .iter()
+        .map(|r| {
+            let c = &r.overall;
+            vec![
+                r.method.clone(),
+                c.hits.to_string(),
+                c.false_alarms.to_string(),
+                c.misses.to_string(),
+                c.precision.map_or("-".into(), f3),
+                f3(c.recall),
+                f3(c.f1),
+                f3(r.map_mean),
+            ]
+        })
+        .collect();
+    let _ = write!(
+        h,
+        "<h2>Open world: every task's held-out recordings end to end</h2><p>{} recordings, {} \
+         samples ({:.0} s), {} true occurrences, all {} models loaded at once. Hit: same task and \
+         action, one to one, IoU &gt;= 0.5; mAP: mean over actions of the average precision at \
+         tIoU 0.3, 0.5, 0.7.</p>{}",
+        m.recordings,
+        m.samples,
+        m.seconds,
+        m.occurrences,
+        m.timeline.len(),
+        table(
+            &[
+                "method",
+                "hits",
+                "false alarms",
+                "misses",
+                "precision",
+                "recall",
+                "F1",
+                "mAP"
+            ],
+            &rows
+        )
+    );
+    let lanes: Vec<timeline::Lane> = m
+        .timeline
+        .iter()
+        .map(|l| timeline::Lane {
+            name: l.name.clone(),
+            truth: l.truth.clone(),
+            accepted: l.accepted.clone(),
+            rejected: l.rejected.clone(),
+        })
+        .collect();
+    let title = format!(
+        "Timeline of the mixed observation: true occurrences, detections of method {} (solid) \
+         and the per-recording `all` detections it did not keep (light)",
+        evaluate::mixed::HEADLINE
+    );
+    let svg = timeline::svg(&title, 0.0, m.seconds, &lanes, 1200);
+    let _ = writeln!(
+        h,
+        "<figure id=\"timeline_open_world\">{svg}<figcaption>{}</figcaption></figure>",
+        esc(&title)
+    );
+    svg
+}
+
 /// Build the report's files (relative path, bytes).
 pub fn build(
     tasks: &[Task],
@@ -106,7 +175,9 @@ pub fn build(
         mode: evaluate::Mode::Full,
         pool: crate::extract::pool::PoolConfig::default(),
     };
-    let report = evaluate::evaluate(&backend, tasks, &eval_cfg, warn, &mut |_| {})?;
+    // The per-recording evaluation and the open-world benchmark (one pass of the held-out set).
+    let (report, mixed) =
+        evaluate::evaluate_open(&backend, tasks, &eval_cfg, &[1], warn, &mut |_| {})?;
     let rargs = RecognizeArgs {
         seed,
         protocol: Protocol::Subsets,
@@ -393,6 +464,7 @@ pub fn build(
             &rrows
         )
     );
+    let timeline = mixed.first().map(|m| open_world_section(&mut h, m));
     for f in &figs {
         let _ = writeln!(
             h,
@@ -430,6 +502,12 @@ pub fn build(
     );
     h.push_str("</body></html>\n");
     let mut files = vec![("index.html".to_string(), h.into_bytes())];
+    if let Some(svg) = timeline {
+        files.push((
+            "figures/timeline_open_world.svg".to_string(),
+            svg.into_bytes(),
+        ));
+    }
     for f in figs {
         files.push((format!("figures/{}.svg", f.name), f.svg.into_bytes()));
         files.push((format!("figures/{}.png", f.name), f.png));

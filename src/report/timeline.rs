@@ -66,7 +66,14 @@ pub fn svg(title: &str, t0: f64, t1: f64, lanes: &[Lane], width: u32) -> String 
             bar(&mut s, a, b, 4.0, 7.0, r##"fill="#222""##);
         }
         for &(a, b) in &lane.rejected {
-            bar(&mut s, a, b, 14.0, 8.0, r##"fill="#1f77b4" fill-opacity="0.25""##);
+            bar(
+                &mut s,
+                a,
+                b,
+                14.0,
+                8.0,
+                r##"fill="#1f77b4" fill-opacity="0.25""##,
+            );
         }
         for &(a, b) in &lane.accepted {
             bar(&mut s, a, b, 14.0, 8.0, r##"fill="#1f77b4""##);
