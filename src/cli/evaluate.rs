@@ -107,12 +107,18 @@ pub(super) fn print_mixed(r: &evaluate::mixed::MixedReport) {
     }
     println!();
     println!(
-        "Open-world calibration (training candidates): action, positives, negatives, accept, F1"
+        "Open-world calibration (training candidates only): positives, negatives, acceptance level, F1"
     );
     for c in &r.calibration {
         println!(
             "  {:<34} {:>4} {:>6} {:>6.3} {:>6.3}",
             c.label, c.positives, c.negatives, c.accept, c.train_f1
+        );
+    }
+    if let Some(c) = r.calibration.first() {
+        println!(
+            "Joint decoding's switch cost {} (F1 {:.3} on the training observation)",
+            c.switch_cost, c.joint_train_f1
         );
     }
     println!();

@@ -33,7 +33,7 @@ pub fn build(
     repeats: usize,
     seed: u64,
 ) -> Result<(Recording, Vec<Part>)> {
-    let mut rng = Rng::derive(seed, 0x6d69_7865_64);
+    let mut rng = Rng::derive(seed, 0x006d_6978_6564); // "mixed"
     let mut order: Vec<usize> = Vec::new();
     for _ in 0..repeats {
         let mut pass: Vec<usize> = (0..parts.len()).collect();

@@ -76,7 +76,7 @@ impl Counts {
         }
     }
 
-    pub fn add(self, o: Counts) -> Counts {
+    pub fn plus(self, o: Counts) -> Counts {
         Counts::new(
             self.hits + o.hits,
             self.false_alarms + o.false_alarms,
@@ -105,6 +105,9 @@ pub struct OpenFit {
     pub negatives: usize,
     pub accept: f64,
     pub train_f1: f64,
+    /// Joint decoding's switch cost and its F1 on the training observation.
+    pub switch_cost: f64,
+    pub joint_train_f1: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -178,7 +181,7 @@ fn score(
             })
             .count();
         match tasks.iter_mut().find(|(t, _)| t == &m.task) {
-            Some((_, acc)) => *acc = acc.add(c),
+            Some((_, acc)) => *acc = acc.plus(c),
             None => tasks.push((m.task.clone(), c)),
         }
         match foreign.iter_mut().find(|(t, _)| t == &m.task) {
@@ -193,7 +196,7 @@ fn score(
     }
     let overall = tasks
         .iter()
-        .fold(Counts::new(0, 0, 0), |a, (_, c)| a.add(*c));
+        .fold(Counts::new(0, 0, 0), |a, (_, c)| a.plus(*c));
     let map: Vec<f64> = aps
         .iter()
         .map(|v| v.iter().sum::<f64>() / v.len().max(1) as f64)
@@ -406,6 +409,8 @@ pub fn run(
                 negatives: o[0].negatives,
                 accept: o[0].accept,
                 train_f1: o[0].train_f1,
+                switch_cost: o[0].switch_cost,
+                joint_train_f1: o[0].joint_train_f1,
             })
             .collect(),
         timeline,

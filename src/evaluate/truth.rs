@@ -60,7 +60,7 @@ pub fn score(
     }
     let total = rows
         .iter()
-        .fold(Counts::new(0, 0, 0), |a, r| a.add(r.counts));
+        .fold(Counts::new(0, 0, 0), |a, r| a.plus(r.counts));
     (rows, total)
 }
 
