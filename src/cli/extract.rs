@@ -139,12 +139,7 @@ fn timeline_svg(
         .iter()
         .enumerate()
         .map(|(i, (task, action))| {
-            let full = crate::data::mixed::label(task, action);
-            let label = if rec.label_names().contains(&full) {
-                full
-            } else {
-                action.clone()
-            };
+            let label = crate::data::mixed::find_label(rec, task, action);
             let secs = |a: usize, b: usize| (rec.t[a], rec.t[b]);
             let mine = found.iter().filter(|d| d.model == i);
             Lane {

@@ -23,6 +23,17 @@ pub fn label(task: &str, action: &str) -> String {
     format!("{task}/{action}")
 }
 
+/// The label a recording uses for `action` of `task`: `task/action` (a mixed observation built
+/// in memory), `task.action` (the same in a CSV file, where a label cannot hold '/'), or the
+/// plain `action` (one task's recording).
+pub fn find_label(rec: &Recording, task: &str, action: &str) -> String {
+    let names = rec.label_names();
+    [label(task, action), format!("{task}.{action}")]
+        .into_iter()
+        .find(|l| names.contains(l))
+        .unwrap_or_else(|| action.to_string())
+}
+
 /// Concatenate `parts` (task, recording index, recording) in a seeded random order, `repeats`
 /// times over (each pass in its own order). Each recording's times are shifted to start one
 /// median step (of the recording before) after the previous end, so `t` stays strictly

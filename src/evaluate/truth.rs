@@ -1,7 +1,8 @@
 //! `extract REC.csv --truth`: score detections against the file's own `label` column, so a user
 //! can check one labelled file without a dataset. A detection of (task, action) is matched to
-//! the label `task/action` (a mixed observation, `data::mixed`) or, when the file has no such
-//! label, to `action` (one task's recording); hits are one to one at IoU >= 0.5.
+//! the label `task/action` or `task.action` (a mixed observation, `data::mixed::find_label`)
+//! or, when the file has no such label, to `action` (one task's recording); hits are one to
+//! one at IoU >= 0.5.
 
 use crate::data::mixed;
 use crate::data::recording::Recording;
@@ -29,12 +30,7 @@ pub fn score(
 ) -> (Vec<ActionTruth>, Counts) {
     let mut rows = Vec::new();
     for (i, (task, action)) in models.iter().enumerate() {
-        let full = mixed::label(task, action);
-        let label = if rec.label_names().contains(&full) {
-            full
-        } else {
-            action.clone()
-        };
+        let label = mixed::find_label(rec, task, action);
         let truth: Vec<(usize, usize)> = rec
             .runs_of(&label)
             .iter()
@@ -75,6 +71,7 @@ mod tests {
             .map(|k| match k {
                 10..=19 => Some("milk/pour"),
                 40..=49 => Some("pour"),
+                60..=69 => Some("box.open"),
                 _ => None,
             })
             .collect();
@@ -88,14 +85,19 @@ mod tests {
         let models = vec![
             ("milk".to_string(), "pour".to_string()),
             ("cereal".to_string(), "pour".to_string()),
+            ("box".to_string(), "open".to_string()),
         ];
         // milk/pour: a hit and a false alarm; cereal/pour falls back to "pour": one miss.
-        let dets = [(0, 11, 19, 2.0), (0, 60, 70, 1.0)];
+        let dets = [(0, 11, 19, 2.0), (0, 60, 70, 1.0), (2, 60, 69, 1.0)];
         let (rows, total) = score(&rec, &models, &dets);
         assert_eq!(rows[0].label, "milk/pour");
         assert_eq!((rows[0].counts.hits, rows[0].counts.false_alarms), (1, 1));
         assert_eq!(rows[1].label, "pour");
         assert_eq!((rows[1].counts.hits, rows[1].counts.misses), (0, 1));
-        assert_eq!((total.hits, total.false_alarms, total.misses), (1, 1, 1));
+        assert_eq!(
+            (rows[2].label.as_str(), rows[2].counts.hits),
+            ("box.open", 1)
+        );
+        assert_eq!((total.hits, total.false_alarms, total.misses), (2, 1, 1));
     }
 }
