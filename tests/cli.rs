@@ -60,6 +60,85 @@ fn json(o: &Output) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).expect("stdout is JSON")
 }
 
+/// Open world: models trained together carry open-world calibration; `--open` and `--decode`
+/// report accepted detections only, `--truth` scores them against the file's labels, `--plot`
+/// writes a timeline.
+#[test]
+fn open_world_extract_truth_and_plot() {
+    let f = fixture();
+    let rec = f.s("data/milk_pouring/rec_000.csv");
+    let model: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(f.path("models/milk_pouring/grasp.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(model["calibration"]["open_world"]["verifier"].is_array());
+    for flag in ["--open", "--decode"] {
+        let v = json(&run(&[
+            "extract",
+            "--models",
+            &f.s("models"),
+            &rec,
+            flag,
+            "--truth",
+            "--json",
+        ]));
+        let acts = v["actions"].as_array().unwrap();
+        assert!(acts.iter().all(|a| a["accepted"] == true), "{flag}");
+        let total = &v["truth"]["total"];
+        let (h, fa) = (
+            total["hits"].as_u64().unwrap(),
+            total["false_alarms"].as_u64().unwrap(),
+        );
+        assert_eq!(
+            h + fa,
+            acts.len() as u64,
+            "{flag}: every accepted detection is scored"
+        );
+        // The recording holds each of milk_pouring's 3 actions at least once.
+        let milk: u64 = v["truth"]["actions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|r| r["task"] == "milk_pouring")
+            .map(|r| r["occurrences"].as_u64().unwrap())
+            .sum();
+        assert!(milk >= 3, "{flag}: {milk}");
+    }
+    let svg = f.s("timeline.svg");
+    let o = run(&[
+        "extract",
+        "--models",
+        &f.s("models"),
+        &rec,
+        "--decode",
+        "--plot",
+        &svg,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg") && text.contains("milk_pouring/grasp"));
+    // --truth on a file without labels: a one-line error naming the file, exit 2.
+    let unlabelled = write(
+        &f,
+        "unlabelled.csv",
+        &std::fs::read_to_string(&rec)
+            .unwrap()
+            .lines()
+            .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string() + "\n")
+            .collect::<String>(),
+    );
+    fails_with(
+        &[
+            "extract",
+            "--models",
+            &f.s("models"),
+            &unlabelled,
+            "--truth",
+        ],
+        &["unlabelled.csv", "--truth"],
+    );
+}
+
 #[test]
 fn happy_path_json_shapes() {
     let f = fixture();
@@ -81,6 +160,18 @@ fn happy_path_json_shapes() {
     assert!(v["psm_log_likelihood"].as_f64().unwrap() < 0.0);
     assert!(v["phmm_log_likelihood"].as_f64().unwrap().is_finite());
     assert_eq!(v["theta"].as_array().unwrap().len(), 3);
+    // With --candidates, one window per model, accepted or not; without, only accepted ones.
+    let v = json(&run(&[
+        "extract",
+        "--models",
+        &f.s("models"),
+        &rec,
+        "--candidates",
+        "--json",
+    ]));
+    let acts = v["actions"].as_array().unwrap();
+    assert_eq!(acts.len(), 6, "3 actions x 2 tasks");
+    let accepted = acts.iter().filter(|a| a["accepted"] == true).count();
     let v = json(&run(&[
         "extract",
         "--models",
@@ -88,8 +179,15 @@ fn happy_path_json_shapes() {
         &rec,
         "--json",
     ]));
-    let acts = v["actions"].as_array().unwrap();
-    assert_eq!(acts.len(), 6, "3 actions x 2 tasks");
+    let shown = v["actions"].as_array().unwrap();
+    assert_eq!(shown.len(), accepted);
+    assert!(shown
+        .iter()
+        .all(|a| a["accepted"] == true && a["margin"].as_f64() >= Some(0.0)));
+    for a in acts {
+        let (s0, e0) = (a["start_s"].as_f64().unwrap(), a["end_s"].as_f64().unwrap());
+        assert!(s0 <= e0);
+    }
     for a in acts {
         assert!(a["start"].as_u64().unwrap() <= a["end"].as_u64().unwrap());
         for k in ["task", "action", "psm_score", "phmm_score"] {
@@ -121,6 +219,7 @@ fn happy_path_json_shapes() {
             &rec,
             "--mode",
             mode,
+            "--candidates",
             "--json",
         ]));
         assert_eq!(v["actions"].as_array().unwrap().len(), 6, "mode {mode}");
