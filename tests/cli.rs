@@ -119,7 +119,7 @@ fn open_world_extract_truth_and_plot() {
     assert!(text.starts_with("<svg") && text.contains("milk_pouring/grasp"));
     // --truth on a file without labels: a one-line error naming the file, exit 2.
     let unlabelled = write(
-        &f,
+        f,
         "unlabelled.csv",
         &std::fs::read_to_string(&rec)
             .unwrap()
