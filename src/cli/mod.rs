@@ -233,6 +233,25 @@ pub enum Command {
         /// Decode the whole observation as task TASK's actions in their trained order.
         #[arg(long)]
         task: Option<String>,
+        /// Open world: every model's candidates judged by its verifier (calibrated with
+        /// negatives, background model), competition across models for shared time.
+        #[arg(long, conflicts_with_all = ["all", "task", "decode"])]
+        open: bool,
+        /// Joint decoding with every loaded model: any sequence of any task's action chains
+        /// and background (needs models trained together: `train DATASET`).
+        #[arg(long, conflicts_with_all = ["all", "task"])]
+        decode: bool,
+        /// Also show the rejected best windows, marked as rejected (default: only accepted).
+        #[arg(long)]
+        candidates: bool,
+        /// Score the detections against the recording's own `label` column (hits, false
+        /// alarms, misses per action).
+        #[arg(long)]
+        truth: bool,
+        /// Draw a timeline (one lane per action: true occurrences, accepted and rejected
+        /// detections) to this SVG file.
+        #[arg(long)]
+        plot: Option<PathBuf>,
         #[command(flatten)]
         pool: PoolArgs,
         /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
@@ -258,6 +277,10 @@ pub enum Command {
         mode: crate::evaluate::Mode,
         #[command(flatten)]
         params: TrainArgs,
+        /// Open-world benchmark: also the observation repeating the held-out set 3 times
+        /// (the one-pass observation is always evaluated in full mode).
+        #[arg(long)]
+        mixed: bool,
         /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
         #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
         backend: BackendKind,
@@ -532,11 +555,18 @@ pub fn run(cmd: Command) -> Result<()> {
             mode,
             all,
             task,
+            open,
+            decode,
+            candidates,
+            truth,
+            plot,
             pool,
             json,
             ..
         } => {
             let method = match (all, task, mode) {
+                _ if open => Method::Open,
+                _ if decode => Method::Joint,
                 (true, _, _) => Method::All,
                 (false, Some(task), _) => Method::Decode { task },
                 (false, None, ExtractMode::Paper) => Method::Paper {
@@ -559,7 +589,12 @@ pub fn run(cmd: Command) -> Result<()> {
                     "--pool-size, --nms-iou and --pool-keep do not apply to --mode paper",
                 ));
             }
-            cmd_extract(&*backend, &models, &recording, &method, &pool, json)
+            let view = crate::cli::extract::View {
+                candidates,
+                truth,
+                plot,
+            };
+            cmd_extract(&*backend, &models, &recording, &method, &pool, &view, json)
         }
         Command::Evaluate {
             dataset,
@@ -568,6 +603,7 @@ pub fn run(cmd: Command) -> Result<()> {
             ranking,
             mode,
             params,
+            mixed,
             json,
             ..
         } => {
@@ -580,7 +616,8 @@ pub fn run(cmd: Command) -> Result<()> {
                 mode,
                 pool: params.pool.config()?,
             };
-            cmd_evaluate(&*backend, &dataset, &cfg, json)
+            let repeats: &[usize] = if mixed { &[1, 3] } else { &[1] };
+            cmd_evaluate(&*backend, &dataset, &cfg, repeats, json)
         }
         Command::Bench {
             backend,

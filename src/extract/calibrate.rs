@@ -42,11 +42,38 @@ pub fn train_calibrated(
     seed: u64,
     warn: &mut dyn FnMut(String),
 ) -> Result<(Vec<ActionModel>, Vec<ActionCalibration>)> {
+    train_calibrated_cv(backend, task, train, cfg, pool_cfg, seed, warn).map(|(m, r, _)| (m, r))
+}
+
+/// The held-out pools of the cross-validation: `samples[model][k]` is the pool of held-out
+/// recording `recordings[k]` (an index into the task) by the model of fold `folds[k]`;
+/// `fold_models[f]` are that fold's models in the order of the final ones.
+#[derive(Clone, Debug, Default)]
+pub struct CvPools {
+    pub samples: Vec<Vec<Sample>>,
+    pub recordings: Vec<usize>,
+    pub folds: Vec<usize>,
+    pub fold_models: Vec<Vec<ActionModel>>,
+}
+
+/// `train_calibrated`, also returning the cross-validation's held-out pools (open-world
+/// calibration reuses them: `open_calibrate`).
+pub fn train_calibrated_cv(
+    backend: &dyn Backend,
+    task: &Task,
+    train: &[usize],
+    cfg: &TrainConfig,
+    pool_cfg: &PoolConfig,
+    seed: u64,
+    warn: &mut dyn FnMut(String),
+) -> Result<(Vec<ActionModel>, Vec<ActionCalibration>, CvPools)> {
     let pool_cfg = &pool_cfg.clone().check()?;
     let (mut models, warnings) = train_task(task, train, cfg)?;
     warnings.into_iter().for_each(&mut *warn);
     let order: Vec<String> = task.actions();
     let mut samples: Vec<Vec<Sample>> = vec![Vec::new(); models.len()];
+    let mut held_recordings = Vec::new();
+    let (mut held_folds, mut fold_sets) = (Vec::new(), Vec::new());
     let folds = FOLDS.min(train.len());
     if folds >= 2 {
         let mut idx = train.to_vec();
@@ -65,6 +92,7 @@ pub fn train_calibrated(
                     continue;
                 }
             };
+            let mut set: Option<usize> = None;
             for &r in &held {
                 let rec = &task.recordings[r].rec;
                 // Pools of the fold's models for the actions that the final models have.
@@ -76,6 +104,12 @@ pub fn train_calibrated(
                     continue;
                 }
                 let pools = coarse_pool(backend, rec, &refs, pool_cfg)?;
+                let k = *set.get_or_insert_with(|| {
+                    fold_sets.push(refs.iter().map(|m| (*m).clone()).collect::<Vec<_>>());
+                    fold_sets.len() - 1
+                });
+                held_recordings.push(r);
+                held_folds.push(k);
                 for (i, pool) in pools.into_iter().enumerate() {
                     samples[i].push(Sample {
                         pool,
@@ -116,6 +150,7 @@ pub fn train_calibrated(
             threshold_rule,
             decode_value,
             restart_cost: 0.0,
+            open_world: None,
         };
         m.calibration = Some(cal.clone());
         report.push(ActionCalibration {
@@ -127,7 +162,13 @@ pub fn train_calibrated(
         });
     }
     tune_decode_offset(&mut models, &samples, &mut report);
-    Ok((models, report))
+    let cv = CvPools {
+        samples,
+        recordings: held_recordings,
+        folds: held_folds,
+        fold_models: fold_sets,
+    };
+    Ok((models, report, cv))
 }
 
 /// The task's "no action" offset (subtracted from every segment's value, folded into
