@@ -337,17 +337,25 @@ fn kit_frames_with_absurd_coordinates_or_bad_truth() {
         "kitbad/ground_truth/subject_0/task_x/take_0.json",
         r#"{"right_hand": [0, [1, 0, "cup"], 1], "left_hand": [0, [0, null, null], 1]}"#,
     );
+    // The right hand must move to be a track (tests/kit.rs covers the refusal).
+    std::fs::write(
+        frames.join("frame_1.json"),
+        format!("[{}, {}]", obj("RightHand", "20"), obj("cup", "0")),
+    )
+    .unwrap();
     let o = run(&[
         "import",
         "kit-bimacs",
         &f.s("kitbad"),
         "--out",
         &f.s("kitbad_out"),
+        "--hand",
+        "right",
         "--json",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(v["recordings"].as_array().unwrap().len(), 2);
+    assert_eq!(v["recordings"].as_array().unwrap().len(), 1);
     assert!(f
         .p("kitbad_out/kit_task_x_right/subject0_take_0.csv")
         .is_file());

@@ -6,6 +6,7 @@ pub mod analysis;
 mod bench;
 mod evaluate;
 mod extract;
+mod import;
 mod search;
 mod train;
 
@@ -303,9 +304,23 @@ pub enum Command {
         out: PathBuf,
         #[arg(long, value_enum, default_value_t = crate::data::import::kit::HandChoice::Both)]
         hand: crate::data::import::kit::HandChoice,
-        /// Frame rate: t = frame / fps.
+        /// Frame rate: t = frame / fps (the motion-capture sample is about 60 Hz; the ZED sample
+        /// does not state its rate).
         #[arg(long, default_value_t = 60.0)]
         fps: f64,
+        /// Coordinate units of the source: auto (decided from box sizes), mm or m.
+        #[arg(long, default_value = "auto")]
+        units: crate::data::import::units::UnitsChoice,
+        /// Semantic events: touch (box-centre distances), relations (the source's
+        /// spatial_relations files, debounced) or both.
+        #[arg(long, default_value = "touch")]
+        events: crate::data::import::kit_source::EventSource,
+        /// Relation names that make relation events (comma-separated).
+        #[arg(long, default_value = "moving together", value_delimiter = ',')]
+        relations: Vec<String>,
+        /// Touch thresholds in millimetres: ON,OFF (start below ON, stop above OFF).
+        #[arg(long, default_value = "140,150")]
+        touch: String,
         /// Replace OUT if it exists.
         #[arg(long)]
         force: bool,
@@ -556,15 +571,38 @@ pub fn run(cmd: Command) -> Result<()> {
             out,
             hand,
             fps,
+            units,
+            events,
+            relations,
+            touch,
             force,
             json,
         } => {
-            let opts = crate::data::import::kit::ImportOptions {
+            let opts = crate::data::import::kit_source::ImportOptions {
                 hands: hand,
                 fps,
-                rule: crate::data::import::kit::DEFAULT_TOUCH,
+                rule: parse_touch(&touch)?,
+                units,
+                events,
+                relations,
             };
-            crate::data::import::kit::cmd_import(&src, &out, &opts, force, json)
+            import::cmd_import(&src, &out, &opts, force, json)
         }
     }
+}
+
+/// `--touch ON,OFF` (millimetres): finite, positive, ON <= OFF.
+fn parse_touch(s: &str) -> Result<crate::data::import::kit::TouchRule> {
+    let bad = || {
+        Error::usage(format!(
+            "--touch expects ON,OFF in mm with 0 < ON <= OFF, found {s:?}"
+        ))
+    };
+    let (on, off) = s.split_once(',').ok_or_else(bad)?;
+    let on: f64 = on.trim().parse().map_err(|_| bad())?;
+    let off: f64 = off.trim().parse().map_err(|_| bad())?;
+    if !(on.is_finite() && off.is_finite() && on > 0.0 && on <= off) {
+        return Err(bad());
+    }
+    Ok(crate::data::import::kit::TouchRule { on, off })
 }

@@ -111,6 +111,12 @@ pub struct Object {
 /// would poison the CSV). The same instance may appear twice in one frame (two tracker messages
 /// merged; 878 of 7,597 shipped frames): the entry with the highest certainty is kept.
 pub fn parse_frame(bytes: &[u8], path: &Path) -> Result<Vec<Object>> {
+    Ok(parse_frame_raw(bytes, path)?.0)
+}
+
+/// [`parse_frame`], also returning every entry's instance name in file order (the indices of
+/// `spatial_relations` files point into that list).
+pub fn parse_frame_raw(bytes: &[u8], path: &Path) -> Result<(Vec<Object>, Vec<String>)> {
     let objs: Vec<Object> = serde_json::from_slice(bytes).map_err(|e| json_error(path, &e))?;
     if objs.len() > MAX_OBJECTS {
         return Err(Error::input(
@@ -118,6 +124,7 @@ pub fn parse_frame(bytes: &[u8], path: &Path) -> Result<Vec<Object>> {
             format!("{} objects, above the limit of {MAX_OBJECTS}", objs.len()),
         ));
     }
+    let names: Vec<String> = objs.iter().map(|o| o.instance_name.clone()).collect();
     let mut out: Vec<Object> = Vec::with_capacity(objs.len());
     for (i, o) in objs.into_iter().enumerate() {
         let b = &o.bounding_box;
@@ -143,7 +150,7 @@ pub fn parse_frame(bytes: &[u8], path: &Path) -> Result<Vec<Object>> {
             None => out.push(o),
         }
     }
-    Ok(out)
+    Ok((out, names))
 }
 
 fn json_error(path: &Path, e: &serde_json::Error) -> Error {
@@ -172,26 +179,40 @@ impl Hand {
             Hand::Right => "right",
         }
     }
-    fn key(self) -> &'static str {
+    pub fn key(self) -> &'static str {
         match self {
             Hand::Left => "left_hand",
             Hand::Right => "right_hand",
         }
     }
-    fn class(self) -> &'static str {
+    /// The hand's name with case, spaces and underscores removed.
+    fn folded(self) -> &'static str {
         match self {
-            Hand::Left => "LeftHand",
-            Hand::Right => "RightHand",
+            Hand::Left => "lefthand",
+            Hand::Right => "righthand",
         }
     }
-    /// Whether `o` is this hand's track (by class, or by the `LeftHand_*` instance prefix).
+    /// Whether `o` is this hand's track, by class or instance name in any case and spacing:
+    /// `RightHand` / `RightHand_4` (motion capture), `right hand` / `right hand_1` (ZED).
     pub fn is(self, o: &Object) -> bool {
-        o.class_name == self.class() || o.instance_name.starts_with(&format!("{}_", self.class()))
+        fold(&o.class_name) == self.folded() || {
+            let inst = fold(&o.instance_name);
+            inst.trim_end_matches(|c: char| c.is_ascii_digit()) == self.folded()
+        }
     }
 }
 
+/// Lower case, letters and digits only: `right hand_1` and `RightHand_1` both fold to
+/// `righthand1`.
+fn fold(name: &str) -> String {
+    name.chars()
+        .filter(|c| c.is_alphanumeric())
+        .flat_map(char::to_lowercase)
+        .collect()
+}
+
 impl HandChoice {
-    fn hands(self) -> Vec<Hand> {
+    pub fn hands(self) -> Vec<Hand> {
         match self {
             HandChoice::Left => vec![Hand::Left],
             HandChoice::Right => vec![Hand::Right],
@@ -213,10 +234,16 @@ impl HandTruth {
     /// Label of every frame `0..n`: segment i covers `[f_i, f_{i+1})` (the last one up to
     /// `last`); frames outside every segment are unlabelled.
     pub fn labels(&self, n: usize) -> Vec<Option<&'static str>> {
+        self.labels_from(0, n)
+    }
+
+    /// Labels of frames `first..first + n`.
+    pub fn labels_from(&self, first: u64, n: usize) -> Vec<Option<&'static str>> {
         let mut out = vec![None; n];
+        let local = |f: u64| (f.saturating_sub(first) as usize).min(n);
         for (i, &(f, label)) in self.segments.iter().enumerate() {
             let end = self.segments.get(i + 1).map_or(self.last, |s| s.0);
-            let (a, b) = ((f as usize).min(n), (end as usize).min(n));
+            let (a, b) = (local(f), local(end));
             for v in &mut out[a..b.max(a)] {
                 *v = label;
             }
@@ -401,7 +428,7 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
 }
 
 /// Read a file after checking its size against `limit`.
-fn read_capped(path: &Path, limit: u64) -> Result<Vec<u8>> {
+pub(crate) fn read_capped(path: &Path, limit: u64) -> Result<Vec<u8>> {
     let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
     if !meta.is_file() {
         return Err(Error::input(path, "expected a file"));
@@ -415,7 +442,7 @@ fn read_capped(path: &Path, limit: u64) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, e))
 }
 
-fn sorted_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
+pub(crate) fn sorted_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
         let p = entry.map_err(|e| Error::io(dir, e))?.path();
@@ -430,49 +457,27 @@ fn sorted_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-fn name_of(p: &Path) -> String {
+pub(crate) fn name_of(p: &Path) -> String {
     p.file_name()
         .unwrap_or_default()
         .to_string_lossy()
         .to_string()
 }
 
-/// Frames of one take's `3d_objects/` directory, indexed by N of `frame_N.json`.
-pub fn load_frames(dir: &Path) -> Result<Frames> {
-    let mut files: Vec<(usize, PathBuf)> = Vec::new();
-    for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
-        let p = entry.map_err(|e| Error::io(dir, e))?.path();
-        let name = name_of(&p);
-        let Some(n) = name
-            .strip_prefix("frame_")
-            .and_then(|s| s.strip_suffix(".json"))
-        else {
-            continue;
-        };
-        let n: usize = n.parse().ok().filter(|&n| n < MAX_FRAMES).ok_or_else(|| {
-            Error::input(
-                &p,
-                format!("frame number is not an integer in 0..{MAX_FRAMES}"),
-            )
-        })?;
-        files.push((n, p));
-        if files.len() > MAX_FRAMES {
-            return Err(Error::input(dir, format!("more than {MAX_FRAMES} frames")));
-        }
-    }
-    let Some(max) = files.iter().map(|f| f.0).max() else {
-        return Err(Error::input(dir, "no frame_N.json files"));
-    };
-    let mut frames: Frames = vec![None; max + 1];
-    for (n, p) in files {
-        let bytes = read_capped(&p, MAX_FRAME_BYTES)?;
-        frames[n] = Some(parse_frame(&bytes, &p)?);
-    }
-    Ok(frames)
+/// Build one hand's recording from a take's frames (frame 0 first) and ground truth.
+pub fn take_recording(
+    frames: &Frames,
+    truth: &HandTruth,
+    hand: Hand,
+    fps: f64,
+    rule: TouchRule,
+) -> (Recording, TrackStats) {
+    take_recording_from(0, frames, truth, hand, fps, rule)
 }
 
-/// Build one hand's recording from a take's frames and ground truth.
-pub fn take_recording(
+/// [`take_recording`] for frames that start at frame number `first` (`t = frame / fps`).
+pub fn take_recording_from(
+    first: u64,
     frames: &Frames,
     truth: &HandTruth,
     hand: Hand,
@@ -481,190 +486,26 @@ pub fn take_recording(
 ) -> (Recording, TrackStats) {
     let n = frames.len();
     let (xyz, event, stats) = hand_track(frames, hand, rule);
-    let t: Vec<f64> = (0..n).map(|k| k as f64 / fps).collect();
-    let labels: Vec<Option<&str>> = truth.labels(n);
+    let t: Vec<f64> = (0..n).map(|k| (first + k as u64) as f64 / fps).collect();
+    let labels: Vec<Option<&str>> = truth.labels_from(first, n);
     (Recording::new(t, event, xyz, &labels), stats)
-}
-
-/// One imported recording, for the summary.
-#[derive(Clone, Debug, serde::Serialize)]
-pub struct Imported {
-    pub task: String,
-    pub recording: String,
-    pub samples: usize,
-    pub events: usize,
-    pub touch_events: usize,
-    pub track_events: usize,
-    pub missing_frames: usize,
-    pub labelled_samples: usize,
-}
-
-/// Options of [`import`].
-#[derive(Clone, Copy, Debug)]
-pub struct ImportOptions {
-    pub hands: HandChoice,
-    pub fps: f64,
-    pub rule: TouchRule,
-}
-
-fn child_ending(src: &Path, suffix: &str) -> Result<PathBuf> {
-    let hits: Vec<PathBuf> = sorted_dirs(src)?
-        .into_iter()
-        .filter(|p| name_of(p).ends_with(suffix))
-        .collect();
-    match hits.len() {
-        1 => Ok(hits[0].clone()),
-        0 => Err(Error::input(
-            src,
-            format!("no *{suffix} directory (expected the KIT derived-data layout)"),
-        )),
-        _ => Err(Error::input(src, format!("several *{suffix} directories"))),
-    }
-}
-
-/// A dataset's files: (path relative to the dataset root, bytes).
-pub type DatasetFiles = Vec<(String, Vec<u8>)>;
-
-/// Import a KIT source tree: returns the dataset's files (relative path, CSV bytes) and the
-/// summary rows. `warn` receives non-fatal warnings (sorted ground truth, missing frames).
-pub fn import(
-    src: &Path,
-    opts: &ImportOptions,
-    warn: &mut dyn FnMut(String),
-) -> Result<(DatasetFiles, Vec<Imported>)> {
-    if !(opts.fps.is_finite() && opts.fps > 0.0) {
-        return Err(Error::usage(format!(
-            "--fps must be positive and finite, found {}",
-            opts.fps
-        )));
-    }
-    if !src.is_dir() {
-        return Err(Error::input(src, "KIT source directory not found"));
-    }
-    let derived = child_ending(src, "derived_data")?;
-    let gt_root = child_ending(src, "ground_truth")?;
-    let gt_subjects = sorted_dirs(&gt_root)?;
-    let mut files = Vec::new();
-    let mut rows = Vec::new();
-    let mut takes = 0usize;
-    for subject in sorted_dirs(&derived)? {
-        let sname = name_of(&subject);
-        let key = sname.replace('_', "");
-        let gt_subject = gt_subjects
-            .iter()
-            .find(|p| name_of(p).replace('_', "") == key)
-            .ok_or_else(|| {
-                Error::input(
-                    &gt_root,
-                    format!("no ground truth folder for subject {sname}"),
-                )
-            })?;
-        for task in sorted_dirs(&subject)? {
-            let tname = name_of(&task);
-            for take in sorted_dirs(&task)? {
-                let take_name = name_of(&take);
-                if !take_name.starts_with("take_") {
-                    continue;
-                }
-                takes += 1;
-                if takes > MAX_TAKES {
-                    return Err(Error::input(src, format!("more than {MAX_TAKES} takes")));
-                }
-                let gt_path = gt_subject.join(&tname).join(format!("{take_name}.json"));
-                let truth =
-                    parse_ground_truth(&read_capped(&gt_path, MAX_GROUND_TRUTH_BYTES)?, &gt_path)?;
-                let frames = load_frames(&take.join("3d_objects"))?;
-                let missing = frames.iter().filter(|f| f.is_none()).count();
-                if missing > 0 {
-                    warn(format!(
-                        "warning: {}: {missing} frame files missing; the last position is held",
-                        take.display()
-                    ));
-                }
-                for hand in opts.hands.hands() {
-                    let truth = truth
-                        .get(hand.key())
-                        .ok_or_else(|| Error::at(&gt_path, None, Some(hand.key()), "missing"))?;
-                    if truth.sorted {
-                        warn(format!(
-                            "warning: {sname}/{tname}/{take_name}: {} ground-truth frames go \
-                             backwards; segments sorted by frame",
-                            hand.key()
-                        ));
-                    }
-                    let (rec, stats) = take_recording(&frames, truth, hand, opts.fps, opts.rule);
-                    let task_dir = format!("kit_{tname}_{}", hand.name());
-                    let rname = format!("{sname}_{take_name}");
-                    rows.push(Imported {
-                        task: task_dir.clone(),
-                        recording: rname.clone(),
-                        samples: rec.len(),
-                        events: stats.events,
-                        touch_events: stats.touch_events,
-                        track_events: stats.track_events,
-                        missing_frames: missing,
-                        labelled_samples: (0..rec.len())
-                            .filter(|&k| rec.label(k).is_some())
-                            .count(),
-                    });
-                    files.push((format!("{task_dir}/{rname}.csv"), rec.to_csv().into_bytes()));
-                }
-            }
-        }
-    }
-    if files.is_empty() {
-        return Err(Error::input(
-            &derived,
-            "no takes found (expected <subject>/<task>/take_K/3d_objects/frame_N.json)",
-        ));
-    }
-    Ok((files, rows))
-}
-
-/// `actionspot import kit-bimacs`: import and write the dataset atomically.
-pub fn cmd_import(
-    src: &Path,
-    out: &Path,
-    opts: &ImportOptions,
-    force: bool,
-    json: bool,
-) -> Result<()> {
-    if out.exists() && !force {
-        return Err(Error::usage(format!(
-            "{} already exists (pass --force to replace it)",
-            out.display()
-        )));
-    }
-    let (files, rows) = import(src, opts, &mut |w| eprintln!("{w}"))?;
-    crate::fsutil::write_dir_atomic(out, &files, force)?;
-    if json {
-        let v = serde_json::json!({"out": out.display().to_string(), "recordings": rows});
-        println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
-    } else {
-        println!(
-            "{:<34} {:<20} {:>7} {:>7} {:>6} {:>6} {:>8}",
-            "task", "recording", "samples", "events", "touch", "track", "labelled"
-        );
-        for r in &rows {
-            println!(
-                "{:<34} {:<20} {:>7} {:>7} {:>6} {:>6} {:>8}",
-                r.task,
-                r.recording,
-                r.samples,
-                r.events,
-                r.touch_events,
-                r.track_events,
-                r.labelled_samples
-            );
-        }
-        eprintln!("wrote {} recordings to {}", files.len(), out.display());
-    }
-    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::kit_source::{import_files, ImportOptions};
     use super::*;
+
+    fn import(
+        src: &Path,
+        opts: &ImportOptions,
+        warn: &mut dyn FnMut(String),
+    ) -> Result<(
+        super::super::kit_source::DatasetFiles,
+        Vec<super::super::kit_source::Imported>,
+    )> {
+        import_files(src, opts, warn).map(|(f, s)| (f, s.recordings))
+    }
 
     fn obj(name: &str, class: &str, c: [f64; 3], certainty: f64) -> String {
         format!(
@@ -695,7 +536,12 @@ mod tests {
             let body = format!(
                 "[{}, {}, {}]",
                 obj("RightHand_4", "RightHand", [x, 0.0, 0.0], 0.99),
-                obj("LeftHand_5", "LeftHand", [-900.0, 0.0, 0.0], 0.99),
+                obj(
+                    "LeftHand_5",
+                    "LeftHand",
+                    [-900.0 - k as f64, 0.0, 0.0],
+                    0.99
+                ),
                 obj("whisk_2", "whisk", [0.0, 0.0, 0.0], 0.99)
             );
             std::fs::write(frames.join(format!("frame_{k}.json")), body).unwrap();
@@ -706,11 +552,7 @@ mod tests {
                           "left_hand": [0, [0, null, null], 6]}"#;
 
     fn opts() -> ImportOptions {
-        ImportOptions {
-            hands: HandChoice::Both,
-            fps: 60.0,
-            rule: DEFAULT_TOUCH,
-        }
+        ImportOptions::default()
     }
 
     #[test]
@@ -730,6 +572,7 @@ mod tests {
             vec![false, false, true, false, false, true, false]
         );
         assert_eq!(rec.xyz[0], [0.4, 0.0, 0.0]);
+        assert_eq!(rows[1].units.name(), "mm");
         assert!((rec.t[3] - 3.0 / 60.0).abs() < 1e-15);
         let labels: Vec<Option<&str>> = (0..7).map(|k| rec.label(k)).collect();
         assert_eq!(

@@ -1,0 +1,75 @@
+//! `import kit-bimacs`: the importer streams into the dataset directory; this prints its
+//! summary (the library prints nothing).
+
+use super::{print_json, warn};
+use crate::data::import::kit_source::{import_to_dir, ImportOptions, ImportSummary};
+use crate::error::Result;
+use std::path::Path;
+
+pub(super) fn cmd_import(
+    src: &Path,
+    out: &Path,
+    opts: &ImportOptions,
+    force: bool,
+    json: bool,
+) -> Result<()> {
+    let summary = import_to_dir(src, out, opts, force, &mut warn)?;
+    if json {
+        let mut v = serde_json::to_value(&summary).unwrap_or_default();
+        v["out"] = serde_json::Value::String(out.display().to_string());
+        print_json(&v);
+        return Ok(());
+    }
+    print_summary(&summary);
+    eprintln!(
+        "wrote {} recordings to {} (coordinates read as {})",
+        summary.recordings.len(),
+        out.display(),
+        units_line(&summary)
+    );
+    Ok(())
+}
+
+fn units_line(s: &ImportSummary) -> String {
+    let names: Vec<&str> = s.units.iter().map(|u| u.name()).collect();
+    let from = s.recordings.first().map_or("data", |r| r.units_from);
+    let median = s.recordings.first().map_or(f64::NAN, |r| r.median_box);
+    if from == "data" {
+        format!(
+            "{}, decided from the box sizes: median box side {median:.3} in the first take; \
+             --units overrides",
+            names.join(" and ")
+        )
+    } else {
+        format!("{}, from --units", names.join(" and "))
+    }
+}
+
+fn print_summary(s: &ImportSummary) {
+    println!(
+        "{:<34} {:<20} {:>7} {:>7} {:>6} {:>6} {:>9} {:>8} {:>5}",
+        "task",
+        "recording",
+        "samples",
+        "events",
+        "touch",
+        "track",
+        "relations",
+        "labelled",
+        "units"
+    );
+    for r in &s.recordings {
+        println!(
+            "{:<34} {:<20} {:>7} {:>7} {:>6} {:>6} {:>9} {:>8} {:>5}",
+            r.task,
+            r.recording,
+            r.samples,
+            r.events,
+            r.touch_events,
+            r.track_events,
+            r.relation_events,
+            r.labelled_samples,
+            r.units.name()
+        );
+    }
+}

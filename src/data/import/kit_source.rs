@@ -1,0 +1,492 @@
+//! Walking a KIT derived-data source tree (either sample's layout: `optitrack_derived_data/
+//! subject0/...` + `optitrack_data_ground_truth/subject_0/...`, or `zed_derived_data/subject_2/
+//! ...` + `zed_data_ground_truth/subject_2/...`) and writing one recording per take and hand.
+//!
+//! One take is in memory at a time: each take's CSVs go to the sink (a [`DirWriter`]) before
+//! the next take is read, so a source of many takes imports in bounded memory. Every name
+//! read from the tree that becomes part of an output file name is checked
+//! ([`crate::fsutil::check_name`]).
+
+use super::kit::{
+    name_of, parse_frame_raw, parse_ground_truth, read_capped, sorted_dirs, take_recording_from,
+    Frames, Hand, HandChoice, TouchRule, MAX_FRAMES, MAX_FRAME_BYTES, MAX_GROUND_TRUTH_BYTES,
+    MAX_TAKES,
+};
+use super::relations;
+use super::units::{self, Units, UnitsChoice};
+use crate::error::{Error, Result};
+use crate::fsutil::{check_name, DirWriter};
+use std::path::{Path, PathBuf};
+
+/// Which semantic events the recordings get.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EventSource {
+    /// Touch changes from box-centre distances ([`TouchRule`]) and track changes.
+    Touch,
+    /// Changes of the `spatial_relations` sets (debounced, [`relations::MIN_FRAMES`]).
+    Relations,
+    /// Either.
+    Both,
+}
+
+impl std::str::FromStr for EventSource {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "touch" => Ok(EventSource::Touch),
+            "relations" => Ok(EventSource::Relations),
+            "both" => Ok(EventSource::Both),
+            _ => Err(format!("expected touch, relations or both, found {s:?}")),
+        }
+    }
+}
+
+/// Options of [`import`].
+#[derive(Clone, Debug)]
+pub struct ImportOptions {
+    pub hands: HandChoice,
+    pub fps: f64,
+    /// Touch thresholds in millimetres (whatever the source's unit).
+    pub rule: TouchRule,
+    pub units: UnitsChoice,
+    pub events: EventSource,
+    /// Relation names that count for [`EventSource::Relations`].
+    pub relations: Vec<String>,
+}
+
+impl Default for ImportOptions {
+    fn default() -> Self {
+        ImportOptions {
+            hands: HandChoice::Both,
+            fps: 60.0,
+            rule: super::kit::DEFAULT_TOUCH,
+            units: UnitsChoice::Auto,
+            events: EventSource::Touch,
+            relations: relations::DEFAULT_RELATIONS
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+        }
+    }
+}
+
+/// One imported recording, for the summary.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Imported {
+    pub task: String,
+    pub recording: String,
+    pub samples: usize,
+    pub events: usize,
+    pub touch_events: usize,
+    pub track_events: usize,
+    pub relation_events: usize,
+    pub missing_frames: usize,
+    pub labelled_samples: usize,
+    /// The source's length unit and whether it was decided from the data or by `--units`.
+    pub units: Units,
+    pub units_from: &'static str,
+    /// Median largest box side, in the source's unit (what the unit was decided from).
+    pub median_box: f64,
+}
+
+/// What an import did: the recordings written, and the units the source was read in.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ImportSummary {
+    pub recordings: Vec<Imported>,
+    /// Units of the takes, e.g. `["m"]`; more than one only for a mixed source (warned).
+    pub units: Vec<Units>,
+}
+
+/// A dataset's files: (path relative to the dataset root, bytes).
+pub type DatasetFiles = Vec<(String, Vec<u8>)>;
+
+fn child_ending(src: &Path, suffix: &str) -> Result<PathBuf> {
+    let hits: Vec<PathBuf> = sorted_dirs(src)?
+        .into_iter()
+        .filter(|p| name_of(p).ends_with(suffix))
+        .collect();
+    match hits.len() {
+        1 => Ok(hits[0].clone()),
+        0 => Err(Error::input(
+            src,
+            format!("no *{suffix} directory (expected the KIT derived-data layout)"),
+        )),
+        _ => Err(Error::input(src, format!("several *{suffix} directories"))),
+    }
+}
+
+/// One take's frames, numbered from `first`, with each frame's raw instance names and (when
+/// relations are wanted and present) its relation pairs.
+pub struct Take {
+    pub first: u64,
+    pub frames: Frames,
+    pub relations: Option<Vec<Option<Vec<(String, String)>>>>,
+}
+
+/// A take whose frame numbers span more than this many frames and are more than half
+/// missing is refused: it is not a recording with dropped messages (the samples have none),
+/// and holding positions over the gap would write a huge CSV from a few files.
+pub const MIN_SPAN_CHECKED: usize = 64;
+
+fn frame_files(dir: &Path, prefix: &str) -> Result<Vec<(usize, PathBuf)>> {
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
+        let p = entry.map_err(|e| Error::io(dir, e))?.path();
+        let name = name_of(&p);
+        let Some(n) = name
+            .strip_prefix(prefix)
+            .and_then(|s| s.strip_suffix(".json"))
+        else {
+            continue;
+        };
+        let n: usize = n.parse().ok().filter(|&n| n < MAX_FRAMES).ok_or_else(|| {
+            Error::input(
+                &p,
+                format!("frame number is not an integer in 0..{MAX_FRAMES}"),
+            )
+        })?;
+        files.push((n, p));
+        if files.len() > MAX_FRAMES {
+            return Err(Error::input(dir, format!("more than {MAX_FRAMES} frames")));
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
+/// Read a take directory (`3d_objects/`, and `spatial_relations/` when `wanted` is given and
+/// the folder exists).
+pub fn load_take(take: &Path, wanted: Option<&[String]>) -> Result<Take> {
+    let dir = take.join("3d_objects");
+    let files = frame_files(&dir, "frame_")?;
+    let (Some(first), Some(last)) = (files.first(), files.last()) else {
+        return Err(Error::input(&dir, "no frame_N.json files"));
+    };
+    let (first, span) = (first.0, last.0 - first.0 + 1);
+    if span > MIN_SPAN_CHECKED && (span - files.len()) * 2 > span {
+        return Err(Error::input(
+            &dir,
+            format!(
+                "frames {first}..={} but only {} frame files: more than half of the span is \
+                 missing",
+                last.0,
+                files.len()
+            ),
+        ));
+    }
+    let mut frames: Frames = vec![None; span];
+    let mut names: Vec<Option<Vec<String>>> = vec![None; span];
+    for (n, p) in files {
+        let bytes = read_capped(&p, MAX_FRAME_BYTES)?;
+        let (objs, raw) = parse_frame_raw(&bytes, &p)?;
+        frames[n - first] = Some(objs);
+        if wanted.is_some() {
+            names[n - first] = Some(raw);
+        }
+    }
+    let rel_dir = take.join("spatial_relations");
+    let relations = match wanted {
+        Some(wanted) if rel_dir.is_dir() => {
+            let mut rel: Vec<Option<Vec<(String, String)>>> = vec![None; span];
+            for (n, p) in frame_files(&rel_dir, "frame_")? {
+                let Some(Some(names)) = n.checked_sub(first).and_then(|k| names.get(k)) else {
+                    continue; // no objects for this frame: nothing to resolve against
+                };
+                let bytes = read_capped(&p, MAX_FRAME_BYTES)?;
+                rel[n - first] = Some(relations::parse(&bytes, &p, names, wanted)?);
+            }
+            Some(rel)
+        }
+        _ => None,
+    };
+    Ok(Take {
+        first: first as u64,
+        frames,
+        relations,
+    })
+}
+
+/// Scale every box of `frames` by `f` (to millimetres).
+fn scale(frames: &mut Frames, f: f64) {
+    if f == 1.0 {
+        return;
+    }
+    for o in frames.iter_mut().flatten().flatten() {
+        let b = &mut o.bounding_box;
+        for v in [
+            &mut b.x0, &mut b.x1, &mut b.y0, &mut b.y1, &mut b.z0, &mut b.z1,
+        ] {
+            *v *= f;
+        }
+    }
+}
+
+/// A hand whose box centre moves less than this (mm, over the whole take, on every axis) is
+/// not tracked: a constant track is a placeholder, not a recording.
+pub const MIN_MOVEMENT_MM: f64 = 1.0;
+
+/// Import a KIT source tree, handing each recording (relative path, CSV bytes) to `sink` as
+/// soon as its take is read. `warn` receives non-fatal warnings.
+pub fn import(
+    src: &Path,
+    opts: &ImportOptions,
+    sink: &mut dyn FnMut(&str, &[u8]) -> Result<()>,
+    warn: &mut dyn FnMut(String),
+) -> Result<ImportSummary> {
+    if !(opts.fps.is_finite() && opts.fps > 0.0) {
+        return Err(Error::usage(format!(
+            "--fps must be positive and finite, found {}",
+            opts.fps
+        )));
+    }
+    if !src.is_dir() {
+        return Err(Error::input(src, "KIT source directory not found"));
+    }
+    let derived = child_ending(src, "derived_data")?;
+    let gt_root = child_ending(src, "ground_truth")?;
+    let gt_subjects = sorted_dirs(&gt_root)?;
+    let mut rows = Vec::new();
+    let mut takes = 0usize;
+    let wanted = (opts.events != EventSource::Touch).then_some(opts.relations.as_slice());
+    for subject in sorted_dirs(&derived)? {
+        let sname = name_of(&subject);
+        check_name(&sname, "subject", &subject)?;
+        let key = sname.replace('_', "");
+        let gt_subject = gt_subjects
+            .iter()
+            .find(|p| name_of(p).replace('_', "") == key)
+            .ok_or_else(|| {
+                Error::input(
+                    &gt_root,
+                    format!("no ground truth folder for subject {sname}"),
+                )
+            })?;
+        for task in sorted_dirs(&subject)? {
+            let tname = name_of(&task);
+            check_name(&tname, "task", &task)?;
+            for take in sorted_dirs(&task)? {
+                let take_name = name_of(&take);
+                if !take_name.starts_with("take_") {
+                    continue;
+                }
+                check_name(&take_name, "take", &take)?;
+                takes += 1;
+                if takes > MAX_TAKES {
+                    return Err(Error::input(src, format!("more than {MAX_TAKES} takes")));
+                }
+                let gt_path = gt_subject.join(&tname).join(format!("{take_name}.json"));
+                let truth =
+                    parse_ground_truth(&read_capped(&gt_path, MAX_GROUND_TRUTH_BYTES)?, &gt_path)?;
+                let mut t = load_take(&take, wanted)?;
+                let objs_dir = take.join("3d_objects");
+                let median =
+                    units::median_extent(t.frames.iter().flatten().flatten()).unwrap_or(f64::NAN);
+                let detected = median.is_finite().then(|| units::decide(median));
+                let (unit, from) = match opts.units {
+                    UnitsChoice::Fixed(u) => {
+                        if detected.is_some_and(|d| d != u) {
+                            warn(format!(
+                                "warning: {}: boxes look like {} (median side {median:.3}) but \
+                                 --units {} was given",
+                                objs_dir.display(),
+                                detected.map_or("?", |d| d.name()),
+                                u.name()
+                            ));
+                        }
+                        (u, "--units")
+                    }
+                    UnitsChoice::Auto => (detected.unwrap_or(Units::Mm), "data"),
+                };
+                scale(&mut t.frames, unit.to_mm());
+                if opts.events != EventSource::Touch && t.relations.is_none() {
+                    warn(format!(
+                        "warning: {}: no spatial_relations folder; relation events are empty",
+                        take.display()
+                    ));
+                }
+                let missing = t.frames.iter().filter(|f| f.is_none()).count();
+                if missing > 0 {
+                    warn(format!(
+                        "warning: {}: {missing} frame files missing; the last position is held",
+                        take.display()
+                    ));
+                }
+                for hand in opts.hands.hands() {
+                    let truth = truth
+                        .get(hand.key())
+                        .ok_or_else(|| Error::at(&gt_path, None, Some(hand.key()), "missing"))?;
+                    if truth.sorted {
+                        warn(format!(
+                            "warning: {sname}/{tname}/{take_name}: {} ground-truth frames go \
+                             backwards; segments sorted by frame",
+                            hand.key()
+                        ));
+                    }
+                    let (mut rec, mut stats) =
+                        take_recording_from(t.first, &t.frames, truth, hand, opts.fps, opts.rule);
+                    check_hand(&t.frames, hand, &stats, &rec.xyz, unit, &objs_dir)?;
+                    let mut relation_events = 0;
+                    if let Some(rel) = &t.relations {
+                        let ev = hand_relation_events(&t.frames, rel, hand);
+                        relation_events = ev.iter().filter(|&&e| e).count();
+                        match opts.events {
+                            EventSource::Relations => rec.event = ev,
+                            EventSource::Both => {
+                                for (a, b) in rec.event.iter_mut().zip(ev) {
+                                    *a |= b;
+                                }
+                            }
+                            EventSource::Touch => {}
+                        }
+                    } else if opts.events == EventSource::Relations {
+                        rec.event.iter_mut().for_each(|e| *e = false);
+                    }
+                    stats.events = rec.event.iter().filter(|&&e| e).count();
+                    let task_dir = format!("kit_{tname}_{}", hand.name());
+                    let rname = format!("{sname}_{take_name}");
+                    sink(&format!("{task_dir}/{rname}.csv"), rec.to_csv().as_bytes())?;
+                    rows.push(Imported {
+                        task: task_dir,
+                        recording: rname,
+                        samples: rec.len(),
+                        events: stats.events,
+                        touch_events: stats.touch_events,
+                        track_events: stats.track_events,
+                        relation_events,
+                        missing_frames: missing,
+                        labelled_samples: (0..rec.len())
+                            .filter(|&k| rec.label(k).is_some())
+                            .count(),
+                        units: unit,
+                        units_from: from,
+                        median_box: median,
+                    });
+                }
+            }
+        }
+    }
+    if rows.is_empty() {
+        return Err(Error::input(
+            &derived,
+            "no takes found (expected <subject>/<task>/take_K/3d_objects/frame_N.json)",
+        ));
+    }
+    let mut seen: Vec<Units> = Vec::new();
+    for r in &rows {
+        if !seen.contains(&r.units) {
+            seen.push(r.units);
+        }
+    }
+    if seen.len() > 1 {
+        warn(format!(
+            "warning: {}: takes were read in different units (decided per take from box sizes)",
+            src.display()
+        ));
+    }
+    Ok(ImportSummary {
+        recordings: rows,
+        units: seen,
+    })
+}
+
+/// Refuse a hand that is never tracked or never moves: writing its held (or zero) position
+/// would give a recording that looks valid and holds nothing.
+fn check_hand(
+    frames: &Frames,
+    hand: Hand,
+    stats: &super::kit::TrackStats,
+    xyz: &[[f64; 3]],
+    unit: Units,
+    dir: &Path,
+) -> Result<()> {
+    if stats.hand_missing >= frames.len() {
+        let mut names: Vec<&str> = frames
+            .iter()
+            .flatten()
+            .flatten()
+            .map(|o| o.instance_name.as_str())
+            .collect();
+        names.sort_unstable();
+        names.dedup();
+        names.truncate(12);
+        return Err(Error::input(
+            dir,
+            format!(
+                "no {} hand track in any frame (instances seen: {})",
+                hand.name(),
+                names.join(", ")
+            ),
+        ));
+    }
+    let range = (0..3)
+        .map(|a| {
+            let (lo, hi) = xyz.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
+                (lo.min(p[a]), hi.max(p[a]))
+            });
+            (hi - lo) * 1000.0
+        })
+        .fold(0.0, f64::max);
+    if range < MIN_MOVEMENT_MM {
+        return Err(Error::input(
+            dir,
+            format!(
+                "the {} hand never moves (range {range:.3} mm read as {}): not a tracked hand",
+                hand.name(),
+                unit.name()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Relation events of one hand: its partner set per frame, debounced.
+fn hand_relation_events(
+    frames: &Frames,
+    rel: &[Option<Vec<(String, String)>>],
+    hand: Hand,
+) -> Vec<bool> {
+    let states: Vec<Option<Vec<String>>> = frames
+        .iter()
+        .zip(rel)
+        .map(|(f, r)| {
+            let me = f.as_ref()?.iter().find(|o| hand.is(o))?;
+            Some(relations::partners(r.as_ref()?, &me.instance_name))
+        })
+        .collect();
+    relations::events(&states, relations::MIN_FRAMES)
+}
+
+/// [`import`] into memory (tests, small sources).
+pub fn import_files(
+    src: &Path,
+    opts: &ImportOptions,
+    warn: &mut dyn FnMut(String),
+) -> Result<(DatasetFiles, ImportSummary)> {
+    let mut files = Vec::new();
+    let summary = import(
+        src,
+        opts,
+        &mut |rel, bytes| {
+            files.push((rel.to_string(), bytes.to_vec()));
+            Ok(())
+        },
+        warn,
+    )?;
+    Ok((files, summary))
+}
+
+/// [`import`] streamed into the dataset directory `out`, which appears only when every take
+/// imported (atomic: a failure leaves nothing).
+pub fn import_to_dir(
+    src: &Path,
+    out: &Path,
+    opts: &ImportOptions,
+    force: bool,
+    warn: &mut dyn FnMut(String),
+) -> Result<ImportSummary> {
+    let mut dir = DirWriter::new(out, force)?;
+    let summary = import(src, opts, &mut |rel, bytes| dir.add(rel, bytes), warn)?;
+    dir.commit()?;
+    Ok(summary)
+}
