@@ -4,37 +4,82 @@ use super::*;
 use crate::backend::Backend;
 use crate::data::dataset;
 use crate::error::Result;
-use crate::evaluate::{self, EvalConfig};
-use std::path::Path;
+use crate::evaluate::{self, cross, EvalConfig};
+use std::path::PathBuf;
+
+/// What `evaluate` measures.
+pub(super) enum What {
+    /// The seeded split of each task of one dataset.
+    Split(PathBuf),
+    /// Train on one dataset, test on another (`--train A --test B`).
+    Cross(PathBuf, PathBuf),
+    /// Leave one subject out (`--leave-subject-out`).
+    LeaveSubjectOut(PathBuf),
+}
 
 pub(super) fn cmd_evaluate(
     backend: &dyn Backend,
-    root: &Path,
+    what: &What,
     cfg: &EvalConfig,
     json: bool,
 ) -> Result<()> {
+    let (root, test_root) = match what {
+        What::Split(r) | What::LeaveSubjectOut(r) => (r, None),
+        What::Cross(a, b) => (a, Some(b)),
+    };
     let tasks = dataset::load(root, None, &mut warn)?;
+    let test_tasks = match test_root {
+        Some(b) => Some(dataset::load(b, None, &mut warn)?),
+        None => None,
+    };
     let bar = progress(tasks.len() as u64, "evaluate");
     let mut first = true;
-    let report = evaluate::evaluate(
-        backend,
-        &tasks,
-        cfg,
-        &mut |w| bar.suspend(|| warn(w)),
-        &mut |name| {
-            if !first {
-                bar.inc(1);
+    let mut w = |w: String| bar.suspend(|| warn(w));
+    let mut p = |name: &str| {
+        if !first {
+            bar.inc(1);
+        }
+        first = false;
+        bar.set_message(name.to_string());
+    };
+    match (what, &test_tasks) {
+        (What::Cross(a, b), Some(test)) => {
+            let report = cross::cross_dataset(backend, &tasks, test, cfg, &mut w, &mut p)?;
+            bar.finish_and_clear();
+            if json {
+                print_json(&serde_json::to_value(&report).unwrap_or_default());
+                return Ok(());
             }
-            first = false;
-            bar.set_message(name.to_string());
-        },
-    )?;
-    bar.finish_and_clear();
-    if json {
-        print_json(&serde_json::to_value(&report).unwrap_or_default());
-        return Ok(());
+            println!(
+                "Cross-dataset: trained on every recording of {}, tested on every recording of {}",
+                a.display(),
+                b.display()
+            );
+            print_report(&report);
+        }
+        (What::LeaveSubjectOut(_), _) => {
+            let report = cross::leave_subject_out(backend, &tasks, cfg, &mut w, &mut p)?;
+            bar.finish_and_clear();
+            if json {
+                print_json(&serde_json::to_value(&report).unwrap_or_default());
+                return Ok(());
+            }
+            println!("Held out: each subject tested with models trained on the other subjects");
+            print_report(&report.held_out);
+            println!();
+            println!("Within subject: the seeded split of each subject's own recordings");
+            print_report(&report.within);
+        }
+        _ => {
+            let report = evaluate::evaluate(backend, &tasks, cfg, &mut w, &mut p)?;
+            bar.finish_and_clear();
+            if json {
+                print_json(&serde_json::to_value(&report).unwrap_or_default());
+                return Ok(());
+            }
+            print_report(&report);
+        }
     }
-    print_report(&report);
     Ok(())
 }
 

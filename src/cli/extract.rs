@@ -69,6 +69,10 @@ pub(super) fn cmd_extract(
         )));
     }
     let refs: Vec<&ActionModel> = models.iter().collect();
+    let name = recording.display().to_string();
+    crate::extract::sanity::warnings(&name, &rec, &refs, None)
+        .into_iter()
+        .for_each(warn);
     let in_rec = |e: Error| Error::usage(format!("{}: {e}", recording.display()));
     let pool_cfg = pool.config()?;
     let actions: Vec<serde_json::Value> = match &how {

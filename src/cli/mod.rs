@@ -114,6 +114,14 @@ pub enum Command {
         seed: u64,
         #[arg(long)]
         out: PathBuf,
+        /// Simulated people, each with a style of their own (tempo, reach, hand, hesitations,
+        /// event noise, where they stand); names `subject_<s>_rec_<r>`, styles in
+        /// OUT/subjects.json. Without it: the shipped single-style dataset.
+        #[arg(long)]
+        subjects: Option<usize>,
+        /// Recordings per task and subject (with --subjects; default: 20 shared out, >= 6).
+        #[arg(long = "per-subject", requires = "subjects")]
+        per_subject: Option<usize>,
         /// Replace OUT if it exists.
         #[arg(long)]
         force: bool,
@@ -223,6 +231,17 @@ pub enum Command {
         /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
         #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
         backend: BackendKind,
+        /// Cross-dataset: train on every recording of this dataset (with --test; DATASET is
+        /// then unused).
+        #[arg(long, requires = "test_set")]
+        train: Option<PathBuf>,
+        /// Cross-dataset: test on every recording of this dataset, task by task name.
+        #[arg(long = "test", id = "test_set", requires = "train")]
+        test: Option<PathBuf>,
+        /// Per subject (recording names `subject_<N>_...`): train on the other subjects, test
+        /// on this one; also the within-subject split of each subject.
+        #[arg(long, conflicts_with = "train")]
+        leave_subject_out: bool,
         #[arg(long)]
         json: bool,
     },
@@ -417,8 +436,34 @@ pub fn run(cmd: Command) -> Result<()> {
     };
     let backend = backend::select(kind)?;
     match cmd {
-        Command::Synth { seed, out, force } => {
-            let files = crate::data::synth::files(seed);
+        Command::Synth {
+            seed,
+            out,
+            subjects,
+            per_subject,
+            force,
+        } => {
+            let files = match subjects {
+                None => crate::data::synth::files(seed),
+                Some(n) => {
+                    use crate::data::synth_subjects as subj;
+                    if !(1..=1000).contains(&n) {
+                        return Err(Error::usage(format!(
+                            "--subjects must be in 1..=1000, found {n}"
+                        )));
+                    }
+                    let per = per_subject.unwrap_or_else(|| subj::default_per_subject(n));
+                    if !(1..=10_000).contains(&per) {
+                        return Err(Error::usage(format!(
+                            "--per-subject must be in 1..=10000, found {per}"
+                        )));
+                    }
+                    let (mut files, styles) = subj::files(seed, n, per);
+                    let json = serde_json::to_string_pretty(&styles).unwrap_or_default();
+                    files.push(("subjects.json".to_string(), json.into_bytes()));
+                    files
+                }
+            };
             let bytes: usize = files.iter().map(|f| f.1.len()).sum();
             crate::fsutil::write_dir_atomic(&out, &files, force)?;
             eprintln!(
@@ -494,6 +539,9 @@ pub fn run(cmd: Command) -> Result<()> {
             ranking,
             mode,
             params,
+            train,
+            test,
+            leave_subject_out,
             json,
             ..
         } => {
@@ -506,7 +554,12 @@ pub fn run(cmd: Command) -> Result<()> {
                 mode,
                 pool: params.pool.config()?,
             };
-            cmd_evaluate(&*backend, &dataset, &cfg, json)
+            let what = match (train, test) {
+                (Some(a), Some(b)) => evaluate::What::Cross(a, b),
+                _ if leave_subject_out => evaluate::What::LeaveSubjectOut(dataset),
+                _ => evaluate::What::Split(dataset),
+            };
+            cmd_evaluate(&*backend, &what, &cfg, json)
         }
         Command::Bench {
             backend,

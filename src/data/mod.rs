@@ -6,3 +6,4 @@ pub mod dataset;
 pub mod import;
 pub mod recording;
 pub mod synth;
+pub mod synth_subjects;

@@ -404,6 +404,16 @@ pub fn files(seed: u64) -> Vec<(String, Vec<u8>)> {
         .collect()
 }
 
+/// Tasks of the dataset: (name, recordings in the shipped dataset).
+pub(crate) fn task_list() -> Vec<(&'static str, usize)> {
+    TASKS.iter().map(|t| (t.name, t.recordings)).collect()
+}
+
+/// One recording of task `ti` (dataset order) drawn from `rng` (`synth_subjects` builds on it).
+pub(crate) fn task_recording(ti: usize, rng: &mut Rng) -> Recording {
+    generate_recording(&TASKS[ti], rng)
+}
+
 // ---------------------------------------------------------------------------------------------
 // Small vector helpers
 

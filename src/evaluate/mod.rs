@@ -21,6 +21,8 @@ use crate::rng::Rng;
 use crate::train::{train_task, TrainConfig};
 use serde::Serialize;
 
+pub mod cross;
+
 /// The paper's Eq. (18) figures (Section 3.1), by our task names.
 pub const PAPER_ACCURACY: [(&str, f64); 5] = [
     ("milk_pouring", 0.90),
@@ -244,23 +246,52 @@ pub fn evaluate_task(
     warn: &mut dyn FnMut(String),
 ) -> Result<TaskReport> {
     let (train, test) = split(task.recordings.len(), cfg.seed, &task.name)?;
+    evaluate_on(backend, task, &train, task, &test, cfg, warn)
+}
+
+/// Train on `train` of `train_task` and evaluate every method on `test` of `test_task` (the
+/// same task of another dataset for cross-dataset evaluation, see [`cross`]).
+pub fn evaluate_on(
+    backend: &dyn Backend,
+    trained_on: &Task,
+    train: &[usize],
+    task: &Task,
+    test: &[usize],
+    cfg: &EvalConfig,
+    warn: &mut dyn FnMut(String),
+) -> Result<TaskReport> {
     let mut models = match cfg.mode {
         Mode::Paper => {
-            let (m, w) = train_task(task, &train, &cfg.train)?;
+            let (m, w) = train_task(trained_on, train, &cfg.train)?;
             w.into_iter().for_each(&mut *warn);
             m
         }
         Mode::Full => {
-            train_calibrated(backend, task, &train, &cfg.train, &cfg.pool, cfg.seed, warn)?.0
+            train_calibrated(
+                backend, trained_on, train, &cfg.train, &cfg.pool, cfg.seed, warn,
+            )?
+            .0
         }
     };
     // Task order, for decoding.
     models.sort_by_key(|m| m.calibration.as_ref().map_or(0, |c| c.order));
+    // Never silent about test data unlike the training data (units, frame, sensor).
+    let refs: Vec<&ActionModel> = models.iter().collect();
+    let test_recs: Vec<&Recording> = test.iter().map(|&r| &task.recordings[r].rec).collect();
+    let what = format!("task {} (test recordings)", task.name);
+    let train_recs: Vec<&Recording> = train
+        .iter()
+        .map(|&r| &trained_on.recordings[r].rec)
+        .collect();
+    let range = crate::extract::sanity::ThetaRange::of(&train_recs);
+    crate::extract::sanity::summary(&what, &test_recs, &refs, range.as_ref())
+        .into_iter()
+        .for_each(&mut *warn);
     let methods_run = runs_in(cfg.mode);
     // rows[method] = per (recording, action) rows; acc[method] = per-recording Eq. (18).
     let mut rows: Vec<Vec<Row>> = vec![Vec::new(); METHODS.len()];
     let mut per_rec: Vec<Vec<f64>> = vec![Vec::new(); METHODS.len()];
-    for &r in &test {
+    for &r in test {
         let rec = &task.recordings[r].rec;
         let det = detect(backend, rec, &models, cfg)
             .map_err(|e| Error::usage(format!("{}: {e}", task.recordings[r].path.display())))?;
@@ -334,6 +365,11 @@ pub fn evaluate(
         progress(&task.name);
         reports.push(evaluate_task(backend, task, cfg, warn)?);
     }
+    Ok(summarise(reports, cfg))
+}
+
+/// A report from per-task reports: per-method means over tasks (counts summed).
+pub fn summarise(reports: Vec<TaskReport>, cfg: &EvalConfig) -> Report {
     let names: Vec<String> = reports
         .first()
         .map(|r| r.methods.iter().map(|m| m.0.clone()).collect())
@@ -358,7 +394,7 @@ pub fn evaluate(
         .find(|(n, _)| n == headline(cfg.mode, cfg.ranking))
         .map(|x| x.1)
         .unwrap_or_default();
-    Ok(Report {
+    Report {
         seed: cfg.seed,
         mode: cfg.mode,
         headline: headline(cfg.mode, cfg.ranking).to_string(),
@@ -368,7 +404,7 @@ pub fn evaluate(
         mean_accuracy: head.accuracy,
         mean_iou: head.mean_iou,
         methods,
-    })
+    }
 }
 
 #[cfg(test)]

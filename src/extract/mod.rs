@@ -9,5 +9,6 @@ pub mod decode;
 pub mod modes;
 pub mod paper;
 pub mod pool;
+pub mod sanity;
 
 pub use paper::{extract, pick, ExtractOptions, ModelResult, Ranking, Scored, DEFAULT_RANKING};

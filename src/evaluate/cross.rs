@@ -1,0 +1,170 @@
+//! Evaluation across people and sensors: train on one dataset and test on another
+//! (`evaluate --train A --test B`), and leave-one-subject-out within one dataset
+//! (`evaluate --leave-subject-out`), beside the within-subject split of each subject, so the
+//! gap between "same people" and "new people" is measured on the same recordings.
+
+use super::{evaluate_on, evaluate_task, summarise, EvalConfig, Report, TaskReport};
+use crate::backend::Backend;
+use crate::data::dataset::Task;
+use crate::error::{Error, Result};
+use serde::Serialize;
+
+/// Train on every recording of each task of `train`, test on every recording of the task of
+/// the same name in `test`. Tasks found on one side only are skipped with a warning.
+pub fn cross_dataset(
+    backend: &dyn Backend,
+    train: &[Task],
+    test: &[Task],
+    cfg: &EvalConfig,
+    warn: &mut dyn FnMut(String),
+    progress: &mut dyn FnMut(&str),
+) -> Result<Report> {
+    let mut reports = Vec::new();
+    for t in train {
+        let Some(b) = test.iter().find(|b| b.name == t.name) else {
+            warn(format!(
+                "warning: task {} is only in the training dataset; skipped",
+                t.name
+            ));
+            continue;
+        };
+        progress(&t.name);
+        let tr: Vec<usize> = (0..t.recordings.len()).collect();
+        let te: Vec<usize> = (0..b.recordings.len()).collect();
+        reports.push(evaluate_on(backend, t, &tr, b, &te, cfg, warn)?);
+    }
+    for b in test {
+        if !train.iter().any(|t| t.name == b.name) {
+            warn(format!(
+                "warning: task {} is only in the test dataset; skipped",
+                b.name
+            ));
+        }
+    }
+    if reports.is_empty() {
+        return Err(Error::usage(
+            "the training and test datasets have no task name in common",
+        ));
+    }
+    Ok(summarise(reports, cfg))
+}
+
+/// The subject of a recording name: its `subject<N>` or `subject_<N>` prefix (the KIT
+/// importer's `subject_2_take_0`, `subject0_take_3`; `synth --subjects`'s
+/// `subject_3_rec_012`).
+pub fn subject_of(name: &str) -> Option<&str> {
+    let rest = name.strip_prefix("subject")?;
+    let digits_at = usize::from(rest.starts_with('_'));
+    let n = rest[digits_at..]
+        .bytes()
+        .take_while(u8::is_ascii_digit)
+        .count();
+    (n > 0).then(|| &name[.."subject".len() + digits_at + n])
+}
+
+/// Per subject: the figures on that subject's recordings when the models were trained on the
+/// other subjects only (`held_out`), and with the usual seeded split of that subject's own
+/// recordings (`within`). In both reports the rows ("tasks") are subjects.
+#[derive(Clone, Debug, Serialize)]
+pub struct SubjectReport {
+    pub subjects: Vec<String>,
+    pub held_out: Report,
+    pub within: Report,
+}
+
+/// Leave-one-subject-out over every subject of `tasks` (subjects from [`subject_of`]).
+pub fn leave_subject_out(
+    backend: &dyn Backend,
+    tasks: &[Task],
+    cfg: &EvalConfig,
+    warn: &mut dyn FnMut(String),
+    progress: &mut dyn FnMut(&str),
+) -> Result<SubjectReport> {
+    let mut subjects: Vec<String> = Vec::new();
+    for t in tasks {
+        for r in &t.recordings {
+            let s = subject_of(&r.name).ok_or_else(|| {
+                Error::input(
+                    &r.path,
+                    "recording name has no subject<N>_ or subject_<N>_ prefix (needed by \
+                     --leave-subject-out)",
+                )
+            })?;
+            if !subjects.iter().any(|x| x == s) {
+                subjects.push(s.to_string());
+            }
+        }
+    }
+    subjects.sort();
+    if subjects.len() < 2 {
+        return Err(Error::usage(format!(
+            "--leave-subject-out needs at least 2 subjects, found {}",
+            subjects.len()
+        )));
+    }
+    let mut held = Vec::new();
+    let mut within = Vec::new();
+    for s in &subjects {
+        let mut held_tasks: Vec<TaskReport> = Vec::new();
+        let mut within_tasks: Vec<TaskReport> = Vec::new();
+        for t in tasks {
+            let of = |i: &usize| subject_of(&t.recordings[*i].name) == Some(s.as_str());
+            let (te, tr): (Vec<usize>, Vec<usize>) = (0..t.recordings.len()).partition(of);
+            if te.is_empty() || tr.is_empty() {
+                warn(format!(
+                    "warning: task {}: subject {s} has {} of its {} recordings; skipped",
+                    t.name,
+                    te.len(),
+                    t.recordings.len()
+                ));
+                continue;
+            }
+            progress(&format!("{s} {}", t.name));
+            held_tasks.push(evaluate_on(backend, t, &tr, t, &te, cfg, warn)?);
+            let own = Task {
+                name: t.name.clone(),
+                recordings: te.iter().map(|&i| t.recordings[i].clone()).collect(),
+            };
+            if own.recordings.len() >= 2 {
+                within_tasks.push(evaluate_task(backend, &own, cfg, warn)?);
+            }
+        }
+        held.push(as_row(s, summarise(held_tasks, cfg)));
+        within.push(as_row(s, summarise(within_tasks, cfg)));
+    }
+    Ok(SubjectReport {
+        subjects,
+        held_out: summarise(held, cfg),
+        within: summarise(within, cfg),
+    })
+}
+
+/// A subject's report as one row of the per-subject table.
+fn as_row(subject: &str, r: Report) -> TaskReport {
+    let (train, test) = r.tasks.iter().fold((0, 0), |(a, b), t| {
+        (a + t.train_recordings, b + t.test_recordings)
+    });
+    TaskReport {
+        task: subject.to_string(),
+        train_recordings: train,
+        test_recordings: test,
+        accuracy: r.mean_accuracy,
+        mean_iou: r.mean_iou,
+        paper_accuracy: None,
+        methods: r.methods,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn subjects_come_from_the_name_prefix() {
+        assert_eq!(subject_of("subject_2_take_0"), Some("subject_2"));
+        assert_eq!(subject_of("subject0_take_3"), Some("subject0"));
+        assert_eq!(subject_of("subject_12_rec_004"), Some("subject_12"));
+        assert_eq!(subject_of("rec_004"), None);
+        assert_eq!(subject_of("subject_x"), None);
+    }
+}
