@@ -328,7 +328,7 @@ fn fps_must_be_finite_and_positive() {
 #[test]
 fn names_that_cannot_be_file_names_are_refused() {
     for (subject, task) in [
-        ("subject_0", "task x"),
+        ("subject_0", "task:x"),
         ("subject_0", "..task"),
         ("sub~0", "t"),
     ] {
@@ -361,7 +361,7 @@ fn names_that_cannot_be_file_names_are_refused() {
     }
     let dir = tempfile::tempdir().unwrap();
     let src = dir.path().join("src");
-    let long = format!("take_{}", "9".repeat(120));
+    let long = format!("take_{}", "9".repeat(130));
     write_source(&src, &Spec::default(), &long);
     fails_with(
         &[

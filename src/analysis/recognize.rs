@@ -143,7 +143,8 @@ impl<'a> Corpus<'a> {
 }
 
 /// How many of the N other examples a training subset holds.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Protocol {
     /// The paper's: every subset of round(3/4 N) of the other examples, averaged exactly.
@@ -162,7 +163,8 @@ impl Protocol {
 }
 
 /// Phase mapping used for the PSM masks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum PhaseMode {
     /// Eq. (2): uniform scaling of time.
@@ -622,8 +624,7 @@ pub fn phmm_recognition(
         .into_par_iter()
         .map(|c| {
             let xs: Vec<&[[f64; 3]]> = splits[c].0.iter().map(|&e| corpus.xyz(e)).collect();
-            phmm::train(&xs, &opts)
-                .map_err(|e| Error::usage(format!("{}: {e}", corpus.classes[c].label())))
+            phmm::train(&xs, &opts).map_err(|e| e.context(corpus.classes[c].label()))
         })
         .collect();
     let mut models = Vec::new();

@@ -4,16 +4,25 @@
 //! (0 or 1), `x`, `y`, `z` (hand position, finite), optional `label` (ground-truth action, empty
 //! = none). Other columns are ignored. Every defect is reported with file, line and field.
 
-use crate::error::{Error, Result};
+use crate::error::{excerpt, Error, Result};
+use std::collections::HashMap;
 use std::path::Path;
 
 /// Refuse files larger than this before reading them (a 10-hour 30 Hz recording is ~60 MB).
 pub const MAX_RECORDING_BYTES: u64 = 1 << 30;
 
+/// Longest line of a recording (a row is six short fields): a stream without line breaks,
+/// such as /dev/zero, is refused after this many bytes instead of after the file limit.
+pub const MAX_LINE_BYTES: usize = 64 << 10;
+
+/// Largest accepted coordinate magnitude (a kilometre in millimetres). Bounding the input keeps
+/// every PHMM and DTW sum finite: a finite 1e308 would overflow to inf and NaN in scoring.
+pub const MAX_ABS_COORD: f64 = 1e6;
+
 const NO_LABEL: u32 = u32::MAX;
 
 /// One observation: per-sample time, semantic-event flag, hand position and optional label.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Recording {
     pub t: Vec<f64>,
     pub event: Vec<bool>,
@@ -21,6 +30,19 @@ pub struct Recording {
     /// Index into `label_names` per sample, `NO_LABEL` where unlabelled.
     label: Vec<u32>,
     label_names: Vec<String>,
+    /// `label_names` inverted, so interning is linear in the number of samples.
+    label_ids: HashMap<String, u32>,
+}
+
+impl PartialEq for Recording {
+    fn eq(&self, o: &Self) -> bool {
+        // `label_ids` is derived from `label_names`.
+        self.t == o.t
+            && self.event == o.event
+            && self.xyz == o.xyz
+            && self.label == o.label
+            && self.label_names == o.label_names
+    }
 }
 
 /// A maximal run of one label: samples `start..=end`.
@@ -40,31 +62,83 @@ impl Run {
 }
 
 impl Recording {
-    /// Build from columns; labels are `None` for unlabelled samples.
-    pub fn new(t: Vec<f64>, event: Vec<bool>, xyz: Vec<[f64; 3]>, labels: &[Option<&str>]) -> Self {
-        assert!(t.len() == event.len() && t.len() == xyz.len() && t.len() == labels.len());
+    /// Build from in-memory columns (numpy arrays, a ROS bag, a simulator): the same contract as
+    /// the CSV file, checked. `labels` holds one entry per sample (`None` = unlabelled) or is
+    /// empty for an unlabelled recording. A defect is [`Error::Invalid`] naming the field and
+    /// the sample, never a panic.
+    pub fn new(
+        t: Vec<f64>,
+        event: Vec<bool>,
+        xyz: Vec<[f64; 3]>,
+        labels: &[Option<&str>],
+    ) -> Result<Self> {
+        let n = t.len();
+        let same = |field: &'static str, len: usize| {
+            if len == n {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    field,
+                    format!("has {len} samples, `t` has {n}"),
+                ))
+            }
+        };
+        same("events", event.len())?;
+        same("xyz", xyz.len())?;
+        if !labels.is_empty() {
+            same("labels", labels.len())?;
+        }
+        for (k, &tv) in t.iter().enumerate() {
+            if !tv.is_finite() {
+                return Err(Error::invalid(
+                    "t",
+                    format!("sample {k}: not finite ({tv})"),
+                ));
+            }
+            if k > 0 && tv <= t[k - 1] {
+                return Err(Error::invalid(
+                    "t",
+                    format!(
+                        "sample {k}: time must be strictly increasing: {tv} after {}",
+                        t[k - 1]
+                    ),
+                ));
+            }
+        }
+        if let Some(k) = xyz.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
+            return Err(Error::invalid(
+                "xyz",
+                format!("sample {k}: not finite ({:?})", xyz[k]),
+            ));
+        }
         let mut rec = Recording {
             t,
             event,
             xyz,
             label: Vec::with_capacity(labels.len()),
             label_names: Vec::new(),
+            label_ids: HashMap::new(),
         };
         for l in labels {
             let id = rec.intern(*l);
             rec.label.push(id);
         }
-        rec
+        if labels.is_empty() {
+            rec.label = vec![NO_LABEL; n];
+        }
+        Ok(rec)
     }
 
     fn intern(&mut self, label: Option<&str>) -> u32 {
         match label {
             None => NO_LABEL,
-            Some(name) => match self.label_names.iter().position(|n| n == name) {
-                Some(i) => i as u32,
+            Some(name) => match self.label_ids.get(name) {
+                Some(&i) => i,
                 None => {
+                    let id = self.label_names.len() as u32;
                     self.label_names.push(name.to_string());
-                    (self.label_names.len() - 1) as u32
+                    self.label_ids.insert(name.to_string(), id);
+                    id
                 }
             },
         }
@@ -97,10 +171,9 @@ impl Recording {
 
     /// Maximal runs of `name`, in time order: the action's occurrences (its training examples).
     pub fn runs_of(&self, name: &str) -> Vec<Run> {
-        let Some(id) = self.label_names.iter().position(|n| n == name) else {
+        let Some(&id) = self.label_ids.get(name) else {
             return Vec::new();
         };
-        let id = id as u32;
         let mut runs = Vec::new();
         let mut k = 0;
         while k < self.label.len() {
@@ -118,11 +191,8 @@ impl Recording {
 
     /// Per-sample truth mask for one action (used by the evaluation).
     pub fn mask_of(&self, name: &str) -> Vec<bool> {
-        let id = self.label_names.iter().position(|n| n == name);
-        self.label
-            .iter()
-            .map(|&l| id.is_some_and(|i| l == i as u32))
-            .collect()
+        let id = self.label_ids.get(name).copied();
+        self.label.iter().map(|&l| id == Some(l)).collect()
     }
 
     /// Time-step regularity: the number of steps that differ from the median step by more than
@@ -158,7 +228,9 @@ impl Recording {
                 ),
             ));
         }
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        // The size above is what the file system reports (0 for a pipe or a device): cap the
+        // bytes actually read as well.
+        let bytes = crate::fsutil::read_capped_lines(path, MAX_RECORDING_BYTES, MAX_LINE_BYTES)?;
         Self::parse(&bytes, path)
     }
 
@@ -200,7 +272,7 @@ impl Recording {
                     Some(name),
                     format!(
                         "required column missing (header has: {})",
-                        headers.join(",")
+                        excerpt(&headers.join(","))
                     ),
                 )),
                 _ => Err(Error::at(
@@ -234,14 +306,27 @@ impl Recording {
             let num = |i: usize, name: &str| -> Result<f64> {
                 let s = get(i);
                 let v: f64 = s.parse().map_err(|_| {
-                    Error::at(path, Some(line), Some(name), format!("not a number: {s:?}"))
+                    Error::at(
+                        path,
+                        Some(line),
+                        Some(name),
+                        format!("not a number: {}", excerpt(s)),
+                    )
                 })?;
                 if !v.is_finite() {
                     return Err(Error::at(
                         path,
                         Some(line),
                         Some(name),
-                        format!("not finite: {s:?}"),
+                        format!("not finite: {}", excerpt(s)),
+                    ));
+                }
+                if name != "t" && v.abs() > MAX_ABS_COORD {
+                    return Err(Error::at(
+                        path,
+                        Some(line),
+                        Some(name),
+                        format!("coordinate {v:e} is outside +-{MAX_ABS_COORD:e}"),
                     ));
                 }
                 Ok(v)
@@ -265,19 +350,24 @@ impl Recording {
                         path,
                         Some(line),
                         Some("event"),
-                        format!("expected 0 or 1, found {s:?}"),
+                        format!("expected 0 or 1, found {}", excerpt(s)),
                     ))
                 }
             };
             let p = [num(cx, "x")?, num(cy, "y")?, num(cz, "z")?];
             let label = cl.map(get).filter(|s| !s.is_empty()).map(str::to_string);
+            // A label becomes an action name and so a file name (`<task>/<action>.json`).
+            if let Some(problem) = label.as_deref().and_then(crate::names::problem) {
+                return Err(Error::at(path, Some(line), Some("label"), problem));
+            }
             t.push(tv);
             event.push(ev);
             xyz.push(p);
             labels.push(label);
         }
         let refs: Vec<Option<&str>> = labels.iter().map(|l| l.as_deref()).collect();
-        Ok(Recording::new(t, event, xyz, &refs))
+        // The rows were checked one by one above, so this only restates what holds.
+        Recording::new(t, event, xyz, &refs).map_err(|e| Error::input(path, e.to_string()))
     }
 
     /// CSV text in the canonical column order `t,event,x,y,z,label`. Floats use Rust's shortest
@@ -331,6 +421,45 @@ mod tests {
 
     fn parse(s: &str) -> Result<Recording> {
         Recording::parse(s.as_bytes(), Path::new("r.csv"))
+    }
+
+    #[test]
+    fn from_arrays_refuses_defects_naming_the_field() {
+        let ok = Recording::new(vec![0.0, 0.1], vec![false, true], vec![[0.0; 3]; 2], &[]).unwrap();
+        assert!(!ok.has_labels());
+        assert_eq!(ok.mask_of("a"), vec![false, false]);
+        let err = |t: Vec<f64>, e: Vec<bool>, x: Vec<[f64; 3]>, l: &[Option<&str>]| {
+            Recording::new(t, e, x, l).unwrap_err().to_string()
+        };
+        assert_eq!(
+            err(vec![0.0, 0.1], vec![false], vec![[0.0; 3]; 2], &[]),
+            "`events` has 1 samples, `t` has 2"
+        );
+        assert_eq!(
+            err(vec![0.0], vec![false], vec![[0.0; 3]], &[None, None]),
+            "`labels` has 2 samples, `t` has 1"
+        );
+        assert_eq!(
+            err(vec![0.0, 0.0], vec![false; 2], vec![[0.0; 3]; 2], &[]),
+            "`t` sample 1: time must be strictly increasing: 0 after 0"
+        );
+        assert_eq!(
+            err(
+                vec![0.0, 1.0],
+                vec![false; 2],
+                vec![[0.0, f64::NAN, 0.0]; 2],
+                &[]
+            ),
+            "`xyz` sample 0: not finite ([0.0, NaN, 0.0])"
+        );
+        let labelled = Recording::new(
+            vec![0.0, 1.0, 2.0],
+            vec![false; 3],
+            vec![[0.0; 3]; 3],
+            &[Some("a"), Some("a"), None],
+        )
+        .unwrap();
+        assert_eq!(labelled.runs_of("a"), vec![Run { start: 0, end: 1 }]);
     }
 
     #[test]

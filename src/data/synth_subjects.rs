@@ -172,6 +172,7 @@ pub fn apply(rec: &Recording, style: &Style, rng: &mut Rng) -> Recording {
         .collect();
     let refs: Vec<Option<&str>> = out_lab.iter().map(|l| l.as_deref()).collect();
     Recording::new(t, out_ev, placed, &refs)
+        .expect("styled synthetic recordings meet the data contract")
 }
 
 /// Name of subject `s`'s recording `r`: the subject is the name's prefix

@@ -13,8 +13,10 @@ use crate::backend::Backend;
 use crate::data::dataset::Task;
 use crate::error::Result;
 use crate::evaluate::{self, EvalConfig};
-use crate::extract::{self, ExtractOptions};
+use crate::extract::pool::PoolConfig;
+use crate::extract::{self, Extractor, Method};
 use crate::model::ActionModel;
+use crate::params::ParamGuard;
 use crate::train::{self, TrainConfig};
 use figures::{Figure, Plot, Segment};
 use std::fmt::Write as _;
@@ -93,7 +95,7 @@ pub fn build(
         phmm_states,
         ..Default::default()
     };
-    cfg.check()?;
+    cfg.check_ref()?;
     let backend = Cpu;
     let eval_cfg = EvalConfig {
         seed,
@@ -193,7 +195,7 @@ pub fn build(
         };
         let cands = backend
             .psm_search(&r.rec.event, &[spec])
-            .map_err(|e| crate::Error::usage(format!("{}: {e}", r.path.display())))?
+            .map_err(|e| e.context(r.path.display().to_string()))?
             .remove(0);
         let truth = r.rec.runs_of(&m0.action).first().map(|x| (x.start, x.end));
         figs.push(figures::render(
@@ -214,8 +216,10 @@ pub fn build(
             (960, 420),
         )?);
     }
-    let results = extract::extract(&backend, &r.rec, &task_models, &ExtractOptions::default())
-        .map_err(|e| crate::Error::usage(format!("{}: {e}", r.path.display())))?;
+    let method = Method::paper();
+    let found = Extractor::new(task_models.iter().copied(), &backend, PoolConfig::default())?
+        .run(&r.rec, &method)
+        .map_err(|e| e.context(r.path.display().to_string()))?;
     let kind = |a: &str| actions.iter().position(|x| x == a).unwrap_or(0);
     let truth: Vec<Segment> = actions
         .iter()
@@ -227,23 +231,22 @@ pub fn build(
             kind: ai,
         })
         .collect();
-    let extracted: Vec<Segment> = task_models
+    let extracted: Vec<Segment> = found
         .iter()
-        .zip(&results)
-        .filter_map(|(m, res)| {
-            res.winner().map(|w| Segment {
-                from: r.rec.t[w.start],
-                to: r.rec.t[w.end],
-                kind: kind(&m.action),
-            })
+        .map(|d| Segment {
+            from: d.start_s,
+            to: d.end_s,
+            kind: kind(&d.action),
         })
         .collect();
     figs.push(figures::render(
         "fig8_trajectory",
         &Plot::Trajectory {
             title: format!(
-                "Trajectory of {}/{}: true vs extracted (Fig. 8)",
-                ft.name, r.name
+                "Trajectory of {}/{}: true vs extracted by {} (Fig. 8)",
+                ft.name,
+                r.name,
+                method.name()
             ),
             t: r.rec.t.clone(),
             xyz: r.rec.xyz.clone(),

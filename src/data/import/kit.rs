@@ -159,7 +159,8 @@ fn json_error(path: &Path, e: &serde_json::Error) -> Error {
 }
 
 /// Which hand(s) to import.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum HandChoice {
     Left,
     Right,
@@ -471,7 +472,7 @@ pub fn take_recording(
     hand: Hand,
     fps: f64,
     rule: TouchRule,
-) -> (Recording, TrackStats) {
+) -> Result<(Recording, TrackStats)> {
     take_recording_from(0, frames, truth, hand, fps, rule)
 }
 
@@ -483,12 +484,12 @@ pub fn take_recording_from(
     hand: Hand,
     fps: f64,
     rule: TouchRule,
-) -> (Recording, TrackStats) {
+) -> Result<(Recording, TrackStats)> {
     let n = frames.len();
     let (xyz, event, stats) = hand_track(frames, hand, rule);
     let t: Vec<f64> = (0..n).map(|k| (first + k as u64) as f64 / fps).collect();
     let labels: Vec<Option<&str>> = truth.labels_from(first, n);
-    (Recording::new(t, event, xyz, &labels), stats)
+    Ok((Recording::new(t, event, xyz, &labels)?, stats))
 }
 
 #[cfg(test)]

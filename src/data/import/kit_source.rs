@@ -324,7 +324,8 @@ pub fn import(
                         ));
                     }
                     let (mut rec, mut stats) =
-                        take_recording_from(t.first, &t.frames, truth, hand, opts.fps, opts.rule);
+                        take_recording_from(t.first, &t.frames, truth, hand, opts.fps, opts.rule)
+                            .map_err(|e| e.context(format!("{sname}/{tname}/{take_name}")))?;
                     check_hand(&t.frames, hand, &stats, &rec.xyz, unit, &objs_dir)?;
                     let mut relation_events = 0;
                     if let Some(rel) = &t.relations {
