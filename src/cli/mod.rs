@@ -371,6 +371,19 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Rewrite a dataset with position features that do not depend on where a person stands
+    /// (centred: minus the recording's median; velocity: m/s); labels and events kept.
+    Transform {
+        dataset: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// centred or velocity.
+        #[arg(long)]
+        features: crate::data::transform::Features,
+        /// Replace OUT if it exists.
+        #[arg(long)]
+        force: bool,
+    },
     /// Write a self-contained HTML report (figures, evaluation, recognition, models).
     Report {
         dataset: PathBuf,
@@ -677,6 +690,29 @@ pub fn run(cmd: Command) -> Result<()> {
             phmm_states,
             force,
         } => crate::cli::analysis::cmd_report(&dataset, &out, seed, phmm_states, force),
+        Command::Transform {
+            dataset,
+            out,
+            features,
+            force,
+        } => {
+            let tasks = dataset::load(&dataset, None, &mut warn)?;
+            let mut dir = crate::fsutil::DirWriter::new(&out, force)?;
+            for t in &tasks {
+                for r in &t.recordings {
+                    let rec = crate::data::transform::apply(&r.rec, features)
+                        .map_err(|e| e.context(r.path.display().to_string()))?;
+                    dir.add(
+                        &format!("{}/{}.csv", t.name, r.name),
+                        rec.to_csv().as_bytes(),
+                    )?;
+                }
+            }
+            let n = dir.len();
+            dir.commit()?;
+            eprintln!("wrote {n} recordings to {}", out.display());
+            Ok(())
+        }
         Command::Import {
             format: ImportFormat::KitBimacs,
             src,

@@ -7,3 +7,4 @@ pub mod import;
 pub mod recording;
 pub mod synth;
 pub mod synth_subjects;
+pub mod transform;
