@@ -116,12 +116,16 @@ fn child_ending(src: &Path, suffix: &str) -> Result<PathBuf> {
     }
 }
 
-/// One take's frames, numbered from `first`, with each frame's raw instance names and (when
-/// relations are wanted and present) its relation pairs.
+/// Per frame: the (subject, object) instance-name pairs of the wanted relations (`None`: no
+/// relations file for that frame).
+pub type FrameRelations = Vec<Option<Vec<(String, String)>>>;
+
+/// One take's frames, numbered from `first`, and (when relations are wanted and present) its
+/// relation pairs.
 pub struct Take {
     pub first: u64,
     pub frames: Frames,
-    pub relations: Option<Vec<Option<Vec<(String, String)>>>>,
+    pub relations: Option<FrameRelations>,
 }
 
 /// A take whose frame numbers span more than this many frames and are more than half
@@ -188,7 +192,7 @@ pub fn load_take(take: &Path, wanted: Option<&[String]>) -> Result<Take> {
     let rel_dir = take.join("spatial_relations");
     let relations = match wanted {
         Some(wanted) if rel_dir.is_dir() => {
-            let mut rel: Vec<Option<Vec<(String, String)>>> = vec![None; span];
+            let mut rel: FrameRelations = vec![None; span];
             for (n, p) in frame_files(&rel_dir, "frame_")? {
                 let Some(Some(names)) = n.checked_sub(first).and_then(|k| names.get(k)) else {
                     continue; // no objects for this frame: nothing to resolve against

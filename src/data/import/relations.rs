@@ -65,7 +65,7 @@ pub fn parse(
             name(r.subject_index, "subject_index")?,
             name(r.object_index, "object_index")?,
         );
-        if wanted.iter().any(|w| *w == r.relation_name) {
+        if wanted.contains(&r.relation_name) {
             out.push((s, o));
         }
     }
