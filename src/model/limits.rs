@@ -77,7 +77,8 @@ pub fn check_file(f: &ModelFile) -> Result<(), Fail> {
         }
     }
     if let Some(d) = &f.duration {
-        if !(MIN_LOG_SD..=MAX_LOG_SD).contains(&d.log_sd) || !(..=MAX_ABS_LOG_MEAN).contains(&d.log_mean.abs())
+        if !(MIN_LOG_SD..=MAX_LOG_SD).contains(&d.log_sd)
+            || !(..=MAX_ABS_LOG_MEAN).contains(&d.log_mean.abs())
         {
             return Err(fail(
                 "duration",

@@ -1,0 +1,181 @@
+//! Cross-dataset and cross-subject evaluation through the CLI: `synth --subjects`,
+//! `evaluate --leave-subject-out`, `evaluate --train A --test B` with its sanity warning on a
+//! dataset in another length unit, and `transform`.
+
+use std::path::Path;
+
+mod common;
+use common::{fails_with, json, ok, run};
+
+/// Keep only `task` of a generated dataset (the evaluations below train one task).
+fn only(root: &Path, task: &str) {
+    for e in std::fs::read_dir(root).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() && p.file_name().unwrap() != task {
+            std::fs::remove_dir_all(p).unwrap();
+        }
+    }
+}
+
+const FAST: [&str; 6] = ["--mode", "paper", "--phmm-states", "5", "--backend", "cpu"];
+
+#[test]
+fn subjects_are_generated_and_left_out_one_at_a_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("subj");
+    let o = out.display().to_string();
+    ok(&[
+        "synth",
+        "--subjects",
+        "2",
+        "--per-subject",
+        "3",
+        "--seed",
+        "3",
+        "--out",
+        &o,
+    ]);
+    let styles: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("subjects.json")).unwrap()).unwrap();
+    assert_eq!(styles.as_array().unwrap().len(), 2);
+    assert!(out.join("peg_in_hole/subject_1_rec_002.csv").is_file());
+    only(&out, "peg_in_hole");
+    let mut args = vec!["evaluate", &o, "--leave-subject-out", "--json"];
+    args.extend_from_slice(&FAST);
+    let v = json(&args);
+    assert_eq!(v["subjects"], serde_json::json!(["subject_0", "subject_1"]));
+    let rows = v["held_out"]["tasks"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    // Each subject is tested on its own 3 recordings with models of the other's 3.
+    for r in rows {
+        assert_eq!(
+            (
+                r["train_recordings"].as_u64(),
+                r["test_recordings"].as_u64()
+            ),
+            (Some(3), Some(3))
+        );
+    }
+    assert_eq!(v["within"]["tasks"].as_array().unwrap().len(), 2);
+
+    // The shipped single-style data has no subjects: a clear refusal.
+    let pd = dir.path().join("p");
+    std::fs::create_dir_all(&pd).unwrap();
+    let plain = common::small_dataset(&pd, "plain", 3, &["peg_in_hole"], 3);
+    fails_with(
+        &[
+            "evaluate",
+            &plain.display().to_string(),
+            "--leave-subject-out",
+        ],
+        &["rec_000", "subject"],
+    );
+    fails_with(
+        &["synth", "--subjects", "0", "--out", &o, "--force"],
+        &["--subjects"],
+    );
+}
+
+/// A copy of a dataset with positions multiplied by `f` (metres -> millimetres).
+fn scaled_copy(src: &Path, dst: &Path, f: f64) {
+    for task in std::fs::read_dir(src).unwrap() {
+        let task = task.unwrap().path();
+        let out = dst.join(task.file_name().unwrap());
+        std::fs::create_dir_all(&out).unwrap();
+        for file in std::fs::read_dir(&task).unwrap() {
+            let file = file.unwrap().path();
+            let text = std::fs::read_to_string(&file).unwrap();
+            let mut lines = text.lines();
+            let mut body = format!("{}\n", lines.next().unwrap());
+            for l in lines {
+                let mut c: Vec<String> = l.split(',').map(str::to_string).collect();
+                for v in &mut c[2..5] {
+                    *v = (v.parse::<f64>().unwrap() * f).to_string();
+                }
+                body.push_str(&c.join(","));
+                body.push('\n');
+            }
+            std::fs::write(out.join(file.file_name().unwrap()), body).unwrap();
+        }
+    }
+}
+
+#[test]
+fn train_on_one_dataset_test_on_another_and_warn_on_units() {
+    let dir = tempfile::tempdir().unwrap();
+    let (da, db) = (dir.path().join("da"), dir.path().join("db"));
+    std::fs::create_dir_all(&da).unwrap();
+    std::fs::create_dir_all(&db).unwrap();
+    let a = common::small_dataset(&da, "a", 5, &["peg_in_hole"], 4);
+    let b = common::small_dataset(&db, "b", 6, &["peg_in_hole"], 3);
+    let (sa, sb) = (a.display().to_string(), b.display().to_string());
+    let mut args = vec!["evaluate", "--train", &sa, "--test", &sb, "--json"];
+    args.extend_from_slice(&FAST);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let t = &v["tasks"][0];
+    assert_eq!(
+        (
+            t["train_recordings"].as_u64(),
+            t["test_recordings"].as_u64()
+        ),
+        (Some(4), Some(3))
+    );
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("another scale"));
+
+    let mm = dir.path().join("mm");
+    scaled_copy(&b, &mm, 1000.0);
+    let smm = mm.display().to_string();
+    let mut args = vec!["evaluate", "--train", &sa, "--test", &smm, "--json"];
+    args.extend_from_slice(&FAST);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    let line = err
+        .lines()
+        .find(|l| l.contains("another scale"))
+        .unwrap_or_else(|| panic!("{err}"));
+    assert!(
+        line.starts_with("warning: task peg_in_hole") && line.contains("3 of 3"),
+        "{line}"
+    );
+    assert!(err.contains("mean position far from"), "{err}");
+    // --train without --test is a usage error.
+    let o = run(&["evaluate", "--train", &sa]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn transform_centres_or_differentiates_positions() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = common::small_dataset(dir.path(), "a", 5, &["peg_in_hole"], 2);
+    let out = dir.path().join("c");
+    ok(&[
+        "transform",
+        &a.display().to_string(),
+        "--out",
+        &out.display().to_string(),
+        "--features",
+        "centred",
+    ]);
+    let text = std::fs::read_to_string(out.join("peg_in_hole/rec_000.csv")).unwrap();
+    let mut x: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+        .collect();
+    x.sort_by(f64::total_cmp);
+    assert!(x[x.len() / 2].abs() < 1e-12);
+    fails_with(
+        &[
+            "transform",
+            &a.display().to_string(),
+            "--out",
+            &out.display().to_string(),
+            "--features",
+            "x",
+        ],
+        &["--features"],
+    );
+}
