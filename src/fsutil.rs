@@ -22,7 +22,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// are checked where they enter (`names`); this is the last line of defence before a write.
 fn checked_rel(rel: &Path) -> Result<&Path> {
     use std::path::Component;
-    if rel.as_os_str().is_empty() || !rel.components().all(|c| matches!(c, Component::Normal(_))) {
+    if rel.as_os_str().is_empty() || !rel.components().all(|c| matches!(c, Component::Normal(_)))
+    {
         return Err(Error::usage(format!(
             "refusing to write {}: an output name must stay inside the output directory",
             crate::error::shown_path(rel)
@@ -109,8 +110,7 @@ pub fn write_files_atomic(root: &Path, files: &[(PathBuf, Vec<u8>)]) -> Result<(
     let staged = stage(root, files, &mut created);
     let result = staged.and_then(|staged| {
         for (tmp, target) in staged {
-            tmp.persist(&target)
-                .map_err(|e| Error::io(&target, e.error))?;
+            tmp.persist(&target).map_err(|e| Error::io(&target, e.error))?;
         }
         Ok(())
     });
@@ -145,9 +145,7 @@ fn stage(
             .tempfile_in(&dir)
             .map_err(|e| Error::io(&dir, e))?;
         tmp.write_all(bytes).map_err(|e| Error::io(&target, e))?;
-        tmp.as_file()
-            .sync_all()
-            .map_err(|e| Error::io(&target, e))?;
+        tmp.as_file().sync_all().map_err(|e| Error::io(&target, e))?;
         if target.is_dir() {
             return Err(Error::io(
                 &target,

@@ -18,8 +18,8 @@
 
 pub mod error;
 pub mod fsutil;
-pub mod metrics;
 pub mod names;
+pub mod metrics;
 pub mod params;
 pub mod rng;
 

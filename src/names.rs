@@ -54,15 +54,7 @@ mod tests {
 
     #[test]
     fn shipped_names_pass_and_escapes_fail() {
-        for ok in [
-            "peg_in_hole",
-            "grasp",
-            "rec_000",
-            "Approach-2",
-            "pour milk",
-            "v1.2",
-            "größe",
-        ] {
+        for ok in ["peg_in_hole", "grasp", "rec_000", "Approach-2", "pour milk", "v1.2", "größe"] {
             assert_eq!(problem(ok), None, "{ok}");
         }
         for bad in [

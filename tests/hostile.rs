@@ -174,31 +174,15 @@ fn cases() -> Vec<Case> {
         // 1. Path traversal: names are checked where they enter.
         fail(
             "train: label climbing out of --out",
-            &[
-                (
-                    "ds/peg_in_hole/rec_000.csv",
-                    Bytes(|| relabelled("../../../escaped/x")),
-                ),
-                (
-                    "ds/peg_in_hole/rec_001.csv",
-                    Bytes(|| relabelled("../../../escaped/x")),
-                ),
-            ],
+            &[("ds/peg_in_hole/rec_000.csv", Bytes(|| relabelled("../../../escaped/x"))),
+              ("ds/peg_in_hole/rec_001.csv", Bytes(|| relabelled("../../../escaped/x")))],
             &["train", "{D}/ds", "--out", "{D}/out/models"],
             "rec_000.csv: line 285, field `label`: name \"../../../escaped/x\" contains '/'",
         ),
         fail(
             "train: absolute label",
-            &[
-                (
-                    "ds/peg_in_hole/rec_000.csv",
-                    Bytes(|| relabelled("/tmp/actionspot-escaped")),
-                ),
-                (
-                    "ds/peg_in_hole/rec_001.csv",
-                    Bytes(|| relabelled("/tmp/actionspot-escaped")),
-                ),
-            ],
+            &[("ds/peg_in_hole/rec_000.csv", Bytes(|| relabelled("/tmp/actionspot-escaped"))),
+              ("ds/peg_in_hole/rec_001.csv", Bytes(|| relabelled("/tmp/actionspot-escaped")))],
             &["train", "{D}/ds", "--out", "{D}/out"],
             "field `label`",
         ),
@@ -210,19 +194,13 @@ fn cases() -> Vec<Case> {
         ),
         fail(
             "tune: label climbing out of --out",
-            &[(
-                "ds/peg_in_hole/rec_000.csv",
-                Bytes(|| relabelled("../../x")),
-            )],
+            &[("ds/peg_in_hole/rec_000.csv", Bytes(|| relabelled("../../x")))],
             &["tune", "{D}/ds", "--out", "{D}/out"],
             "field `label`",
         ),
         fail(
             "report: label climbing out of --out",
-            &[(
-                "ds/peg_in_hole/rec_000.csv",
-                Bytes(|| relabelled("..\\..\\x")),
-            )],
+            &[("ds/peg_in_hole/rec_000.csv", Bytes(|| relabelled("..\\..\\x")))],
             &["report", "{D}/ds", "--out", "{D}/out"],
             "field `label`",
         ),
@@ -240,49 +218,19 @@ fn cases() -> Vec<Case> {
         ),
         fail(
             "extract: model whose action climbs out",
-            &[(
-                "m/peg_in_hole/insert.json",
-                Bytes(|| model_with(|v| v["action"] = "../../evil".into())),
-            )],
+            &[("m/peg_in_hole/insert.json", Bytes(|| model_with(|v| v["action"] = "../../evil".into())))],
             &["extract", "--models", "{D}/m", "{REC}"],
             "field `action`",
         ),
         fail(
             "score: model whose task is absolute",
-            &[(
-                "m.json",
-                Bytes(|| model_with(|v| v["task"] = "/etc".into())),
-            )],
+            &[("m.json", Bytes(|| model_with(|v| v["task"] = "/etc".into())))],
             &["score", "--model", "{D}/m.json", "{REC}"],
             "field `task`",
         ),
         // 2. Allocation from untrusted numbers.
-        fail(
-            "search: --top 10^12",
-            &[],
-            &[
-                "search",
-                "--model",
-                "{MODEL}",
-                "{REC}",
-                "--top",
-                "1000000000000",
-            ],
-            "--top",
-        ),
-        fail(
-            "extract: --top 10^12",
-            &[],
-            &[
-                "extract",
-                "--models",
-                "{MODELS}",
-                "{REC}",
-                "--top",
-                "1000000000000",
-            ],
-            "--top",
-        ),
+        fail("search: --top 10^12", &[], &["search", "--model", "{MODEL}", "{REC}", "--top", "1000000000000"], "--top"),
+        fail("extract: --top 10^12", &[], &["extract", "--models", "{MODELS}", "{REC}", "--top", "1000000000000"], "--top"),
         fail(
             "bench: --samples 10^12",
             &[],
@@ -292,52 +240,18 @@ fn cases() -> Vec<Case> {
         fail(
             "recognize: DTW of 40,000-sample examples",
             &[("ds/t/rec_000.csv", Bytes(long_examples))],
-            &[
-                "recognize",
-                "{D}/ds",
-                "--phase",
-                "dtw",
-                "--phmm-states",
-                "2",
-            ],
+            &["recognize", "{D}/ds", "--phase", "dtw", "--phmm-states", "2"],
             "alignment cells",
         ),
         // 3. Reading without a bound.
-        fail(
-            "score: recording /dev/zero",
-            &[],
-            &["score", "--model", "{MODEL}", "/dev/zero"],
-            "line 1: line longer than",
-        ),
-        fail(
-            "score: recording is a directory",
-            &[("r.csv", Dir)],
-            &["score", "--model", "{MODEL}", "{D}/r.csv"],
-            "is a directory",
-        ),
-        fail(
-            "score: model /dev/zero",
-            &[],
-            &["score", "--model", "/dev/zero", "{REC}"],
-            "more than 67108864 bytes",
-        ),
-        fail(
-            "extract: models /dev/zero",
-            &[],
-            &["extract", "--models", "/dev/zero", "{REC}"],
-            "/dev/zero",
-        ),
+        fail("score: recording /dev/zero", &[], &["score", "--model", "{MODEL}", "/dev/zero"], "line 1: line longer than"),
+        fail("score: recording is a directory", &[("r.csv", Dir)], &["score", "--model", "{MODEL}", "{D}/r.csv"], "is a directory"),
+        fail("score: model /dev/zero", &[], &["score", "--model", "/dev/zero", "{REC}"], "more than 67108864 bytes"),
+        fail("extract: models /dev/zero", &[], &["extract", "--models", "/dev/zero", "{REC}"], "/dev/zero"),
         fail(
             "train: --recordings /dev/zero",
             &[],
-            &[
-                "train",
-                "{DATA}",
-                "--out",
-                "{D}/out",
-                "--recordings",
-                "/dev/zero",
-            ],
+            &["train", "{DATA}", "--out", "{D}/out", "--recordings", "/dev/zero"],
             "/dev/zero",
         ),
         // 4. CPU denial of service: what a model may hold.
@@ -349,19 +263,13 @@ fn cases() -> Vec<Case> {
         ),
         fail(
             "score: 1,001 states",
-            &[(
-                "m.json",
-                Bytes(|| model_with(|v| v["phmm"]["states"] = 1001.into())),
-            )],
+            &[("m.json", Bytes(|| model_with(|v| v["phmm"]["states"] = 1001.into())))],
             &["score", "--model", "{D}/m.json", "{REC}"],
             "field `phmm.states`",
         ),
         fail(
             "search: action length 10^9",
-            &[(
-                "m.json",
-                Bytes(|| model_with(|v| v["length"]["max"] = 1_000_000_000u64.into())),
-            )],
+            &[("m.json", Bytes(|| model_with(|v| v["length"]["max"] = 1_000_000_000u64.into())))],
             &["search", "--model", "{D}/m.json", "{REC}"],
             "field `length`",
         ),
@@ -376,174 +284,67 @@ fn cases() -> Vec<Case> {
         fail(
             "extract: coordinates of 1e308",
             &[("r.csv", Bytes(|| recording_at(400, "1e308")))],
-            &[
-                "extract",
-                "--models",
-                "{MODELS}",
-                "--mode",
-                "paper",
-                "{D}/r.csv",
-            ],
+            &["extract", "--models", "{MODELS}", "--mode", "paper", "{D}/r.csv"],
             "line 2, field `x`: coordinate 1e308 is outside",
         ),
         fail(
             "extract: duration log_sd 1e-300",
-            &[(
-                "m/t/a.json",
-                Bytes(|| model_with(|v| v["duration"]["log_sd"] = 1e-300.into())),
-            )],
+            &[("m/t/a.json", Bytes(|| model_with(|v| v["duration"]["log_sd"] = 1e-300.into())))],
             &["extract", "--models", "{D}/m", "{REC}"],
             "field `duration`",
         ),
         fail(
             "score: covariance 1e-200 (finite Cholesky, beyond the eigenvalue range)",
-            &[(
-                "m.json",
-                Bytes(|| {
-                    model_with(|v| {
-                        for c in v["phmm"]["cov"].as_array_mut().unwrap() {
-                            *c = serde_json::json!([
-                                [1e-200, 0.0, 0.0],
-                                [0.0, 1e-200, 0.0],
-                                [0.0, 0.0, 1e-200]
-                            ]);
-                        }
-                    })
-                }),
-            )],
+            &[("m.json", Bytes(|| model_with(|v| {
+                for c in v["phmm"]["cov"].as_array_mut().unwrap() {
+                    *c = serde_json::json!([[1e-200, 0.0, 0.0], [0.0, 1e-200, 0.0], [0.0, 0.0, 1e-200]]);
+                }
+            })))],
             &["score", "--model", "{D}/m.json", "{REC}"],
             "field `phmm.cov`",
         ),
         fail(
             "score: W of 1e300",
-            &[(
-                "m.json",
-                Bytes(|| model_with(|v| v["phmm"]["w"][0][0][0] = 1e300.into())),
-            )],
+            &[("m.json", Bytes(|| model_with(|v| v["phmm"]["w"][0][0][0] = 1e300.into())))],
             &["score", "--model", "{D}/m.json", "{REC}"],
             "field `phmm.w`",
         ),
         fail(
             "extract: calibration weight 1e300",
-            &[(
-                "m/t/a.json",
-                Bytes(|| model_with(|v| v["calibration"]["weights"]["psm"] = 1e300.into())),
-            )],
+            &[("m/t/a.json", Bytes(|| model_with(|v| v["calibration"]["weights"]["psm"] = 1e300.into())))],
             &["extract", "--models", "{D}/m", "{REC}"],
             "field `calibration`",
         ),
         Case {
             name: "extract: coordinates at the bound give finite scores",
             files: &[("r.csv", Bytes(|| recording_at(400, "-1e6")))],
-            args: &[
-                "extract",
-                "--models",
-                "{MODELS}",
-                "--mode",
-                "paper",
-                "{D}/r.csv",
-            ],
+            args: &["extract", "--models", "{MODELS}", "--mode", "paper", "{D}/r.csv"],
             code: 0,
             expect: "peg_in_hole",
             writes: None,
         },
         // 8. Flags without ranges, flags a command does not use.
-        fail(
-            "train: --pool-size 0",
-            &[],
-            &["train", "{DATA}", "--out", "{D}/out", "--pool-size", "0"],
-            "--pool-size",
-        ),
-        fail(
-            "extract: --pool-keep 0",
-            &[],
-            &[
-                "extract",
-                "--models",
-                "{MODELS}",
-                "{REC}",
-                "--pool-keep",
-                "0",
-            ],
-            "--pool-keep",
-        ),
-        fail(
-            "train: --phmm-states 5000",
-            &[],
-            &[
-                "train",
-                "{DATA}",
-                "--out",
-                "{D}/out",
-                "--phmm-states",
-                "5000",
-            ],
-            "--phmm-states",
-        ),
-        fail(
-            "report: --phmm-states 0",
-            &[],
-            &["report", "{DATA}", "--out", "{D}/out", "--phmm-states", "0"],
-            "--phmm-states",
-        ),
-        fail(
-            "train: --states 65",
-            &[],
-            &["train", "{DATA}", "--out", "{D}/out", "--states", "65"],
-            "--states",
-        ),
-        fail(
-            "search: --top 0",
-            &[],
-            &["search", "--model", "{MODEL}", "{REC}", "--top", "0"],
-            "--top",
-        ),
-        fail(
-            "tune: --folds 1",
-            &[],
-            &["tune", "{DATA}", "--out", "{D}/out", "--folds", "1"],
-            "--folds",
-        ),
-        fail(
-            "tune: --folds 10^6",
-            &[],
-            &["tune", "{DATA}", "--out", "{D}/out", "--folds", "1000000"],
-            "--folds",
-        ),
-        fail(
-            "recognize: pool flags are not its flags",
-            &[],
-            &["recognize", "{DATA}", "--pool-size", "5"],
-            "unexpected argument '--pool-size'",
-        ),
-        fail(
-            "bench: --samples without --extraction",
-            &[],
-            &["bench", "--samples", "5000"],
-            "required arguments were not provided",
-        ),
-        fail(
-            "bench: --size with --extraction",
-            &[],
-            &["bench", "--extraction", "--size", "small"],
-            "--size",
-        ),
+        fail("train: --pool-size 0", &[], &["train", "{DATA}", "--out", "{D}/out", "--pool-size", "0"], "--pool-size"),
+        fail("extract: --pool-keep 0", &[], &["extract", "--models", "{MODELS}", "{REC}", "--pool-keep", "0"], "--pool-keep"),
+        fail("train: --phmm-states 5000", &[], &["train", "{DATA}", "--out", "{D}/out", "--phmm-states", "5000"], "--phmm-states"),
+        fail("report: --phmm-states 0", &[], &["report", "{DATA}", "--out", "{D}/out", "--phmm-states", "0"], "--phmm-states"),
+        fail("train: --states 65", &[], &["train", "{DATA}", "--out", "{D}/out", "--states", "65"], "--states"),
+        fail("search: --top 0", &[], &["search", "--model", "{MODEL}", "{REC}", "--top", "0"], "--top"),
+        fail("tune: --folds 1", &[], &["tune", "{DATA}", "--out", "{D}/out", "--folds", "1"], "--folds"),
+        fail("tune: --folds 10^6", &[], &["tune", "{DATA}", "--out", "{D}/out", "--folds", "1000000"], "--folds"),
+        fail("recognize: pool flags are not its flags", &[], &["recognize", "{DATA}", "--pool-size", "5"], "unexpected argument '--pool-size'"),
+        fail("bench: --samples without --extraction", &[], &["bench", "--samples", "5000"], "required arguments were not provided"),
+        fail("bench: --size with --extraction", &[], &["bench", "--extraction", "--size", "small"], "--size"),
         // 9. Error messages quote a short, escaped excerpt.
         fail(
             "score: 10 MB numeric field",
-            &[(
-                "r.csv",
-                Bytes(|| format!("t,event,x,y,z\n0,0,{},0,0\n", "9".repeat(10 << 20)).into_bytes()),
-            )],
+            &[("r.csv", Bytes(|| format!("t,event,x,y,z\n0,0,{},0,0\n", "9".repeat(10 << 20)).into_bytes()))],
             &["score", "--model", "{MODEL}", "{D}/r.csv"],
             "line 2: line longer than",
         ),
         fail(
             "score: 60 kB field inside the line limit",
-            &[(
-                "r.csv",
-                Bytes(|| format!("t,event,x,y,z\n0,0,{}x,0,0\n", "9".repeat(60_000)).into_bytes()),
-            )],
+            &[("r.csv", Bytes(|| format!("t,event,x,y,z\n0,0,{}x,0,0\n", "9".repeat(60_000)).into_bytes()))],
             &["score", "--model", "{MODEL}", "{D}/r.csv"],
             "field `x`: not a number: \"9999",
         ),
@@ -555,14 +356,7 @@ fn cases() -> Vec<Case> {
         ),
         fail(
             "score: NUL header within the line limit",
-            &[(
-                "r.csv",
-                Bytes(|| {
-                    let mut v = vec![0u8; 30_000];
-                    v.push(b'\n');
-                    v
-                }),
-            )],
+            &[("r.csv", Bytes(|| { let mut v = vec![0u8; 30_000]; v.push(b'\n'); v }))],
             &["score", "--model", "{MODEL}", "{D}/r.csv"],
             "field `t`: required column missing",
         ),
@@ -574,33 +368,20 @@ fn cases() -> Vec<Case> {
         ),
         fail(
             "score: 1 MB model format string",
-            &[(
-                "m.json",
-                Bytes(|| model_with(|v| v["format"] = "f".repeat(1 << 20).into())),
-            )],
+            &[("m.json", Bytes(|| model_with(|v| v["format"] = "f".repeat(1 << 20).into())))],
             &["score", "--model", "{D}/m.json", "{REC}"],
             "field `format`",
         ),
         fail(
             "score: 1 MB string where a number belongs",
-            &[(
-                "m.json",
-                Bytes(|| model_with(|v| v["psm"]["epsilon"] = "e".repeat(1 << 20).into())),
-            )],
+            &[("m.json", Bytes(|| model_with(|v| v["psm"]["epsilon"] = "e".repeat(1 << 20).into())))],
             &["score", "--model", "{D}/m.json", "{REC}"],
             "invalid model JSON",
         ),
         fail(
             "train: --recordings line of 1 MB",
             &[("list.txt", Bytes(|| "x".repeat(1 << 20).into_bytes()))],
-            &[
-                "train",
-                "{DATA}",
-                "--out",
-                "{D}/out",
-                "--recordings",
-                "{D}/list.txt",
-            ],
+            &["train", "{DATA}", "--out", "{D}/out", "--recordings", "{D}/list.txt"],
             "list.txt: line 1",
         ),
         // Controls: the same commands succeed on good input, writing only their output.
@@ -674,15 +455,9 @@ fn run_case(c: &Case) -> Result<(), String> {
     let before = tree(dir.path());
     let sub = |a: &str| {
         a.replace("{D}", d.to_str().unwrap())
-            .replace(
-                "{REC}",
-                f.p("data/peg_in_hole/rec_000.csv").to_str().unwrap(),
-            )
+            .replace("{REC}", f.p("data/peg_in_hole/rec_000.csv").to_str().unwrap())
             .replace("{MODELS}", f.p("models").to_str().unwrap())
-            .replace(
-                "{MODEL}",
-                f.p("models/peg_in_hole/insert.json").to_str().unwrap(),
-            )
+            .replace("{MODEL}", f.p("models/peg_in_hole/insert.json").to_str().unwrap())
             .replace("{DATA}", f.p("data").to_str().unwrap())
     };
     let args: Vec<String> = c.args.iter().map(|a| sub(a)).collect();
@@ -807,10 +582,7 @@ fn full_disk_is_one_error_line() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(
-        err.starts_with("error: writing to standard output: No space left"),
-        "{err}"
-    );
+    assert!(err.starts_with("error: writing to standard output: No space left"), "{err}");
 }
 
 /// Class 6: concurrent `synth --force` into one directory, repeated: every run succeeds, the
@@ -820,26 +592,13 @@ fn concurrent_synth_force_leaves_one_whole_directory() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path().join("d");
     let once = tempfile::tempdir().unwrap();
-    common::ok(&[
-        "synth",
-        "--seed",
-        "3",
-        "--out",
-        once.path().join("d").to_str().unwrap(),
-    ]);
+    common::ok(&["synth", "--seed", "3", "--out", once.path().join("d").to_str().unwrap()]);
     let expect = tree(&once.path().join("d"));
     for round in 0..3 {
         let children: Vec<_> = (0..4)
             .map(|_| {
                 Command::new(env!("CARGO_BIN_EXE_actionspot"))
-                    .args([
-                        "synth",
-                        "--seed",
-                        "3",
-                        "--out",
-                        d.to_str().unwrap(),
-                        "--force",
-                    ])
+                    .args(["synth", "--seed", "3", "--out", d.to_str().unwrap(), "--force"])
                     .stderr(Stdio::piped())
                     .spawn()
                     .unwrap()
@@ -854,11 +613,7 @@ fn concurrent_synth_force_leaves_one_whole_directory() {
             );
         }
         assert_eq!(tree(&d), expect, "round {round}");
-        assert_eq!(
-            leftovers(dir.path()),
-            Vec::<PathBuf>::new(),
-            "round {round}"
-        );
+        assert_eq!(leftovers(dir.path()), Vec::<PathBuf>::new(), "round {round}");
         let siblings: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
         assert_eq!(siblings.len(), 1, "round {round}: {siblings:?}");
     }
@@ -873,8 +628,8 @@ fn distinct_labels_parse_in_linear_time() {
         s.push_str(&format!("{k},0,0.1,0.2,0.3,l{k}\n"));
     }
     let t0 = std::time::Instant::now();
-    let rec =
-        actionspot::data::recording::Recording::parse(s.as_bytes(), Path::new("r.csv")).unwrap();
+    let rec = actionspot::data::recording::Recording::parse(s.as_bytes(), Path::new("r.csv"))
+        .unwrap();
     let secs = t0.elapsed().as_secs_f64();
     assert_eq!(rec.label_names().len(), 200_000);
     assert_eq!(rec.runs_of("l199999").len(), 1);

@@ -295,11 +295,7 @@ mod tests {
                 let prev = if i == 0 && j == 0 {
                     0.0
                 } else {
-                    let diag = if i > 0 && j > 0 {
-                        d[(i - 1) * lr + j - 1]
-                    } else {
-                        inf
-                    };
+                    let diag = if i > 0 && j > 0 { d[(i - 1) * lr + j - 1] } else { inf };
                     let up = if i > 0 { d[(i - 1) * lr + j] } else { inf };
                     let left = if j > 0 { d[i * lr + j - 1] } else { inf };
                     diag.min(up).min(left)
@@ -310,11 +306,7 @@ mod tests {
         let (mut i, mut j) = (lx - 1, lr - 1);
         let mut path = vec![(i, j)];
         while i > 0 || j > 0 {
-            let diag = if i > 0 && j > 0 {
-                d[(i - 1) * lr + j - 1]
-            } else {
-                inf
-            };
+            let diag = if i > 0 && j > 0 { d[(i - 1) * lr + j - 1] } else { inf };
             let up = if i > 0 { d[(i - 1) * lr + j] } else { inf };
             let left = if j > 0 { d[i * lr + j - 1] } else { inf };
             if diag <= up && diag <= left {

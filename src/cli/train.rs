@@ -34,9 +34,9 @@ fn read_recording_list(path: &Path) -> Result<Vec<(String, String, u64)>> {
                     Some(i as u64 + 1),
                     None,
                     format!(
-                        "expected <task>/<recording>, found {}",
-                        crate::error::excerpt(line)
-                    ),
+                    "expected <task>/<recording>, found {}",
+                    crate::error::excerpt(line)
+                ),
                 ))
             }
         }

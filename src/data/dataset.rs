@@ -173,10 +173,7 @@ pub fn load(
                 .to_string_lossy()
                 .to_string();
             if let Some(problem) = crate::names::problem(&rname) {
-                return Err(Error::input(
-                    &file,
-                    format!("recording file name: {problem}"),
-                ));
+                return Err(Error::input(&file, format!("recording file name: {problem}")));
             }
             recordings.push(NamedRecording {
                 name: rname,

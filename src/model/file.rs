@@ -347,7 +347,8 @@ impl ActionModel {
             return Err(Error::input(path, "is a directory, expected a model file"));
         }
         let bytes = crate::fsutil::read_capped(path, MAX_MODEL_BYTES)?;
-        let text = String::from_utf8(bytes).map_err(|_| Error::input(path, "not valid UTF-8"))?;
+        let text =
+            String::from_utf8(bytes).map_err(|_| Error::input(path, "not valid UTF-8"))?;
         Self::from_json(&text, path)
     }
 

@@ -129,10 +129,7 @@ pub fn check_phmm(p: &Phmm) -> Result<(), Fail> {
     for (i, c) in p.cov().iter().enumerate() {
         let m = nalgebra::Matrix3::from_fn(|r, k| c[r][k]);
         let ev = m.symmetric_eigenvalues();
-        if ev
-            .iter()
-            .any(|&e| !(MIN_COV_EIGEN..=MAX_COV_EIGEN).contains(&e))
-        {
+        if ev.iter().any(|&e| !(MIN_COV_EIGEN..=MAX_COV_EIGEN).contains(&e)) {
             return Err(fail(
                 "phmm.cov",
                 format!(
