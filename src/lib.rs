@@ -5,8 +5,8 @@
 //! [`data`] (recordings, datasets, synthetic data, importers) -> [`backend`] (where the
 //! numbers are computed: the search contract, CPU oracle, GPU) -> [`train`] (demonstrations
 //! to models) -> [`extract`] (finding actions) -> [`evaluate`], [`analysis`], [`bench`] ->
-//! [`report`] -> [`cli`] (the shell). [`error`], [`rng`], [`metrics`], [`names`] and [`fsutil`] are used
-//! throughout.
+//! [`report`] -> [`cli`] (the shell). [`error`], [`params`], [`rng`], [`metrics`], [`names`]
+//! and [`fsutil`] are used throughout.
 //!
 //! Cargo features (all default): `gpu` (the wgpu backend and `bench`), `figures` (plotters:
 //! `report`), `cli` (clap, indicatif: the `actionspot` binary; needs the other two).
@@ -18,9 +18,10 @@
 
 pub mod error;
 pub mod fsutil;
-pub mod names;
 pub mod metrics;
+pub mod names;
 pub mod params;
+pub mod progress;
 pub mod rng;
 
 pub mod model;
