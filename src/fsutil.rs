@@ -59,6 +59,16 @@ pub fn write_dir_atomic(path: &Path, files: &[(String, Vec<u8>)], replace: bool)
         }
         std::fs::write(&p, bytes).map_err(|e| Error::io(path.join(rel), e))?;
     }
+    move_into_place(tmp, path, parent, replace)
+}
+
+/// Rename the finished temporary directory `tmp` (in `parent`) to `path`.
+fn move_into_place(
+    tmp: tempfile::TempDir,
+    path: &Path,
+    parent: &Path,
+    replace: bool,
+) -> Result<()> {
     // Old versions are moved into this (unique) directory, not deleted in place, so a
     // concurrent writer never sees a half-removed tree; it is removed when dropped.
     let old = tempfile::Builder::new()
@@ -207,4 +217,88 @@ pub fn read_capped_lines(path: &Path, cap: u64, max_line: usize) -> Result<Vec<u
         }
     }
     Ok(bytes)
+}
+
+/// A directory written one file at a time under a temporary sibling and renamed into place by
+/// [`DirWriter::commit`], so importers can stream (one take in memory at a time) and a failure
+/// still leaves nothing behind (dropping the writer removes the temporary directory).
+pub struct DirWriter {
+    target: std::path::PathBuf,
+    replace: bool,
+    tmp: tempfile::TempDir,
+    files: usize,
+}
+
+impl DirWriter {
+    /// Start writing `path`; it must not exist yet unless `replace` is set.
+    pub fn new(path: &Path, replace: bool) -> Result<DirWriter> {
+        if path.exists() && !replace {
+            return Err(Error::usage(format!(
+                "{} already exists (pass --force to replace it)",
+                path.display()
+            )));
+        }
+        let parent = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+        let tmp = tempfile::Builder::new()
+            .prefix(".actionspot-tmp-")
+            .tempdir_in(parent)
+            .map_err(|e| Error::io(parent, e))?;
+        Ok(DirWriter {
+            target: path.to_path_buf(),
+            replace,
+            tmp,
+            files: 0,
+        })
+    }
+
+    /// Write one file, `rel` relative to the directory.
+    pub fn add(&mut self, rel: &str, bytes: &[u8]) -> Result<()> {
+        let p = self.tmp.path().join(checked_rel(Path::new(rel))?);
+        if let Some(d) = p.parent() {
+            std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
+        }
+        std::fs::write(&p, bytes).map_err(|e| Error::io(self.target.join(rel), e))?;
+        self.files += 1;
+        Ok(())
+    }
+
+    /// Files written so far.
+    pub fn len(&self) -> usize {
+        self.files
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.files == 0
+    }
+
+    /// Move the finished directory into place (as [`write_dir_atomic`] does).
+    pub fn commit(self) -> Result<()> {
+        if self.target.exists() && !self.replace {
+            return Err(Error::usage(format!(
+                "{} already exists (pass --force to replace it)",
+                crate::error::shown_path(&self.target)
+            )));
+        }
+        let parent = match self.target.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => Path::new(".").to_path_buf(),
+        };
+        move_into_place(self.tmp, &self.target, &parent, self.replace)
+    }
+}
+
+/// Check that `name` (read from input, e.g. a source folder name) can be one component of an
+/// output file name ([`crate::names::problem`]); `what` and `path` name it in the error.
+pub fn check_name(name: &str, what: &str, path: &Path) -> Result<()> {
+    match crate::names::problem(name) {
+        None => Ok(()),
+        Some(why) => Err(Error::input(
+            path,
+            format!("{what} name cannot name an output file: {why}"),
+        )),
+    }
 }

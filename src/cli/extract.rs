@@ -43,6 +43,13 @@ pub(super) fn cmd_extract(
             "--truth needs a `label` column with at least one labelled sample",
         ));
     }
+    {
+        let refs: Vec<&crate::model::ActionModel> = models.iter().collect();
+        let name = recording.display().to_string();
+        crate::extract::sanity::warnings(&name, &rec, &refs, None)
+            .into_iter()
+            .for_each(warn);
+    }
     let in_rec = |e: Error| e.context(recording.display().to_string());
     let extractor = Extractor::new(&models, backend, pool.config()?)?;
     let found = extractor.run(&rec, method).map_err(in_rec)?;

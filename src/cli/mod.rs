@@ -16,6 +16,7 @@ pub mod analysis;
 mod bench;
 mod evaluate;
 mod extract;
+mod import;
 mod out;
 mod ranges;
 mod search;
@@ -150,6 +151,14 @@ pub enum Command {
         seed: u64,
         #[arg(long)]
         out: PathBuf,
+        /// Simulated people, each with a style of their own (tempo, reach, hand, hesitations,
+        /// event noise, where they stand); names `subject_<s>_rec_<r>`, styles in
+        /// OUT/subjects.json. Without it: the shipped single-style dataset.
+        #[arg(long)]
+        subjects: Option<usize>,
+        /// Recordings per task and subject (with --subjects; default: 20 shared out, >= 6).
+        #[arg(long = "per-subject", requires = "subjects")]
+        per_subject: Option<usize>,
         /// Replace OUT if it exists.
         #[arg(long)]
         force: bool,
@@ -284,6 +293,17 @@ pub enum Command {
         /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
         #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
         backend: BackendKind,
+        /// Cross-dataset: train on every recording of this dataset (with --test; DATASET is
+        /// then unused).
+        #[arg(long, requires = "test_set")]
+        train: Option<PathBuf>,
+        /// Cross-dataset: test on every recording of this dataset, task by task name.
+        #[arg(long = "test", id = "test_set", requires = "train")]
+        test: Option<PathBuf>,
+        /// Per subject (recording names `subject_<N>_...`): train on the other subjects, test
+        /// on this one; also the within-subject split of each subject.
+        #[arg(long, conflicts_with = "train")]
+        leave_subject_out: bool,
         #[arg(long)]
         json: bool,
     },
@@ -366,14 +386,41 @@ pub enum Command {
         out: PathBuf,
         #[arg(long, value_enum, default_value_t = crate::data::import::kit::HandChoice::Both)]
         hand: crate::data::import::kit::HandChoice,
-        /// Frame rate: t = frame / fps.
+        /// Frame rate: t = frame / fps (the motion-capture sample is about 60 Hz; the ZED sample
+        /// does not state its rate).
         #[arg(long, default_value_t = 60.0)]
         fps: f64,
+        /// Coordinate units of the source: auto (decided from box sizes), mm or m.
+        #[arg(long, default_value = "auto")]
+        units: crate::data::import::units::UnitsChoice,
+        /// Semantic events: touch (box-centre distances), relations (the source's
+        /// spatial_relations files, debounced) or both.
+        #[arg(long, default_value = "touch")]
+        events: crate::data::import::kit_source::EventSource,
+        /// Relation names that make relation events (comma-separated).
+        #[arg(long, default_value = "moving together", value_delimiter = ',')]
+        relations: Vec<String>,
+        /// Touch thresholds in millimetres: ON,OFF (start below ON, stop above OFF).
+        #[arg(long, default_value = "140,150")]
+        touch: String,
         /// Replace OUT if it exists.
         #[arg(long)]
         force: bool,
         #[arg(long)]
         json: bool,
+    },
+    /// Rewrite a dataset with position features that do not depend on where a person stands
+    /// (centred: minus the recording's median; velocity: m/s); labels and events kept.
+    Transform {
+        dataset: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// centred or velocity.
+        #[arg(long)]
+        features: crate::data::transform::Features,
+        /// Replace OUT if it exists.
+        #[arg(long)]
+        force: bool,
     },
     /// Write a self-contained HTML report (figures, evaluation, recognition, models).
     Report {
@@ -501,8 +548,34 @@ pub fn run(cmd: Command) -> Result<()> {
     };
     let backend = backend::select(kind)?;
     match cmd {
-        Command::Synth { seed, out, force } => {
-            let files = crate::data::synth::files(seed);
+        Command::Synth {
+            seed,
+            out,
+            subjects,
+            per_subject,
+            force,
+        } => {
+            let files = match subjects {
+                None => crate::data::synth::files(seed),
+                Some(n) => {
+                    use crate::data::synth_subjects as subj;
+                    if !(1..=1000).contains(&n) {
+                        return Err(Error::usage(format!(
+                            "--subjects must be in 1..=1000, found {n}"
+                        )));
+                    }
+                    let per = per_subject.unwrap_or_else(|| subj::default_per_subject(n));
+                    if !(1..=10_000).contains(&per) {
+                        return Err(Error::usage(format!(
+                            "--per-subject must be in 1..=10000, found {per}"
+                        )));
+                    }
+                    let (mut files, styles) = subj::files(seed, n, per);
+                    let json = serde_json::to_string_pretty(&styles).unwrap_or_default();
+                    files.push(("subjects.json".to_string(), json.into_bytes()));
+                    files
+                }
+            };
             let bytes: usize = files.iter().map(|f| f.1.len()).sum();
             crate::fsutil::write_dir_atomic(&out, &files, force)?;
             eprintln!(
@@ -604,6 +677,9 @@ pub fn run(cmd: Command) -> Result<()> {
             mode,
             params,
             mixed,
+            train,
+            test,
+            leave_subject_out,
             json,
             ..
         } => {
@@ -617,7 +693,12 @@ pub fn run(cmd: Command) -> Result<()> {
                 pool: params.pool.config()?,
             };
             let repeats: &[usize] = if mixed { &[1, 3] } else { &[1] };
-            cmd_evaluate(&*backend, &dataset, &cfg, repeats, json)
+            let what = match (train, test) {
+                (Some(a), Some(b)) => evaluate::What::Cross(a, b),
+                _ if leave_subject_out => evaluate::What::LeaveSubjectOut(dataset),
+                _ => evaluate::What::Split(dataset),
+            };
+            cmd_evaluate(&*backend, &what, &cfg, repeats, json)
         }
         Command::Bench {
             backend,
@@ -676,21 +757,67 @@ pub fn run(cmd: Command) -> Result<()> {
             phmm_states,
             force,
         } => crate::cli::analysis::cmd_report(&dataset, &out, seed, phmm_states, force),
+        Command::Transform {
+            dataset,
+            out,
+            features,
+            force,
+        } => {
+            let tasks = dataset::load(&dataset, None, &mut warn)?;
+            let mut dir = crate::fsutil::DirWriter::new(&out, force)?;
+            for t in &tasks {
+                for r in &t.recordings {
+                    let rec = crate::data::transform::apply(&r.rec, features)
+                        .map_err(|e| e.context(r.path.display().to_string()))?;
+                    dir.add(
+                        &format!("{}/{}.csv", t.name, r.name),
+                        rec.to_csv().as_bytes(),
+                    )?;
+                }
+            }
+            let n = dir.len();
+            dir.commit()?;
+            eprintln!("wrote {n} recordings to {}", out.display());
+            Ok(())
+        }
         Command::Import {
             format: ImportFormat::KitBimacs,
             src,
             out,
             hand,
             fps,
+            units,
+            events,
+            relations,
+            touch,
             force,
             json,
         } => {
-            let opts = crate::data::import::kit::ImportOptions {
+            let opts = crate::data::import::kit_source::ImportOptions {
                 hands: hand,
                 fps,
-                rule: crate::data::import::kit::DEFAULT_TOUCH,
+                rule: parse_touch(&touch)?,
+                units,
+                events,
+                relations,
             };
-            crate::data::import::kit::cmd_import(&src, &out, &opts, force, json)
+            import::cmd_import(&src, &out, &opts, force, json)
         }
     }
+}
+
+/// `--touch ON,OFF` (millimetres): finite, positive, ON <= OFF.
+fn parse_touch(s: &str) -> Result<crate::data::import::kit::TouchRule> {
+    let bad = || {
+        Error::usage(format!(
+            "--touch expects ON,OFF in mm with 0 < ON <= OFF, found {s:?}"
+        ))
+    };
+    let (on, off) = s.split_once(',').ok_or_else(bad)?;
+    let on: f64 = on.trim().parse().map_err(|_| bad())?;
+    let off: f64 = off.trim().parse().map_err(|_| bad())?;
+    if !(on.is_finite() && off.is_finite() && on > 0.0 && on <= off) {
+        return Err(bad());
+    }
+    Ok(crate::data::import::kit::TouchRule { on, off })
 }

@@ -7,3 +7,5 @@ pub mod import;
 pub mod mixed;
 pub mod recording;
 pub mod synth;
+pub mod synth_subjects;
+pub mod transform;

@@ -24,6 +24,8 @@ use crate::rng::Rng;
 use crate::train::{train_task, TrainConfig};
 use serde::Serialize;
 
+pub mod cross;
+
 /// The paper's Eq. (18) figures (Section 3.1), by our task names.
 pub const PAPER_ACCURACY: [(&str, f64); 5] = [
     ("milk_pouring", 0.90),
@@ -253,20 +255,67 @@ pub fn evaluate_task_trained(
     warn: &mut dyn FnMut(String),
 ) -> Result<Trained> {
     let (train, test) = split(task.recordings.len(), cfg.seed, &task.name)?;
+    let (report, models, cv) = evaluate_on_trained(backend, task, &train, task, &test, cfg, warn)?;
+    Ok(Trained {
+        report,
+        train,
+        test,
+        models,
+        cv,
+    })
+}
+
+/// Train on `train` of `trained_on` and evaluate every method on `test` of `task` (the same
+/// task of another dataset for cross-dataset evaluation, see [`cross`]).
+pub fn evaluate_on(
+    backend: &dyn Backend,
+    trained_on: &Task,
+    train: &[usize],
+    task: &Task,
+    test: &[usize],
+    cfg: &EvalConfig,
+    warn: &mut dyn FnMut(String),
+) -> Result<TaskReport> {
+    evaluate_on_trained(backend, trained_on, train, task, test, cfg, warn).map(|r| r.0)
+}
+
+/// `evaluate_on`, keeping the models (in task order) and the calibration's held-out pools.
+fn evaluate_on_trained(
+    backend: &dyn Backend,
+    trained_on: &Task,
+    train: &[usize],
+    task: &Task,
+    test: &[usize],
+    cfg: &EvalConfig,
+    warn: &mut dyn FnMut(String),
+) -> Result<(TaskReport, Vec<ActionModel>, CvPools)> {
     let (mut models, cv) = match cfg.mode {
         Mode::Paper => {
-            let (m, w) = train_task(task, &train, &cfg.train)?;
+            let (m, w) = train_task(trained_on, train, &cfg.train)?;
             w.into_iter().for_each(&mut *warn);
             (m, CvPools::default())
         }
         Mode::Full => {
-            let (m, _, cv) =
-                train_calibrated_cv(backend, task, &train, &cfg.train, &cfg.pool, cfg.seed, warn)?;
+            let (m, _, cv) = train_calibrated_cv(
+                backend, trained_on, train, &cfg.train, &cfg.pool, cfg.seed, warn,
+            )?;
             (m, cv)
         }
     };
     // Task order (the open-world benchmark groups models by task in this order).
     models.sort_by_key(|m| m.calibration.as_ref().map_or(0, |c| c.order));
+    // Never silent about test data unlike the training data (units, frame, sensor).
+    let refs: Vec<&crate::model::ActionModel> = models.iter().collect();
+    let test_recs: Vec<&Recording> = test.iter().map(|&r| &task.recordings[r].rec).collect();
+    let train_recs: Vec<&Recording> = train
+        .iter()
+        .map(|&r| &trained_on.recordings[r].rec)
+        .collect();
+    let range = crate::extract::sanity::ThetaRange::of(&train_recs);
+    let what = format!("task {} (test recordings)", task.name);
+    crate::extract::sanity::summary(&what, &test_recs, &refs, range.as_ref())
+        .into_iter()
+        .for_each(&mut *warn);
     let ex = Extractor::new(&models, backend, cfg.pool.clone())?;
     let run = methods(cfg.mode, cfg.k, &task.name);
     let mut names: Vec<&str> = run.iter().map(Method::name).collect();
@@ -274,7 +323,7 @@ pub fn evaluate_task_trained(
     // rows[method] = per (recording, action) rows; per_rec[method] = per-recording Eq. (18).
     let mut rows: Vec<Vec<Row>> = vec![Vec::new(); names.len()];
     let mut per_rec: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
-    for &r in &test {
+    for &r in test {
         let rec = &task.recordings[r].rec;
         let det = detect(&ex, rec, &run)
             .map_err(|e| e.context(task.recordings[r].path.display().to_string()))?;
@@ -308,13 +357,7 @@ pub fn evaluate_task_trained(
         paper_accuracy: paper_accuracy(&task.name),
         methods,
     };
-    Ok(Trained {
-        report,
-        train,
-        test,
-        models,
-        cv,
-    })
+    Ok((report, models, cv))
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
@@ -356,7 +399,7 @@ pub fn evaluate(
         progress(&task.name);
         reports.push(evaluate_task(backend, task, cfg, warn)?);
     }
-    Ok(summarize(reports, cfg))
+    Ok(summarise(reports, cfg))
 }
 
 /// The per-recording report of every task, and (full mode) the open-world benchmark: the
@@ -376,7 +419,7 @@ pub fn evaluate_open(
         trained.push(evaluate_task_trained(backend, task, cfg, warn)?);
     }
     let reports = trained.iter().map(|t| t.report.clone()).collect();
-    let report = summarize(reports, cfg);
+    let report = summarise(reports, cfg);
     if cfg.mode != Mode::Full || repeats.is_empty() {
         return Ok((report, Vec::new()));
     }
@@ -407,7 +450,8 @@ pub fn evaluate_open(
     Ok((report, out))
 }
 
-fn summarize(reports: Vec<TaskReport>, cfg: &EvalConfig) -> Report {
+/// A report from per-task reports: per-method means over tasks (counts summed).
+pub fn summarise(reports: Vec<TaskReport>, cfg: &EvalConfig) -> Report {
     let names: Vec<String> = reports
         .first()
         .map(|r| r.methods.iter().map(|m| m.0.clone()).collect())

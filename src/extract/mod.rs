@@ -13,6 +13,7 @@ pub mod open_calibrate;
 pub mod openworld;
 pub mod paper;
 pub mod pool;
+pub mod sanity;
 
 pub use method::{Detection, Extractor, Method};
 pub use paper::{extract, pick, ExtractOptions, ModelResult, Ranking, Scored, DEFAULT_RANKING};
