@@ -1,0 +1,174 @@
+"""The Python package gives what the CLI gives, on the shipped data (data/): same models, same
+detections for every method, same search/score/evaluate JSON, same error messages."""
+
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import actionspot as asp
+from conftest import DATA, PHMM_STATES, TASK, cli_json, run_cli, task_recordings
+
+
+def model_files(d):
+    return {p.relative_to(d).as_posix(): p.read_text() for p in sorted(d.rglob("*.json"))}
+
+
+def test_train_from_dataset_equals_cli(cli_models):
+    models = asp.train(DATA, task=TASK, phmm_states=int(PHMM_STATES))
+    assert len(models) >= 2
+    mine = {m.rel_path(): m.to_json() for m in models}
+    assert mine == model_files(cli_models)
+
+
+def test_train_from_arrays_equals_cli(cli_models):
+    """No paths: recordings built from numpy arrays train the same models as the CLI."""
+    recs = []
+    for p in task_recordings():
+        r = asp.Recording.load(p)
+        recs.append((p.stem, asp.Recording(np.array(r.t), r.events.astype(int), r.xyz, r.labels)))
+    models = asp.train(recordings=recs, task=TASK, phmm_states=int(PHMM_STATES))
+    assert {m.rel_path(): m.to_json() for m in models} == model_files(cli_models)
+
+
+def test_models_round_trip_json(cli_models, tmp_path):
+    models = asp.load_models(cli_models)
+    again = [asp.Model.from_json(m.to_json()) for m in models]
+    assert [m.to_json() for m in again] == [m.to_json() for m in models]
+    asp.save_models(again, tmp_path)
+    assert model_files(tmp_path) == model_files(cli_models)
+
+
+CLI_METHOD = {
+    "paper": ["--mode", "paper"],
+    "paper_mean": ["--mode", "paper", "--ranking", "mean"],
+    "diverse": ["--mode", "diverse"],
+    "combined": ["--mode", "combined"],
+    "all": ["--all"],
+    "decode": ["--task", TASK],
+}
+
+
+@pytest.mark.parametrize("method", sorted(CLI_METHOD))
+def test_extract_equals_cli(cli_models, method):
+    rec_path = task_recordings()[-1]
+    want = cli_json("extract", "--models", cli_models, rec_path, "--backend", "cpu",
+                    *CLI_METHOD[method])["actions"]
+    models = asp.load_models(cli_models)
+    task = TASK if method == "decode" else None
+    got = asp.extract(models, asp.Recording.load(rec_path), method, task=task)
+    assert want, "the CLI found nothing: the comparison would be empty"
+    assert [d.as_dict() for d in got] == want
+    # A recording from arrays gives the same detections as the file.
+    r = asp.Recording.load(rec_path)
+    from_arrays = asp.Recording(r.t, r.events, r.xyz)
+    assert asp.extract(models, from_arrays, method, task=task) == got
+
+
+def test_search_and_score_equal_cli(cli_models):
+    rec_path = task_recordings()[0]
+    model_path = sorted(cli_models.rglob("*.json"))[0]
+    model = asp.load_models(model_path)[0]
+    want = cli_json("search", model_path, rec_path, "--top", "12", "--backend", "cpu")
+    got = asp.search(model, rec_path, k=12)
+    assert [vars(c) for c in got] == want["candidates"]
+    c = got[0]
+    want = cli_json("score", model_path, rec_path, "--from", c.start, "--to", c.end)
+    assert asp.score(model, rec_path, c.start, c.end) == want
+
+
+def test_evaluate_equals_cli(tmp_path):
+    # One task keeps it short; the protocol is the CLI's.
+    (tmp_path / TASK).symlink_to(DATA / TASK)
+    args = dict(phmm_states=int(PHMM_STATES), mode="paper")
+    want = cli_json("evaluate", tmp_path, "--phmm-states", PHMM_STATES, "--mode", "paper",
+                    "--backend", "cpu")
+    assert asp.evaluate(tmp_path, **args) == want
+
+
+def cli_error(*args):
+    _, err, code = run_cli(*args, ok=False)
+    assert code == 2
+    line = err.strip().splitlines()[-1]
+    assert line.startswith("error: ")
+    return line[len("error: "):]
+
+
+def test_bad_input_raises_value_error_with_the_cli_message(cli_models, tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,event,x,y,z\n0,0,1,1,1\n0.1,2,1,1,1\n")
+    want = cli_error("extract", "--models", cli_models, bad)
+    with pytest.raises(ValueError) as e:
+        asp.extract(asp.load_models(cli_models), bad)
+    assert str(e.value) == want
+    broken = tmp_path / "m.json"
+    broken.write_text("{")
+    want = cli_error("extract", "--models", broken, task_recordings()[0])
+    with pytest.raises(ValueError) as e:
+        asp.load_models(broken)
+    assert str(e.value) == want
+    # A recording shorter than the models' minimum length: refused by Extractor::run.
+    short = tmp_path / "short.csv"
+    short.write_text("t,event,x,y,z\n0,0,1,1,1\n0.1,1,1,1,1\n0.2,0,1,1,1\n")
+    want = cli_error("extract", "--models", cli_models, short, "--mode", "paper")
+    with pytest.raises(ValueError) as e:
+        asp.extract(asp.load_models(cli_models), short, "paper")
+    assert str(e.value) == want
+    with pytest.raises(OSError):
+        asp.Recording.load(tmp_path / "missing.csv")
+
+
+def test_arrays_and_parameters_are_checked_naming_the_field():
+    t, ev, xyz = np.arange(4.0), np.zeros(4, bool), np.zeros((4, 3))
+    with pytest.raises(ValueError, match=r"`xyz` has 3 samples, `t` has 4"):
+        asp.Recording(t, ev, xyz[:3])
+    with pytest.raises(ValueError, match=r"`xyz` must have 3 columns"):
+        asp.Recording(t, ev, np.zeros((4, 2)))
+    with pytest.raises(ValueError, match=r"`events` sample 1: expected 0 or 1, found 2"):
+        asp.Recording(t, [0, 2, 0, 0], xyz)
+    with pytest.raises(ValueError, match=r"`t` sample 2: time must be strictly increasing"):
+        asp.Recording([0.0, 1.0, 1.0, 2.0], ev, xyz)
+    bad = xyz.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match=r"`xyz` sample 3: not finite"):
+        asp.Recording(t, ev, bad)
+    with pytest.raises(ValueError, match=r"`labels` has 2 samples"):
+        asp.Recording(t, ev, xyz, ["a", None])
+    with pytest.raises(ValueError, match=r"`phmm_states` must be in 1..=1000, found 0"):
+        asp.train(DATA, task=TASK, phmm_states=0)
+    with pytest.raises(ValueError, match=r"`nms_iou` must be in \(0, 1\], found 1.5"):
+        asp.train(DATA, task=TASK, nms_iou=1.5)
+    r = asp.Recording(t, ev, xyz, ["a", "a", "", None])
+    assert r.labels == ["a", "a", None, None] and len(r) == 4
+
+
+def test_the_gil_is_released_during_compute(cli_models):
+    """A Python thread keeps running while the engine computes (it could not if the GIL
+    were held for the whole call)."""
+    models = asp.load_models(cli_models)
+    rec = asp.Recording.load(task_recordings()[-1])
+    ticks = [0]
+    done = threading.Event()
+
+    def spin():
+        while not done.is_set():
+            ticks[0] += 1
+            time.sleep(0.001)
+
+    th = threading.Thread(target=spin)
+    th.start()
+    try:
+        time.sleep(0.05)
+        before = ticks[0]
+        start = time.perf_counter()
+        asp.extract(models, rec, "all")
+        elapsed = time.perf_counter() - start
+        during = ticks[0] - before
+    finally:
+        done.set()
+        th.join()
+    assert elapsed > 0.02, "the call was too quick to tell"
+    # Held GIL: the spinner gets at most a switch interval (5 ms) per call, a few ticks.
+    assert during >= 5, f"{during} ticks in {elapsed:.3f} s"
