@@ -36,9 +36,10 @@ echo "ci-python: pip install maturin numpy pytest dask distributed"
 echo "ci-python: pip install ./python"
 "$venv/bin/pip" install -q --disable-pip-version-check ./python
 
+# From the root: in python/ the source package would shadow the installed one.
 echo "ci-python: pytest python/tests"
 set +e
-(cd python && "$venv/bin/python" -m pytest -q tests)
+"$venv/bin/python" -m pytest -q python/tests
 rc=$?
 set -e
 # pytest exits 5 when it collected no tests: a suite that silently vanished is a failure

@@ -52,7 +52,7 @@ def _events(events: Any) -> np.ndarray:
     bad = np.flatnonzero((ev != 0) & (ev != 1))
     if bad.size:
         k = int(bad[0])
-        raise ValueError(f"`events` sample {k}: expected 0 or 1, found {ev[k]!r}")
+        raise ValueError(f"`events` sample {k}: expected 0 or 1, found {ev[k].item()!r}")
     return np.ascontiguousarray(ev.astype(np.bool_))
 
 

@@ -71,11 +71,11 @@ def test_search_and_score_equal_cli(cli_models):
     rec_path = task_recordings()[0]
     model_path = sorted(cli_models.rglob("*.json"))[0]
     model = asp.load_models(model_path)[0]
-    want = cli_json("search", model_path, rec_path, "--top", "12", "--backend", "cpu")
+    want = cli_json("search", "--model", model_path, rec_path, "--top", "12", "--backend", "cpu")
     got = asp.search(model, rec_path, k=12)
     assert [vars(c) for c in got] == want["candidates"]
     c = got[0]
-    want = cli_json("score", model_path, rec_path, "--from", c.start, "--to", c.end)
+    want = cli_json("score", "--model", model_path, rec_path, "--from", c.start, "--to", c.end)
     assert asp.score(model, rec_path, c.start, c.end) == want
 
 
