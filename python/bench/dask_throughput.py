@@ -2,7 +2,7 @@
 processes (one thread each, the engine's rayon pool at 1 thread per worker, so the scale-out
 is the workers' and not rayon's).
 
-    python python/bench_dask.py [--reps 3] [--method combined] [--phmm-states 12]
+    python python/bench/dask_throughput.py [--reps 3] [--method combined] [--phmm-states 12]
 
 Models: trained once on the shipped data/ (all five tasks) with the given PHMM size; the
 workload: every shipped recording (50) extracted with every model.
@@ -21,7 +21,7 @@ import actionspot as asp  # noqa: E402
 from actionspot.dask import extract_many  # noqa: E402
 from distributed import Client, LocalCluster  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def main():
