@@ -67,8 +67,10 @@ def extract_many(
     texts = tuple(m.to_json() for m in models)
     if not texts:
         raise ValueError("no models to extract with")
-    # A list is scattered element by element: wrap the tuple so it travels as one object.
-    [shared] = client.scatter([texts], broadcast=True, hash=True)
+    # A list is scattered element by element: wrap the tuple so it travels as one object. A
+    # fresh key per call (hash=False): with content-hashed keys, the release of a previous
+    # call's future can drop the data this call just scattered under the same key.
+    [shared] = client.scatter([texts], broadcast=True, hash=False)
     futures = client.map(
         _extract_one,
         [os.fspath(p) for p in paths],

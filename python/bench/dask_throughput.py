@@ -3,9 +3,11 @@ processes (one thread each, the engine's rayon pool at 1 thread per worker, so t
 is the workers' and not rayon's).
 
     python python/bench/dask_throughput.py [--reps 3] [--method combined] [--phmm-states 12]
+                                           [--per-task 4]
 
-Models: trained once on the shipped data/ (all five tasks) with the given PHMM size; the
-workload: every shipped recording (50) extracted with every model.
+Models: trained once on the shipped data/ (all five tasks, 15 models) with the given PHMM
+size; the workload: the first `--per-task` recordings of every task, each extracted with every
+model.
 """
 
 import argparse
@@ -29,8 +31,10 @@ def main():
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--method", default="combined")
     ap.add_argument("--phmm-states", type=int, default=12)
+    ap.add_argument("--per-task", type=int, default=4)
     a = ap.parse_args()
-    paths = sorted((ROOT / "data").glob("*/*.csv"))
+    tasks = sorted(p for p in (ROOT / "data").iterdir() if p.is_dir())
+    paths = [r for t in tasks for r in sorted(t.glob("*.csv"))[: a.per_task]]
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
         models = asp.train(ROOT / "data", phmm_states=a.phmm_states)

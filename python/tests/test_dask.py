@@ -41,3 +41,12 @@ def test_a_bad_recording_raises_its_error(cli_models, client, tmp_path):
     bad.write_text("t,event,x,y,z\n0,0,1,1,1\n0,0,1,1,1\n")
     with pytest.raises(ValueError, match="strictly increasing"):
         extract_many([bad], cli_models, client=client)
+
+
+def test_repeated_calls_with_the_same_models(cli_models, client):
+    """Back-to-back calls scatter the same models again; none loses its data (with
+    content-hashed scatter keys the first call's release dropped the second call's models)."""
+    paths = sorted(DATA.glob("peg_in_hole/*.csv"))[:3]
+    first = extract_many(paths, cli_models, client=client)
+    for _ in range(3):
+        assert extract_many(paths, cli_models, client=client) == first
