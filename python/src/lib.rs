@@ -422,12 +422,20 @@ fn evaluate_json(
     let ranking = match ranking {
         "raw" => Ranking::Raw,
         "mean" => Ranking::Mean,
-        o => return Err(PyValueError::new_err(format!("unknown ranking {o:?} (raw, mean)"))),
+        o => {
+            return Err(PyValueError::new_err(format!(
+                "unknown ranking {o:?} (raw, mean)"
+            )))
+        }
     };
     let mode = match mode {
         "paper" => Mode::Paper,
         "full" => Mode::Full,
-        o => return Err(PyValueError::new_err(format!("unknown mode {o:?} (paper, full)"))),
+        o => {
+            return Err(PyValueError::new_err(format!(
+                "unknown mode {o:?} (paper, full)"
+            )))
+        }
     };
     let cfg = EvalConfig {
         seed,
@@ -449,10 +457,7 @@ fn evaluate_json(
             evaluate::evaluate(&*be, &tasks, &cfg, &mut |w| warnings.push(w), &mut |_| {})
         })
         .map_err(py_err)?;
-    Ok((
-        serde_json::to_string(&report).map_err(json_err)?,
-        warnings,
-    ))
+    Ok((serde_json::to_string(&report).map_err(json_err)?, warnings))
 }
 
 #[pymodule]

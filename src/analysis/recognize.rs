@@ -624,8 +624,7 @@ pub fn phmm_recognition(
         .into_par_iter()
         .map(|c| {
             let xs: Vec<&[[f64; 3]]> = splits[c].0.iter().map(|&e| corpus.xyz(e)).collect();
-            phmm::train(&xs, &opts)
-                .map_err(|e| e.context(corpus.classes[c].label()))
+            phmm::train(&xs, &opts).map_err(|e| e.context(corpus.classes[c].label()))
         })
         .collect();
     let mut models = Vec::new();

@@ -493,7 +493,8 @@ mod tests {
             rec.event[..3].to_vec(),
             rec.xyz[..3].to_vec(),
             &[None, None, None],
-        );
+        )
+        .unwrap();
         let e = ex.run(&short, &Method::Combined).unwrap_err();
         assert!(e.to_string().contains("fewer than the min length"), "{e}");
         assert!(Extractor::new(&[], &Cpu, PoolConfig::default()).is_err());
