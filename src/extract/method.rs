@@ -492,7 +492,7 @@ mod tests {
             rec.t[..3].to_vec(),
             rec.event[..3].to_vec(),
             rec.xyz[..3].to_vec(),
-            &[None, None, None],
+            &[],
         )
         .unwrap();
         let e = ex.run(&short, &Method::Combined).unwrap_err();
