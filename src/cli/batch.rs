@@ -13,6 +13,38 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicI32, Ordering};
 use std::sync::Mutex;
 
+/// The recordings of an `extract` or `search` call.
+pub(crate) struct Inputs {
+    pub recordings: Vec<PathBuf>,
+    pub out: Option<PathBuf>,
+}
+
+impl Inputs {
+    pub fn new(recordings: Vec<PathBuf>, out: Option<PathBuf>) -> Inputs {
+        Inputs { recordings, out }
+    }
+
+    /// The one recording of a plain call (printed as a table or one JSON document), or None
+    /// for a batch.
+    pub fn single(&self) -> Option<&Path> {
+        match &self.recordings[..] {
+            [one] if self.out.is_none() && !one.is_dir() => Some(one),
+            _ => None,
+        }
+    }
+
+    /// Run `each` over the batch (see [`run_many`]), with a bar per recording.
+    pub fn run_batch(
+        &self,
+        what: &str,
+        each: &(dyn Fn(&Path) -> Result<serde_json::Value> + Sync),
+    ) -> Result<()> {
+        let recs = expand(&self.recordings)?;
+        let bar = super::progress(recs.len() as u64, what);
+        run_many(&recs, self.out.as_deref(), &bar, each)
+    }
+}
+
 /// Exit code of a successful `run` (1 after a batch with failures).
 pub(crate) static EXIT_CODE: AtomicI32 = AtomicI32::new(0);
 
@@ -89,6 +121,10 @@ pub(crate) fn run_many(
         let text = serde_json::Value::Object(obj).to_string() + "\n";
         let mut w = sink.lock().unwrap_or_else(|p| p.into_inner());
         if let Err(e) = w.write_all(text.as_bytes()).and_then(|_| w.flush()) {
+            // A closed stdout pipe (`| head`) ends the batch quietly, as every command does.
+            if out.is_none() && e.kind() == std::io::ErrorKind::BrokenPipe {
+                std::process::exit(0);
+            }
             *write_err.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.to_string());
         }
         bar.inc(1);

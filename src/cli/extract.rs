@@ -2,8 +2,9 @@
 
 use super::*;
 use crate::backend::Backend;
+use crate::data::recording::Recording;
 use crate::error::{Error, Result};
-use crate::extract::{Extractor, Method};
+use crate::extract::{Detection, Extractor, Method};
 use crate::model;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -29,35 +30,47 @@ pub struct View {
 pub(super) fn cmd_extract(
     backend: &dyn Backend,
     models: &Path,
-    recording: &Path,
+    inputs: &Inputs,
     method: &Method,
     pool: &PoolArgs,
     view: &View,
     json: bool,
 ) -> Result<()> {
     let models = model::load_all(models)?;
-    let rec = load_recording(recording)?;
-    if view.truth && !rec.has_labels() {
-        return Err(Error::input(
-            recording,
-            "--truth needs a `label` column with at least one labelled sample",
-        ));
-    }
-    {
-        let refs: Vec<&crate::model::ActionModel> = models.iter().collect();
-        let name = recording.display().to_string();
-        crate::extract::sanity::warnings(&name, &rec, &refs, None)
-            .into_iter()
-            .for_each(warn);
-    }
-    let in_rec = |e: Error| e.context(recording.display().to_string());
-    let extractor = Extractor::new(&models, backend, pool.config()?)?;
-    let found = extractor.run(&rec, method).map_err(in_rec)?;
-    let names: Vec<(String, String)> = extractor
-        .models()
-        .iter()
-        .map(|m| (m.task.clone(), m.action.clone()))
-        .collect();
+    let Some(recording) = inputs.single() else {
+        if view.plot.is_some() {
+            return Err(Error::usage(
+                "--plot draws one recording: give one recording file and no --out",
+            ));
+        }
+        let extractor = Extractor::new(&models, backend, pool.config()?)?;
+        return inputs.run_batch("extract", &|path| {
+            let (rec, found) = extract_one(&extractor, path, method, view)?;
+            let names = names_of(&extractor);
+            let mut v = json!({
+                "method": method.name(),
+                "actions": found.iter().filter(|d| d.accepted || view.candidates).collect::<Vec<_>>(),
+            });
+            if view.truth {
+                let (rows, total) = truth_of(&rec, &names, &found);
+                v["truth"] = json!({ "actions": rows, "total": total });
+            }
+            Ok(v)
+        });
+    };
+    // One recording: a bar per block of the observation while it is scored.
+    let mut cfg = pool.config()?;
+    let bar = progress(0, "extract");
+    let b = bar.clone();
+    cfg.progress = crate::progress::Progress::new(move |done, total| {
+        b.set_length(total);
+        b.set_position(done);
+    });
+    let extractor = Extractor::new(&models, backend, cfg)?;
+    let result = extract_one(&extractor, recording, method, view);
+    bar.finish_and_clear();
+    let (rec, found) = result?;
+    let names = names_of(&extractor);
     if let Some(path) = &view.plot {
         let svg = timeline_svg(&rec, recording, method, &names, &found);
         crate::fsutil::write_atomic(path, svg.as_bytes())?;
@@ -66,21 +79,7 @@ pub(super) fn cmd_extract(
         .iter()
         .filter(|d| d.accepted || view.candidates)
         .collect();
-    let accepted: Vec<(usize, usize, usize, f64)> = found
-        .iter()
-        .filter(|d| d.accepted)
-        .map(|d| {
-            (
-                d.model,
-                d.start,
-                d.end,
-                d.margin.or(d.score).unwrap_or(d.phmm_score),
-            )
-        })
-        .collect();
-    let truth = view
-        .truth
-        .then(|| crate::evaluate::truth::score(&rec, &names, &accepted));
+    let truth = view.truth.then(|| truth_of(&rec, &names, &found));
     if json {
         let mut v = json!({ "method": method.name(), "actions": detections });
         if let Some((rows, total)) = &truth {
@@ -131,6 +130,62 @@ pub(super) fn cmd_extract(
         );
     }
     Ok(())
+}
+
+/// Load one recording, warn where it looks unlike the models' training data, extract.
+fn extract_one(
+    extractor: &Extractor,
+    recording: &Path,
+    method: &Method,
+    view: &View,
+) -> Result<(Recording, Vec<Detection>)> {
+    let rec = load_recording(recording)?;
+    if view.truth && !rec.has_labels() {
+        return Err(Error::input(
+            recording,
+            "--truth needs a `label` column with at least one labelled sample",
+        ));
+    }
+    let name = recording.display().to_string();
+    crate::extract::sanity::warnings(&name, &rec, extractor.models(), None)
+        .into_iter()
+        .for_each(warn);
+    let found = extractor
+        .run(&rec, method)
+        .map_err(|e| e.context(name.clone()))?;
+    Ok((rec, found))
+}
+
+fn names_of(extractor: &Extractor) -> Vec<(String, String)> {
+    extractor
+        .models()
+        .iter()
+        .map(|m| (m.task.clone(), m.action.clone()))
+        .collect()
+}
+
+/// The accepted detections scored against the recording's own labels (`--truth`).
+fn truth_of(
+    rec: &Recording,
+    names: &[(String, String)],
+    found: &[Detection],
+) -> (
+    Vec<crate::evaluate::truth::ActionTruth>,
+    crate::evaluate::mixed::Counts,
+) {
+    let accepted: Vec<(usize, usize, usize, f64)> = found
+        .iter()
+        .filter(|d| d.accepted)
+        .map(|d| {
+            (
+                d.model,
+                d.start,
+                d.end,
+                d.margin.or(d.score).unwrap_or(d.phmm_score),
+            )
+        })
+        .collect();
+    crate::evaluate::truth::score(rec, names, &accepted)
 }
 
 /// The timeline of `extract --plot`: one lane per model, truth from the file's labels.

@@ -13,6 +13,7 @@ macro_rules! print {
 }
 
 pub mod analysis;
+mod batch;
 mod bench;
 mod evaluate;
 mod extract;
@@ -22,6 +23,7 @@ mod ranges;
 mod search;
 mod train;
 
+use batch::Inputs;
 use bench::{cmd_bench, cmd_bench_extraction};
 use evaluate::cmd_evaluate;
 use extract::{cmd_extract, ExtractMode};
@@ -205,7 +207,13 @@ pub enum Command {
     Search {
         #[arg(long)]
         model: PathBuf,
-        recording: PathBuf,
+        /// Recordings (CSV files or directories of them). Several, a directory, or `--out`:
+        /// in parallel, one JSON line per recording (README "Many recordings per call").
+        #[arg(required = true)]
+        recordings: Vec<PathBuf>,
+        /// Write the JSON lines of a batch here instead of stdout.
+        #[arg(long)]
+        out: Option<PathBuf>,
         #[arg(long = "top", default_value_t = DEFAULT_TOP_K, value_parser = ranges::count::<1, { ranges::MAX_TOP_K }>)]
         top: usize,
         #[arg(long = "min-len")]
@@ -223,7 +231,13 @@ pub enum Command {
         /// A models directory (or one model file).
         #[arg(long)]
         models: PathBuf,
-        recording: PathBuf,
+        /// Recordings (CSV files or directories of them). Several, a directory, or `--out`:
+        /// in parallel, one JSON line per recording (README "Many recordings per call").
+        #[arg(required = true)]
+        recordings: Vec<PathBuf>,
+        /// Write the JSON lines of a batch here instead of stdout.
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// K of `--mode paper`: PSM windows rescored by the PHMM [default: 30].
         #[arg(long = "top", value_parser = ranges::count::<1, { ranges::MAX_TOP_K }>)]
         top: Option<usize>,
@@ -458,7 +472,7 @@ pub fn main() -> i32 {
     match run(cli.command) {
         Ok(()) => {
             out::finish();
-            0
+            batch::EXIT_CODE.load(std::sync::atomic::Ordering::Relaxed)
         }
         Err(e) => {
             let e = flag_names(e);
@@ -509,7 +523,9 @@ pub(crate) fn progress(len: u64, what: &str) -> ProgressBar {
     } else {
         ProgressBar::hidden()
     };
-    if let Ok(style) = ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos}/{len} {msg}") {
+    if let Ok(style) = ProgressStyle::with_template(
+        "{prefix:>10} [{bar:30}] {pos}/{len} {msg} [{elapsed_precise}, ETA {eta}]",
+    ) {
         bar.set_style(style.progress_chars("=> "));
     }
     bar.set_prefix(what.to_string());
@@ -613,16 +629,26 @@ pub fn run(cmd: Command) -> Result<()> {
         } => cmd_score(&model, &recording, from, to, json),
         Command::Search {
             model,
-            recording,
+            recordings,
+            out,
             top,
             min_len,
             max_len,
             json,
             ..
-        } => cmd_search(&backend, &model, &recording, top, min_len, max_len, json),
+        } => cmd_search(
+            &backend,
+            &model,
+            &Inputs::new(recordings, out),
+            top,
+            min_len,
+            max_len,
+            json,
+        ),
         Command::Extract {
             models,
-            recording,
+            recordings,
+            out,
             top,
             ranking,
             mode,
@@ -667,7 +693,15 @@ pub fn run(cmd: Command) -> Result<()> {
                 truth,
                 plot,
             };
-            cmd_extract(&*backend, &models, &recording, &method, &pool, &view, json)
+            cmd_extract(
+                &*backend,
+                &models,
+                &Inputs::new(recordings, out),
+                &method,
+                &pool,
+                &view,
+                json,
+            )
         }
         Command::Evaluate {
             dataset,

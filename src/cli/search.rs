@@ -1,7 +1,7 @@
 //! `score` and `search`: one model over one recording, the PSM stage alone.
 
 use super::*;
-use crate::backend::search::SearchSpec;
+use crate::backend::search::{Candidate, SearchSpec};
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::model::phmm::theta_of;
@@ -49,7 +49,7 @@ pub(super) fn cmd_score(
 pub(super) fn cmd_search(
     backend: &dyn Backend,
     model: &Path,
-    recording: &Path,
+    inputs: &Inputs,
     k: usize,
     min_len: Option<usize>,
     max_len: Option<usize>,
@@ -57,17 +57,23 @@ pub(super) fn cmd_search(
 ) -> Result<()> {
     check_top(k)?;
     let m = ActionModel::load(model)?;
-    let rec = load_recording(recording)?;
-    let spec = SearchSpec {
-        psm: &m.psm,
-        min_len: min_len.unwrap_or(m.min_len),
-        max_len: max_len.unwrap_or(m.max_len),
-        k,
+    let one = |recording: &Path| -> Result<Vec<Candidate>> {
+        let rec = load_recording(recording)?;
+        let spec = SearchSpec {
+            psm: &m.psm,
+            min_len: min_len.unwrap_or(m.min_len),
+            max_len: max_len.unwrap_or(m.max_len),
+            k,
+        };
+        Ok(backend
+            .psm_search(&rec.event, &[spec])
+            .map_err(|e| e.context(recording.display().to_string()))?
+            .remove(0))
     };
-    let cands = backend
-        .psm_search(&rec.event, &[spec])
-        .map_err(|e| e.context(recording.display().to_string()))?
-        .remove(0);
+    let Some(recording) = inputs.single() else {
+        return inputs.run_batch("search", &|p| Ok(json!({ "candidates": one(p)? })));
+    };
+    let cands = one(recording)?;
     if json {
         print_json(&json!({ "candidates": cands }));
     } else {

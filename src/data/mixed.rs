@@ -1,7 +1,7 @@
 //! Long observations of mixed work, made of whole recordings of several tasks end to end
 //! (the open-world benchmark, `evaluate --mixed`, and the negatives of open-world
 //! calibration): seeded random order, time rebased to stay strictly increasing, labels kept as
-//! `task/action`.
+//! `task.action` (a label cannot hold '/': labels become file names, `names`).
 
 use crate::data::recording::Recording;
 use crate::error::Result;
@@ -20,17 +20,15 @@ pub struct Part {
 
 /// The truth label of `action` of `task` in a mixed observation.
 pub fn label(task: &str, action: &str) -> String {
-    format!("{task}/{action}")
+    format!("{task}.{action}")
 }
 
-/// The label a recording uses for `action` of `task`: `task/action` (a mixed observation built
-/// in memory), `task.action` (the same in a CSV file, where a label cannot hold '/'), or the
-/// plain `action` (one task's recording).
+/// The label a recording uses for `action` of `task`: `task.action` (a mixed observation) or
+/// the plain `action` (one task's recording).
 pub fn find_label(rec: &Recording, task: &str, action: &str) -> String {
     let names = rec.label_names();
-    [label(task, action), format!("{task}.{action}")]
-        .into_iter()
-        .find(|l| names.contains(l))
+    Some(label(task, action))
+        .filter(|l| names.contains(l))
         .unwrap_or_else(|| action.to_string())
 }
 

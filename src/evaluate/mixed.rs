@@ -1,5 +1,5 @@
 //! The open-world benchmark (`evaluate --mixed`): the held-out test recordings of **every**
-//! task end to end in one long observation (`data::mixed`: seeded order, `task/action` truth),
+//! task end to end in one long observation (`data::mixed`: seeded order, `task.action` truth),
 //! and a longer one repeating them 3 times in other orders; all models of all tasks loaded at
 //! once; every detection method over the whole observation. Per task and overall: hits
 //! (same task and action, one to one, IoU >= 0.5), false alarms, misses, precision, recall,
@@ -141,7 +141,7 @@ pub struct TimelineLane {
 /// One detection of a method: model index (into the loaded models), bounds, ranking score.
 type Det = (usize, usize, usize, f64);
 
-/// Score a method's detections against the observation's `task/action` truth.
+/// Score a method's detections against the observation's `task.action` truth.
 fn score(
     obs: &Recording,
     placed: &[mixed::Part],

@@ -1,6 +1,6 @@
 //! `extract REC.csv --truth`: score detections against the file's own `label` column, so a user
 //! can check one labelled file without a dataset. A detection of (task, action) is matched to
-//! the label `task/action` or `task.action` (a mixed observation, `data::mixed::find_label`)
+//! the label `task.action` (a mixed observation, `data::mixed::find_label`)
 //! or, when the file has no such label, to `action` (one task's recording); hits are one to
 //! one at IoU >= 0.5.
 
