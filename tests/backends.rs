@@ -21,6 +21,16 @@ use std::sync::OnceLock;
 /// max(|cpu|, 1).
 const PHMM_REL_TOL: f64 = 1e-4;
 
+/// A skipped GPU test says so in the normal test output: written to stderr directly, past the
+/// test harness's capture (which hides `eprintln!` of a passing test).
+fn skipped(test: &str) {
+    use std::io::Write;
+    let _ = writeln!(
+        std::io::stderr(),
+        "SKIPPED gpu_software::{test}: no GPU adapter"
+    );
+}
+
 fn gpu() -> Option<&'static Gpu> {
     static GPU: OnceLock<Option<Gpu>> = OnceLock::new();
     GPU.get_or_init(|| {
@@ -43,7 +53,10 @@ fn gpu() -> Option<&'static Gpu> {
             }
             Err(e) if require => panic!("ACTIONSPOT_REQUIRE_GPU=1 but no adapter: {e}"),
             Err(e) => {
-                eprintln!("skipping GPU tests: {e}");
+                let _ = std::io::Write::write_fmt(
+                    &mut std::io::stderr(),
+                    format_args!("SKIPPED GPU tests: {e}\n"),
+                );
                 None
             }
         }
@@ -60,7 +73,7 @@ macro_rules! on_every_backend {
             $(#[test] fn $name() {
                 match super::gpu() {
                     Some(g) => super::$name(g),
-                    None => eprintln!("skipped: no GPU adapter"),
+                    None => super::skipped(stringify!($name)),
                 }
             })*
         }
@@ -452,7 +465,7 @@ fn phmm_ragged_windows(b: &dyn Backend) {
 #[ignore = "slow on lavapipe with the debug CPU oracle; run with --release -- --ignored million"]
 fn gpu_million_samples() {
     let Some(g) = gpu() else {
-        eprintln!("skipped: no GPU adapter");
+        skipped("gpu_million_samples");
         return;
     };
     let ev = testkit::events(1_000_000, 0.03, 41);

@@ -308,7 +308,7 @@ fn fps_must_be_finite_and_positive() {
     let dir = tempfile::tempdir().unwrap();
     let src = dir.path().join("src");
     write_source(&src, &Spec::default(), "take_0");
-    for fps in ["0", "-1", "inf", "NaN"] {
+    for fps in ["0", "-1", "inf", "NaN", "1e-310", "1e300"] {
         let out = dir.path().join("out");
         fails_with(
             &[

@@ -718,6 +718,12 @@ pub fn run(cmd: Command) -> Result<()> {
             ..
         } => {
             check_top(top)?;
+            // A command accepts only the flags it uses: the paper's protocol has no pools.
+            if mode == crate::evaluate::Mode::Paper && params.pool.given() {
+                return Err(Error::usage(
+                    "--pool-size, --nms-iou and --pool-keep do not apply to --mode paper",
+                ));
+            }
             let cfg = EvalConfig {
                 seed,
                 train: params.config()?,

@@ -238,9 +238,11 @@ pub fn import(
     sink: &mut dyn FnMut(&str, &[u8]) -> Result<()>,
     warn: &mut dyn FnMut(String),
 ) -> Result<ImportSummary> {
-    if !(opts.fps.is_finite() && opts.fps > 0.0) {
+    // Camera and motion-capture rates lie far inside this range; outside it `t = frame / fps`
+    // over- or underflows (1e-310 gave t = inf).
+    if !(MIN_FPS..=MAX_FPS).contains(&opts.fps) {
         return Err(Error::usage(format!(
-            "--fps must be positive and finite, found {}",
+            "--fps must be in [{MIN_FPS}, {MAX_FPS}], found {}",
             opts.fps
         )));
     }
@@ -463,6 +465,10 @@ fn hand_relation_events(
 }
 
 /// [`import`] into memory (tests, small sources).
+/// The range of `--fps` (frames per second).
+pub const MIN_FPS: f64 = 1e-3;
+pub const MAX_FPS: f64 = 1e6;
+
 pub fn import_files(
     src: &Path,
     opts: &ImportOptions,
