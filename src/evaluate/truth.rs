@@ -65,11 +65,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn matches_task_action_labels_or_plain_actions() {
+    fn matches_task_dot_action_labels_or_plain_actions() {
         let n = 100;
         let labels: Vec<Option<&str>> = (0..n)
             .map(|k| match k {
-                10..=19 => Some("milk/pour"),
+                10..=19 => Some("milk.pour"),
                 40..=49 => Some("pour"),
                 60..=69 => Some("box.open"),
                 _ => None,
@@ -87,10 +87,10 @@ mod tests {
             ("cereal".to_string(), "pour".to_string()),
             ("box".to_string(), "open".to_string()),
         ];
-        // milk/pour: a hit and a false alarm; cereal/pour falls back to "pour": one miss.
+        // milk.pour: a hit and a false alarm; cereal/pour falls back to "pour": one miss.
         let dets = [(0, 11, 19, 2.0), (0, 60, 70, 1.0), (2, 60, 69, 1.0)];
         let (rows, total) = score(&rec, &models, &dets);
-        assert_eq!(rows[0].label, "milk/pour");
+        assert_eq!(rows[0].label, "milk.pour");
         assert_eq!((rows[0].counts.hits, rows[0].counts.false_alarms), (1, 1));
         assert_eq!(rows[1].label, "pour");
         assert_eq!((rows[1].counts.hits, rows[1].counts.misses), (0, 1));
