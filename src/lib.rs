@@ -12,6 +12,27 @@
 //! `report`), `cli` (clap, indicatif: the `actionspot` binary; needs the other two).
 //! `--no-default-features` builds the core: models, data, CPU backend, training, extraction,
 //! evaluation and analysis.
+//!
+//! Training on demonstrations held in memory and extracting every occurrence of each action
+//! from a new observation (the CLI's `train` and `extract --all` do the same from files):
+//!
+//! ```
+//! use actionspot::backend::cpu::Cpu;
+//! use actionspot::data::{dataset::Task, synth};
+//! use actionspot::extract::{Extractor, Method};
+//! use actionspot::train::{train_task, TrainConfig};
+//!
+//! let peg: Vec<_> = synth::generate(7).into_iter().filter(|r| r.task == "peg_in_hole").collect();
+//! let demos = peg[..4].iter().map(|r| (r.name.clone(), r.rec.clone())).collect();
+//! let task = Task::from_recordings("peg_in_hole", demos)?;
+//! let cfg = TrainConfig { phmm_states: 10, ..Default::default() };
+//! let (models, _warnings) = train_task(&task, &[0, 1, 2, 3], &cfg)?;
+//! let extractor = Extractor::new(&models, &Cpu, Default::default())?;
+//! for d in extractor.run(&peg[4].rec, &Method::All)? {
+//!     println!("{}/{} from {:.2} s to {:.2} s", d.task, d.action, d.start_s, d.end_s);
+//! }
+//! # Ok::<(), actionspot::Error>(())
+//! ```
 
 // Numeric code indexes several parallel arrays by state or bin; index loops read clearer there.
 #![allow(clippy::needless_range_loop)]
