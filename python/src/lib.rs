@@ -451,13 +451,24 @@ fn evaluate_json(
     };
     let be = backend_of(backend)?;
     let mut warnings = Vec::new();
-    let report = py
+    // As `actionspot evaluate --json`: the per-recording report and, in full mode, the
+    // open-world benchmark (one pass of the held-out set) under "mixed".
+    let (report, mixed) = py
         .detach(|| {
             let tasks = dataset::load(&dataset, None, &mut |w| warnings.push(w))?;
-            evaluate::evaluate(&*be, &tasks, &cfg, &mut |w| warnings.push(w), &mut |_| {})
+            evaluate::evaluate_open(
+                &*be,
+                &tasks,
+                &cfg,
+                &[1],
+                &mut |w| warnings.push(w),
+                &mut |_| {},
+            )
         })
         .map_err(py_err)?;
-    Ok((serde_json::to_string(&report).map_err(json_err)?, warnings))
+    let mut v = serde_json::to_value(&report).map_err(json_err)?;
+    v["mixed"] = serde_json::to_value(&mixed).map_err(json_err)?;
+    Ok((v.to_string(), warnings))
 }
 
 #[pymodule]
