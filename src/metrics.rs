@@ -97,6 +97,14 @@ fn ranked_hits(dets: &[Scored], truth: &[(usize, usize)], min_iou: f64) -> Vec<b
         .collect()
 }
 
+/// The runs of `label` in `rec` as inclusive (start, end): the truth [`count_hits`] matches.
+pub fn truth_runs(rec: &crate::data::recording::Recording, label: &str) -> Vec<(usize, usize)> {
+    rec.runs_of(label)
+        .iter()
+        .map(|r| (r.start, r.end))
+        .collect()
+}
+
 /// Hits, false alarms and misses of one class's detections (one to one, best score first).
 pub fn count_hits(
     dets: &[Scored],

@@ -153,11 +153,7 @@ fn score(
     let mut foreign: Vec<(String, usize)> = Vec::new();
     let mut aps: Vec<Vec<f64>> = vec![Vec::new(); TIOU.len()];
     for (i, m) in models.iter().enumerate() {
-        let truth: Vec<(usize, usize)> = obs
-            .runs_of(&mixed::label(&m.task, &m.action))
-            .iter()
-            .map(|r| (r.start, r.end))
-            .collect();
+        let truth = crate::metrics::truth_runs(obs, &mixed::label(&m.task, &m.action));
         let mine: Vec<Scored> = dets
             .iter()
             .filter(|d| d.0 == i)

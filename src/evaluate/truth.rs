@@ -31,11 +31,7 @@ pub fn score(
     let mut rows = Vec::new();
     for (i, (task, action)) in models.iter().enumerate() {
         let label = mixed::find_label(rec, task, action);
-        let truth: Vec<(usize, usize)> = rec
-            .runs_of(&label)
-            .iter()
-            .map(|r| (r.start, r.end))
-            .collect();
+        let truth = crate::metrics::truth_runs(rec, &label);
         let mine: Vec<Scored> = dets
             .iter()
             .filter(|d| d.0 == i)

@@ -121,11 +121,7 @@ pub fn calibrate(
         let dets = openworld::decode_pools(&obs, &pools, &refs, &open, &sizes, chunk);
         let (mut h, mut fa, mut mi) = (0, 0, 0);
         for (g, m) in refs.iter().enumerate() {
-            let truth: Vec<(usize, usize)> = obs
-                .runs_of(&mixed::label(&m.task, &m.action))
-                .iter()
-                .map(|r| (r.start, r.end))
-                .collect();
+            let truth = crate::metrics::truth_runs(&obs, &mixed::label(&m.task, &m.action));
             let mine: Vec<Scored> = dets
                 .iter()
                 .filter(|d| d.model == g)
