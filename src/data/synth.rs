@@ -1132,7 +1132,6 @@ mod tests {
     #[test]
     fn total_size_is_small() {
         let total: usize = files(SEED).iter().map(|(_, b)| b.len()).sum();
-        println!("total dataset size for seed {SEED}: {total} bytes");
         assert!(total <= 5_000_000, "{total} bytes");
     }
 

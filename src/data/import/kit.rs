@@ -761,8 +761,11 @@ mod tests {
             PathBuf::from("/work/shared/kit-bimacs")
         };
         if !src.join("optitrack_derived_data").is_dir() {
-            eprintln!(
-                "skipping real_kit_data_imports: {} is absent",
+            // Straight to stderr, past the test harness's capture, so the skip is seen.
+            use std::io::Write;
+            let _ = writeln!(
+                std::io::stderr(),
+                "SKIPPED real_kit_data_imports: {} is absent",
                 src.display()
             );
             return;
