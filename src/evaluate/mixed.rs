@@ -105,8 +105,12 @@ pub struct OpenFit {
     pub negatives: usize,
     pub accept: f64,
     pub train_f1: f64,
-    /// Joint decoding's switch cost and its F1 on the training observation.
+    /// Joint decoding's grammar (switch cost, extra cost of any other transition, repeats)
+    /// and its F1 on the training observation.
     pub switch_cost: f64,
+    pub jump_cost: Option<f64>,
+    /// The actions seen following this one in training (joint decoding's free transitions).
+    pub next: Vec<String>,
     pub joint_train_f1: f64,
 }
 
@@ -295,26 +299,27 @@ pub fn detect_all(
         "all_compete".into(),
         verified(&openworld::compete(as_verified)),
     ));
+    let evidence = openworld::Evidence::score(backend, obs, models, pools)?;
     let nobg: Vec<&OpenWorld> = open.iter().map(|o| &o[1]).collect();
     let withbg: Vec<&OpenWorld> = open.iter().map(|o| &o[0]).collect();
     out.push((
         "verified_nobg".into(),
-        verified(&openworld::detect(obs, pools, models, &nobg, false)),
+        verified(&openworld::detect(&evidence, pools, models, &nobg, false)),
     ));
     out.push((
         "verified".into(),
-        verified(&openworld::detect(obs, pools, models, &withbg, false)),
+        verified(&openworld::detect(&evidence, pools, models, &withbg, false)),
     ));
     out.push((
         "open".into(),
-        verified(&openworld::detect(obs, pools, models, &withbg, true)),
+        verified(&openworld::detect(&evidence, pools, models, &withbg, true)),
     ));
     let sizes: Vec<usize> = ranges.iter().map(|r| r.len()).collect();
     let chunk = pool_cfg.block_starts.max(1) * pool_cfg.chunk_blocks.max(1);
     out.push((
         "joint".into(),
         verified(&openworld::decode_pools(
-            obs, pools, models, &withbg, &sizes, chunk,
+            obs, &evidence, pools, models, &withbg, &sizes, chunk,
         )),
     ));
     let truth: Vec<Det> = models
@@ -406,6 +411,8 @@ pub fn run(
                 accept: o[0].accept,
                 train_f1: o[0].train_f1,
                 switch_cost: o[0].switch_cost,
+                jump_cost: o[0].jump_cost,
+                next: o[0].next.clone(),
                 joint_train_f1: o[0].joint_train_f1,
             })
             .collect(),

@@ -199,6 +199,7 @@ fn tune_decode_offset(
         let grammar = Grammar {
             repeat: false,
             restart_cost,
+            jump_cost: f64::INFINITY,
         };
         let mut total = 0.0;
         let mut count = 0;

@@ -42,6 +42,10 @@ pub struct Grammar {
     /// Value subtracted when the task starts again after its last action (a second
     /// instance must be worth more than this to be reported).
     pub restart_cost: f64,
+    /// Joint decoding only: any other transition (entering a task after its first action,
+    /// skipping or going back within one) at `restart_cost + jump_cost`; infinite: never. A
+    /// chain whose first action was missed still reports the rest.
+    pub jump_cost: f64,
 }
 
 impl Default for Grammar {
@@ -49,6 +53,7 @@ impl Default for Grammar {
         Grammar {
             repeat: false,
             restart_cost: 0.0,
+            jump_cost: f64::INFINITY,
         }
     }
 }
@@ -80,6 +85,9 @@ pub struct Decoder<P> {
     /// Joint decoding: per action, (its task's first action, the task's number of actions);
     /// None for one task.
     tasks: Option<Vec<(usize, usize)>>,
+    /// Joint decoding: `successors[a][b]`, b may follow a at no cost (the transitions seen in
+    /// training), replacing the fixed in-task order; None: the fixed order.
+    successors: Option<Vec<Vec<bool>>>,
     t: usize,
     grammar: Grammar,
     /// `best[a][k - base]`: best chain value whose last segment is action `a` and ends at or
@@ -99,6 +107,7 @@ impl<P: Copy> Decoder<P> {
         Decoder {
             n: n_actions,
             tasks: None,
+            successors: None,
             t,
             grammar,
             base: 0,
@@ -112,8 +121,9 @@ impl<P: Copy> Decoder<P> {
 
     /// Joint decoding of several tasks (`task_sizes[i]` actions each, numbered task after
     /// task): within a task its order as for one task; any action may be followed by the first
-    /// action of any task, at `grammar.restart_cost` (a task switch or restart), so the
-    /// observation is any sequence of any task's action chains with gaps of background.
+    /// action of any task, at `grammar.restart_cost` (a task switch or restart), and any action
+    /// by any other at `restart_cost + jump_cost`, so the observation is any sequence of any
+    /// task's action chains with gaps of background.
     pub fn joint(t: usize, task_sizes: &[usize], grammar: Grammar) -> Self {
         let mut d = Self::new(t, task_sizes.iter().sum(), grammar);
         let mut lo = 0;
@@ -126,6 +136,22 @@ impl<P: Copy> Decoder<P> {
         d
     }
 
+    /// Joint decoding where, within a task, the actions that may follow each other freely are
+    /// the learned ones (`successors[a][b]`, actions numbered as in `joint`; an action may
+    /// follow itself if so marked) instead of the fixed order: a task like KIT's left hand
+    /// (approach, hold, retreat, approach, lift, ...) has no single order. Everything else as
+    /// `joint`. Entries across tasks are ignored.
+    pub fn joint_learned(
+        t: usize,
+        task_sizes: &[usize],
+        grammar: Grammar,
+        successors: Vec<Vec<bool>>,
+    ) -> Self {
+        let mut d = Self::joint(t, task_sizes, grammar);
+        d.successors = Some(successors);
+        d
+    }
+
     fn follows(&self, from: usize, to: usize) -> Option<f64> {
         let Some(layout) = &self.tasks else {
             return follows(from, to, self.n, &self.grammar);
@@ -133,11 +159,20 @@ impl<P: Copy> Decoder<P> {
         // layout[a] = (first action of a's task, its number of actions).
         let ((lf, nf), (lt, _)) = (layout[from], layout[to]);
         if lf == lt {
-            if let Some(c) = follows(from - lf, to - lt, nf, &self.grammar) {
-                return Some(c);
+            let free = match &self.successors {
+                Some(s) => s[from][to].then_some(0.0),
+                None => follows(from - lf, to - lt, nf, &self.grammar),
+            };
+            if free.is_some() {
+                return free;
             }
         }
-        (to == lt).then_some(self.grammar.restart_cost)
+        if to == lt {
+            Some(self.grammar.restart_cost)
+        } else {
+            let c = self.grammar.restart_cost + self.grammar.jump_cost;
+            c.is_finite().then_some(c)
+        }
     }
 
     /// Add a candidate. Segments outside the observation, of an unknown action, or ending at a
@@ -372,6 +407,7 @@ mod tests {
                 } else {
                     rng.range(0.0, 2.0)
                 },
+                jump_cost: f64::INFINITY,
             };
             let (chain, v) = decode(&segs, t, n, &g);
             assert!((v - brute(&segs, n, &g)).abs() < 1e-9, "{segs:?}");
@@ -420,17 +456,23 @@ mod tests {
                 })
                 .collect();
             let g = Grammar {
-                repeat: false,
+                repeat: rng.bernoulli(0.3),
                 restart_cost: rng.range(0.0, 1.5),
+                jump_cost: if rng.bernoulli(0.5) {
+                    f64::INFINITY
+                } else {
+                    rng.range(0.0, 2.0)
+                },
             };
             let ok = |from: usize, to: usize| -> Option<f64> {
                 let first = |a: usize| if a < 3 { 0 } else { 3 };
-                if first(from) == first(to) && to == from + 1 {
+                if first(from) == first(to) && (to == from + 1 || (g.repeat && to == from)) {
                     Some(0.0)
                 } else if to == first(to) {
                     Some(g.restart_cost)
                 } else {
-                    None
+                    let c = g.restart_cost + g.jump_cost;
+                    c.is_finite().then_some(c)
                 }
             };
             let mut d = Decoder::joint(t, &[3, 2], g);
@@ -442,6 +484,33 @@ mod tests {
                 (v - go(&segs, &ok, None, 0)).abs() < 1e-9,
                 "case {case}: {segs:?}"
             );
+            // Learned successors instead of the fixed order (self-transitions included).
+            let succ: Vec<Vec<bool>> = (0..5)
+                .map(|_| (0..5).map(|_| rng.bernoulli(0.4)).collect())
+                .collect();
+            let learned = |from: usize, to: usize| -> Option<f64> {
+                let first = |a: usize| if a < 3 { 0 } else { 3 };
+                if first(from) == first(to) && succ[from][to] {
+                    Some(0.0)
+                } else if to == first(to) {
+                    Some(g.restart_cost)
+                } else {
+                    let c = g.restart_cost + g.jump_cost;
+                    c.is_finite().then_some(c)
+                }
+            };
+            let mut d = Decoder::joint_learned(t, &[3, 2], g, succ.clone());
+            for (i, s) in segs.iter().enumerate() {
+                d.push(*s, i);
+            }
+            let (chain, v) = d.finish();
+            assert!(
+                (v - go(&segs, &learned, None, 0)).abs() < 1e-9,
+                "case {case} (learned): {segs:?}"
+            );
+            for w in chain.windows(2) {
+                assert!(learned(w[0].0.action, w[1].0.action).is_some());
+            }
         }
     }
 
@@ -464,6 +533,7 @@ mod tests {
             let g = Grammar {
                 repeat: rng.bernoulli(0.5),
                 restart_cost: rng.range(0.0, 2.0),
+                jump_cost: f64::INFINITY,
             };
             let (chain, v) = decode(&segs, t, n, &g);
             let batch = 1 + rng.below(40) as usize;

@@ -264,6 +264,21 @@ impl<'a> Extractor<'a> {
         } else {
             None
         };
+        // The open-world methods' evidence (background, rivals), computed once for both.
+        let evidence = match (
+            &scan,
+            methods
+                .iter()
+                .any(|m| matches!(m, Method::Open | Method::Joint)),
+        ) {
+            (Some(scan), true) => Some(openworld::Evidence::score(
+                self.backend,
+                rec,
+                &self.models,
+                &scan.pools,
+            )?),
+            _ => None,
+        };
         let mut decoded = 0;
         methods
             .iter()
@@ -323,8 +338,12 @@ impl<'a> Extractor<'a> {
                     Method::Open => {
                         let scan = scan.as_ref().expect("scanned");
                         let open = self.open_worlds()?;
-                        let (kept, rejected) =
-                            openworld::detect_with_rejected(rec, &scan.pools, &self.models, &open);
+                        let (kept, rejected) = openworld::detect_with_rejected(
+                            evidence.as_ref().expect("scored"),
+                            &scan.pools,
+                            &self.models,
+                            &open,
+                        );
                         let mut v: Vec<Detection> = kept
                             .iter()
                             .chain(&rejected)
@@ -340,6 +359,7 @@ impl<'a> Extractor<'a> {
                         let chunk = self.pool.block_starts.max(1) * self.pool.chunk_blocks.max(1);
                         let chain = openworld::decode_pools(
                             rec,
+                            evidence.as_ref().expect("scored"),
                             &scan.pools,
                             &self.models,
                             &open,

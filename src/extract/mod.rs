@@ -13,6 +13,7 @@ pub mod open_calibrate;
 pub mod openworld;
 pub mod paper;
 pub mod pool;
+pub mod rivals;
 pub mod sanity;
 
 pub use method::{Detection, Extractor, Method};

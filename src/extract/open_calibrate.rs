@@ -10,6 +10,8 @@
 //! - its verifier on its candidates: true occurrences against unlabelled spans, other actions
 //!   and other tasks' work (`openworld::fit`), so the acceptance level sees the mix an
 //!   observation of all the tasks' work has;
+//! - each window's rival (`rivals`): the best other task's model on the same samples; inside a
+//!   task's own recordings that task's fold model which held the recording out, as for pools;
 //! - the joint decoder's task-switch cost is chosen from a small grid by the F1 of joint
 //!   decoding over the whole observation.
 
@@ -18,12 +20,13 @@ use crate::data::dataset::Task;
 use crate::data::mixed;
 use crate::data::recording::Recording;
 use crate::error::Result;
-use crate::extract::background::{self, BackgroundScorer};
+use crate::extract::background;
 use crate::extract::calibrate::CvPools;
 use crate::extract::combine::HIT_IOU;
 use crate::extract::modes;
-use crate::extract::openworld::{self, Example, OpenWorld};
+use crate::extract::openworld::{self, Evidence, Example, OpenWorld};
 use crate::extract::pool::{self, combined, Features, PoolConfig};
+use crate::extract::rivals;
 use crate::metrics::{count_hits, Scored};
 use crate::model::ActionModel;
 use crate::params::ParamGuard;
@@ -42,6 +45,9 @@ pub type Fitted = Vec<Vec<[OpenWorld; 2]>>;
 
 /// Task-switch costs tried for joint decoding (in verifier log-odds).
 pub const SWITCH_COSTS: [f64; 7] = [0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0];
+
+/// Extra costs of any other transition tried (None: not allowed), in verifier log-odds.
+pub const JUMP_COSTS: [Option<f64>; 5] = [None, Some(0.0), Some(1.0), Some(2.0), Some(4.0)];
 
 /// Fit every model's open-world calibration. `seed` orders the training observation.
 pub fn calibrate(
@@ -91,7 +97,9 @@ pub fn calibrate(
     pools
         .iter_mut()
         .for_each(|p| p.sort_by_key(|f| (f.start, f.end)));
-    let scorer = BackgroundScorer::new(&obs);
+    let rivals = rivals_of(backend, &obs, &placed, tasks, &pools)?;
+    let evidence = Evidence::new(&obs, &pools, &rivals);
+    let scorer = evidence.scorer();
     let mut fitted: Vec<[OpenWorld; 2]> = Vec::new();
     for (g, m) in refs.iter().enumerate() {
         let label = mixed::label(&m.task, &m.action);
@@ -104,21 +112,37 @@ pub fn calibrate(
             let b = bg
                 .as_ref()
                 .map(|b| scorer.mean_log_likelihood(b, f.start, f.end));
-            openworld::features(m, f, combined(&w, f, m), b)
+            openworld::features(m, f, combined(&w, f, m), b, evidence.rival(g, f))
         });
         fitted.push([
             openworld::fit(&examples, truth.len(), bg.clone(), true),
             openworld::fit(&examples, truth.len(), bg, false),
         ]);
     }
-    // The switch cost: best joint-decoding F1 over the training observation.
+    // The grammar: best joint-decoding F1 over the training observation (the simplest
+    // grammar first, so it wins ties).
     let sizes: Vec<usize> = tasks.iter().map(|t| t.models.len()).collect();
     let chunk = pool_cfg.block_starts.max(1) * pool_cfg.chunk_blocks.max(1);
-    let mut best = (0.0, -1.0);
-    for &cost in &SWITCH_COSTS {
-        fitted.iter_mut().for_each(|f| f[0].switch_cost = cost);
+    for (g, m) in refs.iter().enumerate() {
+        let t = tasks
+            .iter()
+            .find(|t| t.task.name == m.task)
+            .expect("own task");
+        let actions: Vec<&str> = t.models.iter().map(|m| m.action.as_str()).collect();
+        let recs = t.train.iter().map(|&r| &t.task.recordings[r].rec);
+        let next = successors(recs, &actions, &m.action);
+        fitted[g].iter_mut().for_each(|o| o.next = next.clone());
+    }
+    let mut best = ((0.0, None), -1.0);
+    let grid = JUMP_COSTS
+        .into_iter()
+        .flat_map(|jump| SWITCH_COSTS.map(|switch| (switch, jump)));
+    for g in grid {
+        fitted.iter_mut().for_each(|f| {
+            (f[0].switch_cost, f[0].jump_cost) = g;
+        });
         let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
-        let dets = openworld::decode_pools(&obs, &pools, &refs, &open, &sizes, chunk);
+        let dets = openworld::decode_pools(&obs, &evidence, &pools, &refs, &open, &sizes, chunk);
         let (mut h, mut fa, mut mi) = (0, 0, 0);
         for (g, m) in refs.iter().enumerate() {
             let truth = crate::metrics::truth_runs(&obs, &mixed::label(&m.task, &m.action));
@@ -136,13 +160,14 @@ pub fn calibrate(
         }
         let f1 = 2.0 * h as f64 / (2 * h + fa + mi).max(1) as f64;
         if f1 > best.1 {
-            best = (cost, f1);
+            best = (g, f1);
         }
     }
     for f in fitted.iter_mut() {
-        f[0].switch_cost = best.0;
+        for o in f.iter_mut() {
+            (o.switch_cost, o.jump_cost) = best.0;
+        }
         f[0].joint_train_f1 = best.1;
-        f[1].switch_cost = best.0;
     }
     let mut out = Vec::new();
     let mut it = fitted.into_iter();
@@ -150,4 +175,112 @@ pub fn calibrate(
         out.push(it.by_ref().take(t.models.len()).collect());
     }
     Ok(out)
+}
+
+/// Per pool window, the best rival over the training observation: every other task's models,
+/// but inside a task's own recordings that task's fold models which held the recording out
+/// (its final models were trained on it, and would make rivals look stronger than they are
+/// on new recordings). A window belongs to the recording holding its middle sample.
+fn rivals_of(
+    backend: &dyn Backend,
+    obs: &Recording,
+    placed: &[mixed::Part],
+    tasks: &[TaskTraining],
+    pools: &[Vec<Features>],
+) -> Result<Vec<Vec<f64>>> {
+    let owner: Vec<usize> = tasks
+        .iter()
+        .enumerate()
+        .flat_map(|(ti, t)| std::iter::repeat_n(ti, t.models.len()))
+        .collect();
+    let mut acc: Vec<Vec<f64>> = pools.iter().map(|p| vec![f64::NAN; p.len()]).collect();
+    for (ti, t) in tasks.iter().enumerate() {
+        // (start, end, fold) of this task's recordings in the observation, by start.
+        let mut parts: Vec<(usize, usize, usize)> = placed
+            .iter()
+            .filter(|p| p.task == t.task.name)
+            .filter_map(|p| {
+                let k = t.cv.recordings.iter().position(|&r| r == p.recording)?;
+                Some((p.start, p.end, t.cv.folds[k]))
+            })
+            .collect();
+        parts.sort_unstable();
+        let fold_of = |f: &Features| -> Option<usize> {
+            let mid = (f.start + f.end) / 2;
+            let k = parts.partition_point(|p| p.0 <= mid).checked_sub(1)?;
+            (parts[k].1 >= mid).then_some(parts[k].2)
+        };
+        let finals: Vec<&ActionModel> = t.models.iter().collect();
+        let vals = rivals::group_best(
+            backend,
+            obs,
+            pools,
+            |i, f| owner[i] != ti && fold_of(f).is_none(),
+            &finals,
+        )?;
+        rivals::fold_max(&mut acc, &vals);
+        for (fold, models) in t.cv.fold_models.iter().enumerate() {
+            let group: Vec<&ActionModel> = models.iter().collect();
+            let vals = rivals::group_best(
+                backend,
+                obs,
+                pools,
+                |i, f| owner[i] != ti && fold_of(f) == Some(fold),
+                &group,
+            )?;
+            rivals::fold_max(&mut acc, &vals);
+        }
+    }
+    Ok(acc)
+}
+
+/// The actions of `actions` seen directly after `action` in `recordings` (the next labelled
+/// run in time; `action` itself when it is performed twice in a row), sorted.
+fn successors<'r>(
+    recordings: impl Iterator<Item = &'r Recording>,
+    actions: &[&str],
+    action: &str,
+) -> Vec<String> {
+    let mut next: Vec<String> = Vec::new();
+    for rec in recordings {
+        let mut runs: Vec<(usize, &str)> = actions
+            .iter()
+            .flat_map(|&a| rec.runs_of(a).into_iter().map(move |run| (run.start, a)))
+            .collect();
+        runs.sort_unstable();
+        for w in runs.windows(2) {
+            if w[0].1 == action && !next.iter().any(|n| n == w[1].1) {
+                next.push(w[1].1.to_string());
+            }
+        }
+    }
+    next.sort();
+    next
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn successors_are_the_next_labelled_runs_repeats_included() {
+        // KIT's left hand: approach hold retreat approach lift, with gaps of no label.
+        let labels = [
+            "", "approach", "hold", "", "retreat", "approach", "approach", "", "approach", "lift",
+        ];
+        let n = labels.len();
+        let rec = Recording::new(
+            (0..n).map(|k| k as f64).collect(),
+            vec![false; n],
+            vec![[0.0; 3]; n],
+            &labels.map(|l| (!l.is_empty()).then_some(l)),
+        )
+        .unwrap();
+        let acts = ["approach", "hold", "retreat", "lift"];
+        let next = |a| successors(std::iter::once(&rec), &acts, a);
+        assert_eq!(next("approach"), ["approach", "hold", "lift"]);
+        assert_eq!(next("hold"), ["retreat"]);
+        assert_eq!(next("retreat"), ["approach"]);
+        assert!(next("lift").is_empty());
+    }
 }

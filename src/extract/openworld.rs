@@ -4,41 +4,59 @@
 //! several models go to the best verified one (competition); or the whole observation is
 //! decoded jointly as any sequence of any task's action chains and background.
 //!
-//! **Verifier.** A logistic model of P(the window is a true occurrence) over three features:
-//! the combined score's margin over the per-recording threshold in units of the spread of true
-//! scores (`combine::fit_decode_value`), the per-sample log-likelihood ratio of the PHMM
-//! against the background model (`background`), and the log duration prior. It is fitted on
+//! **Verifier.** A logistic model of P(the window is a true occurrence) over `NF` features
+//! (`features`), among them the combined score's margin over the per-recording threshold in
+//! units of the spread of true scores (`combine::fit_decode_value`), the per-sample
+//! log-likelihood ratio of the PHMM against the background model (`background`) and against
+//! the best model of another task on the same samples (`rivals`). It is fitted on
 //! the candidates (`candidates`: disjoint occurrences at any score) of held-out training
 //! recordings of the task (cross-validation folds: positives and their unlabelled spans) and of
 //! the other tasks' training recordings (negatives only), so the acceptance level (maximum F1
 //! on the same candidates) sees the mix an observation of mixed work has.
 
+use crate::backend::Backend;
 use crate::data::recording::{Recording, Run};
+use crate::error::Result;
 use crate::extract::background::BackgroundScorer;
 use crate::extract::combine::{self, HIT_IOU};
 use crate::extract::decode::{Decoder, Grammar, Segment};
 use crate::extract::pool::{combined, Features};
-pub use crate::model::open::{Background, OpenWorld};
+use crate::extract::rivals;
+pub use crate::model::open::{Background, OpenWorld, VERIFIER_LEN};
 use crate::model::ActionModel;
 use serde::Serialize;
+use std::collections::HashMap;
 
 /// Features beyond this magnitude carry no more information (and keep -inf out of the fit).
 const CLAMP: f64 = 50.0;
 
 /// Number of verifier features.
-pub const NF: usize = 6;
+pub const NF: usize = VERIFIER_LEN - 1;
 
 /// A candidate's verifier features: calibrated margin, background log-likelihood ratio per
 /// sample, log duration prior, PHMM mean log-likelihood, PSM score, log of the length over the
-/// typical length. (The margin's weights were fitted for localisation; the verifier weighs the
-/// same evidence again for detection.)
-pub fn features(m: &ActionModel, f: &Features, score: f64, bg: Option<f64>) -> [f64; NF] {
+/// typical length, and the log-likelihood ratio per sample against the best rival (another
+/// task's model on the same samples; 0 when no other task is loaded). (The margin's weights
+/// were fitted for localisation; the verifier weighs the same evidence again for detection.)
+pub fn features(
+    m: &ActionModel,
+    f: &Features,
+    score: f64,
+    bg: Option<f64>,
+    rival: f64,
+) -> [f64; NF] {
     let (scale, tau) = m
         .calibration
         .as_ref()
         .map_or((1.0, 0.0), |c| (c.decode_value[0], c.threshold));
     let llr = bg.map_or(0.0, |b| f.phmm_mean - b);
     let rel_len = (f.len() as f64).ln() - m.duration.log_mean;
+    // -inf - -inf (neither explains the window) says nothing either way.
+    let vs_rival = if rival.is_nan() || (rival == f.phmm_mean) {
+        0.0
+    } else {
+        f.phmm_mean - rival
+    };
     [
         (score - tau) * scale,
         llr,
@@ -46,6 +64,7 @@ pub fn features(m: &ActionModel, f: &Features, score: f64, bg: Option<f64>) -> [
         f.phmm_mean,
         f.psm,
         rel_len,
+        vs_rival,
     ]
     .map(|v| {
         if v.is_nan() {
@@ -57,7 +76,7 @@ pub fn features(m: &ActionModel, f: &Features, score: f64, bg: Option<f64>) -> [
 }
 
 /// The verifier's log-odds of a candidate.
-pub fn log_odds(v: &[f64; NF + 1], x: &[f64; NF]) -> f64 {
+pub fn log_odds(v: &[f64; VERIFIER_LEN], x: &[f64; NF]) -> f64 {
     v[0] + v[1..].iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
 }
 
@@ -83,19 +102,76 @@ pub struct Verified {
     pub margin: f64,
 }
 
-/// Per-model open-world state over one recording.
+/// What the verifier reads about one recording besides a window's own features: the
+/// background scorer, and each pool window's best rival mean log-likelihood (`rivals`).
+pub struct Evidence {
+    scorer: BackgroundScorer,
+    rival: Vec<HashMap<(usize, usize), f64>>,
+}
+
+impl Evidence {
+    /// From per-pool-window rival values (`rivals[i][k]` for `pools[i][k]`).
+    pub fn new(rec: &Recording, pools: &[Vec<Features>], rivals: &[Vec<f64>]) -> Evidence {
+        Evidence {
+            scorer: BackgroundScorer::new(rec),
+            rival: pools
+                .iter()
+                .zip(rivals)
+                .map(|(p, r)| {
+                    p.iter()
+                        .map(|f| (f.start, f.end))
+                        .zip(r.iter().copied())
+                        .collect()
+                })
+                .collect(),
+        }
+    }
+
+    /// Scores every pool window with the other tasks' models (`rivals::best_rival`).
+    pub fn score(
+        backend: &dyn Backend,
+        rec: &Recording,
+        models: &[&ActionModel],
+        pools: &[Vec<Features>],
+    ) -> Result<Evidence> {
+        let r = rivals::best_rival(backend, rec, models, pools)?;
+        Ok(Evidence::new(rec, pools, &r))
+    }
+
+    /// Model i's best rival on window f (NaN: none, or f is not in model i's pool).
+    pub fn rival(&self, i: usize, f: &Features) -> f64 {
+        self.rival
+            .get(i)
+            .and_then(|m| m.get(&(f.start, f.end)))
+            .copied()
+            .unwrap_or(f64::NAN)
+    }
+
+    pub fn scorer(&self) -> &BackgroundScorer {
+        &self.scorer
+    }
+}
+
+/// Model `index`'s open-world state over one recording.
 pub struct Verifier<'a> {
+    index: usize,
     model: &'a ActionModel,
     open: &'a OpenWorld,
-    scorer: &'a BackgroundScorer,
+    evidence: &'a Evidence,
 }
 
 impl<'a> Verifier<'a> {
-    pub fn new(model: &'a ActionModel, open: &'a OpenWorld, scorer: &'a BackgroundScorer) -> Self {
+    pub fn new(
+        index: usize,
+        model: &'a ActionModel,
+        open: &'a OpenWorld,
+        evidence: &'a Evidence,
+    ) -> Self {
         Verifier {
+            index,
             model,
             open,
-            scorer,
+            evidence,
         }
     }
 
@@ -105,11 +181,13 @@ impl<'a> Verifier<'a> {
             .open
             .background
             .as_ref()
-            .map(|b| self.scorer.mean_log_likelihood(b, f.start, f.end));
-        features(self.model, f, combined(&w, f, self.model), bg)
+            .map(|b| self.evidence.scorer.mean_log_likelihood(b, f.start, f.end));
+        let rival = self.evidence.rival(self.index, f);
+        features(self.model, f, combined(&w, f, self.model), bg, rival)
     }
 
-    pub fn verify(&self, model: usize, f: &Features) -> Verified {
+    pub fn verify(&self, f: &Features) -> Verified {
+        let model = self.index;
         let z = log_odds(&self.open.verifier, &self.features(f));
         Verified {
             model,
@@ -183,8 +261,8 @@ pub fn label(
 /// L2-regularised logistic regression (Newton's method on standardised features; the
 /// penalty keeps it finite when the classes separate). Returns raw-feature coefficients
 /// (intercept first). Without `use_bg` the likelihood-ratio feature's coefficient is 0.
-pub fn fit_logistic(examples: &[Example], use_bg: bool) -> [f64; NF + 1] {
-    const D: usize = NF + 1;
+pub fn fit_logistic(examples: &[Example], use_bg: bool) -> [f64; VERIFIER_LEN] {
+    const D: usize = VERIFIER_LEN;
     let n = examples.len().max(1) as f64;
     let mut mu = [0.0; NF];
     let mut sd = [1.0; NF];
@@ -278,7 +356,7 @@ fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
 
 /// The acceptance probability maximising F1 on the training candidates (`n_truth` true
 /// occurrences in all; those no candidate hits are misses at every level), and that F1.
-pub fn fit_accept(examples: &[Example], v: &[f64; NF + 1], n_truth: usize) -> (f64, f64) {
+pub fn fit_accept(examples: &[Example], v: &[f64; VERIFIER_LEN], n_truth: usize) -> (f64, f64) {
     let mut ranked: Vec<(f64, bool)> = examples
         .iter()
         .map(|e| (sigmoid(log_odds(v, &e.x)), e.hit))
@@ -322,6 +400,8 @@ pub fn fit(
         negatives: examples.iter().filter(|e| !e.hit).count(),
         train_f1,
         switch_cost: 0.0,
+        jump_cost: None,
+        next: Vec::new(),
         joint_train_f1: 0.0,
     }
 }
@@ -330,20 +410,19 @@ pub fn fit(
 /// candidates, verified; accepted ones only (`margin > 0`, or all with `candidates`); then
 /// competition across models when `compete_models`. `open[i]` is model i's calibration.
 pub fn detect(
-    rec: &Recording,
+    evidence: &Evidence,
     pools: &[Vec<Features>],
     models: &[&ActionModel],
     open: &[&OpenWorld],
     compete_models: bool,
 ) -> Vec<Verified> {
-    let scorer = BackgroundScorer::new(rec);
     let mut out = Vec::new();
     for (i, (pool, m)) in pools.iter().zip(models).enumerate() {
-        let v = Verifier::new(m, open[i], &scorer);
+        let v = Verifier::new(i, m, open[i], evidence);
         out.extend(
             candidates(pool, m)
                 .iter()
-                .map(|f| v.verify(i, f))
+                .map(|f| v.verify(f))
                 .filter(|d| d.margin >= 0.0),
         );
     }
@@ -358,18 +437,17 @@ pub fn detect(
 /// `detect` with competition, and each model's best rejected candidate (`extract
 /// --candidates`) when none of its candidates was kept.
 pub fn detect_with_rejected(
-    rec: &Recording,
+    evidence: &Evidence,
     pools: &[Vec<Features>],
     models: &[&ActionModel],
     open: &[&OpenWorld],
 ) -> (Vec<Verified>, Vec<Verified>) {
-    let scorer = BackgroundScorer::new(rec);
     let mut accepted = Vec::new();
     let mut best: Vec<Option<Verified>> = vec![None; models.len()];
     for (i, (pool, m)) in pools.iter().zip(models).enumerate() {
-        let v = Verifier::new(m, open[i], &scorer);
+        let v = Verifier::new(i, m, open[i], evidence);
         for f in candidates(pool, m) {
-            let d = v.verify(i, &f);
+            let d = v.verify(&f);
             if d.margin >= 0.0 {
                 accepted.push(d);
             } else if best[i].is_none_or(|b| d.margin > b.margin) {
@@ -401,20 +479,33 @@ impl<'a> JointDecoder<'a> {
         t: usize,
         models: &[&'a ActionModel],
         open: &[&'a OpenWorld],
-        scorer: &'a BackgroundScorer,
+        evidence: &'a Evidence,
         task_sizes: &[usize],
-        switch_cost: f64,
+        grammar: Grammar,
     ) -> Self {
-        let grammar = Grammar {
-            repeat: false,
-            restart_cost: switch_cost,
+        // Learned successors (`OpenWorld::next`) where calibration stored them.
+        let decoder = if open.iter().any(|o| !o.next.is_empty()) {
+            let succ = models
+                .iter()
+                .zip(open)
+                .map(|(a, o)| {
+                    models
+                        .iter()
+                        .map(|b| b.task == a.task && o.next.contains(&b.action))
+                        .collect()
+                })
+                .collect();
+            Decoder::joint_learned(t, task_sizes, grammar, succ)
+        } else {
+            Decoder::joint(t, task_sizes, grammar)
         };
         JointDecoder {
-            decoder: Decoder::joint(t, task_sizes, grammar),
+            decoder,
             verifiers: models
                 .iter()
                 .zip(open)
-                .map(|(m, o)| Verifier::new(m, o, scorer))
+                .enumerate()
+                .map(|(i, (m, o))| Verifier::new(i, m, o, evidence))
                 .collect(),
         }
     }
@@ -426,7 +517,7 @@ impl<'a> JointDecoder<'a> {
         self.decoder.forget_before(starts.start);
         for (i, windows) in chunk.iter().enumerate() {
             for f in windows {
-                let d = self.verifiers[i].verify(i, f);
+                let d = self.verifiers[i].verify(f);
                 let seg = Segment {
                     action: i,
                     start: f.start,
@@ -449,19 +540,39 @@ impl<'a> JointDecoder<'a> {
     }
 }
 
+/// The joint decoder's grammar from the models' calibration (fitted together, so equal; the
+/// largest costs when models from different fits are mixed).
+pub fn joint_grammar(open: &[&OpenWorld]) -> Grammar {
+    Grammar {
+        repeat: false,
+        restart_cost: open.iter().map(|o| o.switch_cost).fold(0.0, f64::max),
+        jump_cost: open
+            .iter()
+            .map(|o| o.jump_cost.unwrap_or(f64::INFINITY))
+            .fold(0.0, f64::max),
+    }
+}
+
 /// Joint decoding over already-retained pools (sorted by start), fed chunk by chunk as the
 /// streaming pass would.
+#[allow(clippy::too_many_arguments)]
 pub fn decode_pools(
     rec: &Recording,
+    evidence: &Evidence,
     pools: &[Vec<Features>],
     models: &[&ActionModel],
     open: &[&OpenWorld],
     task_sizes: &[usize],
     chunk: usize,
 ) -> Vec<Verified> {
-    let scorer = BackgroundScorer::new(rec);
-    let cost = open.iter().map(|o| o.switch_cost).fold(0.0, f64::max);
-    let mut d = JointDecoder::new(rec.len(), models, open, &scorer, task_sizes, cost);
+    let mut d = JointDecoder::new(
+        rec.len(),
+        models,
+        open,
+        evidence,
+        task_sizes,
+        joint_grammar(open),
+    );
     let chunk = chunk.max(1);
     for lo in (0..rec.len()).step_by(chunk) {
         let hi = (lo + chunk).min(rec.len());
@@ -523,7 +634,7 @@ mod tests {
                 let hit = k % 5 == 0;
                 let shift = if hit { 2.0 } else { -1.0 };
                 Example {
-                    x: [shift + rng.normal(), rng.normal(), 0.0, 0.0, 0.0, 0.0],
+                    x: [shift + rng.normal(), rng.normal(), 0.0, 0.0, 0.0, 0.0, 0.0],
                     hit,
                 }
             })

@@ -1,7 +1,26 @@
 //! What open-world calibration stores in a model file (`extract::openworld`,
 //! `extract::background` fit and use it).
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
+
+/// Coefficients of the verifier: intercept, then one per feature
+/// (`extract::openworld::features`).
+pub const VERIFIER_LEN: usize = 8;
+
+/// Model files written before the rival feature hold 7 coefficients: the missing rival
+/// coefficient is 0, so such a file scores exactly as it did.
+fn verifier_compat<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; VERIFIER_LEN], D::Error> {
+    let v: Vec<f64> = Vec::deserialize(d)?;
+    if v.len() != VERIFIER_LEN && v.len() != VERIFIER_LEN - 1 {
+        return Err(serde::de::Error::invalid_length(
+            v.len(),
+            &"7 or 8 verifier coefficients",
+        ));
+    }
+    let mut out = [0.0; VERIFIER_LEN];
+    out[..v.len()].copy_from_slice(&v);
+    Ok(out)
+}
 
 /// The background ("filler") Gaussian of window-centred hand positions: precision matrix
 /// (inverse of Sigma) and ln |Sigma| (`extract::background`).
@@ -22,8 +41,9 @@ pub struct OpenWorld {
     pub background: Option<Background>,
     /// Log-odds of a true occurrence: `v[0] + v[1..] . features` (`extract::openworld::features`:
     /// margin, background log-likelihood ratio, log duration prior, PHMM mean, PSM score, log
-    /// relative length).
-    pub verifier: [f64; 7],
+    /// relative length, log-likelihood ratio against the best rival).
+    #[serde(deserialize_with = "verifier_compat")]
+    pub verifier: [f64; VERIFIER_LEN],
     /// Accept at probability >= this (maximum F1 on the training candidates).
     pub accept: f64,
     /// Training candidates: true occurrences found, negatives, F1 at `accept`.
@@ -34,6 +54,15 @@ pub struct OpenWorld {
     /// the F1 of joint decoding on the training observation, `joint_train_f1`).
     #[serde(default)]
     pub switch_cost: f64,
+    /// Joint decoding: extra cost of any other transition (a chain entered after its first
+    /// action, an action skipped); None: not allowed (`decode::Grammar::jump_cost`).
+    #[serde(default)]
+    pub jump_cost: Option<f64>,
+    /// Joint decoding: the actions of its task seen following this one in the training
+    /// recordings (itself when performed twice in a row), which may follow it at no cost;
+    /// empty (files from before): the fixed task order.
+    #[serde(default)]
+    pub next: Vec<String>,
     #[serde(default)]
     pub joint_train_f1: f64,
 }
@@ -51,6 +80,9 @@ impl OpenWorld {
                 self.switch_cost
             ));
         }
+        if self.jump_cost.is_some_and(|c| !(c.is_finite() && c >= 0.0)) {
+            return Err("jump_cost must be finite and >= 0".into());
+        }
         if !(self.accept > 0.0 && self.accept < 1.0) {
             return Err(format!("accept must lie in (0, 1), found {}", self.accept));
         }
@@ -63,5 +95,36 @@ impl OpenWorld {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn json(coefficients: &str) -> String {
+        format!(
+            r#"{{"background":null,"verifier":[{coefficients}],"accept":0.5,
+                "positives":3,"negatives":9,"train_f1":0.8}}"#
+        )
+    }
+
+    #[test]
+    fn files_from_before_the_rival_feature_load_with_its_coefficient_zero() {
+        let old: OpenWorld = serde_json::from_str(&json("1,2,3,4,5,6,7")).unwrap();
+        assert_eq!(old.verifier, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 0.0]);
+        // Older files also lack the joint grammar: the grammar they were decoded with.
+        assert_eq!((old.switch_cost, old.jump_cost), (0.0, None));
+        assert!(old.next.is_empty());
+        assert!(old.check().is_ok());
+        let new: OpenWorld = serde_json::from_str(&json("1,2,3,4,5,6,7,8")).unwrap();
+        assert_eq!(new.verifier[7], 8.0);
+        let err = serde_json::from_str::<OpenWorld>(&json("1,2,3")).unwrap_err();
+        assert!(err.to_string().contains("7 or 8"), "{err}");
+        let bad = OpenWorld {
+            jump_cost: Some(f64::NAN),
+            ..new
+        };
+        assert!(bad.check().is_err());
     }
 }
