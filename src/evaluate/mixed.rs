@@ -109,6 +109,7 @@ pub struct OpenFit {
     /// and its F1 on the training observation.
     pub switch_cost: f64,
     pub jump_cost: Option<f64>,
+    pub chain_bonus: f64,
     /// The actions seen following this one in training (joint decoding's free transitions).
     pub next: Vec<String>,
     pub joint_train_f1: f64,
@@ -412,6 +413,7 @@ pub fn run(
                 train_f1: o[0].train_f1,
                 switch_cost: o[0].switch_cost,
                 jump_cost: o[0].jump_cost,
+                chain_bonus: o[0].chain_bonus,
                 next: o[0].next.clone(),
                 joint_train_f1: o[0].joint_train_f1,
             })

@@ -200,6 +200,7 @@ fn tune_decode_offset(
             repeat: false,
             restart_cost,
             jump_cost: f64::INFINITY,
+            chain_bonus: 0.0,
         };
         let mut total = 0.0;
         let mut count = 0;

@@ -46,6 +46,10 @@ pub struct Grammar {
     /// skipping or going back within one) at `restart_cost + jump_cost`; infinite: never. A
     /// chain whose first action was missed still reports the rest.
     pub jump_cost: f64,
+    /// Joint decoding only: value added for each free in-task transition (an action followed
+    /// by its task's next action), so a chain of actions performed in order is worth more than
+    /// its segments alone: context the per-window verifier does not see.
+    pub chain_bonus: f64,
 }
 
 impl Default for Grammar {
@@ -54,6 +58,7 @@ impl Default for Grammar {
             repeat: false,
             restart_cost: 0.0,
             jump_cost: f64::INFINITY,
+            chain_bonus: 0.0,
         }
     }
 }
@@ -157,14 +162,15 @@ impl<P: Copy> Decoder<P> {
             return follows(from, to, self.n, &self.grammar);
         };
         // layout[a] = (first action of a's task, its number of actions).
-        let ((lf, nf), (lt, _)) = (layout[from], layout[to]);
+        let ((lf, _), (lt, _)) = (layout[from], layout[to]);
         if lf == lt {
             let free = match &self.successors {
-                Some(s) => s[from][to].then_some(0.0),
-                None => follows(from - lf, to - lt, nf, &self.grammar),
+                Some(s) => s[from][to],
+                // The task's order (its restart falls through to the switch rule below).
+                None => to == from + 1 || (self.grammar.repeat && to == from),
             };
-            if free.is_some() {
-                return free;
+            if free {
+                return Some(-self.grammar.chain_bonus);
             }
         }
         if to == lt {
@@ -408,6 +414,7 @@ mod tests {
                     rng.range(0.0, 2.0)
                 },
                 jump_cost: f64::INFINITY,
+                chain_bonus: 0.0,
             };
             let (chain, v) = decode(&segs, t, n, &g);
             assert!((v - brute(&segs, n, &g)).abs() < 1e-9, "{segs:?}");
@@ -422,8 +429,9 @@ mod tests {
         }
     }
 
-    /// Joint decoding of two tasks equals the brute force over its grammar: in-task order, and
-    /// any action followed by the first action of either task at the switch cost.
+    /// Joint decoding of two tasks equals the brute force over its grammar: in-task order (or
+    /// learned successors) with the chain bonus, any action followed by the first action of
+    /// either task at the switch cost, anything else at the switch plus jump cost.
     #[test]
     fn joint_equals_brute_force() {
         fn go(
@@ -463,11 +471,16 @@ mod tests {
                 } else {
                     rng.range(0.0, 2.0)
                 },
+                chain_bonus: if rng.bernoulli(0.5) {
+                    0.0
+                } else {
+                    rng.range(0.0, 2.0)
+                },
             };
             let ok = |from: usize, to: usize| -> Option<f64> {
                 let first = |a: usize| if a < 3 { 0 } else { 3 };
                 if first(from) == first(to) && (to == from + 1 || (g.repeat && to == from)) {
-                    Some(0.0)
+                    Some(-g.chain_bonus)
                 } else if to == first(to) {
                     Some(g.restart_cost)
                 } else {
@@ -491,7 +504,7 @@ mod tests {
             let learned = |from: usize, to: usize| -> Option<f64> {
                 let first = |a: usize| if a < 3 { 0 } else { 3 };
                 if first(from) == first(to) && succ[from][to] {
-                    Some(0.0)
+                    Some(-g.chain_bonus)
                 } else if to == first(to) {
                     Some(g.restart_cost)
                 } else {
@@ -534,6 +547,7 @@ mod tests {
                 repeat: rng.bernoulli(0.5),
                 restart_cost: rng.range(0.0, 2.0),
                 jump_cost: f64::INFINITY,
+                chain_bonus: 0.0,
             };
             let (chain, v) = decode(&segs, t, n, &g);
             let batch = 1 + rng.below(40) as usize;

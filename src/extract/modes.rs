@@ -206,5 +206,6 @@ fn grammar(models: &[&ActionModel]) -> Grammar {
             .filter_map(|m| m.calibration.as_ref().map(|c| c.restart_cost))
             .fold(0.0, f64::max),
         jump_cost: f64::INFINITY,
+        chain_bonus: 0.0,
     }
 }

@@ -49,6 +49,9 @@ pub const SWITCH_COSTS: [f64; 7] = [0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0];
 /// Extra costs of any other transition tried (None: not allowed), in verifier log-odds.
 pub const JUMP_COSTS: [Option<f64>; 5] = [None, Some(0.0), Some(1.0), Some(2.0), Some(4.0)];
 
+/// Chain bonuses tried, in verifier log-odds per in-task transition.
+pub const CHAIN_BONUSES: [f64; 3] = [0.0, 1.0, 2.0];
+
 /// Fit every model's open-world calibration. `seed` orders the training observation.
 pub fn calibrate(
     backend: &dyn Backend,
@@ -133,13 +136,15 @@ pub fn calibrate(
         let next = successors(recs, &actions, &m.action);
         fitted[g].iter_mut().for_each(|o| o.next = next.clone());
     }
-    let mut best = ((0.0, None), -1.0);
-    let grid = JUMP_COSTS
-        .into_iter()
-        .flat_map(|jump| SWITCH_COSTS.map(|switch| (switch, jump)));
+    let mut best = ((0.0, None, 0.0), -1.0);
+    let grid = CHAIN_BONUSES.into_iter().flat_map(|bonus| {
+        JUMP_COSTS
+            .into_iter()
+            .flat_map(move |jump| SWITCH_COSTS.map(|switch| (switch, jump, bonus)))
+    });
     for g in grid {
         fitted.iter_mut().for_each(|f| {
-            (f[0].switch_cost, f[0].jump_cost) = g;
+            (f[0].switch_cost, f[0].jump_cost, f[0].chain_bonus) = g;
         });
         let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
         let dets = openworld::decode_pools(&obs, &evidence, &pools, &refs, &open, &sizes, chunk);
@@ -165,7 +170,7 @@ pub fn calibrate(
     }
     for f in fitted.iter_mut() {
         for o in f.iter_mut() {
-            (o.switch_cost, o.jump_cost) = best.0;
+            (o.switch_cost, o.jump_cost, o.chain_bonus) = best.0;
         }
         f[0].joint_train_f1 = best.1;
     }

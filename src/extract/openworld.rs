@@ -401,6 +401,7 @@ pub fn fit(
         train_f1,
         switch_cost: 0.0,
         jump_cost: None,
+        chain_bonus: 0.0,
         next: Vec::new(),
         joint_train_f1: 0.0,
     }
@@ -550,6 +551,10 @@ pub fn joint_grammar(open: &[&OpenWorld]) -> Grammar {
             .iter()
             .map(|o| o.jump_cost.unwrap_or(f64::INFINITY))
             .fold(0.0, f64::max),
+        chain_bonus: open
+            .iter()
+            .map(|o| o.chain_bonus)
+            .fold(f64::INFINITY, f64::min),
     }
 }
 

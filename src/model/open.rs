@@ -58,6 +58,10 @@ pub struct OpenWorld {
     /// action, an action skipped); None: not allowed (`decode::Grammar::jump_cost`).
     #[serde(default)]
     pub jump_cost: Option<f64>,
+    /// Joint decoding: value added per in-task transition along `next`
+    /// (`decode::Grammar::chain_bonus`).
+    #[serde(default)]
+    pub chain_bonus: f64,
     /// Joint decoding: the actions of its task seen following this one in the training
     /// recordings (itself when performed twice in a row), which may follow it at no cost;
     /// empty (files from before): the fixed task order.
@@ -82,6 +86,9 @@ impl OpenWorld {
         }
         if self.jump_cost.is_some_and(|c| !(c.is_finite() && c >= 0.0)) {
             return Err("jump_cost must be finite and >= 0".into());
+        }
+        if !(self.chain_bonus.is_finite() && self.chain_bonus >= 0.0) {
+            return Err("chain_bonus must be finite and >= 0".into());
         }
         if !(self.accept > 0.0 && self.accept < 1.0) {
             return Err(format!("accept must lie in (0, 1), found {}", self.accept));
