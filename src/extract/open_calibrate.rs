@@ -50,7 +50,7 @@ pub const SWITCH_COSTS: [f64; 7] = [0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0];
 pub const JUMP_COSTS: [Option<f64>; 5] = [None, Some(0.0), Some(1.0), Some(2.0), Some(4.0)];
 
 /// Chain bonuses tried, in verifier log-odds per in-task transition.
-pub const CHAIN_BONUSES: [f64; 3] = [0.0, 1.0, 2.0];
+pub const CHAIN_BONUSES: [f64; 6] = [0.0, 1.0, 2.0, 3.0, 4.0, 6.0];
 
 /// Fit every model's open-world calibration. `seed` orders the training observation.
 pub fn calibrate(
