@@ -399,36 +399,7 @@ fn phmm_ragged_windows(b: &dyn Backend) {
         len: 300,
         theta: [0.3, -0.2, 1.1],
     });
-    let got = b
-        .phmm_forward(&xyz, &models, &windows)
-        .unwrap_or_else(|e| panic!("{e}"));
-    let want = Cpu
-        .phmm_forward(&xyz, &models, &windows)
-        .unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(got.len(), windows.len());
-    let mut worst = (0.0f64, 0usize);
-    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-        // A window too short to reach the tail states is impossible on both backends.
-        if *w == f64::NEG_INFINITY {
-            assert_eq!(*g, f64::NEG_INFINITY, "window {i} {:?}", windows[i]);
-            continue;
-        }
-        let rel = (g - w).abs() / w.abs().max(1.0);
-        assert!(
-            rel <= PHMM_REL_TOL,
-            "window {i} {:?}: {g} vs cpu {w} (rel {rel:e})",
-            windows[i]
-        );
-        if rel > worst.0 {
-            worst = (rel, i);
-        }
-    }
-    println!(
-        "{}: worst PHMM relative error {:.3e} (window len {}), tolerance {PHMM_REL_TOL:e}",
-        b.name(),
-        worst.0,
-        windows[worst.1].len
-    );
+    assert_phmm_close(b, &xyz, &models, &windows);
     // Errors: a window outside the observation, a missing model.
     let bad = [Window {
         end: EndStates::All,
@@ -456,6 +427,107 @@ fn phmm_ragged_windows(b: &dyn Backend) {
         .phmm_forward(&xyz, &models, &[])
         .unwrap_or_else(|e| panic!("{e}"))
         .is_empty());
+}
+
+/// `b`'s forward log-likelihoods against the CPU oracle's, within `PHMM_REL_TOL` of
+/// max(|cpu|, 1); -inf exactly where the oracle says -inf. Prints the worst error.
+fn assert_phmm_close(b: &dyn Backend, xyz: &[[f64; 3]], models: &[&Phmm], windows: &[Window]) {
+    let got = b
+        .phmm_forward(xyz, models, windows)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let want = Cpu
+        .phmm_forward(xyz, models, windows)
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(got.len(), windows.len());
+    let mut worst = (0.0f64, 0usize);
+    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+        // A window too short to reach the tail states is impossible on both backends.
+        if *w == f64::NEG_INFINITY {
+            assert_eq!(*g, f64::NEG_INFINITY, "window {i} {:?}", windows[i]);
+            continue;
+        }
+        let rel = (g - w).abs() / w.abs().max(1.0);
+        assert!(
+            rel <= PHMM_REL_TOL,
+            "window {i} {:?} ({} states): {g} vs cpu {w} (rel {rel:e})",
+            windows[i],
+            models[windows[i].model].states()
+        );
+        if rel > worst.0 {
+            worst = (rel, i);
+        }
+    }
+    println!(
+        "{}: worst PHMM relative error {:.3e} (window len {}), tolerance {PHMM_REL_TOL:e}",
+        b.name(),
+        worst.0,
+        windows[worst.1].len
+    );
+}
+
+/// Random models of every state count class of the GPU layout (several windows per
+/// workgroup, one, every workgroup size, the largest model), bands 0 to 3, windows of 1 to
+/// 2,000 samples in random order, end states of both kinds, thetas near and far, and a stretch
+/// of the observation 3 m away from every mean.
+#[test]
+fn gpu_phmm_random_models_every_layout() {
+    let Some(g) = gpu() else {
+        skipped("gpu_phmm_random_models_every_layout");
+        return;
+    };
+    let mut xyz = testkit::trajectory(4_000, 51);
+    for p in &mut xyz[3_000..3_400] {
+        p[0] += 3.0;
+        p[2] -= 3.0;
+    }
+    let counts = [1, 2, 3, 7, 13, 50, 63, 64, 65, 100, 129, 257, 512];
+    let owned: Vec<Phmm> = counts
+        .iter()
+        .enumerate()
+        .map(|(i, &s)| testkit::random_phmm(s, i % 4, 60 + i as u64))
+        .collect();
+    let models: Vec<&Phmm> = owned.iter().collect();
+    let mut rng = actionspot::rng::Rng::new(52);
+    let mut windows = Vec::new();
+    for i in 0..600 {
+        let model = i % models.len();
+        let len = match i % 5 {
+            0 => 1 + rng.below(8) as usize,
+            4 if models[model].states() <= 64 => 1_000 + rng.below(1_000) as usize,
+            _ => 20 + rng.below(300) as usize,
+        };
+        let start = rng.below((xyz.len() - len + 1) as u64) as usize;
+        let theta = if i % 7 == 0 {
+            [0, 1, 2].map(|_| rng.range(-2.0, 2.0))
+        } else {
+            theta_of(&xyz[start..start + len])
+        };
+        windows.push(Window {
+            end: if i % 2 == 0 {
+                EndStates::All
+            } else {
+                EndStates::Tail
+            },
+            model,
+            start,
+            len,
+            theta,
+        });
+    }
+    assert_phmm_close(g, &xyz, &models, &windows);
+    // One state more than the largest workgroup: a GPU error, not a wrong answer.
+    let big = testkit::phmm(513, 53);
+    let one = [Window {
+        end: EndStates::All,
+        model: 0,
+        start: 0,
+        len: 10,
+        theta: [0.0; 3],
+    }];
+    assert!(matches!(
+        g.phmm_forward(&xyz, &[&big], &one),
+        Err(Error::Gpu(_))
+    ));
 }
 
 /// T = 10^6 with lengths up to 5,000 (thousands of start tiles): slow on lavapipe in the CPU

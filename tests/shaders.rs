@@ -112,7 +112,7 @@ fn workgroup_len(module: &naga::Module, name: &str) -> u32 {
 /// The constants the shaders repeat equal the Rust ones (`backend::shared`).
 #[test]
 fn shader_constants_agree_with_rust() {
-    use actionspot::backend::shared::{MAX_GPU_STATES, NEG, TILE_STARTS};
+    use actionspot::backend::shared::{MAX_GPU_STATES, NEG, PHMM_WORKGROUP_SIZES, TILE_STARTS};
     let psm = naga::front::wgsl::parse_str(include_str!("../shaders/psm_search.wgsl")).unwrap();
     assert_eq!(wgsl_const(&psm, "WG"), TILE_STARTS as f64);
     assert_eq!(
@@ -123,7 +123,23 @@ fn shader_constants_agree_with_rust() {
     let fwd = naga::front::wgsl::parse_str(include_str!("../shaders/phmm_forward.wgsl")).unwrap();
     assert_eq!(wgsl_const(&fwd, "MAX_STATES"), MAX_GPU_STATES as f64);
     assert_eq!(workgroup_len(&fwd, "alpha"), 2 * MAX_GPU_STATES as u32);
-    assert_eq!(workgroup_len(&fwd, "mu"), MAX_GPU_STATES as u32);
+    // One lane per state: a workgroup never exceeds alpha's half, and the largest holds the
+    // largest model; `WG`'s default is the first size (what naga validates above).
+    assert_eq!(
+        PHMM_WORKGROUP_SIZES.iter().max().copied(),
+        Some(MAX_GPU_STATES)
+    );
+    let (_, wg) = fwd
+        .overrides
+        .iter()
+        .find(|(_, o)| o.name.as_deref() == Some("WG"))
+        .expect("override WG");
+    let default = match fwd.global_expressions[wg.init.expect("WG has a default")] {
+        naga::Expression::Literal(naga::Literal::U32(v)) => v as usize,
+        naga::Expression::Literal(naga::Literal::AbstractInt(v)) => v as usize,
+        ref other => panic!("WG default: {other:?}"),
+    };
+    assert_eq!(default, PHMM_WORKGROUP_SIZES[0]);
     assert_eq!(wgsl_const(&fwd, "NEG") as f32, NEG);
     assert_eq!(wgsl_const(&fwd, "HALF_NEG") as f32, NEG / 2.0);
 }

@@ -14,3 +14,8 @@ pub const MAX_GPU_STATES: usize = 512;
 /// The forward kernel's stand-in for -inf in f32 (`phmm_forward.wgsl`: `NEG`, and `HALF_NEG`
 /// = `NEG / 2`, below which a result reads back as -inf).
 pub const NEG: f32 = -1.0e30;
+
+/// Workgroup sizes of the PHMM forward kernel (`phmm_forward.wgsl`: the override `WG`, whose
+/// default is the first): one pipeline each; per state count the host picks the size that
+/// leaves the fewest lanes idle. The largest equals `MAX_GPU_STATES` (one state per lane).
+pub const PHMM_WORKGROUP_SIZES: [usize; 4] = [64, 128, 256, 512];

@@ -10,6 +10,7 @@ pub mod phmm_forward;
 pub mod psm_search;
 
 use super::{Backend, Window};
+use crate::backend::shared::PHMM_WORKGROUP_SIZES;
 use crate::backend::search::{Candidate, SearchSpec};
 use crate::error::{Error, Result};
 use crate::model::phmm::Phmm;
@@ -51,7 +52,8 @@ pub struct Gpu {
     info: AdapterInfo,
     limits: wgpu::Limits,
     psm: wgpu::ComputePipeline,
-    phmm: wgpu::ComputePipeline,
+    /// The forward kernel per workgroup size the adapter allows (`PHMM_WORKGROUP_SIZES`).
+    phmm: Vec<(usize, wgpu::ComputePipeline)>,
     /// Instance + adapter + device + pipeline creation, measured once in `new`.
     setup: Duration,
 }
@@ -106,12 +108,24 @@ impl Gpu {
             &device,
             "psm_search",
             include_str!("../../../shaders/psm_search.wgsl"),
+            &[],
         );
-        let phmm = pipeline(
-            &device,
-            "phmm_forward",
-            include_str!("../../../shaders/phmm_forward.wgsl"),
-        );
+        let max_wg = limits
+            .max_compute_invocations_per_workgroup
+            .min(limits.max_compute_workgroup_size_x) as usize;
+        let phmm = PHMM_WORKGROUP_SIZES
+            .iter()
+            .filter(|&&wg| wg <= max_wg)
+            .map(|&wg| {
+                let p = pipeline(
+                    &device,
+                    "phmm_forward",
+                    include_str!("../../../shaders/phmm_forward.wgsl"),
+                    &[("WG", wg as f64)],
+                );
+                (wg, p)
+            })
+            .collect();
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("shader pipeline creation failed: {e}")));
         }
@@ -175,6 +189,17 @@ impl Gpu {
             self.queue.write_buffer(&buf, 0, bytes);
         }
         Ok(buf)
+    }
+
+    fn uniform(&self, label: &str, bytes: &[u8]) -> wgpu::Buffer {
+        let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: (bytes.len() as u64).next_multiple_of(16),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        self.queue.write_buffer(&buf, 0, bytes);
+        buf
     }
 
     fn check_size(&self, label: &str, bytes: u64) -> Result<()> {
@@ -246,7 +271,12 @@ impl GpuRequest {
     }
 }
 
-fn pipeline(device: &wgpu::Device, name: &str, src: &str) -> wgpu::ComputePipeline {
+fn pipeline(
+    device: &wgpu::Device,
+    name: &str,
+    src: &str,
+    constants: &[(&str, f64)],
+) -> wgpu::ComputePipeline {
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(name),
         source: wgpu::ShaderSource::Wgsl(src.into()),
@@ -256,7 +286,10 @@ fn pipeline(device: &wgpu::Device, name: &str, src: &str) -> wgpu::ComputePipeli
         layout: None,
         module: &module,
         entry_point: Some("main"),
-        compilation_options: Default::default(),
+        compilation_options: wgpu::PipelineCompilationOptions {
+            constants,
+            ..Default::default()
+        },
         cache: None,
     })
 }
