@@ -4,7 +4,8 @@
 use std::sync::Arc;
 
 /// A progress hook: `report(done, total)` in the call's own unit (samples of the observation
-/// for extraction). Cheap to clone; the default does nothing.
+/// for extraction; recordings for training, evaluation, the report and import, reported
+/// after each recording). Cheap to clone; the default does nothing.
 #[derive(Clone, Default)]
 pub struct Progress(Option<Arc<dyn Fn(u64, u64) + Send + Sync>>);
 
@@ -18,6 +19,18 @@ impl Progress {
             f(done, total);
         }
     }
+
+    /// A hook for a part of this call: its `done` counts from `base` of this hook's `total`
+    /// (the part's own total is ignored). None stays none.
+    pub fn part(&self, base: u64, total: u64) -> Progress {
+        match &self.0 {
+            None => Progress(None),
+            Some(f) => {
+                let f = f.clone();
+                Progress::new(move |done, _| f(base + done, total))
+            }
+        }
+    }
 }
 
 impl std::fmt::Debug for Progress {
@@ -27,5 +40,23 @@ impl std::fmt::Debug for Progress {
         } else {
             "Progress(none)"
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    #[test]
+    fn part_maps_onto_the_whole() {
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let s = seen.clone();
+        let p = Progress::new(move |d, t| s.lock().unwrap().push((d, t)));
+        p.part(3, 10).report(2, 4);
+        p.report(5, 10);
+        assert_eq!(*seen.lock().unwrap(), [(5, 10), (5, 10)]);
+        // No hook: nothing to call, and a part of nothing is nothing.
+        assert_eq!(format!("{:?}", Progress::default().part(1, 2)), "Progress(none)");
     }
 }

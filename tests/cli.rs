@@ -657,3 +657,24 @@ fn long_observations_are_searched_block_by_block() {
         hit(&all)
     );
 }
+
+/// Progress bars are for a terminal: with stderr a pipe (as in this test) `train` and
+/// `evaluate` write no bar, no ETA and no cursor control, only what they always print.
+#[test]
+fn no_progress_bar_off_a_terminal() {
+    let f = fixture();
+    let out = tempfile::tempdir().unwrap();
+    let models = out.path().join("m").display().to_string();
+    let data = f.s("data");
+    for args in [
+        vec!["train", &data, "--out", &models, "--phmm-states", "8"],
+        vec!["evaluate", &data, "--mode", "paper", "--phmm-states", "8"],
+    ] {
+        let o = run(&args);
+        let err = stderr(&o);
+        assert!(o.status.success(), "{args:?}: {err}");
+        for bar in ["ETA", "\r", "\x1b[", "=>"] {
+            assert!(!err.contains(bar), "{args:?} wrote {bar:?} to a pipe: {err:?}");
+        }
+    }
+}

@@ -448,6 +448,7 @@ fn evaluate_json(
         ranking,
         mode,
         pool: pool_config(pool_size, nms_iou, pool_keep),
+        progress: Default::default(),
     };
     let be = backend_of(backend)?;
     let mut warnings = Vec::new();

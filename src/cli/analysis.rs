@@ -262,7 +262,18 @@ pub fn cmd_report(
     force: bool,
 ) -> Result<()> {
     let tasks = load_tasks(root, &[])?;
-    let files = crate::report::build(&tasks, root, seed, phmm_states, &mut warn)?;
+    // Per recording of each task's evaluation (most of the report's time).
+    let bar = super::progress(0, "report");
+    let files = crate::report::build(
+        &tasks,
+        root,
+        seed,
+        phmm_states,
+        &mut |w| bar.suspend(|| warn(w)),
+        &super::hook(&bar),
+    );
+    bar.finish_and_clear();
+    let files = files?;
     write_dir_atomic(out, &files, force)?;
     let index: PathBuf = out.join("index.html");
     eprintln!("wrote {} ({} files)", index.display(), files.len());

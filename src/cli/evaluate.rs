@@ -33,15 +33,16 @@ pub(super) fn cmd_evaluate(
         Some(b) => Some(dataset::load(b, None, &mut warn)?),
         None => None,
     };
-    let bar = progress(tasks.len() as u64, "evaluate");
-    let mut first = true;
+    // Per recording of each task (the library reports them), the task's name as the message.
+    let bar = progress(0, "evaluate");
+    let cfg = &EvalConfig {
+        progress: hook(&bar),
+        ..cfg.clone()
+    };
     let mut w = |w: String| bar.suspend(|| warn(w));
     let mut p = |name: &str| {
-        if !first {
-            bar.inc(1);
-        }
-        first = false;
         bar.set_message(name.to_string());
+        bar.reset_eta();
     };
     match (what, &test_tasks) {
         (What::Cross(a, b), Some(test)) => {

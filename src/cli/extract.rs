@@ -61,11 +61,7 @@ pub(super) fn cmd_extract(
     // One recording: a bar per block of the observation while it is scored.
     let mut cfg = pool.config()?;
     let bar = progress(0, "extract");
-    let b = bar.clone();
-    cfg.progress = crate::progress::Progress::new(move |done, total| {
-        b.set_length(total);
-        b.set_position(done);
-    });
+    cfg.progress = hook(&bar);
     let extractor = Extractor::new(&models, backend, cfg)?;
     let result = extract_one(&extractor, recording, method, view);
     bar.finish_and_clear();

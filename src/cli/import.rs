@@ -13,7 +13,15 @@ pub(super) fn cmd_import(
     force: bool,
     json: bool,
 ) -> Result<()> {
-    let summary = import_to_dir(src, out, opts, force, &mut warn)?;
+    // Per take (a recording per hand): the library reports after each.
+    let bar = super::progress(0, "import");
+    let opts = &ImportOptions {
+        progress: super::hook(&bar),
+        ..opts.clone()
+    };
+    let summary = import_to_dir(src, out, opts, force, &mut |w| bar.suspend(|| warn(w)));
+    bar.finish_and_clear();
+    let summary = summary?;
     if json {
         let mut v = serde_json::to_value(&summary).unwrap_or_default();
         v["out"] = serde_json::Value::String(out.display().to_string());

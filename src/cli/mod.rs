@@ -532,6 +532,15 @@ pub(crate) fn progress(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
+/// A library progress hook that moves `bar` (length and position from the library).
+pub(crate) fn hook(bar: &ProgressBar) -> crate::progress::Progress {
+    let b = bar.clone();
+    crate::progress::Progress::new(move |done, total| {
+        b.set_length(total);
+        b.set_position(done);
+    })
+}
+
 pub(crate) fn print_json(v: &serde_json::Value) {
     println!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
 }
@@ -731,6 +740,7 @@ pub fn run(cmd: Command) -> Result<()> {
                 ranking,
                 mode,
                 pool: params.pool.config()?,
+                progress: Default::default(),
             };
             let repeats: &[usize] = if mixed { &[1, 3] } else { &[1] };
             let what = match (train, test) {
@@ -840,6 +850,7 @@ pub fn run(cmd: Command) -> Result<()> {
                 units,
                 events,
                 relations,
+                progress: Default::default(),
             };
             import::cmd_import(&src, &out, &opts, force, json)
         }

@@ -73,7 +73,8 @@ pub(super) fn cmd_train(
             }
         }
     }
-    let bar = progress(tasks.len() as u64, "train");
+    // Per recording of each task: the calibration's held-out recordings (the library reports).
+    let bar = progress(0, "train");
     let mut models: Vec<ActionModel> = Vec::new();
     let mut calibrations = Vec::new();
     // Per trained task: (task index, training recordings, its models' range, CV pools).
@@ -89,9 +90,9 @@ pub(super) fn cmd_train(
             })
             .collect();
         if idx.is_empty() {
-            bar.inc(1);
             continue;
         }
+        bar.reset_eta();
         let mut warnings = Vec::new();
         let (ms, reports, cv) = crate::extract::calibrate::train_calibrated_cv(
             backend,
@@ -101,13 +102,13 @@ pub(super) fn cmd_train(
             &params.pool.config()?,
             DEFAULT_SEED,
             &mut |w| warnings.push(w),
+            &hook(&bar),
         )?;
         let ms = crate::analysis::recognition::apply_phase(task, &idx, ms, phase, &cfg)?;
         warnings.into_iter().for_each(|w| bar.suspend(|| warn(w)));
         trained.push((ti, idx, models.len()..models.len() + ms.len(), cv));
         models.extend(ms);
         calibrations.extend(reports);
-        bar.inc(1);
     }
     bar.finish_and_clear();
     if models.is_empty() {

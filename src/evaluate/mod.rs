@@ -186,6 +186,7 @@ pub struct Report {
     pub methods: Vec<(String, Metrics)>,
 }
 
+#[derive(Clone)]
 pub struct EvalConfig {
     pub seed: u64,
     pub train: TrainConfig,
@@ -193,6 +194,10 @@ pub struct EvalConfig {
     pub ranking: Ranking,
     pub mode: Mode,
     pub pool: PoolConfig,
+    /// Recordings of the task being evaluated: the calibration's held-out recordings (full
+    /// mode), then the test recordings, reported after each (the task's name comes first,
+    /// through the `progress` callback of `evaluate`).
+    pub progress: crate::progress::Progress,
 }
 
 /// Per method: (Eq. 18 term, IoU, hits, false alarms, misses) of one (recording, action).
@@ -289,6 +294,12 @@ fn evaluate_on_trained(
     cfg: &EvalConfig,
     warn: &mut dyn FnMut(String),
 ) -> Result<(TaskReport, Vec<ActionModel>, CvPools)> {
+    let cv_n = match cfg.mode {
+        Mode::Full if train.len() >= 2 => train.len() as u64,
+        _ => 0,
+    };
+    let total = cv_n + test.len() as u64;
+    cfg.progress.report(0, total);
     let (mut models, cv) = match cfg.mode {
         Mode::Paper => {
             let (m, w) = train_task(trained_on, train, &cfg.train)?;
@@ -297,7 +308,14 @@ fn evaluate_on_trained(
         }
         Mode::Full => {
             let (m, _, cv) = train_calibrated_cv(
-                backend, trained_on, train, &cfg.train, &cfg.pool, cfg.seed, warn,
+                backend,
+                trained_on,
+                train,
+                &cfg.train,
+                &cfg.pool,
+                cfg.seed,
+                warn,
+                &cfg.progress.part(0, total),
             )?;
             (m, cv)
         }
@@ -323,10 +341,11 @@ fn evaluate_on_trained(
     // rows[method] = per (recording, action) rows; per_rec[method] = per-recording Eq. (18).
     let mut rows: Vec<Vec<Row>> = vec![Vec::new(); names.len()];
     let mut per_rec: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
-    for &r in test {
+    for (done, &r) in test.iter().enumerate() {
         let rec = &task.recordings[r].rec;
         let det = detect(&ex, rec, &run)
             .map_err(|e| e.context(task.recordings[r].path.display().to_string()))?;
+        cfg.progress.report(cv_n + done as u64 + 1, total);
         for (meth, det) in det.iter().enumerate() {
             let mut acc = 0.0;
             for (m, model) in ex.models().iter().enumerate() {

@@ -14,6 +14,7 @@ use crate::extract::decode::{decode, Grammar, Segment};
 use crate::extract::pool::{coarse_pool, retain, PoolConfig};
 use crate::model::{ActionModel, Calibration};
 use crate::params::ParamGuard;
+use crate::progress::Progress;
 use crate::rng::Rng;
 use crate::train::{train_task, TrainConfig};
 
@@ -42,7 +43,9 @@ pub fn train_calibrated(
     seed: u64,
     warn: &mut dyn FnMut(String),
 ) -> Result<(Vec<ActionModel>, Vec<ActionCalibration>)> {
-    train_calibrated_cv(backend, task, train, cfg, pool_cfg, seed, warn).map(|(m, r, _)| (m, r))
+    let none = Progress::default();
+    train_calibrated_cv(backend, task, train, cfg, pool_cfg, seed, warn, &none)
+        .map(|(m, r, _)| (m, r))
 }
 
 /// The held-out pools of the cross-validation: `samples[model][k]` is the pool of held-out
@@ -58,6 +61,10 @@ pub struct CvPools {
 
 /// `train_calibrated`, also returning the cross-validation's held-out pools (open-world
 /// calibration reuses them: `open_calibrate`).
+///
+/// `progress` counts the held-out recordings scored, of `train.len()` (none with fewer than
+/// two training recordings).
+#[allow(clippy::too_many_arguments)]
 pub fn train_calibrated_cv(
     backend: &dyn Backend,
     task: &Task,
@@ -66,6 +73,7 @@ pub fn train_calibrated_cv(
     pool_cfg: &PoolConfig,
     seed: u64,
     warn: &mut dyn FnMut(String),
+    progress: &Progress,
 ) -> Result<(Vec<ActionModel>, Vec<ActionCalibration>, CvPools)> {
     let pool_cfg = &pool_cfg.clone().check()?;
     let (mut models, warnings) = train_task(task, train, cfg)?;
@@ -75,6 +83,7 @@ pub fn train_calibrated_cv(
     let mut held_recordings = Vec::new();
     let (mut held_folds, mut fold_sets) = (Vec::new(), Vec::new());
     let folds = FOLDS.min(train.len());
+    let mut scored = 0u64;
     if folds >= 2 {
         let mut idx = train.to_vec();
         Rng::derive(seed, 0xca1b).shuffle(&mut idx);
@@ -89,11 +98,14 @@ pub fn train_calibrated_cv(
                         "warning: task {:?}: calibration fold {f} skipped: {e}",
                         task.name
                     ));
+                    scored += held.len() as u64;
+                    progress.report(scored, train.len() as u64);
                     continue;
                 }
             };
             let mut set: Option<usize> = None;
             for &r in &held {
+                scored += 1;
                 let rec = &task.recordings[r].rec;
                 // Pools of the fold's models for the actions that the final models have.
                 let refs: Vec<&ActionModel> = models
@@ -101,6 +113,7 @@ pub fn train_calibrated_cv(
                     .filter_map(|m| fold_models.iter().find(|f| f.action == m.action))
                     .collect();
                 if refs.len() != models.len() {
+                    progress.report(scored, train.len() as u64);
                     continue;
                 }
                 let pools = coarse_pool(backend, rec, &refs, pool_cfg)?;
@@ -117,6 +130,7 @@ pub fn train_calibrated_cv(
                         t: rec.len(),
                     });
                 }
+                progress.report(scored, train.len() as u64);
             }
         }
     }

@@ -160,6 +160,7 @@ pub fn build(
     seed: u64,
     phmm_states: usize,
     warn: &mut dyn FnMut(String),
+    progress: &crate::progress::Progress,
 ) -> Result<Vec<(String, Vec<u8>)>> {
     let cfg = TrainConfig {
         phmm_states,
@@ -174,6 +175,7 @@ pub fn build(
         ranking: extract::DEFAULT_RANKING,
         mode: evaluate::Mode::Full,
         pool: crate::extract::pool::PoolConfig::default(),
+        progress: progress.clone(),
     };
     // The per-recording evaluation and the open-world benchmark (one pass of the held-out set).
     let (report, mixed) =

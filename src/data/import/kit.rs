@@ -556,6 +556,21 @@ mod tests {
         ImportOptions::default()
     }
 
+    /// The progress hook hears of each take, of all the source's takes.
+    #[test]
+    fn import_reports_each_take() {
+        let dir = tempfile::tempdir().unwrap();
+        write_take(dir.path(), GT, &[]);
+        let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let s = seen.clone();
+        let opts = ImportOptions {
+            progress: crate::progress::Progress::new(move |d, t| s.lock().unwrap().push((d, t))),
+            ..opts()
+        };
+        import(dir.path(), &opts, &mut |_| {}).unwrap();
+        assert_eq!(*seen.lock().unwrap(), [(1, 1)]);
+    }
+
     #[test]
     fn import_derives_events_labels_and_positions() {
         let dir = tempfile::tempdir().unwrap();

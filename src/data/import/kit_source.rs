@@ -53,6 +53,8 @@ pub struct ImportOptions {
     pub events: EventSource,
     /// Relation names that count for [`EventSource::Relations`].
     pub relations: Vec<String>,
+    /// Takes imported, of all the source's takes: reported after each take.
+    pub progress: crate::progress::Progress,
 }
 
 impl Default for ImportOptions {
@@ -67,6 +69,7 @@ impl Default for ImportOptions {
                 .iter()
                 .map(|s| s.to_string())
                 .collect(),
+            progress: Default::default(),
         }
     }
 }
@@ -254,6 +257,7 @@ pub fn import(
     let gt_subjects = sorted_dirs(&gt_root)?;
     let mut rows = Vec::new();
     let mut takes = 0usize;
+    let total = count_takes(&derived)? as u64;
     let wanted = (opts.events != EventSource::Touch).then_some(opts.relations.as_slice());
     for subject in sorted_dirs(&derived)? {
         let sname = name_of(&subject);
@@ -370,6 +374,7 @@ pub fn import(
                         median_box: median,
                     });
                 }
+                opts.progress.report(takes as u64, total);
             }
         }
     }
@@ -485,6 +490,23 @@ pub fn import_files(
         warn,
     )?;
     Ok((files, summary))
+}
+
+/// `<subject>/<task>/take_*` folders under `derived` (for progress; at most MAX_TAKES + 1).
+fn count_takes(derived: &Path) -> Result<usize> {
+    let mut n = 0;
+    for subject in sorted_dirs(derived)? {
+        for task in sorted_dirs(&subject)? {
+            n += sorted_dirs(&task)?
+                .iter()
+                .filter(|t| name_of(t).starts_with("take_"))
+                .count();
+            if n > MAX_TAKES {
+                return Ok(n);
+            }
+        }
+    }
+    Ok(n)
 }
 
 /// [`import`] streamed into the dataset directory `out`, which appears only when every take

@@ -1,0 +1,106 @@
+//! The library's progress hook (`progress::Progress`) is called once per recording, with the
+//! right totals, by evaluation (calibration's held-out recordings, then the test recordings)
+//! and by training's calibration; the CLI draws from these counts (tests/cli.rs checks that no
+//! bar reaches a stderr that is not a terminal).
+
+use actionspot::backend::cpu::Cpu;
+use actionspot::backend::search::DEFAULT_TOP_K;
+use actionspot::data::{dataset, synth};
+use actionspot::evaluate::{self, EvalConfig, Mode};
+use actionspot::extract::pool::PoolConfig;
+use actionspot::progress::Progress;
+use actionspot::train::TrainConfig;
+use std::sync::{Arc, Mutex};
+
+fn counting() -> (Progress, Arc<Mutex<Vec<(u64, u64)>>>) {
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let s = seen.clone();
+    (
+        Progress::new(move |d, t| s.lock().unwrap().push((d, t))),
+        seen,
+    )
+}
+
+/// One task of the generated dataset, its first `n` recordings.
+fn task(n: usize) -> (tempfile::TempDir, Vec<dataset::Task>) {
+    let dir = tempfile::tempdir().unwrap();
+    let mut kept = 0;
+    for (rel, bytes) in synth::files(5) {
+        if rel.starts_with("milk_pouring/") && kept < n {
+            let p = dir.path().join(&rel);
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            std::fs::write(p, bytes).unwrap();
+            kept += 1;
+        }
+    }
+    let tasks = dataset::load(dir.path(), None, &mut |_| {}).unwrap();
+    (dir, tasks)
+}
+
+fn cfg(mode: Mode, progress: Progress) -> EvalConfig {
+    EvalConfig {
+        seed: 7,
+        train: TrainConfig {
+            phmm_states: 8,
+            ..Default::default()
+        },
+        k: DEFAULT_TOP_K,
+        ranking: actionspot::extract::DEFAULT_RANKING,
+        mode,
+        pool: PoolConfig::default(),
+        progress,
+    }
+}
+
+#[test]
+fn evaluation_reports_every_recording() {
+    let (_dir, tasks) = task(6);
+    let n = tasks[0].recordings.len();
+    let (train, test) = evaluate::split(n, 7, &tasks[0].name).unwrap();
+    for mode in [Mode::Paper, Mode::Full] {
+        let (p, seen) = counting();
+        let mut names = Vec::new();
+        evaluate::evaluate_open(
+            &Cpu,
+            &tasks,
+            &cfg(mode, p),
+            &[],
+            &mut |_| {},
+            &mut |s| names.push(s.to_string()),
+        )
+        .unwrap();
+        let seen = seen.lock().unwrap().clone();
+        // Full mode scores each training recording once, held out by the calibration.
+        let cv = if mode == Mode::Full { train.len() } else { 0 };
+        let total = (cv + test.len()) as u64;
+        assert_eq!(names, [tasks[0].name.clone()], "{mode:?}");
+        assert_eq!(seen[0], (0, total), "{mode:?}: announced first");
+        let dones: Vec<u64> = seen[1..].iter().map(|x| x.0).collect();
+        assert_eq!(dones, (1..=total).collect::<Vec<_>>(), "{mode:?}: {seen:?}");
+        assert!(seen.iter().all(|x| x.1 == total), "{mode:?}: {seen:?}");
+    }
+}
+
+#[test]
+fn training_calibration_reports_every_recording() {
+    let (_dir, tasks) = task(4);
+    let idx: Vec<usize> = (0..tasks[0].recordings.len()).collect();
+    let (p, seen) = counting();
+    actionspot::extract::calibrate::train_calibrated_cv(
+        &Cpu,
+        &tasks[0],
+        &idx,
+        &TrainConfig {
+            phmm_states: 8,
+            ..Default::default()
+        },
+        &PoolConfig::default(),
+        3,
+        &mut |_| {},
+        &p,
+    )
+    .unwrap();
+    let seen = seen.lock().unwrap().clone();
+    let n = idx.len() as u64;
+    assert_eq!(seen, (1..=n).map(|d| (d, n)).collect::<Vec<_>>());
+}
