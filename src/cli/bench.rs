@@ -7,7 +7,12 @@ use crate::error::{Error, Result};
 use crate::train::TrainConfig;
 use serde_json::json;
 
-pub(super) fn cmd_bench_extraction(kind: BackendKind, samples: usize, json: bool) -> Result<()> {
+pub(super) fn cmd_bench_extraction(
+    kind: BackendKind,
+    samples: usize,
+    no_cpu: bool,
+    json: bool,
+) -> Result<()> {
     use crate::bench::extraction as be;
     if samples < 1_000 {
         return Err(Error::usage("--samples must be at least 1000"));
@@ -15,12 +20,13 @@ pub(super) fn cmd_bench_extraction(kind: BackendKind, samples: usize, json: bool
     let (tasks, rec) = be::workload(samples);
     let models = be::models(&tasks, &TrainConfig::default())?;
     let cfg = crate::extract::pool::PoolConfig::default();
-    let mut rows = vec![be::run(&Cpu, &rec, &models, &cfg)?];
-    if kind != BackendKind::Cpu {
-        let other = backend::select(kind)?;
-        if other.name() != Cpu.name() {
-            rows.push(be::run(&*other, &rec, &models, &cfg)?);
-        }
+    let other = backend::select(kind)?;
+    let mut rows = Vec::new();
+    if !no_cpu || other.name() == Cpu.name() {
+        rows.push(be::run(&Cpu, &rec, &models, &cfg)?);
+    }
+    if other.name() != Cpu.name() {
+        rows.push(be::run(&*other, &rec, &models, &cfg)?);
     }
     if json {
         print_json(&json!({ "extraction": rows }));

@@ -335,6 +335,10 @@ pub enum Command {
         #[arg(long, default_value_t = crate::bench::extraction::DEFAULT_SAMPLES, requires = "extraction",
               value_parser = ranges::count::<{ ranges::MIN_BENCH_SAMPLES }, { ranges::MAX_BENCH_SAMPLES }>)]
         samples: usize,
+        /// With `--extraction`: time the chosen backend only, without the CPU row (a GPU
+        /// host's long observations, where the CPU row would take most of the time).
+        #[arg(long, requires = "extraction")]
+        no_cpu: bool,
         #[arg(long)]
         json: bool,
     },
@@ -754,9 +758,10 @@ pub fn run(cmd: Command) -> Result<()> {
             backend,
             extraction: true,
             samples,
+            no_cpu,
             json,
             ..
-        } => cmd_bench_extraction(backend, samples, json),
+        } => cmd_bench_extraction(backend, samples, no_cpu, json),
         Command::Bench {
             backend,
             size,
