@@ -21,7 +21,14 @@ import subprocess
 import sys
 import time
 
+# One BLAS thread unless the caller says otherwise: hmmlearn's forward is single-threaded, and
+# OpenBLAS's spinning worker threads on a loaded machine made each 3x3 triangular solve of its
+# emission step take ~17 ms (50x slower than one thread; the 2.7e4/s once measured here).
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
 try:
+    import hmmlearn
     import numpy as np
     from hmmlearn.hmm import GaussianHMM
 except ImportError as e:  # pragma: no cover - depends on the host
@@ -87,7 +94,8 @@ def main():
             if r["kernel"] == "phmm_forward" and r["backend"].startswith("cpu")]
     best = max(ours, key=lambda r: r["elements"])
     rows.insert(0, (f"actionspot {best['backend']} ({best['case']})", best["throughput"]))
-    print(f"PHMM forward, {STATES} states, full covariance, windows of 100-300 samples")
+    print(f"PHMM forward, {STATES} states, full covariance, windows of 100-300 samples; "
+          f"hmmlearn {hmmlearn.__version__}, BLAS threads {os.environ['OPENBLAS_NUM_THREADS']}")
     print(f"{'implementation':<48} {'updates/s':>12} {'actionspot x':>13}")
     for name, thr in rows:
         print(f"{name:<48} {thr:>12.3e} {rows[0][1] / thr:>13.1f}")
