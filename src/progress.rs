@@ -57,6 +57,9 @@ mod tests {
         p.report(5, 10);
         assert_eq!(*seen.lock().unwrap(), [(5, 10), (5, 10)]);
         // No hook: nothing to call, and a part of nothing is nothing.
-        assert_eq!(format!("{:?}", Progress::default().part(1, 2)), "Progress(none)");
+        assert_eq!(
+            format!("{:?}", Progress::default().part(1, 2)),
+            "Progress(none)"
+        );
     }
 }

@@ -674,7 +674,10 @@ fn no_progress_bar_off_a_terminal() {
         let err = stderr(&o);
         assert!(o.status.success(), "{args:?}: {err}");
         for bar in ["ETA", "\r", "\x1b[", "=>"] {
-            assert!(!err.contains(bar), "{args:?} wrote {bar:?} to a pipe: {err:?}");
+            assert!(
+                !err.contains(bar),
+                "{args:?} wrote {bar:?} to a pipe: {err:?}"
+            );
         }
     }
 }

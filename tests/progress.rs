@@ -12,7 +12,10 @@ use actionspot::progress::Progress;
 use actionspot::train::TrainConfig;
 use std::sync::{Arc, Mutex};
 
-fn counting() -> (Progress, Arc<Mutex<Vec<(u64, u64)>>>) {
+/// Every (done, total) a hook heard.
+type Heard = Arc<Mutex<Vec<(u64, u64)>>>;
+
+fn counting() -> (Progress, Heard) {
     let seen = Arc::new(Mutex::new(Vec::new()));
     let s = seen.clone();
     (
@@ -60,14 +63,9 @@ fn evaluation_reports_every_recording() {
     for mode in [Mode::Paper, Mode::Full] {
         let (p, seen) = counting();
         let mut names = Vec::new();
-        evaluate::evaluate_open(
-            &Cpu,
-            &tasks,
-            &cfg(mode, p),
-            &[],
-            &mut |_| {},
-            &mut |s| names.push(s.to_string()),
-        )
+        evaluate::evaluate_open(&Cpu, &tasks, &cfg(mode, p), &[], &mut |_| {}, &mut |s| {
+            names.push(s.to_string())
+        })
         .unwrap();
         let seen = seen.lock().unwrap().clone();
         // Full mode scores each training recording once, held out by the calibration.

@@ -10,8 +10,8 @@ pub mod phmm_forward;
 pub mod psm_search;
 
 use super::{Backend, Window};
-use crate::backend::shared::PHMM_WORKGROUP_SIZES;
 use crate::backend::search::{Candidate, SearchSpec};
+use crate::backend::shared::PHMM_WORKGROUP_SIZES;
 use crate::error::{Error, Result};
 use crate::model::phmm::Phmm;
 use serde::Serialize;
