@@ -92,6 +92,17 @@ var<workgroup> alpha: array<f32, 1024>; // 2 * MAX_STATES
 var<workgroup> steps_max: atomic<u32>;
 var<workgroup> steps_u: u32;
 
+// Eq. (16) with the split: ln N(x; mu_j, Sigma_j) = ln_norm_j - |L x - c_j|^2 / 2, where l0, l1
+// hold L = L_j^-1 (row-major lower triangle) and ln_norm_j in l1.z.
+fn emission(l0: vec4<f32>, l1: vec4<f32>, c: vec3<f32>, x: vec4<f32>) -> f32 {
+    let z = vec3<f32>(
+        fma(l0.x, x.x, -c.x),
+        fma(l0.y, x.x, fma(l0.z, x.y, -c.y)),
+        fma(l0.w, x.x, fma(l1.x, x.y, fma(l1.y, x.z, -c.z))),
+    );
+    return l1.z - 0.5 * dot(z, z);
+}
+
 // ln(e^a + e^b) for a, b >= NEG-ish, NEG when both are.
 fn lse2(a: f32, b: f32) -> f32 {
     let hi = max(a, b);
@@ -159,13 +170,7 @@ fn main(
     let steps = workgroupUniformLoad(&steps_u);
 
     if (valid) {
-        let x = xyz[w.start];
-        let z = vec3<f32>(
-            fma(l0.x, x.x, -c.x),
-            fma(l0.y, x.x, fma(l0.z, x.y, -c.y)),
-            fma(l0.w, x.x, fma(l1.x, x.y, fma(l1.y, x.z, -c.z))),
-        );
-        alpha[lid] = max(l1.w + l1.z - 0.5 * dot(z, z), NEG);
+        alpha[lid] = max(l1.w + emission(l0, l1, c, xyz[w.start]), NEG);
     }
     workgroupBarrier();
 
@@ -204,13 +209,7 @@ fn main(
                 }
                 var a = NEG;
                 if (m > HALF_NEG) {
-                    let x = xyz[w.start + t];
-                    let z = vec3<f32>(
-                        fma(l0.x, x.x, -c.x),
-                        fma(l0.y, x.x, fma(l0.z, x.y, -c.y)),
-                        fma(l0.w, x.x, fma(l1.x, x.y, fma(l1.y, x.z, -c.z))),
-                    );
-                    a = max(m - shift + l1.z - 0.5 * dot(z, z), NEG);
+                    a = max(m - shift + emission(l0, l1, c, xyz[w.start + t]), NEG);
                 }
                 alpha[next + lid] = a;
             } else {
