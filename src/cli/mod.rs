@@ -335,6 +335,10 @@ pub enum Command {
         #[arg(long, default_value_t = crate::bench::extraction::DEFAULT_SAMPLES, requires = "extraction",
               value_parser = ranges::count::<{ ranges::MIN_BENCH_SAMPLES }, { ranges::MAX_BENCH_SAMPLES }>)]
         samples: usize,
+        /// With `--extraction`: time the chosen backend only, without the CPU row (a GPU
+        /// host's long observations, where the CPU row would take most of the time).
+        #[arg(long, requires = "extraction")]
+        no_cpu: bool,
         #[arg(long)]
         json: bool,
     },
@@ -530,6 +534,15 @@ pub(crate) fn progress(len: u64, what: &str) -> ProgressBar {
     }
     bar.set_prefix(what.to_string());
     bar
+}
+
+/// A library progress hook that moves `bar` (length and position from the library).
+pub(crate) fn hook(bar: &ProgressBar) -> crate::progress::Progress {
+    let b = bar.clone();
+    crate::progress::Progress::new(move |done, total| {
+        b.set_length(total);
+        b.set_position(done);
+    })
 }
 
 pub(crate) fn print_json(v: &serde_json::Value) {
@@ -731,6 +744,7 @@ pub fn run(cmd: Command) -> Result<()> {
                 ranking,
                 mode,
                 pool: params.pool.config()?,
+                progress: Default::default(),
             };
             let repeats: &[usize] = if mixed { &[1, 3] } else { &[1] };
             let what = match (train, test) {
@@ -744,9 +758,10 @@ pub fn run(cmd: Command) -> Result<()> {
             backend,
             extraction: true,
             samples,
+            no_cpu,
             json,
             ..
-        } => cmd_bench_extraction(backend, samples, json),
+        } => cmd_bench_extraction(backend, samples, no_cpu, json),
         Command::Bench {
             backend,
             size,
@@ -840,6 +855,7 @@ pub fn run(cmd: Command) -> Result<()> {
                 units,
                 events,
                 relations,
+                progress: Default::default(),
             };
             import::cmd_import(&src, &out, &opts, force, json)
         }
