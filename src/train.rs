@@ -2,9 +2,10 @@
 //! PHMM (parametric Baum-Welch) and the default search bounds
 //! `[floor(0.5 * shortest), ceil(1.5 * longest)]`.
 
+use crate::data::augment::Augment;
 use crate::data::dataset::Task;
 use crate::error::{Error, Result, ResultExt};
-use crate::model::phmm::{self, TrainOptions};
+use crate::model::phmm::{self, Regularisation, TrainOptions};
 use crate::model::psm::Psm;
 use crate::model::ActionModel;
 use crate::params::ParamGuard;
@@ -16,6 +17,10 @@ pub struct TrainConfig {
     pub epsilon: f64,
     /// PHMM states (the paper uses 50; reduced automatically for short examples).
     pub phmm_states: usize,
+    /// PHMM regularisation for few examples (default: none, the paper's training).
+    pub regularisation: Regularisation,
+    /// Training augmentation (default: none, `copies` 0).
+    pub augment: Augment,
 }
 
 impl Default for TrainConfig {
@@ -24,7 +29,20 @@ impl Default for TrainConfig {
             psm_states: 10,
             epsilon: 0.01,
             phmm_states: 50,
+            regularisation: Regularisation::default(),
+            augment: Augment::default(),
         }
+    }
+}
+
+impl TrainConfig {
+    /// How a model was trained beyond the paper, for its file (None: as the paper).
+    pub fn record(&self) -> Option<crate::model::Training> {
+        let t = crate::model::Training {
+            regularisation: self.regularisation,
+            augment: (self.augment.copies > 0).then_some(self.augment),
+        };
+        (!t.regularisation.is_none() || t.augment.is_some()).then_some(t)
     }
 }
 
@@ -52,12 +70,14 @@ impl ParamGuard for TrainConfig {
                 format!("must be in 1..=1000, found {}", self.phmm_states),
             ));
         }
-        Ok(())
+        self.regularisation.check_ref()?;
+        self.augment.check_ref()
     }
 }
 
-/// Train one action from the recordings listed (indices into `task.recordings`).
-/// Returns the model and human-readable warnings.
+/// Train one action from the recordings listed (indices into `task.recordings`), with their
+/// augmented copies if `cfg.augment` asks for them. Returns the model and human-readable
+/// warnings.
 pub fn train_action(
     task: &Task,
     action: &str,
@@ -65,6 +85,34 @@ pub fn train_action(
     cfg: &TrainConfig,
 ) -> Result<(ActionModel, Vec<String>)> {
     cfg.check_ref()?;
+    match augmented(task, recordings, cfg)? {
+        Some((t, idx)) => train_one(&t, action, &idx, cfg),
+        None => train_one(task, action, recordings, cfg),
+    }
+}
+
+/// The training recordings and their augmented copies as a task of their own, with the
+/// indices of all of them; None without augmentation.
+fn augmented(
+    task: &Task,
+    recordings: &[usize],
+    cfg: &TrainConfig,
+) -> Result<Option<(Task, Vec<usize>)>> {
+    if cfg.augment.copies == 0 {
+        return Ok(None);
+    }
+    let t = cfg.augment.task(task, recordings)?;
+    let idx = (0..t.recordings.len()).collect();
+    Ok(Some((t, idx)))
+}
+
+/// `train_action` on recordings already augmented.
+fn train_one(
+    task: &Task,
+    action: &str,
+    recordings: &[usize],
+    cfg: &TrainConfig,
+) -> Result<(ActionModel, Vec<String>)> {
     let examples = task.examples(action, recordings);
     let where_ = || format!("task {:?}, action {:?}", task.name, action);
     if examples.len() < 2 {
@@ -85,6 +133,7 @@ pub fn train_action(
     let psm = Psm::train(&events, cfg.psm_states, cfg.epsilon)?;
     let opts = TrainOptions {
         states: cfg.phmm_states,
+        regularisation: cfg.regularisation,
         ..Default::default()
     };
     let (phmm, report) = phmm::train(&xyz, &opts).context(where_)?;
@@ -115,6 +164,7 @@ pub fn train_action(
             phmm,
             duration,
             calibration: None,
+            training: cfg.record(),
         },
         warnings,
     ))
@@ -141,11 +191,17 @@ pub fn train_task(
             task.name
         )));
     }
+    // Augment once for all actions.
+    let aug = augmented(task, recordings, cfg)?;
+    let (task, recordings) = match &aug {
+        Some((t, idx)) => (t, idx.as_slice()),
+        None => (task, recordings),
+    };
     let results: Vec<Result<(ActionModel, Vec<String>)>> = {
         use rayon::prelude::*;
         actions
             .par_iter()
-            .map(|a| train_action(task, a, recordings, cfg))
+            .map(|a| train_one(task, a, recordings, cfg))
             .collect()
     };
     let mut models = Vec::new();

@@ -258,6 +258,7 @@ fn train(
         psm_states,
         epsilon,
         phmm_states,
+        ..Default::default()
     };
     let pool = pool_config(pool_size, nms_iou, pool_keep);
     let be = backend_of(backend)?;
@@ -443,6 +444,7 @@ fn evaluate_json(
             psm_states,
             epsilon,
             phmm_states,
+            ..Default::default()
         },
         k,
         ranking,

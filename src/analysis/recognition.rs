@@ -35,6 +35,7 @@ impl RecognizeArgs {
             psm_states: self.states,
             epsilon: self.epsilon,
             phmm_states: self.phmm_states,
+            ..Default::default()
         }
         .check_ref()?;
         if !(self.band > 0.0 && self.band <= 1.0) {

@@ -200,6 +200,7 @@ pub fn cmd_tune(
                 psm_states: c.states,
                 epsilon: c.epsilon,
                 phmm_states,
+                ..Default::default()
             };
             let (m, w) = train::train_action(task, &c.action, &all, &cfg)?;
             w.into_iter().for_each(warn);

@@ -68,6 +68,23 @@ pub struct TrainArgs {
     /// PHMM states (reduced automatically for short examples).
     #[arg(long = "phmm-states", default_value_t = 50, value_parser = PHMM_STATES)]
     pub phmm_states: usize,
+    /// PHMM states from the training lengths: median example length / K (at most
+    /// --phmm-states). Recorded in the model file.
+    #[arg(long = "phmm-samples-per-state", value_name = "K")]
+    pub samples_per_state: Option<f64>,
+    /// Shrink each PHMM state's covariance toward the pooled one by S in [0, 1] (1: tied).
+    #[arg(long = "cov-shrink", default_value_t = 0.0, value_name = "S")]
+    pub cov_shrink: f64,
+    /// Floor on every PHMM covariance eigenvalue, in squared data units (m^2 for metre data).
+    #[arg(long = "cov-floor", default_value_t = 0.0, value_name = "V")]
+    pub cov_floor: f64,
+    /// Augmented copies per training recording (time warp, scale, rotation about z, event
+    /// jitter and drops; docs/generalise.md). 0: none.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub augment: usize,
+    /// Seed of the augmentation.
+    #[arg(long = "augment-seed", default_value_t = DEFAULT_SEED)]
+    pub augment_seed: u64,
     #[command(flatten)]
     pub pool: PoolArgs,
 }
@@ -138,6 +155,16 @@ impl TrainArgs {
             psm_states: self.states,
             epsilon: self.epsilon,
             phmm_states: self.phmm_states,
+            regularisation: crate::model::phmm::Regularisation {
+                cov_shrink: self.cov_shrink,
+                cov_floor: self.cov_floor,
+                samples_per_state: self.samples_per_state,
+            },
+            augment: crate::data::augment::Augment {
+                copies: self.augment,
+                seed: self.augment_seed,
+                ..Default::default()
+            },
         };
         cfg.check_ref()?;
         self.pool.config()?;

@@ -2,6 +2,7 @@
 //! a dataset of recordings per task, the seeded synthetic stand-in for the paper's data, and
 //! importers of real sources.
 
+pub mod augment;
 pub mod dataset;
 pub mod import;
 pub mod mixed;

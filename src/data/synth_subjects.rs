@@ -95,10 +95,26 @@ fn round4(v: f64) -> f64 {
     (v * 1e4).round() / 1e4
 }
 
-/// Apply `style` to one recording (tempo, hesitations, events, placement).
-pub fn apply(rec: &Recording, style: &Style, rng: &mut Rng) -> Recording {
+/// Event noise of a person or an augmentation: each event dropped with probability `drop`,
+/// moved by a Gaussian jitter of sd `jitter` samples; spurious events at `extra` per sample.
+#[derive(Clone, Copy, Debug)]
+pub struct EventNoise {
+    pub drop: f64,
+    pub jitter: f64,
+    pub extra: f64,
+}
+
+/// Resample `rec` by `tempo` (> 1: faster, fewer samples; linear interpolation of positions,
+/// labels from the nearest source sample) and carry its events along with `noise`. Returns
+/// positions, events and labels of the new samples (at least 2). Shared by the synthetic
+/// subjects and training augmentation (`data::augment`).
+pub fn retime(
+    rec: &Recording,
+    tempo: f64,
+    noise: EventNoise,
+    rng: &mut Rng,
+) -> (Vec<[f64; 3]>, Vec<bool>, Vec<Option<String>>) {
     let n = rec.len();
-    let tempo = rng.gauss(style.tempo, style.tempo_sd).clamp(0.5, 2.0);
     let m = ((n as f64 / tempo).round() as usize).max(2);
     // Resample: target sample i reads source position i * (n - 1) / (m - 1).
     let step = (n - 1) as f64 / (m - 1) as f64;
@@ -115,17 +131,30 @@ pub fn apply(rec: &Recording, style: &Style, rng: &mut Rng) -> Recording {
     }
     let mut event = vec![false; m];
     for k in (0..n).filter(|&k| rec.event[k]) {
-        if rng.bernoulli(style.event_drop) {
+        if rng.bernoulli(noise.drop) {
             continue;
         }
-        let at = k as f64 / step + rng.gauss(0.0, style.event_jitter);
+        let at = k as f64 / step + rng.gauss(0.0, noise.jitter);
         event[(at.round().max(0.0) as usize).min(m - 1)] = true;
     }
     for e in event.iter_mut() {
-        if rng.bernoulli(style.event_extra) {
+        if rng.bernoulli(noise.extra) {
             *e = true;
         }
     }
+    (xyz, event, labels)
+}
+
+/// Apply `style` to one recording (tempo, hesitations, events, placement).
+pub fn apply(rec: &Recording, style: &Style, rng: &mut Rng) -> Recording {
+    let tempo = rng.gauss(style.tempo, style.tempo_sd).clamp(0.5, 2.0);
+    let noise = EventNoise {
+        drop: style.event_drop,
+        jitter: style.event_jitter,
+        extra: style.event_extra,
+    };
+    let (xyz, event, labels) = retime(rec, tempo, noise, rng);
+    let m = xyz.len();
     // Hesitations: for each labelled run, maybe hold still somewhere in its middle.
     let mut inserts: Vec<(usize, usize)> = Vec::new();
     let mut k = 0;

@@ -111,6 +111,21 @@ pub struct Calibration {
     pub open_world: Option<crate::model::open::OpenWorld>,
 }
 
+/// How the model was trained beyond the paper (issue 11): PHMM regularisation and training
+/// augmentation. Optional in the file: absent means the paper's training (every model file
+/// written before these options existed).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Training {
+    #[serde(
+        default,
+        skip_serializing_if = "crate::model::phmm::Regularisation::is_none"
+    )]
+    pub regularisation: crate::model::phmm::Regularisation,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub augment: Option<crate::data::augment::Augment>,
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ModelFile {
@@ -124,6 +139,8 @@ pub struct ModelFile {
     pub duration: Option<Duration>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<Calibration>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training: Option<Training>,
 }
 
 /// A validated action model: PSM, PHMM and the default search length bounds.
@@ -137,6 +154,8 @@ pub struct ActionModel {
     pub phmm: Phmm,
     pub duration: Duration,
     pub calibration: Option<Calibration>,
+    /// How it was trained, where that differs from the paper (recorded, not used in search).
+    pub training: Option<Training>,
 }
 
 fn shape3<const N: usize>(v: &[f64], what: &str) -> std::result::Result<[f64; N], String> {
@@ -272,6 +291,16 @@ impl ModelFile {
                 o.check().map_err(|m| fail("calibration.open_world", m))?;
             }
         }
+        if let Some(t) = &self.training {
+            use crate::params::ParamGuard;
+            t.regularisation
+                .check_ref()
+                .map_err(|e| fail("training.regularisation", e.to_string()))?;
+            if let Some(a) = &t.augment {
+                a.check_ref()
+                    .map_err(|e| fail("training.augment", e.to_string()))?;
+            }
+        }
         Ok(ActionModel {
             task: self.task,
             action: self.action,
@@ -281,6 +310,7 @@ impl ModelFile {
             phmm,
             duration,
             calibration: self.calibration,
+            training: self.training,
         })
     }
 }
@@ -321,6 +351,7 @@ impl ActionModel {
             },
             duration: Some(self.duration),
             calibration: self.calibration.clone(),
+            training: self.training,
         }
     }
 
@@ -406,4 +437,46 @@ pub fn load_all(path: &Path) -> Result<Vec<ActionModel>> {
         ));
     }
     files.iter().map(|f| ActionModel::load(f)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A model file as written before `training` existed (the fuzz corpus keeps one).
+    const OLD: &str = include_str!("../../fuzz/corpus/model_json/kit_retreat.json");
+
+    #[test]
+    fn old_model_files_load_and_the_training_record_round_trips() {
+        let old = ActionModel::from_json(OLD, Path::new("old.json")).unwrap();
+        assert_eq!(old.training, None);
+        // Untouched models are written as before: no `training` key.
+        assert!(!old.to_json().contains("\"training\""));
+        let mut m = old.clone();
+        m.training = Some(Training {
+            regularisation: crate::model::phmm::Regularisation {
+                cov_shrink: 0.3,
+                cov_floor: 1e-5,
+                samples_per_state: Some(4.0),
+            },
+            augment: Some(crate::data::augment::Augment {
+                copies: 2,
+                ..Default::default()
+            }),
+        });
+        let text = m.to_json();
+        assert_eq!(
+            ActionModel::from_json(&text, Path::new("m.json")).unwrap(),
+            m
+        );
+        let bad = text.replace("\"cov_shrink\": 0.3", "\"cov_shrink\": 3.0");
+        assert_ne!(bad, text);
+        let e = ActionModel::from_json(&bad, Path::new("m.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("m.json") && e.contains("training.regularisation") && !e.contains('\n'),
+            "{e}"
+        );
+    }
 }
