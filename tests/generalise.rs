@@ -179,3 +179,91 @@ fn transform_centres_or_differentiates_positions() {
         &["--features"],
     );
 }
+
+/// The regularisation and augmentation options of `train`: refused when invalid (exit 2, one
+/// line naming the field, nothing written), recorded in every model file when used, and an
+/// augmented training is reproducible from its seed.
+#[test]
+fn regularisation_and_augmentation_are_validated_recorded_and_seeded() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::small_dataset(dir.path(), "d", 5, &["peg_in_hole"], 4);
+    let d = data.display().to_string();
+    let out = |name: &str| dir.path().join(name).display().to_string();
+    let base = ["train", &d, "--phmm-states", "5", "--backend", "cpu"];
+    let with = |extra: &[&str], to: &str| -> Vec<String> {
+        let mut v: Vec<String> = base.iter().map(|s| s.to_string()).collect();
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v.extend(["--out".to_string(), out(to)]);
+        v
+    };
+    for (extra, needle) in [
+        (&["--cov-shrink", "1.5"][..], "cov_shrink"),
+        (&["--cov-floor=-1"][..], "cov_floor"),
+        (&["--cov-floor", "NaN"][..], "cov_floor"),
+        (
+            &["--phmm-samples-per-state", "0.5"][..],
+            "samples_per_state",
+        ),
+        (&["--augment", "21"][..], "copies"),
+    ] {
+        let args = with(extra, "bad");
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        fails_with(&refs, &[needle]);
+        assert!(!dir.path().join("bad").exists(), "{extra:?} wrote models");
+    }
+    let opts = [
+        "--cov-shrink",
+        "0.25",
+        "--cov-floor",
+        "1e-5",
+        "--augment",
+        "2",
+        "--augment-seed",
+        "9",
+    ];
+    let trained = |extra: &[&str], to: &str| -> Vec<(String, Vec<u8>)> {
+        let args = with(extra, to);
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        ok(&refs);
+        let task = dir.path().join(to).join("peg_in_hole");
+        let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(&task)
+            .unwrap()
+            .map(|e| {
+                let p = e.unwrap().path();
+                let name = p.file_name().unwrap().to_string_lossy().to_string();
+                (name, std::fs::read(&p).unwrap())
+            })
+            .collect();
+        files.sort();
+        files
+    };
+    let a = trained(&opts, "a");
+    let b = trained(&opts, "b");
+    assert_eq!(a, b, "same augmentation seed, same model bytes");
+    for (name, bytes) in &a {
+        let v: serde_json::Value = serde_json::from_slice(bytes).unwrap();
+        let t = &v["training"];
+        assert_eq!(t["regularisation"]["cov_shrink"], 0.25, "{name}");
+        assert_eq!(t["augment"]["copies"], 2, "{name}");
+        assert_eq!(t["augment"]["seed"], 9, "{name}");
+    }
+    let mut other = opts;
+    other[7] = "10";
+    assert_ne!(trained(&other, "c"), a, "another seed, other models");
+    // Without the options the files carry no record, as before.
+    let plain = trained(&[], "plain");
+    assert!(plain
+        .iter()
+        .all(|(_, b)| !String::from_utf8_lossy(b).contains("\"training\"")));
+    // Models trained with the options are read back by extract.
+    let rec = data.join("peg_in_hole").join("rec_000.csv");
+    ok(&[
+        "extract",
+        "--models",
+        &out("a"),
+        &rec.display().to_string(),
+        "--backend",
+        "cpu",
+        "--json",
+    ]);
+}
