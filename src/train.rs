@@ -5,8 +5,9 @@
 use crate::data::augment::Augment;
 use crate::data::dataset::Task;
 use crate::error::{Error, Result, ResultExt};
-use crate::model::phmm::{self, Regularisation, TrainOptions};
+use crate::model::phmm::{self, TrainOptions};
 use crate::model::psm::Psm;
+use crate::model::regularise::Regularisation;
 use crate::model::ActionModel;
 use crate::params::ParamGuard;
 

@@ -155,7 +155,7 @@ impl TrainArgs {
             psm_states: self.states,
             epsilon: self.epsilon,
             phmm_states: self.phmm_states,
-            regularisation: crate::model::phmm::Regularisation {
+            regularisation: crate::model::regularise::Regularisation {
                 cov_shrink: self.cov_shrink,
                 cov_floor: self.cov_floor,
                 samples_per_state: self.samples_per_state,

@@ -119,9 +119,9 @@ pub struct Calibration {
 pub struct Training {
     #[serde(
         default,
-        skip_serializing_if = "crate::model::phmm::Regularisation::is_none"
+        skip_serializing_if = "crate::model::regularise::Regularisation::is_none"
     )]
-    pub regularisation: crate::model::phmm::Regularisation,
+    pub regularisation: crate::model::regularise::Regularisation,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub augment: Option<crate::data::augment::Augment>,
 }
@@ -454,7 +454,7 @@ mod tests {
         assert!(!old.to_json().contains("\"training\""));
         let mut m = old.clone();
         m.training = Some(Training {
-            regularisation: crate::model::phmm::Regularisation {
+            regularisation: crate::model::regularise::Regularisation {
                 cov_shrink: 0.3,
                 cov_floor: 1e-5,
                 samples_per_state: Some(4.0),

@@ -6,6 +6,7 @@ pub mod open;
 pub mod phase;
 pub mod phmm;
 pub mod psm;
+pub mod regularise;
 
 mod file;
 pub mod limits;
