@@ -11,6 +11,7 @@
 //! re-estimates full covariances (plus a ridge) and the banded transitions.
 
 use crate::error::{Error, Result};
+use crate::model::regularise::{regularise, states_from_lengths, Regularisation};
 use nalgebra::{Matrix3, Matrix3x4, Matrix4, Vector3, Vector4};
 
 /// Covariance ridge in squared data units (1 mm^2 for metre data): keeps every state's
@@ -339,6 +340,7 @@ pub struct TrainOptions {
     pub max_iter: usize,
     /// Stop when the total log-likelihood improves by less than this fraction.
     pub tol: f64,
+    pub regularisation: Regularisation,
 }
 
 impl Default for TrainOptions {
@@ -347,6 +349,7 @@ impl Default for TrainOptions {
             states: 50,
             max_iter: 30,
             tol: 1e-5,
+            regularisation: Regularisation::default(),
         }
     }
 }
@@ -387,12 +390,17 @@ pub fn train(examples: &[&[[f64; 3]]], opts: &TrainOptions) -> Result<(Phmm, Tra
     if opts.states == 0 {
         return Err(Error::usage("PHMM states must be at least 1"));
     }
+    crate::params::ParamGuard::check_ref(&opts.regularisation)?;
+    let reg = &opts.regularisation;
     let mut warnings = Vec::new();
-    let s = states_for(opts.states, shortest);
-    if s != opts.states {
+    let requested = match reg.samples_per_state {
+        Some(k) => states_from_lengths(opts.states, examples, k),
+        None => opts.states,
+    };
+    let s = states_for(requested, shortest);
+    if s != requested {
         warnings.push(format!(
-            "shortest training example has {shortest} samples, fewer than {} PHMM states: using {s} states",
-            opts.states
+            "shortest training example has {shortest} samples, fewer than {requested} PHMM states: using {s} states"
         ));
     }
     let thetas: Vec<[f64; 3]> = examples.iter().map(|e| theta_of(e)).collect();
@@ -411,7 +419,7 @@ pub fn train(examples: &[&[[f64; 3]]], opts: &TrainOptions) -> Result<(Phmm, Tra
                 .collect()
         })
         .collect();
-    let (w, b, cov) = m_step_emissions(examples, &thetas, &hard, s, None);
+    let (w, b, cov) = m_step_emissions(examples, &thetas, &hard, s, None, reg);
     let transition = initial_transitions(examples, s);
     let mut initial = vec![0.0; s];
     initial[0] = 1.0;
@@ -433,7 +441,7 @@ pub fn train(examples: &[&[[f64; 3]]], opts: &TrainOptions) -> Result<(Phmm, Tra
         }
         iterations += 1;
         let gammas: Vec<Vec<Vec<f64>>> = stats.iter().map(|p| p.gamma.clone()).collect();
-        let (w, b, cov) = m_step_emissions(examples, &thetas, &gammas, s, Some(&model));
+        let (w, b, cov) = m_step_emissions(examples, &thetas, &gammas, s, Some(&model), reg);
         let transition = m_step_transitions(&stats, &model);
         match Phmm::new(model.initial.clone(), transition, w, b, cov) {
             Ok(m) => model = m,
@@ -570,10 +578,13 @@ fn m_step_emissions(
     gamma: &[Vec<Vec<f64>>],
     s: usize,
     prev: Option<&Phmm>,
+    reg: &Regularisation,
 ) -> Emissions {
     let mut w = Vec::with_capacity(s);
     let mut b = Vec::with_capacity(s);
     let mut cov = Vec::with_capacity(s);
+    // Per state: its weight when re-estimated (None: kept or defaulted, not regularised).
+    let mut fitted: Vec<Option<f64>> = Vec::with_capacity(s);
     for j in 0..s {
         let mut sxo = Matrix3x4::<f64>::zeros();
         let mut soo = Matrix4::<f64>::zeros();
@@ -605,6 +616,7 @@ fn m_step_emissions(
                     cov.push([[1e-2, 0.0, 0.0], [0.0, 1e-2, 0.0], [0.0, 0.0, 1e-2]]);
                 }
             }
+            fitted.push(None);
             continue;
         }
         for k in 0..3 {
@@ -641,6 +653,10 @@ fn m_step_emissions(
         w.push(wj);
         b.push(bj);
         cov.push([0, 1, 2].map(|r| [c[(r, 0)], c[(r, 1)], c[(r, 2)]]));
+        fitted.push(Some(total));
+    }
+    if !reg.is_none() {
+        regularise(&mut cov, &fitted, reg);
     }
     (w, b, cov)
 }
