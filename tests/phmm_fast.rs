@@ -1,13 +1,17 @@
 //! The fast CPU forward (`backend::cpu::phmm_fast`, what the CPU backend runs) against the f64
 //! log-space oracle (`Phmm::forward_to`) on random models (any band up to 3, 1-60 states,
 //! covariance scales over three decades), windows of 1-5,000 samples, observations near and
-//! far from the means, both end-state sets; both instantiations (portable and, where the CPU
-//! has them, AVX2+FMA).
+//! far from the means, both end-state sets; both precisions (f64, and the mixed one that runs
+//! band-1 models in f32) and both instantiations (portable and, where the CPU has them,
+//! AVX2+FMA).
 //!
-//! Tolerance: |fast - oracle| <= FAST_TOL * (1 + |oracle|), and -inf exactly where the oracle
-//! is -inf.
+//! Tolerances, and -inf exactly where the oracle is -inf:
+//! * f64: |fast - oracle| <= FAST_TOL * (1 + |oracle|);
+//! * mixed: |fast - oracle| <= MIXED_TOL * (len + |oracle|): f32 rounds each sample's update
+//!   (~1e-7 of the emission's magnitude), so the error grows with the window's length even
+//!   where the log-likelihood cancels to near 0.
 
-use actionspot::backend::cpu::phmm_fast::{forward, forward_portable, Prepared, Scratch};
+use actionspot::backend::cpu::phmm_fast::{forward_with, Isa, Precision, Prepared, Scratch};
 use actionspot::backend::cpu::phmm_forward::{phmm_forward, phmm_forward_oracle};
 use actionspot::backend::{EndStates, Window};
 use actionspot::model::phmm::{theta_of, Phmm};
@@ -16,12 +20,23 @@ use actionspot::testkit;
 use proptest::prelude::*;
 
 const FAST_TOL: f64 = 1e-9;
+const MIXED_TOL: f64 = 2e-5;
+/// The mixed path's tolerance on windows like extraction's (a trained-like model, the
+/// trajectory it was built on, 1-5,000 samples); MIXED_TOL is set by observations far from
+/// every mean (offsets of ~100 m), where states far below the maximum later dominate.
+const MIXED_TOL_NEAR: f64 = 5e-6;
 
-fn close(fast: f64, oracle: f64) -> bool {
+/// |fast - oracle| <= tol * (scale + |oracle|), -inf exactly where the oracle is -inf.
+fn close_within(tol: f64, scale: f64, fast: f64, oracle: f64) -> bool {
     if oracle == f64::NEG_INFINITY || fast == f64::NEG_INFINITY {
         return fast == oracle;
     }
-    (fast - oracle).abs() <= FAST_TOL * (1.0 + oracle.abs())
+    (fast - oracle).abs() <= tol * (scale + oracle.abs())
+}
+
+/// The tolerance of what the backend runs on a window of `len` samples.
+fn close(len: usize, fast: f64, oracle: f64) -> bool {
+    close_within(MIXED_TOL, len as f64, fast, oracle)
 }
 
 /// An observation: the smooth trajectory, optionally with far-away spikes or a far offset.
@@ -52,12 +67,16 @@ fn check(model: &Phmm, x: &[[f64; 3]], theta: [f64; 3], end: EndStates) -> Resul
     let prep = Prepared::new(model);
     let mut sc = Scratch::default();
     let oracle = model.forward_to(x, theta, end);
-    for (name, v) in [
-        ("dispatched", forward(&prep, x, theta, end, &mut sc)),
-        ("portable", forward_portable(&prep, x, theta, end, &mut sc)),
+    let len = x.len() as f64;
+    for (precision, tol, scale) in [
+        (Precision::F64, FAST_TOL, 1.0),
+        (Precision::Mixed, MIXED_TOL, len),
     ] {
-        if !close(v, oracle) {
-            return Err(format!("{name} {v} vs oracle {oracle}"));
+        for isa in [Isa::Best, Isa::Portable] {
+            let v = forward_with(precision, isa, &prep, x, theta, end, &mut sc);
+            if !close_within(tol, scale, v, oracle) {
+                return Err(format!("{precision:?} {isa:?} {v} vs oracle {oracle}"));
+            }
         }
     }
     Ok(())
@@ -75,7 +94,8 @@ proptest! {
         tail in any::<bool>(),
         own_theta in any::<bool>(),
     ) {
-        let model = testkit::random_phmm(states, (seed % 4) as usize, seed);
+        let band = if seed % 2 == 0 { 1 } else { (seed / 2 % 4) as usize };
+        let model = testkit::random_phmm(states, band, seed);
         let x = observation(len, far, seed);
         let theta = if own_theta { theta_of(&x) } else { [0.1, -0.2, 0.9] };
         let end = if tail { EndStates::Tail } else { EndStates::All };
@@ -101,7 +121,11 @@ fn batched_backend_matches_the_oracle() {
     let fast = phmm_forward(&xyz, &refs, &windows).unwrap();
     let oracle = phmm_forward_oracle(&xyz, &refs, &windows).unwrap();
     for (i, (f, o)) in fast.iter().zip(&oracle).enumerate() {
-        assert!(close(*f, *o), "window {i} {:?}: {f} vs {o}", windows[i]);
+        assert!(
+            close(windows[i].len, *f, *o),
+            "window {i} {:?}: {f} vs {o}",
+            windows[i]
+        );
     }
     let bad = [Window {
         len: 0,
@@ -124,4 +148,38 @@ fn wandering_trajectory_keeps_every_state() {
             assert!(r.is_ok(), "len {len} {end:?}: {}", r.unwrap_err());
         }
     }
+}
+
+/// The mixed path on extraction-like windows: the bench's model and trajectory, lengths 1 to
+/// 5,000, both end-state sets, both instantiations, within MIXED_TOL_NEAR.
+#[test]
+fn mixed_precision_on_extraction_like_windows() {
+    let model = testkit::phmm(50, 3);
+    assert_eq!(model.band(), 1, "the mixed path must be the one under test");
+    let prep = Prepared::new(&model);
+    let mut sc = Scratch::default();
+    let xyz = testkit::trajectory(20_000, 4);
+    let mut windows = testkit::windows(&xyz, 300, 1, 400, 1, 5);
+    windows.extend(testkit::windows(&xyz, 20, 400, 5_000, 1, 6));
+    let mut worst = 0.0f64;
+    for (i, w) in windows.iter().enumerate() {
+        let x = &xyz[w.start..w.start + w.len];
+        let end = if i % 2 == 0 {
+            EndStates::All
+        } else {
+            EndStates::Tail
+        };
+        let oracle = model.forward_to(x, w.theta, end);
+        for isa in [Isa::Best, Isa::Portable] {
+            let v = forward_with(Precision::Mixed, isa, &prep, x, w.theta, end, &mut sc);
+            assert!(
+                close_within(MIXED_TOL_NEAR, w.len as f64, v, oracle),
+                "window {i} {w:?} {isa:?}: {v} vs {oracle}"
+            );
+            if oracle.is_finite() {
+                worst = worst.max((v - oracle).abs() / (w.len as f64 + oracle.abs()));
+            }
+        }
+    }
+    eprintln!("mixed precision, extraction-like windows: worst relative error {worst:.2e}");
 }

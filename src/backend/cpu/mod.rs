@@ -1,5 +1,7 @@
-//! The CPU backend (rayon), f64: the fast forward path, and the log-space oracle beside it.
+//! The CPU backend (rayon): the fast forward path (f64, and f32 relative to a per-sample
+//! maximum for band-1 models), and the f64 log-space oracle beside it.
 
+mod phmm_f32;
 pub mod phmm_fast;
 pub mod phmm_forward;
 pub mod psm_search;

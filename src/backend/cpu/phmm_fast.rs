@@ -20,18 +20,24 @@
 use crate::backend::{EndStates, Window};
 use crate::model::phmm::Phmm;
 
-/// One model in structure-of-arrays form, built once per batch.
+/// One model in structure-of-arrays form, built once per batch. The per-state arrays of the
+/// emission are padded to `padded` (a multiple of 8) so the f32 kernel (`phmm_f32`) runs whole
+/// vectors: L rows 0, `ln_norm` -inf (a padding state emits nothing).
 #[derive(Clone, Debug)]
 pub struct Prepared {
-    states: usize,
-    band: usize,
-    tail_start: usize,
-    ln_init: Vec<f64>,
+    pub(super) states: usize,
+    pub(super) padded: usize,
+    pub(super) band: usize,
+    pub(super) tail_start: usize,
+    pub(super) ln_init: Vec<f64>,
     /// Rows of L^-1 (lower triangle, row-major), one array per entry.
-    l: [Vec<f64>; 6],
-    ln_norm: Vec<f64>,
+    pub(super) l: [Vec<f64>; 6],
+    pub(super) ln_norm: Vec<f64>,
     /// `ln_trans[d][j] = ln a_{j-d, j}` (-inf where j < d or the transition is 0).
-    ln_trans: Vec<Vec<f64>>,
+    pub(super) ln_trans: Vec<Vec<f64>>,
+    /// `ln_trans[0]` and `ln_trans[1]` in f32, padded with -inf (band 1 only, else empty).
+    pub(super) ln_stay32: Vec<f32>,
+    pub(super) ln_move32: Vec<f32>,
     /// `L W` and `L b` per state: `c_j(theta) = lw_j theta + lb_j`.
     lw: Vec<[[f64; 3]; 3]>,
     lb: Vec<[f64; 3]>,
@@ -70,15 +76,34 @@ impl Prepared {
                     })
                     .collect()
             })
-            .collect();
+            .collect::<Vec<Vec<f64>>>();
+        let padded = s.div_ceil(8).max(1) * 8;
+        for v in &mut l {
+            v.resize(padded, 0.0);
+        }
+        let mut ln_norm: Vec<f64> = (0..s).map(|j| m.ln_norm(j)).collect();
+        ln_norm.resize(padded, f64::NEG_INFINITY);
+        let to32 = |d: usize| -> Vec<f32> {
+            let mut v: Vec<f32> = ln_trans[d].iter().map(|&x| x as f32).collect();
+            v.resize(padded, f32::NEG_INFINITY);
+            v
+        };
+        let (ln_stay32, ln_move32) = if band == 1 {
+            (to32(0), to32(1))
+        } else {
+            (Vec::new(), Vec::new())
+        };
         Prepared {
             states: s,
+            padded,
             band,
             tail_start: m.tail_start(),
             ln_init: (0..s).map(|j| m.ln_init(j)).collect(),
             l,
-            ln_norm: (0..s).map(|j| m.ln_norm(j)).collect(),
+            ln_norm,
             ln_trans,
+            ln_stay32,
+            ln_move32,
             lw,
             lb,
         }
@@ -93,12 +118,35 @@ pub struct Scratch {
     b: Vec<f64>,
     mx: Vec<f64>,
     acc: Vec<f64>,
-    em: Vec<f64>,
-    c: [Vec<f64>; 3],
+    pub(super) em: Vec<f64>,
+    pub(super) c: [Vec<f64>; 3],
+    /// The f32 kernel's alpha buffers (one leading -inf, then `padded` states).
+    pub(super) a32: Vec<f32>,
+    pub(super) b32: Vec<f32>,
+    pub(super) em32: Vec<f32>,
 }
 
-/// ln P(x | theta) over the chosen end states, as `Phmm::forward_to`, on the best
-/// instantiation this CPU runs. `prep` must be `Prepared::new(model)`.
+/// Which arithmetic the forward runs in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Precision {
+    /// Band-1 models (what training produces) in f32, eight states a vector, relative to a
+    /// per-sample maximum kept in f64 (`phmm_f32`, its tolerance there); other bands in f64.
+    Mixed,
+    /// f64 throughout (the kernel of `forward_impl`): within 1e-9 relative of the oracle.
+    F64,
+}
+
+/// Which instruction set the kernel is compiled for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// AVX2+FMA when this CPU has them (runtime check), else portable.
+    Best,
+    /// The target's baseline only: the safe fallback, tested like the other.
+    Portable,
+}
+
+/// ln P(x | theta) over the chosen end states, as `Phmm::forward_to`, with the kernel the CPU
+/// backend runs (`Precision::Mixed`, best ISA). `prep` must be `Prepared::new(model)`.
 pub fn forward(
     prep: &Prepared,
     x: &[[f64; 3]],
@@ -106,13 +154,26 @@ pub fn forward(
     end: EndStates,
     scratch: &mut Scratch,
 ) -> f64 {
+    forward_with(Precision::Mixed, Isa::Best, prep, x, theta, end, scratch)
+}
+
+/// `forward` with an explicit precision and instruction set (tests and benches compare them).
+pub fn forward_with(
+    precision: Precision,
+    isa: Isa,
+    prep: &Prepared,
+    x: &[[f64; 3]],
+    theta: [f64; 3],
+    end: EndStates,
+    scratch: &mut Scratch,
+) -> f64 {
     #[cfg(target_arch = "x86_64")]
-    if has_avx2_fma() {
+    if isa == Isa::Best && has_avx2_fma() {
         // SAFETY: the CPU supports AVX2 and FMA (checked just above), the only requirement of
         // a `target_feature` function; its body is safe Rust.
-        return unsafe { forward_avx2(prep, x, theta, end, scratch) };
+        return unsafe { forward_avx2(precision, prep, x, theta, end, scratch) };
     }
-    forward_impl::<Plain>(prep, x, theta, end, scratch)
+    kernel::<Plain>(precision, prep, x, theta, end, scratch)
 }
 
 /// Whether `forward` runs the AVX2+FMA instantiation on this CPU.
@@ -127,44 +188,59 @@ pub fn has_avx2_fma() -> bool {
     }
 }
 
-/// The portable instantiation (no CPU features beyond the target's baseline).
-pub fn forward_portable(
+#[inline(always)]
+fn kernel<M: Madd>(
+    precision: Precision,
     prep: &Prepared,
     x: &[[f64; 3]],
     theta: [f64; 3],
     end: EndStates,
     scratch: &mut Scratch,
 ) -> f64 {
-    forward_impl::<Plain>(prep, x, theta, end, scratch)
+    if precision == Precision::Mixed && prep.band == 1 {
+        super::phmm_f32::forward::<M>(prep, x, theta, end, scratch)
+    } else {
+        forward_impl::<M>(prep, x, theta, end, scratch)
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn forward_avx2(
+    precision: Precision,
     prep: &Prepared,
     x: &[[f64; 3]],
     theta: [f64; 3],
     end: EndStates,
     scratch: &mut Scratch,
 ) -> f64 {
-    forward_impl::<Fused>(prep, x, theta, end, scratch)
+    kernel::<Fused>(precision, prep, x, theta, end, scratch)
 }
 
 /// `a * b + c`, fused where the instantiation has FMA (a libm call otherwise, so not there).
-trait Madd {
+pub(super) trait Madd {
     fn madd(a: f64, b: f64, c: f64) -> f64;
+    fn madd32(a: f32, b: f32, c: f32) -> f32;
 }
-struct Plain;
-struct Fused;
+pub(super) struct Plain;
+pub(super) struct Fused;
 impl Madd for Plain {
     #[inline(always)]
     fn madd(a: f64, b: f64, c: f64) -> f64 {
+        a * b + c
+    }
+    #[inline(always)]
+    fn madd32(a: f32, b: f32, c: f32) -> f32 {
         a * b + c
     }
 }
 impl Madd for Fused {
     #[inline(always)]
     fn madd(a: f64, b: f64, c: f64) -> f64 {
+        a.mul_add(b, c)
+    }
+    #[inline(always)]
+    fn madd32(a: f32, b: f32, c: f32) -> f32 {
         a.mul_add(b, c)
     }
 }
@@ -241,7 +317,7 @@ fn ln_ge1<M: Madd>(y: f64) -> f64 {
 /// Emission of the first `em.len()` states at one sample, split form (module doc):
 /// `ln_norm - |L x - c(theta)|^2 / 2`.
 #[inline(always)]
-fn emissions<M: Madd>(p: &Prepared, c: &[Vec<f64>; 3], x: [f64; 3], em: &mut [f64]) {
+pub(super) fn emissions<M: Madd>(p: &Prepared, c: &[Vec<f64>; 3], x: [f64; 3], em: &mut [f64]) {
     let n = em.len();
     let [x0, x1, x2] = x;
     let (l0, l1, l2) = (&p.l[0][..n], &p.l[1][..n], &p.l[2][..n]);
@@ -254,6 +330,21 @@ fn emissions<M: Madd>(p: &Prepared, c: &[Vec<f64>; 3], x: [f64; 3], em: &mut [f6
         let z2 = M::madd(l5[i], x2, M::madd(l4[i], x1, M::madd(l3[i], x0, -c2[i])));
         let q = M::madd(z2, z2, M::madd(z1, z1, z0 * z0));
         em[i] = M::madd(-0.5, q, k[i]);
+    }
+}
+
+/// `c_j(theta) = L W theta + L b` of every state, once per window (module doc); 0 for the
+/// padding states.
+pub(super) fn theta_offsets(p: &Prepared, theta: [f64; 3], c: &mut [Vec<f64>; 3]) {
+    for v in c.iter_mut() {
+        v.clear();
+        v.resize(p.padded, 0.0);
+    }
+    for j in 0..p.states {
+        let (lw, lb) = (&p.lw[j], &p.lb[j]);
+        for r in 0..3 {
+            c[r][j] = lw[r][0] * theta[0] + lw[r][1] * theta[1] + lw[r][2] * theta[2] + lb[r];
+        }
     }
 }
 
@@ -278,15 +369,7 @@ fn forward_impl<M: Madd>(
     sc.mx.resize(s, 0.0);
     sc.em.resize(s, 0.0);
     sc.acc.resize(s, 0.0);
-    for c in &mut sc.c {
-        c.resize(s, 0.0);
-    }
-    for j in 0..s {
-        let (lw, lb) = (&p.lw[j], &p.lb[j]);
-        for r in 0..3 {
-            sc.c[r][j] = lw[r][0] * theta[0] + lw[r][1] * theta[1] + lw[r][2] * theta[2] + lb[r];
-        }
-    }
+    theta_offsets(p, theta, &mut sc.c);
     let (mut cur, mut prev) = (&mut sc.a, &mut sc.b);
     let mut hi = 0;
     for (t, xt) in x.iter().enumerate() {
@@ -354,13 +437,21 @@ fn forward_impl<M: Madd>(
     }
 }
 
-fn lse(v: &[f64]) -> f64 {
+pub(super) fn lse(v: &[f64]) -> f64 {
     crate::model::phmm::log_sum_exp(v)
 }
 
 /// `Window` scoring through the fast path (what the CPU backend runs).
-pub fn score(prepared: &[Prepared], xyz: &[[f64; 3]], w: &Window, scratch: &mut Scratch) -> f64 {
-    forward(
+pub fn score(
+    precision: Precision,
+    prepared: &[Prepared],
+    xyz: &[[f64; 3]],
+    w: &Window,
+    scratch: &mut Scratch,
+) -> f64 {
+    forward_with(
+        precision,
+        Isa::Best,
         &prepared[w.model],
         &xyz[w.start..w.start + w.len],
         w.theta,

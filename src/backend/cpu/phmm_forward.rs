@@ -1,22 +1,33 @@
 //! CPU twin of `shaders/phmm_forward.wgsl`: log-likelihoods of many windows, in parallel over
-//! windows. The backend runs the fast path (`phmm_fast`: linear-domain scaled forward, emission
-//! split, vectorised); `phmm_forward_oracle` runs `Phmm::forward_to` (f64, log space, banded),
-//! the reference every fast path is tested against.
+//! windows. The backend runs the fast path (`phmm_fast`: log space, emission split, vectorised;
+//! band 1 in f32 relative to a per-sample maximum, `phmm_f32`); `phmm_forward_oracle` runs
+//! `Phmm::forward_to` (f64, log space, banded), the reference every fast path is tested against.
 
-use super::phmm_fast::{self, Prepared, Scratch};
+use super::phmm_fast::{self, Precision, Prepared, Scratch};
 use crate::backend::Window;
 use crate::error::{Error, Result};
 use crate::model::phmm::Phmm;
 use rayon::prelude::*;
 
 pub fn phmm_forward(xyz: &[[f64; 3]], models: &[&Phmm], windows: &[Window]) -> Result<Vec<f64>> {
+    phmm_forward_with(Precision::Mixed, xyz, models, windows)
+}
+
+/// `phmm_forward` with the fast kernel's precision chosen (`Precision::F64` is the f64 fast
+/// path, measured beside the default in benches/phmm.rs).
+pub fn phmm_forward_with(
+    precision: Precision,
+    xyz: &[[f64; 3]],
+    models: &[&Phmm],
+    windows: &[Window],
+) -> Result<Vec<f64>> {
     check_windows(xyz.len(), models.len(), windows)?;
     let prepared: Vec<Prepared> = models.iter().map(|m| Prepared::new(m)).collect();
     Ok(windows
         .par_iter()
         .with_min_len(4)
         .map_init(Scratch::default, |sc, w| {
-            phmm_fast::score(&prepared, xyz, w, sc)
+            phmm_fast::score(precision, &prepared, xyz, w, sc)
         })
         .collect())
 }

@@ -1,0 +1,224 @@
+//! The band-1 forward in f32, eight states a vector (what `Precision::Mixed` runs for the
+//! trained models): twice the lanes of f64 and shorter polynomials.
+//!
+//! f32 cannot hold ln alpha itself (it grows like -3 per sample, so at 5,000 samples an ulp is
+//! 1e-3), so the recursion keeps `ln alpha_t(j) = O_t + r_t(j)`: the offset `O_t` in f64, `r_t`
+//! in f32 and small. Per sample, with `E_t = max_j e_t(j)` the largest emission (f64) and
+//! `m_{t-1} = max_j r_{t-1}(j)`:
+//!
+//! ```text
+//! r_t(j) = lse(r_{t-1}(j) + ln a_jj, r_{t-1}(j-1) + ln a_{j-1,j}) + f32(e_t(j) - E_t - m_{t-1})
+//! O_t    = O_{t-1} + E_t + m_{t-1}
+//! ```
+//!
+//! the forward recursion (paper Eq. 5) with the per-sample maximum moved into `O`, so the
+//! states that matter have `r` near 0 (at most ln 2 above it) and f32 rounds them to ~1e-7
+//! absolute per sample; a state far below keeps its own magnitude (log space: nothing is
+//! flushed, unlike a linear-domain scaled forward). The emission (`phmm_fast::emissions`, the
+//! emission split) stays f64: `|L x - c|^2` cancels, and f32 would lose digits there.
+//! Two-term log-sum-exp as `max + ln(1 + exp(min - max))` with f32 polynomials, no division
+//! (`exp` degree 7, `ln(1 + u)` degree 8), evaluated by Estrin's scheme: the loop is bound by
+//! the latency of one state's chain more than by its instruction count.
+//!
+//! Error against the f64 oracle, measured by tests/phmm_fast.rs (random models, windows of
+//! 1-5,000 samples, observations far from the means, both end-state sets), is stated there
+//! (`MIXED_TOL`).
+
+use super::phmm_fast::{emissions, lse, theta_offsets, Madd, Prepared, Scratch};
+use crate::backend::EndStates;
+
+const NEG: f32 = f32::NEG_INFINITY;
+/// Samples whose emissions are computed ahead of the recursion.
+const BLOCK: usize = 16;
+
+/// `exp(x)` for x <= 0, branch-free; below -87 it returns about 1.6e-38 (nothing beside the 1
+/// it is added to). Cody-Waite reduction to |r| <= ln2/2, degree-7 Taylor: relative error
+/// below 1e-8 before rounding.
+#[inline(always)]
+fn exp32<M: Madd>(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    // 1.5 * 2^23: adding it rounds to an integer held in the low mantissa bits.
+    const SHIFT: f32 = 12_582_912.0;
+    let x = if x < -87.0 { -87.0 } else { x };
+    let k = M::madd32(x, LOG2E, SHIFT);
+    let n = k - SHIFT;
+    let r = M::madd32(-n, LN2_LO, M::madd32(-n, LN2_HI, x));
+    // Estrin's scheme: the loop is latency-bound (one sample waits for the last), so a
+    // shallower dependency chain than Horner's pays.
+    let (r2, m) = (r * r, M::madd32);
+    let r4 = r2 * r2;
+    let lo = m(r2, m(r, 1.0 / 6.0, 0.5), m(r, 1.0, 1.0));
+    let hi = m(
+        r2,
+        m(r, 1.0 / 5_040.0, 1.0 / 720.0),
+        m(r, 1.0 / 120.0, 1.0 / 24.0),
+    );
+    let p = m(r4, hi, lo);
+    // 2^n from the integer in k's low bits: the high bits shift out.
+    let scale = f32::from_bits(k.to_bits().wrapping_add(127) << 23);
+    p * scale
+}
+
+/// `ln(1 + u)` for u in [0, 1] as `u q(u)`, q of degree 7 fitted at Chebyshev nodes
+/// (absolute error below 4e-8 before rounding, what matters beside the maximum it is added
+/// to); no division, and Estrin's scheme, as in `exp32`.
+#[inline(always)]
+fn ln1p32<M: Madd>(u: f32) -> f32 {
+    const C: [f32; 8] = [
+        0.999_995_9,
+        -0.499_861_3,
+        0.331_691_7,
+        -0.240_303_05,
+        0.166_724_5,
+        -0.094_223_15,
+        0.035_404_633,
+        -0.006_282_040_5,
+    ];
+    let (u2, m) = (u * u, M::madd32);
+    let u4 = u2 * u2;
+    let lo = m(u2, m(u, C[3], C[2]), m(u, C[1], C[0]));
+    let hi = m(u2, m(u, C[7], C[6]), m(u, C[5], C[4]));
+    u * m(u4, hi, lo)
+}
+
+/// Largest of `v` (-inf when empty or all -inf); lanes of 8 so it vectorises.
+#[inline(always)]
+fn max_of<T: Copy + PartialOrd, const W: usize>(v: &[T], neg: T) -> T {
+    let mut acc = [neg; W];
+    let mut it = v.chunks_exact(W);
+    for ch in &mut it {
+        for k in 0..W {
+            acc[k] = if ch[k] > acc[k] { ch[k] } else { acc[k] };
+        }
+    }
+    let mut m = neg;
+    for &x in acc.iter().chain(it.remainder()) {
+        m = if x > m { x } else { m };
+    }
+    m
+}
+
+/// ln P(x | theta) over the chosen end states of a band-1 model (module doc).
+#[inline(always)]
+pub(super) fn forward<M: Madd>(
+    p: &Prepared,
+    x: &[[f64; 3]],
+    theta: [f64; 3],
+    end: EndStates,
+    sc: &mut Scratch,
+) -> f64 {
+    debug_assert_eq!(p.band, 1);
+    let (s, sp) = (p.states, p.padded);
+    if x.is_empty() {
+        return f64::NEG_INFINITY;
+    }
+    theta_offsets(p, theta, &mut sc.c);
+    sc.em.resize(sp, 0.0);
+    for v in [&mut sc.a32, &mut sc.b32] {
+        v.clear();
+        v.resize(sp + 1, NEG);
+    }
+    // t = 0: r_0(j) = ln pi_j + e_0(j) - O_0, O_0 their maximum.
+    emissions::<M>(p, &sc.c, x[0], &mut sc.em[..sp]);
+    for (e, &a) in sc.em[..s].iter_mut().zip(&p.ln_init) {
+        *e += a;
+    }
+    let mut off = max_of::<f64, 4>(&sc.em[..s], f64::NEG_INFINITY);
+    if off == f64::NEG_INFINITY {
+        return f64::NEG_INFINITY;
+    }
+    let (mut cur, mut prev) = (&mut sc.a32, &mut sc.b32);
+    for (r, &e) in cur[1..1 + s].iter_mut().zip(&sc.em[..s]) {
+        *r = (e - off) as f32;
+    }
+    let mut hi = cur[1..1 + s].iter().rposition(|&v| v > NEG).unwrap_or(0);
+    let mut m = 0.0f32;
+    let mut t = 1;
+    while t < x.len() {
+        // Emissions of a block of samples first, each relative to its largest (f64, then f32):
+        // they do not depend on the recursion, and out of the way the recursion's steps run
+        // back to back, so the CPU overlaps one sample's tail with the next one's start.
+        let nb = (x.len() - t).min(BLOCK);
+        let w = ((hi + nb).min(s - 1) + 1).div_ceil(8) * 8;
+        let mut e_max = [0.0f64; BLOCK];
+        sc.em32.resize(BLOCK * sp, 0.0);
+        for (k, xt) in x[t..t + nb].iter().enumerate() {
+            let em = &mut sc.em[..w];
+            emissions::<M>(p, &sc.c, *xt, em);
+            e_max[k] = max_of::<f64, 4>(em, f64::NEG_INFINITY);
+            if e_max[k] == f64::NEG_INFINITY {
+                return f64::NEG_INFINITY;
+            }
+            for (o, &e) in sc.em32[k * sp..k * sp + w].iter_mut().zip(em.iter()) {
+                *o = (e - e_max[k]) as f32;
+            }
+        }
+        for (k, &e) in e_max[..nb].iter().enumerate() {
+            std::mem::swap(&mut cur, &mut prev);
+            let n = (hi + 1).min(s - 1) + 1;
+            // Whole vectors: the extra states are unreachable (-inf predecessors) or padding.
+            let n8 = n.div_ceil(8) * 8;
+            off += e + m as f64;
+            let em32 = &sc.em32[k * sp..k * sp + n8];
+            let (ls, lm) = (&p.ln_stay32[..n8], &p.ln_move32[..n8]);
+            let (p0, p1) = (&prev[1..1 + n8], &prev[..n8]);
+            let out = &mut cur[1..1 + n8];
+            for i in 0..n8 {
+                let a = p0[i] + ls[i];
+                let b = p1[i] + lm[i];
+                let (h, l) = if a > b { (a, b) } else { (b, a) };
+                let d = if l > NEG { l - h } else { -100.0 };
+                out[i] = h + ln1p32::<M>(exp32::<M>(d)) + (em32[i] - m);
+            }
+            m = max_of::<f32, 8>(out, NEG);
+            if m == NEG {
+                return f64::NEG_INFINITY;
+            }
+            hi = n - 1;
+        }
+        t += nb;
+    }
+    let r: Vec<f64> = match end {
+        EndStates::All => cur[1..2 + hi].iter().map(|&v| v as f64).collect(),
+        EndStates::Tail if hi >= p.tail_start => cur[1 + p.tail_start..2 + hi]
+            .iter()
+            .map(|&v| v as f64)
+            .collect(),
+        EndStates::Tail => return f64::NEG_INFINITY,
+    };
+    off + lse(&r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::phmm_fast::{Fused, Plain};
+    use super::*;
+
+    #[test]
+    fn exp32_matches_std() {
+        for i in -8700..=0 {
+            let x = i as f32 * 0.01 + 0.003;
+            let x = x.min(0.0);
+            let b = (x as f64).exp();
+            for a in [exp32::<Plain>(x), exp32::<Fused>(x)] {
+                assert!(((a as f64 - b) / b).abs() < 3e-7, "{x}: {a} vs {b}");
+            }
+        }
+        assert!(exp32::<Plain>(-1e6) < 1e-37);
+        assert!(exp32::<Plain>(NEG) < 1e-37);
+    }
+
+    #[test]
+    fn ln1p32_matches_std() {
+        for i in 0..=10_000 {
+            let u = i as f32 * 1e-4;
+            let b = (u as f64).ln_1p();
+            for a in [ln1p32::<Plain>(u), ln1p32::<Fused>(u)] {
+                assert!((a as f64 - b).abs() <= 2.5e-7, "{u}: {a} vs {b}");
+            }
+        }
+        assert_eq!(ln1p32::<Plain>(0.0), 0.0);
+    }
+}
