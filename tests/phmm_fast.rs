@@ -20,7 +20,7 @@ use actionspot::testkit;
 use proptest::prelude::*;
 
 const FAST_TOL: f64 = 1e-9;
-const MIXED_TOL: f64 = 2e-5;
+const MIXED_TOL: f64 = 1e-4;
 /// The mixed path's tolerance on windows like extraction's (a trained-like model, the
 /// trajectory it was built on, 1-5,000 samples); MIXED_TOL is set by observations far from
 /// every mean (offsets of ~100 m), where states far below the maximum later dominate.
@@ -182,4 +182,59 @@ fn mixed_precision_on_extraction_like_windows() {
         }
     }
     eprintln!("mixed precision, extraction-like windows: worst relative error {worst:.2e}");
+}
+
+/// A model trained like the shipped ones (50 states, the synthetic milk-pouring grasps) on
+/// windows of a recording of the same task: its covariances are tight, so the tail states
+/// of a window that ends early sit hundreds below the maximum, where f32's ulp is ~1e-5 and
+/// `EndStates::Tail` reads them. MIXED_TOL is set by this case (measured 3.6e-5 at worst on
+/// the 15 models of `data/`, README "PHMM forward on the CPU").
+#[test]
+fn mixed_precision_on_a_trained_model() {
+    use actionspot::data::dataset::{NamedRecording, Task};
+    let synth = actionspot::data::synth::generate(5);
+    let recs: Vec<NamedRecording> = synth
+        .iter()
+        .filter(|r| r.task == "milk_pouring")
+        .take(6)
+        .map(|r| NamedRecording {
+            name: r.name.clone(),
+            path: "x".into(),
+            rec: r.rec.clone(),
+        })
+        .collect();
+    let task = Task {
+        name: "milk_pouring".into(),
+        recordings: recs,
+    };
+    let cfg = actionspot::train::TrainConfig::default();
+    let (m, _) =
+        actionspot::train::train_action(&task, "grasp", &[0, 1, 2, 3, 4, 5], &cfg).unwrap();
+    assert_eq!(m.phmm.band(), 1);
+    let xyz: Vec<[f64; 3]> = synth
+        .iter()
+        .filter(|r| r.task == "milk_pouring")
+        .skip(6)
+        .flat_map(|r| r.rec.xyz.clone())
+        .collect();
+    let prep = Prepared::new(&m.phmm);
+    let mut sc = Scratch::default();
+    let mut rng = Rng::new(9);
+    for i in 0..300 {
+        let len = m.min_len + rng.below((m.max_len - m.min_len + 1) as u64) as usize;
+        let a = rng.below((xyz.len() - len) as u64) as usize;
+        let x = &xyz[a..a + len];
+        let theta = theta_of(x);
+        let end = if i % 3 == 0 {
+            EndStates::All
+        } else {
+            EndStates::Tail
+        };
+        let oracle = m.phmm.forward_to(x, theta, end);
+        let v = forward_with(Precision::Mixed, Isa::Best, &prep, x, theta, end, &mut sc);
+        assert!(
+            close(len, v, oracle),
+            "window {a}+{len} {end:?}: {v} vs {oracle}"
+        );
+    }
 }

@@ -24,7 +24,7 @@
 //! 1-5,000 samples, observations far from the means, both end-state sets), is stated there
 //! (`MIXED_TOL`).
 
-use super::phmm_fast::{emissions, lse, theta_offsets, Madd, Prepared, Scratch};
+use super::phmm_fast::{emissions, theta_offsets, Madd, Prepared, Scratch};
 use crate::backend::EndStates;
 
 const NEG: f32 = f32::NEG_INFINITY;
@@ -32,33 +32,38 @@ const NEG: f32 = f32::NEG_INFINITY;
 const BLOCK: usize = 16;
 
 /// `exp(x)` for x <= 0, branch-free; below -87 it returns about 1.6e-38 (nothing beside the 1
-/// it is added to). Cody-Waite reduction to |r| <= ln2/2, degree-7 Taylor: relative error
-/// below 1e-8 before rounding.
+/// it is added to). Range reduction `x = n ln2 + r`, |r| <= ln2/2, with one ln2 constant: its
+/// error grows with |n| but scales 2^n, so the absolute error (what `ln(1 + u)` sees) stays
+/// below 2e-8; degree-6 polynomial fitted at Chebyshev nodes (relative error 2.2e-9).
 #[inline(always)]
 fn exp32<M: Madd>(x: f32) -> f32 {
     const LOG2E: f32 = std::f32::consts::LOG2_E;
-    const LN2_HI: f32 = 0.693_359_4;
-    const LN2_LO: f32 = -2.121_944_4e-4;
-    // 1.5 * 2^23: adding it rounds to an integer held in the low mantissa bits.
-    const SHIFT: f32 = 12_582_912.0;
-    let x = if x < -87.0 { -87.0 } else { x };
+    const LN2: f32 = std::f32::consts::LN_2;
+    // 1.5 * 2^23 + 127: adding it rounds x log2(e) to an integer n held in the low mantissa
+    // bits as n + 127, the biased exponent of 2^n.
+    const SHIFT: f32 = 12_583_039.0;
+    const C: [f32; 6] = [
+        1.000_000_036,
+        0.499_999_95,
+        0.166_664_21,
+        0.041_667_724,
+        0.008_374_764,
+        0.001_385_929_1,
+    ];
+    // Written so NaN (-inf minus -inf: two unreachable predecessors) also becomes -87.
+    let x = if x >= -87.0 { x } else { -87.0 };
     let k = M::madd32(x, LOG2E, SHIFT);
     let n = k - SHIFT;
-    let r = M::madd32(-n, LN2_LO, M::madd32(-n, LN2_HI, x));
+    let r = M::madd32(-n, LN2, x);
     // Estrin's scheme: the loop is latency-bound (one sample waits for the last), so a
     // shallower dependency chain than Horner's pays.
     let (r2, m) = (r * r, M::madd32);
     let r4 = r2 * r2;
-    let lo = m(r2, m(r, 1.0 / 6.0, 0.5), m(r, 1.0, 1.0));
-    let hi = m(
-        r2,
-        m(r, 1.0 / 5_040.0, 1.0 / 720.0),
-        m(r, 1.0 / 120.0, 1.0 / 24.0),
-    );
+    let lo = m(r2, m(r, C[2], C[1]), m(r, C[0], 1.0));
+    let hi = m(r2, C[5], m(r, C[4], C[3]));
     let p = m(r4, hi, lo);
-    // 2^n from the integer in k's low bits: the high bits shift out.
-    let scale = f32::from_bits(k.to_bits().wrapping_add(127) << 23);
-    p * scale
+    // 2^n from the low bits of k: everything above them shifts out.
+    p * f32::from_bits(k.to_bits() << 23)
 }
 
 /// `ln(1 + u)` for u in [0, 1] as `u q(u)`, q of degree 7 fitted at Chebyshev nodes
@@ -115,7 +120,8 @@ pub(super) fn forward<M: Madd>(
         return f64::NEG_INFINITY;
     }
     theta_offsets(p, theta, &mut sc.c);
-    sc.em.resize(sp, 0.0);
+    sc.em.resize(BLOCK * sp, 0.0);
+    sc.em32.resize(sp, 0.0);
     for v in [&mut sc.a32, &mut sc.b32] {
         v.clear();
         v.resize(sp + 1, NEG);
@@ -134,34 +140,41 @@ pub(super) fn forward<M: Madd>(
         *r = (e - off) as f32;
     }
     let mut hi = cur[1..1 + s].iter().rposition(|&v| v > NEG).unwrap_or(0);
-    let mut m = 0.0f32;
     let mut t = 1;
     while t < x.len() {
-        // Emissions of a block of samples first, each relative to its largest (f64, then f32):
-        // they do not depend on the recursion, and out of the way the recursion's steps run
-        // back to back, so the CPU overlaps one sample's tail with the next one's start.
+        // Emissions (f64) of a block of samples first: they do not depend on the recursion.
         let nb = (x.len() - t).min(BLOCK);
         let w = ((hi + nb).min(s - 1) + 1).div_ceil(8) * 8;
-        let mut e_max = [0.0f64; BLOCK];
-        sc.em32.resize(BLOCK * sp, 0.0);
+        sc.em.resize(BLOCK * sp, 0.0);
         for (k, xt) in x[t..t + nb].iter().enumerate() {
-            let em = &mut sc.em[..w];
-            emissions::<M>(p, &sc.c, *xt, em);
-            e_max[k] = max_of::<f64, 4>(em, f64::NEG_INFINITY);
-            if e_max[k] == f64::NEG_INFINITY {
-                return f64::NEG_INFINITY;
-            }
-            for (o, &e) in sc.em32[k * sp..k * sp + w].iter_mut().zip(em.iter()) {
-                *o = (e - e_max[k]) as f32;
-            }
+            emissions::<M>(p, &sc.c, *xt, &mut sc.em[k * sp..k * sp + w]);
         }
-        for (k, &e) in e_max[..nb].iter().enumerate() {
+        for k in 0..nb {
             std::mem::swap(&mut cur, &mut prev);
             let n = (hi + 1).min(s - 1) + 1;
             // Whole vectors: the extra states are unreachable (-inf predecessors) or padding.
             let n8 = n.div_ceil(8) * 8;
-            off += e + m as f64;
-            let em32 = &sc.em32[k * sp..k * sp + n8];
+            let em = &sc.em[k * sp..k * sp + n8];
+            // The offset K_t: the largest r_{t-1}(j) + e_t(j), so the states that dominate
+            // the new column get r and f32(e - K) near 0 (the module doc's E_t + m_{t-1} is
+            // the same in spirit, but a state whose emission is far below the best one's
+            // would then carry f32 values of that magnitude, ulp and all).
+            let mut acc = [f64::NEG_INFINITY; 4];
+            for (ch, pr) in em.chunks_exact(4).zip(prev[1..1 + n8].chunks_exact(4)) {
+                for q in 0..4 {
+                    let v = pr[q] as f64 + ch[q];
+                    acc[q] = if v > acc[q] { v } else { acc[q] };
+                }
+            }
+            let kt = max_of::<f64, 4>(&acc, f64::NEG_INFINITY);
+            if kt == f64::NEG_INFINITY {
+                return f64::NEG_INFINITY;
+            }
+            off += kt;
+            let em32 = &mut sc.em32[..n8];
+            for (o, &e) in em32.iter_mut().zip(em) {
+                *o = (e - kt) as f32;
+            }
             let (ls, lm) = (&p.ln_stay32[..n8], &p.ln_move32[..n8]);
             let (p0, p1) = (&prev[1..1 + n8], &prev[..n8]);
             let out = &mut cur[1..1 + n8];
@@ -169,26 +182,25 @@ pub(super) fn forward<M: Madd>(
                 let a = p0[i] + ls[i];
                 let b = p1[i] + lm[i];
                 let (h, l) = if a > b { (a, b) } else { (b, a) };
-                let d = if l > NEG { l - h } else { -100.0 };
-                out[i] = h + ln1p32::<M>(exp32::<M>(d)) + (em32[i] - m);
-            }
-            m = max_of::<f32, 8>(out, NEG);
-            if m == NEG {
-                return f64::NEG_INFINITY;
+                // -inf or NaN when l is -inf: exp32 clamps both (and h + ... stays -inf
+                // when h is -inf too).
+                out[i] = h + ln1p32::<M>(exp32::<M>(l - h)) + em32[i];
             }
             hi = n - 1;
         }
         t += nb;
     }
-    let r: Vec<f64> = match end {
-        EndStates::All => cur[1..2 + hi].iter().map(|&v| v as f64).collect(),
-        EndStates::Tail if hi >= p.tail_start => cur[1 + p.tail_start..2 + hi]
-            .iter()
-            .map(|&v| v as f64)
-            .collect(),
+    let r = match end {
+        EndStates::All => &cur[1..2 + hi],
+        EndStates::Tail if hi >= p.tail_start => &cur[1 + p.tail_start..2 + hi],
         EndStates::Tail => return f64::NEG_INFINITY,
     };
-    off + lse(&r)
+    // ln sum exp in f64, without a buffer.
+    let top = r.iter().fold(NEG, |a, &v| if v > a { v } else { a }) as f64;
+    if top == f64::NEG_INFINITY {
+        return top;
+    }
+    off + top + r.iter().map(|&v| (v as f64 - top).exp()).sum::<f64>().ln()
 }
 
 #[cfg(test)]
@@ -203,7 +215,7 @@ mod tests {
             let x = x.min(0.0);
             let b = (x as f64).exp();
             for a in [exp32::<Plain>(x), exp32::<Fused>(x)] {
-                assert!(((a as f64 - b) / b).abs() < 3e-7, "{x}: {a} vs {b}");
+                assert!((a as f64 - b).abs() < 3e-7 * b.max(1e-3), "{x}: {a} vs {b}");
             }
         }
         assert!(exp32::<Plain>(-1e6) < 1e-37);

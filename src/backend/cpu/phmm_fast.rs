@@ -38,9 +38,10 @@ pub struct Prepared {
     /// `ln_trans[0]` and `ln_trans[1]` in f32, padded with -inf (band 1 only, else empty).
     pub(super) ln_stay32: Vec<f32>,
     pub(super) ln_move32: Vec<f32>,
-    /// `L W` and `L b` per state: `c_j(theta) = lw_j theta + lb_j`.
-    lw: Vec<[[f64; 3]; 3]>,
-    lb: Vec<[f64; 3]>,
+    /// `L W` and `L b`, entry by entry over the states: `c_j(theta) = lw_j theta + lb_j`
+    /// (`lw[3 r + k][j]`, `lb[r][j]`), so the offsets of a window vectorise.
+    lw: [Vec<f64>; 9],
+    lb: [Vec<f64>; 3],
 }
 
 impl Prepared {
@@ -48,8 +49,8 @@ impl Prepared {
         let s = m.states();
         let band = m.band();
         let mut l: [Vec<f64>; 6] = Default::default();
-        let mut lw = Vec::with_capacity(s);
-        let mut lb = Vec::with_capacity(s);
+        let mut lw: [Vec<f64>; 9] = Default::default();
+        let mut lb: [Vec<f64>; 3] = Default::default();
         for j in 0..s {
             let c = m.chol_inv(j);
             for (k, v) in c.iter().enumerate() {
@@ -58,11 +59,12 @@ impl Prepared {
             // Lower-triangular L as a full 3x3.
             let lm = [[c[0], 0.0, 0.0], [c[1], c[2], 0.0], [c[3], c[4], c[5]]];
             let (w, b) = (&m.w()[j], &m.b()[j]);
-            lw.push(
-                [0, 1, 2]
-                    .map(|r| [0, 1, 2].map(|k| (0..3).map(|q| lm[r][q] * w[q][k]).sum::<f64>())),
-            );
-            lb.push([0, 1, 2].map(|r| (0..3).map(|q| lm[r][q] * b[q]).sum::<f64>()));
+            for r in 0..3 {
+                for k in 0..3 {
+                    lw[3 * r + k].push((0..3).map(|q| lm[r][q] * w[q][k]).sum::<f64>());
+                }
+                lb[r].push((0..3).map(|q| lm[r][q] * b[q]).sum::<f64>());
+            }
         }
         let ln_trans = (0..=band)
             .map(|d| {
@@ -336,14 +338,17 @@ pub(super) fn emissions<M: Madd>(p: &Prepared, c: &[Vec<f64>; 3], x: [f64; 3], e
 /// `c_j(theta) = L W theta + L b` of every state, once per window (module doc); 0 for the
 /// padding states.
 pub(super) fn theta_offsets(p: &Prepared, theta: [f64; 3], c: &mut [Vec<f64>; 3]) {
-    for v in c.iter_mut() {
+    let s = p.states;
+    for (r, v) in c.iter_mut().enumerate() {
         v.clear();
         v.resize(p.padded, 0.0);
-    }
-    for j in 0..p.states {
-        let (lw, lb) = (&p.lw[j], &p.lb[j]);
-        for r in 0..3 {
-            c[r][j] = lw[r][0] * theta[0] + lw[r][1] * theta[1] + lw[r][2] * theta[2] + lb[r];
+        let (w0, w1, w2) = (
+            &p.lw[3 * r][..s],
+            &p.lw[3 * r + 1][..s],
+            &p.lw[3 * r + 2][..s],
+        );
+        for (j, (o, &b)) in v[..s].iter_mut().zip(&p.lb[r][..s]).enumerate() {
+            *o = w0[j] * theta[0] + w1[j] * theta[1] + w2[j] * theta[2] + b;
         }
     }
 }
@@ -437,7 +442,7 @@ fn forward_impl<M: Madd>(
     }
 }
 
-pub(super) fn lse(v: &[f64]) -> f64 {
+fn lse(v: &[f64]) -> f64 {
     crate::model::phmm::log_sum_exp(v)
 }
 
