@@ -699,9 +699,9 @@ mod tests {
                 crate::model::phmm::theta_of(&rec.xyz[f.start..=f.end]),
                 EndStates::Tail,
             );
-            assert!(
-                (f.phmm_raw - direct).abs() <= 1e-9 * direct.abs().max(1.0) || f.phmm_raw == direct
-            );
+            // The CPU backend's mixed-precision tolerance (tests/phmm_fast.rs MIXED_TOL).
+            let tol = 1e-4 * (f.len() as f64 + direct.abs());
+            assert!((f.phmm_raw - direct).abs() <= tol || f.phmm_raw == direct);
             assert_eq!(f.psm, m.psm.score(&rec.event[f.start..=f.end]));
         }
     }

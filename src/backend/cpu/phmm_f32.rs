@@ -3,26 +3,30 @@
 //!
 //! f32 cannot hold ln alpha itself (it grows like -3 per sample, so at 5,000 samples an ulp is
 //! 1e-3), so the recursion keeps `ln alpha_t(j) = O_t + r_t(j)`: the offset `O_t` in f64, `r_t`
-//! in f32 and small. Per sample, with `E_t = max_j e_t(j)` the largest emission (f64) and
-//! `m_{t-1} = max_j r_{t-1}(j)`:
+//! in f32 and small. Per sample, with `e_t(j)` the emission (f64) and
+//! `K_t = max_j (r_{t-1}(j) + e_t(j))`:
 //!
 //! ```text
-//! r_t(j) = lse(r_{t-1}(j) + ln a_jj, r_{t-1}(j-1) + ln a_{j-1,j}) + f32(e_t(j) - E_t - m_{t-1})
-//! O_t    = O_{t-1} + E_t + m_{t-1}
+//! r_t(j) = lse(r_{t-1}(j) + ln a_jj, r_{t-1}(j-1) + ln a_{j-1,j}) + f32(e_t(j) - K_t)
+//! O_t    = O_{t-1} + K_t
 //! ```
 //!
 //! the forward recursion (paper Eq. 5) with the per-sample maximum moved into `O`, so the
-//! states that matter have `r` near 0 (at most ln 2 above it) and f32 rounds them to ~1e-7
+//! states that dominate have `r` and `f32(e - K)` near 0 and f32 rounds them to ~1e-7
 //! absolute per sample; a state far below keeps its own magnitude (log space: nothing is
-//! flushed, unlike a linear-domain scaled forward). The emission (`phmm_fast::emissions`, the
-//! emission split) stays f64: `|L x - c|^2` cancels, and f32 would lose digits there.
+//! flushed, unlike a linear-domain scaled forward), with f32's ulp at that magnitude. That is
+//! the error that shows: `EndStates::Tail` of a window that ends before the model's last
+//! states reads states hundreds below the maximum (ulp ~3e-5, accumulated over the window).
+//! The emission (`phmm_fast::emissions`, the emission split) stays f64 (`|L x - c|^2`
+//! cancels), computed `BLOCK` samples ahead of the recursion.
 //! Two-term log-sum-exp as `max + ln(1 + exp(min - max))` with f32 polynomials, no division
 //! (`exp` degree 7, `ln(1 + u)` degree 8), evaluated by Estrin's scheme: the loop is bound by
 //! the latency of one state's chain more than by its instruction count.
 //!
-//! Error against the f64 oracle, measured by tests/phmm_fast.rs (random models, windows of
-//! 1-5,000 samples, observations far from the means, both end-state sets), is stated there
-//! (`MIXED_TOL`).
+//! Error against the f64 oracle: `|mixed - oracle| <= 1e-4 (len + |oracle|)`, asserted by
+//! tests/phmm_fast.rs (random models, windows of 1-5,000 samples, observations far from the
+//! means, both end-state sets, a trained model); README "PHMM forward on the CPU" has the
+//! measured figures and what it does to detections.
 
 use super::phmm_fast::{emissions, theta_offsets, Madd, Prepared, Scratch};
 use crate::backend::EndStates;
@@ -88,21 +92,19 @@ fn ln1p32<M: Madd>(u: f32) -> f32 {
     u * m(u4, hi, lo)
 }
 
-/// Largest of `v` (-inf when empty or all -inf); lanes of 8 so it vectorises.
+/// Largest of `v` (-inf when empty or all -inf); four lanes so it vectorises.
 #[inline(always)]
-fn max_of<T: Copy + PartialOrd, const W: usize>(v: &[T], neg: T) -> T {
-    let mut acc = [neg; W];
-    let mut it = v.chunks_exact(W);
+fn max_of(v: &[f64]) -> f64 {
+    let mut acc = [f64::NEG_INFINITY; 4];
+    let mut it = v.chunks_exact(4);
     for ch in &mut it {
-        for k in 0..W {
+        for k in 0..4 {
             acc[k] = if ch[k] > acc[k] { ch[k] } else { acc[k] };
         }
     }
-    let mut m = neg;
-    for &x in acc.iter().chain(it.remainder()) {
-        m = if x > m { x } else { m };
-    }
-    m
+    acc.iter()
+        .chain(it.remainder())
+        .fold(f64::NEG_INFINITY, |m, &x| if x > m { x } else { m })
 }
 
 /// ln P(x | theta) over the chosen end states of a band-1 model (module doc).
@@ -131,7 +133,7 @@ pub(super) fn forward<M: Madd>(
     for (e, &a) in sc.em[..s].iter_mut().zip(&p.ln_init) {
         *e += a;
     }
-    let mut off = max_of::<f64, 4>(&sc.em[..s], f64::NEG_INFINITY);
+    let mut off = max_of(&sc.em[..s]);
     if off == f64::NEG_INFINITY {
         return f64::NEG_INFINITY;
     }
@@ -155,10 +157,8 @@ pub(super) fn forward<M: Madd>(
             // Whole vectors: the extra states are unreachable (-inf predecessors) or padding.
             let n8 = n.div_ceil(8) * 8;
             let em = &sc.em[k * sp..k * sp + n8];
-            // The offset K_t: the largest r_{t-1}(j) + e_t(j), so the states that dominate
-            // the new column get r and f32(e - K) near 0 (the module doc's E_t + m_{t-1} is
-            // the same in spirit, but a state whose emission is far below the best one's
-            // would then carry f32 values of that magnitude, ulp and all).
+            // The offset K_t (module doc): not the largest emission, which may belong to a
+            // state with no mass and would leave the dominant states' f32 values large.
             let mut acc = [f64::NEG_INFINITY; 4];
             for (ch, pr) in em.chunks_exact(4).zip(prev[1..1 + n8].chunks_exact(4)) {
                 for q in 0..4 {
@@ -166,7 +166,7 @@ pub(super) fn forward<M: Madd>(
                     acc[q] = if v > acc[q] { v } else { acc[q] };
                 }
             }
-            let kt = max_of::<f64, 4>(&acc, f64::NEG_INFINITY);
+            let kt = max_of(&acc);
             if kt == f64::NEG_INFINITY {
                 return f64::NEG_INFINITY;
             }

@@ -15,7 +15,9 @@
 //!
 //! The kernel is written once (`forward_impl`) and instantiated twice: portable (the safe
 //! fallback, any target) and with AVX2+FMA enabled when the CPU has them (runtime check), where
-//! LLVM vectorises the loop over states four wide.
+//! LLVM vectorises the loop over states four wide. `Precision::Mixed` (the default) runs band-1
+//! models, what training produces, through `phmm_f32` instead: f32, eight states a vector,
+//! relative to a per-sample maximum kept in f64; `Precision::F64` keeps this f64 kernel.
 
 use crate::backend::{EndStates, Window};
 use crate::model::phmm::Phmm;
