@@ -3,6 +3,11 @@
 # data/ recordings laid end to end, repeated, re-timed at 30 Hz, labels dropped.
 #
 #   scripts/long-observation.sh OUT.csv [SAMPLES]    # default 1,080,000 = 10 hours at 30 Hz
+#
+# The 10-hour timing of issue 12 (target <= 4 minutes on the CPU, README "PHMM forward on the CPU"):
+#   actionspot train data --out models
+#   scripts/long-observation.sh long10h.csv
+#   /usr/bin/time -v actionspot extract --models models long10h.csv --all --backend cpu --json > out.json
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:?usage: scripts/long-observation.sh OUT.csv [SAMPLES]}
