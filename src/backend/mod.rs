@@ -62,7 +62,7 @@ pub trait Backend: Send + Sync {
 #[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum BackendKind {
-    /// The rayon CPU engine (the oracle).
+    /// The rayon CPU engine (PSM exact; PHMM f32 for band-1 models within a stated tolerance of the f64 oracle).
     Cpu,
     /// A hardware GPU adapter, or an error if there is none.
     Gpu,
