@@ -435,8 +435,8 @@ fn assert_phmm_close(b: &dyn Backend, xyz: &[[f64; 3]], models: &[&Phmm], window
     let got = b
         .phmm_forward(xyz, models, windows)
         .unwrap_or_else(|e| panic!("{e}"));
-    let want = Cpu
-        .phmm_forward(xyz, models, windows)
+    // Against the f64 log-space oracle, not the CPU backend (itself a mixed-precision path).
+    let want = actionspot::backend::cpu::phmm_forward::phmm_forward_oracle(xyz, models, windows)
         .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(got.len(), windows.len());
     let mut worst = (0.0f64, 0usize);
