@@ -477,9 +477,10 @@ mod tests {
                     rng.range(0.0, 2.0)
                 },
             };
-            let ok = |from: usize, to: usize| -> Option<f64> {
+            // The grammar over two tasks, given which in-task transitions are free.
+            let rule = |free: &dyn Fn(usize, usize) -> bool, from: usize, to: usize| {
                 let first = |a: usize| if a < 3 { 0 } else { 3 };
-                if first(from) == first(to) && (to == from + 1 || (g.repeat && to == from)) {
+                if first(from) == first(to) && free(from, to) {
                     Some(-g.chain_bonus)
                 } else if to == first(to) {
                     Some(g.restart_cost)
@@ -488,6 +489,8 @@ mod tests {
                     c.is_finite().then_some(c)
                 }
             };
+            let in_order = |from: usize, to: usize| to == from + 1 || (g.repeat && to == from);
+            let ok = |from: usize, to: usize| rule(&in_order, from, to);
             let mut d = Decoder::joint(t, &[3, 2], g);
             for (i, s) in segs.iter().enumerate() {
                 d.push(*s, i);
@@ -501,17 +504,8 @@ mod tests {
             let succ: Vec<Vec<bool>> = (0..5)
                 .map(|_| (0..5).map(|_| rng.bernoulli(0.4)).collect())
                 .collect();
-            let learned = |from: usize, to: usize| -> Option<f64> {
-                let first = |a: usize| if a < 3 { 0 } else { 3 };
-                if first(from) == first(to) && succ[from][to] {
-                    Some(-g.chain_bonus)
-                } else if to == first(to) {
-                    Some(g.restart_cost)
-                } else {
-                    let c = g.restart_cost + g.jump_cost;
-                    c.is_finite().then_some(c)
-                }
-            };
+            let seen = |from: usize, to: usize| succ[from][to];
+            let learned = |from: usize, to: usize| rule(&seen, from, to);
             let mut d = Decoder::joint_learned(t, &[3, 2], g, succ.clone());
             for (i, s) in segs.iter().enumerate() {
                 d.push(*s, i);
