@@ -12,8 +12,9 @@
 //!   observation of all the tasks' work has;
 //! - each window's rival (`rivals`): the best other task's model on the same samples; inside a
 //!   task's own recordings that task's fold model which held the recording out, as for pools;
-//! - the joint decoder's task-switch cost is chosen from a small grid by the F1 of joint
-//!   decoding over the whole observation.
+//! - the joint decoder's grammar: the successors seen in each task's training recordings, and
+//!   the switch cost, jump cost and chain bonus chosen together from a small grid by the F1 of
+//!   joint decoding over the whole observation.
 
 use crate::backend::Backend;
 use crate::data::dataset::Task;
@@ -126,15 +127,15 @@ pub fn calibrate(
     // grammar first, so it wins ties).
     let sizes: Vec<usize> = tasks.iter().map(|t| t.models.len()).collect();
     let chunk = pool_cfg.block_starts.max(1) * pool_cfg.chunk_blocks.max(1);
-    for (g, m) in refs.iter().enumerate() {
-        let t = tasks
-            .iter()
-            .find(|t| t.task.name == m.task)
-            .expect("own task");
+    // Models are numbered task after task, as `refs`.
+    let mut fits = fitted.iter_mut();
+    for t in tasks {
         let actions: Vec<&str> = t.models.iter().map(|m| m.action.as_str()).collect();
-        let recs = t.train.iter().map(|&r| &t.task.recordings[r].rec);
-        let next = successors(recs, &actions, &m.action);
-        fitted[g].iter_mut().for_each(|o| o.next = next.clone());
+        for (m, f) in t.models.iter().zip(fits.by_ref()) {
+            let recs = t.train.iter().map(|&r| &t.task.recordings[r].rec);
+            let next = successors(recs, &actions, &m.action);
+            f.iter_mut().for_each(|o| o.next = next.clone());
+        }
     }
     let mut best = ((0.0, None, 0.0), -1.0);
     let grid = CHAIN_BONUSES.into_iter().flat_map(|bonus| {
