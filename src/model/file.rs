@@ -111,6 +111,24 @@ pub struct Calibration {
     pub open_world: Option<crate::model::open::OpenWorld>,
 }
 
+impl Calibration {
+    /// Every number the per-recording calibration holds (weights, threshold, decode value,
+    /// restart cost): what loading and the limits check for finiteness and range.
+    pub fn numbers(&self) -> [f64; 8] {
+        let w = self.weights;
+        [
+            w.phmm_mean,
+            w.phmm_raw,
+            w.psm,
+            w.duration,
+            self.threshold,
+            self.decode_value[0],
+            self.decode_value[1],
+            self.restart_cost,
+        ]
+    }
+}
+
 /// How the model was trained beyond the paper (issue 11): PHMM regularisation and training
 /// augmentation. Optional in the file: absent means the paper's training (every model file
 /// written before these options existed).
@@ -270,18 +288,7 @@ impl ModelFile {
             None => Duration::from_bounds(min, max),
         };
         if let Some(c) = &self.calibration {
-            let w = c.weights;
-            let all = [
-                w.phmm_mean,
-                w.phmm_raw,
-                w.psm,
-                w.duration,
-                c.threshold,
-                c.decode_value[0],
-                c.decode_value[1],
-                c.restart_cost,
-            ];
-            if all.iter().any(|v| !v.is_finite()) {
+            if c.numbers().iter().any(|v| !v.is_finite()) {
                 return Err(fail(
                     "calibration",
                     "weights and threshold must be finite".into(),

@@ -90,18 +90,7 @@ pub fn check_file(f: &ModelFile) -> Result<(), Fail> {
         }
     }
     if let Some(c) = &f.calibration {
-        let w = c.weights;
-        let all = [
-            w.phmm_mean,
-            w.phmm_raw,
-            w.psm,
-            w.duration,
-            c.threshold,
-            c.decode_value[0],
-            c.decode_value[1],
-            c.restart_cost,
-        ];
-        if !all.iter().all(|v| v.abs() <= MAX_ABS_CALIBRATION) {
+        if !c.numbers().iter().all(|v| v.abs() <= MAX_ABS_CALIBRATION) {
             return Err(fail(
                 "calibration",
                 format!(
