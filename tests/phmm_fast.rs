@@ -238,3 +238,28 @@ fn mixed_precision_on_a_trained_model() {
         );
     }
 }
+
+/// The batched backend on band-1 models (the f32 kernel) equals the oracle window by window.
+#[test]
+fn batched_band1_models_match_the_oracle() {
+    let models: Vec<Phmm> = (0..3)
+        .map(|k| testkit::random_phmm(15 + 12 * k, 1, 40 + k as u64))
+        .collect();
+    let refs: Vec<&Phmm> = models.iter().collect();
+    let xyz = testkit::trajectory(5_000, 8);
+    let mut windows = testkit::windows(&xyz, 301, 1, 900, 3, 12);
+    for (i, w) in windows.iter_mut().enumerate() {
+        if i % 2 == 1 {
+            w.end = EndStates::Tail;
+        }
+    }
+    let fast = phmm_forward(&xyz, &refs, &windows).unwrap();
+    let oracle = phmm_forward_oracle(&xyz, &refs, &windows).unwrap();
+    for (i, (f, o)) in fast.iter().zip(&oracle).enumerate() {
+        assert!(
+            close(windows[i].len, *f, *o),
+            "window {i} {:?}: {f} vs {o}",
+            windows[i]
+        );
+    }
+}

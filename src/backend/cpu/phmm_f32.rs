@@ -19,9 +19,10 @@
 //! states reads states hundreds below the maximum (ulp ~3e-5, accumulated over the window).
 //! The emission (`phmm_fast::emissions`, the emission split) stays f64 (`|L x - c|^2`
 //! cancels), computed `BLOCK` samples ahead of the recursion.
-//! Two-term log-sum-exp as `max + ln(1 + exp(min - max))` with f32 polynomials, no division
-//! (`exp` degree 7, `ln(1 + u)` degree 8), evaluated by Estrin's scheme: the loop is bound by
-//! the latency of one state's chain more than by its instruction count.
+//! Two-term log-sum-exp as `max + ln(1 + exp(min - max))`, `min - max` clamped at `MIN_GAP`
+//! so no intermediate is a denormal, with f32 polynomials, no division
+//! (`exp` degree 6, `ln(1 + u)` degree 8), evaluated by Estrin's scheme (a shallower
+//! dependency chain than Horner's).
 //!
 //! Error against the f64 oracle: `|mixed - oracle| <= 1e-4 (len + |oracle|)`, asserted by
 //! tests/phmm_fast.rs (random models, windows of 1-5,000 samples, observations far from the
@@ -34,6 +35,13 @@ use crate::backend::EndStates;
 const NEG: f32 = f32::NEG_INFINITY;
 /// Samples whose emissions are computed ahead of the recursion.
 const BLOCK: usize = 16;
+/// Smallest `min - max` the two-term log-sum-exp evaluates. exp(-21) = 7.6e-10, and its
+/// fourth power (`ln1p32`'s Estrin scheme squares twice) is still a normal f32: a denormal
+/// intermediate costs a microcode assist, and unreachable states, padding and states far
+/// below their neighbour (a gap under -87) hit one at every update. Clamping made the kernel
+/// 1.6-1.8x faster (README "PHMM forward on the CPU"); the error is below 7.6e-10 per state
+/// and sample, beside f32's 6e-8 rounding.
+const MIN_GAP: f32 = -21.0;
 
 /// `exp(x)` for x <= 0, branch-free; below -87 it returns about 1.6e-38 (nothing beside the 1
 /// it is added to). Range reduction `x = n ln2 + r`, |r| <= ln2/2, with one ln2 constant: its
@@ -182,9 +190,11 @@ pub(super) fn forward<M: Madd>(
                 let a = p0[i] + ls[i];
                 let b = p1[i] + lm[i];
                 let (h, l) = if a > b { (a, b) } else { (b, a) };
-                // -inf or NaN when l is -inf: exp32 clamps both (and h + ... stays -inf
-                // when h is -inf too).
-                out[i] = h + ln1p32::<M>(exp32::<M>(l - h)) + em32[i];
+                // Clamped at MIN_GAP, also where l - h is NaN (two -inf predecessors: h +
+                // ... stays -inf then).
+                let d = l - h;
+                let d = if d >= MIN_GAP { d } else { MIN_GAP };
+                out[i] = h + ln1p32::<M>(exp32::<M>(d)) + em32[i];
             }
             hi = n - 1;
         }
