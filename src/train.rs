@@ -5,6 +5,7 @@
 use crate::data::augment::Augment;
 use crate::data::dataset::Task;
 use crate::error::{Error, Result, ResultExt};
+use crate::model::channels::ChannelPsms;
 use crate::model::phmm::{self, TrainOptions};
 use crate::model::psm::Psm;
 use crate::model::regularise::Regularisation;
@@ -132,6 +133,11 @@ fn train_one(
         .map(|e| &task.recordings[e.recording].rec.xyz[e.run.start..=e.run.end])
         .collect();
     let psm = Psm::train(&events, cfg.psm_states, cfg.epsilon)?;
+    let by_recording: Vec<_> = examples
+        .iter()
+        .map(|e| (&task.recordings[e.recording].rec, e.run))
+        .collect();
+    let channels = ChannelPsms::train(&by_recording, cfg.psm_states, cfg.epsilon)?;
     let opts = TrainOptions {
         states: cfg.phmm_states,
         regularisation: cfg.regularisation,
@@ -166,6 +172,7 @@ fn train_one(
             duration,
             calibration: None,
             training: cfg.record(),
+            channels,
         },
         warnings,
     ))

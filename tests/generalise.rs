@@ -267,3 +267,164 @@ fn regularisation_and_augmentation_are_validated_recorded_and_seeded() {
         "--json",
     ]);
 }
+
+/// Add event channels to every recording of `root`: `event:obj` = the recording's events,
+/// `event:other` = none. Returns the recordings rewritten.
+fn add_channels(root: &Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for task in std::fs::read_dir(root).unwrap() {
+        for f in std::fs::read_dir(task.unwrap().path()).unwrap() {
+            let p = f.unwrap().path();
+            let text = std::fs::read_to_string(&p).unwrap();
+            let mut lines = text.lines();
+            assert_eq!(lines.next(), Some("t,event,x,y,z,label"));
+            let mut new = String::from("t,event,event:obj,event:other,x,y,z,label\n");
+            for l in lines {
+                let (t, rest) = l.split_once(',').unwrap();
+                let (e, rest) = rest.split_once(',').unwrap();
+                new.push_str(&format!("{t},{e},{e},0,{rest}\n"));
+            }
+            std::fs::write(&p, new).unwrap();
+            out.push(p);
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Event channels through the CLI: hostile channel columns exit 2 with one line naming file,
+/// line and field, nothing written; data with channels trains per-channel PSMs (stored in the
+/// model file) and extracts; data without channels writes no channel key anywhere.
+#[test]
+fn event_channels_are_validated_trained_and_optional() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::small_dataset(dir.path(), "d", 5, &["peg_in_hole"], 4);
+    let d = data.display().to_string();
+    let plain_models = dir.path().join("plain").display().to_string();
+    ok(&[
+        "train",
+        &d,
+        "--phmm-states",
+        "5",
+        "--backend",
+        "cpu",
+        "--out",
+        &plain_models,
+    ]);
+    let rec = data
+        .join("peg_in_hole")
+        .join("rec_000.csv")
+        .display()
+        .to_string();
+    let plain_det = ok(&[
+        "extract",
+        "--models",
+        &plain_models,
+        &rec,
+        "--backend",
+        "cpu",
+        "--json",
+    ]);
+    assert!(!plain_det.contains("channels"), "{plain_det}");
+
+    let recs = add_channels(&data);
+    let models = dir.path().join("m").display().to_string();
+    ok(&[
+        "train",
+        &d,
+        "--phmm-states",
+        "5",
+        "--backend",
+        "cpu",
+        "--out",
+        &models,
+    ]);
+    for e in std::fs::read_dir(Path::new(&models).join("peg_in_hole")).unwrap() {
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(e.unwrap().path()).unwrap()).unwrap();
+        let names: Vec<&str> = v["channels"]
+            .as_array()
+            .expect("a channels field")
+            .iter()
+            .map(|c| c["name"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, ["obj", "other"]);
+        // `obj` repeats `event`: its PSM is the action's PSM.
+        assert_eq!(v["channels"][0]["p_event"], v["psm"]["p_event"]);
+    }
+    let det = json(&[
+        "extract",
+        "--models",
+        &models,
+        &rec,
+        "--backend",
+        "cpu",
+        "--json",
+    ]);
+    assert!(det.to_string().contains("\"channels\""), "{det}");
+
+    // Hostile channel columns: the file, the line and the field, exit 2, no models written.
+    let target = &recs[1];
+    let good = std::fs::read_to_string(target).unwrap();
+    let name = target.display().to_string();
+    let bad = dir.path().join("bad").display().to_string();
+    let cases: Vec<(String, Vec<String>)> = vec![
+        (
+            good.replacen("event:other", "event:obj", 1),
+            vec![
+                "line 1".into(),
+                "field `event:obj`".into(),
+                "more than once".into(),
+            ],
+        ),
+        (
+            {
+                let extra: String = (0..33).map(|i| format!(",event:c{i}")).collect();
+                let zeros: String = (0..33).map(|_| ",0").collect();
+                let mut lines = good.lines();
+                let mut s = format!("{}{extra}\n", lines.next().unwrap());
+                for l in lines {
+                    s.push_str(&format!("{l}{zeros}\n"));
+                }
+                s
+            },
+            vec![
+                "line 1".into(),
+                "field `event:c30`".into(),
+                "more than 32".into(),
+            ],
+        ),
+    ];
+    // A bad value: row 3's `event:other` (the fourth field) becomes 2.
+    let mut lines: Vec<String> = good.lines().map(str::to_string).collect();
+    let mut fields: Vec<&str> = lines[2].split(',').collect();
+    fields[3] = "2";
+    lines[2] = fields.join(",");
+    let bad_value = lines.join("\n") + "\n";
+    for (text, needles) in cases.into_iter().chain([(
+        bad_value,
+        vec![
+            "line 3".into(),
+            "field `event:other`".into(),
+            "expected 0 or 1".into(),
+        ],
+    )]) {
+        std::fs::write(target, &text).unwrap();
+        let mut all: Vec<&str> = needles.iter().map(String::as_str).collect();
+        all.push(&name);
+        fails_with(
+            &[
+                "train",
+                &d,
+                "--phmm-states",
+                "5",
+                "--backend",
+                "cpu",
+                "--out",
+                &bad,
+            ],
+            &all,
+        );
+        assert!(!Path::new(&bad).exists(), "models written for {needles:?}");
+    }
+}

@@ -90,6 +90,7 @@ fn perturbed(
             phmm_raw: rng.range(-2.0, 2.0),
             psm: rng.range(-2.0, 2.0),
             duration: it.next().unwrap_or(0.5),
+            channels: 0.0,
         },
         threshold: rng.range(-100.0, 100.0),
         threshold_rule: format!("rule {seed} \"quoted\" \u{e9}"),

@@ -54,8 +54,11 @@ fn units_line(s: &ImportSummary) -> String {
 }
 
 fn print_summary(s: &ImportSummary) {
+    // The channels column only when there are channels: the default table is as before.
+    let with = s.recordings.iter().any(|r| !r.channels.is_empty());
+    let tail = |c: String| if with { format!(" {c}") } else { String::new() };
     println!(
-        "{:<34} {:<20} {:>7} {:>7} {:>6} {:>6} {:>9} {:>8} {:>5}",
+        "{:<34} {:<20} {:>7} {:>7} {:>6} {:>6} {:>9} {:>8} {:>5}{}",
         "task",
         "recording",
         "samples",
@@ -64,11 +67,12 @@ fn print_summary(s: &ImportSummary) {
         "track",
         "relations",
         "labelled",
-        "units"
+        "units",
+        tail("channels".into())
     );
     for r in &s.recordings {
         println!(
-            "{:<34} {:<20} {:>7} {:>7} {:>6} {:>6} {:>9} {:>8} {:>5}",
+            "{:<34} {:<20} {:>7} {:>7} {:>6} {:>6} {:>9} {:>8} {:>5}{}",
             r.task,
             r.recording,
             r.samples,
@@ -77,7 +81,8 @@ fn print_summary(s: &ImportSummary) {
             r.track_events,
             r.relation_events,
             r.labelled_samples,
-            r.units.name()
+            r.units.name(),
+            tail(r.channels.join(","))
         );
     }
 }

@@ -445,6 +445,10 @@ pub enum Command {
         /// Relation names that make relation events (comma-separated).
         #[arg(long, default_value = "moving together", value_delimiter = ',')]
         relations: Vec<String>,
+        /// Event channels: none (only `event`) or objects (also one `event:<class>` column per
+        /// object class, which object's touching changed; needs --events touch).
+        #[arg(long, value_enum, default_value_t = ChannelChoice::None)]
+        channels: ChannelChoice,
         /// Touch thresholds in millimetres: ON,OFF (start below ON, stop above OFF).
         #[arg(long, default_value = "140,150")]
         touch: String,
@@ -871,6 +875,7 @@ pub fn run(cmd: Command) -> Result<()> {
             units,
             events,
             relations,
+            channels,
             touch,
             force,
             json,
@@ -882,11 +887,19 @@ pub fn run(cmd: Command) -> Result<()> {
                 units,
                 events,
                 relations,
+                channels: channels == ChannelChoice::Objects,
                 progress: Default::default(),
             };
             import::cmd_import(&src, &out, &opts, force, json)
         }
     }
+}
+
+/// `import --channels`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ChannelChoice {
+    None,
+    Objects,
 }
 
 /// `--touch ON,OFF` (millimetres): finite, positive, ON <= OFF.

@@ -76,7 +76,13 @@ pub fn build(
         });
     }
     let refs: Vec<Option<&str>> = labels.iter().map(|l| l.as_deref()).collect();
-    Ok((Recording::new(t, event, xyz, &refs)?, placed))
+    let chans: Vec<(&[crate::data::channels::Channel], usize)> = order
+        .iter()
+        .map(|&i| (parts[i].2.channels(), parts[i].2.len()))
+        .collect();
+    let rec = Recording::new(t, event, xyz, &refs)?
+        .with_channels(crate::data::channels::concat(&chans))?;
+    Ok((rec, placed))
 }
 
 #[cfg(test)]

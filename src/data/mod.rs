@@ -3,6 +3,7 @@
 //! importers of real sources.
 
 pub mod augment;
+pub mod channels;
 pub mod dataset;
 pub mod import;
 pub mod mixed;

@@ -2,8 +2,11 @@
 //!
 //! Columns, in any order, one header row: `t` (seconds, strictly increasing, finite), `event`
 //! (0 or 1), `x`, `y`, `z` (hand position, finite), optional `label` (ground-truth action, empty
-//! = none). Other columns are ignored. Every defect is reported with file, line and field.
+//! = none), optional event channels `event:<name>` (0 or 1 each, at most
+//! [`MAX_CHANNELS`](crate::data::channels::MAX_CHANNELS); see `data::channels`). Other columns
+//! are ignored. Every defect is reported with file, line and field.
 
+use crate::data::channels::{self, Channel, COLUMN_PREFIX, MAX_CHANNELS};
 use crate::error::{excerpt, Error, Result};
 use std::collections::HashMap;
 use std::path::Path;
@@ -32,6 +35,8 @@ pub struct Recording {
     label_names: Vec<String>,
     /// `label_names` inverted, so interning is linear in the number of samples.
     label_ids: HashMap<String, u32>,
+    /// Per-object event channels (empty: the recording has only `event`).
+    channels: Vec<Channel>,
 }
 
 impl PartialEq for Recording {
@@ -42,6 +47,7 @@ impl PartialEq for Recording {
             && self.xyz == o.xyz
             && self.label == o.label
             && self.label_names == o.label_names
+            && self.channels == o.channels
     }
 }
 
@@ -133,6 +139,7 @@ impl Recording {
             label: Vec::with_capacity(labels.len()),
             label_names: Vec::new(),
             label_ids: HashMap::new(),
+            channels: Vec::new(),
         };
         for l in labels {
             let id = rec.intern(*l);
@@ -157,6 +164,19 @@ impl Recording {
                 }
             },
         }
+    }
+
+    /// The same recording with per-object event channels (replacing any it had), checked like
+    /// the CSV columns: at most `MAX_CHANNELS`, valid distinct names, one flag per sample.
+    pub fn with_channels(mut self, channels: Vec<Channel>) -> Result<Self> {
+        channels::check(&channels, self.len())?;
+        self.channels = channels;
+        Ok(self)
+    }
+
+    /// The event channels, in column order (empty when the recording has only `event`).
+    pub fn channels(&self) -> &[Channel] {
+        &self.channels
     }
 
     pub fn len(&self) -> usize {
@@ -304,6 +324,8 @@ impl Recording {
             Err(_) if !headers.iter().any(|h| h == "label") => None,
             Err(e) => return Err(e),
         };
+        let chan_cols = channel_columns(&headers, path)?;
+        let mut chan_bits: Vec<Vec<bool>> = vec![Vec::new(); chan_cols.len()];
 
         let mut t = Vec::new();
         let mut event = Vec::new();
@@ -357,18 +379,20 @@ impl Recording {
                     ));
                 }
             }
-            let ev = match get(ce) {
-                "0" => false,
-                "1" => true,
-                s => {
-                    return Err(Error::at(
-                        path,
-                        Some(line),
-                        Some("event"),
-                        format!("expected 0 or 1, found {}", excerpt(s)),
-                    ))
-                }
+            let flag = |i: usize, field: &str| match get(i) {
+                "0" => Ok(false),
+                "1" => Ok(true),
+                s => Err(Error::at(
+                    path,
+                    Some(line),
+                    Some(field),
+                    format!("expected 0 or 1, found {}", excerpt(s)),
+                )),
             };
+            let ev = flag(ce, "event")?;
+            for ((i, _), bits) in chan_cols.iter().zip(&mut chan_bits) {
+                bits.push(flag(*i, &headers[*i])?);
+            }
             let p = [num(cx, "x")?, num(cy, "y")?, num(cz, "z")?];
             let label = cl.map(get).filter(|s| !s.is_empty()).map(str::to_string);
             // A label becomes an action name and so a file name (`<task>/<action>.json`).
@@ -381,23 +405,37 @@ impl Recording {
             labels.push(label);
         }
         let refs: Vec<Option<&str>> = labels.iter().map(|l| l.as_deref()).collect();
+        let chans = chan_cols
+            .into_iter()
+            .zip(chan_bits)
+            .map(|((_, name), bits)| Channel { name, bits })
+            .collect();
         // The rows were checked one by one above, so this only restates what holds.
-        Recording::new(t, event, xyz, &refs).map_err(|e| Error::input(path, e.to_string()))
+        Recording::new(t, event, xyz, &refs)
+            .and_then(|r| r.with_channels(chans))
+            .map_err(|e| Error::input(path, e.to_string()))
     }
 
-    /// CSV text in the canonical column order `t,event,x,y,z,label`. Floats use Rust's shortest
-    /// round-trip form, so writing is deterministic and loading gives the same values back.
+    /// CSV text in the canonical column order `t,event,x,y,z,label`, with the event channels
+    /// (in their order) after `event`. Floats use Rust's shortest round-trip form, so writing
+    /// is deterministic and loading gives the same values back.
     pub fn to_csv(&self) -> String {
-        let mut out = String::with_capacity(self.len() * 48 + 32);
-        out.push_str("t,event,x,y,z,label\n");
+        use std::fmt::Write;
+        let mut out = String::with_capacity(self.len() * (48 + 2 * self.channels.len()) + 32);
+        out.push_str("t,event");
+        for c in &self.channels {
+            let _ = write!(out, ",{COLUMN_PREFIX}{}", c.name);
+        }
+        out.push_str(",x,y,z,label\n");
         for k in 0..self.len() {
-            use std::fmt::Write;
             let [x, y, z] = self.xyz[k];
+            let _ = write!(out, "{},{}", self.t[k], self.event[k] as u8);
+            for c in &self.channels {
+                out.push_str(if c.bits[k] { ",1" } else { ",0" });
+            }
             let _ = writeln!(
                 out,
-                "{},{},{},{},{},{}",
-                self.t[k],
-                self.event[k] as u8,
+                ",{},{},{},{}",
                 x,
                 y,
                 z,
@@ -406,6 +444,31 @@ impl Recording {
         }
         out
     }
+}
+
+/// The `event:<name>` columns of a header: (column, channel name) in header order; a bad name,
+/// a repeated column or more than `MAX_CHANNELS` is an error on line 1 naming the column.
+fn channel_columns(headers: &[String], path: &Path) -> Result<Vec<(usize, String)>> {
+    let mut out: Vec<(usize, String)> = Vec::new();
+    for (i, h) in headers.iter().enumerate() {
+        let Some(name) = h.strip_prefix(COLUMN_PREFIX) else {
+            continue;
+        };
+        let fail = |msg: String| Err(Error::at(path, Some(1), Some(h.as_str()), msg));
+        if let Some(p) = channels::name_problem(name) {
+            return fail(p);
+        }
+        if out.iter().any(|(_, n)| n == name) {
+            return fail("column appears more than once".into());
+        }
+        if out.len() == MAX_CHANNELS {
+            return fail(format!(
+                "more than {MAX_CHANNELS} event channels (`{COLUMN_PREFIX}...` columns)"
+            ));
+        }
+        out.push((i, name.to_string()));
+    }
+    Ok(out)
 }
 
 /// A label as one CSV field: quoted (with `"` doubled) when it holds a separator, a quote or a
@@ -536,6 +599,56 @@ mod tests {
         assert!(r.runs_of("c").is_empty());
         let back = parse(&r.to_csv()).unwrap();
         assert_eq!(back, r);
+    }
+
+    #[test]
+    fn channels_round_trip_byte_for_byte() {
+        let text = "t,event,event:cup,event:bowl,x,y,z,label\n0,1,1,0,0.5,0,0,a\n0.1,0,0,0,1,2,3,\n0.2,1,0,1,0,0,0,b\n";
+        let r = parse(text).unwrap();
+        let names: Vec<&str> = r.channels().iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["cup", "bowl"]);
+        assert_eq!(r.channels()[1].bits, [false, false, true]);
+        assert_eq!(r.to_csv(), text);
+        assert_eq!(parse(&r.to_csv()).unwrap(), r);
+        // Any column order reads the same channels; without channels the format is unchanged.
+        let shuffled = parse("event:bowl,x,t,y,event,z,event:cup\n0,0.5,0,0,1,0,1\n0,1,0.1,2,0,3,0\n1,0,0.2,0,1,0,0\n").unwrap();
+        assert_eq!(shuffled.channels()[0].name, "bowl");
+        assert_eq!(shuffled.channels()[0].bits, r.channels()[1].bits);
+        let plain = parse("t,event,x,y,z\n0,1,0,0,0\n").unwrap();
+        assert!(plain.channels().is_empty());
+        assert_eq!(plain.to_csv(), "t,event,x,y,z,label\n0,1,0,0,0,\n");
+    }
+
+    #[test]
+    fn hostile_channel_columns_name_line_and_field() {
+        let e = |s: &str| parse(s).unwrap_err().to_string();
+        assert_eq!(
+            e("t,event,event:cup,x,y,z\n0,0,1,0,0,0\n1,0,yes,0,0,0\n"),
+            "r.csv: line 3, field `event:cup`: expected 0 or 1, found \"yes\""
+        );
+        assert_eq!(
+            e("t,event,event:cup,x,y,z,event:cup\n0,0,1,0,0,0,1\n"),
+            "r.csv: line 1, field `event:cup`: column appears more than once"
+        );
+        assert!(e("t,event,event:,x,y,z\n0,0,1,0,0,0\n")
+            .starts_with("r.csv: line 1, field `event:`: a name must not be empty"));
+        let many: String = (0..=MAX_CHANNELS).map(|i| format!(",event:c{i}")).collect();
+        let row: String = (0..=MAX_CHANNELS).map(|_| ",0").collect();
+        assert_eq!(
+            e(&format!("t,event,x,y,z{many}\n0,0,0,0,0{row}\n")),
+            "r.csv: line 1, field `event:c32`: more than 32 event channels (`event:...` columns)"
+        );
+        let err = Recording::new(vec![0.0], vec![false], vec![[0.0; 3]], &[])
+            .unwrap()
+            .with_channels(vec![Channel {
+                name: "cup".into(),
+                bits: vec![true, false],
+            }])
+            .unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "`channels` channel \"cup\" has 2 samples, `t` has 1"
+        );
     }
 
     #[test]

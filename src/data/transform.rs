@@ -62,7 +62,8 @@ pub fn apply(rec: &Recording, features: Features) -> Result<Recording> {
             .collect(),
     };
     let labels: Vec<Option<&str>> = (0..n).map(|k| rec.label(k)).collect();
-    Recording::new(rec.t.clone(), rec.event.clone(), xyz, &labels)
+    Recording::new(rec.t.clone(), rec.event.clone(), xyz, &labels)?
+        .with_channels(rec.channels().to_vec())
 }
 
 #[cfg(test)]

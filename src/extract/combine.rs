@@ -4,7 +4,8 @@
 //! Score of a window for an action (`pool::combined`): `w_mean` times the mean PHMM
 //! log-likelihood per sample, plus `w_raw` times the raw PHMM log-likelihood over the typical
 //! length, plus `w_psm` times the PSM score (Eq. 15), plus `w_dur` times the ln log-normal
-//! duration prior. The weights maximise the mean IoU
+//! duration prior, plus `w_chan` times the channel score (`model::channels`; 0 and not
+//! searched for models without channels). The weights maximise the mean IoU
 //! of the best window on held-out training recordings (seeded random search, then coordinate
 //! refinement). The threshold, the score an occurrence must reach, maximises the F1 of
 //! `extract --all` detections (IoU >= 0.5) on the same held-out recordings; Section 2.3's rule
@@ -12,7 +13,7 @@
 
 use crate::backend::search::interval_iou;
 use crate::data::recording::Run;
-use crate::extract::pool::{combined, Features};
+use crate::extract::pool::{combined, Features, NUM_FEATURES};
 use crate::model::{ActionModel, Weights};
 use crate::rng::Rng;
 
@@ -22,6 +23,7 @@ pub const DEFAULT_WEIGHTS: Weights = Weights {
     phmm_raw: 0.0,
     psm: 0.1,
     duration: 0.5,
+    channels: 0.0,
 };
 
 /// IoU at which a detection counts as a hit.
@@ -56,7 +58,9 @@ pub fn best_index(pool: &[Features], w: &Weights, model: &ActionModel) -> Option
     best.map(|(i, _)| i)
 }
 
-fn objective(samples: &[(Vec<[f64; 4]>, Vec<f64>)], w: &Weights) -> f64 {
+type Prepared = (Vec<[f64; NUM_FEATURES]>, Vec<f64>);
+
+fn objective(samples: &[Prepared], w: &Weights) -> f64 {
     let mut total = 0.0;
     for (feats, ious) in samples {
         let mut best = (f64::NEG_INFINITY, 0.0);
@@ -74,7 +78,7 @@ fn objective(samples: &[(Vec<[f64; 4]>, Vec<f64>)], w: &Weights) -> f64 {
 /// Fit the weights on held-out samples; returns them and the mean IoU they reach.
 pub fn fit_weights(samples: &[Sample], model: &ActionModel, seed: u64) -> (Weights, f64) {
     // Precompute per-window feature vectors and IoUs; samples without truth carry no signal.
-    let prepared: Vec<(Vec<[f64; 4]>, Vec<f64>)> = samples
+    let prepared: Vec<Prepared> = samples
         .iter()
         .filter(|s| !s.truth.is_empty() && !s.pool.is_empty())
         .map(|s| {
@@ -98,25 +102,33 @@ pub fn fit_weights(samples: &[Sample], model: &ActionModel, seed: u64) -> (Weigh
             *best = (w, v);
         }
     };
+    // The channel weight is searched only for models with channels (0 otherwise): models
+    // without channels draw exactly the random numbers they drew before it existed.
+    let channels = model.channels.is_some();
     for _ in 0..300 {
-        let w = Weights {
+        let mut w = Weights {
             phmm_mean: rng.uniform(),
             phmm_raw: rng.uniform() * rng.uniform(),
             psm: 0.5 * rng.uniform() * rng.uniform(),
             duration: 3.0 * rng.uniform() * rng.uniform(),
+            channels: 0.0,
         };
+        if channels {
+            w.channels = 0.5 * rng.uniform() * rng.uniform();
+        }
         consider(w, &mut best);
     }
     // Coordinate refinement around the best point.
     for _ in 0..4 {
-        for coord in 0..4 {
+        for coord in 0..if channels { 5 } else { 4 } {
             for f in [0.0, 0.5, 0.8, 1.25, 2.0] {
                 let mut w = best.0;
                 let c = match coord {
                     0 => &mut w.phmm_mean,
                     1 => &mut w.phmm_raw,
                     2 => &mut w.psm,
-                    _ => &mut w.duration,
+                    3 => &mut w.duration,
+                    _ => &mut w.channels,
                 };
                 *c = if f == 0.0 {
                     0.0
@@ -312,6 +324,7 @@ mod fit_tests {
             phmm_raw: mean * (end - start + 1) as f64,
             phmm_mean: mean,
             log_prior: prior,
+            channels: 0.0,
         }
     }
 
@@ -395,6 +408,7 @@ mod fit_tests {
             phmm_raw: 0.0,
             psm: 0.0,
             duration: 0.0,
+            channels: 0.0,
         };
         assert_eq!(best_index(&samples[0].pool, &only_mean, &m), Some(0));
         let (w, iou) = fit_weights(&samples, &m, 1);

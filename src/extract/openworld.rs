@@ -606,6 +606,8 @@ mod tests {
             phmm_raw: 0.0,
             phmm_mean: 0.0,
             log_prior: 0.0,
+
+            channels: 0.0,
         }
     }
 

@@ -118,6 +118,14 @@ pub struct Features {
     pub phmm_raw: f64,
     pub phmm_mean: f64,
     pub log_prior: f64,
+    /// Channel score (`model::channels`): 0 for models or recordings without channels, and
+    /// then not written, so detections of data without channels are as before.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub channels: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Features {
@@ -139,16 +147,25 @@ pub fn combined(w: &Weights, f: &Features, model: &ActionModel) -> f64 {
     weighted_sum(w, &feature_vector(f, model))
 }
 
+/// Number of features of the combined score.
+pub const NUM_FEATURES: usize = 5;
+
 /// The features in the order of `weighted_sum`: mean and scaled raw PHMM log-likelihood, PSM
-/// score, log duration prior.
-pub fn feature_vector(f: &Features, model: &ActionModel) -> [f64; 4] {
+/// score, log duration prior, channel score.
+pub fn feature_vector(f: &Features, model: &ActionModel) -> [f64; NUM_FEATURES] {
     let typical = model.duration.log_mean.exp();
-    [f.phmm_mean, f.phmm_raw / typical, f.psm, f.log_prior]
+    [
+        f.phmm_mean,
+        f.phmm_raw / typical,
+        f.psm,
+        f.log_prior,
+        f.channels,
+    ]
 }
 
 /// `w . x`, where a zero weight ignores its feature (even -inf) and NaN becomes -inf.
-pub fn weighted_sum(w: &Weights, x: &[f64; 4]) -> f64 {
-    let v = [w.phmm_mean, w.phmm_raw, w.psm, w.duration];
+pub fn weighted_sum(w: &Weights, x: &[f64; NUM_FEATURES]) -> f64 {
+    let v = [w.phmm_mean, w.phmm_raw, w.psm, w.duration, w.channels];
     let s: f64 = v
         .iter()
         .zip(x)
@@ -279,9 +296,11 @@ pub fn thin(lists: Vec<Vec<Candidate>>, cfg: &PoolConfig) -> Vec<Vec<Candidate>>
         .collect()
 }
 
-/// Prefix sums of one recording, built once: every window's PSM mask and theta in O(1).
+/// Prefix sums of one recording, built once: every window's PSM mask (of `event` and of each
+/// channel) and theta in O(1).
 struct Prefix {
     counts: Vec<u32>,
+    channels: Vec<Vec<u32>>,
     pos: Vec<[f64; 3]>,
 }
 
@@ -295,6 +314,11 @@ impl Prefix {
         }
         Prefix {
             counts: prefix_counts(&rec.event),
+            channels: rec
+                .channels()
+                .iter()
+                .map(|c| prefix_counts(&c.bits))
+                .collect(),
             pos,
         }
     }
@@ -346,14 +370,17 @@ fn score_with(
         .map(|(m, ws)| {
             let model = models[m];
             let ns = model.psm.states();
+            let lookup = model.channels.as_ref().map(|c| (c, c.lookup(rec)));
             ws.iter()
                 .map(|&(a, b)| {
                     let len = b - a + 1;
-                    let psm = model.psm.score_mask(mask_from_prefix(
-                        &prefix.counts,
-                        a,
-                        &bin_offsets(len, ns),
-                    ));
+                    let offsets = bin_offsets(len, ns);
+                    let psm = model
+                        .psm
+                        .score_mask(mask_from_prefix(&prefix.counts, a, &offsets));
+                    let channels = lookup.as_ref().map_or(0.0, |(c, at)| {
+                        c.score_with(at, |i| mask_from_prefix(&prefix.channels[i], a, &offsets))
+                    });
                     let raw = ll[at];
                     at += 1;
                     Features {
@@ -363,6 +390,7 @@ fn score_with(
                         phmm_raw: raw,
                         phmm_mean: raw / len as f64,
                         log_prior: model.duration.log_prior(len),
+                        channels,
                     }
                 })
                 .collect()

@@ -84,6 +84,14 @@ pub struct Weights {
     pub psm: f64,
     /// On the log duration prior.
     pub duration: f64,
+    /// On the channel score (`model::channels`); absent in the file (0) for models without
+    /// channels, so their files and scores are as before.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub channels: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// What the calibration on the training recordings chose for this action. Optional in the
@@ -114,13 +122,14 @@ pub struct Calibration {
 impl Calibration {
     /// Every number the per-recording calibration holds (weights, threshold, decode value,
     /// restart cost): what loading and the limits check for finiteness and range.
-    pub fn numbers(&self) -> [f64; 8] {
+    pub fn numbers(&self) -> [f64; 9] {
         let w = self.weights;
         [
             w.phmm_mean,
             w.phmm_raw,
             w.psm,
             w.duration,
+            w.channels,
             self.threshold,
             self.decode_value[0],
             self.decode_value[1],
@@ -144,6 +153,14 @@ pub struct Training {
     pub augment: Option<crate::data::augment::Augment>,
 }
 
+/// One channel PSM (`model::channels`): the action PSM's bins and epsilon, its own p_event.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ChannelPsmFile {
+    pub name: String,
+    pub p_event: Vec<f64>,
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ModelFile {
@@ -159,6 +176,9 @@ pub struct ModelFile {
     pub calibration: Option<Calibration>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub training: Option<Training>,
+    /// Per-channel PSMs, for data with event channels (absent otherwise: older files load).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channels: Option<Vec<ChannelPsmFile>>,
 }
 
 /// A validated action model: PSM, PHMM and the default search length bounds.
@@ -174,6 +194,8 @@ pub struct ActionModel {
     pub calibration: Option<Calibration>,
     /// How it was trained, where that differs from the paper (recorded, not used in search).
     pub training: Option<Training>,
+    /// Per-channel PSMs (rescoring only, never the search), where training had channels.
+    pub channels: Option<crate::model::channels::ChannelPsms>,
 }
 
 fn shape3<const N: usize>(v: &[f64], what: &str) -> std::result::Result<[f64; N], String> {
@@ -308,6 +330,10 @@ impl ModelFile {
                     .map_err(|e| fail("training.augment", e.to_string()))?;
             }
         }
+        let channels = match self.channels {
+            None => None,
+            Some(list) => Some(check_channels(list, &psm).map_err(|m| fail("channels", m))?),
+        };
         Ok(ActionModel {
             task: self.task,
             action: self.action,
@@ -318,8 +344,49 @@ impl ModelFile {
             duration,
             calibration: self.calibration,
             training: self.training,
+            channels,
         })
     }
+}
+
+/// The stored channel PSMs, validated: 1..=`MAX_CHANNELS` distinct valid names, each PSM with
+/// the action PSM's bins and epsilon.
+fn check_channels(
+    list: Vec<ChannelPsmFile>,
+    psm: &Psm,
+) -> std::result::Result<crate::model::channels::ChannelPsms, String> {
+    use crate::data::channels::{name_problem, MAX_CHANNELS};
+    if list.is_empty() || list.len() > MAX_CHANNELS {
+        return Err(format!(
+            "must hold 1..={MAX_CHANNELS} channels, found {}",
+            list.len()
+        ));
+    }
+    let mut out = crate::model::channels::ChannelPsms {
+        names: Vec::new(),
+        psms: Vec::new(),
+    };
+    for c in list {
+        if let Some(p) = name_problem(&c.name) {
+            return Err(p);
+        }
+        if out.names.contains(&c.name) {
+            return Err(format!("channel {:?} appears more than once", c.name));
+        }
+        if c.p_event.len() != psm.states() {
+            return Err(format!(
+                "channel {:?}: p_event has {} entries, psm.states is {}",
+                c.name,
+                c.p_event.len(),
+                psm.states()
+            ));
+        }
+        let p =
+            Psm::new(psm.epsilon(), c.p_event).map_err(|m| format!("channel {:?}: {m}", c.name))?;
+        out.names.push(c.name);
+        out.psms.push(p);
+    }
+    Ok(out)
 }
 
 impl ActionModel {
@@ -359,6 +426,16 @@ impl ActionModel {
             duration: Some(self.duration),
             calibration: self.calibration.clone(),
             training: self.training,
+            channels: self.channels.as_ref().map(|c| {
+                c.names
+                    .iter()
+                    .zip(&c.psms)
+                    .map(|(name, p)| ChannelPsmFile {
+                        name: name.clone(),
+                        p_event: p.p_event().to_vec(),
+                    })
+                    .collect()
+            }),
         }
     }
 
@@ -485,5 +562,48 @@ mod tests {
             e.contains("m.json") && e.contains("training.regularisation") && !e.contains('\n'),
             "{e}"
         );
+    }
+
+    /// Files written before channels existed load without them and are written back without
+    /// the key; a model with channels round-trips; a bad channel is refused by field.
+    #[test]
+    fn old_model_files_load_without_channels_and_channels_round_trip() {
+        let old = ActionModel::from_json(OLD, Path::new("old.json")).unwrap();
+        assert_eq!(old.channels, None);
+        assert!(!old.to_json().contains("\"channels\""));
+        let ns = old.psm.states();
+        let mut m = old.clone();
+        m.channels = Some(crate::model::channels::ChannelPsms {
+            names: vec!["cup".into(), "bowl".into()],
+            psms: vec![
+                Psm::new(old.psm.epsilon(), vec![0.5; ns]).unwrap(),
+                Psm::new(old.psm.epsilon(), vec![0.25; ns]).unwrap(),
+            ],
+        });
+        if let Some(c) = &mut m.calibration {
+            c.weights.channels = 0.125;
+        }
+        let text = m.to_json();
+        let back = ActionModel::from_json(&text, Path::new("m.json")).unwrap();
+        assert_eq!(back, m);
+        let refused = |edit: &dyn Fn(&mut Vec<ChannelPsmFile>)| {
+            let mut f = m.to_file();
+            edit(f.channels.as_mut().unwrap());
+            let text = serde_json::to_string(&f).unwrap();
+            ActionModel::from_json(&text, Path::new("m.json"))
+                .unwrap_err()
+                .to_string()
+        };
+        let e = refused(&|c| {
+            c[1].p_event.pop();
+        });
+        assert!(
+            e.contains("m.json") && e.contains("`channels`") && e.contains("bowl"),
+            "{e}"
+        );
+        let e = refused(&|c| c[1].name = "cup".into());
+        assert!(e.contains("appears more than once"), "{e}");
+        let e = refused(&|c| c[0].p_event[0] = 0.0);
+        assert!(e.contains("outside [epsilon"), "{e}");
     }
 }

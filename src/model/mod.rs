@@ -2,6 +2,7 @@
 //! (Section 2.2-2.3), the parametric HMM (Section 2.4) and the validated model file that holds
 //! both with their calibration.
 
+pub mod channels;
 pub mod open;
 pub mod phase;
 pub mod phmm;

@@ -343,21 +343,49 @@ pub struct TrackStats {
     pub hand_missing: usize,
 }
 
+/// What [`hand_track`] derives for one hand: positions (metres), the any-object events, the
+/// same events per object class (`event` is their OR) and statistics.
+pub struct HandTrack {
+    pub xyz: Vec<[f64; 3]>,
+    pub event: Vec<bool>,
+    /// Per object class, in name order: a touch change with an object of the class, or an
+    /// object of the class appearing or vanishing (the hands are classes too).
+    pub channels: Vec<crate::data::channels::Channel>,
+    pub stats: TrackStats,
+}
+
+/// An object's channel name: its class (`bowl`, `LeftHand`, `left hand`; the instance name
+/// without its `_<n>` when the class is empty), folded like the hand names, so instances
+/// `cup_1` and `cup_2` and both sources' spellings share one channel.
+pub fn channel_of(o: &Object) -> String {
+    let class = fold(&o.class_name);
+    if !class.is_empty() {
+        return class;
+    }
+    let inst = o
+        .instance_name
+        .trim_end_matches(|c: char| c.is_ascii_digit())
+        .trim_end_matches('_');
+    match fold(inst) {
+        s if s.is_empty() => "object".to_string(),
+        s => s,
+    }
+}
+
 /// Positions (metres), events and statistics of one hand over all frames.
 ///
 /// Missing frames and frames without a valid hand track hold the last known position (before
 /// the first sighting: the first known one), so the trajectory has no jumps to the origin;
 /// they produce no touch changes (the state is held too). An object whose track disappears
 /// stops touching without a second event (its disappearance is the event).
-pub fn hand_track(
-    frames: &Frames,
-    hand: Hand,
-    rule: TouchRule,
-) -> (Vec<[f64; 3]>, Vec<bool>, TrackStats) {
+pub fn hand_track(frames: &Frames, hand: Hand, rule: TouchRule) -> HandTrack {
     let n = frames.len();
     let mut xyz: Vec<Option<[f64; 3]>> = vec![None; n];
     let mut event = vec![false; n];
     let mut stats = TrackStats::default();
+    // Channel bits per class, and each instance's class (for one that has vanished).
+    let mut chans: BTreeMap<String, Vec<bool>> = BTreeMap::new();
+    let mut class: BTreeMap<String, String> = BTreeMap::new();
     // Present valid tracks of the previous data frame, and the touching state per instance.
     let mut present: Option<Vec<String>> = None;
     let mut touching: BTreeMap<String, bool> = BTreeMap::new();
@@ -369,10 +397,24 @@ pub fn hand_track(
             .collect();
         let mut names: Vec<String> = valid.iter().map(|o| o.instance_name.clone()).collect();
         names.sort();
+        for o in &valid {
+            let c = channel_of(o);
+            chans.entry(c.clone()).or_insert_with(|| vec![false; n]);
+            class.insert(o.instance_name.clone(), c);
+        }
         if let Some(prev) = &present {
             if *prev != names {
                 event[k] = true;
                 stats.track_events += 1;
+                let changed = prev
+                    .iter()
+                    .filter(|p| names.binary_search(p).is_err())
+                    .chain(names.iter().filter(|m| prev.binary_search(m).is_err()));
+                for inst in changed {
+                    if let Some(bits) = class.get(inst).and_then(|c| chans.get_mut(c)) {
+                        bits[k] = true;
+                    }
+                }
             }
         }
         touching.retain(|name, _| names.binary_search(name).is_ok());
@@ -392,6 +434,9 @@ pub fn hand_track(
                 // unless the object has just appeared (counted as a track event above).
                 if was.is_some_and(|w| w != now) {
                     changed = true;
+                    if let Some(bits) = chans.get_mut(&channel_of(o)) {
+                        bits[k] = true;
+                    }
                 }
                 touching.insert(o.instance_name.clone(), now);
             }
@@ -421,7 +466,16 @@ pub fn hand_track(
             last
         })
         .collect();
-    (held, event, stats)
+    let channels = chans
+        .into_iter()
+        .map(|(name, bits)| crate::data::channels::Channel { name, bits })
+        .collect();
+    HandTrack {
+        xyz: held,
+        event,
+        channels,
+        stats,
+    }
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -473,10 +527,11 @@ pub fn take_recording(
     fps: f64,
     rule: TouchRule,
 ) -> Result<(Recording, TrackStats)> {
-    take_recording_from(0, frames, truth, hand, fps, rule)
+    take_recording_from(0, frames, truth, hand, fps, rule, false)
 }
 
-/// [`take_recording`] for frames that start at frame number `first` (`t = frame / fps`).
+/// [`take_recording`] for frames that start at frame number `first` (`t = frame / fps`), with
+/// one event channel per object class when `channels` is set.
 pub fn take_recording_from(
     first: u64,
     frames: &Frames,
@@ -484,12 +539,17 @@ pub fn take_recording_from(
     hand: Hand,
     fps: f64,
     rule: TouchRule,
+    channels: bool,
 ) -> Result<(Recording, TrackStats)> {
     let n = frames.len();
-    let (xyz, event, stats) = hand_track(frames, hand, rule);
+    let track = hand_track(frames, hand, rule);
     let t: Vec<f64> = (0..n).map(|k| (first + k as u64) as f64 / fps).collect();
     let labels: Vec<Option<&str>> = truth.labels_from(first, n);
-    Ok((Recording::new(t, event, xyz, &labels)?, stats))
+    let mut rec = Recording::new(t, track.event, track.xyz, &labels)?;
+    if channels {
+        rec = rec.with_channels(track.channels)?;
+    }
+    Ok((rec, track.stats))
 }
 
 #[cfg(test)]
@@ -571,6 +631,53 @@ mod tests {
         assert_eq!(*seen.lock().unwrap(), [(1, 1)]);
     }
 
+    /// `--channels objects`: one column per object class, `event` their OR, the names in the
+    /// summary; without it the recordings are as before (no channel column).
+    #[test]
+    fn import_writes_one_channel_per_object_class() {
+        let dir = tempfile::tempdir().unwrap();
+        write_take(dir.path(), GT, &[]);
+        let with = ImportOptions {
+            channels: true,
+            ..opts()
+        };
+        let (files, rows) = import(dir.path(), &with, &mut |_| {}).unwrap();
+        let (plain, _) = import(dir.path(), &opts(), &mut |_| {}).unwrap();
+        assert_eq!(rows[1].channels, ["lefthand", "righthand", "whisk"]);
+        for ((_, bytes), (_, plain)) in files.iter().zip(&plain) {
+            let rec = Recording::parse(bytes, Path::new("r.csv")).unwrap();
+            let base = Recording::parse(plain, Path::new("r.csv")).unwrap();
+            assert!(base.channels().is_empty());
+            assert_eq!(rec.event, base.event);
+            let or: Vec<bool> = (0..rec.len())
+                .map(|k| rec.channels().iter().any(|c| c.bits[k]))
+                .collect();
+            assert_eq!(or, rec.event);
+        }
+        let right = Recording::parse(&files[1].1, Path::new("r.csv")).unwrap();
+        assert!(
+            right.event.iter().any(|&e| e),
+            "the test needs touch events"
+        );
+        let whisk = &right.channels()[2];
+        assert_eq!(
+            whisk.bits, right.event,
+            "every right-hand change is the whisk's"
+        );
+        let e = import(
+            dir.path(),
+            &ImportOptions {
+                events: super::super::kit_source::EventSource::Both,
+                ..with
+            },
+            &mut |_| {},
+        )
+        .unwrap_err();
+        assert!(e
+            .to_string()
+            .contains("--channels objects needs --events touch"));
+    }
+
     #[test]
     fn import_derives_events_labels_and_positions() {
         let dir = tempfile::tempdir().unwrap();
@@ -644,9 +751,14 @@ mod tests {
         };
         // 200 (far), 139 (touch), 145 (still touching), 139, 151 (release), 145 (still apart).
         let frames = vec![o(200.0), o(139.0), o(145.0), o(139.0), o(151.0), o(145.0)];
-        let (_, ev, st) = hand_track(&frames, Hand::Right, DEFAULT_TOUCH);
-        assert_eq!(ev, vec![false, true, false, false, true, false]);
-        assert_eq!(st.touch_events, 2);
+        let tr = hand_track(&frames, Hand::Right, DEFAULT_TOUCH);
+        assert_eq!(tr.event, vec![false, true, false, false, true, false]);
+        assert_eq!(tr.stats.touch_events, 2);
+        // One channel per class: the cup's touch changes; the hand never changed.
+        let names: Vec<&str> = tr.channels.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["cup", "righthand"]);
+        assert_eq!(tr.channels[0].bits, tr.event);
+        assert!(tr.channels[1].bits.iter().all(|&b| !b));
     }
 
     #[test]
@@ -672,9 +784,12 @@ mod tests {
             Some(parse_frame(body.as_bytes(), Path::new("f.json")).unwrap())
         };
         let frames: Frames = vec![mk(1.0), mk(0.1), mk(0.1), mk(1.0)];
-        let (_, ev, st) = hand_track(&frames, Hand::Right, DEFAULT_TOUCH);
-        assert_eq!(ev, vec![false, true, false, true]);
-        assert_eq!(st.track_events, 2);
+        let tr = hand_track(&frames, Hand::Right, DEFAULT_TOUCH);
+        assert_eq!(tr.event, vec![false, true, false, true]);
+        assert_eq!(tr.stats.track_events, 2);
+        // The whisk's disappearance and return are the whisk channel's events.
+        let whisk = tr.channels.iter().find(|c| c.name == "whisk").unwrap();
+        assert_eq!(whisk.bits, tr.event);
     }
 
     #[test]

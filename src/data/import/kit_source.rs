@@ -53,6 +53,9 @@ pub struct ImportOptions {
     pub events: EventSource,
     /// Relation names that count for [`EventSource::Relations`].
     pub relations: Vec<String>,
+    /// Write one event channel per object class (`event:<class>`, [`super::kit::channel_of`]);
+    /// `event` stays their OR. Only with touch events.
+    pub channels: bool,
     /// Takes imported, of all the source's takes: reported after each take.
     pub progress: crate::progress::Progress,
 }
@@ -69,6 +72,7 @@ impl Default for ImportOptions {
                 .iter()
                 .map(|s| s.to_string())
                 .collect(),
+            channels: false,
             progress: Default::default(),
         }
     }
@@ -84,6 +88,9 @@ pub struct Imported {
     pub touch_events: usize,
     pub track_events: usize,
     pub relation_events: usize,
+    /// The recording's event channels (empty without `--channels objects`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub channels: Vec<String>,
     pub missing_frames: usize,
     pub labelled_samples: usize,
     /// The source's length unit and whether it was decided from the data or by `--units`.
@@ -249,6 +256,11 @@ pub fn import(
             opts.fps
         )));
     }
+    if opts.channels && opts.events != EventSource::Touch {
+        return Err(Error::usage(
+            "--channels objects needs --events touch: the channels split the touch events by object",
+        ));
+    }
     if !src.is_dir() {
         return Err(Error::input(src, "KIT source directory not found"));
     }
@@ -333,9 +345,16 @@ pub fn import(
                             hand.key()
                         ));
                     }
-                    let (mut rec, mut stats) =
-                        take_recording_from(t.first, &t.frames, truth, hand, opts.fps, opts.rule)
-                            .map_err(|e| e.context(format!("{sname}/{tname}/{take_name}")))?;
+                    let (mut rec, mut stats) = take_recording_from(
+                        t.first,
+                        &t.frames,
+                        truth,
+                        hand,
+                        opts.fps,
+                        opts.rule,
+                        opts.channels,
+                    )
+                    .map_err(|e| e.context(format!("{sname}/{tname}/{take_name}")))?;
                     check_hand(&t.frames, hand, &stats, &rec.xyz, unit, &objs_dir)?;
                     let mut relation_events = 0;
                     if let Some(rel) = &t.relations {
@@ -365,6 +384,7 @@ pub fn import(
                         touch_events: stats.touch_events,
                         track_events: stats.track_events,
                         relation_events,
+                        channels: rec.channels().iter().map(|c| c.name.clone()).collect(),
                         missing_frames: missing,
                         labelled_samples: (0..rec.len())
                             .filter(|&k| rec.label(k).is_some())
