@@ -325,7 +325,7 @@ fn event_channels_are_validated_trained_and_optional() {
         "cpu",
         "--json",
     ]);
-    assert!(!plain_det.contains("channels"), "{plain_det}");
+    assert!(!plain_det.contains("channel"), "{plain_det}");
 
     let recs = add_channels(&data);
     let models = dir.path().join("m").display().to_string();
@@ -361,7 +361,7 @@ fn event_channels_are_validated_trained_and_optional() {
         "cpu",
         "--json",
     ]);
-    assert!(det.to_string().contains("\"channels\""), "{det}");
+    assert!(det.to_string().contains("\"channel_score\""), "{det}");
 
     // Hostile channel columns: the file, the line and the field, exit 2, no models written.
     let target = &recs[1];

@@ -130,6 +130,9 @@ pub struct Detection {
     /// ln P(window) under the PHMM and its mean per sample.
     pub phmm_score: f64,
     pub phmm_mean: f64,
+    /// Channel score (`model::channels`) for models with event channels; absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub channel_score: Option<f64>,
     /// The calibrated combined score (`combined`, `all`, `decode`).
     pub score: Option<f64>,
     /// `score` minus the model's threshold: how far the window is from being rejected (for
@@ -462,6 +465,7 @@ impl<'a> Extractor<'a> {
                         psm_score: c.psm_score,
                         phmm_score: c.phmm_score,
                         phmm_mean: c.phmm_mean,
+                        channel_score: None,
                         score: None,
                         margin: None,
                         accepted: true,
@@ -487,6 +491,7 @@ impl<'a> Extractor<'a> {
             psm_score: f.psm,
             phmm_score: f.phmm_raw,
             phmm_mean: f.phmm_mean,
+            channel_score: m.channels.as_ref().map(|_| f.channels),
             score,
             margin,
             accepted: margin.is_none_or(|x| x >= 0.0),
