@@ -137,6 +137,8 @@ class Detection:
     score: Optional[float]
     margin: Optional[float]
     accepted: bool
+    #: Channel score, for models trained on data with event channels (``event:<name>``).
+    channel_score: Optional[float] = None
 
     def as_dict(self) -> Dict[str, Any]:
         return asdict(self)

@@ -48,6 +48,7 @@ class Detection:
     score: Optional[float]
     margin: Optional[float]
     accepted: bool
+    channel_score: Optional[float] = None
     def as_dict(self) -> Dict[str, Any]: ...
 
 @dataclass(frozen=True)

@@ -60,7 +60,8 @@ def test_extract_equals_cli(cli_models, method):
     task = TASK if method == "decode" else None
     got = asp.extract(models, asp.Recording.load(rec_path), method, task=task)
     assert want, "the CLI found nothing: the comparison would be empty"
-    assert [d.as_dict() for d in got] == want
+    # The CLI omits `channel_score` for models without event channels; the dataclass has None.
+    assert [d.as_dict() for d in got] == [{"channel_score": None, **w} for w in want]
     # A recording from arrays gives the same detections as the file.
     r = asp.Recording.load(rec_path)
     from_arrays = asp.Recording(r.t, r.events, r.xyz)
