@@ -421,6 +421,38 @@ mod fit_tests {
         assert_eq!((occ[0].0.start, occ[0].0.end), (10, 29));
     }
 
+    /// Only the channel score tells the true window from a decoy: a model with channels
+    /// learns a positive `w_chan` and finds the truth; a model without channels keeps
+    /// `w_chan` 0 (never searched), whatever the feature holds.
+    #[test]
+    fn channel_weight_is_fitted_only_for_models_with_channels() {
+        let mut m = model();
+        let chan = |mut x: Features, c: f64| {
+            x.channels = c;
+            x
+        };
+        let samples: Vec<Sample> = (0..6)
+            .map(|k| Sample {
+                pool: vec![
+                    chan(f(100 + k, 119 + k, 2.0, -1.0), -9.0),
+                    chan(f(10, 29, 2.0, -1.0), -1.0),
+                ],
+                truth: vec![Run { start: 10, end: 29 }],
+                t: 200,
+            })
+            .collect();
+        let (w, _) = fit_weights(&samples, &m, 3);
+        assert_eq!(w.channels, 0.0);
+        m.channels = Some(crate::model::channels::ChannelPsms {
+            names: vec!["cup".into()],
+            psms: vec![m.psm.clone()],
+        });
+        let (w, iou) = fit_weights(&samples, &m, 3);
+        assert!(w.channels > 0.0, "{w:?}");
+        assert_eq!(iou, 1.0);
+        assert_eq!(best_index(&samples[0].pool, &w, &m), Some(1));
+    }
+
     #[test]
     fn occurrences_never_overlap() {
         let m = model();
