@@ -123,6 +123,47 @@ fn train_on_one_dataset_test_on_another_and_warn_on_units() {
         (Some(4), Some(3))
     );
     assert!(!String::from_utf8_lossy(&o.stderr).contains("another scale"));
+    // In full mode the open-world benchmark on the test dataset follows: B's 3 recordings
+    // end to end, the models of A calibrated on A.
+    let o = run(&[
+        "evaluate",
+        "--train",
+        &sa,
+        "--test",
+        &sb,
+        "--json",
+        "--phmm-states",
+        "5",
+        "--backend",
+        "cpu",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let m = &v["mixed"][0];
+    assert_eq!(m["recordings"].as_u64(), Some(3), "{m}");
+    let methods: Vec<&str> = m["methods"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|x| x["method"].as_str())
+        .collect();
+    assert!(
+        methods.contains(&"joint") && methods.contains(&"open"),
+        "{methods:?}"
+    );
+    let occurrences = m["occurrences"].as_u64().unwrap();
+    let joint = m["methods"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["method"] == "joint")
+        .unwrap();
+    let c = &joint["overall"];
+    assert_eq!(
+        c["hits"].as_u64().unwrap() + c["misses"].as_u64().unwrap(),
+        occurrences,
+        "{c}"
+    );
 
     let mm = dir.path().join("mm");
     scaled_copy(&b, &mm, 1000.0);

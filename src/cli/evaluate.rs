@@ -46,10 +46,13 @@ pub(super) fn cmd_evaluate(
     };
     match (what, &test_tasks) {
         (What::Cross(a, b), Some(test)) => {
-            let report = cross::cross_dataset(backend, &tasks, test, cfg, &mut w, &mut p)?;
+            let (report, mixed) =
+                cross::cross_dataset(backend, &tasks, test, cfg, repeats, &mut w, &mut p)?;
             bar.finish_and_clear();
             if json {
-                print_json(&serde_json::to_value(&report).unwrap_or_default());
+                let mut v = serde_json::to_value(&report).unwrap_or_default();
+                v["mixed"] = serde_json::to_value(&mixed).unwrap_or_default();
+                print_json(&v);
                 return Ok(());
             }
             println!(
@@ -58,6 +61,10 @@ pub(super) fn cmd_evaluate(
                 b.display()
             );
             print_report(&report);
+            for m in &mixed {
+                println!();
+                print_mixed(m);
+            }
         }
         (What::LeaveSubjectOut(_), _) => {
             let report = cross::leave_subject_out(backend, &tasks, cfg, &mut w, &mut p)?;

@@ -3,23 +3,34 @@
 //! (`evaluate --leave-subject-out`), beside the within-subject split of each subject, so the
 //! gap between "same people" and "new people" is measured on the same recordings.
 
-use super::{evaluate_on, evaluate_task, summarise, EvalConfig, Report, TaskReport};
+use super::mixed::MixedReport;
+use super::{
+    evaluate_on, evaluate_on_trained, evaluate_task, open_world, summarise, EvalConfig, Report,
+    TaskReport,
+};
 use crate::backend::Backend;
 use crate::data::dataset::Task;
 use crate::error::{Error, Result};
+use crate::extract::open_calibrate::TaskTraining;
 use serde::Serialize;
 
 /// Train on every recording of each task of `train`, test on every recording of the task of
-/// the same name in `test`. Tasks found on one side only are skipped with a warning.
+/// the same name in `test`. Tasks found on one side only are skipped with a warning. In full
+/// mode the open-world benchmark follows (`repeats` passes): every task's models calibrated
+/// with negatives on `train`, all loaded at once on `test`'s recordings end to end.
 pub fn cross_dataset(
     backend: &dyn Backend,
     train: &[Task],
     test: &[Task],
     cfg: &EvalConfig,
+    repeats: &[usize],
     warn: &mut dyn FnMut(String),
     progress: &mut dyn FnMut(&str),
-) -> Result<Report> {
+) -> Result<(Report, Vec<MixedReport>)> {
     let mut reports = Vec::new();
+    // Per task found on both sides: (training task, its recordings, models, held-out pools).
+    let mut fitted = Vec::new();
+    let mut test_tasks = Vec::new();
     for t in train {
         let Some(b) = test.iter().find(|b| b.name == t.name) else {
             warn(format!(
@@ -31,7 +42,10 @@ pub fn cross_dataset(
         progress(&t.name);
         let tr: Vec<usize> = (0..t.recordings.len()).collect();
         let te: Vec<usize> = (0..b.recordings.len()).collect();
-        reports.push(evaluate_on(backend, t, &tr, b, &te, cfg, warn)?);
+        let (report, models, cv) = evaluate_on_trained(backend, t, &tr, b, &te, cfg, warn)?;
+        reports.push(report);
+        fitted.push((t, tr, models, cv));
+        test_tasks.push(b.clone());
     }
     for b in test {
         if !train.iter().any(|t| t.name == b.name) {
@@ -46,7 +60,29 @@ pub fn cross_dataset(
             "the training and test datasets have no task name in common",
         ));
     }
-    Ok(summarise(reports, cfg))
+    let training: Vec<TaskTraining> = fitted
+        .iter()
+        .map(|(task, train, models, cv)| TaskTraining {
+            task,
+            train,
+            models,
+            cv,
+        })
+        .collect();
+    let tests: Vec<Vec<usize>> = test_tasks
+        .iter()
+        .map(|t| (0..t.recordings.len()).collect())
+        .collect();
+    let mixed = open_world(
+        backend,
+        &training,
+        &test_tasks,
+        &tests,
+        cfg,
+        repeats,
+        progress,
+    )?;
+    Ok((summarise(reports, cfg), mixed))
 }
 
 /// The subject of a recording name: its `subject<N>` or `subject_<N>` prefix (the KIT

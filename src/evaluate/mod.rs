@@ -285,7 +285,7 @@ pub fn evaluate_on(
 }
 
 /// `evaluate_on`, keeping the models (in task order) and the calibration's held-out pools.
-fn evaluate_on_trained(
+pub(crate) fn evaluate_on_trained(
     backend: &dyn Backend,
     trained_on: &Task,
     train: &[usize],
@@ -439,10 +439,6 @@ pub fn evaluate_open(
     }
     let reports = trained.iter().map(|t| t.report.clone()).collect();
     let report = summarise(reports, cfg);
-    if cfg.mode != Mode::Full || repeats.is_empty() {
-        return Ok((report, Vec::new()));
-    }
-    progress("open-world calibration");
     let training: Vec<crate::extract::open_calibrate::TaskTraining> = tasks
         .iter()
         .zip(&trained)
@@ -453,20 +449,40 @@ pub fn evaluate_open(
             cv: &t.cv,
         })
         .collect();
-    let fitted =
-        crate::extract::open_calibrate::calibrate(backend, &training, &cfg.pool, cfg.seed)?;
-    let models: Vec<&ActionModel> = trained.iter().flat_map(|t| t.models.iter()).collect();
+    let tests: Vec<Vec<usize>> = trained.iter().map(|t| t.test.clone()).collect();
+    let mixed = open_world(backend, &training, tasks, &tests, cfg, repeats, progress)?;
+    Ok((report, mixed))
+}
+
+/// The open-world benchmark (full mode): calibrate every task's models with negatives on
+/// their training recordings (`extract::open_calibrate`), then `mixed::run` on the test
+/// recordings `tests[t]` of `test_tasks[t]` (the same task as `training[t]`, in the same
+/// order) for each of `repeats`.
+fn open_world(
+    backend: &dyn Backend,
+    training: &[crate::extract::open_calibrate::TaskTraining],
+    test_tasks: &[Task],
+    tests: &[Vec<usize>],
+    cfg: &EvalConfig,
+    repeats: &[usize],
+    progress: &mut dyn FnMut(&str),
+) -> Result<Vec<mixed::MixedReport>> {
+    if cfg.mode != Mode::Full || repeats.is_empty() {
+        return Ok(Vec::new());
+    }
+    progress("open-world calibration");
+    let fitted = crate::extract::open_calibrate::calibrate(backend, training, &cfg.pool, cfg.seed)?;
+    let models: Vec<&ActionModel> = training.iter().flat_map(|t| t.models.iter()).collect();
     let open: Vec<[crate::extract::openworld::OpenWorld; 2]> =
         fitted.into_iter().flatten().collect();
-    let tests: Vec<Vec<usize>> = trained.iter().map(|t| t.test.clone()).collect();
     let mut out = Vec::new();
     for &r in repeats {
         progress(&format!("mixed observation x{r}"));
         out.push(mixed::run(
-            backend, tasks, &tests, &models, &open, r, cfg.seed, cfg.k, &cfg.pool,
+            backend, test_tasks, tests, &models, &open, r, cfg.seed, cfg.k, &cfg.pool,
         )?);
     }
-    Ok((report, out))
+    Ok(out)
 }
 
 /// A report from per-task reports: per-method means over tasks (counts summed).
