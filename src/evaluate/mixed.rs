@@ -255,7 +255,9 @@ pub fn detect_all(
             _ => ranges.push(i..i + 1),
         }
     }
-    let scan = modes::scan(backend, obs, models, &ranges, pool_cfg)?;
+    let withbg: Vec<&OpenWorld> = open.iter().map(|o| &o[0]).collect();
+    let joint_keep = openworld::joint_keep(&withbg);
+    let scan = modes::scan_keeping(backend, obs, models, &ranges, pool_cfg, Some(joint_keep))?;
     let pools = &scan.pools;
     let best: Vec<Det> = modes::best(pools, models)
         .iter()
@@ -300,9 +302,8 @@ pub fn detect_all(
         "all_compete".into(),
         verified(&openworld::compete(as_verified)),
     ));
-    let evidence = openworld::Evidence::score(backend, obs, models, pools)?;
+    let evidence = openworld::Evidence::score(backend, obs, models, scan.widest())?;
     let nobg: Vec<&OpenWorld> = open.iter().map(|o| &o[1]).collect();
-    let withbg: Vec<&OpenWorld> = open.iter().map(|o| &o[0]).collect();
     out.push((
         "verified_nobg".into(),
         verified(&openworld::detect(&evidence, pools, models, &nobg, false)),
@@ -320,7 +321,13 @@ pub fn detect_all(
     out.push((
         "joint".into(),
         verified(&openworld::decode_pools(
-            obs, &evidence, pools, models, &withbg, &sizes, chunk,
+            obs,
+            &evidence,
+            &scan.pools_at(joint_keep, models, pool_cfg)?,
+            models,
+            &withbg,
+            &sizes,
+            chunk,
         )),
     ));
     let truth: Vec<Det> = models

@@ -253,13 +253,20 @@ impl<'a> Extractor<'a> {
                     | Method::Joint
             )
         });
+        // Joint decoding retains what its calibration chose (`OpenWorld::joint_keep`).
+        let joint_keep = if methods.contains(&Method::Joint) {
+            Some(openworld::joint_keep(&self.open_worlds()?))
+        } else {
+            None
+        };
         let scan = if needs_scan {
-            Some(modes::scan(
+            Some(modes::scan_keeping(
                 self.backend,
                 rec,
                 &self.models,
                 &ranges,
                 &self.pool,
+                joint_keep,
             )?)
         } else {
             None
@@ -275,7 +282,7 @@ impl<'a> Extractor<'a> {
                 self.backend,
                 rec,
                 &self.models,
-                &scan.pools,
+                scan.widest(),
             )?),
             _ => None,
         };
@@ -357,10 +364,12 @@ impl<'a> Extractor<'a> {
                         let open = self.open_worlds()?;
                         let sizes = self.task_sizes();
                         let chunk = self.pool.block_starts.max(1) * self.pool.chunk_blocks.max(1);
+                        let keep = joint_keep.expect("joint asked for");
+                        let pools = scan.pools_at(keep, &self.models, &self.pool)?;
                         let chain = openworld::decode_pools(
                             rec,
                             evidence.as_ref().expect("scored"),
-                            &scan.pools,
+                            &pools,
                             &self.models,
                             &open,
                             &sizes,

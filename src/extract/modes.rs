@@ -99,6 +99,9 @@ pub fn all(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Vec<Pick>> {
 pub struct Scan {
     /// Every model's retained pool (`best`, `all`).
     pub pools: Vec<Vec<Features>>,
+    /// Every model's pool retained at `scan_keeping`'s wider keep (empty when none was asked
+    /// for): what joint decoding reads when its calibration keeps more (`Scan::pools_at`).
+    pub wide: Vec<Vec<Features>>,
     /// Per requested task, the decoded chain: (model index, detection) in time order.
     pub chains: Vec<Vec<(usize, Pick)>>,
     pub times: pool::PoolTimes,
@@ -117,7 +120,32 @@ pub fn scan(
     tasks: &[std::ops::Range<usize>],
     cfg: &PoolConfig,
 ) -> Result<Scan> {
+    scan_keeping(backend, rec, models, tasks, cfg, None)
+}
+
+/// `scan`, also keeping each block's pool at `wide_keep` windows when that is more than
+/// `cfg.keep_per_block` (`Scan::wide`); the usual pools are narrowed from it, so they are
+/// the same as without it (`pool::narrow`).
+pub fn scan_keeping(
+    backend: &dyn Backend,
+    rec: &Recording,
+    models: &[&ActionModel],
+    tasks: &[std::ops::Range<usize>],
+    cfg: &PoolConfig,
+    wide_keep: Option<usize>,
+) -> Result<Scan> {
     let cfg = &cfg.clone().check()?;
+    let wide_cfg = wide_keep
+        .filter(|&k| k > cfg.keep_per_block)
+        .map(|k| {
+            PoolConfig {
+                keep_per_block: k,
+                ..(**cfg).clone()
+            }
+            .check()
+        })
+        .transpose()?;
+    let mut wide: Vec<Vec<Features>> = vec![Vec::new(); models.len()];
     let w: Vec<Weights> = models.iter().map(|m| weights(m)).collect();
     let t = rec.len();
     let mut decoders: Vec<Decoder<Pick>> = tasks
@@ -162,7 +190,14 @@ pub fn scan(
             }
             decoding_s += clock.elapsed().as_secs_f64();
             for (i, c) in chunk.into_iter().enumerate() {
-                pools[i].extend(pool::retain(c, &w[i], models[i], cfg));
+                match &wide_cfg {
+                    Some(wc) => {
+                        let kept = pool::retain(c, &w[i], models[i], wc);
+                        pools[i].extend(pool::retain(kept.clone(), &w[i], models[i], cfg));
+                        wide[i].extend(kept);
+                    }
+                    None => pools[i].extend(pool::retain(c, &w[i], models[i], cfg)),
+                }
             }
             Ok(())
         },
@@ -183,10 +218,64 @@ pub fn scan(
     decoding_s += clock.elapsed().as_secs_f64();
     Ok(Scan {
         pools,
+        wide,
         chains,
         times,
         decoding_s,
     })
+}
+
+impl Scan {
+    /// Every model's pool as retention at `keep` per block leaves it: the usual pools, the
+    /// wide ones (`keep` must then be `scan_keeping`'s wide keep), or the usual ones narrowed.
+    pub fn pools_at(
+        &self,
+        keep: usize,
+        models: &[&ActionModel],
+        cfg: &PoolConfig,
+    ) -> Result<std::borrow::Cow<'_, [Vec<Features>]>> {
+        let cfg = cfg.clone().check()?;
+        if keep == cfg.keep_per_block {
+            return Ok(std::borrow::Cow::Borrowed(&self.pools));
+        }
+        let src = if keep > cfg.keep_per_block {
+            if self.wide.len() != self.pools.len() || self.wide.iter().all(Vec::is_empty) {
+                if self.pools.iter().any(|p| !p.is_empty()) {
+                    return Err(crate::error::Error::invalid(
+                        "keep_per_block",
+                        format!("{keep} asked of a scan kept at {}", cfg.keep_per_block),
+                    ));
+                }
+            }
+            &self.wide
+        } else {
+            &self.pools
+        };
+        // Narrowing at the wide keep itself changes nothing (`pool::narrow`).
+        narrow_all(src, models, &cfg, keep).map(std::borrow::Cow::Owned)
+    }
+
+    /// The widest pools scanned: the ones every `pools_at` is drawn from.
+    pub fn widest(&self) -> &[Vec<Features>] {
+        if self.wide.iter().any(|p| !p.is_empty()) {
+            &self.wide
+        } else {
+            &self.pools
+        }
+    }
+}
+
+fn narrow_all(
+    pools: &[Vec<Features>],
+    models: &[&ActionModel],
+    cfg: &crate::params::Checked<PoolConfig>,
+    keep: usize,
+) -> Result<Vec<Vec<Features>>> {
+    pools
+        .iter()
+        .zip(models)
+        .map(|(p, m)| pool::narrow(p, &weights(m), m, cfg, keep))
+        .collect()
 }
 
 /// A segment's value: the calibrated margin over "no action"; uncalibrated models use
@@ -207,5 +296,36 @@ fn grammar(models: &[&ActionModel]) -> Grammar {
             .fold(0.0, f64::max),
         jump_cost: f64::INFINITY,
         chain_bonus: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::cpu::Cpu;
+    use crate::extract::pool::tests::{long_recording, model, small_blocks};
+
+    /// A scan that also keeps wider pools leaves its usual pools and task decoding as they
+    /// were, and `pools_at` gives what a scan at that keep would have retained.
+    #[test]
+    fn wide_scans_keep_the_usual_pools_and_serve_every_keep() {
+        let m = model();
+        let rec = long_recording(2050);
+        let at = |keep: usize| small_blocks(keep, 2).into_inner();
+        let plain = scan(&Cpu, &rec, &[&m], &[0..1], &at(12)).unwrap();
+        let wide = scan_keeping(&Cpu, &rec, &[&m], &[0..1], &at(12), Some(40)).unwrap();
+        assert_eq!(wide.pools, plain.pools);
+        assert_eq!(wide.chains, plain.chains);
+        assert!(plain.wide.iter().all(Vec::is_empty));
+        for keep in [5, 12, 30, 40] {
+            let direct = scan(&Cpu, &rec, &[&m], &[0..1], &at(keep)).unwrap();
+            let mine = wide.pools_at(keep, &[&m], &at(12)).unwrap();
+            assert_eq!(&mine[..], &direct.pools[..], "keep {keep}");
+        }
+        assert_eq!(wide.widest(), &wide.wide[..]);
+        assert!(wide.wide[0].len() > wide.pools[0].len(), "a weak test");
+        // A narrow scan cannot serve a wider keep: refused, not silently narrower.
+        let err = plain.pools_at(40, &[&m], &at(12)).unwrap_err();
+        assert!(err.to_string().contains("keep_per_block"), "{err}");
     }
 }

@@ -13,8 +13,10 @@
 //! - each window's rival (`rivals`): the best other task's model on the same samples; inside a
 //!   task's own recordings that task's fold model which held the recording out, as for pools;
 //! - the joint decoder's grammar: the successors seen in each task's training recordings, and
-//!   the switch cost, jump cost and chain bonus chosen together from a small grid by the F1 of
-//!   joint decoding over the whole observation.
+//!   the switch cost, jump cost, chain bonus and the pool retention it decodes (windows kept
+//!   per block, `JOINT_KEEPS`) chosen together from a small grid by the F1 of joint decoding
+//!   over the whole observation. The pools are retained once at the widest keep and narrowed
+//!   (`pool::narrow`), so the verifier's pools are those of the per-recording keep.
 
 use crate::backend::Backend;
 use crate::data::dataset::Task;
@@ -26,11 +28,11 @@ use crate::extract::calibrate::CvPools;
 use crate::extract::combine::HIT_IOU;
 use crate::extract::modes;
 use crate::extract::openworld::{self, Evidence, Example, OpenWorld};
-use crate::extract::pool::{self, combined, Features, PoolConfig};
+use crate::extract::pool::{self, combined, Features, PoolConfig, KEEP_PER_BLOCK};
 use crate::extract::rivals;
 use crate::metrics::{count_hits, Scored};
 use crate::model::ActionModel;
-use crate::params::ParamGuard;
+use crate::params::{Checked, ParamGuard};
 
 /// One task's training side: its recordings, training split, final models and CV pools.
 pub struct TaskTraining<'a> {
@@ -53,6 +55,11 @@ pub const JUMP_COSTS: [Option<f64>; 5] = [None, Some(0.0), Some(1.0), Some(2.0),
 /// Chain bonuses tried, in verifier log-odds per in-task transition.
 pub const CHAIN_BONUSES: [f64; 6] = [0.0, 1.0, 2.0, 3.0, 4.0, 6.0];
 
+/// Windows per block retained for joint decoding, tried with every grammar (the per-recording
+/// keep first, so it wins ties). Each retained window costs a rival scoring in extraction,
+/// so the grid stops at 4 x the per-recording keep.
+pub const JOINT_KEEPS: [usize; 5] = [KEEP_PER_BLOCK, 16, 32, 128, 256];
+
 /// Fit every model's open-world calibration. `seed` orders the training observation.
 pub fn calibrate(
     backend: &dyn Backend,
@@ -72,9 +79,17 @@ pub fn calibrate(
     let pool_cfg = &pool_cfg.clone().check()?;
     let refs: Vec<&ActionModel> = tasks.iter().flat_map(|t| t.models.iter()).collect();
     let weights: Vec<_> = refs.iter().map(|m| modes::weights(m)).collect();
-    let mut pools = pool::pool(backend, &obs, &refs, &weights, pool_cfg)?;
+    // Pooled once at the widest keep tried; every other keep is narrowed from it (exact).
+    let widest = JOINT_KEEPS.into_iter().fold(pool_cfg.keep_per_block, usize::max);
+    let wide_cfg = PoolConfig {
+        keep_per_block: widest,
+        ..(**pool_cfg).clone()
+    }
+    .check()?;
+    let global = pool::pool(backend, &obs, &refs, &weights, &wide_cfg)?;
     // Inside its own task's recordings, each model's pool is the held-out fold's.
-    let mut global = 0;
+    let mut held: Vec<Held> = Vec::new();
+    let mut first = 0;
     for t in tasks {
         let w: Vec<_> = t.models.iter().map(modes::weights).collect();
         for (k, &r) in t.cv.recordings.iter().enumerate() {
@@ -85,24 +100,21 @@ pub fn calibrate(
                 continue;
             };
             let fold: Vec<&ActionModel> = t.cv.fold_models[t.cv.folds[k]].iter().collect();
-            let held = pool::pool(backend, &t.task.recordings[r].rec, &fold, &w, pool_cfg)?;
-            for (i, p) in held.into_iter().enumerate() {
-                let g = &mut pools[global + i];
-                g.retain(|f| f.end < part.start || f.start > part.end);
-                g.extend(p.into_iter().map(|f| Features {
-                    start: f.start + part.start,
-                    end: f.end + part.start,
-                    ..f
-                }));
-            }
+            let pools = pool::pool(backend, &t.task.recordings[r].rec, &fold, &w, &wide_cfg)?;
+            held.push(Held {
+                first,
+                part: (part.start, part.end),
+                models: fold,
+                pools,
+            });
         }
-        global += t.models.len();
+        first += t.models.len();
     }
-    pools
-        .iter_mut()
-        .for_each(|p| p.sort_by_key(|f| (f.start, f.end)));
-    let rivals = rivals_of(backend, &obs, &placed, tasks, &pools)?;
-    let evidence = Evidence::new(&obs, &pools, &rivals);
+    let at_keep = |keep: usize| assemble(&global, &held, &refs, &wide_cfg, keep);
+    let wide_pools = at_keep(widest)?;
+    let pools = at_keep(pool_cfg.keep_per_block)?;
+    let rivals = rivals_of(backend, &obs, &placed, tasks, &wide_pools)?;
+    let evidence = Evidence::new(&obs, &wide_pools, &rivals);
     let scorer = evidence.scorer();
     let mut fitted: Vec<[OpenWorld; 2]> = Vec::new();
     for (g, m) in refs.iter().enumerate() {
@@ -137,43 +149,35 @@ pub fn calibrate(
             f.iter_mut().for_each(|o| o.next = next.clone());
         }
     }
-    let mut best = ((0.0, None, 0.0), -1.0);
-    let grid = CHAIN_BONUSES.into_iter().flat_map(|bonus| {
-        JUMP_COSTS
-            .into_iter()
-            .flat_map(move |jump| SWITCH_COSTS.map(|switch| (switch, jump, bonus)))
-    });
-    for g in grid {
-        fitted.iter_mut().for_each(|f| {
-            (f[0].switch_cost, f[0].jump_cost, f[0].chain_bonus) = g;
-        });
-        let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
-        let dets = openworld::decode_pools(&obs, &evidence, &pools, &refs, &open, &sizes, chunk);
-        let (mut h, mut fa, mut mi) = (0, 0, 0);
-        for (g, m) in refs.iter().enumerate() {
-            let truth = crate::metrics::truth_runs(&obs, &mixed::label(&m.task, &m.action));
-            let mine: Vec<Scored> = dets
-                .iter()
-                .filter(|d| d.model == g)
-                .map(|d| Scored {
-                    start: d.features.start,
-                    end: d.features.end,
-                    score: d.margin,
-                })
-                .collect();
-            let (a, b, c) = count_hits(&mine, &truth, HIT_IOU);
-            (h, fa, mi) = (h + a, fa + b, mi + c);
-        }
-        let f1 = 2.0 * h as f64 / (2 * h + fa + mi).max(1) as f64;
-        if f1 > best.1 {
-            best = (g, f1);
+    let mut best = ((0.0, None, 0.0), KEEP_PER_BLOCK, -1.0);
+    let grid: Vec<_> = CHAIN_BONUSES
+        .into_iter()
+        .flat_map(|bonus| {
+            JUMP_COSTS
+                .into_iter()
+                .flat_map(move |jump| SWITCH_COSTS.map(|switch| (switch, jump, bonus)))
+        })
+        .collect();
+    for keep in JOINT_KEEPS {
+        let kept = at_keep(keep)?;
+        for &g in &grid {
+            fitted.iter_mut().for_each(|f| {
+                (f[0].switch_cost, f[0].jump_cost, f[0].chain_bonus) = g;
+            });
+            let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
+            let dets = openworld::decode_pools(&obs, &evidence, &kept, &refs, &open, &sizes, chunk);
+            let f1 = joint_f1(&obs, &refs, &dets);
+            if f1 > best.2 {
+                best = (g, keep, f1);
+            }
         }
     }
     for f in fitted.iter_mut() {
         for o in f.iter_mut() {
             (o.switch_cost, o.jump_cost, o.chain_bonus) = best.0;
+            o.joint_keep = best.1;
         }
-        f[0].joint_train_f1 = best.1;
+        f[0].joint_train_f1 = best.2;
     }
     let mut out = Vec::new();
     let mut it = fitted.into_iter();
@@ -181,6 +185,70 @@ pub fn calibrate(
         out.push(it.by_ref().take(t.models.len()).collect());
     }
     Ok(out)
+}
+
+/// Joint decoding's F1 over the training observation's `task/action` truth (IoU >= HIT_IOU).
+fn joint_f1(obs: &Recording, refs: &[&ActionModel], dets: &[openworld::Verified]) -> f64 {
+    let (mut h, mut fa, mut mi) = (0, 0, 0);
+    for (g, m) in refs.iter().enumerate() {
+        let truth = crate::metrics::truth_runs(obs, &mixed::label(&m.task, &m.action));
+        let mine: Vec<Scored> = dets
+            .iter()
+            .filter(|d| d.model == g)
+            .map(|d| Scored {
+                start: d.features.start,
+                end: d.features.end,
+                score: d.margin,
+            })
+            .collect();
+        let (a, b, c) = count_hits(&mine, &truth, HIT_IOU);
+        (h, fa, mi) = (h + a, fa + b, mi + c);
+    }
+    2.0 * h as f64 / (2 * h + fa + mi).max(1) as f64
+}
+
+/// One task's recording inside the training observation, pooled with the cross-validation
+/// fold that held it out: models `first..` of the observation's numbering.
+struct Held<'a> {
+    first: usize,
+    part: (usize, usize),
+    models: Vec<&'a ActionModel>,
+    pools: Vec<Vec<Features>>,
+}
+
+/// Every model's pool over the training observation at `keep` per block: the final model's
+/// pool, but inside its own task's recordings the held-out fold's, each narrowed from the
+/// pools retained at `cfg`'s (wider) keep in its own recording's blocks, as they were pooled.
+fn assemble(
+    global: &[Vec<Features>],
+    held: &[Held],
+    refs: &[&ActionModel],
+    cfg: &Checked<PoolConfig>,
+    keep: usize,
+) -> Result<Vec<Vec<Features>>> {
+    let mut pools: Vec<Vec<Features>> = global
+        .iter()
+        .zip(refs)
+        .map(|(p, m)| pool::narrow(p, &modes::weights(m), m, cfg, keep))
+        .collect::<Result<_>>()?;
+    for h in held {
+        let (lo, hi) = h.part;
+        for (i, (p, m)) in h.pools.iter().zip(&h.models).enumerate() {
+            // The final model's weights: the fold's pools were retained with them.
+            let w = modes::weights(refs[h.first + i]);
+            let g = &mut pools[h.first + i];
+            g.retain(|f| f.end < lo || f.start > hi);
+            g.extend(pool::narrow(p, &w, m, cfg, keep)?.into_iter().map(|f| Features {
+                start: f.start + lo,
+                end: f.end + lo,
+                ..f
+            }));
+        }
+    }
+    pools
+        .iter_mut()
+        .for_each(|p| p.sort_by_key(|f| (f.start, f.end)));
+    Ok(pools)
 }
 
 /// Per pool window, the best rival over the training observation: every other task's models,

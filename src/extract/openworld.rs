@@ -20,7 +20,7 @@ use crate::error::Result;
 use crate::extract::background::BackgroundScorer;
 use crate::extract::combine::{self, HIT_IOU};
 use crate::extract::decode::{Decoder, Grammar, Segment};
-use crate::extract::pool::{combined, Features};
+use crate::extract::pool::{combined, Features, KEEP_PER_BLOCK};
 use crate::extract::rivals;
 pub use crate::model::open::{Background, OpenWorld, VERIFIER_LEN};
 use crate::model::ActionModel;
@@ -404,6 +404,7 @@ pub fn fit(
         chain_bonus: 0.0,
         next: Vec::new(),
         joint_train_f1: 0.0,
+        joint_keep: KEEP_PER_BLOCK,
     }
 }
 
@@ -556,6 +557,12 @@ pub fn joint_grammar(open: &[&OpenWorld]) -> Grammar {
             .map(|o| o.chain_bonus)
             .fold(f64::INFINITY, f64::min),
     }
+}
+
+/// Windows per block joint decoding retains (fitted together, so equal; the largest when
+/// models from different fits are mixed).
+pub fn joint_keep(open: &[&OpenWorld]) -> usize {
+    open.iter().map(|o| o.joint_keep).max().unwrap_or(KEEP_PER_BLOCK)
 }
 
 /// Joint decoding over already-retained pools (sorted by start), fed chunk by chunk as the

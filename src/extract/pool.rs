@@ -555,6 +555,25 @@ pub fn retain(
     kept
 }
 
+/// What retention at `keep` per block would have kept, from a pool retained at a larger keep
+/// (or not at all). Exact: the best `keep` of a block's best `K >= keep` are its best `keep`,
+/// and greedy NMS stopped at `keep` never reaches a window the wider NMS dropped (tested). So
+/// one pass retained at the largest keep serves every smaller one.
+pub fn narrow(
+    pool: &[Features],
+    w: &Weights,
+    model: &ActionModel,
+    cfg: &Checked<PoolConfig>,
+    keep: usize,
+) -> Result<Vec<Features>> {
+    let cfg = PoolConfig {
+        keep_per_block: keep,
+        ..(**cfg).clone()
+    }
+    .check()?;
+    Ok(retain(pool.to_vec(), w, model, &cfg))
+}
+
 /// Windows of the refinement: per block of starts within `starts`, a local grid of starts and
 /// ends (half the grid step) around the block's `refine_top` best windows by the combined
 /// score, starting in the same block, minus those already scored.
@@ -618,13 +637,13 @@ pub fn refinement_windows(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::backend::cpu::Cpu;
     use crate::backend::search::interval_iou;
     use crate::extract::combine::DEFAULT_WEIGHTS;
 
-    fn model() -> ActionModel {
+    pub(crate) fn model() -> ActionModel {
         let synth = crate::data::synth::generate(5);
         let recs: Vec<crate::data::dataset::NamedRecording> = synth
             .into_iter()
@@ -707,7 +726,7 @@ mod tests {
     }
 
     /// Recordings of the synthetic set laid end to end: several blocks, several chunks.
-    fn long_recording(t: usize) -> Recording {
+    pub(crate) fn long_recording(t: usize) -> Recording {
         let (mut ts, mut ev, mut xyz) = (Vec::new(), Vec::new(), Vec::new());
         for r in crate::data::synth::generate(7) {
             for k in 0..r.rec.len() {
@@ -723,7 +742,7 @@ mod tests {
         Recording::new(ts, ev, xyz, &labels).unwrap()
     }
 
-    fn small_blocks(keep: usize, chunk_blocks: usize) -> Checked<PoolConfig> {
+    pub(crate) fn small_blocks(keep: usize, chunk_blocks: usize) -> Checked<PoolConfig> {
         PoolConfig {
             block_starts: 300,
             keep_per_block: keep,
@@ -790,6 +809,26 @@ mod tests {
             let other = pool(&Cpu, &rec, &[&m], &w, &small_blocks(20, chunk_blocks)).unwrap();
             assert_eq!(one, other, "chunk_blocks {chunk_blocks}");
         }
+    }
+
+    /// Narrowing a pool retained at a large keep gives the pool retained at the smaller keep,
+    /// window for window; narrowing to the same keep changes nothing.
+    #[test]
+    fn narrowing_a_wide_pool_is_retention_at_the_smaller_keep() {
+        let m = model();
+        let rec = long_recording(2050);
+        let w = [DEFAULT_WEIGHTS];
+        let wide = pool(&Cpu, &rec, &[&m], &w, &small_blocks(40, 2)).unwrap();
+        for keep in [1, 5, 12, 40] {
+            let direct = pool(&Cpu, &rec, &[&m], &w, &small_blocks(keep, 2)).unwrap();
+            let narrowed = narrow(&wide[0], &w[0], &m, &small_blocks(40, 2), keep).unwrap();
+            assert_eq!(narrowed, direct[0], "keep {keep}");
+            if keep < 40 {
+                assert!(narrowed.len() < wide[0].len(), "keep {keep}: a weak test");
+            }
+        }
+        let err = narrow(&wide[0], &w[0], &m, &small_blocks(40, 2), 0).unwrap_err();
+        assert!(err.to_string().contains("keep_per_block"), "{err}");
     }
 
     /// Retention keeps, per block, the `keep` best windows of the unretained pool, unchanged,

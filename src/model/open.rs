@@ -69,6 +69,19 @@ pub struct OpenWorld {
     pub next: Vec<String>,
     #[serde(default)]
     pub joint_train_f1: f64,
+    /// Joint decoding: windows retained per block and model for it (chosen with the grammar on
+    /// the training observation); the per-recording methods keep `PoolConfig::keep_per_block`.
+    /// Files from before: the keep they were decoded with.
+    #[serde(default = "keep_before")]
+    pub joint_keep: usize,
+}
+
+/// Largest `joint_keep` a file may hold: 16 x the calibration grid's top (each retained
+/// window costs a rival scoring, so a hostile value must not make extraction unbounded).
+pub const MAX_JOINT_KEEP: usize = 4096;
+
+fn keep_before() -> usize {
+    crate::extract::pool::KEEP_PER_BLOCK
 }
 
 impl OpenWorld {
@@ -89,6 +102,12 @@ impl OpenWorld {
         }
         if !(self.chain_bonus.is_finite() && self.chain_bonus >= 0.0) {
             return Err("chain_bonus must be finite and >= 0".into());
+        }
+        if !(1..=MAX_JOINT_KEEP).contains(&self.joint_keep) {
+            return Err(format!(
+                "joint_keep must lie in 1..={MAX_JOINT_KEEP}, found {}",
+                self.joint_keep
+            ));
         }
         if !(self.accept > 0.0 && self.accept < 1.0) {
             return Err(format!("accept must lie in (0, 1), found {}", self.accept));
@@ -123,6 +142,8 @@ mod tests {
         // Older files also lack the joint grammar: the grammar they were decoded with.
         assert_eq!((old.switch_cost, old.jump_cost), (0.0, None));
         assert!(old.next.is_empty());
+        // ... and the joint retention: the per-recording keep they were decoded with.
+        assert_eq!(old.joint_keep, crate::extract::pool::KEEP_PER_BLOCK);
         assert!(old.check().is_ok());
         let new: OpenWorld = serde_json::from_str(&json("1,2,3,4,5,6,7,8")).unwrap();
         assert_eq!(new.verifier[7], 8.0);
@@ -130,8 +151,15 @@ mod tests {
         assert!(err.to_string().contains("7 or 8"), "{err}");
         let bad = OpenWorld {
             jump_cost: Some(f64::NAN),
-            ..new
+            ..new.clone()
         };
         assert!(bad.check().is_err());
+        for keep in [0, MAX_JOINT_KEEP + 1] {
+            let bad = OpenWorld {
+                joint_keep: keep,
+                ..new.clone()
+            };
+            assert!(bad.check().unwrap_err().contains("joint_keep"), "{keep}");
+        }
     }
 }
