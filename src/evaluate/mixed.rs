@@ -113,6 +113,8 @@ pub struct OpenFit {
     /// The actions seen following this one in training (joint decoding's free transitions).
     pub next: Vec<String>,
     pub joint_train_f1: f64,
+    /// Windows per block retained for joint decoding.
+    pub joint_keep: usize,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -423,6 +425,7 @@ pub fn run(
                 chain_bonus: o[0].chain_bonus,
                 next: o[0].next.clone(),
                 joint_train_f1: o[0].joint_train_f1,
+                joint_keep: o[0].joint_keep,
             })
             .collect(),
         timeline,

@@ -102,6 +102,8 @@ pub struct Scan {
     /// Every model's pool retained at `scan_keeping`'s wider keep (empty when none was asked
     /// for): what joint decoding reads when its calibration keeps more (`Scan::pools_at`).
     pub wide: Vec<Vec<Features>>,
+    /// The keep of `wide` (None: no wide pools).
+    pub wide_keep: Option<usize>,
     /// Per requested task, the decoded chain: (model index, detection) in time order.
     pub chains: Vec<Vec<(usize, Pick)>>,
     pub times: pool::PoolTimes,
@@ -219,6 +221,7 @@ pub fn scan_keeping(
     Ok(Scan {
         pools,
         wide,
+        wide_keep: wide_cfg.as_ref().map(|c| c.keep_per_block),
         chains,
         times,
         decoding_s,
@@ -227,7 +230,8 @@ pub fn scan_keeping(
 
 impl Scan {
     /// Every model's pool as retention at `keep` per block leaves it: the usual pools, the
-    /// wide ones (`keep` must then be `scan_keeping`'s wide keep), or the usual ones narrowed.
+    /// the wide ones narrowed (a larger `keep` needs a wide keep at least as large), or the
+    /// usual ones narrowed.
     pub fn pools_at(
         &self,
         keep: usize,
@@ -238,18 +242,15 @@ impl Scan {
         if keep == cfg.keep_per_block {
             return Ok(std::borrow::Cow::Borrowed(&self.pools));
         }
-        let src = if keep > cfg.keep_per_block {
-            if self.wide.len() != self.pools.len() || self.wide.iter().all(Vec::is_empty) {
-                if self.pools.iter().any(|p| !p.is_empty()) {
-                    return Err(crate::error::Error::invalid(
-                        "keep_per_block",
-                        format!("{keep} asked of a scan kept at {}", cfg.keep_per_block),
-                    ));
-                }
+        let src = match self.wide_keep {
+            Some(w) if keep > cfg.keep_per_block && keep <= w => &self.wide,
+            _ if keep < cfg.keep_per_block => &self.pools,
+            _ => {
+                return Err(crate::error::Error::invalid(
+                    "keep_per_block",
+                    format!("{keep} asked of a scan kept at {}", cfg.keep_per_block),
+                ))
             }
-            &self.wide
-        } else {
-            &self.pools
         };
         // Narrowing at the wide keep itself changes nothing (`pool::narrow`).
         narrow_all(src, models, &cfg, keep).map(std::borrow::Cow::Owned)
@@ -257,7 +258,7 @@ impl Scan {
 
     /// The widest pools scanned: the ones every `pools_at` is drawn from.
     pub fn widest(&self) -> &[Vec<Features>] {
-        if self.wide.iter().any(|p| !p.is_empty()) {
+        if self.wide_keep.is_some() {
             &self.wide
         } else {
             &self.pools
@@ -312,13 +313,14 @@ mod tests {
         let m = model();
         let rec = long_recording(2050);
         let at = |keep: usize| small_blocks(keep, 2).into_inner();
-        let plain = scan(&Cpu, &rec, &[&m], &[0..1], &at(12)).unwrap();
-        let wide = scan_keeping(&Cpu, &rec, &[&m], &[0..1], &at(12), Some(40)).unwrap();
+        let one_task: Vec<_> = std::iter::once(0..1).collect();
+        let plain = scan(&Cpu, &rec, &[&m], &one_task, &at(12)).unwrap();
+        let wide = scan_keeping(&Cpu, &rec, &[&m], &one_task, &at(12), Some(40)).unwrap();
         assert_eq!(wide.pools, plain.pools);
         assert_eq!(wide.chains, plain.chains);
-        assert!(plain.wide.iter().all(Vec::is_empty));
+        assert!(plain.wide.iter().all(Vec::is_empty) && plain.wide_keep.is_none());
         for keep in [5, 12, 30, 40] {
-            let direct = scan(&Cpu, &rec, &[&m], &[0..1], &at(keep)).unwrap();
+            let direct = scan(&Cpu, &rec, &[&m], &one_task, &at(keep)).unwrap();
             let mine = wide.pools_at(keep, &[&m], &at(12)).unwrap();
             assert_eq!(&mine[..], &direct.pools[..], "keep {keep}");
         }
@@ -327,5 +329,6 @@ mod tests {
         // A narrow scan cannot serve a wider keep: refused, not silently narrower.
         let err = plain.pools_at(40, &[&m], &at(12)).unwrap_err();
         assert!(err.to_string().contains("keep_per_block"), "{err}");
+        assert!(wide.pools_at(41, &[&m], &at(12)).is_err());
     }
 }

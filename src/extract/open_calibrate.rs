@@ -80,7 +80,9 @@ pub fn calibrate(
     let refs: Vec<&ActionModel> = tasks.iter().flat_map(|t| t.models.iter()).collect();
     let weights: Vec<_> = refs.iter().map(|m| modes::weights(m)).collect();
     // Pooled once at the widest keep tried; every other keep is narrowed from it (exact).
-    let widest = JOINT_KEEPS.into_iter().fold(pool_cfg.keep_per_block, usize::max);
+    let widest = JOINT_KEEPS
+        .into_iter()
+        .fold(pool_cfg.keep_per_block, usize::max);
     let wide_cfg = PoolConfig {
         keep_per_block: widest,
         ..(**pool_cfg).clone()
@@ -238,11 +240,15 @@ fn assemble(
             let w = modes::weights(refs[h.first + i]);
             let g = &mut pools[h.first + i];
             g.retain(|f| f.end < lo || f.start > hi);
-            g.extend(pool::narrow(p, &w, m, cfg, keep)?.into_iter().map(|f| Features {
-                start: f.start + lo,
-                end: f.end + lo,
-                ..f
-            }));
+            g.extend(
+                pool::narrow(p, &w, m, cfg, keep)?
+                    .into_iter()
+                    .map(|f| Features {
+                        start: f.start + lo,
+                        end: f.end + lo,
+                        ..f
+                    }),
+            );
         }
     }
     pools

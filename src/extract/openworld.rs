@@ -562,7 +562,10 @@ pub fn joint_grammar(open: &[&OpenWorld]) -> Grammar {
 /// Windows per block joint decoding retains (fitted together, so equal; the largest when
 /// models from different fits are mixed).
 pub fn joint_keep(open: &[&OpenWorld]) -> usize {
-    open.iter().map(|o| o.joint_keep).max().unwrap_or(KEEP_PER_BLOCK)
+    open.iter()
+        .map(|o| o.joint_keep)
+        .max()
+        .unwrap_or(KEEP_PER_BLOCK)
 }
 
 /// Joint decoding over already-retained pools (sorted by start), fed chunk by chunk as the
