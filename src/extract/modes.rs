@@ -230,7 +230,7 @@ pub fn scan_keeping(
 
 impl Scan {
     /// Every model's pool as retention at `keep` per block leaves it: the usual pools, the
-    /// the wide ones narrowed (a larger `keep` needs a wide keep at least as large), or the
+    /// wide ones narrowed (a larger `keep` needs a wide keep at least as large), or the
     /// usual ones narrowed.
     pub fn pools_at(
         &self,
