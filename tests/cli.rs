@@ -72,6 +72,10 @@ fn open_world_extract_truth_and_plot() {
     )
     .unwrap();
     assert!(model["calibration"]["open_world"]["verifier"].is_array());
+    // Joint decoding's retention, chosen on the training observation from the grid.
+    let keep = model["calibration"]["open_world"]["joint_keep"].as_u64();
+    let grid = actionspot::extract::open_calibrate::JOINT_KEEPS;
+    assert!(grid.iter().any(|&k| Some(k as u64) == keep), "{keep:?}");
     for flag in ["--open", "--decode"] {
         let v = json(&run(&[
             "extract",
@@ -422,6 +426,12 @@ fn bad_models() {
         (
             edit("extra", &|v| v["surprise"] = 1.into()),
             vec!["unknown field"],
+        ),
+        (
+            edit("joint_keep", &|v| {
+                v["calibration"]["open_world"]["joint_keep"] = 0.into()
+            }),
+            vec!["calibration.open_world", "joint_keep"],
         ),
     ];
     for (p, needles) in &cases {
