@@ -161,13 +161,16 @@ pub fn calibrate(
         })
         .collect();
     for keep in JOINT_KEEPS {
-        let kept = at_keep(keep)?;
+        // The verifier does not depend on the grammar: each window verified once per keep.
+        let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
+        let verified = openworld::verify_pools(&evidence, &at_keep(keep)?, &refs, &open);
         for &g in &grid {
             fitted.iter_mut().for_each(|f| {
                 (f[0].switch_cost, f[0].jump_cost, f[0].chain_bonus) = g;
             });
             let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
-            let dets = openworld::decode_pools(&obs, &evidence, &kept, &refs, &open, &sizes, chunk);
+            let dets =
+                openworld::decode_verified(obs.len(), &verified, &refs, &open, &sizes, chunk);
             let f1 = joint_f1(&obs, &refs, &dets);
             if f1 > best.2 {
                 best = (g, keep, f1);

@@ -471,17 +471,15 @@ pub fn detect_with_rejected(
 /// best sequence of any task's action chains and background, exact over the windows pushed
 /// (`decode::Decoder::joint`), a window worth its verifier margin. Models must be grouped by
 /// task, each task's actions in task order; `task_sizes` gives the group sizes.
-pub struct JointDecoder<'a> {
+pub struct JointDecoder {
     decoder: Decoder<Verified>,
-    verifiers: Vec<Verifier<'a>>,
 }
 
-impl<'a> JointDecoder<'a> {
+impl JointDecoder {
     pub fn new(
         t: usize,
-        models: &[&'a ActionModel],
-        open: &[&'a OpenWorld],
-        evidence: &'a Evidence,
+        models: &[&ActionModel],
+        open: &[&OpenWorld],
         task_sizes: &[usize],
         grammar: Grammar,
     ) -> Self {
@@ -501,33 +499,22 @@ impl<'a> JointDecoder<'a> {
         } else {
             Decoder::joint(t, task_sizes, grammar)
         };
-        JointDecoder {
-            decoder,
-            verifiers: models
-                .iter()
-                .zip(open)
-                .enumerate()
-                .map(|(i, (m, o))| Verifier::new(i, m, o, evidence))
-                .collect(),
-        }
+        JointDecoder { decoder }
     }
 
-    /// Feed one chunk of windows (every window starting in `starts`, per model), in
+    /// Feed one chunk of verified windows (every window starting in `starts`, per model), in
     /// increasing order of chunks.
-    pub fn push_chunk(&mut self, starts: std::ops::Range<usize>, chunk: &[Vec<Features>]) {
+    pub fn push_chunk(&mut self, starts: std::ops::Range<usize>, chunk: &[&[Verified]]) {
         self.decoder.advance(starts.start);
         self.decoder.forget_before(starts.start);
-        for (i, windows) in chunk.iter().enumerate() {
-            for f in windows {
-                let d = self.verifiers[i].verify(f);
-                let seg = Segment {
-                    action: i,
-                    start: f.start,
-                    end: f.end,
-                    value: d.margin,
-                };
-                self.decoder.push(seg, d);
-            }
+        for d in chunk.iter().flat_map(|c| c.iter()) {
+            let seg = Segment {
+                action: d.model,
+                start: d.features.start,
+                end: d.features.end,
+                value: d.margin,
+            };
+            self.decoder.push(seg, *d);
         }
     }
 
@@ -540,6 +527,25 @@ impl<'a> JointDecoder<'a> {
             .map(|(_, d)| d)
             .collect()
     }
+}
+
+/// Every window of every model's pool verified (`verified[i][k]` for `pools[i][k]`): what
+/// joint decoding reads, the same for every grammar.
+pub fn verify_pools(
+    evidence: &Evidence,
+    pools: &[Vec<Features>],
+    models: &[&ActionModel],
+    open: &[&OpenWorld],
+) -> Vec<Vec<Verified>> {
+    pools
+        .iter()
+        .zip(models)
+        .enumerate()
+        .map(|(i, (p, m))| {
+            let v = Verifier::new(i, m, open[i], evidence);
+            p.iter().map(|f| v.verify(f)).collect()
+        })
+        .collect()
 }
 
 /// The joint decoder's grammar from the models' calibration (fitted together, so equal; the
@@ -580,23 +586,30 @@ pub fn decode_pools(
     task_sizes: &[usize],
     chunk: usize,
 ) -> Vec<Verified> {
-    let mut d = JointDecoder::new(
-        rec.len(),
-        models,
-        open,
-        evidence,
-        task_sizes,
-        joint_grammar(open),
-    );
+    let verified = verify_pools(evidence, pools, models, open);
+    decode_verified(rec.len(), &verified, models, open, task_sizes, chunk)
+}
+
+/// `decode_pools` over windows already verified (`verify_pools`), so a grid of grammars
+/// verifies each window once.
+pub fn decode_verified(
+    t: usize,
+    verified: &[Vec<Verified>],
+    models: &[&ActionModel],
+    open: &[&OpenWorld],
+    task_sizes: &[usize],
+    chunk: usize,
+) -> Vec<Verified> {
+    let mut d = JointDecoder::new(t, models, open, task_sizes, joint_grammar(open));
     let chunk = chunk.max(1);
-    for lo in (0..rec.len()).step_by(chunk) {
-        let hi = (lo + chunk).min(rec.len());
-        let part: Vec<Vec<Features>> = pools
+    for lo in (0..t).step_by(chunk) {
+        let hi = (lo + chunk).min(t);
+        let part: Vec<&[Verified]> = verified
             .iter()
             .map(|p| {
-                let a = p.partition_point(|f| f.start < lo);
-                let b = p.partition_point(|f| f.start < hi);
-                p[a..b].to_vec()
+                let a = p.partition_point(|v| v.features.start < lo);
+                let b = p.partition_point(|v| v.features.start < hi);
+                &p[a..b]
             })
             .collect();
         d.push_chunk(lo..hi, &part);
