@@ -575,7 +575,7 @@ pub fn joint_keep(open: &[&OpenWorld]) -> usize {
 }
 
 /// Joint decoding over already-retained pools (sorted by start), fed chunk by chunk as the
-/// streaming pass would.
+/// streaming pass would, each chunk verified as it is fed (memory: the pools).
 #[allow(clippy::too_many_arguments)]
 pub fn decode_pools(
     rec: &Recording,
@@ -586,8 +586,20 @@ pub fn decode_pools(
     task_sizes: &[usize],
     chunk: usize,
 ) -> Vec<Verified> {
-    let verified = verify_pools(evidence, pools, models, open);
-    decode_verified(rec.len(), &verified, models, open, task_sizes, chunk)
+    let t = rec.len();
+    let mut d = JointDecoder::new(t, models, open, task_sizes, joint_grammar(open));
+    by_chunk(
+        t,
+        chunk,
+        pools,
+        |f| f.start,
+        |starts, part| {
+            let verified = verify_pools(evidence, &part, models, open);
+            let refs: Vec<&[Verified]> = verified.iter().map(Vec::as_slice).collect();
+            d.push_chunk(starts, &refs);
+        },
+    );
+    d.finish()
 }
 
 /// `decode_pools` over windows already verified (`verify_pools`), so a grid of grammars
@@ -601,20 +613,41 @@ pub fn decode_verified(
     chunk: usize,
 ) -> Vec<Verified> {
     let mut d = JointDecoder::new(t, models, open, task_sizes, joint_grammar(open));
+    by_chunk(
+        t,
+        chunk,
+        verified,
+        |v| v.features.start,
+        |starts, part| {
+            let refs: Vec<&[Verified]> = part.iter().map(Vec::as_slice).collect();
+            d.push_chunk(starts, &refs);
+        },
+    );
+    d.finish()
+}
+
+/// Per chunk of `chunk` starts, in order, each model's items starting in it (`pools` sorted
+/// by start).
+fn by_chunk<T: Clone>(
+    t: usize,
+    chunk: usize,
+    pools: &[Vec<T>],
+    start: impl Fn(&T) -> usize,
+    mut visit: impl FnMut(std::ops::Range<usize>, Vec<Vec<T>>),
+) {
     let chunk = chunk.max(1);
     for lo in (0..t).step_by(chunk) {
         let hi = (lo + chunk).min(t);
-        let part: Vec<&[Verified]> = verified
+        let part = pools
             .iter()
             .map(|p| {
-                let a = p.partition_point(|v| v.features.start < lo);
-                let b = p.partition_point(|v| v.features.start < hi);
-                &p[a..b]
+                let a = p.partition_point(|x| start(x) < lo);
+                let b = p.partition_point(|x| start(x) < hi);
+                p[a..b].to_vec()
             })
             .collect();
-        d.push_chunk(lo..hi, &part);
+        visit(lo..hi, part);
     }
-    d.finish()
 }
 
 #[cfg(test)]
