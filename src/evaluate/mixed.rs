@@ -113,6 +113,8 @@ pub struct OpenFit {
     /// The actions seen following this one in training (joint decoding's free transitions).
     pub next: Vec<String>,
     pub joint_train_f1: f64,
+    /// Windows per block retained for joint decoding.
+    pub joint_keep: usize,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -255,7 +257,9 @@ pub fn detect_all(
             _ => ranges.push(i..i + 1),
         }
     }
-    let scan = modes::scan(backend, obs, models, &ranges, pool_cfg)?;
+    let withbg: Vec<&OpenWorld> = open.iter().map(|o| &o[0]).collect();
+    let joint_keep = openworld::joint_keep(&withbg);
+    let scan = modes::scan_keeping(backend, obs, models, &ranges, pool_cfg, Some(joint_keep))?;
     let pools = &scan.pools;
     let best: Vec<Det> = modes::best(pools, models)
         .iter()
@@ -300,9 +304,8 @@ pub fn detect_all(
         "all_compete".into(),
         verified(&openworld::compete(as_verified)),
     ));
-    let evidence = openworld::Evidence::score(backend, obs, models, pools)?;
+    let evidence = openworld::Evidence::score(backend, obs, models, scan.widest())?;
     let nobg: Vec<&OpenWorld> = open.iter().map(|o| &o[1]).collect();
-    let withbg: Vec<&OpenWorld> = open.iter().map(|o| &o[0]).collect();
     out.push((
         "verified_nobg".into(),
         verified(&openworld::detect(&evidence, pools, models, &nobg, false)),
@@ -320,7 +323,13 @@ pub fn detect_all(
     out.push((
         "joint".into(),
         verified(&openworld::decode_pools(
-            obs, &evidence, pools, models, &withbg, &sizes, chunk,
+            obs,
+            &evidence,
+            &scan.pools_at(joint_keep, models, pool_cfg)?,
+            models,
+            &withbg,
+            &sizes,
+            chunk,
         )),
     ));
     let truth: Vec<Det> = models
@@ -416,6 +425,7 @@ pub fn run(
                 chain_bonus: o[0].chain_bonus,
                 next: o[0].next.clone(),
                 joint_train_f1: o[0].joint_train_f1,
+                joint_keep: o[0].joint_keep,
             })
             .collect(),
         timeline,

@@ -20,7 +20,7 @@ use crate::error::Result;
 use crate::extract::background::BackgroundScorer;
 use crate::extract::combine::{self, HIT_IOU};
 use crate::extract::decode::{Decoder, Grammar, Segment};
-use crate::extract::pool::{combined, Features};
+use crate::extract::pool::{combined, Features, KEEP_PER_BLOCK};
 use crate::extract::rivals;
 pub use crate::model::open::{Background, OpenWorld, VERIFIER_LEN};
 use crate::model::ActionModel;
@@ -404,6 +404,7 @@ pub fn fit(
         chain_bonus: 0.0,
         next: Vec::new(),
         joint_train_f1: 0.0,
+        joint_keep: KEEP_PER_BLOCK,
     }
 }
 
@@ -470,17 +471,15 @@ pub fn detect_with_rejected(
 /// best sequence of any task's action chains and background, exact over the windows pushed
 /// (`decode::Decoder::joint`), a window worth its verifier margin. Models must be grouped by
 /// task, each task's actions in task order; `task_sizes` gives the group sizes.
-pub struct JointDecoder<'a> {
+pub struct JointDecoder {
     decoder: Decoder<Verified>,
-    verifiers: Vec<Verifier<'a>>,
 }
 
-impl<'a> JointDecoder<'a> {
+impl JointDecoder {
     pub fn new(
         t: usize,
-        models: &[&'a ActionModel],
-        open: &[&'a OpenWorld],
-        evidence: &'a Evidence,
+        models: &[&ActionModel],
+        open: &[&OpenWorld],
         task_sizes: &[usize],
         grammar: Grammar,
     ) -> Self {
@@ -500,33 +499,22 @@ impl<'a> JointDecoder<'a> {
         } else {
             Decoder::joint(t, task_sizes, grammar)
         };
-        JointDecoder {
-            decoder,
-            verifiers: models
-                .iter()
-                .zip(open)
-                .enumerate()
-                .map(|(i, (m, o))| Verifier::new(i, m, o, evidence))
-                .collect(),
-        }
+        JointDecoder { decoder }
     }
 
-    /// Feed one chunk of windows (every window starting in `starts`, per model), in
+    /// Feed one chunk of verified windows (every window starting in `starts`, per model), in
     /// increasing order of chunks.
-    pub fn push_chunk(&mut self, starts: std::ops::Range<usize>, chunk: &[Vec<Features>]) {
+    pub fn push_chunk(&mut self, starts: std::ops::Range<usize>, chunk: &[&[Verified]]) {
         self.decoder.advance(starts.start);
         self.decoder.forget_before(starts.start);
-        for (i, windows) in chunk.iter().enumerate() {
-            for f in windows {
-                let d = self.verifiers[i].verify(f);
-                let seg = Segment {
-                    action: i,
-                    start: f.start,
-                    end: f.end,
-                    value: d.margin,
-                };
-                self.decoder.push(seg, d);
-            }
+        for d in chunk.iter().flat_map(|c| c.iter()) {
+            let seg = Segment {
+                action: d.model,
+                start: d.features.start,
+                end: d.features.end,
+                value: d.margin,
+            };
+            self.decoder.push(seg, *d);
         }
     }
 
@@ -539,6 +527,25 @@ impl<'a> JointDecoder<'a> {
             .map(|(_, d)| d)
             .collect()
     }
+}
+
+/// Every window of every model's pool verified (`verified[i][k]` for `pools[i][k]`): what
+/// joint decoding reads, the same for every grammar.
+pub fn verify_pools(
+    evidence: &Evidence,
+    pools: &[Vec<Features>],
+    models: &[&ActionModel],
+    open: &[&OpenWorld],
+) -> Vec<Vec<Verified>> {
+    pools
+        .iter()
+        .zip(models)
+        .enumerate()
+        .map(|(i, (p, m))| {
+            let v = Verifier::new(i, m, open[i], evidence);
+            p.iter().map(|f| v.verify(f)).collect()
+        })
+        .collect()
 }
 
 /// The joint decoder's grammar from the models' calibration (fitted together, so equal; the
@@ -558,8 +565,17 @@ pub fn joint_grammar(open: &[&OpenWorld]) -> Grammar {
     }
 }
 
+/// Windows per block joint decoding retains (fitted together, so equal; the largest when
+/// models from different fits are mixed).
+pub fn joint_keep(open: &[&OpenWorld]) -> usize {
+    open.iter()
+        .map(|o| o.joint_keep)
+        .max()
+        .unwrap_or(KEEP_PER_BLOCK)
+}
+
 /// Joint decoding over already-retained pools (sorted by start), fed chunk by chunk as the
-/// streaming pass would.
+/// streaming pass would, each chunk verified as it is fed (memory: the pools).
 #[allow(clippy::too_many_arguments)]
 pub fn decode_pools(
     rec: &Recording,
@@ -570,28 +586,68 @@ pub fn decode_pools(
     task_sizes: &[usize],
     chunk: usize,
 ) -> Vec<Verified> {
-    let mut d = JointDecoder::new(
-        rec.len(),
-        models,
-        open,
-        evidence,
-        task_sizes,
-        joint_grammar(open),
+    let t = rec.len();
+    let mut d = JointDecoder::new(t, models, open, task_sizes, joint_grammar(open));
+    by_chunk(
+        t,
+        chunk,
+        pools,
+        |f| f.start,
+        |starts, part| {
+            let verified = verify_pools(evidence, &part, models, open);
+            let refs: Vec<&[Verified]> = verified.iter().map(Vec::as_slice).collect();
+            d.push_chunk(starts, &refs);
+        },
     );
+    d.finish()
+}
+
+/// `decode_pools` over windows already verified (`verify_pools`), so a grid of grammars
+/// verifies each window once.
+pub fn decode_verified(
+    t: usize,
+    verified: &[Vec<Verified>],
+    models: &[&ActionModel],
+    open: &[&OpenWorld],
+    task_sizes: &[usize],
+    chunk: usize,
+) -> Vec<Verified> {
+    let mut d = JointDecoder::new(t, models, open, task_sizes, joint_grammar(open));
+    by_chunk(
+        t,
+        chunk,
+        verified,
+        |v| v.features.start,
+        |starts, part| {
+            let refs: Vec<&[Verified]> = part.iter().map(Vec::as_slice).collect();
+            d.push_chunk(starts, &refs);
+        },
+    );
+    d.finish()
+}
+
+/// Per chunk of `chunk` starts, in order, each model's items starting in it (`pools` sorted
+/// by start).
+fn by_chunk<T: Clone>(
+    t: usize,
+    chunk: usize,
+    pools: &[Vec<T>],
+    start: impl Fn(&T) -> usize,
+    mut visit: impl FnMut(std::ops::Range<usize>, Vec<Vec<T>>),
+) {
     let chunk = chunk.max(1);
-    for lo in (0..rec.len()).step_by(chunk) {
-        let hi = (lo + chunk).min(rec.len());
-        let part: Vec<Vec<Features>> = pools
+    for lo in (0..t).step_by(chunk) {
+        let hi = (lo + chunk).min(t);
+        let part = pools
             .iter()
             .map(|p| {
-                let a = p.partition_point(|f| f.start < lo);
-                let b = p.partition_point(|f| f.start < hi);
+                let a = p.partition_point(|x| start(x) < lo);
+                let b = p.partition_point(|x| start(x) < hi);
                 p[a..b].to_vec()
             })
             .collect();
-        d.push_chunk(lo..hi, &part);
+        visit(lo..hi, part);
     }
-    d.finish()
 }
 
 #[cfg(test)]
