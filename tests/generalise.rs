@@ -342,16 +342,19 @@ fn event_channels_are_validated_trained_and_optional() {
     let data = common::small_dataset(dir.path(), "d", 5, &["peg_in_hole"], 4);
     let d = data.display().to_string();
     let plain_models = dir.path().join("plain").display().to_string();
-    ok(&[
-        "train",
-        &d,
-        "--phmm-states",
-        "5",
-        "--backend",
-        "cpu",
-        "--out",
-        &plain_models,
-    ]);
+    let train = |out: &str| {
+        ok(&[
+            "train",
+            &d,
+            "--phmm-states",
+            "5",
+            "--backend",
+            "cpu",
+            "--out",
+            out,
+        ])
+    };
+    train(&plain_models);
     let rec = data
         .join("peg_in_hole")
         .join("rec_000.csv")
@@ -370,16 +373,7 @@ fn event_channels_are_validated_trained_and_optional() {
 
     let recs = add_channels(&data);
     let models = dir.path().join("m").display().to_string();
-    ok(&[
-        "train",
-        &d,
-        "--phmm-states",
-        "5",
-        "--backend",
-        "cpu",
-        "--out",
-        &models,
-    ]);
+    train(&models);
     for e in std::fs::read_dir(Path::new(&models).join("peg_in_hole")).unwrap() {
         let v: serde_json::Value =
             serde_json::from_slice(&std::fs::read(e.unwrap().path()).unwrap()).unwrap();

@@ -104,15 +104,16 @@ proptest! {
     }
 }
 
-/// The backend entry point equals the oracle entry point window by window, models mixed.
-#[test]
-fn batched_backend_matches_the_oracle() {
+/// The backend entry point equals the oracle entry point window by window: three models of
+/// `band` (1 is the f32 kernel, 2 the f64 one), every other window `Tail`. Returns the
+/// observation and windows for further checks.
+fn batched_matches_the_oracle(band: usize, seed: u64) -> (Vec<[f64; 3]>, Vec<Window>, Vec<Phmm>) {
     let models: Vec<Phmm> = (0..3)
-        .map(|k| testkit::random_phmm(20 + 10 * k, 2, k as u64))
+        .map(|k| testkit::random_phmm(15 + 10 * k, band, seed + k as u64))
         .collect();
     let refs: Vec<&Phmm> = models.iter().collect();
-    let xyz = testkit::trajectory(5_000, 7);
-    let mut windows = testkit::windows(&xyz, 400, 1, 900, 3, 11);
+    let xyz = testkit::trajectory(5_000, seed + 7);
+    let mut windows = testkit::windows(&xyz, 401, 1, 900, 3, seed + 11);
     for (i, w) in windows.iter_mut().enumerate() {
         if i % 2 == 1 {
             w.end = EndStates::Tail;
@@ -123,15 +124,28 @@ fn batched_backend_matches_the_oracle() {
     for (i, (f, o)) in fast.iter().zip(&oracle).enumerate() {
         assert!(
             close(windows[i].len, *f, *o),
-            "window {i} {:?}: {f} vs {o}",
+            "band {band}, window {i} {:?}: {f} vs {o}",
             windows[i]
         );
     }
+    (xyz, windows, models)
+}
+
+#[test]
+fn batched_backend_matches_the_oracle() {
+    let (xyz, windows, models) = batched_matches_the_oracle(2, 0);
+    let refs: Vec<&Phmm> = models.iter().collect();
     let bad = [Window {
         len: 0,
         ..windows[0]
     }];
     assert!(phmm_forward(&xyz, &refs, &bad).is_err());
+}
+
+/// The same on band-1 models: the f32 kernel the backend runs for trained models.
+#[test]
+fn batched_band1_models_match_the_oracle() {
+    batched_matches_the_oracle(1, 40);
 }
 
 /// A trajectory that wanders away from the model's means: states whose mass falls below 1e-300
@@ -235,31 +249,6 @@ fn mixed_precision_on_a_trained_model() {
         assert!(
             close(len, v, oracle),
             "window {a}+{len} {end:?}: {v} vs {oracle}"
-        );
-    }
-}
-
-/// The batched backend on band-1 models (the f32 kernel) equals the oracle window by window.
-#[test]
-fn batched_band1_models_match_the_oracle() {
-    let models: Vec<Phmm> = (0..3)
-        .map(|k| testkit::random_phmm(15 + 12 * k, 1, 40 + k as u64))
-        .collect();
-    let refs: Vec<&Phmm> = models.iter().collect();
-    let xyz = testkit::trajectory(5_000, 8);
-    let mut windows = testkit::windows(&xyz, 301, 1, 900, 3, 12);
-    for (i, w) in windows.iter_mut().enumerate() {
-        if i % 2 == 1 {
-            w.end = EndStates::Tail;
-        }
-    }
-    let fast = phmm_forward(&xyz, &refs, &windows).unwrap();
-    let oracle = phmm_forward_oracle(&xyz, &refs, &windows).unwrap();
-    for (i, (f, o)) in fast.iter().zip(&oracle).enumerate() {
-        assert!(
-            close(windows[i].len, *f, *o),
-            "window {i} {:?}: {f} vs {o}",
-            windows[i]
         );
     }
 }
