@@ -342,8 +342,8 @@ fn event_channels_are_validated_trained_and_optional() {
     let data = common::small_dataset(dir.path(), "d", 5, &["peg_in_hole"], 4);
     let d = data.display().to_string();
     let plain_models = dir.path().join("plain").display().to_string();
-    let train = |out: &str| {
-        ok(&[
+    let train_args = |out: &str| -> Vec<String> {
+        [
             "train",
             &d,
             "--phmm-states",
@@ -352,7 +352,15 @@ fn event_channels_are_validated_trained_and_optional() {
             "cpu",
             "--out",
             out,
-        ])
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let train = |out: &str| {
+        ok(&train_args(out)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>())
     };
     train(&plain_models);
     let rec = data
@@ -447,19 +455,8 @@ fn event_channels_are_validated_trained_and_optional() {
         std::fs::write(target, &text).unwrap();
         let mut all: Vec<&str> = needles.iter().map(String::as_str).collect();
         all.push(&name);
-        fails_with(
-            &[
-                "train",
-                &d,
-                "--phmm-states",
-                "5",
-                "--backend",
-                "cpu",
-                "--out",
-                &bad,
-            ],
-            &all,
-        );
+        let args = train_args(&bad);
+        fails_with(&args.iter().map(String::as_str).collect::<Vec<_>>(), &all);
         assert!(!Path::new(&bad).exists(), "models written for {needles:?}");
     }
 }
