@@ -171,8 +171,8 @@ pub(super) fn print_mixed(r: &evaluate::mixed::MixedReport) {
     if let Some(c) = r.calibration.first() {
         let jump = c.jump_cost.map_or("never".to_string(), |j| format!("{j}"));
         println!(
-            "Joint decoding's switch cost {}, other transitions +{jump}, chain bonus {}, {} windows kept per block (F1 {:.3} on the training observation)",
-            c.switch_cost, c.chain_bonus, c.joint_keep, c.joint_train_f1
+            "Joint decoding's switch cost {}, other transitions +{jump}, chain bonus {}, gap cost {} per second, {} windows kept per block (F1 {:.3} on the training observation)",
+            c.switch_cost, c.chain_bonus, c.gap_cost, c.joint_keep, c.joint_train_f1
         );
     }
     println!();

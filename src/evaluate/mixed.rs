@@ -110,6 +110,8 @@ pub struct OpenFit {
     pub switch_cost: f64,
     pub jump_cost: Option<f64>,
     pub chain_bonus: f64,
+    /// Cost per second of gap inside a chain.
+    pub gap_cost: f64,
     /// The actions seen following this one in training (joint decoding's free transitions).
     pub next: Vec<String>,
     pub joint_train_f1: f64,
@@ -423,6 +425,7 @@ pub fn run(
                 switch_cost: o[0].switch_cost,
                 jump_cost: o[0].jump_cost,
                 chain_bonus: o[0].chain_bonus,
+                gap_cost: o[0].gap_cost,
                 next: o[0].next.clone(),
                 joint_train_f1: o[0].joint_train_f1,
                 joint_keep: o[0].joint_keep,

@@ -215,6 +215,7 @@ fn tune_decode_offset(
             restart_cost,
             jump_cost: f64::INFINITY,
             chain_bonus: 0.0,
+            gap_cost: 0.0,
         };
         let mut total = 0.0;
         let mut count = 0;

@@ -10,19 +10,26 @@
 //! exactly over the given candidate segments (every window of the pools: PSM proposals, PHMM grid
 //! and refinement).
 //!
+//! Joint decoding (`Decoder::joint`) explains an observation by any sequence of several tasks'
+//! chains: within a task an action followed by its next one earns a chain bonus and pays a gap
+//! cost per sample between them (in training a chain's actions follow each other directly), any
+//! action may be followed by any task's first action at a switch cost, and by any other at a
+//! further jump cost.
+//!
 //! The DP streams (`Decoder`): segments arrive in batches of increasing start, and once every
 //! segment ending before sample k is known, positions before k are final. A segment's best
-//! predecessor is read from a per-action running maximum indexed by time, so only the running
-//! maxima near the current batch and the segments that ever set one (at most one per action and
-//! sample, in practice a few per occurrence) are kept; segments that set no maximum can never be
-//! a predecessor and are dropped as soon as their end is processed.
+//! predecessor is read from a per-action running maximum indexed by time (with a gap cost, a
+//! second one that decays by the cost per sample; for the switch and jump rules, the maximum
+//! over every action), so only the running maxima near the current batch and the segments that
+//! set one are kept; segments that set no maximum can never be a predecessor and are dropped as
+//! soon as their end is processed, and kept ones no maximum in the window leads back to any
+//! more are collected from time to time.
 //!
-//! Complexity: O(T * A + N * A) time for T samples, A actions and N candidate segments; memory
-//! O(batch) for pending segments and the window of running maxima, plus the kept segments
-//! (at most T * A). For T = 100,000 samples, 3 actions and a few hundred thousand candidates
-//! that is well under a second.
-
-use std::collections::BTreeMap;
+//! Complexity: O(T * A + N * (1 + S)) time for T samples, A actions, N candidate segments and
+//! at most S chained predecessors per action (O(N * A) for one task); memory O(batch) for
+//! pending segments and the window of running maxima, plus the live kept segments. For
+//! T = 100,000 samples, 3 actions and a few hundred thousand candidates that is well under a
+//! second.
 
 /// A candidate segment of action `action` (index in task order), inclusive bounds.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -50,6 +57,12 @@ pub struct Grammar {
     /// by its task's next action), so a chain of actions performed in order is worth more than
     /// its segments alone: context the per-window verifier does not see.
     pub chain_bonus: f64,
+    /// Joint decoding only: value subtracted per sample of gap between an action and the
+    /// next action of its chain (0: gaps are free). In training a chain's actions follow
+    /// each other directly, so a grasp seconds before its task's next action is less likely
+    /// the same performance; a transition it makes too costly falls back to the switch or
+    /// jump rule.
+    pub gap_cost: f64,
 }
 
 impl Default for Grammar {
@@ -59,6 +72,7 @@ impl Default for Grammar {
             restart_cost: 0.0,
             jump_cost: f64::INFINITY,
             chain_bonus: 0.0,
+            gap_cost: 0.0,
         }
     }
 }
@@ -76,6 +90,9 @@ fn follows(from: usize, to: usize, n: usize, g: &Grammar) -> Option<f64> {
 
 const NONE: u32 = u32::MAX;
 
+/// Kept segments below this many are never collected (`Decoder::collect`).
+const COLLECT_AT_LEAST: usize = 1 << 14;
+
 /// A segment that set a running maximum, with its payload and its chain's predecessor.
 struct Kept<P> {
     segment: Segment,
@@ -83,27 +100,45 @@ struct Kept<P> {
     prev: u32,
 }
 
+/// Joint decoding: how chains may reach action `to`.
+struct Rule {
+    /// The actions it may follow as the next of their chain: free, with the chain bonus, paying
+    /// the gap cost.
+    chained_from: Vec<usize>,
+    /// The cost of following any action by the switch or jump rule (None: not allowed). The
+    /// same for every predecessor, so it reads the best chain of any action.
+    other: Option<f64>,
+}
+
 /// The streaming DP. Push segments (any order among those not yet final), `advance` to a
 /// position once every segment ending before it has been pushed, `finish` at the end.
 pub struct Decoder<P> {
     n: usize,
-    /// Joint decoding: per action, (its task's first action, the task's number of actions);
-    /// None for one task.
-    tasks: Option<Vec<(usize, usize)>>,
-    /// Joint decoding: `successors[a][b]`, b may follow a at no cost (the transitions seen in
-    /// training), replacing the fixed in-task order; None: the fixed order.
-    successors: Option<Vec<Vec<bool>>>,
+    /// Joint decoding: per action, how it may follow the others; None for one task (`follows`).
+    rules: Option<Vec<Rule>>,
     t: usize,
     grammar: Grammar,
-    /// `best[a][k - base]`: best chain value whose last segment is action `a` and ends at or
-    /// before `k`; `arg` the kept segment achieving it.
+    /// Rows of `n`, one per position from `base`: `best[(k - base) * n + a]`, the best chain
+    /// value whose last segment is action `a` and ends at or before `k`, with the kept segment
+    /// achieving it.
     base: usize,
-    best: Vec<Vec<f64>>,
-    arg: Vec<Vec<u32>>,
+    best: Vec<(f64, u32)>,
+    /// Joint decoding with a gap cost, rows as `best`: the best over chains whose last segment
+    /// is action `a`, ending at e <= k, of their value minus `gap_cost * (k - e)`: what a
+    /// chained successor starting at k + 1 reads. Empty without a gap cost (`best`).
+    chain: Vec<(f64, u32)>,
+    /// Joint decoding: `any[k - base]`, the best of `best` over every action at k.
+    any: Vec<(f64, u32)>,
     /// Positions below `done` are final.
     done: usize,
-    pending: BTreeMap<usize, Vec<(Segment, P)>>,
+    /// Segments not yet final, in push order.
+    pending: Vec<(Segment, P)>,
+    /// `advance`'s buffer: (end, index into `pending`) of the segments it makes final.
+    ready: Vec<(usize, u32)>,
     kept: Vec<Kept<P>>,
+    /// Kept segments after the last collection, and the fewest ever collected.
+    live: usize,
+    collect_at: usize,
 }
 
 impl<P: Copy> Decoder<P> {
@@ -111,16 +146,19 @@ impl<P: Copy> Decoder<P> {
     pub fn new(t: usize, n_actions: usize, grammar: Grammar) -> Self {
         Decoder {
             n: n_actions,
-            tasks: None,
-            successors: None,
+            rules: None,
             t,
             grammar,
             base: 0,
-            best: vec![Vec::new(); n_actions],
-            arg: vec![Vec::new(); n_actions],
+            best: Vec::new(),
+            chain: Vec::new(),
+            any: Vec::new(),
             done: 0,
-            pending: BTreeMap::new(),
+            pending: Vec::new(),
+            ready: Vec::new(),
             kept: Vec::new(),
+            live: 0,
+            collect_at: COLLECT_AT_LEAST,
         }
     }
 
@@ -130,15 +168,10 @@ impl<P: Copy> Decoder<P> {
     /// by any other at `restart_cost + jump_cost`, so the observation is any sequence of any
     /// task's action chains with gaps of background.
     pub fn joint(t: usize, task_sizes: &[usize], grammar: Grammar) -> Self {
-        let mut d = Self::new(t, task_sizes.iter().sum(), grammar);
-        let mut lo = 0;
-        let mut layout = Vec::new();
-        for &n in task_sizes {
-            layout.extend(std::iter::repeat_n((lo, n), n));
-            lo += n;
-        }
-        d.tasks = Some(layout);
-        d
+        let repeat = grammar.repeat;
+        Self::joint_by(t, task_sizes, grammar, |from, to| {
+            to == from + 1 || (repeat && to == from)
+        })
     }
 
     /// Joint decoding where, within a task, the actions that may follow each other freely are
@@ -152,33 +185,43 @@ impl<P: Copy> Decoder<P> {
         grammar: Grammar,
         successors: Vec<Vec<bool>>,
     ) -> Self {
-        let mut d = Self::joint(t, task_sizes, grammar);
-        d.successors = Some(successors);
+        Self::joint_by(t, task_sizes, grammar, |from, to| successors[from][to])
+    }
+
+    /// Joint decoding where `free(from, to)` says which in-task transitions are chained (a
+    /// task's restart falls through to the switch rule).
+    fn joint_by(
+        t: usize,
+        task_sizes: &[usize],
+        grammar: Grammar,
+        free: impl Fn(usize, usize) -> bool,
+    ) -> Self {
+        let mut d = Self::new(t, task_sizes.iter().sum(), grammar);
+        // The first action of each action's task.
+        let mut first = Vec::new();
+        for &n in task_sizes {
+            first.extend(std::iter::repeat_n(first.len(), n));
+        }
+        let jump = grammar.restart_cost + grammar.jump_cost;
+        let rules = (0..d.n)
+            .map(|to| Rule {
+                chained_from: (0..d.n)
+                    .filter(|&from| first[from] == first[to] && free(from, to))
+                    .collect(),
+                other: if first[to] == to {
+                    Some(grammar.restart_cost)
+                } else {
+                    jump.is_finite().then_some(jump)
+                },
+            })
+            .collect();
+        d.rules = Some(rules);
         d
     }
 
-    fn follows(&self, from: usize, to: usize) -> Option<f64> {
-        let Some(layout) = &self.tasks else {
-            return follows(from, to, self.n, &self.grammar);
-        };
-        // layout[a] = (first action of a's task, its number of actions).
-        let ((lf, _), (lt, _)) = (layout[from], layout[to]);
-        if lf == lt {
-            let free = match &self.successors {
-                Some(s) => s[from][to],
-                // The task's order (its restart falls through to the switch rule below).
-                None => to == from + 1 || (self.grammar.repeat && to == from),
-            };
-            if free {
-                return Some(-self.grammar.chain_bonus);
-            }
-        }
-        if to == lt {
-            Some(self.grammar.restart_cost)
-        } else {
-            let c = self.grammar.restart_cost + self.grammar.jump_cost;
-            c.is_finite().then_some(c)
-        }
+    /// Chained transitions pay for their gap (joint decoding with a gap cost).
+    fn decays(&self) -> bool {
+        self.rules.is_some() && self.grammar.gap_cost > 0.0
     }
 
     /// Add a candidate. Segments outside the observation, of an unknown action, or ending at a
@@ -194,10 +237,7 @@ impl<P: Copy> Decoder<P> {
             "segment starts before the kept window of running maxima"
         );
         if valid && segment.end >= self.done {
-            self.pending
-                .entry(segment.end)
-                .or_default()
-                .push((segment, payload));
+            self.pending.push((segment, payload));
         }
     }
 
@@ -206,71 +246,164 @@ impl<P: Copy> Decoder<P> {
             // Dropped by `forget_before`: callers promise not to look there.
             return (f64::NEG_INFINITY, NONE);
         }
-        (self.best[a][k - self.base], self.arg[a][k - self.base])
+        self.best[(k - self.base) * self.n + a]
+    }
+
+    /// What a chained successor starting at k + 1 reads (`chain`, or `best` without a gap
+    /// cost).
+    fn chained_at(&self, a: usize, k: usize) -> (f64, u32) {
+        if !self.decays() {
+            return self.at(a, k);
+        }
+        if k < self.base {
+            return (f64::NEG_INFINITY, NONE);
+        }
+        self.chain[(k - self.base) * self.n + a]
+    }
+
+    fn any_at(&self, k: usize) -> (f64, u32) {
+        if k < self.base {
+            return (f64::NEG_INFINITY, NONE);
+        }
+        self.any[k - self.base]
+    }
+
+    /// The best chain a segment can continue, as (value with the transition's cost, kept
+    /// segment), over every rule that lets it follow; (-inf, NONE) for none.
+    fn predecessor(&self, s: &Segment) -> (f64, u32) {
+        let mut best = (f64::NEG_INFINITY, NONE);
+        let mut offer = |(b, arg): (f64, u32), cost: f64| {
+            if b - cost > best.0 {
+                best = (b - cost, arg);
+            }
+        };
+        if s.start == 0 {
+            return best;
+        }
+        let j = s.start - 1;
+        match &self.rules {
+            None => {
+                for from in 0..self.n {
+                    if let Some(cost) = follows(from, s.action, self.n, &self.grammar) {
+                        offer(self.at(from, j), cost);
+                    }
+                }
+            }
+            Some(rules) => {
+                let rule = &rules[s.action];
+                if let Some(cost) = rule.other {
+                    offer(self.any_at(j), cost);
+                }
+                for &from in &rule.chained_from {
+                    offer(self.chained_at(from, j), -self.grammar.chain_bonus);
+                }
+            }
+        }
+        best
     }
 
     /// Make every position below `upto` final (all segments ending there have been pushed).
     pub fn advance(&mut self, upto: usize) {
         let upto = upto.min(self.t);
+        if self.done >= upto {
+            return;
+        }
+        let (n, decays) = (self.n, self.decays());
+        // The segments ending before `upto`, by end (push order among equal ends), as
+        // indices: sorting the segments themselves would move their payloads.
+        let mut ready = std::mem::take(&mut self.ready);
+        ready.clear();
+        ready.extend(
+            self.pending
+                .iter()
+                .enumerate()
+                .filter(|(_, (s, _))| s.end < upto)
+                .map(|(i, (s, _))| (s.end, i as u32)),
+        );
+        ready.sort_unstable();
+        let mut next = 0;
+        let mut winner: Vec<Option<(f64, u32, usize)>> = vec![None; n];
         while self.done < upto {
             let k = self.done;
-            for a in 0..self.n {
-                let carry = if k > self.base {
-                    self.at(a, k - 1)
-                } else {
-                    (f64::NEG_INFINITY, NONE)
-                };
-                self.best[a].push(carry.0);
-                self.arg[a].push(carry.1);
-            }
-            let here = self.pending.remove(&k).unwrap_or_default();
-            // The best new chain per action ending exactly here (first wins ties).
-            let mut winner: Vec<Option<(f64, u32, usize)>> = vec![None; self.n];
-            for (i, (s, _)) in here.iter().enumerate() {
-                // Start a new chain here, or continue the best compatible chain before it.
-                let mut v = s.value;
-                let mut p = NONE;
-                if s.start > 0 {
-                    for from in 0..self.n {
-                        if let Some(cost) = self.follows(from, s.action) {
-                            let (b, arg) = self.at(from, s.start - 1);
-                            let b = b - cost;
-                            if b > f64::NEG_INFINITY && b + s.value > v {
-                                v = b + s.value;
-                                p = arg;
-                            }
-                        }
+            let row = (k - self.base) * n;
+            if k > self.base {
+                self.best.extend_from_within(row - n..row);
+                if decays {
+                    let gap = self.grammar.gap_cost;
+                    for a in 0..n {
+                        let (v, arg) = self.chain[row - n + a];
+                        self.chain.push((v - gap, arg));
                     }
                 }
+            } else {
+                self.best.resize(row + n, (f64::NEG_INFINITY, NONE));
+                if decays {
+                    self.chain.resize(row + n, (f64::NEG_INFINITY, NONE));
+                }
+            }
+            // The best new chain per action ending exactly here (first wins ties): start a new
+            // chain here, or continue the best compatible chain before it.
+            winner.fill(None);
+            let first = next;
+            while next < ready.len() && ready[next].0 == k {
+                let i = ready[next].1 as usize;
+                let s = self.pending[i].0;
+                let (b, p) = self.predecessor(&s);
+                let (v, p) = if b > f64::NEG_INFINITY && b + s.value > s.value {
+                    (b + s.value, p)
+                } else {
+                    (s.value, NONE)
+                };
                 if winner[s.action].is_none_or(|(w, _, _)| v > w) {
                     winner[s.action] = Some((v, p, i));
                 }
+                next += 1;
             }
-            for (a, w) in winner.into_iter().enumerate() {
-                if let Some((v, prev, i)) = w {
-                    if v > self.best[a][k - self.base] {
-                        let (segment, payload) = here[i];
+            if next > first {
+                for (a, w) in winner.iter().enumerate() {
+                    let Some((v, prev, i)) = *w else { continue };
+                    let sets_best = v > self.best[row + a].0;
+                    let sets_chain = decays && v > self.chain[row + a].0;
+                    if sets_best || sets_chain {
+                        let (segment, payload) = self.pending[i];
                         self.kept.push(Kept {
                             segment,
                             payload,
                             prev,
                         });
-                        self.best[a][k - self.base] = v;
-                        self.arg[a][k - self.base] = (self.kept.len() - 1) as u32;
+                        let id = (self.kept.len() - 1) as u32;
+                        if sets_best {
+                            self.best[row + a] = (v, id);
+                        }
+                        if sets_chain {
+                            self.chain[row + a] = (v, id);
+                        }
                     }
                 }
             }
+            if self.rules.is_some() {
+                let mut any = (f64::NEG_INFINITY, NONE);
+                for &b in &self.best[row..row + n] {
+                    if b.0 > any.0 {
+                        any = b;
+                    }
+                }
+                self.any.push(any);
+            }
             self.done += 1;
         }
+        self.ready = ready;
+        self.pending.retain(|(s, _)| s.end >= upto);
     }
 
     /// Drop the running maxima that no segment can read any more: the caller promises that no
-    /// segment pushed from now on starts before `k`; pending ones may start earlier.
+    /// segment pushed from now on starts before `k`; pending ones may start earlier. Kept
+    /// segments no running maximum leads to any more are collected from time to time, so
+    /// memory follows the window, not the observation.
     pub fn forget_before(&mut self, k: usize) {
         let first_start = self
             .pending
-            .values()
-            .flatten()
+            .iter()
             .map(|(s, _)| s.start)
             .fold(k, usize::min);
         let keep_from = first_start
@@ -278,12 +411,59 @@ impl<P: Copy> Decoder<P> {
             .min(self.done.saturating_sub(1));
         if keep_from > self.base {
             let cut = keep_from - self.base;
-            for a in 0..self.n {
-                self.best[a].drain(..cut);
-                self.arg[a].drain(..cut);
+            self.best.drain(..cut * self.n);
+            if self.decays() {
+                self.chain.drain(..cut * self.n);
+            }
+            if self.rules.is_some() {
+                self.any.drain(..cut);
             }
             self.base = keep_from;
         }
+        if self.kept.len() >= 2 * self.live.max(self.collect_at) {
+            self.collect();
+        }
+    }
+
+    /// Drop the kept segments that no running maximum in the window leads back to (their
+    /// chains can never be reported), renumbering the rest in order.
+    fn collect(&mut self) {
+        let mut alive = vec![false; self.kept.len()];
+        let roots = self.best.iter().chain(&self.chain).chain(&self.any);
+        for &(_, root) in roots {
+            let mut i = root;
+            while i != NONE && !alive[i as usize] {
+                alive[i as usize] = true;
+                i = self.kept[i as usize].prev;
+            }
+        }
+        let mut renumber = vec![NONE; self.kept.len()];
+        let mut next = 0u32;
+        for (i, &a) in alive.iter().enumerate() {
+            if a {
+                renumber[i] = next;
+                next += 1;
+            }
+        }
+        let map = |i: u32| {
+            if i == NONE {
+                NONE
+            } else {
+                renumber[i as usize]
+            }
+        };
+        let mut i = 0;
+        self.kept.retain(|_| {
+            i += 1;
+            alive[i - 1]
+        });
+        // A predecessor was kept before its successor, so order and links survive.
+        for k in &mut self.kept {
+            k.prev = map(k.prev);
+        }
+        let rows = self.best.iter_mut().chain(&mut self.chain);
+        rows.chain(&mut self.any).for_each(|a| a.1 = map(a.1));
+        self.live = self.kept.len();
     }
 
     /// The best chain (segments with their payloads, in time order) and its total value.
@@ -328,237 +508,4 @@ pub fn decode(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn seg(action: usize, start: usize, end: usize, value: f64) -> Segment {
-        Segment {
-            action,
-            start,
-            end,
-            value,
-        }
-    }
-
-    /// Every ordered, non-overlapping chain, the slow way.
-    fn brute(segments: &[Segment], n: usize, g: &Grammar) -> f64 {
-        fn go(
-            segments: &[Segment],
-            n: usize,
-            g: &Grammar,
-            last: Option<usize>,
-            free: usize,
-        ) -> f64 {
-            let mut best = 0.0f64;
-            for (i, s) in segments.iter().enumerate() {
-                let cost = match last {
-                    None => Some(0.0),
-                    Some(l) => follows(segments[l].action, s.action, n, g),
-                };
-                if let (true, Some(c)) = (s.start >= free, cost) {
-                    best = best.max(s.value - c + go(segments, n, g, Some(i), s.end + 1));
-                }
-            }
-            best
-        }
-        go(segments, n, g, None, 0)
-    }
-
-    #[test]
-    fn order_is_enforced_and_gaps_are_free() {
-        // grasp [0,9] +2, pour [12,20] -1, withdraw [22,30] +3: the chain needs the pour.
-        let s = [seg(0, 0, 9, 2.0), seg(1, 12, 20, -1.0), seg(2, 22, 30, 3.0)];
-        let g = Grammar::default();
-        let (chain, v) = decode(&s, 40, 3, &g);
-        assert_eq!(v, 4.0);
-        assert_eq!(chain.len(), 3);
-        // Without the pour, grasp -> withdraw is not allowed: best is withdraw alone (3).
-        let (chain, v) = decode(&[s[0], s[2]], 40, 3, &g);
-        assert_eq!((chain.len(), v), (1, 3.0));
-        // Overlapping segments cannot both be used.
-        let rep = Grammar { repeat: true, ..g };
-        let (_, v) = decode(&[seg(0, 0, 10, 1.0), seg(0, 10, 20, 1.0)], 30, 1, &rep);
-        assert_eq!(v, 1.0);
-        // Wrap-around: grasp, pour, withdraw, grasp; a restart cost can veto it.
-        let s2 = [s[0], s[1], s[2], seg(0, 31, 39, 1.0)];
-        assert_eq!(decode(&s2, 40, 3, &g).1, 5.0);
-        let costly = Grammar {
-            restart_cost: 2.0,
-            ..g
-        };
-        assert_eq!(decode(&s2, 40, 3, &costly).1, 4.0);
-        // An action repeated in a row only with `repeat`.
-        let twice = [seg(0, 0, 9, 1.0), seg(0, 10, 19, 1.0)];
-        assert_eq!(decode(&twice, 20, 3, &g).1, 1.0);
-        assert_eq!(decode(&twice, 20, 3, &rep).1, 2.0);
-    }
-
-    #[test]
-    fn equals_brute_force_on_random_segments() {
-        let mut rng = crate::rng::Rng::new(9);
-        for _ in 0..200 {
-            let t = 30;
-            let n = 1 + rng.below(3) as usize;
-            let segs: Vec<Segment> = (0..rng.below(9))
-                .map(|_| {
-                    let a = rng.below(t as u64) as usize;
-                    let b = (a + rng.below(8) as usize).min(t - 1);
-                    seg(rng.below(n as u64) as usize, a, b, rng.range(-2.0, 3.0))
-                })
-                .collect();
-            let g = Grammar {
-                repeat: rng.bernoulli(0.5),
-                restart_cost: if rng.bernoulli(0.5) {
-                    0.0
-                } else {
-                    rng.range(0.0, 2.0)
-                },
-                jump_cost: f64::INFINITY,
-                chain_bonus: 0.0,
-            };
-            let (chain, v) = decode(&segs, t, n, &g);
-            assert!((v - brute(&segs, n, &g)).abs() < 1e-9, "{segs:?}");
-            let chain: Vec<Segment> = chain.iter().map(|&i| segs[i]).collect();
-            let mut sum: f64 = chain.iter().map(|s| s.value).sum();
-            for w in chain.windows(2) {
-                let cost = follows(w[0].action, w[1].action, n, &g);
-                assert!(w[0].end < w[1].start && cost.is_some());
-                sum -= cost.unwrap_or(0.0);
-            }
-            assert!((sum - v).abs() < 1e-9);
-        }
-    }
-
-    /// Joint decoding of two tasks equals the brute force over its grammar: in-task order (or
-    /// learned successors) with the chain bonus, any action followed by the first action of
-    /// either task at the switch cost, anything else at the switch plus jump cost.
-    #[test]
-    fn joint_equals_brute_force() {
-        fn go(
-            segs: &[Segment],
-            ok: &dyn Fn(usize, usize) -> Option<f64>,
-            last: Option<usize>,
-            free: usize,
-        ) -> f64 {
-            let mut best = 0.0f64;
-            for (i, s) in segs.iter().enumerate() {
-                let cost = match last {
-                    None => Some(0.0),
-                    Some(l) => ok(segs[l].action, s.action),
-                };
-                if let (true, Some(c)) = (s.start >= free, cost) {
-                    best = best.max(s.value - c + go(segs, ok, Some(i), s.end + 1));
-                }
-            }
-            best
-        }
-        let mut rng = crate::rng::Rng::new(5);
-        for case in 0..200 {
-            let t = 40;
-            // Task A: actions 0, 1, 2; task B: actions 3, 4.
-            let segs: Vec<Segment> = (0..rng.below(9))
-                .map(|_| {
-                    let a = rng.below(t as u64) as usize;
-                    let b = (a + rng.below(8) as usize).min(t - 1);
-                    seg(rng.below(5) as usize, a, b, rng.range(-2.0, 3.0))
-                })
-                .collect();
-            let g = Grammar {
-                repeat: rng.bernoulli(0.3),
-                restart_cost: rng.range(0.0, 1.5),
-                jump_cost: if rng.bernoulli(0.5) {
-                    f64::INFINITY
-                } else {
-                    rng.range(0.0, 2.0)
-                },
-                chain_bonus: if rng.bernoulli(0.5) {
-                    0.0
-                } else {
-                    rng.range(0.0, 2.0)
-                },
-            };
-            // The grammar over two tasks, given which in-task transitions are free.
-            let rule = |free: &dyn Fn(usize, usize) -> bool, from: usize, to: usize| {
-                let first = |a: usize| if a < 3 { 0 } else { 3 };
-                if first(from) == first(to) && free(from, to) {
-                    Some(-g.chain_bonus)
-                } else if to == first(to) {
-                    Some(g.restart_cost)
-                } else {
-                    let c = g.restart_cost + g.jump_cost;
-                    c.is_finite().then_some(c)
-                }
-            };
-            let in_order = |from: usize, to: usize| to == from + 1 || (g.repeat && to == from);
-            let ok = |from: usize, to: usize| rule(&in_order, from, to);
-            let mut d = Decoder::joint(t, &[3, 2], g);
-            for (i, s) in segs.iter().enumerate() {
-                d.push(*s, i);
-            }
-            let (_, v) = d.finish();
-            assert!(
-                (v - go(&segs, &ok, None, 0)).abs() < 1e-9,
-                "case {case}: {segs:?}"
-            );
-            // Learned successors instead of the fixed order (self-transitions included).
-            let succ: Vec<Vec<bool>> = (0..5)
-                .map(|_| (0..5).map(|_| rng.bernoulli(0.4)).collect())
-                .collect();
-            let seen = |from: usize, to: usize| succ[from][to];
-            let learned = |from: usize, to: usize| rule(&seen, from, to);
-            let mut d = Decoder::joint_learned(t, &[3, 2], g, succ.clone());
-            for (i, s) in segs.iter().enumerate() {
-                d.push(*s, i);
-            }
-            let (chain, v) = d.finish();
-            assert!(
-                (v - go(&segs, &learned, None, 0)).abs() < 1e-9,
-                "case {case} (learned): {segs:?}"
-            );
-            for w in chain.windows(2) {
-                assert!(learned(w[0].0.action, w[1].0.action).is_some());
-            }
-        }
-    }
-
-    /// Streaming in batches of increasing start (advancing and forgetting between batches, as
-    /// the pools do) gives the same chain and value as all segments at once.
-    #[test]
-    fn streaming_in_batches_equals_one_shot() {
-        let mut rng = crate::rng::Rng::new(21);
-        for case in 0..300 {
-            let t = 20 + rng.below(200) as usize;
-            let n = 1 + rng.below(4) as usize;
-            let mut segs: Vec<Segment> = (0..rng.below(120))
-                .map(|_| {
-                    let a = rng.below(t as u64) as usize;
-                    let b = (a + rng.below(30) as usize).min(t - 1);
-                    seg(rng.below(n as u64) as usize, a, b, rng.range(-2.0, 3.0))
-                })
-                .collect();
-            segs.sort_by_key(|s| s.start);
-            let g = Grammar {
-                repeat: rng.bernoulli(0.5),
-                restart_cost: rng.range(0.0, 2.0),
-                jump_cost: f64::INFINITY,
-                chain_bonus: 0.0,
-            };
-            let (chain, v) = decode(&segs, t, n, &g);
-            let batch = 1 + rng.below(40) as usize;
-            let mut d = Decoder::new(t, n, g);
-            let mut i = 0;
-            for lo in (0..t).step_by(batch) {
-                d.advance(lo);
-                d.forget_before(lo);
-                while i < segs.len() && segs[i].start < lo + batch {
-                    d.push(segs[i], i);
-                    i += 1;
-                }
-            }
-            let (streamed, w) = d.finish();
-            assert_eq!(w, v, "case {case}");
-            let streamed: Vec<usize> = streamed.into_iter().map(|(_, i)| i).collect();
-            assert_eq!(streamed, chain, "case {case}");
-        }
-    }
-}
+mod tests;

@@ -297,6 +297,7 @@ fn grammar(models: &[&ActionModel]) -> Grammar {
             .fold(0.0, f64::max),
         jump_cost: f64::INFINITY,
         chain_bonus: 0.0,
+        gap_cost: 0.0,
     }
 }
 

@@ -33,6 +33,7 @@ use crate::extract::rivals;
 use crate::metrics::{count_hits, Scored};
 use crate::model::ActionModel;
 use crate::params::{Checked, ParamGuard};
+use rayon::prelude::*;
 
 /// One task's training side: its recordings, training split, final models and CV pools.
 pub struct TaskTraining<'a> {
@@ -54,6 +55,10 @@ pub const JUMP_COSTS: [Option<f64>; 5] = [None, Some(0.0), Some(1.0), Some(2.0),
 
 /// Chain bonuses tried, in verifier log-odds per in-task transition.
 pub const CHAIN_BONUSES: [f64; 6] = [0.0, 1.0, 2.0, 3.0, 4.0, 6.0];
+
+/// Gap costs tried, in verifier log-odds per second between an action and the next one of
+/// its chain (0 first: gaps free, so it wins ties).
+pub const GAP_COSTS: [f64; 7] = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
 
 /// Windows per block retained for joint decoding, tried with every grammar (the per-recording
 /// keep first, so it wins ties). Each retained window costs a rival scoring in extraction,
@@ -151,35 +156,54 @@ pub fn calibrate(
             f.iter_mut().for_each(|o| o.next = next.clone());
         }
     }
-    let mut best = ((0.0, None, 0.0), KEEP_PER_BLOCK, -1.0);
-    let grid: Vec<_> = CHAIN_BONUSES
+    let mut best = ((0.0, None, 0.0, 0.0), KEEP_PER_BLOCK, -1.0);
+    let grid: Vec<_> = GAP_COSTS
         .into_iter()
-        .flat_map(|bonus| {
-            JUMP_COSTS
-                .into_iter()
-                .flat_map(move |jump| SWITCH_COSTS.map(|switch| (switch, jump, bonus)))
+        .flat_map(|gap| {
+            CHAIN_BONUSES.into_iter().flat_map(move |bonus| {
+                JUMP_COSTS
+                    .into_iter()
+                    .flat_map(move |jump| SWITCH_COSTS.map(|switch| (switch, jump, bonus, gap)))
+            })
         })
         .collect();
-    for keep in JOINT_KEEPS {
-        // The verifier does not depend on the grammar: each window verified once per keep.
+    let dt = openworld::seconds_per_sample(&obs);
+    let truth: Vec<_> = refs
+        .iter()
+        .map(|m| crate::metrics::truth_runs(&obs, &mixed::label(&m.task, &m.action)))
+        .collect();
+    {
         let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
-        let verified = openworld::verify_pools(&evidence, &at_keep(keep)?, &refs, &open);
-        for &g in &grid {
-            fitted.iter_mut().for_each(|f| {
-                (f[0].switch_cost, f[0].jump_cost, f[0].chain_bonus) = g;
-            });
-            let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
-            let dets =
-                openworld::decode_verified(obs.len(), &verified, &refs, &open, &sizes, chunk);
-            let f1 = joint_f1(&obs, &refs, &dets);
-            if f1 > best.2 {
-                best = (g, keep, f1);
+        for keep in JOINT_KEEPS {
+            // The verifier does not depend on the grammar: each window verified once per keep,
+            // then every grammar decodes the same windows (in parallel; the first best wins).
+            let verified = openworld::verify_pools(&evidence, &at_keep(keep)?, &refs, &open);
+            let f1: Vec<f64> = grid
+                .par_iter()
+                .map(|&(switch, jump, bonus, gap)| {
+                    let grammar = openworld::grammar(switch, jump, bonus, gap, dt);
+                    let dets = openworld::decode_verified(
+                        obs.len(),
+                        &verified,
+                        &refs,
+                        &open,
+                        &sizes,
+                        chunk,
+                        grammar,
+                    );
+                    joint_f1(&truth, &dets)
+                })
+                .collect();
+            for (&g, f1) in grid.iter().zip(f1) {
+                if f1 > best.2 {
+                    best = (g, keep, f1);
+                }
             }
         }
     }
     for f in fitted.iter_mut() {
         for o in f.iter_mut() {
-            (o.switch_cost, o.jump_cost, o.chain_bonus) = best.0;
+            (o.switch_cost, o.jump_cost, o.chain_bonus, o.gap_cost) = best.0;
             o.joint_keep = best.1;
         }
         f[0].joint_train_f1 = best.2;
@@ -192,11 +216,11 @@ pub fn calibrate(
     Ok(out)
 }
 
-/// Joint decoding's F1 over the training observation's `task/action` truth (IoU >= HIT_IOU).
-fn joint_f1(obs: &Recording, refs: &[&ActionModel], dets: &[openworld::Verified]) -> f64 {
+/// Joint decoding's F1 over the training observation's `task/action` truth (`truth[g]` for
+/// model g, IoU >= HIT_IOU).
+fn joint_f1(truth: &[Vec<(usize, usize)>], dets: &[openworld::Verified]) -> f64 {
     let (mut h, mut fa, mut mi) = (0, 0, 0);
-    for (g, m) in refs.iter().enumerate() {
-        let truth = crate::metrics::truth_runs(obs, &mixed::label(&m.task, &m.action));
+    for (g, truth) in truth.iter().enumerate() {
         let mine: Vec<Scored> = dets
             .iter()
             .filter(|d| d.model == g)
@@ -206,7 +230,7 @@ fn joint_f1(obs: &Recording, refs: &[&ActionModel], dets: &[openworld::Verified]
                 score: d.margin,
             })
             .collect();
-        let (a, b, c) = count_hits(&mine, &truth, HIT_IOU);
+        let (a, b, c) = count_hits(&mine, truth, HIT_IOU);
         (h, fa, mi) = (h + a, fa + b, mi + c);
     }
     2.0 * h as f64 / (2 * h + fa + mi).max(1) as f64

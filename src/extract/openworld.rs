@@ -403,6 +403,7 @@ pub fn fit(
         jump_cost: None,
         chain_bonus: 0.0,
         next: Vec::new(),
+        gap_cost: 0.0,
         joint_train_f1: 0.0,
         joint_keep: KEEP_PER_BLOCK,
     }
@@ -531,9 +532,9 @@ impl JointDecoder {
 
 /// Every window of every model's pool verified (`verified[i][k]` for `pools[i][k]`): what
 /// joint decoding reads, the same for every grammar.
-pub fn verify_pools(
+pub fn verify_pools<P: AsRef<[Features]>>(
     evidence: &Evidence,
-    pools: &[Vec<Features>],
+    pools: &[P],
     models: &[&ActionModel],
     open: &[&OpenWorld],
 ) -> Vec<Vec<Verified>> {
@@ -543,25 +544,45 @@ pub fn verify_pools(
         .enumerate()
         .map(|(i, (p, m))| {
             let v = Verifier::new(i, m, open[i], evidence);
-            p.iter().map(|f| v.verify(f)).collect()
+            p.as_ref().iter().map(|f| v.verify(f)).collect()
         })
         .collect()
 }
 
 /// The joint decoder's grammar from the models' calibration (fitted together, so equal; the
-/// largest costs when models from different fits are mixed).
-pub fn joint_grammar(open: &[&OpenWorld]) -> Grammar {
-    Grammar {
-        repeat: false,
-        restart_cost: open.iter().map(|o| o.switch_cost).fold(0.0, f64::max),
-        jump_cost: open
-            .iter()
-            .map(|o| o.jump_cost.unwrap_or(f64::INFINITY))
-            .fold(0.0, f64::max),
-        chain_bonus: open
-            .iter()
+/// largest costs when models from different fits are mixed), for an observation sampled every
+/// `dt` seconds (`seconds_per_sample`).
+pub fn joint_grammar(open: &[&OpenWorld], dt: f64) -> Grammar {
+    let most = |f: fn(&OpenWorld) -> f64| open.iter().map(|o| f(o)).fold(0.0, f64::max);
+    grammar(
+        most(|o| o.switch_cost),
+        Some(most(|o| o.jump_cost.unwrap_or(f64::INFINITY))).filter(|c| c.is_finite()),
+        open.iter()
             .map(|o| o.chain_bonus)
             .fold(f64::INFINITY, f64::min),
+        most(|o| o.gap_cost),
+        dt,
+    )
+}
+
+/// Joint decoding's grammar from what `OpenWorld` stores: switch cost, jump cost (None: never),
+/// chain bonus, gap cost per second, for an observation sampled every `dt` seconds.
+pub fn grammar(switch: f64, jump: Option<f64>, bonus: f64, gap: f64, dt: f64) -> Grammar {
+    Grammar {
+        repeat: false,
+        restart_cost: switch,
+        jump_cost: jump.unwrap_or(f64::INFINITY),
+        chain_bonus: bonus,
+        gap_cost: gap * dt,
+    }
+}
+
+/// The mean sample period of a recording in seconds (1 with fewer than two samples): what
+/// turns a per-second cost into a per-sample one.
+pub fn seconds_per_sample(rec: &Recording) -> f64 {
+    match (rec.t.first(), rec.t.last()) {
+        (Some(a), Some(b)) if rec.len() > 1 && b > a => (b - a) / (rec.len() - 1) as f64,
+        _ => 1.0,
     }
 }
 
@@ -587,7 +608,8 @@ pub fn decode_pools(
     chunk: usize,
 ) -> Vec<Verified> {
     let t = rec.len();
-    let mut d = JointDecoder::new(t, models, open, task_sizes, joint_grammar(open));
+    let grammar = joint_grammar(open, seconds_per_sample(rec));
+    let mut d = JointDecoder::new(t, models, open, task_sizes, grammar);
     by_chunk(
         t,
         chunk,
@@ -602,8 +624,9 @@ pub fn decode_pools(
     d.finish()
 }
 
-/// `decode_pools` over windows already verified (`verify_pools`), so a grid of grammars
-/// verifies each window once.
+/// `decode_pools` over windows already verified (`verify_pools`) of an observation of `t`
+/// samples, with a given grammar, so a grid of grammars verifies each window once.
+#[allow(clippy::too_many_arguments)]
 pub fn decode_verified(
     t: usize,
     verified: &[Vec<Verified>],
@@ -611,29 +634,27 @@ pub fn decode_verified(
     open: &[&OpenWorld],
     task_sizes: &[usize],
     chunk: usize,
+    grammar: Grammar,
 ) -> Vec<Verified> {
-    let mut d = JointDecoder::new(t, models, open, task_sizes, joint_grammar(open));
+    let mut d = JointDecoder::new(t, models, open, task_sizes, grammar);
     by_chunk(
         t,
         chunk,
         verified,
         |v| v.features.start,
-        |starts, part| {
-            let refs: Vec<&[Verified]> = part.iter().map(Vec::as_slice).collect();
-            d.push_chunk(starts, &refs);
-        },
+        |starts, part| d.push_chunk(starts, &part),
     );
     d.finish()
 }
 
 /// Per chunk of `chunk` starts, in order, each model's items starting in it (`pools` sorted
 /// by start).
-fn by_chunk<T: Clone>(
+fn by_chunk<T>(
     t: usize,
     chunk: usize,
     pools: &[Vec<T>],
     start: impl Fn(&T) -> usize,
-    mut visit: impl FnMut(std::ops::Range<usize>, Vec<Vec<T>>),
+    mut visit: impl FnMut(std::ops::Range<usize>, Vec<&[T]>),
 ) {
     let chunk = chunk.max(1);
     for lo in (0..t).step_by(chunk) {
@@ -643,7 +664,7 @@ fn by_chunk<T: Clone>(
             .map(|p| {
                 let a = p.partition_point(|x| start(x) < lo);
                 let b = p.partition_point(|x| start(x) < hi);
-                p[a..b].to_vec()
+                &p[a..b]
             })
             .collect();
         visit(lo..hi, part);

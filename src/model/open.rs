@@ -67,6 +67,10 @@ pub struct OpenWorld {
     /// empty (files from before): the fixed task order.
     #[serde(default)]
     pub next: Vec<String>,
+    /// Joint decoding: cost per second of gap between an action and the next one of its
+    /// chain (`decode::Grammar::gap_cost`, per sample there); files from before: 0, gaps free.
+    #[serde(default)]
+    pub gap_cost: f64,
     #[serde(default)]
     pub joint_train_f1: f64,
     /// Joint decoding: windows retained per block and model for it (chosen with the grammar on
@@ -102,6 +106,9 @@ impl OpenWorld {
         }
         if !(self.chain_bonus.is_finite() && self.chain_bonus >= 0.0) {
             return Err("chain_bonus must be finite and >= 0".into());
+        }
+        if !(self.gap_cost.is_finite() && self.gap_cost >= 0.0) {
+            return Err("gap_cost must be finite and >= 0".into());
         }
         if !(1..=MAX_JOINT_KEEP).contains(&self.joint_keep) {
             return Err(format!(
@@ -142,6 +149,7 @@ mod tests {
         // Older files also lack the joint grammar: the grammar they were decoded with.
         assert_eq!((old.switch_cost, old.jump_cost), (0.0, None));
         assert!(old.next.is_empty());
+        assert_eq!(old.gap_cost, 0.0);
         // ... and the joint retention: the per-recording keep they were decoded with.
         assert_eq!(old.joint_keep, crate::extract::pool::KEEP_PER_BLOCK);
         assert!(old.check().is_ok());
@@ -154,6 +162,13 @@ mod tests {
             ..new.clone()
         };
         assert!(bad.check().is_err());
+        for gap in [-1.0, f64::INFINITY] {
+            let bad = OpenWorld {
+                gap_cost: gap,
+                ..new.clone()
+            };
+            assert!(bad.check().unwrap_err().contains("gap_cost"), "{gap}");
+        }
         for keep in [0, MAX_JOINT_KEEP + 1] {
             let bad = OpenWorld {
                 joint_keep: keep,

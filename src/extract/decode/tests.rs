@@ -1,0 +1,300 @@
+//! The decoder against brute force, streaming against one shot, and collection's bound.
+
+use super::*;
+
+fn seg(action: usize, start: usize, end: usize, value: f64) -> Segment {
+    Segment {
+        action,
+        start,
+        end,
+        value,
+    }
+}
+
+/// Every ordered, non-overlapping chain, the slow way.
+fn brute(segments: &[Segment], n: usize, g: &Grammar) -> f64 {
+    fn go(segments: &[Segment], n: usize, g: &Grammar, last: Option<usize>, free: usize) -> f64 {
+        let mut best = 0.0f64;
+        for (i, s) in segments.iter().enumerate() {
+            let cost = match last {
+                None => Some(0.0),
+                Some(l) => follows(segments[l].action, s.action, n, g),
+            };
+            if let (true, Some(c)) = (s.start >= free, cost) {
+                best = best.max(s.value - c + go(segments, n, g, Some(i), s.end + 1));
+            }
+        }
+        best
+    }
+    go(segments, n, g, None, 0)
+}
+
+#[test]
+fn order_is_enforced_and_gaps_are_free() {
+    // grasp [0,9] +2, pour [12,20] -1, withdraw [22,30] +3: the chain needs the pour.
+    let s = [seg(0, 0, 9, 2.0), seg(1, 12, 20, -1.0), seg(2, 22, 30, 3.0)];
+    let g = Grammar::default();
+    let (chain, v) = decode(&s, 40, 3, &g);
+    assert_eq!(v, 4.0);
+    assert_eq!(chain.len(), 3);
+    // Without the pour, grasp -> withdraw is not allowed: best is withdraw alone (3).
+    let (chain, v) = decode(&[s[0], s[2]], 40, 3, &g);
+    assert_eq!((chain.len(), v), (1, 3.0));
+    // Overlapping segments cannot both be used.
+    let rep = Grammar { repeat: true, ..g };
+    let (_, v) = decode(&[seg(0, 0, 10, 1.0), seg(0, 10, 20, 1.0)], 30, 1, &rep);
+    assert_eq!(v, 1.0);
+    // Wrap-around: grasp, pour, withdraw, grasp; a restart cost can veto it.
+    let s2 = [s[0], s[1], s[2], seg(0, 31, 39, 1.0)];
+    assert_eq!(decode(&s2, 40, 3, &g).1, 5.0);
+    let costly = Grammar {
+        restart_cost: 2.0,
+        ..g
+    };
+    assert_eq!(decode(&s2, 40, 3, &costly).1, 4.0);
+    // An action repeated in a row only with `repeat`.
+    let twice = [seg(0, 0, 9, 1.0), seg(0, 10, 19, 1.0)];
+    assert_eq!(decode(&twice, 20, 3, &g).1, 1.0);
+    assert_eq!(decode(&twice, 20, 3, &rep).1, 2.0);
+}
+
+#[test]
+fn equals_brute_force_on_random_segments() {
+    let mut rng = crate::rng::Rng::new(9);
+    for _ in 0..200 {
+        let t = 30;
+        let n = 1 + rng.below(3) as usize;
+        let segs: Vec<Segment> = (0..rng.below(9))
+            .map(|_| {
+                let a = rng.below(t as u64) as usize;
+                let b = (a + rng.below(8) as usize).min(t - 1);
+                seg(rng.below(n as u64) as usize, a, b, rng.range(-2.0, 3.0))
+            })
+            .collect();
+        let g = Grammar {
+            repeat: rng.bernoulli(0.5),
+            restart_cost: if rng.bernoulli(0.5) {
+                0.0
+            } else {
+                rng.range(0.0, 2.0)
+            },
+            jump_cost: f64::INFINITY,
+            chain_bonus: 0.0,
+            gap_cost: 0.0,
+        };
+        let (chain, v) = decode(&segs, t, n, &g);
+        assert!((v - brute(&segs, n, &g)).abs() < 1e-9, "{segs:?}");
+        let chain: Vec<Segment> = chain.iter().map(|&i| segs[i]).collect();
+        let mut sum: f64 = chain.iter().map(|s| s.value).sum();
+        for w in chain.windows(2) {
+            let cost = follows(w[0].action, w[1].action, n, &g);
+            assert!(w[0].end < w[1].start && cost.is_some());
+            sum -= cost.unwrap_or(0.0);
+        }
+        assert!((sum - v).abs() < 1e-9);
+    }
+}
+
+/// Joint decoding of two tasks equals the brute force over its grammar: in-task order (or
+/// learned successors) with the chain bonus, any action followed by the first action of
+/// either task at the switch cost, anything else at the switch plus jump cost.
+#[test]
+fn joint_equals_brute_force() {
+    fn go(
+        segs: &[Segment],
+        ok: &dyn Fn(&Segment, &Segment) -> Option<f64>,
+        last: Option<usize>,
+        free: usize,
+    ) -> f64 {
+        let mut best = 0.0f64;
+        for (i, s) in segs.iter().enumerate() {
+            let cost = match last {
+                None => Some(0.0),
+                Some(l) => ok(&segs[l], s),
+            };
+            if let (true, Some(c)) = (s.start >= free, cost) {
+                best = best.max(s.value - c + go(segs, ok, Some(i), s.end + 1));
+            }
+        }
+        best
+    }
+    let mut rng = crate::rng::Rng::new(5);
+    for case in 0..300 {
+        let t = 40;
+        // Task A: actions 0, 1, 2; task B: actions 3, 4.
+        let segs: Vec<Segment> = (0..rng.below(9))
+            .map(|_| {
+                let a = rng.below(t as u64) as usize;
+                let b = (a + rng.below(8) as usize).min(t - 1);
+                seg(rng.below(5) as usize, a, b, rng.range(-2.0, 3.0))
+            })
+            .collect();
+        let g = Grammar {
+            repeat: rng.bernoulli(0.3),
+            restart_cost: rng.range(0.0, 1.5),
+            jump_cost: if rng.bernoulli(0.5) {
+                f64::INFINITY
+            } else {
+                rng.range(0.0, 2.0)
+            },
+            chain_bonus: if rng.bernoulli(0.5) {
+                0.0
+            } else {
+                rng.range(0.0, 2.0)
+            },
+            gap_cost: if rng.bernoulli(0.5) {
+                0.0
+            } else {
+                rng.range(0.0, 0.5)
+            },
+        };
+        // The grammar over two tasks, given which in-task transitions are free: a free one
+        // earns the bonus and pays for its gap, or is taken by the other rule if cheaper.
+        let rule = |free: &dyn Fn(usize, usize) -> bool, a: &Segment, b: &Segment| {
+            let (from, to) = (a.action, b.action);
+            let first = |a: usize| if a < 3 { 0 } else { 3 };
+            let other = if to == first(to) {
+                Some(g.restart_cost)
+            } else {
+                let c = g.restart_cost + g.jump_cost;
+                c.is_finite().then_some(c)
+            };
+            let chained = (first(from) == first(to) && free(from, to))
+                .then(|| g.gap_cost * (b.start - a.end - 1) as f64 - g.chain_bonus);
+            match (chained, other) {
+                (Some(c), Some(o)) => Some(c.min(o)),
+                (c, o) => c.or(o),
+            }
+        };
+        let in_order = |from: usize, to: usize| to == from + 1 || (g.repeat && to == from);
+        let ok = |a: &Segment, b: &Segment| rule(&in_order, a, b);
+        let mut d = Decoder::joint(t, &[3, 2], g);
+        for (i, s) in segs.iter().enumerate() {
+            d.push(*s, i);
+        }
+        let (_, v) = d.finish();
+        assert!(
+            (v - go(&segs, &ok, None, 0)).abs() < 1e-9,
+            "case {case}: {segs:?}"
+        );
+        // Learned successors instead of the fixed order (self-transitions included).
+        let succ: Vec<Vec<bool>> = (0..5)
+            .map(|_| (0..5).map(|_| rng.bernoulli(0.4)).collect())
+            .collect();
+        let seen = |from: usize, to: usize| succ[from][to];
+        let learned = |a: &Segment, b: &Segment| rule(&seen, a, b);
+        let mut d = Decoder::joint_learned(t, &[3, 2], g, succ.clone());
+        for (i, s) in segs.iter().enumerate() {
+            d.push(*s, i);
+        }
+        let (chain, v) = d.finish();
+        assert!(
+            (v - go(&segs, &learned, None, 0)).abs() < 1e-9,
+            "case {case} (learned): {segs:?}"
+        );
+        // The chain reported is worth what the decoder says.
+        let mut sum: f64 = chain.iter().map(|(s, _)| s.value).sum();
+        for w in chain.windows(2) {
+            let cost = learned(&w[0].0, &w[1].0);
+            assert!(w[0].0.end < w[1].0.start && cost.is_some());
+            sum -= cost.unwrap_or(0.0);
+        }
+        assert!(
+            (sum - v).abs() < 1e-9,
+            "case {case}: chain worth {sum}, not {v}"
+        );
+    }
+}
+
+/// Streaming in batches of increasing start (advancing and forgetting between batches, as
+/// the pools do) gives the same chain and value as all segments at once.
+#[test]
+fn streaming_in_batches_equals_one_shot() {
+    let mut rng = crate::rng::Rng::new(21);
+    for case in 0..300 {
+        let t = 20 + rng.below(200) as usize;
+        let n = 1 + rng.below(4) as usize;
+        let mut segs: Vec<Segment> = (0..rng.below(120))
+            .map(|_| {
+                let a = rng.below(t as u64) as usize;
+                let b = (a + rng.below(30) as usize).min(t - 1);
+                seg(rng.below(n as u64) as usize, a, b, rng.range(-2.0, 3.0))
+            })
+            .collect();
+        segs.sort_by_key(|s| s.start);
+        let g = Grammar {
+            repeat: rng.bernoulli(0.5),
+            restart_cost: rng.range(0.0, 2.0),
+            jump_cost: f64::INFINITY,
+            chain_bonus: rng.range(0.0, 1.0),
+            gap_cost: rng.range(0.0, 0.2),
+        };
+        // One task alone, or joint decoding of it beside a second task (with a gap cost).
+        let joint = rng.bernoulli(0.5);
+        let make = || {
+            if joint {
+                Decoder::joint(t, &[n, 2], g)
+            } else {
+                Decoder::new(t, n, g)
+            }
+        };
+        let mut d = make();
+        for (i, s) in segs.iter().enumerate() {
+            d.push(*s, i);
+        }
+        let (chain, v) = d.finish();
+        let chain: Vec<usize> = chain.into_iter().map(|(_, i)| i).collect();
+        let batch = 1 + rng.below(40) as usize;
+        let mut d = make();
+        // Collect at every chance: memory follows the window, the answer does not change.
+        d.collect_at = 1;
+        let mut i = 0;
+        let mut most = 0;
+        for lo in (0..t).step_by(batch) {
+            d.advance(lo);
+            d.forget_before(lo);
+            most = most.max(d.kept.len());
+            while i < segs.len() && segs[i].start < lo + batch {
+                d.push(segs[i], i);
+                i += 1;
+            }
+        }
+        let (streamed, w) = d.finish();
+        assert_eq!(w, v, "case {case}");
+        let streamed: Vec<usize> = streamed.into_iter().map(|(_, i)| i).collect();
+        assert_eq!(streamed, chain, "case {case}");
+        assert!(most <= segs.len(), "case {case}");
+    }
+}
+
+/// Collection bounds what a long stream keeps: a million samples of candidates every few
+/// samples keep a few window's worth of segments, not the whole stream's.
+#[test]
+fn collection_bounds_the_kept_segments() {
+    let mut rng = crate::rng::Rng::new(3);
+    let t = 1_000_000;
+    let g = Grammar {
+        restart_cost: 1.0,
+        chain_bonus: 1.0,
+        gap_cost: 0.05,
+        ..Grammar::default()
+    };
+    let mut d = Decoder::joint(t, &[3, 2], g);
+    let (batch, mut pushed, mut most) = (1000, 0usize, 0usize);
+    for lo in (0..t - 50).step_by(batch) {
+        d.advance(lo);
+        d.forget_before(lo);
+        most = most.max(d.kept.len());
+        for s in (lo..lo + batch).step_by(3) {
+            let end = (s + 5 + rng.below(40) as usize).min(t - 1);
+            d.push(seg(rng.below(5) as usize, s, end, rng.range(-2.0, 1.0)), ());
+            pushed += 1;
+        }
+    }
+    let (chain, v) = d.finish();
+    assert!(v > 0.0 && !chain.is_empty());
+    assert!(
+        most < 4 * COLLECT_AT_LEAST && most * 4 < pushed,
+        "kept {most} of {pushed} pushed"
+    );
+}
