@@ -100,14 +100,15 @@ struct Kept<P> {
     prev: u32,
 }
 
-/// Joint decoding: how chains may reach action `to`.
+/// Joint decoding: how chains may reach an action.
 struct Rule {
     /// The actions it may follow as the next of their chain: free, with the chain bonus, paying
     /// the gap cost.
     chained_from: Vec<usize>,
-    /// The cost of following any action by the switch or jump rule (None: not allowed). The
-    /// same for every predecessor, so it reads the best chain of any action.
-    other: Option<f64>,
+    /// It starts its task: any action may precede it at the switch cost (others at the switch
+    /// plus jump cost). Either cost is the same for every predecessor, so it reads the best
+    /// chain of any action.
+    first: bool,
 }
 
 /// The streaming DP. Push segments (any order among those not yet final), `advance` to a
@@ -202,21 +203,31 @@ impl<P: Copy> Decoder<P> {
         for &n in task_sizes {
             first.extend(std::iter::repeat_n(first.len(), n));
         }
-        let jump = grammar.restart_cost + grammar.jump_cost;
         let rules = (0..d.n)
             .map(|to| Rule {
                 chained_from: (0..d.n)
                     .filter(|&from| first[from] == first[to] && free(from, to))
                     .collect(),
-                other: if first[to] == to {
-                    Some(grammar.restart_cost)
-                } else {
-                    jump.is_finite().then_some(jump)
-                },
+                first: first[to] == to,
             })
             .collect();
         d.rules = Some(rules);
         d
+    }
+
+    /// Start again on a new observation of `t` samples with the costs of `grammar` (which
+    /// transitions are free stays as constructed), keeping the memory already allocated: a
+    /// grid of grammars over one observation then allocates it once.
+    pub fn reset(&mut self, t: usize, grammar: Grammar) {
+        self.t = t;
+        self.grammar = grammar;
+        (self.base, self.done, self.live) = (0, 0, 0);
+        self.best.clear();
+        self.chain.clear();
+        self.any.clear();
+        self.pending.clear();
+        self.ready.clear();
+        self.kept.clear();
     }
 
     /// Chained transitions pay for their gap (joint decoding with a gap cost).
@@ -291,8 +302,11 @@ impl<P: Copy> Decoder<P> {
             }
             Some(rules) => {
                 let rule = &rules[s.action];
-                if let Some(cost) = rule.other {
-                    offer(self.any_at(j), cost);
+                let g = &self.grammar;
+                if rule.first {
+                    offer(self.any_at(j), g.restart_cost);
+                } else if (g.restart_cost + g.jump_cost).is_finite() {
+                    offer(self.any_at(j), g.restart_cost + g.jump_cost);
                 }
                 for &from in &rule.chained_from {
                     offer(self.chained_at(from, j), -self.grammar.chain_bonus);
@@ -468,6 +482,11 @@ impl<P: Copy> Decoder<P> {
 
     /// The best chain (segments with their payloads, in time order) and its total value.
     pub fn finish(mut self) -> (Vec<(Segment, P)>, f64) {
+        self.best_chain()
+    }
+
+    /// `finish`, keeping the decoder for `reset`.
+    pub fn best_chain(&mut self) -> (Vec<(Segment, P)>, f64) {
         self.advance(self.t);
         let mut end = NONE;
         let mut total = 0.0;

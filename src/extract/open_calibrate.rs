@@ -27,7 +27,7 @@ use crate::extract::background;
 use crate::extract::calibrate::CvPools;
 use crate::extract::combine::HIT_IOU;
 use crate::extract::modes;
-use crate::extract::openworld::{self, Evidence, Example, OpenWorld};
+use crate::extract::openworld::{self, Evidence, Example, JointDecoder, OpenWorld};
 use crate::extract::pool::{self, combined, Features, PoolConfig, KEEP_PER_BLOCK};
 use crate::extract::rivals;
 use crate::metrics::{count_hits, Scored};
@@ -180,19 +180,26 @@ pub fn calibrate(
             let verified = openworld::verify_pools(&evidence, &at_keep(keep)?, &refs, &open);
             let f1: Vec<f64> = grid
                 .par_iter()
-                .map(|&(switch, jump, bonus, gap)| {
-                    let grammar = openworld::grammar(switch, jump, bonus, gap, dt);
-                    let dets = openworld::decode_verified(
-                        obs.len(),
-                        &verified,
-                        &refs,
-                        &open,
-                        &sizes,
-                        chunk,
-                        grammar,
-                    );
-                    joint_f1(&truth, &dets)
-                })
+                .map_init(
+                    || None,
+                    |decoder: &mut Option<JointDecoder>, &(switch, jump, bonus, gap)| {
+                        let grammar = openworld::grammar(switch, jump, bonus, gap, dt);
+                        let d = match decoder {
+                            Some(d) => {
+                                d.reset(grammar);
+                                d
+                            }
+                            None => decoder.insert(JointDecoder::new(
+                                obs.len(),
+                                &refs,
+                                &open,
+                                &sizes,
+                                grammar,
+                            )),
+                        };
+                        joint_f1(&truth, &openworld::decode_verified(d, &verified, chunk))
+                    },
+                )
                 .collect();
             for (&g, f1) in grid.iter().zip(f1) {
                 if f1 > best.2 {

@@ -473,6 +473,7 @@ pub fn detect_with_rejected(
 /// (`decode::Decoder::joint`), a window worth its verifier margin. Models must be grouped by
 /// task, each task's actions in task order; `task_sizes` gives the group sizes.
 pub struct JointDecoder {
+    t: usize,
     decoder: Decoder<Verified>,
 }
 
@@ -500,7 +501,13 @@ impl JointDecoder {
         } else {
             Decoder::joint(t, task_sizes, grammar)
         };
-        JointDecoder { decoder }
+        JointDecoder { t, decoder }
+    }
+
+    /// Decode the same observation again with another grammar's costs, reusing the memory
+    /// (`decode_verified`).
+    pub fn reset(&mut self, grammar: Grammar) {
+        self.decoder.reset(self.t, grammar);
     }
 
     /// Feed one chunk of verified windows (every window starting in `starts`, per model), in
@@ -520,13 +527,13 @@ impl JointDecoder {
     }
 
     /// The decoded chain, in time order.
-    pub fn finish(self) -> Vec<Verified> {
-        self.decoder
-            .finish()
-            .0
-            .into_iter()
-            .map(|(_, d)| d)
-            .collect()
+    pub fn finish(mut self) -> Vec<Verified> {
+        self.best_chain()
+    }
+
+    fn best_chain(&mut self) -> Vec<Verified> {
+        let (chain, _) = self.decoder.best_chain();
+        chain.into_iter().map(|(_, d)| d).collect()
     }
 }
 
@@ -624,27 +631,22 @@ pub fn decode_pools(
     d.finish()
 }
 
-/// `decode_pools` over windows already verified (`verify_pools`) of an observation of `t`
-/// samples, with a given grammar, so a grid of grammars verifies each window once.
-#[allow(clippy::too_many_arguments)]
+/// `decode_pools` over windows already verified (`verify_pools`), by a decoder made for their
+/// observation (`JointDecoder::new`, or `reset` to another grammar): a grid of grammars then
+/// verifies each window once and allocates the decoder's memory once.
 pub fn decode_verified(
-    t: usize,
+    d: &mut JointDecoder,
     verified: &[Vec<Verified>],
-    models: &[&ActionModel],
-    open: &[&OpenWorld],
-    task_sizes: &[usize],
     chunk: usize,
-    grammar: Grammar,
 ) -> Vec<Verified> {
-    let mut d = JointDecoder::new(t, models, open, task_sizes, grammar);
     by_chunk(
-        t,
+        d.t,
         chunk,
         verified,
         |v| v.features.start,
         |starts, part| d.push_chunk(starts, &part),
     );
-    d.finish()
+    d.best_chain()
 }
 
 /// Per chunk of `chunk` starts, in order, each model's items starting in it (`pools` sorted

@@ -244,6 +244,28 @@ fn streaming_in_batches_equals_one_shot() {
         }
         let (chain, v) = d.finish();
         let chain: Vec<usize> = chain.into_iter().map(|(_, i)| i).collect();
+        // A decoder used for other costs and reset decodes as a new one.
+        let mut d = make();
+        d.reset(
+            t,
+            Grammar {
+                restart_cost: 0.0,
+                chain_bonus: 2.0,
+                gap_cost: 0.0,
+                ..g
+            },
+        );
+        for (i, s) in segs.iter().enumerate() {
+            d.push(*s, i);
+        }
+        d.best_chain();
+        d.reset(t, g);
+        for (i, s) in segs.iter().enumerate() {
+            d.push(*s, i);
+        }
+        let (again, w) = d.finish();
+        assert_eq!(w, v, "case {case}");
+        assert!(again.iter().map(|(_, i)| *i).eq(chain.iter().copied()));
         let batch = 1 + rng.below(40) as usize;
         let mut d = make();
         // Collect at every chance: memory follows the window, the answer does not change.
