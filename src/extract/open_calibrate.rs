@@ -13,9 +13,9 @@
 //! - each window's rival (`rivals`): the best other task's model on the same samples; inside a
 //!   task's own recordings that task's fold model which held the recording out, as for pools;
 //! - the joint decoder's grammar: the successors seen in each task's training recordings, and
-//!   the switch cost, jump cost, chain bonus and the pool retention it decodes (windows kept
-//!   per block, `JOINT_KEEPS`) chosen together from a small grid by the F1 of joint decoding
-//!   over the whole observation. The pools are retained once at the widest keep and narrowed
+//!   the switch cost, jump cost, chain bonus, gap cost and the pool retention it decodes
+//!   (windows kept per block, `JOINT_KEEPS`) chosen together from a small grid by the F1 of
+//!   joint decoding over the whole observation. The pools are retained once at the widest keep and narrowed
 //!   (`pool::narrow`), so the verifier's pools are those of the per-recording keep.
 
 use crate::backend::Backend;
@@ -156,58 +156,10 @@ pub fn calibrate(
             f.iter_mut().for_each(|o| o.next = next.clone());
         }
     }
-    let mut best = ((0.0, None, 0.0, 0.0), KEEP_PER_BLOCK, -1.0);
-    let grid: Vec<_> = GAP_COSTS
-        .into_iter()
-        .flat_map(|gap| {
-            CHAIN_BONUSES.into_iter().flat_map(move |bonus| {
-                JUMP_COSTS
-                    .into_iter()
-                    .flat_map(move |jump| SWITCH_COSTS.map(|switch| (switch, jump, bonus, gap)))
-            })
-        })
-        .collect();
-    let dt = openworld::seconds_per_sample(&obs);
-    let truth: Vec<_> = refs
-        .iter()
-        .map(|m| crate::metrics::truth_runs(&obs, &mixed::label(&m.task, &m.action)))
-        .collect();
-    {
+    let best = {
         let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
-        for keep in JOINT_KEEPS {
-            // The verifier does not depend on the grammar: each window verified once per keep,
-            // then every grammar decodes the same windows (in parallel; the first best wins).
-            let verified = openworld::verify_pools(&evidence, &at_keep(keep)?, &refs, &open);
-            let f1: Vec<f64> = grid
-                .par_iter()
-                .map_init(
-                    || None,
-                    |decoder: &mut Option<JointDecoder>, &(switch, jump, bonus, gap)| {
-                        let grammar = openworld::grammar(switch, jump, bonus, gap, dt);
-                        let d = match decoder {
-                            Some(d) => {
-                                d.reset(grammar);
-                                d
-                            }
-                            None => decoder.insert(JointDecoder::new(
-                                obs.len(),
-                                &refs,
-                                &open,
-                                &sizes,
-                                grammar,
-                            )),
-                        };
-                        joint_f1(&truth, &openworld::decode_verified(d, &verified, chunk))
-                    },
-                )
-                .collect();
-            for (&g, f1) in grid.iter().zip(f1) {
-                if f1 > best.2 {
-                    best = (g, keep, f1);
-                }
-            }
-        }
-    }
+        choose_grammar(&obs, &evidence, &at_keep, &refs, &open, &sizes, chunk)?
+    };
     for f in fitted.iter_mut() {
         for o in f.iter_mut() {
             (o.switch_cost, o.jump_cost, o.chain_bonus, o.gap_cost) = best.0;
@@ -221,6 +173,70 @@ pub fn calibrate(
         out.push(it.by_ref().take(t.models.len()).collect());
     }
     Ok(out)
+}
+
+/// A grammar of joint decoding: switch cost, jump cost, chain bonus, gap cost per second.
+type Costs = (f64, Option<f64>, f64, f64);
+
+/// The grammar and joint keep with the best joint-decoding F1 over the training observation
+/// (the simplest grammar and the per-recording keep first, so they win ties), and that F1.
+/// `pools_at(keep)` gives every model's pool at a keep.
+fn choose_grammar(
+    obs: &Recording,
+    evidence: &Evidence,
+    pools_at: &dyn Fn(usize) -> Result<Vec<Vec<Features>>>,
+    refs: &[&ActionModel],
+    open: &[&OpenWorld],
+    sizes: &[usize],
+    chunk: usize,
+) -> Result<(Costs, usize, f64)> {
+    let mut best: (Costs, usize, f64) = ((0.0, None, 0.0, 0.0), KEEP_PER_BLOCK, -1.0);
+    let grid: Vec<Costs> = GAP_COSTS
+        .into_iter()
+        .flat_map(|gap| {
+            CHAIN_BONUSES.into_iter().flat_map(move |bonus| {
+                JUMP_COSTS
+                    .into_iter()
+                    .flat_map(move |jump| SWITCH_COSTS.map(|switch| (switch, jump, bonus, gap)))
+            })
+        })
+        .collect();
+    let dt = openworld::seconds_per_sample(obs);
+    let truth: Vec<_> = refs
+        .iter()
+        .map(|m| crate::metrics::truth_runs(obs, &mixed::label(&m.task, &m.action)))
+        .collect();
+    for keep in JOINT_KEEPS {
+        // The verifier does not depend on the grammar: each window verified once per keep,
+        // then every grammar decodes the same windows (in parallel, each worker reusing one
+        // decoder's memory; the first best wins).
+        let verified = openworld::verify_pools(evidence, &pools_at(keep)?, refs, open);
+        let f1: Vec<f64> = grid
+            .par_iter()
+            .map_init(
+                || None,
+                |decoder: &mut Option<JointDecoder>, &(switch, jump, bonus, gap)| {
+                    let grammar = openworld::grammar(switch, jump, bonus, gap, dt);
+                    let d = match decoder {
+                        Some(d) => {
+                            d.reset(grammar);
+                            d
+                        }
+                        None => {
+                            decoder.insert(JointDecoder::new(obs.len(), refs, open, sizes, grammar))
+                        }
+                    };
+                    joint_f1(&truth, &openworld::decode_verified(d, &verified, chunk))
+                },
+            )
+            .collect();
+        for (&g, f1) in grid.iter().zip(f1) {
+            if f1 > best.2 {
+                best = (g, keep, f1);
+            }
+        }
+    }
+    Ok(best)
 }
 
 /// Joint decoding's F1 over the training observation's `task/action` truth (`truth[g]` for
