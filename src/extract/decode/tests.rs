@@ -2,6 +2,14 @@
 
 use super::*;
 
+/// The decoder with every segment pushed, its index as payload.
+fn push_all(mut d: Decoder<usize>, segs: &[Segment]) -> Decoder<usize> {
+    for (i, s) in segs.iter().enumerate() {
+        d.push(*s, i);
+    }
+    d
+}
+
 fn seg(action: usize, start: usize, end: usize, value: f64) -> Segment {
     Segment {
         action,
@@ -168,11 +176,7 @@ fn joint_equals_brute_force() {
         };
         let in_order = |from: usize, to: usize| to == from + 1 || (g.repeat && to == from);
         let ok = |a: &Segment, b: &Segment| rule(&in_order, a, b);
-        let mut d = Decoder::joint(t, &[3, 2], g);
-        for (i, s) in segs.iter().enumerate() {
-            d.push(*s, i);
-        }
-        let (_, v) = d.finish();
+        let (_, v) = push_all(Decoder::joint(t, &[3, 2], g), &segs).finish();
         assert!(
             (v - go(&segs, &ok, None, 0)).abs() < 1e-9,
             "case {case}: {segs:?}"
@@ -183,11 +187,8 @@ fn joint_equals_brute_force() {
             .collect();
         let seen = |from: usize, to: usize| succ[from][to];
         let learned = |a: &Segment, b: &Segment| rule(&seen, a, b);
-        let mut d = Decoder::joint_learned(t, &[3, 2], g, succ.clone());
-        for (i, s) in segs.iter().enumerate() {
-            d.push(*s, i);
-        }
-        let (chain, v) = d.finish();
+        let d = Decoder::joint_learned(t, &[3, 2], g, succ.clone());
+        let (chain, v) = push_all(d, &segs).finish();
         assert!(
             (v - go(&segs, &learned, None, 0)).abs() < 1e-9,
             "case {case} (learned): {segs:?}"
@@ -238,11 +239,7 @@ fn streaming_in_batches_equals_one_shot() {
                 Decoder::new(t, n, g)
             }
         };
-        let mut d = make();
-        for (i, s) in segs.iter().enumerate() {
-            d.push(*s, i);
-        }
-        let (chain, v) = d.finish();
+        let (chain, v) = push_all(make(), &segs).finish();
         let chain: Vec<usize> = chain.into_iter().map(|(_, i)| i).collect();
         // A decoder used for other costs and reset decodes as a new one.
         let mut d = make();
@@ -255,15 +252,10 @@ fn streaming_in_batches_equals_one_shot() {
                 ..g
             },
         );
-        for (i, s) in segs.iter().enumerate() {
-            d.push(*s, i);
-        }
+        let mut d = push_all(d, &segs);
         d.best_chain();
         d.reset(t, g);
-        for (i, s) in segs.iter().enumerate() {
-            d.push(*s, i);
-        }
-        let (again, w) = d.finish();
+        let (again, w) = push_all(d, &segs).finish();
         assert_eq!(w, v, "case {case}");
         assert!(again.iter().map(|(_, i)| *i).eq(chain.iter().copied()));
         let batch = 1 + rng.below(40) as usize;
