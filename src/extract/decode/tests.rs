@@ -168,7 +168,7 @@ fn joint_equals_brute_force() {
                 c.is_finite().then_some(c)
             };
             let chained = (first(from) == first(to) && free(from, to))
-                .then(|| g.gap_cost * (b.start - a.end - 1) as f64 - g.chain_bonus);
+                .then(|| g.gap_cost * b.start.saturating_sub(a.end + 1) as f64 - g.chain_bonus);
             match (chained, other) {
                 (Some(c), Some(o)) => Some(c.min(o)),
                 (c, o) => c.or(o),
