@@ -211,11 +211,8 @@ fn tune_decode_offset(
     for (step, &restart_cost) in (-8..=16).flat_map(|s| costs.iter().map(move |c| (s, c))) {
         let delta = step as f64 * 0.5;
         let grammar = Grammar {
-            repeat: false,
             restart_cost,
-            jump_cost: f64::INFINITY,
-            chain_bonus: 0.0,
-            gap_cost: 0.0,
+            ..Grammar::default()
         };
         let mut total = 0.0;
         let mut count = 0;

@@ -290,14 +290,11 @@ fn decode_value(m: &ActionModel) -> [f64; 2] {
 /// The task's grammar: no repeats, the largest calibrated restart cost of its actions.
 fn grammar(models: &[&ActionModel]) -> Grammar {
     Grammar {
-        repeat: false,
         restart_cost: models
             .iter()
             .filter_map(|m| m.calibration.as_ref().map(|c| c.restart_cost))
             .fold(0.0, f64::max),
-        jump_cost: f64::INFINITY,
-        chain_bonus: 0.0,
-        gap_cost: 0.0,
+        ..Grammar::default()
     }
 }
 

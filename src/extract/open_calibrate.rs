@@ -142,8 +142,8 @@ pub fn calibrate(
             openworld::fit(&examples, truth.len(), bg, false),
         ]);
     }
-    // The grammar: best joint-decoding F1 over the training observation (the simplest
-    // grammar first, so it wins ties).
+    // The grammar: the successors seen in training, then the costs and keep of the best
+    // joint-decoding F1 over the training observation (`choose_grammar`).
     let sizes: Vec<usize> = tasks.iter().map(|t| t.models.len()).collect();
     let chunk = pool_cfg.block_starts.max(1) * pool_cfg.chunk_blocks.max(1);
     // Models are numbered task after task, as `refs`.
