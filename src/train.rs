@@ -23,6 +23,16 @@ pub struct TrainConfig {
     pub regularisation: Regularisation,
     /// Training augmentation (default: none, `copies` 0).
     pub augment: Augment,
+    /// Calibrate on held-out recordings moved to a synthetic new person
+    /// (`augment::CALIBRATION_SHIFT`); None: on the recordings as they are.
+    pub calibration_shift: Option<Augment>,
+    /// Spread of durations between people, in ln(length): added in quadrature to the
+    /// training examples' spread in the duration prior (0: the training person's spread).
+    pub duration_spread: f64,
+    /// Calibration's folds are the training recordings' subjects (`subject_of`) when they
+    /// name at least two, so every calibration score is of a person the fold's models never
+    /// saw; otherwise (and when false) seeded random folds.
+    pub subject_folds: bool,
 }
 
 impl Default for TrainConfig {
@@ -33,6 +43,9 @@ impl Default for TrainConfig {
             phmm_states: 50,
             regularisation: Regularisation::default(),
             augment: Augment::default(),
+            calibration_shift: None,
+            duration_spread: 0.0,
+            subject_folds: false,
         }
     }
 }
@@ -73,6 +86,15 @@ impl ParamGuard for TrainConfig {
             ));
         }
         self.regularisation.check_ref()?;
+        if !(self.duration_spread.is_finite() && (0.0..=2.0).contains(&self.duration_spread)) {
+            return Err(Error::invalid(
+                "duration_spread",
+                format!("must be in [0, 2], found {}", self.duration_spread),
+            ));
+        }
+        if let Some(a) = &self.calibration_shift {
+            a.check_ref()?;
+        }
         self.augment.check_ref()
     }
 }
@@ -154,7 +176,14 @@ fn train_one(
     // A floor on the spread: a handful of examples understates how durations vary.
     let duration = crate::model::Duration {
         log_mean,
-        log_sd: var.sqrt().max(0.05),
+        log_sd: {
+            let sd = var.sqrt().max(0.05);
+            if cfg.duration_spread > 0.0 {
+                sd.hypot(cfg.duration_spread)
+            } else {
+                sd
+            }
+        },
     };
     let warnings = report
         .warnings
@@ -282,5 +311,43 @@ mod tests {
             ("r".into(), task.recordings[0].rec.clone()),
         ];
         assert!(Task::from_recordings("t", dup).is_err());
+    }
+
+    #[test]
+    fn duration_spread_widens_every_prior_in_quadrature() {
+        let recs: Vec<(String, crate::data::recording::Recording)> =
+            crate::data::synth::generate(5)
+                .into_iter()
+                .filter(|r| r.task == "peg_in_hole")
+                .take(4)
+                .map(|r| (r.name, r.rec))
+                .collect();
+        let task = Task::from_recordings("peg_in_hole", recs).unwrap();
+        let idx: Vec<usize> = (0..4).collect();
+        let cfg = TrainConfig {
+            phmm_states: 4,
+            ..Default::default()
+        };
+        let (narrow, _) = train_task(&task, &idx, &cfg).unwrap();
+        let wide_cfg = TrainConfig {
+            duration_spread: 0.2,
+            ..cfg.clone()
+        };
+        let (wide, _) = train_task(&task, &idx, &wide_cfg).unwrap();
+        for (a, b) in narrow.iter().zip(&wide) {
+            assert_eq!(a.duration.log_mean, b.duration.log_mean);
+            let want = a.duration.log_sd.hypot(0.2);
+            assert!((b.duration.log_sd - want).abs() < 1e-12, "{a:?} {b:?}");
+            assert_eq!(a.phmm, b.phmm, "only the prior changes");
+        }
+        let bad = TrainConfig {
+            duration_spread: f64::NAN,
+            ..cfg
+        };
+        assert!(bad
+            .check_ref()
+            .unwrap_err()
+            .to_string()
+            .contains("duration_spread"));
     }
 }

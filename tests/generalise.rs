@@ -76,6 +76,67 @@ fn subjects_are_generated_and_left_out_one_at_a_time() {
     );
 }
 
+/// Leave-one-subject-out in full mode ends, per held-out subject, with the open-world
+/// benchmark: every task's models trained and calibrated on the other subjects, all loaded at
+/// once on that subject's recordings end to end (the cross-person figure in one command).
+#[test]
+fn leave_subject_out_runs_the_open_world_benchmark_per_person() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("subj");
+    let o = out.display().to_string();
+    ok(&[
+        "synth",
+        "--subjects",
+        "2",
+        "--per-subject",
+        "3",
+        "--seed",
+        "5",
+        "--out",
+        &o,
+    ]);
+    for e in std::fs::read_dir(&out).unwrap() {
+        let p = e.unwrap().path();
+        let keep = ["peg_in_hole", "box_opening"];
+        if p.is_dir() && !keep.iter().any(|k| p.file_name().unwrap() == *k) {
+            std::fs::remove_dir_all(p).unwrap();
+        }
+    }
+    let v = json(&[
+        "evaluate",
+        &o,
+        "--leave-subject-out",
+        "--json",
+        "--phmm-states",
+        "5",
+        "--backend",
+        "cpu",
+        "--subject-folds",
+    ]);
+    let ow = v["open_world"].as_array().unwrap();
+    let subjects: Vec<&str> = ow.iter().map(|s| s["subject"].as_str().unwrap()).collect();
+    assert_eq!(subjects, ["subject_0", "subject_1"]);
+    for s in ow {
+        let m = &s["mixed"][0];
+        // The subject's 3 recordings of each of the 2 tasks, end to end.
+        assert_eq!(m["recordings"].as_u64(), Some(6), "{m}");
+        let methods: Vec<&str> = m["methods"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x["method"].as_str().unwrap())
+            .collect();
+        assert!(methods.contains(&"joint") && methods.contains(&"truth"));
+        let truth = m["methods"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["method"] == "truth")
+            .unwrap();
+        assert_eq!(truth["overall"]["hits"], m["occurrences"]);
+    }
+}
+
 /// A copy of a dataset with positions multiplied by `f` (metres -> millimetres).
 fn scaled_copy(src: &Path, dst: &Path, f: f64) {
     for task in std::fs::read_dir(src).unwrap() {

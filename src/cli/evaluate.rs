@@ -67,7 +67,7 @@ pub(super) fn cmd_evaluate(
             }
         }
         (What::LeaveSubjectOut(_), _) => {
-            let report = cross::leave_subject_out(backend, &tasks, cfg, &mut w, &mut p)?;
+            let report = cross::leave_subject_out(backend, &tasks, cfg, repeats, &mut w, &mut p)?;
             bar.finish_and_clear();
             if json {
                 print_json(&serde_json::to_value(&report).unwrap_or_default());
@@ -78,6 +78,16 @@ pub(super) fn cmd_evaluate(
             println!();
             println!("Within subject: the seeded split of each subject's own recordings");
             print_report(&report.within);
+            for o in &report.open_world {
+                for m in &o.mixed {
+                    println!();
+                    println!(
+                        "Subject {} held out: models trained and calibrated on the other subjects",
+                        o.subject
+                    );
+                    print_mixed(m);
+                }
+            }
         }
         _ => {
             let (report, mixed) =

@@ -22,13 +22,16 @@ pub(super) fn cmd_import(
     let summary = import_to_dir(src, out, opts, force, &mut |w| bar.suspend(|| warn(w)));
     bar.finish_and_clear();
     let summary = summary?;
+    let rates = summary.event_rates(opts.fps);
     if json {
         let mut v = serde_json::to_value(&summary).unwrap_or_default();
         v["out"] = serde_json::Value::String(out.display().to_string());
+        v["event_rates"] = serde_json::to_value(&rates).unwrap_or_default();
         print_json(&v);
         return Ok(());
     }
     print_summary(&summary);
+    print_rates(&rates);
     eprintln!(
         "wrote {} recordings to {} (coordinates read as {})",
         summary.recordings.len(),
@@ -50,6 +53,22 @@ fn units_line(s: &ImportSummary) -> String {
         )
     } else {
         format!("{}, from --units", names.join(" and "))
+    }
+}
+
+/// Events per second per person and hand: a person whose rate differs several-fold from the
+/// training person's will not match the models' event timing.
+fn print_rates(rates: &[crate::data::import::kit_source::EventRate]) {
+    println!();
+    println!(
+        "{:<34} {:<12} {:>5} {:>8} {:>7} {:>10}",
+        "task", "subject", "takes", "samples", "events", "events/s"
+    );
+    for r in rates {
+        println!(
+            "{:<34} {:<12} {:>5} {:>8} {:>7} {:>10.3}",
+            r.task, r.subject, r.takes, r.samples, r.events, r.per_second
+        );
     }
 }
 

@@ -85,6 +85,18 @@ pub struct TrainArgs {
     /// Seed of the augmentation.
     #[arg(long = "augment-seed", default_value_t = DEFAULT_SEED)]
     pub augment_seed: u64,
+    /// Calibrate for a new person: calibration scores its held-out recordings moved to
+    /// synthetic people (tempo, scale, rotation, fewer events; docs/generalise.md).
+    #[arg(long = "calibrate-shift")]
+    pub calibrate_shift: bool,
+    /// Spread of durations between people (sd of ln length), added to the training
+    /// examples' spread in each duration prior.
+    #[arg(long = "duration-spread", default_value_t = 0.0, value_name = "SD")]
+    pub duration_spread: f64,
+    /// Calibrate with one fold per subject (recording names subject_<N>_...) when the
+    /// training recordings name several.
+    #[arg(long = "subject-folds")]
+    pub subject_folds: bool,
     #[command(flatten)]
     pub pool: PoolArgs,
 }
@@ -165,6 +177,11 @@ impl TrainArgs {
                 seed: self.augment_seed,
                 ..Default::default()
             },
+            calibration_shift: self
+                .calibrate_shift
+                .then_some(crate::data::augment::CALIBRATION_SHIFT),
+            duration_spread: self.duration_spread,
+            subject_folds: self.subject_folds,
         };
         cfg.check_ref()?;
         self.pool.config()?;

@@ -76,7 +76,35 @@ impl ParamGuard for Augment {
     }
 }
 
+/// Calibration on a synthetic new person (docs/generalise.md "Calibrating for a new
+/// person"): the held-out recordings that calibration scores are each moved to another
+/// person's style before scoring, so the weights, thresholds, verifier and grammar are
+/// chosen on recordings unlike the training person's. The strengths are the spread of the
+/// synthetic people (`synth_subjects`: tempo 0.75-1.3, reach scale, event drops), fixed
+/// before any cross-person measurement.
+pub const CALIBRATION_SHIFT: Augment = Augment {
+    copies: 1,
+    seed: crate::rng::DEFAULT_SEED ^ 0x9e75,
+    tempo: 0.3,
+    scale: 0.15,
+    rotation_deg: 15.0,
+    event_jitter: 1.0,
+    event_drop: 0.5,
+};
+
 impl Augment {
+    /// The recordings `train` of `task` each moved to a synthetic person (one draw per
+    /// recording, a stream no training copy uses), indexed like `task.recordings` (None for
+    /// the others).
+    pub fn shifted(&self, task: &Task, train: &[usize]) -> Result<Vec<Option<Recording>>> {
+        let mut out = vec![None; task.recordings.len()];
+        for &i in train {
+            let r = &task.recordings[i];
+            out[i] = Some(self.copy_of(&r.name, &r.rec, MAX_COPIES)?);
+        }
+        Ok(out)
+    }
+
     /// Copy `copy` of the recording named `name`.
     pub fn copy_of(&self, name: &str, rec: &Recording, copy: usize) -> Result<Recording> {
         if rec.len() < 2 {
@@ -239,5 +267,34 @@ mod tests {
         };
         assert!(many.check_ref().unwrap_err().to_string().contains("copies"));
         assert!(Augment::default().check().is_ok());
+    }
+
+    #[test]
+    fn calibration_shift_moves_only_the_training_recordings_and_is_seeded() {
+        let t = task();
+        let a = CALIBRATION_SHIFT.shifted(&t, &[0, 2]).unwrap();
+        assert_eq!(a.len(), t.recordings.len());
+        assert!(a[1].is_none(), "a recording outside train is not moved");
+        let b = CALIBRATION_SHIFT.shifted(&t, &[2]).unwrap();
+        assert_eq!(
+            a[2], b[2],
+            "a recording's shift does not depend on the others"
+        );
+        let moved = a[0].as_ref().unwrap();
+        assert_ne!(moved.xyz, t.recordings[0].rec.xyz);
+        assert_eq!(moved.label_names(), t.recordings[0].rec.label_names());
+        // Not the stream of any training copy.
+        let aug = Augment {
+            copies: MAX_COPIES,
+            ..CALIBRATION_SHIFT
+        };
+        for k in 0..MAX_COPIES {
+            assert_ne!(
+                &aug.copy_of(&t.recordings[0].name, &t.recordings[0].rec, k)
+                    .unwrap(),
+                moved
+            );
+        }
+        assert!(CALIBRATION_SHIFT.check().is_ok());
     }
 }

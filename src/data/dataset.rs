@@ -21,6 +21,19 @@ pub struct Task {
     pub recordings: Vec<NamedRecording>,
 }
 
+/// The subject of a recording name: its `subject<N>` or `subject_<N>` prefix (the KIT
+/// importer's `subject_2_take_0`, `subject0_take_3`; `synth --subjects`'s
+/// `subject_3_rec_012`).
+pub fn subject_of(name: &str) -> Option<&str> {
+    let rest = name.strip_prefix("subject")?;
+    let digits_at = usize::from(rest.starts_with('_'));
+    let n = rest[digits_at..]
+        .bytes()
+        .take_while(u8::is_ascii_digit)
+        .count();
+    (n > 0).then(|| &name[.."subject".len() + digits_at + n])
+}
+
 /// One training example: a run of an action's label inside one recording.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Example {

@@ -205,7 +205,7 @@ pub fn apply(rec: &Recording, style: &Style, rng: &mut Rng) -> Recording {
 }
 
 /// Name of subject `s`'s recording `r`: the subject is the name's prefix
-/// ([`crate::evaluate::cross::subject_of`]).
+/// ([`crate::data::dataset::subject_of`]).
 pub fn recording_name(s: usize, r: usize) -> String {
     format!("subject_{s}_rec_{r:03}")
 }

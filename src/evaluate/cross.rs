@@ -5,8 +5,7 @@
 
 use super::mixed::MixedReport;
 use super::{
-    evaluate_on, evaluate_on_trained, evaluate_task, open_world, summarise, EvalConfig, Report,
-    TaskReport,
+    evaluate_on_trained, evaluate_task, open_world, summarise, EvalConfig, Report, TaskReport,
 };
 use crate::backend::Backend;
 use crate::data::dataset::Task;
@@ -85,18 +84,7 @@ pub fn cross_dataset(
     Ok((summarise(reports, cfg), mixed))
 }
 
-/// The subject of a recording name: its `subject<N>` or `subject_<N>` prefix (the KIT
-/// importer's `subject_2_take_0`, `subject0_take_3`; `synth --subjects`'s
-/// `subject_3_rec_012`).
-pub fn subject_of(name: &str) -> Option<&str> {
-    let rest = name.strip_prefix("subject")?;
-    let digits_at = usize::from(rest.starts_with('_'));
-    let n = rest[digits_at..]
-        .bytes()
-        .take_while(u8::is_ascii_digit)
-        .count();
-    (n > 0).then(|| &name[.."subject".len() + digits_at + n])
-}
+pub use crate::data::dataset::subject_of;
 
 /// Per subject: the figures on that subject's recordings when the models were trained on the
 /// other subjects only (`held_out`), and with the usual seeded split of that subject's own
@@ -106,6 +94,17 @@ pub struct SubjectReport {
     pub subjects: Vec<String>,
     pub held_out: Report,
     pub within: Report,
+    /// In full mode, per held-out subject: the open-world benchmark (every task's models
+    /// trained and calibrated on the other subjects, all loaded at once on the subject's
+    /// recordings end to end), one report per entry of `repeats`.
+    pub open_world: Vec<SubjectOpenWorld>,
+}
+
+/// The open-world benchmark of one held-out subject.
+#[derive(Clone, Debug, Serialize)]
+pub struct SubjectOpenWorld {
+    pub subject: String,
+    pub mixed: Vec<MixedReport>,
 }
 
 /// Leave-one-subject-out over every subject of `tasks` (subjects from [`subject_of`]).
@@ -113,6 +112,7 @@ pub fn leave_subject_out(
     backend: &dyn Backend,
     tasks: &[Task],
     cfg: &EvalConfig,
+    repeats: &[usize],
     warn: &mut dyn FnMut(String),
     progress: &mut dyn FnMut(&str),
 ) -> Result<SubjectReport> {
@@ -140,9 +140,12 @@ pub fn leave_subject_out(
     }
     let mut held = Vec::new();
     let mut within = Vec::new();
+    let mut open_world_reports = Vec::new();
     for s in &subjects {
         let mut held_tasks: Vec<TaskReport> = Vec::new();
         let mut within_tasks: Vec<TaskReport> = Vec::new();
+        // Per task with recordings on both sides: (task, train, test, models, cv pools).
+        let mut fitted = Vec::new();
         for t in tasks {
             let of = |i: &usize| subject_of(&t.recordings[*i].name) == Some(s.as_str());
             let (te, tr): (Vec<usize>, Vec<usize>) = (0..t.recordings.len()).partition(of);
@@ -156,7 +159,9 @@ pub fn leave_subject_out(
                 continue;
             }
             progress(&format!("{s} {}", t.name));
-            held_tasks.push(evaluate_on(backend, t, &tr, t, &te, cfg, warn)?);
+            let (report, models, cv) = evaluate_on_trained(backend, t, &tr, t, &te, cfg, warn)?;
+            held_tasks.push(report);
+            fitted.push((t, tr, te.clone(), models, cv));
             let own = Task {
                 name: t.name.clone(),
                 recordings: te.iter().map(|&i| t.recordings[i].clone()).collect(),
@@ -167,11 +172,41 @@ pub fn leave_subject_out(
         }
         held.push(as_row(s, summarise(held_tasks, cfg)));
         within.push(as_row(s, summarise(within_tasks, cfg)));
+        let training: Vec<TaskTraining> = fitted
+            .iter()
+            .map(|(task, train, _, models, cv)| TaskTraining {
+                task,
+                train,
+                models,
+                cv,
+            })
+            .collect();
+        let test_tasks: Vec<Task> = fitted.iter().map(|f| f.0.clone()).collect();
+        let tests: Vec<Vec<usize>> = fitted.iter().map(|f| f.2.clone()).collect();
+        if !training.is_empty() {
+            progress(&format!("{s} open world"));
+            let mixed = open_world(
+                backend,
+                &training,
+                &test_tasks,
+                &tests,
+                cfg,
+                repeats,
+                progress,
+            )?;
+            if !mixed.is_empty() {
+                open_world_reports.push(SubjectOpenWorld {
+                    subject: s.clone(),
+                    mixed,
+                });
+            }
+        }
     }
     Ok(SubjectReport {
         subjects,
         held_out: summarise(held, cfg),
         within: summarise(within, cfg),
+        open_world: open_world_reports,
     })
 }
 

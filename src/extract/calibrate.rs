@@ -8,6 +8,7 @@
 
 use crate::backend::Backend;
 use crate::data::dataset::Task;
+use crate::data::recording::Recording;
 use crate::error::Result;
 use crate::extract::combine::{self, Sample, DEFAULT_WEIGHTS};
 use crate::extract::decode::{decode, Grammar, Segment};
@@ -57,6 +58,19 @@ pub struct CvPools {
     pub recordings: Vec<usize>,
     pub folds: Vec<usize>,
     pub fold_models: Vec<Vec<ActionModel>>,
+    /// With `TrainConfig::calibration_shift`: the recordings as calibration scored them
+    /// (moved to a synthetic person), indexed like the task's; empty otherwise.
+    pub shifted: Vec<Option<Recording>>,
+}
+
+impl CvPools {
+    /// Recording `r` of `task` as calibration scores it.
+    pub fn recording<'a>(&'a self, task: &'a Task, r: usize) -> &'a Recording {
+        self.shifted
+            .get(r)
+            .and_then(Option::as_ref)
+            .unwrap_or(&task.recordings[r].rec)
+    }
 }
 
 /// `train_calibrated`, also returning the cross-validation's held-out pools (open-world
@@ -78,17 +92,26 @@ pub fn train_calibrated_cv(
     let pool_cfg = &pool_cfg.clone().check()?;
     let (mut models, warnings) = train_task(task, train, cfg)?;
     warnings.into_iter().for_each(&mut *warn);
+    let shifted = match &cfg.calibration_shift {
+        Some(a) => a.shifted(task, train)?,
+        None => Vec::new(),
+    };
+    let at = |r: usize| -> &Recording {
+        shifted
+            .get(r)
+            .and_then(Option::as_ref)
+            .unwrap_or(&task.recordings[r].rec)
+    };
     let order: Vec<String> = task.actions();
     let mut samples: Vec<Vec<Sample>> = vec![Vec::new(); models.len()];
     let mut held_recordings = Vec::new();
     let (mut held_folds, mut fold_sets) = (Vec::new(), Vec::new());
-    let folds = FOLDS.min(train.len());
+    let fold_sets_of = folds_of(task, train, cfg.subject_folds, seed);
     let mut scored = 0u64;
-    if folds >= 2 {
-        let mut idx = train.to_vec();
-        Rng::derive(seed, 0xca1b).shuffle(&mut idx);
-        for f in 0..folds {
-            let held: Vec<usize> = idx.iter().skip(f).step_by(folds).copied().collect();
+    if fold_sets_of.len() >= 2 {
+        for (f, held) in fold_sets_of.iter().enumerate() {
+            let held = held.clone();
+            let idx = train;
             let mut rest: Vec<usize> = idx.iter().filter(|i| !held.contains(i)).copied().collect();
             rest.sort_unstable();
             let fold_models = match train_task(task, &rest, cfg) {
@@ -106,7 +129,7 @@ pub fn train_calibrated_cv(
             let mut set: Option<usize> = None;
             for &r in &held {
                 scored += 1;
-                let rec = &task.recordings[r].rec;
+                let rec = at(r);
                 // Pools of the fold's models for the actions that the final models have.
                 let refs: Vec<&ActionModel> = models
                     .iter()
@@ -181,8 +204,52 @@ pub fn train_calibrated_cv(
         recordings: held_recordings,
         folds: held_folds,
         fold_models: fold_sets,
+        shifted,
     };
     Ok((models, report, cv))
+}
+
+/// Calibration's folds over `train`: one per subject when `by_subject` and the recordings
+/// name at least two subjects (`subject_of`), else `FOLDS` seeded random ones (fewer with
+/// fewer recordings; none below two).
+fn folds_of(task: &Task, train: &[usize], by_subject: bool, seed: u64) -> Vec<Vec<usize>> {
+    if by_subject {
+        let mut subjects: Vec<&str> = Vec::new();
+        for &i in train {
+            if let Some(s) = crate::data::dataset::subject_of(&task.recordings[i].name) {
+                if !subjects.contains(&s) {
+                    subjects.push(s);
+                }
+            }
+        }
+        subjects.sort_unstable();
+        let all_named = train
+            .iter()
+            .all(|&i| crate::data::dataset::subject_of(&task.recordings[i].name).is_some());
+        if subjects.len() >= 2 && all_named {
+            return subjects
+                .iter()
+                .map(|s| {
+                    train
+                        .iter()
+                        .copied()
+                        .filter(|&i| {
+                            crate::data::dataset::subject_of(&task.recordings[i].name) == Some(s)
+                        })
+                        .collect()
+                })
+                .collect();
+        }
+    }
+    let folds = FOLDS.min(train.len());
+    if folds < 2 {
+        return Vec::new();
+    }
+    let mut idx = train.to_vec();
+    Rng::derive(seed, 0xca1b).shuffle(&mut idx);
+    (0..folds)
+        .map(|f| idx.iter().skip(f).step_by(folds).copied().collect())
+        .collect()
 }
 
 /// The task's "no action" offset (subtracted from every segment's value, folded into
@@ -258,5 +325,60 @@ fn tune_decode_offset(
             r.calibration = c.clone();
             r.decode_iou = best.2;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::recording::Recording;
+
+    fn task(names: &[&str]) -> Task {
+        let rec = |k: usize| {
+            let t: Vec<f64> = (0..4).map(|i| i as f64 + k as f64).collect();
+            Recording::new(t, vec![false; 4], vec![[0.0; 3]; 4], &[None; 4]).unwrap()
+        };
+        let recs = names
+            .iter()
+            .enumerate()
+            .map(|(k, n)| (n.to_string(), rec(k)))
+            .collect();
+        Task::from_recordings("t", recs).unwrap()
+    }
+
+    #[test]
+    fn subject_folds_hold_out_one_person_each() {
+        let t = task(&[
+            "subject_1_rec_000",
+            "subject_2_rec_000",
+            "subject_1_rec_001",
+            "subject_3_rec_000",
+            "subject_2_rec_001",
+        ]);
+        let all: Vec<usize> = (0..5).collect();
+        assert_eq!(
+            folds_of(&t, &all, true, 7),
+            vec![vec![0, 2], vec![1, 4], vec![3]]
+        );
+        // Only the training recordings count: one subject left is no person fold.
+        let random = folds_of(&t, &[0, 2], true, 7);
+        assert_eq!(random, folds_of(&t, &[0, 2], false, 7));
+        assert_eq!(random.len(), 2);
+        // Without the option, seeded random folds over every recording.
+        let r = folds_of(&t, &all, false, 7);
+        assert_eq!(r.len(), FOLDS);
+        let mut flat: Vec<usize> = r.concat();
+        flat.sort_unstable();
+        assert_eq!(flat, all);
+    }
+
+    #[test]
+    fn a_recording_without_a_subject_keeps_random_folds() {
+        let t = task(&["subject_1_a", "subject_2_a", "other"]);
+        assert_eq!(
+            folds_of(&t, &[0, 1, 2], true, 3),
+            folds_of(&t, &[0, 1, 2], false, 3)
+        );
+        assert!(folds_of(&t, &[0], true, 3).is_empty());
     }
 }

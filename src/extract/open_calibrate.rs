@@ -77,7 +77,7 @@ pub fn calibrate(
         .flat_map(|t| {
             t.train
                 .iter()
-                .map(move |&r| (t.task.name.as_str(), r, &t.task.recordings[r].rec))
+                .map(move |&r| (t.task.name.as_str(), r, t.cv.recording(t.task, r)))
         })
         .collect();
     let (obs, placed) = mixed::build(&parts, 1, seed)?;
@@ -107,7 +107,7 @@ pub fn calibrate(
                 continue;
             };
             let fold: Vec<&ActionModel> = t.cv.fold_models[t.cv.folds[k]].iter().collect();
-            let pools = pool::pool(backend, &t.task.recordings[r].rec, &fold, &w, &wide_cfg)?;
+            let pools = pool::pool(backend, t.cv.recording(t.task, r), &fold, &w, &wide_cfg)?;
             held.push(Held {
                 first,
                 part: (part.start, part.end),

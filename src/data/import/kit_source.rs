@@ -108,6 +108,56 @@ pub struct ImportSummary {
     pub units: Vec<Units>,
 }
 
+/// Semantic events per second of one person's takes of one task and hand: the models time
+/// events, so a person whose rate differs several-fold from the training person's will not
+/// match them (docs/generalise.md measures this across the ZED people).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct EventRate {
+    pub task: String,
+    /// The subject (`subject_of` of the recording name; `-` when it has none).
+    pub subject: String,
+    pub takes: usize,
+    pub samples: usize,
+    pub events: usize,
+    pub per_second: f64,
+}
+
+impl ImportSummary {
+    /// Events per second per (task, subject), in task then subject order, at `fps` samples
+    /// per second.
+    pub fn event_rates(&self, fps: f64) -> Vec<EventRate> {
+        let mut out: Vec<EventRate> = Vec::new();
+        for r in &self.recordings {
+            let subject = crate::data::dataset::subject_of(&r.recording).unwrap_or("-");
+            let row = match out
+                .iter_mut()
+                .find(|e| e.task == r.task && e.subject == subject)
+            {
+                Some(e) => e,
+                None => {
+                    out.push(EventRate {
+                        task: r.task.clone(),
+                        subject: subject.to_string(),
+                        takes: 0,
+                        samples: 0,
+                        events: 0,
+                        per_second: 0.0,
+                    });
+                    out.last_mut().expect("just pushed")
+                }
+            };
+            row.takes += 1;
+            row.samples += r.samples;
+            row.events += r.events;
+        }
+        for e in &mut out {
+            e.per_second = e.events as f64 * fps / e.samples.max(1) as f64;
+        }
+        out.sort_by(|a, b| (&a.task, &a.subject).cmp(&(&b.task, &b.subject)));
+        out
+    }
+}
+
 /// A dataset's files: (path relative to the dataset root, bytes).
 pub type DatasetFiles = Vec<(String, Vec<u8>)>;
 
@@ -542,4 +592,55 @@ pub fn import_to_dir(
     let summary = import(src, opts, &mut |rel, bytes| dir.add(rel, bytes), warn)?;
     dir.commit()?;
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(task: &str, recording: &str, samples: usize, events: usize) -> Imported {
+        Imported {
+            task: task.into(),
+            recording: recording.into(),
+            samples,
+            events,
+            touch_events: events,
+            track_events: 0,
+            relation_events: 0,
+            channels: Vec::new(),
+            missing_frames: 0,
+            labelled_samples: 0,
+            units: Units::M,
+            units_from: "data",
+            median_box: 0.1,
+        }
+    }
+
+    #[test]
+    fn event_rates_are_per_person_and_hand() {
+        let s = ImportSummary {
+            recordings: vec![
+                row("kit_t_right", "subject_3_take_0", 600, 6),
+                row("kit_t_left", "subject_2_take_0", 600, 24),
+                row("kit_t_left", "subject_2_take_1", 600, 12),
+                row("kit_t_left", "subject_3_take_0", 300, 1),
+                row("kit_t_left", "take_9", 60, 1),
+            ],
+            units: vec![Units::M],
+        };
+        let r = s.event_rates(60.0);
+        let got: Vec<(&str, &str, usize, f64)> = r
+            .iter()
+            .map(|e| (e.task.as_str(), e.subject.as_str(), e.takes, e.per_second))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                ("kit_t_left", "-", 1, 1.0),
+                ("kit_t_left", "subject_2", 2, 36.0 * 60.0 / 1200.0),
+                ("kit_t_left", "subject_3", 1, 0.2),
+                ("kit_t_right", "subject_3", 1, 0.6),
+            ]
+        );
+    }
 }
