@@ -130,7 +130,7 @@ impl fmt::Display for Error {
                     write!(f, ": line {l}")?;
                 }
                 if let Some(name) = field {
-                    write!(f, ", field `{name}`")?;
+                    write!(f, ", field `{}`", field_excerpt(name))?;
                 }
                 write!(f, ": {}", one_line(msg))
             }
@@ -162,6 +162,17 @@ pub fn excerpt(s: &str) -> String {
     }
     let head: String = s.chars().take(MAX_EXCERPT_CHARS).collect();
     format!("{head:?}... ({} bytes)", s.len())
+}
+
+/// A field name as an error prints it: a header field is user data too (an `event:` column
+/// name of 100 kB), so at most `MAX_EXCERPT_CHARS` characters of it, escaped, the length noted
+/// when cut.
+fn field_excerpt(name: &str) -> String {
+    let name = escape_controls(name);
+    match name.char_indices().nth(MAX_EXCERPT_CHARS) {
+        None => name,
+        Some((cut, _)) => format!("{}... ({} bytes)", &name[..cut], name.len()),
+    }
 }
 
 /// A path as printed in an error: control characters (a newline in a file name) escaped, so
@@ -235,6 +246,19 @@ mod tests {
         }
         assert_eq!(depth, 4);
         assert!(matches!(e.root(), Error::Io { .. }));
+    }
+
+    /// A header field is quoted like any user data: at most 40 characters of it.
+    #[test]
+    fn long_field_names_are_cut_to_an_excerpt() {
+        let name = format!("event:{}", "c".repeat(100_000));
+        let e = Error::at("r.csv", Some(1), Some(&name), "bad").to_string();
+        let quoted = e.split('`').nth(1).unwrap();
+        assert!(quoted.starts_with("event:ccc"), "{e}");
+        assert_eq!(quoted.chars().count(), MAX_EXCERPT_CHARS + 3 + " (100006 bytes)".len());
+        assert!(e.len() < 120, "{e}");
+        let e = Error::at("r.csv", Some(1), Some(&"x".repeat(MAX_EXCERPT_CHARS)), "bad");
+        assert!(e.to_string().contains(&format!("`{}`", "x".repeat(MAX_EXCERPT_CHARS))));
     }
 
     #[test]

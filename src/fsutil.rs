@@ -1,20 +1,310 @@
 //! Output files are written to a temporary file beside the target and renamed into place, so a
-//! failure never leaves a half-written file behind.
+//! failure never leaves a half-written file behind; the temporary gets the mode the umask
+//! gives a new file (not tempfile's 0600), so the renamed file is as `>` would have made it.
+//! Input directories are walked by one function ([`list_dir`], [`walk`]) that never follows a
+//! link to a directory and skips anything that is not a regular file, so a link loop or a FIFO
+//! cannot make a command run or block forever; [`check_output`] refuses an output path that is
+//! an input or not a plain file.
 
 use crate::error::{Error, Result};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
+/// Prefix of every temporary this crate creates beside an output (tests look for leftovers).
+pub const TMP_PREFIX: &str = ".actionspot-tmp-";
+
+/// A temporary file in `dir` (named [`TMP_PREFIX`]...), created with mode 0666 less the umask,
+/// as any file the user's shell would create: renamed into place it keeps that mode.
+pub fn temp_file_in(dir: &Path) -> std::io::Result<tempfile::NamedTempFile> {
+    let mut b = tempfile::Builder::new();
+    b.prefix(TMP_PREFIX);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        b.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    b.tempfile_in(dir)
+}
+
+/// An I/O error without the temporary's path that `tempfile` adds to its messages, so an error
+/// names the path the user gave (the caller wraps it with [`Error::io`]).
+fn plain(e: std::io::Error) -> std::io::Error {
+    if e.raw_os_error().is_some() || e.get_ref().is_none() {
+        return e;
+    }
+    let mut cause: Option<&(dyn std::error::Error + 'static)> = e.get_ref().map(|r| r as _);
+    while let Some(c) = cause {
+        if let Some(code) = c.downcast_ref::<std::io::Error>().and_then(|i| i.raw_os_error()) {
+            return std::io::Error::from_raw_os_error(code);
+        }
+        cause = c.source();
+    }
+    std::io::Error::from(e.kind())
+}
+
+/// Write `bytes` to `path` through a temporary beside it, renamed into place when complete.
+/// Errors name `path`, never the temporary.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| Error::io(dir, e))?;
+    let dir = parent_of(path);
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(path, e))?;
+    let mut tmp = temp_file_in(dir).map_err(|e| Error::io(path, plain(e)))?;
     tmp.write_all(bytes).map_err(|e| Error::io(path, e))?;
     tmp.as_file().sync_all().map_err(|e| Error::io(path, e))?;
-    tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
+    tmp.persist(path)
+        .map_err(|e| Error::io(path, plain(e.error)))?;
+    Ok(())
+}
+
+/// The directory a file path is written in (`.` for a bare file name).
+fn parent_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
+/// A file written line by line (`extract --out`'s JSON lines) into a temporary beside `path`
+/// and renamed into place by [`AtomicFile::commit`]: two runs writing one path each leave
+/// either one's whole output, never interleaved lines; dropping it removes the temporary.
+pub struct AtomicFile {
+    path: PathBuf,
+    tmp: tempfile::NamedTempFile,
+}
+
+impl AtomicFile {
+    pub fn create(path: &Path) -> Result<AtomicFile> {
+        let tmp = temp_file_in(parent_of(path)).map_err(|e| Error::io(path, plain(e)))?;
+        Ok(AtomicFile {
+            path: path.to_path_buf(),
+            tmp,
+        })
+    }
+
+    /// Sync and rename into place.
+    pub fn commit(self) -> Result<()> {
+        let path = self.path;
+        self.tmp
+            .as_file()
+            .sync_all()
+            .map_err(|e| Error::io(&path, e))?;
+        self.tmp
+            .persist(&path)
+            .map_err(|e| Error::io(&path, plain(e.error)))?;
+        Ok(())
+    }
+}
+
+impl Write for AtomicFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.tmp.write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.tmp.flush()
+    }
+}
+
+/// Refuse `out` (the path given to `flag`) when writing it could destroy or feed back into an
+/// input: when it exists and is not a regular file (a directory, a device, a FIFO, a symbolic
+/// link: renaming over it would replace the link or node, not write through it), when it is
+/// the same file as one of `inputs` (a hard or symbolic link to it included), or when it lies
+/// inside an input directory with the extension that directory's walk reads (the next run would
+/// read it as an input). `inputs` are (path, extension a walk of it reads).
+pub fn check_output(out: &Path, flag: &str, inputs: &[(&Path, &str)]) -> Result<()> {
+    let shown = crate::error::shown_path(out);
+    let refuse = |why: String| Err(Error::usage(format!("{flag} {shown}: {why}")));
+    match std::fs::symlink_metadata(out) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(Error::io(out, e)),
+        Ok(m) if m.file_type().is_symlink() => {
+            return refuse("is a symbolic link; name the file itself".into())
+        }
+        Ok(m) if m.is_dir() => return refuse("is a directory, expected a file".into()),
+        Ok(m) if !m.is_file() => {
+            return refuse("is not a regular file (a device, FIFO or socket)".into())
+        }
+        Ok(_) => {
+            for (input, _) in inputs {
+                if same_file(out, input) {
+                    return refuse(format!(
+                        "is also an input ({}); writing it would destroy it",
+                        crate::error::shown_path(input)
+                    ));
+                }
+            }
+        }
+    }
+    let out_abs = absolute(out);
+    for (input, ext) in inputs {
+        if !input.is_dir() || out.extension().and_then(|e| e.to_str()) != Some(*ext) {
+            continue;
+        }
+        if out_abs.starts_with(absolute(input)) {
+            return refuse(format!(
+                "lies inside the input directory {}, whose *.{ext} files are read as inputs",
+                crate::error::shown_path(input)
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Whether `a` and `b` name one file (device and inode on Unix, so links count).
+fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (std::fs::metadata(a), std::fs::metadata(b)) {
+            (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => false,
+        }
+    }
+}
+
+/// `p` with its longest existing prefix canonicalised (links and `..` resolved) and the rest
+/// appended, so a path that does not exist yet compares with existing directories.
+fn absolute(p: &Path) -> PathBuf {
+    let mut rest = Vec::new();
+    let mut cur = p;
+    loop {
+        if let Ok(c) = std::fs::canonicalize(if cur.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            cur
+        }) {
+            let mut out = c;
+            out.extend(rest.iter().rev());
+            return out;
+        }
+        match (cur.parent(), cur.file_name()) {
+            (Some(parent), Some(name)) => {
+                rest.push(name.to_os_string());
+                cur = parent;
+            }
+            _ => return p.to_path_buf(),
+        }
+    }
+}
+
+/// Deepest directory level a walk descends to below its root.
+pub const MAX_WALK_DEPTH: usize = 16;
+/// Most entries one directory may hold, and most files one walk may return: the number of
+/// recordings a dataset may hold (`dataset::MAX_RECORDINGS`).
+pub const MAX_WALK_ENTRIES: usize = crate::data::dataset::MAX_RECORDINGS;
+
+/// One entry of a directory as a walk sees it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Entry {
+    /// A directory (never one reached through a link).
+    Dir(PathBuf),
+    /// A regular file, or a link to one, with the extension asked for.
+    File(PathBuf),
+}
+
+/// The entries of `dir`, sorted by name: its sub-directories and its regular files ending in
+/// `.ext`. Hidden entries (`.` first) are left out, and so are, each with a warning, links to
+/// directories (a link back into the tree would loop, one out of it leaves the tree) and
+/// `.ext` entries that are not regular files (a FIFO would block, a device never end).
+pub fn list_dir(dir: &Path, ext: &str, warn: &mut dyn FnMut(String)) -> Result<Vec<Entry>> {
+    let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let mut out = Vec::new();
+    for (n, entry) in rd.enumerate() {
+        if n >= MAX_WALK_ENTRIES {
+            return Err(Error::input(
+                dir,
+                format!("more than {MAX_WALK_ENTRIES} entries"),
+            ));
+        }
+        let entry = entry.map_err(|e| Error::io(dir, e))?;
+        let p = entry.path();
+        if entry.file_name().to_string_lossy().starts_with('.') {
+            continue;
+        }
+        let wanted = p.extension().and_then(|e| e.to_str()) == Some(ext);
+        let shown = || crate::error::shown_path(&p);
+        let ty = entry.file_type().map_err(|e| Error::io(&p, e))?;
+        if ty.is_dir() {
+            out.push(Entry::Dir(p));
+        } else if ty.is_file() {
+            if wanted {
+                out.push(Entry::File(p));
+            }
+        } else if ty.is_symlink() {
+            match std::fs::metadata(&p) {
+                Ok(m) if m.is_dir() => warn(format!(
+                    "warning: {}: a link to a directory, not followed",
+                    shown()
+                )),
+                Ok(m) if m.is_file() => {
+                    if wanted {
+                        out.push(Entry::File(p));
+                    }
+                }
+                _ if wanted => warn(format!(
+                    "warning: {}: a link to something other than a regular file, skipped",
+                    shown()
+                )),
+                _ => {}
+            }
+        } else if wanted {
+            warn(format!(
+                "warning: {}: not a regular file (a FIFO, socket or device), skipped",
+                shown()
+            ));
+        }
+    }
+    out.sort_by(|a, b| entry_path(a).cmp(entry_path(b)));
+    Ok(out)
+}
+
+fn entry_path(e: &Entry) -> &Path {
+    match e {
+        Entry::Dir(p) | Entry::File(p) => p,
+    }
+}
+
+/// Every regular `*.ext` file under `root` (sorted, depth first), through [`list_dir`]: no link
+/// to a directory followed, at most [`MAX_WALK_DEPTH`] levels below `root` and
+/// [`MAX_WALK_ENTRIES`] files.
+pub fn walk(root: &Path, ext: &str, warn: &mut dyn FnMut(String)) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    walk_into(root, ext, 0, &mut out, warn)?;
+    Ok(out)
+}
+
+fn walk_into(
+    dir: &Path,
+    ext: &str,
+    depth: usize,
+    out: &mut Vec<PathBuf>,
+    warn: &mut dyn FnMut(String),
+) -> Result<()> {
+    for e in list_dir(dir, ext, warn)? {
+        match e {
+            Entry::File(p) => {
+                out.push(p);
+                if out.len() > MAX_WALK_ENTRIES {
+                    return Err(Error::input(
+                        dir,
+                        format!("more than {MAX_WALK_ENTRIES} *.{ext} files in the walk"),
+                    ));
+                }
+            }
+            Entry::Dir(d) if depth + 1 > MAX_WALK_DEPTH => {
+                return Err(Error::input(
+                    d,
+                    format!("more than {MAX_WALK_DEPTH} directory levels deep"),
+                ))
+            }
+            Entry::Dir(d) => walk_into(&d, ext, depth + 1, out, warn)?,
+        }
+    }
     Ok(())
 }
 
@@ -49,7 +339,7 @@ pub fn write_dir_atomic(path: &Path, files: &[(String, Vec<u8>)], replace: bool)
     std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
     // Dropped (and so removed, with whatever it holds) on every path that returns early.
     let tmp = tempfile::Builder::new()
-        .prefix(".actionspot-tmp-")
+        .prefix(TMP_PREFIX)
         .tempdir_in(parent)
         .map_err(|e| Error::io(parent, e))?;
     for (rel, bytes) in files {
@@ -110,7 +400,7 @@ pub fn write_files_atomic(root: &Path, files: &[(PathBuf, Vec<u8>)]) -> Result<(
     let result = staged.and_then(|staged| {
         for (tmp, target) in staged {
             tmp.persist(&target)
-                .map_err(|e| Error::io(&target, e.error))?;
+                .map_err(|e| Error::io(&target, plain(e.error)))?;
         }
         Ok(())
     });
@@ -140,10 +430,7 @@ fn stage(
         std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
         missing.reverse();
         created.extend(missing);
-        let mut tmp = tempfile::Builder::new()
-            .prefix(".actionspot-tmp-")
-            .tempfile_in(&dir)
-            .map_err(|e| Error::io(&dir, e))?;
+        let mut tmp = temp_file_in(&dir).map_err(|e| Error::io(&target, plain(e)))?;
         tmp.write_all(bytes).map_err(|e| Error::io(&target, e))?;
         tmp.as_file()
             .sync_all()
@@ -177,15 +464,24 @@ pub fn read_capped(path: &Path, cap: u64) -> Result<Vec<u8>> {
     Ok(bytes)
 }
 
-/// `read_capped` for line-oriented text: also refuses, as soon as it is read, a line longer
-/// than `max_line` bytes (naming its line number), so a stream of NUL bytes or a 10 MB field
-/// costs at most `max_line` bytes of reading per line, not the whole cap.
+/// `read_capped` for line-oriented text: also refuses a line of more than `max_line` bytes
+/// (not counting its `\n`), naming its line number. The check is exact (a line of `max_line`
+/// bytes passes, one more byte fails) and made as the bytes arrive, so a stream of NUL bytes or
+/// a 10 MB field costs at most one read buffer beyond `max_line` bytes, not the whole cap.
 pub fn read_capped_lines(path: &Path, cap: u64, max_line: usize) -> Result<Vec<u8>> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut r = file.take(cap.saturating_add(1));
     let mut bytes = Vec::new();
     let mut chunk = vec![0u8; 1 << 16];
     let (mut line, mut line_start) = (1u64, 0usize);
+    let too_long = |line: u64| {
+        Err(Error::at(
+            path,
+            Some(line),
+            None,
+            format!("line longer than {max_line} bytes: not a line of this format"),
+        ))
+    };
     loop {
         let n = match r.read(&mut chunk) {
             Ok(0) => break,
@@ -197,17 +493,16 @@ pub fn read_capped_lines(path: &Path, cap: u64, max_line: usize) -> Result<Vec<u
         bytes.extend_from_slice(&chunk[..n]);
         for (i, &b) in chunk[..n].iter().enumerate() {
             if b == b'\n' {
+                if base + i - line_start > max_line {
+                    return too_long(line);
+                }
                 line += 1;
                 line_start = base + i + 1;
             }
         }
+        // The line still open at the end of the chunk.
         if bytes.len() - line_start > max_line {
-            return Err(Error::at(
-                path,
-                Some(line),
-                None,
-                format!("line longer than {max_line} bytes: not a line of this format"),
-            ));
+            return too_long(line);
         }
         if bytes.len() as u64 > cap {
             return Err(Error::input(
@@ -244,7 +539,7 @@ impl DirWriter {
         };
         std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
         let tmp = tempfile::Builder::new()
-            .prefix(".actionspot-tmp-")
+            .prefix(TMP_PREFIX)
             .tempdir_in(parent)
             .map_err(|e| Error::io(parent, e))?;
         Ok(DirWriter {

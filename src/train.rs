@@ -60,16 +60,21 @@ impl ParamGuard for TrainConfig {
                 ),
             ));
         }
-        if !(self.epsilon > 0.0 && self.epsilon < 0.5) {
+        use crate::model::psm::{MAX_EPSILON, MIN_EPSILON};
+        if !(MIN_EPSILON..MAX_EPSILON).contains(&self.epsilon) {
             return Err(Error::invalid(
                 "epsilon",
-                format!("must be in (0, 0.5), found {}", self.epsilon),
+                format!(
+                    "must be in [{MIN_EPSILON:e}, {MAX_EPSILON}), found {}",
+                    self.epsilon
+                ),
             ));
         }
-        if self.phmm_states == 0 || self.phmm_states > 1000 {
+        let max_states = crate::model::limits::MAX_PHMM_STATES;
+        if !(1..=max_states).contains(&self.phmm_states) {
             return Err(Error::invalid(
                 "phmm_states",
-                format!("must be in 1..=1000, found {}", self.phmm_states),
+                format!("must be in 1..={max_states}, found {}", self.phmm_states),
             ));
         }
         self.regularisation.check_ref()?;

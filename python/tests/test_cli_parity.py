@@ -2,6 +2,7 @@
 detections for every method, same search/score/evaluate JSON, same error messages."""
 
 import json
+import shutil
 import threading
 import time
 
@@ -82,7 +83,8 @@ def test_search_and_score_equal_cli(cli_models):
 
 def test_evaluate_equals_cli(tmp_path):
     # One task keeps it short; the protocol is the CLI's.
-    (tmp_path / TASK).symlink_to(DATA / TASK)
+    # A copy: dataset walks do not follow links to directories (docs/hostile.md).
+    shutil.copytree(DATA / TASK, tmp_path / TASK)
     args = dict(phmm_states=int(PHMM_STATES), mode="paper")
     want = cli_json("evaluate", tmp_path, "--phmm-states", PHMM_STATES, "--mode", "paper",
                     "--backend", "cpu")

@@ -137,7 +137,7 @@ pub fn cmd_recognize(
 }
 
 pub fn cmd_compare(models_path: &Path, json_out: bool) -> Result<()> {
-    let models = model::load_all(models_path)?;
+    let models = model::load_all_with(models_path, &mut super::warn)?;
     let doc = distance_matrices(&models)?;
     if json_out {
         print_json(&doc);

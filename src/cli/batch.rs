@@ -3,8 +3,13 @@
 //! line, written as it finishes, `{"recording": PATH, ...result}` or
 //! `{"recording": PATH, "error": MESSAGE}` for one that failed; the others carry on.
 //!
-//! Exit code: 0 when every recording succeeded, 1 when some failed (each named on its line and
-//! on stderr), 2 for errors before any recording runs (models, flags, the output file).
+//! Exit code: 0 when every recording succeeded, 1 when one or more failed, all of them included
+//! (each named on its line and on stderr), 2 for errors before any recording runs (models,
+//! flags, the output file) or when the output cannot be written.
+//!
+//! `--out` is written to a temporary beside it and renamed into place when the batch ends, so
+//! concurrent runs never interleave lines and an interrupted run leaves the old file; it must
+//! not be an input (`fsutil::check_output`).
 
 use crate::error::{Error, Result};
 use rayon::prelude::*;
@@ -17,11 +22,26 @@ use std::sync::Mutex;
 pub(crate) struct Inputs {
     pub recordings: Vec<PathBuf>,
     pub out: Option<PathBuf>,
+    /// The model file or directory the call reads (never to be overwritten by an output).
+    pub models: PathBuf,
 }
 
 impl Inputs {
-    pub fn new(recordings: Vec<PathBuf>, out: Option<PathBuf>) -> Inputs {
-        Inputs { recordings, out }
+    pub fn new(recordings: Vec<PathBuf>, out: Option<PathBuf>, models: &Path) -> Inputs {
+        Inputs {
+            recordings,
+            out,
+            models: models.to_path_buf(),
+        }
+    }
+
+    /// Refuse an output path (`flag`'s) that is an input or would be read as one
+    /// (`fsutil::check_output`): the recordings (`*.csv` of a directory) and the models.
+    pub fn check_output(&self, path: &Path, flag: &str) -> Result<()> {
+        let mut read: Vec<(&Path, &str)> =
+            self.recordings.iter().map(|p| (p.as_path(), "csv")).collect();
+        read.push((&self.models, "json"));
+        crate::fsutil::check_output(path, flag, &read)
     }
 
     /// The one recording of a plain call (printed as a table or one JSON document), or None
@@ -39,6 +59,9 @@ impl Inputs {
         what: &str,
         each: &(dyn Fn(&Path) -> Result<serde_json::Value> + Sync),
     ) -> Result<()> {
+        if let Some(out) = &self.out {
+            self.check_output(out, "--out")?;
+        }
         let recs = expand(&self.recordings)?;
         let bar = super::progress(recs.len() as u64, what);
         run_many(&recs, self.out.as_deref(), &bar, each)
@@ -49,42 +72,25 @@ impl Inputs {
 pub(crate) static EXIT_CODE: AtomicI32 = AtomicI32::new(0);
 
 /// The recordings named: files as given, directories searched (recursively, sorted) for
-/// `*.csv`.
+/// `*.csv` by `fsutil::walk` (no link to a directory followed, non-regular files skipped with
+/// a warning, the depth bounded).
 pub(crate) fn expand(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for p in paths {
         if p.is_dir() {
-            let mut found = Vec::new();
-            walk(p, &mut found)?;
+            let found = crate::fsutil::walk(p, "csv", &mut super::warn)?;
             if found.is_empty() {
                 return Err(Error::usage(format!(
                     "{}: no *.csv recordings",
-                    p.display()
+                    crate::error::shown_path(p)
                 )));
             }
-            found.sort();
             out.extend(found);
         } else {
             out.push(p.clone());
         }
     }
     Ok(out)
-}
-
-fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
-    let entries =
-        std::fs::read_dir(dir).map_err(|e| Error::usage(format!("{}: {e}", dir.display())))?;
-    for e in entries {
-        let p = e
-            .map_err(|e| Error::usage(format!("{}: {e}", dir.display())))?
-            .path();
-        if p.is_dir() {
-            walk(&p, out)?;
-        } else if p.extension().is_some_and(|x| x == "csv") {
-            out.push(p);
-        }
-    }
-    Ok(())
 }
 
 /// Run `each` on every recording in parallel, streaming one JSON line per recording to `out`
@@ -95,11 +101,27 @@ pub(crate) fn run_many(
     bar: &indicatif::ProgressBar,
     each: &(dyn Fn(&Path) -> Result<serde_json::Value> + Sync),
 ) -> Result<()> {
-    let sink: Box<dyn Write + Send> = match out {
-        Some(p) => Box::new(
-            std::fs::File::create(p).map_err(|e| Error::usage(format!("{}: {e}", p.display())))?,
-        ),
-        None => Box::new(std::io::stdout()),
+    enum Sink {
+        File(crate::fsutil::AtomicFile),
+        Stdout(std::io::Stdout),
+    }
+    impl Write for Sink {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            match self {
+                Sink::File(f) => f.write(b),
+                Sink::Stdout(s) => s.write(b),
+            }
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            match self {
+                Sink::File(f) => f.flush(),
+                Sink::Stdout(s) => s.flush(),
+            }
+        }
+    }
+    let sink = match out {
+        Some(p) => Sink::File(crate::fsutil::AtomicFile::create(p)?),
+        None => Sink::Stdout(std::io::stdout()),
     };
     let sink = Mutex::new(sink);
     let failed = Mutex::new(0usize);
@@ -131,8 +153,11 @@ pub(crate) fn run_many(
     });
     bar.finish_and_clear();
     if let Some(e) = write_err.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        let name = out.map_or("stdout".to_string(), |p| p.display().to_string());
+        let name = out.map_or("stdout".to_string(), crate::error::shown_path);
         return Err(Error::usage(format!("{name}: {e}")));
+    }
+    if let Sink::File(f) = sink.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        f.commit()?;
     }
     let failed = failed.into_inner().unwrap_or_else(|p| p.into_inner());
     if failed > 0 {

@@ -36,7 +36,10 @@ pub(super) fn cmd_extract(
     view: &View,
     json: bool,
 ) -> Result<()> {
-    let models = model::load_all(models)?;
+    if let Some(plot) = &view.plot {
+        inputs.check_output(plot, "--plot")?;
+    }
+    let models = model::load_all_with(models, &mut warn)?;
     let Some(recording) = inputs.single() else {
         if view.plot.is_some() {
             return Err(Error::usage(

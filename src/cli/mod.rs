@@ -517,25 +517,10 @@ pub fn main() -> i32 {
     }
 }
 
-/// The library names an invalid parameter by its field; the CLI user knows it by its flag.
-const FLAGS: &[(&str, &str)] = &[
-    ("psm_states", "--states"),
-    ("epsilon", "--epsilon"),
-    ("phmm_states", "--phmm-states"),
-    ("psm_pool", "--pool-size"),
-    ("nms_iou", "--nms-iou"),
-    ("keep_per_block", "--pool-keep"),
-];
-
+/// The library names an invalid parameter by its field; the CLI user knows it by its flag
+/// (`params::PARAM_NAMES`).
 fn flag_names(e: Error) -> Error {
-    match e {
-        Error::Invalid { field, msg } => match FLAGS.iter().find(|(f, _)| *f == field) {
-            Some((_, flag)) => Error::usage(format!("{flag} {msg}")),
-            None => Error::Invalid { field, msg },
-        },
-        Error::Context { context, source } => flag_names(*source).context(context),
-        e => e,
-    }
+    crate::params::named_for(e, crate::params::Surface::Cli)
 }
 
 /// The only place errors become exit codes. Every failure is 2 (the project's contract for bad
@@ -683,7 +668,7 @@ pub fn run(cmd: Command) -> Result<()> {
         } => cmd_search(
             &backend,
             &model,
-            &Inputs::new(recordings, out),
+            &Inputs::new(recordings, out, &model),
             top,
             min_len,
             max_len,
@@ -740,7 +725,7 @@ pub fn run(cmd: Command) -> Result<()> {
             cmd_extract(
                 &*backend,
                 &models,
-                &Inputs::new(recordings, out),
+                &Inputs::new(recordings, out, &models),
                 &method,
                 &pool,
                 &view,

@@ -54,8 +54,8 @@ impl ParamGuard for Augment {
     fn check_ref(&self) -> Result<()> {
         if self.copies > MAX_COPIES {
             return Err(Error::invalid(
-                "augment",
-                format!("copies must be in 0..={MAX_COPIES}, found {}", self.copies),
+                "copies",
+                format!("must be in 0..={MAX_COPIES}, found {}", self.copies),
             ));
         }
         let within = |field: &'static str, v: f64, lo: f64, hi: f64| {

@@ -22,12 +22,15 @@ pub struct Channel {
     pub bits: Vec<bool>,
 }
 
+/// Longest channel name, in bytes.
+pub const MAX_NAME_BYTES: usize = 64;
+
 /// Why `name` cannot be a channel name (it becomes a column header and a model-file key), or
-/// `None`: a plain name (`names::problem`) of at most 64 bytes.
+/// `None`: a plain name (`names::problem`) of at most `MAX_NAME_BYTES` bytes.
 pub fn name_problem(name: &str) -> Option<String> {
-    if name.len() > 64 {
+    if name.len() > MAX_NAME_BYTES {
         return Some(format!(
-            "channel name {} is {} bytes, longer than the 64 allowed",
+            "channel name {} is {} bytes, longer than the {MAX_NAME_BYTES} allowed",
             crate::error::excerpt(name),
             name.len()
         ));

@@ -106,45 +106,29 @@ pub fn step_warning(path: &Path, rec: &Recording) -> Option<String> {
     })
 }
 
-fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
-    let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
-    let mut out = Vec::new();
-    for entry in rd {
-        let entry = entry.map_err(|e| Error::io(dir, e))?;
-        out.push(entry.path());
-        if out.len() > MAX_RECORDINGS {
-            return Err(Error::input(
-                dir,
-                format!("more than {MAX_RECORDINGS} entries"),
-            ));
-        }
-    }
-    out.sort();
-    Ok(out)
-}
-
 /// Load every task under `root` (or only `only_task`), recordings sorted by file name.
-/// `warn` receives non-fatal warnings.
+/// `warn` receives non-fatal warnings. The directories are listed by `fsutil::list_dir`: no
+/// link to a directory is followed, and a `*.csv` that is not a regular file (a FIFO) is
+/// skipped with a warning.
 pub fn load(
     root: &Path,
     only_task: Option<&str>,
     warn: &mut dyn FnMut(String),
 ) -> Result<Vec<Task>> {
+    use crate::fsutil::{list_dir, Entry};
     if !root.is_dir() {
         return Err(Error::input(root, "dataset directory not found"));
     }
     let mut tasks = Vec::new();
     let mut total = 0usize;
-    for dir in sorted_entries(root)? {
-        if !dir.is_dir() {
-            continue;
-        }
+    for entry in list_dir(root, "csv", warn)? {
+        let Entry::Dir(dir) = entry else { continue };
         let name = dir
             .file_name()
             .unwrap_or_default()
             .to_string_lossy()
             .to_string();
-        if name.starts_with('.') || only_task.is_some_and(|t| t != name) {
+        if only_task.is_some_and(|t| t != name) {
             continue;
         }
         // The directory name becomes the task name, and so an output directory name.
@@ -152,10 +136,8 @@ pub fn load(
             return Err(Error::input(&dir, format!("task directory: {problem}")));
         }
         let mut recordings = Vec::new();
-        for file in sorted_entries(&dir)? {
-            if file.extension().and_then(|e| e.to_str()) != Some("csv") || !file.is_file() {
-                continue;
-            }
+        for file in list_dir(&dir, "csv", warn)? {
+            let Entry::File(file) = file else { continue };
             total += 1;
             if total > MAX_RECORDINGS {
                 return Err(Error::input(

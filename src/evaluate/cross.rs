@@ -39,9 +39,10 @@ pub fn cross_dataset(
             ));
             continue;
         };
-        progress(&t.name);
         let tr: Vec<usize> = (0..t.recordings.len()).collect();
         let te: Vec<usize> = (0..b.recordings.len()).collect();
+        check_labelled(t, b, &te)?;
+        progress(&t.name);
         let (report, models, cv) = evaluate_on_trained(backend, t, &tr, b, &te, cfg, warn)?;
         reports.push(report);
         fitted.push((t, tr, models, cv));
@@ -83,6 +84,28 @@ pub fn cross_dataset(
         progress,
     )?;
     Ok((summarise(reports, cfg), mixed))
+}
+
+/// Refuse a test task whose recordings hold no labelled occurrence of the training task's
+/// actions: every score would be vacuous (no miss possible, mean IoU 1 by convention).
+fn check_labelled(train: &Task, test: &Task, te: &[usize]) -> Result<()> {
+    let actions = train.actions();
+    if actions.iter().any(|a| !test.examples(a, te).is_empty()) {
+        return Ok(());
+    }
+    let dir = test
+        .recordings
+        .first()
+        .and_then(|r| r.path.parent())
+        .map_or_else(|| std::path::PathBuf::from(&test.name), |p| p.to_path_buf());
+    Err(Error::input(
+        dir,
+        format!(
+            "test task {:?} has no labelled occurrence of its trained actions ({}): nothing to score",
+            test.name,
+            crate::error::excerpt(&actions.join(", "))
+        ),
+    ))
 }
 
 /// The subject of a recording name: its `subject<N>` or `subject_<N>` prefix (the KIT

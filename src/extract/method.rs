@@ -143,6 +143,32 @@ pub struct Detection {
     pub accepted: bool,
 }
 
+impl Detection {
+    /// Refuse a detection holding a non-finite number: model and recording ranges
+    /// (`model::limits`, `recording::MAX_ABS_COORD`) keep every score finite, and this is the
+    /// last line of defence, so no command prints `null`, `inf` or `NaN` as a score.
+    fn check_finite(&self) -> Result<()> {
+        let numbers = [
+            ("start_s", Some(self.start_s)),
+            ("end_s", Some(self.end_s)),
+            ("psm_score", Some(self.psm_score)),
+            ("phmm_score", Some(self.phmm_score)),
+            ("phmm_mean", Some(self.phmm_mean)),
+            ("channel_score", self.channel_score),
+            ("score", self.score),
+            ("margin", self.margin),
+        ];
+        match numbers.iter().find(|(_, v)| v.is_some_and(|v| !v.is_finite())) {
+            None => Ok(()),
+            Some((what, _)) => Err(Error::usage(format!(
+                "model {}/{} gives a non-finite {what} for samples {}..={}: the model or the \
+                 recording lies outside the ranges that keep scores finite (docs/hostile.md)",
+                self.task, self.action, self.start, self.end
+            ))),
+        }
+    }
+}
+
 /// Models and backend, ready to extract from any number of recordings.
 pub struct Extractor<'a> {
     /// Grouped by task, each task's actions in task order (so a task is a range, as task
@@ -290,7 +316,7 @@ impl<'a> Extractor<'a> {
             _ => None,
         };
         let mut decoded = 0;
-        methods
+        let found: Vec<Vec<Detection>> = methods
             .iter()
             .map(|method| {
                 Ok(match method {
@@ -391,7 +417,9 @@ impl<'a> Extractor<'a> {
                     }
                 })
             })
-            .collect()
+            .collect::<Result<_>>()?;
+        found.iter().flatten().try_for_each(Detection::check_finite)?;
+        Ok(found)
     }
 
     /// Every model's open-world calibration, or an error naming the first model without one.

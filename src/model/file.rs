@@ -480,39 +480,40 @@ impl ActionModel {
 }
 
 /// Load every `<models>/<task>/<action>.json` (sorted), the `*.json` of one task directory, or
-/// a single file.
+/// a single file. Warnings (a link to a directory, a FIFO named `x.json`: skipped, see
+/// `fsutil::list_dir`) are dropped; [`load_all_with`] hands them over.
 pub fn load_all(path: &Path) -> Result<Vec<ActionModel>> {
+    load_all_with(path, &mut |_| {})
+}
+
+/// [`load_all`], with `warn` receiving the warnings of the directory walk.
+pub fn load_all_with(path: &Path, warn: &mut dyn FnMut(String)) -> Result<Vec<ActionModel>> {
+    use crate::fsutil::{list_dir, Entry};
     if path.is_file() {
         return Ok(vec![ActionModel::load(path)?]);
     }
     if !path.is_dir() {
         return Err(Error::input(path, "models directory not found"));
     }
+    let top = list_dir(path, "json", warn)?;
     let mut files = Vec::new();
-    let mut dirs: Vec<PathBuf> = std::fs::read_dir(path)
-        .map_err(|e| Error::io(path, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_dir())
-        .collect();
-    dirs.sort();
-    for d in dirs {
-        let mut fs: Vec<PathBuf> = std::fs::read_dir(&d)
-            .map_err(|e| Error::io(&d, e))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("json"))
-            .collect();
-        fs.sort();
-        files.extend(fs);
+    for e in &top {
+        if let Entry::Dir(d) = e {
+            files.extend(list_dir(d, "json", warn)?.into_iter().filter_map(|e| match e {
+                Entry::File(f) => Some(f),
+                Entry::Dir(_) => None,
+            }));
+        }
     }
     // No task directories: a task directory of model files itself.
     if files.is_empty() {
-        let mut direct: Vec<PathBuf> = std::fs::read_dir(path)
-            .map_err(|e| Error::io(path, e))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.is_file() && p.extension().and_then(|e| e.to_str()) == Some("json"))
+        files = top
+            .into_iter()
+            .filter_map(|e| match e {
+                Entry::File(f) => Some(f),
+                Entry::Dir(_) => None,
+            })
             .collect();
-        direct.sort();
-        files = direct;
     }
     if files.is_empty() {
         return Err(Error::input(

@@ -89,26 +89,27 @@ fn keep_before() -> usize {
 }
 
 impl OpenWorld {
-    /// Every number finite, the acceptance level a probability, the background's precision
-    /// symmetric positive definite (its diagonal positive).
+    /// Every number finite and within the calibration range, the acceptance level a
+    /// probability, the background's precision symmetric with a positive diagonal.
     pub fn check(&self) -> Result<(), String> {
-        if self.verifier.iter().any(|v| !v.is_finite()) {
-            return Err("verifier coefficients must be finite".into());
-        }
-        if !(self.switch_cost.is_finite() && self.switch_cost >= 0.0) {
+        // The range of every calibrated number (`limits::MAX_ABS_CALIBRATION`): finite is not
+        // enough, a coefficient of 1e308 times a feature overflows to inf in the margin.
+        let max = crate::model::limits::MAX_ABS_CALIBRATION;
+        if self.verifier.iter().any(|v| !(v.abs() <= max)) {
             return Err(format!(
-                "switch_cost must be finite and >= 0, found {}",
-                self.switch_cost
+                "verifier coefficients must be finite and within +-{max:e}"
             ));
         }
-        if self.jump_cost.is_some_and(|c| !(c.is_finite() && c >= 0.0)) {
-            return Err("jump_cost must be finite and >= 0".into());
-        }
-        if !(self.chain_bonus.is_finite() && self.chain_bonus >= 0.0) {
-            return Err("chain_bonus must be finite and >= 0".into());
-        }
-        if !(self.gap_cost.is_finite() && self.gap_cost >= 0.0) {
-            return Err("gap_cost must be finite and >= 0".into());
+        let costs = [
+            ("switch_cost", Some(self.switch_cost)),
+            ("jump_cost", self.jump_cost),
+            ("chain_bonus", Some(self.chain_bonus)),
+            ("gap_cost", Some(self.gap_cost)),
+        ];
+        for (what, v) in costs {
+            if let Some(v) = v.filter(|v| !(0.0..=max).contains(v)) {
+                return Err(format!("{what} must be in [0, {max:e}], found {v}"));
+            }
         }
         if !(1..=MAX_JOINT_KEEP).contains(&self.joint_keep) {
             return Err(format!(
@@ -121,10 +122,13 @@ impl OpenWorld {
         }
         if let Some(b) = &self.background {
             let p = &b.precision;
-            let finite = p.iter().flatten().all(|v| v.is_finite()) && b.log_det.is_finite();
+            let finite = p.iter().flatten().all(|v| v.abs() <= max) && b.log_det.abs() <= max;
             let symmetric = (0..3).all(|i| (0..3).all(|j| p[i][j] == p[j][i]));
             if !finite || !symmetric || (0..3).any(|i| p[i][i] <= 0.0) {
-                return Err("background precision must be finite, symmetric, positive".into());
+                return Err(format!(
+                    "background precision and log_det must be within +-{max:e}, the precision \
+                     symmetric with a positive diagonal"
+                ));
             }
         }
         Ok(())

@@ -13,6 +13,12 @@ use crate::model::phase::{occupancy, MAX_BINS};
 
 /// A validated PSM: `states` in 1..=64, `0 < epsilon < 0.5`, `p_event` within
 /// [epsilon, 1 - epsilon]. Construct with [`Psm::train`] or [`Psm::new`].
+/// Range of the probability clamp epsilon (`--epsilon`): below about 1e-16, `1 - epsilon`
+/// rounds to 1 and ln(1 - p) is -inf, so a PSM score would be infinite; at 0.5 every bin is
+/// 0.5. The same range for training and for model files.
+pub const MIN_EPSILON: f64 = 1e-9;
+pub const MAX_EPSILON: f64 = 0.5;
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Psm {
     epsilon: f64,
@@ -29,8 +35,10 @@ impl Psm {
         if ns == 0 || ns > MAX_BINS {
             return Err(format!("states must be in 1..={MAX_BINS}, found {ns}"));
         }
-        if !(epsilon > 0.0 && epsilon < 0.5) {
-            return Err(format!("epsilon must be in (0, 0.5), found {epsilon}"));
+        if !(MIN_EPSILON..MAX_EPSILON).contains(&epsilon) {
+            return Err(format!(
+                "epsilon must be in [{MIN_EPSILON:e}, {MAX_EPSILON}), found {epsilon}"
+            ));
         }
         for (i, &p) in p_event.iter().enumerate() {
             if !p.is_finite() || p < epsilon || p > 1.0 - epsilon {

@@ -33,6 +33,14 @@ impl Regularisation {
     }
 }
 
+/// Largest eigenvalue floor: the variance of coordinates spread over the whole range a
+/// recording may hold (`recording::MAX_ABS_COORD` squared). Every floored covariance then
+/// stays inside the eigenvalue range a model file may hold (`limits::MAX_COV_EIGEN`), so a
+/// model trained with any accepted floor loads.
+pub const MAX_COV_FLOOR: f64 =
+    crate::data::recording::MAX_ABS_COORD * crate::data::recording::MAX_ABS_COORD;
+const _: () = assert!(MAX_COV_FLOOR * 10.0 <= crate::model::limits::MAX_COV_EIGEN);
+
 impl crate::params::ParamGuard for Regularisation {
     fn check_ref(&self) -> Result<()> {
         if !(0.0..=1.0).contains(&self.cov_shrink) {
@@ -41,10 +49,13 @@ impl crate::params::ParamGuard for Regularisation {
                 format!("must be in [0, 1], found {}", self.cov_shrink),
             ));
         }
-        if !(self.cov_floor.is_finite() && self.cov_floor >= 0.0) {
+        if !(0.0..=MAX_COV_FLOOR).contains(&self.cov_floor) {
             return Err(Error::invalid(
                 "cov_floor",
-                format!("must be finite and >= 0, found {}", self.cov_floor),
+                format!(
+                    "must be in [0, {MAX_COV_FLOOR:e}], found {}",
+                    self.cov_floor
+                ),
             ));
         }
         if let Some(k) = self.samples_per_state {

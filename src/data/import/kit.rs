@@ -204,13 +204,24 @@ impl Hand {
 }
 
 /// Lower case, letters and digits only: `right hand_1` and `RightHand_1` both fold to
-/// `righthand1`.
+/// `righthand1`. Lower-cased before filtering, since lower case can add marks that are not
+/// letters (`İ` is `i` and a combining dot), and cut to the 64 bytes a channel name may hold
+/// (`data::channels::name_problem`), so any class name folds to a valid channel name.
 fn fold(name: &str) -> String {
-    name.chars()
-        .filter(|c| c.is_alphanumeric())
+    let mut out = String::new();
+    for c in name
+        .chars()
         .flat_map(char::to_lowercase)
-        .collect()
+        .filter(|c| c.is_alphanumeric())
+    {
+        if out.len() + c.len_utf8() > crate::data::channels::MAX_NAME_BYTES {
+            break;
+        }
+        out.push(c);
+    }
+    out
 }
+
 
 impl HandChoice {
     pub fn hands(self) -> Vec<Hand> {
@@ -810,6 +821,34 @@ mod tests {
         assert_eq!(rec.label(2), Some("lift"));
         assert_eq!(rec.label(3), Some("approach"));
         assert_eq!(rec.label(5), None);
+    }
+
+    /// Class names of any script fold to valid channel names: `İstanbul Çay` lower-cases to a
+    /// combining dot, which is dropped; a 300-byte class is cut to the longest channel name.
+    #[test]
+    fn any_class_name_folds_to_a_channel_name() {
+        let obj = |class: &str, inst: &str| Object {
+            bounding_box: serde_json::from_str(
+                r#"{"x0":0,"x1":1,"y0":0,"y1":1,"z0":0,"z1":1}"#,
+            )
+            .unwrap(),
+            certainty: 1.0,
+            class_name: class.into(),
+            instance_name: inst.into(),
+        };
+        let long = "Ä".repeat(150);
+        for (class, inst, want) in [
+            ("İstanbul Çay", "i_1", "istanbulçay"),
+            ("", "Çay_Bardağı_2", "çaybardağı"),
+            ("..//::", "__1", "object"),
+            ("RightHand", "RightHand_4", "righthand"),
+            (long.as_str(), "x", &"ä".repeat(32)),
+        ] {
+            let c = channel_of(&obj(class, inst));
+            assert_eq!(c, want, "{class:?}");
+            assert_eq!(crate::data::channels::name_problem(&c), None, "{c:?}");
+        }
+        assert!(Hand::Right.is(&obj("RIGHT HAND", "")));
     }
 
     #[test]
