@@ -597,3 +597,126 @@ pub fn check_name(name: &str, what: &str, path: &Path) -> Result<()> {
         )),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The line cap is exact: `max_line` bytes pass, one more fails, wherever the line falls
+    /// in the reads (here longer than one 64 KiB read buffer, and split across two).
+    #[test]
+    fn the_line_cap_is_exact() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.csv");
+        let max = 100_000;
+        for (len, ok) in [(max, true), (max + 1, false)] {
+            let mut text = b"header\n".to_vec();
+            text.extend(std::iter::repeat_n(b'9', len));
+            text.extend_from_slice(b"\nlast\n");
+            std::fs::write(&p, &text).unwrap();
+            let r = read_capped_lines(&p, 1 << 30, max);
+            assert_eq!(r.is_ok(), ok, "{len}: {r:?}");
+            if let Err(e) = r {
+                assert!(e.to_string().contains("line 2: line longer than 100000"), "{e}");
+            }
+            // The same line unterminated at the end of the file.
+            std::fs::write(&p, &text[..text.len() - 6]).unwrap();
+            assert_eq!(read_capped_lines(&p, 1 << 30, max).is_ok(), ok, "{len}, last");
+        }
+    }
+
+    /// Files written through a temporary get the mode a shell would give them (0666 less the
+    /// umask), not tempfile's 0600; errors name the path given.
+    #[cfg(unix)]
+    #[test]
+    fn written_files_get_the_umask_mode_and_errors_name_the_target() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        // The umask, as a new file gets it.
+        let probe = dir.path().join("probe");
+        std::fs::write(&probe, b"").unwrap();
+        let want = std::fs::metadata(&probe).unwrap().permissions().mode() & 0o777;
+        let a = dir.path().join("a.svg");
+        write_atomic(&a, b"<svg/>").unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&a), want);
+        write_files_atomic(dir.path(), &[(PathBuf::from("t/m.json"), b"{}".to_vec())]).unwrap();
+        assert_eq!(mode(&dir.path().join("t/m.json")), want);
+        let mut f = AtomicFile::create(&dir.path().join("r.jsonl")).unwrap();
+        f.write_all(b"{}\n").unwrap();
+        f.commit().unwrap();
+        assert_eq!(mode(&dir.path().join("r.jsonl")), want);
+        let e = write_atomic(Path::new("/proc/x.svg"), b"").unwrap_err().to_string();
+        assert!(e.starts_with("/proc/x.svg: ") && !e.contains(TMP_PREFIX), "{e}");
+    }
+
+    fn mkfifo(p: &Path) -> bool {
+        std::process::Command::new("mkfifo")
+            .arg(p)
+            .status()
+            .is_ok_and(|s| s.success())
+    }
+
+    /// The walk never follows a link to a directory (two self-links would never end), skips
+    /// a FIFO named like an input with a warning, and bounds the depth.
+    #[cfg(unix)]
+    #[test]
+    fn the_walk_skips_links_to_directories_and_fifos_and_bounds_depth() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        std::fs::write(d.join("a.csv"), b"x").unwrap();
+        std::fs::create_dir(d.join("sub")).unwrap();
+        std::fs::write(d.join("sub/b.csv"), b"x").unwrap();
+        std::fs::write(d.join(".hidden.csv"), b"x").unwrap();
+        std::os::unix::fs::symlink(d, d.join("loop")).unwrap();
+        std::os::unix::fs::symlink(d, d.join("sub/loop2")).unwrap();
+        std::os::unix::fs::symlink(d.join("a.csv"), d.join("link.csv")).unwrap();
+        let fifo = mkfifo(&d.join("x.csv"));
+        let mut warnings = Vec::new();
+        let found = walk(d, "csv", &mut |w| warnings.push(w)).unwrap();
+        assert_eq!(
+            found,
+            [d.join("a.csv"), d.join("link.csv"), d.join("sub/b.csv")]
+        );
+        assert_eq!(
+            warnings.iter().filter(|w| w.contains("not followed")).count(),
+            2,
+            "{warnings:?}"
+        );
+        if fifo {
+            assert!(warnings.iter().any(|w| w.contains("x.csv: not a regular file")));
+        }
+        let mut deep = d.join("deep");
+        for _ in 0..=MAX_WALK_DEPTH {
+            deep = deep.join("d");
+        }
+        std::fs::create_dir_all(&deep).unwrap();
+        let e = walk(d, "csv", &mut |_| {}).unwrap_err().to_string();
+        assert!(e.contains("directory levels deep"), "{e}");
+    }
+
+    /// An output may not be an input, a file an input directory's walk reads, or anything but
+    /// a regular file.
+    #[cfg(unix)]
+    #[test]
+    fn outputs_that_are_inputs_or_not_files_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let rec = d.join("a.csv");
+        std::fs::write(&rec, b"x").unwrap();
+        std::fs::create_dir(d.join("recs")).unwrap();
+        std::os::unix::fs::symlink(&rec, d.join("alias.svg")).unwrap();
+        std::fs::hard_link(&rec, d.join("hard.svg")).unwrap();
+        let inputs = [(rec.as_path(), "csv"), (&*d.join("recs"), "csv")];
+        let check = |p: &Path| check_output(p, "--plot", &inputs).map_err(|e| e.to_string());
+        assert!(check(&rec).unwrap_err().contains("is also an input"));
+        assert!(check(&d.join("hard.svg")).unwrap_err().contains("is also an input"));
+        assert!(check(&d.join("alias.svg")).unwrap_err().contains("symbolic link"));
+        assert!(check(&d.join("recs")).unwrap_err().contains("directory"));
+        assert!(check(Path::new("/dev/null")).unwrap_err().contains("not a regular file"));
+        assert!(check(&d.join("recs/new.csv")).unwrap_err().contains("inside the input"));
+        assert!(check(&d.join("recs/../recs/sub/new.csv")).is_err());
+        assert!(check(&d.join("recs/r.jsonl")).is_ok());
+        assert!(check(&d.join("t.svg")).is_ok());
+    }
+}

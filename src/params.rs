@@ -57,7 +57,8 @@ const fn name(field: &'static str, flag: &'static str, keyword: &'static str) ->
     }
 }
 
-/// Every parameter a user sets: `TrainConfig`, its `Regularisation` and `Augment`, `PoolConfig`.
+/// Every parameter a user sets: `TrainConfig`, its `Regularisation` and `Augment`, the sizes
+/// of `synth_subjects`, `PoolConfig`.
 pub const PARAM_NAMES: &[ParamName] = &[
     name("psm_states", "--states", "psm_states"),
     name("epsilon", "--epsilon", "epsilon"),
@@ -70,6 +71,8 @@ pub const PARAM_NAMES: &[ParamName] = &[
         "samples_per_state",
     ),
     name("copies", "--augment", "augment"),
+    name("subjects", "--subjects", "subjects"),
+    name("per_subject", "--per-subject", "per_subject"),
     name("psm_pool", "--pool-size", "pool_size"),
     name("nms_iou", "--nms-iou", "nms_iou"),
     name("keep_per_block", "--pool-keep", "pool_keep"),

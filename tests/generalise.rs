@@ -238,14 +238,15 @@ fn regularisation_and_augmentation_are_validated_recorded_and_seeded() {
         v
     };
     for (extra, needle) in [
-        (&["--cov-shrink", "1.5"][..], "cov_shrink"),
-        (&["--cov-floor=-1"][..], "cov_floor"),
-        (&["--cov-floor", "NaN"][..], "cov_floor"),
+        // The error names the flag typed, not the library's field (`params::PARAM_NAMES`).
+        (&["--cov-shrink", "1.5"][..], "--cov-shrink must be"),
+        (&["--cov-floor=-1"][..], "--cov-floor must be"),
+        (&["--cov-floor", "NaN"][..], "--cov-floor must be"),
         (
             &["--phmm-samples-per-state", "0.5"][..],
-            "samples_per_state",
+            "--phmm-samples-per-state must be",
         ),
-        (&["--augment", "21"][..], "copies"),
+        (&["--augment", "21"][..], "--augment must be"),
     ] {
         let args = with(extra, "bad");
         let refs: Vec<&str> = args.iter().map(String::as_str).collect();

@@ -600,32 +600,38 @@ pub fn run(cmd: Command) -> Result<()> {
             per_subject,
             force,
         } => {
-            let files = match subjects {
-                None => crate::data::synth::files(seed),
-                Some(n) => {
-                    use crate::data::synth_subjects as subj;
-                    if !(1..=1000).contains(&n) {
-                        return Err(Error::usage(format!(
-                            "--subjects must be in 1..=1000, found {n}"
-                        )));
-                    }
-                    let per = per_subject.unwrap_or_else(|| subj::default_per_subject(n));
-                    if !(1..=10_000).contains(&per) {
-                        return Err(Error::usage(format!(
-                            "--per-subject must be in 1..=10000, found {per}"
-                        )));
-                    }
-                    let (mut files, styles) = subj::files(seed, n, per);
-                    let json = serde_json::to_string_pretty(&styles).unwrap_or_default();
-                    files.push(("subjects.json".to_string(), json.into_bytes()));
-                    files
-                }
+            let Some(n) = subjects else {
+                let files = crate::data::synth::files(seed);
+                let bytes: usize = files.iter().map(|f| f.1.len()).sum();
+                crate::fsutil::write_dir_atomic(&out, &files, force)?;
+                eprintln!(
+                    "wrote {} recordings ({bytes} bytes) to {}",
+                    files.len(),
+                    out.display()
+                );
+                return Ok(());
             };
-            let bytes: usize = files.iter().map(|f| f.1.len()).sum();
-            crate::fsutil::write_dir_atomic(&out, &files, force)?;
+            // Bounded (a dataset's size), then streamed to disk one recording at a time with a
+            // bar: memory stays one recording whatever the size.
+            use crate::data::synth_subjects as subj;
+            let per = per_subject.unwrap_or_else(|| subj::default_per_subject(n.max(1)));
+            subj::check_size(n, per)?;
+            let mut dir = crate::fsutil::DirWriter::new(&out, force)?;
+            let total = crate::data::synth::task_list().len() * n * per;
+            let bar = progress(total as u64, "synth");
+            let mut bytes = 0usize;
+            for (rel, csv) in subj::recordings(seed, n, per) {
+                dir.add(&rel, &csv)?;
+                bytes += csv.len();
+                bar.inc(1);
+            }
+            bar.finish_and_clear();
+            let json = serde_json::to_string_pretty(&subj::styles(seed, n)).unwrap_or_default();
+            dir.add("subjects.json", json.as_bytes())?;
+            let files = dir.len();
+            dir.commit()?;
             eprintln!(
-                "wrote {} recordings ({bytes} bytes) to {}",
-                files.len(),
+                "wrote {files} recordings ({bytes} bytes) to {}",
                 out.display()
             );
             Ok(())

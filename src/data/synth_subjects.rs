@@ -21,6 +21,7 @@
 
 use crate::data::recording::Recording;
 use crate::data::synth::{task_list, task_recording, SAMPLE_RATE_HZ, TABLE_CENTRE, TABLE_Z};
+use crate::error::{Error, Result};
 use crate::rng::Rng;
 use serde::Serialize;
 
@@ -210,30 +211,89 @@ pub fn recording_name(s: usize, r: usize) -> String {
     format!("subject_{s}_rec_{r:03}")
 }
 
-/// Every recording of `subjects` people, `per_subject` recordings per task each:
-/// (relative path `<task>/subject_<s>_rec_<r>.csv`, CSV bytes), and the styles.
+/// Most simulated people (`synth --subjects`).
+pub const MAX_SUBJECTS: usize = 1000;
+/// Most recordings per task and subject (`synth --per-subject`).
+pub const MAX_PER_SUBJECT: usize = 10_000;
+
+/// Refuse sizes outside `1..=MAX_SUBJECTS`, `1..=MAX_PER_SUBJECT`, and a total (tasks x
+/// subjects x per subject) above what a dataset may hold (`dataset::MAX_RECORDINGS`): `train`
+/// and `evaluate` would refuse such a dataset, so it is not written (at about a millisecond
+/// and 50 kB per recording, 5e7 of them would take hours and terabytes).
+pub fn check_size(subjects: usize, per_subject: usize) -> Result<()> {
+    if !(1..=MAX_SUBJECTS).contains(&subjects) {
+        return Err(Error::invalid(
+            "subjects",
+            format!("must be in 1..={MAX_SUBJECTS}, found {subjects}"),
+        ));
+    }
+    if !(1..=MAX_PER_SUBJECT).contains(&per_subject) {
+        return Err(Error::invalid(
+            "per_subject",
+            format!("must be in 1..={MAX_PER_SUBJECT}, found {per_subject}"),
+        ));
+    }
+    let tasks = task_list().len();
+    let max = crate::data::dataset::MAX_RECORDINGS;
+    if tasks * subjects * per_subject > max {
+        return Err(Error::invalid(
+            "per_subject",
+            format!(
+                "must be at most {} with {subjects} subjects ({tasks} tasks x subjects x \
+                 per-subject recordings may not exceed the {max} a dataset may hold), found \
+                 {per_subject}",
+                max / (tasks * subjects)
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The styles of `subjects` people.
+pub fn styles(seed: u64, subjects: usize) -> Vec<Style> {
+    (0..subjects).map(|s| Style::draw(seed, s)).collect()
+}
+
+/// Every recording of `subjects` people, `per_subject` recordings per task each, generated one
+/// at a time (so a large dataset is streamed to disk, never held): (relative path
+/// `<task>/subject_<s>_rec_<r>.csv`, CSV bytes).
+pub fn recordings(
+    seed: u64,
+    subjects: usize,
+    per_subject: usize,
+) -> impl Iterator<Item = (String, Vec<u8>)> {
+    let styles = styles(seed, subjects);
+    task_list()
+        .into_iter()
+        .enumerate()
+        .flat_map(move |(ti, (task, _))| {
+            let styles = styles.clone();
+            (0..subjects).flat_map(move |s| {
+                let style = styles[s].clone();
+                (0..per_subject).map(move |r| {
+                    let id = ((s as u64 * 16 + ti as u64) << 16) + r as u64;
+                    let mut rng = Rng::derive(seed, RECORDING_STREAM + id);
+                    let base = task_recording(ti, &mut rng);
+                    let rec = apply(&base, &style, &mut rng);
+                    (
+                        format!("{task}/{}.csv", recording_name(s, r)),
+                        rec.to_csv().into_bytes(),
+                    )
+                })
+            })
+        })
+}
+
+/// [`recordings`] collected, and the styles.
 pub fn files(
     seed: u64,
     subjects: usize,
     per_subject: usize,
 ) -> (Vec<(String, Vec<u8>)>, Vec<Style>) {
-    let styles: Vec<Style> = (0..subjects).map(|s| Style::draw(seed, s)).collect();
-    let mut out = Vec::new();
-    for (ti, (task, _)) in task_list().into_iter().enumerate() {
-        for (s, style) in styles.iter().enumerate() {
-            for r in 0..per_subject {
-                let id = ((s as u64 * 16 + ti as u64) << 16) + r as u64;
-                let mut rng = Rng::derive(seed, RECORDING_STREAM + id);
-                let base = task_recording(ti, &mut rng);
-                let rec = apply(&base, style, &mut rng);
-                out.push((
-                    format!("{task}/{}.csv", recording_name(s, r)),
-                    rec.to_csv().into_bytes(),
-                ));
-            }
-        }
-    }
-    (out, styles)
+    (
+        recordings(seed, subjects, per_subject).collect(),
+        styles(seed, subjects),
+    )
 }
 
 /// Default recordings per task and subject: the shipped data's count shared out, at least 6
@@ -268,6 +328,23 @@ mod tests {
             assert!(rec.t.windows(2).all(|w| w[1] > w[0]));
         }
         assert!(a[0].0.contains("/subject_0_rec_000.csv"), "{}", a[0].0);
+    }
+
+    /// Sizes are bounded before anything is generated: the issue's 1000 x 10000 (5e7
+    /// recordings) is refused, the largest total a dataset may hold is accepted.
+    #[test]
+    fn sizes_beyond_a_dataset_are_refused() {
+        assert!(check_size(1000, 20).is_ok());
+        let e = check_size(1000, 10_000).unwrap_err().to_string();
+        assert!(e.contains("per_subject") && e.contains("at most 20"), "{e}");
+        assert!(check_size(1000, 21).is_err());
+        assert!(check_size(0, 1).is_err() && check_size(1, 0).is_err());
+        assert!(check_size(MAX_SUBJECTS + 1, 1).is_err());
+        assert!(check_size(1, MAX_PER_SUBJECT + 1).is_err());
+        // Streamed one at a time: the iterator yields what `files` collects, lazily.
+        let first: Vec<_> = recordings(7, 1000, 20).take(2).collect();
+        assert_eq!(first[0].0, format!("{}/subject_0_rec_000.csv", task_list()[0].0));
+        assert_eq!(first[1].0, format!("{}/subject_0_rec_001.csv", task_list()[0].0));
     }
 
     #[test]

@@ -25,10 +25,25 @@ use std::path::Path;
 
 /// HTML-escape text.
 pub fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
+    let s = s
+        .replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
-        .replace('"', "&quot;")
+        .replace('"', "&quot;");
+    // XML allows no control character but tab and line breaks, not even as a reference: a
+    // file name's control characters are shown escaped (`\n`), as errors show them.
+    if !s.chars().any(char::is_control) {
+        return s;
+    }
+    s.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
 }
 
 /// Row groups of a matrix: consecutive rows of the same class.

@@ -23,8 +23,12 @@ const LANE: f64 = 26.0;
 pub fn svg(title: &str, t0: f64, t1: f64, lanes: &[Lane], width: u32) -> String {
     let w = width.max(400) as f64;
     let h = TOP + LANE * lanes.len() as f64 + 40.0;
-    let span = (t1 - t0).max(1e-9);
-    let x = |t: f64| LEFT + (w - LEFT - RIGHT) * ((t - t0) / span).clamp(0.0, 1.0);
+    // Halves, so timestamps spanning +-1.7e308 give a finite span instead of inf (and NaN).
+    let half = (t1 / 2.0 - t0 / 2.0).max(0.5e-9);
+    let x = |t: f64| {
+        let f = (t / 2.0 - t0 / 2.0) / half;
+        LEFT + (w - LEFT - RIGHT) * if f.is_nan() { 0.0 } else { f.clamp(0.0, 1.0) }
+    };
     let mut s = String::new();
     let _ = write!(
         s,
@@ -86,15 +90,21 @@ pub fn svg(title: &str, t0: f64, t1: f64, lanes: &[Lane], width: u32) -> String 
         r##"<line x1="{LEFT}" y1="{ya}" x2="{}" y2="{ya}" stroke="#444"/>"##,
         w - RIGHT
     );
-    let raw = span / 8.0;
+    let raw = half / 4.0;
     let mag = 10f64.powf(raw.log10().floor());
     let step = [1.0, 2.0, 5.0, 10.0]
         .iter()
         .map(|m| m * mag)
         .find(|v| *v >= raw)
         .unwrap_or(10.0 * mag);
-    let mut t = (t0 / step).ceil() * step;
-    while t <= t1 + 1e-9 {
+    let first = (t0 / step).ceil() * step;
+    // Ticks counted, not stepped: where `t + step == t` (a 1 s span at 1e17 s) stepping
+    // would never end.
+    for k in 0..=MAX_TICKS {
+        let t = first + k as f64 * step;
+        if !(t <= t1 + 1e-9) {
+            break;
+        }
         let _ = write!(
             s,
             r##"<line x1="{0:.2}" y1="{ya}" x2="{0:.2}" y2="{1}" stroke="#444"/><text x="{0:.2}" y="{2}" text-anchor="middle">{3}</text>"##,
@@ -103,7 +113,6 @@ pub fn svg(title: &str, t0: f64, t1: f64, lanes: &[Lane], width: u32) -> String 
             ya + 18.0,
             fmt_s(t)
         );
-        t += step;
     }
     let _ = write!(
         s,
@@ -114,8 +123,13 @@ pub fn svg(title: &str, t0: f64, t1: f64, lanes: &[Lane], width: u32) -> String 
     s
 }
 
+/// Most tick marks of the time axis (about 8 are drawn).
+const MAX_TICKS: usize = 20;
+
 fn fmt_s(t: f64) -> String {
-    if (t - t.round()).abs() < 1e-9 {
+    if t.abs() >= 1e15 {
+        format!("{t:.3e}")
+    } else if (t - t.round()).abs() < 1e-9 {
         format!("{}", t.round() as i64)
     } else {
         format!("{t:.1}")
@@ -148,5 +162,26 @@ mod tests {
         assert_eq!(s.matches(r#"fill-opacity="0.25""#).count(), 1 + 2);
         // Ticks at 0, 20, ..., 100 (step 20 for a 100 s span).
         assert!(s.contains(">100</text>") && s.contains(">20</text>") && !s.contains(">10</text>"));
+    }
+
+    /// A hostile recording still gives well-formed SVG: control characters of a file name
+    /// escaped, timestamps at +-1.7e308 placed (no NaN, no inf), a span below the resolution
+    /// of its times drawn with a bounded number of ticks.
+    #[test]
+    fn extreme_times_and_control_characters_give_valid_svg() {
+        let lane = Lane {
+            name: "a\u{1}b".into(),
+            truth: vec![(-1.7e308, 0.0)],
+            accepted: vec![(0.0, 1.7e308)],
+            rejected: vec![],
+        };
+        let s = svg("bad\nname\u{7}.csv", -1.7e308, 1.7e308, &[lane.clone()], 800);
+        assert!(!s.contains("NaN") && !s.contains("inf"), "{s}");
+        assert!(!s.chars().any(|c| c.is_control()), "{s}");
+        assert!(s.contains("bad\\nname\\u{7}.csv") && s.contains("a\\u{1}b"), "{s}");
+        let ticks = |s: &str| s.matches("text-anchor=\"middle\"").count();
+        assert!((1..=MAX_TICKS + 1).contains(&ticks(&s)), "{}", ticks(&s));
+        let s = svg("t", 1e17, 1e17 + 16.0, &[lane], 800);
+        assert!(!s.contains("NaN") && (1..=MAX_TICKS + 1).contains(&ticks(&s)));
     }
 }

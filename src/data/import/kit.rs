@@ -823,6 +823,30 @@ mod tests {
         assert_eq!(rec.label(5), None);
     }
 
+    /// The whole import with `--channels objects` takes a class whose lower case is not all
+    /// letters (`İstanbul Çay`): it becomes the channel `istanbulçay`, not an error.
+    #[test]
+    fn import_takes_class_names_of_any_script() {
+        let dir = tempfile::tempdir().unwrap();
+        write_take(dir.path(), GT, &[]);
+        let frames = dir.path().join("derived_data/subject0/task_x/take_0/3d_objects");
+        for e in std::fs::read_dir(&frames).unwrap() {
+            let p = e.unwrap().path();
+            let text = std::fs::read_to_string(&p).unwrap();
+            let renamed = text.replace(r#""class_name": "whisk""#, r#""class_name": "İstanbul Çay""#);
+            assert_ne!(renamed, text);
+            std::fs::write(&p, renamed).unwrap();
+        }
+        let with = ImportOptions {
+            channels: true,
+            ..opts()
+        };
+        let (files, rows) = import(dir.path(), &with, &mut |_| {}).unwrap();
+        assert_eq!(rows[1].channels, ["istanbulçay", "lefthand", "righthand"]);
+        let right = Recording::parse(&files[1].1, Path::new("r.csv")).unwrap();
+        assert_eq!(right.channels()[0].name, "istanbulçay");
+    }
+
     /// Class names of any script fold to valid channel names: `İstanbul Çay` lower-cases to a
     /// combining dot, which is dropped; a 300-byte class is cut to the longest channel name.
     #[test]
