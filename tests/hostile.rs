@@ -128,6 +128,30 @@ fn long_examples() -> Vec<u8> {
     s.into_bytes()
 }
 
+/// `recording_at(400, "0.1")` with its second data line (line 3) padded to exactly `len`
+/// bytes (without its newline) by zeros in `x`.
+fn padded(len: usize) -> Vec<u8> {
+    let text = String::from_utf8(recording_at(400, "0.1")).unwrap();
+    let (head, tail) = ("1,1,0.", ",0.1,0.1,");
+    let line = format!("{head}{}{tail}", "0".repeat(len - head.len() - tail.len()));
+    assert_eq!(line.len(), len);
+    let mut lines: Vec<&str> = text.lines().collect();
+    lines[2] = &line;
+    (lines.join("\n") + "\n").into_bytes()
+}
+
+/// The longest line a recording may hold (`recording::MAX_LINE_BYTES`), and one byte more.
+const MAX_LINE: usize = 64 << 10;
+
+/// A model with an open-world calibration whose verifier has a coefficient of 1e308.
+fn huge_verifier(v: &mut serde_json::Value) {
+    v["calibration"]["open_world"] = serde_json::json!({
+        "background": null,
+        "verifier": [0.0, 1e308, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        "accept": 0.5, "positives": 3, "negatives": 9, "train_f1": 0.8
+    });
+}
+
 enum Content {
     Text(&'static str),
     Bytes(fn() -> Vec<u8>),
@@ -135,6 +159,10 @@ enum Content {
     Rec,
     Model,
     Dir,
+    /// A symbolic link with this target (as written: relative to the link's directory).
+    Link(&'static str),
+    /// A named pipe nobody writes (opening it for reading blocks).
+    Fifo,
 }
 
 struct Case {
@@ -149,6 +177,8 @@ struct Case {
     expect: &'static str,
     /// The only path (relative to the case directory) a row may create.
     writes: Option<&'static str>,
+    /// Lines stdout must hold (a batch: one per recording), when given.
+    lines: Option<usize>,
 }
 
 use Content::*;
@@ -166,6 +196,26 @@ const fn fail(
         code: 2,
         expect,
         writes: None,
+        lines: None,
+    }
+}
+
+/// A row that succeeds: `expect` is in stdout, which holds `lines` lines when given.
+const fn pass(
+    name: &'static str,
+    files: &'static [(&'static str, Content)],
+    args: &'static [&'static str],
+    expect: &'static str,
+    lines: Option<usize>,
+) -> Case {
+    Case {
+        name,
+        files,
+        args,
+        code: 0,
+        expect,
+        writes: None,
+        lines,
     }
 }
 
@@ -446,6 +496,7 @@ fn cases() -> Vec<Case> {
             code: 0,
             expect: "peg_in_hole",
             writes: None,
+            lines: None,
         },
         // 8. Flags without ranges, flags a command does not use.
         fail(
@@ -644,6 +695,226 @@ fn cases() -> Vec<Case> {
             ],
             "list.txt: line 1",
         ),
+        // Second round (issue 20). 1. Directory walks: no link to a directory followed, no
+        // FIFO opened.
+        pass(
+            "search: a directory that links to itself twice",
+            &[
+                ("recs/a.csv", Rec),
+                ("recs/loop", Link(".")),
+                ("recs/sub/up", Link("..")),
+            ],
+            &["search", "--model", "{MODEL}", "{D}/recs"],
+            "a.csv",
+            Some(1),
+        ),
+        pass(
+            "search: a FIFO named x.csv in the directory",
+            &[("recs/a.csv", Rec), ("recs/x.csv", Fifo)],
+            &["search", "--model", "{MODEL}", "{D}/recs"],
+            "a.csv",
+            Some(1),
+        ),
+        pass(
+            "extract: a FIFO named x.json in --models",
+            &[("m/peg_in_hole/insert.json", Model), ("m/peg_in_hole/x.json", Fifo)],
+            &["extract", "--models", "{D}/m", "{REC}"],
+            "peg_in_hole",
+            None,
+        ),
+        // 2. --out never destroys or feeds back into an input.
+        fail(
+            "extract: --out is one of the recordings",
+            &[("a.csv", Rec), ("b.csv", Rec)],
+            &[
+                "extract",
+                "--models",
+                "{MODELS}",
+                "{D}/a.csv",
+                "{D}/b.csv",
+                "--out",
+                "{D}/a.csv",
+            ],
+            "--out {D}/a.csv: is also an input",
+        ),
+        fail(
+            "search: --out is the model",
+            &[("m.json", Model)],
+            &["search", "--model", "{D}/m.json", "{REC}", "--out", "{D}/m.json"],
+            "is also an input",
+        ),
+        fail(
+            "search: --out inside the input directory, read back as a recording",
+            &[("recs/a.csv", Rec)],
+            &[
+                "search",
+                "--model",
+                "{MODEL}",
+                "{D}/recs",
+                "--out",
+                "{D}/recs/results.csv",
+            ],
+            "lies inside the input directory",
+        ),
+        Case {
+            name: "search: --out results.jsonl beside the recordings is written",
+            files: &[("recs/a.csv", Rec)],
+            args: &[
+                "search",
+                "--model",
+                "{MODEL}",
+                "{D}/recs",
+                "--out",
+                "{D}/recs/results.jsonl",
+            ],
+            code: 0,
+            expect: "",
+            writes: Some("recs/results.jsonl"),
+            lines: Some(0),
+        },
+        // 4. --plot: a regular file that is not an input; errors name the path given.
+        fail(
+            "extract: --plot /dev/null",
+            &[],
+            &["extract", "--models", "{MODELS}", "{REC}", "--plot", "/dev/null"],
+            "not a regular file",
+        ),
+        fail(
+            "extract: --plot a link to /proc/self/fd/1",
+            &[("p.svg", Link("/proc/self/fd/1"))],
+            &["extract", "--models", "{MODELS}", "{REC}", "--plot", "{D}/p.svg"],
+            "symbolic link",
+        ),
+        fail(
+            "extract: --plot the recording itself",
+            &[("r.csv", Rec)],
+            &["extract", "--models", "{MODELS}", "{D}/r.csv", "--plot", "{D}/r.csv"],
+            "is also an input",
+        ),
+        fail(
+            "extract: --plot /proc/x.svg names the path given",
+            &[],
+            &["extract", "--models", "{MODELS}", "{REC}", "--plot", "/proc/x.svg"],
+            "error: /proc/x.svg: ",
+        ),
+        // 6. Open-world numbers are range-checked like the calibration's.
+        fail(
+            "extract --decode: verifier coefficient 1e308",
+            &[("m/t/a.json", Bytes(|| model_with(huge_verifier)))],
+            &["extract", "--models", "{D}/m", "{REC}", "--decode"],
+            "field `calibration.open_world`: verifier coefficients must be finite and within",
+        ),
+        // 7. The line cap is exact.
+        pass(
+            "score: a data line of exactly 64 KiB is read",
+            &[("r.csv", Bytes(|| padded(MAX_LINE)))],
+            &["score", "--model", "{MODEL}", "{D}/r.csv"],
+            "phmm log-lik",
+            None,
+        ),
+        fail(
+            "score: a data line of 64 KiB + 1",
+            &[("r.csv", Bytes(|| padded(MAX_LINE + 1)))],
+            &["score", "--model", "{MODEL}", "{D}/r.csv"],
+            "line 3: line longer than 65536 bytes",
+        ),
+        fail(
+            "score: a 100 kB data line",
+            &[("r.csv", Bytes(|| padded(100_000)))],
+            &["score", "--model", "{MODEL}", "{D}/r.csv"],
+            "line 3: line longer than 65536 bytes",
+        ),
+        // 8. A header field is quoted as an excerpt (every row checks the line is short).
+        fail(
+            "score: a 60 kB event: column name",
+            &[(
+                "r.csv",
+                Bytes(|| {
+                    format!("t,event,x,y,z,event:{}\n0,0,0,0,0,0\n", "c".repeat(60_000))
+                        .into_bytes()
+                }),
+            )],
+            &["score", "--model", "{MODEL}", "{D}/r.csv"],
+            "line 1, field `event:cccccccccccccccccccccccccccccccccc... (60006 bytes)`",
+        ),
+        // 10. A test set with nothing to score is refused.
+        fail(
+            "evaluate: --test set without labels",
+            &[("unl/peg_in_hole/rec_000.csv", Bytes(|| relabelled("")))],
+            &["evaluate", "--train", "{DATA}", "--test", "{D}/unl", "--mode", "paper"],
+            "has no labelled occurrence of its trained actions",
+        ),
+        // 11. Errors name the flag typed. 12. One set of ranges, checked before training.
+        fail(
+            "train: --cov-shrink 1.5",
+            &[],
+            &["train", "{DATA}", "--out", "{D}/out", "--cov-shrink", "1.5"],
+            "error: --cov-shrink must be in [0, 1], found 1.5",
+        ),
+        fail(
+            "train: --cov-floor inf",
+            &[],
+            &["train", "{DATA}", "--out", "{D}/out", "--cov-floor", "inf"],
+            "error: --cov-floor must be in [0, 1e12], found inf",
+        ),
+        fail(
+            "train: --phmm-samples-per-state 0",
+            &[],
+            &["train", "{DATA}", "--out", "{D}/out", "--phmm-samples-per-state", "0"],
+            "error: --phmm-samples-per-state must be finite and >= 1",
+        ),
+        fail(
+            "train: --cov-floor 1e14 (models extract would refuse)",
+            &[],
+            &["train", "{DATA}", "--out", "{D}/out", "--cov-floor", "1e14"],
+            "error: --cov-floor must be in [0, 1e12]",
+        ),
+        fail(
+            "evaluate: --cov-floor 1e300",
+            &[],
+            &["evaluate", "{DATA}", "--cov-floor", "1e300"],
+            "error: --cov-floor must be in [0, 1e12]",
+        ),
+        fail(
+            "train: --epsilon 1e-300 (infinite PSM scores)",
+            &[],
+            &["train", "{DATA}", "--out", "{D}/out", "--epsilon", "1e-300"],
+            "error: --epsilon must be in [1e-9, 0.5)",
+        ),
+        // 13. synth is bounded by what a dataset may hold.
+        fail(
+            "synth: --subjects 1000 --per-subject 10000",
+            &[],
+            &[
+                "synth",
+                "--out",
+                "{D}/s",
+                "--subjects",
+                "1000",
+                "--per-subject",
+                "10000",
+            ],
+            "error: --per-subject must be at most 20 with 1000 subjects",
+        ),
+        // 17. A batch exits 1 when any recording failed, every one of them included.
+        Case {
+            name: "search: a batch where every recording fails exits 1",
+            files: &[("bad1.csv", Text("t,event\n")), ("bad2.csv", Text("x\n0\n"))],
+            args: &["search", "--model", "{MODEL}", "{D}/bad1.csv", "{D}/bad2.csv"],
+            code: 1,
+            expect: "\"error\":",
+            writes: None,
+            lines: Some(2),
+        },
+        Case {
+            name: "search: a batch where one recording fails exits 1",
+            files: &[("bad1.csv", Text("t,event\n")), ("a.csv", Rec)],
+            args: &["search", "--model", "{MODEL}", "{D}/a.csv", "{D}/bad1.csv"],
+            code: 1,
+            expect: "\"candidates\":",
+            writes: None,
+            lines: Some(2),
+        },
         // Controls: the same commands succeed on good input, writing only their output.
         Case {
             name: "train: good input writes only --out",
@@ -652,6 +923,7 @@ fn cases() -> Vec<Case> {
             code: 0,
             expect: "withdraw",
             writes: Some("out"),
+            lines: None,
         },
         Case {
             name: "score: good input",
@@ -660,8 +932,60 @@ fn cases() -> Vec<Case> {
             code: 0,
             expect: "phmm log-lik",
             writes: None,
+            lines: None,
         },
     ]
+}
+
+/// Longest a row may run: a walk that loops or a FIFO opened for reading never ends.
+const ROW_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(120);
+
+/// Run `cmd` to its end, or kill it after `limit` (None).
+fn output_within(cmd: &mut Command, limit: std::time::Duration) -> Option<std::process::Output> {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let drain = |mut r: Box<dyn std::io::Read + Send>| {
+        std::thread::spawn(move || {
+            let mut v = Vec::new();
+            let _ = r.read_to_end(&mut v);
+            v
+        })
+    };
+    let out = drain(Box::new(child.stdout.take().unwrap()));
+    let err = drain(Box::new(child.stderr.take().unwrap()));
+    let t0 = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t0.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            return None;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    Some(std::process::Output {
+        status,
+        stdout: out.join().unwrap(),
+        stderr: err.join().unwrap(),
+    })
+}
+
+/// The bytes of every regular file under `root` (links and FIFOs are not read).
+fn regular_files(root: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    tree(root)
+        .into_iter()
+        .map(|rel| root.join(rel))
+        .filter(|p| std::fs::symlink_metadata(p).is_ok_and(|m| m.is_file()))
+        .map(|p| {
+            let bytes = std::fs::read(&p).unwrap();
+            (p, bytes)
+        })
+        .collect()
 }
 
 /// Every path under `root`, relative.
@@ -708,11 +1032,24 @@ fn run_case(c: &Case) -> Result<(), String> {
             Bytes(g) => g(),
             Rec => f.rec().into_bytes(),
             Model => std::fs::read(f.p("models/peg_in_hole/insert.json")).unwrap(),
+            Link(target) => {
+                std::os::unix::fs::symlink(target, &p).unwrap();
+                continue;
+            }
+            Fifo => {
+                let made = Command::new("mkfifo").arg(&p).status();
+                if !made.is_ok_and(|s| s.success()) {
+                    eprintln!("{}: no mkfifo on this system; row skipped", c.name);
+                    return Ok(());
+                }
+                continue;
+            }
             Dir => unreachable!(),
         };
         std::fs::write(&p, bytes).unwrap();
     }
     let before = tree(dir.path());
+    let contents = regular_files(dir.path());
     let sub = |a: &str| {
         a.replace("{D}", d.to_str().unwrap())
             .replace(
@@ -727,14 +1064,31 @@ fn run_case(c: &Case) -> Result<(), String> {
             .replace("{DATA}", f.p("data").to_str().unwrap())
     };
     let args: Vec<String> = c.args.iter().map(|a| sub(a)).collect();
-    let o = Command::new(env!("CARGO_BIN_EXE_actionspot"))
-        .args(&args)
-        .current_dir(&d)
-        .output()
-        .unwrap();
+    let Some(o) = output_within(
+        Command::new(env!("CARGO_BIN_EXE_actionspot"))
+            .args(&args)
+            .current_dir(&d),
+        ROW_TIMEOUT,
+    ) else {
+        return Err(format!(
+            "{}: still running after {ROW_TIMEOUT:?} (killed)\n  args {args:?}",
+            c.name
+        ));
+    };
     let err = String::from_utf8_lossy(&o.stderr);
     let out = String::from_utf8_lossy(&o.stdout);
     let mut problems = Vec::new();
+    if let Some(n) = c.lines {
+        if out.lines().count() != n {
+            problems.push(format!("{} stdout lines, expected {n}", out.lines().count()));
+        }
+    }
+    for (p, bytes) in &contents {
+        let allowed = c.writes.is_some_and(|w| p.starts_with(d.join(w)));
+        if !allowed && std::fs::read(p).ok().as_ref() != Some(bytes) {
+            problems.push(format!("changed the input {}", p.display()));
+        }
+    }
     if o.status.code() != Some(c.code) {
         problems.push(format!("exit {:?}, expected {}", o.status.code(), c.code));
     }
@@ -902,6 +1256,165 @@ fn concurrent_synth_force_leaves_one_whole_directory() {
         );
         let siblings: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
         assert_eq!(siblings.len(), 1, "round {round}: {siblings:?}");
+    }
+}
+
+/// Issue 20, class 3: concurrent batches writing one `--out`, repeated: every run succeeds and
+/// the file is one run's whole output (one JSON line per recording), with no temporary left.
+#[test]
+fn concurrent_batches_writing_one_out_leave_one_whole_file() {
+    let f = fx();
+    let dir = tempfile::tempdir().unwrap();
+    let recs = dir.path().join("recs");
+    std::fs::create_dir(&recs).unwrap();
+    for i in 0..6 {
+        std::fs::write(recs.join(format!("r{i}.csv")), f.rec()).unwrap();
+    }
+    let out = dir.path().join("r.jsonl");
+    for round in 0..3 {
+        let children: Vec<_> = (0..4)
+            .map(|_| {
+                Command::new(env!("CARGO_BIN_EXE_actionspot"))
+                    .args([
+                        "search",
+                        "--model",
+                        f.p("models/peg_in_hole/insert.json").to_str().unwrap(),
+                        recs.to_str().unwrap(),
+                        "--out",
+                        out.to_str().unwrap(),
+                    ])
+                    .stderr(Stdio::piped())
+                    .spawn()
+                    .unwrap()
+            })
+            .collect();
+        for c in children {
+            let o = c.wait_with_output().unwrap();
+            assert!(
+                o.status.success(),
+                "round {round}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        let text = std::fs::read_to_string(&out).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 6, "round {round}: {text}");
+        for l in lines {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            assert!(v["candidates"].is_array(), "round {round}: {l}");
+        }
+        assert_eq!(leftovers(dir.path()), Vec::<PathBuf>::new(), "round {round}");
+    }
+}
+
+/// Issue 22 and issue 20 class 4: files actionspot writes (models, the timeline SVG, batch
+/// JSON lines) get the mode the umask gives a new file, as a shell's `>` would (0644 under
+/// umask 022), not a temporary's 0600.
+#[cfg(unix)]
+#[test]
+fn written_files_get_the_umask_mode() {
+    use std::os::unix::fs::PermissionsExt;
+    let f = fx();
+    let dir = tempfile::tempdir().unwrap();
+    let probe = dir.path().join("probe");
+    std::fs::write(&probe, b"").unwrap();
+    let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+    let want = mode(&probe);
+    assert_eq!(
+        mode(&f.p("models/peg_in_hole/insert.json")),
+        want,
+        "a model written by train"
+    );
+    let svg = dir.path().join("t.svg");
+    let jsonl = dir.path().join("r.jsonl");
+    let rec = f.p("data/peg_in_hole/rec_000.csv");
+    let models = f.p("models");
+    common::ok(&[
+        "extract",
+        "--models",
+        models.to_str().unwrap(),
+        rec.to_str().unwrap(),
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    common::ok(&[
+        "extract",
+        "--models",
+        models.to_str().unwrap(),
+        rec.to_str().unwrap(),
+        "--out",
+        jsonl.to_str().unwrap(),
+    ]);
+    assert_eq!(mode(&svg), want, "--plot");
+    assert_eq!(mode(&jsonl), want, "--out");
+}
+
+/// Issue 20, class 5: the timeline of a recording whose file name holds control characters
+/// and whose timestamps span +-1.7e308 is well-formed SVG with finite coordinates.
+#[test]
+fn plot_of_a_hostile_recording_is_valid_svg() {
+    let f = fx();
+    let dir = tempfile::tempdir().unwrap();
+    let n = 400;
+    let mut csv = String::from("t,event,x,y,z,label\n");
+    for (k, line) in f.rec().lines().skip(1).take(n).enumerate() {
+        let t = -1.7e308 * (1.0 - 2.0 * k as f64 / (n - 1) as f64);
+        let rest = line.split_once(',').unwrap().1;
+        csv.push_str(&format!("{t:e},{rest}\n"));
+    }
+    let rec = dir.path().join("bad\u{1}name\u{7f}.csv");
+    std::fs::write(&rec, csv).unwrap();
+    let svg = dir.path().join("t.svg");
+    common::ok(&[
+        "extract",
+        "--models",
+        f.p("models").to_str().unwrap(),
+        rec.to_str().unwrap(),
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg") && text.ends_with("</svg>"));
+    assert!(!text.chars().any(char::is_control), "a control character in the SVG");
+    assert!(!text.contains("NaN") && !text.contains("inf"), "{text}");
+    assert!(text.contains("bad\\u{1}name\\u{7f}.csv"), "title escaped");
+    assert_eq!(text.matches("<text").count(), text.matches("</text>").count());
+}
+
+/// Issue 20, class 12: the largest values `train` accepts give models that `extract` loads and
+/// scores with finite numbers (the ranges are the model file's).
+#[test]
+fn models_trained_at_the_range_limits_load_and_score() {
+    let f = fx();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m");
+    common::ok(&[
+        "train",
+        f.p("data").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--phmm-states",
+        "2",
+        "--cov-floor",
+        "1e12",
+        "--epsilon",
+        "1e-9",
+    ]);
+    let o = common::ok(&[
+        "extract",
+        "--models",
+        out.to_str().unwrap(),
+        f.p("data/peg_in_hole/rec_000.csv").to_str().unwrap(),
+        "--candidates",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&o).unwrap();
+    let actions = v["actions"].as_array().unwrap();
+    assert!(!actions.is_empty(), "{o}");
+    for a in actions {
+        for key in ["psm_score", "phmm_score", "phmm_mean", "score", "margin"] {
+            assert!(a[key].as_f64().is_some_and(f64::is_finite), "{key}: {a}");
+        }
     }
 }
 

@@ -95,7 +95,7 @@ impl OpenWorld {
         // The range of every calibrated number (`limits::MAX_ABS_CALIBRATION`): finite is not
         // enough, a coefficient of 1e308 times a feature overflows to inf in the margin.
         let max = crate::model::limits::MAX_ABS_CALIBRATION;
-        if self.verifier.iter().any(|v| !(v.abs() <= max)) {
+        if self.verifier.iter().any(|v| !(-max..=max).contains(v)) {
             return Err(format!(
                 "verifier coefficients must be finite and within +-{max:e}"
             ));
@@ -122,7 +122,8 @@ impl OpenWorld {
         }
         if let Some(b) = &self.background {
             let p = &b.precision;
-            let finite = p.iter().flatten().all(|v| v.abs() <= max) && b.log_det.abs() <= max;
+            let within = |v: &f64| (-max..=max).contains(v);
+            let finite = p.iter().flatten().all(within) && within(&b.log_det);
             let symmetric = (0..3).all(|i| (0..3).all(|j| p[i][j] == p[j][i]));
             if !finite || !symmetric || (0..3).any(|i| p[i][i] <= 0.0) {
                 return Err(format!(

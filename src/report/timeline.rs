@@ -102,7 +102,7 @@ pub fn svg(title: &str, t0: f64, t1: f64, lanes: &[Lane], width: u32) -> String 
     // would never end.
     for k in 0..=MAX_TICKS {
         let t = first + k as f64 * step;
-        if !(t <= t1 + 1e-9) {
+        if t.is_nan() || t > t1 + 1e-9 {
             break;
         }
         let _ = write!(
