@@ -255,10 +255,20 @@ mod tests {
         let e = Error::at("r.csv", Some(1), Some(&name), "bad").to_string();
         let quoted = e.split('`').nth(1).unwrap();
         assert!(quoted.starts_with("event:ccc"), "{e}");
-        assert_eq!(quoted.chars().count(), MAX_EXCERPT_CHARS + 3 + " (100006 bytes)".len());
+        assert_eq!(
+            quoted.chars().count(),
+            MAX_EXCERPT_CHARS + 3 + " (100006 bytes)".len()
+        );
         assert!(e.len() < 120, "{e}");
-        let e = Error::at("r.csv", Some(1), Some(&"x".repeat(MAX_EXCERPT_CHARS)), "bad");
-        assert!(e.to_string().contains(&format!("`{}`", "x".repeat(MAX_EXCERPT_CHARS))));
+        let e = Error::at(
+            "r.csv",
+            Some(1),
+            Some(&"x".repeat(MAX_EXCERPT_CHARS)),
+            "bad",
+        );
+        assert!(e
+            .to_string()
+            .contains(&format!("`{}`", "x".repeat(MAX_EXCERPT_CHARS))));
     }
 
     #[test]

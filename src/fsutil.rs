@@ -34,7 +34,10 @@ fn plain(e: std::io::Error) -> std::io::Error {
     }
     let mut cause: Option<&(dyn std::error::Error + 'static)> = e.get_ref().map(|r| r as _);
     while let Some(c) = cause {
-        if let Some(code) = c.downcast_ref::<std::io::Error>().and_then(|i| i.raw_os_error()) {
+        if let Some(code) = c
+            .downcast_ref::<std::io::Error>()
+            .and_then(|i| i.raw_os_error())
+        {
             return std::io::Error::from_raw_os_error(code);
         }
         cause = c.source();
@@ -241,11 +244,8 @@ pub fn list_dir(dir: &Path, ext: &str, warn: &mut dyn FnMut(String)) -> Result<V
                     "warning: {}: a link to a directory, not followed",
                     shown()
                 )),
-                Ok(m) if m.is_file() => {
-                    if wanted {
-                        out.push(Entry::File(p));
-                    }
-                }
+                Ok(m) if m.is_file() && wanted => out.push(Entry::File(p)),
+                Ok(m) if m.is_file() => {}
                 _ if wanted => warn(format!(
                     "warning: {}: a link to something other than a regular file, skipped",
                     shown()
@@ -617,11 +617,18 @@ mod tests {
             let r = read_capped_lines(&p, 1 << 30, max);
             assert_eq!(r.is_ok(), ok, "{len}: {r:?}");
             if let Err(e) = r {
-                assert!(e.to_string().contains("line 2: line longer than 100000"), "{e}");
+                assert!(
+                    e.to_string().contains("line 2: line longer than 100000"),
+                    "{e}"
+                );
             }
             // The same line unterminated at the end of the file.
             std::fs::write(&p, &text[..text.len() - 6]).unwrap();
-            assert_eq!(read_capped_lines(&p, 1 << 30, max).is_ok(), ok, "{len}, last");
+            assert_eq!(
+                read_capped_lines(&p, 1 << 30, max).is_ok(),
+                ok,
+                "{len}, last"
+            );
         }
     }
 
@@ -646,8 +653,13 @@ mod tests {
         f.write_all(b"{}\n").unwrap();
         f.commit().unwrap();
         assert_eq!(mode(&dir.path().join("r.jsonl")), want);
-        let e = write_atomic(Path::new("/proc/x.svg"), b"").unwrap_err().to_string();
-        assert!(e.starts_with("/proc/x.svg: ") && !e.contains(TMP_PREFIX), "{e}");
+        let e = write_atomic(Path::new("/proc/x.svg"), b"")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("/proc/x.svg: ") && !e.contains(TMP_PREFIX),
+            "{e}"
+        );
     }
 
     fn mkfifo(p: &Path) -> bool {
@@ -679,12 +691,17 @@ mod tests {
             [d.join("a.csv"), d.join("link.csv"), d.join("sub/b.csv")]
         );
         assert_eq!(
-            warnings.iter().filter(|w| w.contains("not followed")).count(),
+            warnings
+                .iter()
+                .filter(|w| w.contains("not followed"))
+                .count(),
             2,
             "{warnings:?}"
         );
         if fifo {
-            assert!(warnings.iter().any(|w| w.contains("x.csv: not a regular file")));
+            assert!(warnings
+                .iter()
+                .any(|w| w.contains("x.csv: not a regular file")));
         }
         let mut deep = d.join("deep");
         for _ in 0..=MAX_WALK_DEPTH {
@@ -710,11 +727,19 @@ mod tests {
         let inputs = [(rec.as_path(), "csv"), (&*d.join("recs"), "csv")];
         let check = |p: &Path| check_output(p, "--plot", &inputs).map_err(|e| e.to_string());
         assert!(check(&rec).unwrap_err().contains("is also an input"));
-        assert!(check(&d.join("hard.svg")).unwrap_err().contains("is also an input"));
-        assert!(check(&d.join("alias.svg")).unwrap_err().contains("symbolic link"));
+        assert!(check(&d.join("hard.svg"))
+            .unwrap_err()
+            .contains("is also an input"));
+        assert!(check(&d.join("alias.svg"))
+            .unwrap_err()
+            .contains("symbolic link"));
         assert!(check(&d.join("recs")).unwrap_err().contains("directory"));
-        assert!(check(Path::new("/dev/null")).unwrap_err().contains("not a regular file"));
-        assert!(check(&d.join("recs/new.csv")).unwrap_err().contains("inside the input"));
+        assert!(check(Path::new("/dev/null"))
+            .unwrap_err()
+            .contains("not a regular file"));
+        assert!(check(&d.join("recs/new.csv"))
+            .unwrap_err()
+            .contains("inside the input"));
         assert!(check(&d.join("recs/../recs/sub/new.csv")).is_err());
         assert!(check(&d.join("recs/r.jsonl")).is_ok());
         assert!(check(&d.join("t.svg")).is_ok());

@@ -120,14 +120,23 @@ mod tests {
             c.check_ref().unwrap_err()
         };
         let e = bad(|c| c.regularisation.cov_shrink = 1.5);
-        assert!(matches!(e, crate::Error::Invalid { field: "cov_shrink", .. }));
+        assert!(matches!(
+            e,
+            crate::Error::Invalid {
+                field: "cov_shrink",
+                ..
+            }
+        ));
         let e = named_for(e, Surface::Cli).to_string();
         assert_eq!(e, "--cov-shrink must be in [0, 1], found 1.5");
         let e = named_for(
             bad(|c| c.regularisation.samples_per_state = Some(0.0)),
             Surface::Cli,
         );
-        assert!(e.to_string().starts_with("--phmm-samples-per-state "), "{e}");
+        assert!(
+            e.to_string().starts_with("--phmm-samples-per-state "),
+            "{e}"
+        );
         let e = named_for(bad(|c| c.augment.copies = 99), Surface::Python).context("train");
         assert_eq!(e.to_string(), "train: augment must be in 0..=20, found 99");
         let pool = crate::extract::pool::PoolConfig {
@@ -138,6 +147,9 @@ mod tests {
         assert!(e.to_string().starts_with("pool_keep "), "{e}");
         // Fields the user does not set pass unchanged.
         let e = crate::Error::invalid("grid_stride", "must be in (0, 1]");
-        assert_eq!(named_for(e, Surface::Cli).to_string(), "`grid_stride` must be in (0, 1]");
+        assert_eq!(
+            named_for(e, Surface::Cli).to_string(),
+            "`grid_stride` must be in (0, 1]"
+        );
     }
 }

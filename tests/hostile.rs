@@ -717,7 +717,10 @@ fn cases() -> Vec<Case> {
         ),
         pass(
             "extract: a FIFO named x.json in --models",
-            &[("m/peg_in_hole/insert.json", Model), ("m/peg_in_hole/x.json", Fifo)],
+            &[
+                ("m/peg_in_hole/insert.json", Model),
+                ("m/peg_in_hole/x.json", Fifo),
+            ],
             &["extract", "--models", "{D}/m", "{REC}"],
             "peg_in_hole",
             None,
@@ -740,7 +743,14 @@ fn cases() -> Vec<Case> {
         fail(
             "search: --out is the model",
             &[("m.json", Model)],
-            &["search", "--model", "{D}/m.json", "{REC}", "--out", "{D}/m.json"],
+            &[
+                "search",
+                "--model",
+                "{D}/m.json",
+                "{REC}",
+                "--out",
+                "{D}/m.json",
+            ],
             "is also an input",
         ),
         fail(
@@ -776,25 +786,53 @@ fn cases() -> Vec<Case> {
         fail(
             "extract: --plot /dev/null",
             &[],
-            &["extract", "--models", "{MODELS}", "{REC}", "--plot", "/dev/null"],
+            &[
+                "extract",
+                "--models",
+                "{MODELS}",
+                "{REC}",
+                "--plot",
+                "/dev/null",
+            ],
             "not a regular file",
         ),
         fail(
             "extract: --plot a link to /proc/self/fd/1",
             &[("p.svg", Link("/proc/self/fd/1"))],
-            &["extract", "--models", "{MODELS}", "{REC}", "--plot", "{D}/p.svg"],
+            &[
+                "extract",
+                "--models",
+                "{MODELS}",
+                "{REC}",
+                "--plot",
+                "{D}/p.svg",
+            ],
             "symbolic link",
         ),
         fail(
             "extract: --plot the recording itself",
             &[("r.csv", Rec)],
-            &["extract", "--models", "{MODELS}", "{D}/r.csv", "--plot", "{D}/r.csv"],
+            &[
+                "extract",
+                "--models",
+                "{MODELS}",
+                "{D}/r.csv",
+                "--plot",
+                "{D}/r.csv",
+            ],
             "is also an input",
         ),
         fail(
             "extract: --plot /proc/x.svg names the path given",
             &[],
-            &["extract", "--models", "{MODELS}", "{REC}", "--plot", "/proc/x.svg"],
+            &[
+                "extract",
+                "--models",
+                "{MODELS}",
+                "{REC}",
+                "--plot",
+                "/proc/x.svg",
+            ],
             "error: /proc/x.svg: ",
         ),
         // 6. Open-world numbers are range-checked like the calibration's.
@@ -841,7 +879,9 @@ fn cases() -> Vec<Case> {
         fail(
             "evaluate: --test set without labels",
             &[("unl/peg_in_hole/rec_000.csv", Bytes(|| relabelled("")))],
-            &["evaluate", "--train", "{DATA}", "--test", "{D}/unl", "--mode", "paper"],
+            &[
+                "evaluate", "--train", "{DATA}", "--test", "{D}/unl", "--mode", "paper",
+            ],
             "has no labelled occurrence of its trained actions",
         ),
         // 11. Errors name the flag typed. 12. One set of ranges, checked before training.
@@ -860,7 +900,14 @@ fn cases() -> Vec<Case> {
         fail(
             "train: --phmm-samples-per-state 0",
             &[],
-            &["train", "{DATA}", "--out", "{D}/out", "--phmm-samples-per-state", "0"],
+            &[
+                "train",
+                "{DATA}",
+                "--out",
+                "{D}/out",
+                "--phmm-samples-per-state",
+                "0",
+            ],
             "error: --phmm-samples-per-state must be finite and >= 1",
         ),
         fail(
@@ -899,8 +946,17 @@ fn cases() -> Vec<Case> {
         // 17. A batch exits 1 when any recording failed, every one of them included.
         Case {
             name: "search: a batch where every recording fails exits 1",
-            files: &[("bad1.csv", Text("t,event\n")), ("bad2.csv", Text("x\n0\n"))],
-            args: &["search", "--model", "{MODEL}", "{D}/bad1.csv", "{D}/bad2.csv"],
+            files: &[
+                ("bad1.csv", Text("t,event\n")),
+                ("bad2.csv", Text("x\n0\n")),
+            ],
+            args: &[
+                "search",
+                "--model",
+                "{MODEL}",
+                "{D}/bad1.csv",
+                "{D}/bad2.csv",
+            ],
             code: 1,
             expect: "\"error\":",
             writes: None,
@@ -1080,7 +1136,10 @@ fn run_case(c: &Case) -> Result<(), String> {
     let mut problems = Vec::new();
     if let Some(n) = c.lines {
         if out.lines().count() != n {
-            problems.push(format!("{} stdout lines, expected {n}", out.lines().count()));
+            problems.push(format!(
+                "{} stdout lines, expected {n}",
+                out.lines().count()
+            ));
         }
     }
     for (p, bytes) in &contents {
@@ -1303,7 +1362,11 @@ fn concurrent_batches_writing_one_out_leave_one_whole_file() {
             let v: serde_json::Value = serde_json::from_str(l).unwrap();
             assert!(v["candidates"].is_array(), "round {round}: {l}");
         }
-        assert_eq!(leftovers(dir.path()), Vec::<PathBuf>::new(), "round {round}");
+        assert_eq!(
+            leftovers(dir.path()),
+            Vec::<PathBuf>::new(),
+            "round {round}"
+        );
     }
 }
 
@@ -1375,10 +1438,16 @@ fn plot_of_a_hostile_recording_is_valid_svg() {
     ]);
     let text = std::fs::read_to_string(&svg).unwrap();
     assert!(text.starts_with("<svg") && text.ends_with("</svg>"));
-    assert!(!text.chars().any(char::is_control), "a control character in the SVG");
+    assert!(
+        !text.chars().any(char::is_control),
+        "a control character in the SVG"
+    );
     assert!(!text.contains("NaN") && !text.contains("inf"), "{text}");
     assert!(text.contains("bad\\u{1}name\\u{7f}.csv"), "title escaped");
-    assert_eq!(text.matches("<text").count(), text.matches("</text>").count());
+    assert_eq!(
+        text.matches("<text").count(),
+        text.matches("</text>").count()
+    );
 }
 
 /// Issue 20, class 12: the largest values `train` accepts give models that `extract` loads and

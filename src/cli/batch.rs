@@ -38,8 +38,11 @@ impl Inputs {
     /// Refuse an output path (`flag`'s) that is an input or would be read as one
     /// (`fsutil::check_output`): the recordings (`*.csv` of a directory) and the models.
     pub fn check_output(&self, path: &Path, flag: &str) -> Result<()> {
-        let mut read: Vec<(&Path, &str)> =
-            self.recordings.iter().map(|p| (p.as_path(), "csv")).collect();
+        let mut read: Vec<(&Path, &str)> = self
+            .recordings
+            .iter()
+            .map(|p| (p.as_path(), "csv"))
+            .collect();
         read.push((&self.models, "json"));
         crate::fsutil::check_output(path, flag, &read)
     }

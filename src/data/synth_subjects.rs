@@ -343,8 +343,14 @@ mod tests {
         assert!(check_size(1, MAX_PER_SUBJECT + 1).is_err());
         // Streamed one at a time: the iterator yields what `files` collects, lazily.
         let first: Vec<_> = recordings(7, 1000, 20).take(2).collect();
-        assert_eq!(first[0].0, format!("{}/subject_0_rec_000.csv", task_list()[0].0));
-        assert_eq!(first[1].0, format!("{}/subject_0_rec_001.csv", task_list()[0].0));
+        assert_eq!(
+            first[0].0,
+            format!("{}/subject_0_rec_000.csv", task_list()[0].0)
+        );
+        assert_eq!(
+            first[1].0,
+            format!("{}/subject_0_rec_001.csv", task_list()[0].0)
+        );
     }
 
     #[test]

@@ -158,7 +158,10 @@ impl Detection {
             ("score", self.score),
             ("margin", self.margin),
         ];
-        match numbers.iter().find(|(_, v)| v.is_some_and(|v| !v.is_finite())) {
+        match numbers
+            .iter()
+            .find(|(_, v)| v.is_some_and(|v| !v.is_finite()))
+        {
             None => Ok(()),
             Some((what, _)) => Err(Error::usage(format!(
                 "model {}/{} gives a non-finite {what} for samples {}..={}: the model or the \
@@ -418,7 +421,10 @@ impl<'a> Extractor<'a> {
                 })
             })
             .collect::<Result<_>>()?;
-        found.iter().flatten().try_for_each(Detection::check_finite)?;
+        found
+            .iter()
+            .flatten()
+            .try_for_each(Detection::check_finite)?;
         Ok(found)
     }
 

@@ -499,10 +499,14 @@ pub fn load_all_with(path: &Path, warn: &mut dyn FnMut(String)) -> Result<Vec<Ac
     let mut files = Vec::new();
     for e in &top {
         if let Entry::Dir(d) = e {
-            files.extend(list_dir(d, "json", warn)?.into_iter().filter_map(|e| match e {
-                Entry::File(f) => Some(f),
-                Entry::Dir(_) => None,
-            }));
+            files.extend(
+                list_dir(d, "json", warn)?
+                    .into_iter()
+                    .filter_map(|e| match e {
+                        Entry::File(f) => Some(f),
+                        Entry::Dir(_) => None,
+                    }),
+            );
         }
     }
     // No task directories: a task directory of model files itself.

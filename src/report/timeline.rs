@@ -175,10 +175,19 @@ mod tests {
             accepted: vec![(0.0, 1.7e308)],
             rejected: vec![],
         };
-        let s = svg("bad\nname\u{7}.csv", -1.7e308, 1.7e308, &[lane.clone()], 800);
+        let s = svg(
+            "bad\nname\u{7}.csv",
+            -1.7e308,
+            1.7e308,
+            std::slice::from_ref(&lane),
+            800,
+        );
         assert!(!s.contains("NaN") && !s.contains("inf"), "{s}");
         assert!(!s.chars().any(|c| c.is_control()), "{s}");
-        assert!(s.contains("bad\\nname\\u{7}.csv") && s.contains("a\\u{1}b"), "{s}");
+        assert!(
+            s.contains("bad\\nname\\u{7}.csv") && s.contains("a\\u{1}b"),
+            "{s}"
+        );
         let ticks = |s: &str| s.matches("text-anchor=\"middle\"").count();
         assert!((1..=MAX_TICKS + 1).contains(&ticks(&s)), "{}", ticks(&s));
         let s = svg("t", 1e17, 1e17 + 16.0, &[lane], 800);

@@ -222,7 +222,6 @@ fn fold(name: &str) -> String {
     out
 }
 
-
 impl HandChoice {
     pub fn hands(self) -> Vec<Hand> {
         match self {
@@ -829,11 +828,16 @@ mod tests {
     fn import_takes_class_names_of_any_script() {
         let dir = tempfile::tempdir().unwrap();
         write_take(dir.path(), GT, &[]);
-        let frames = dir.path().join("derived_data/subject0/task_x/take_0/3d_objects");
+        let frames = dir
+            .path()
+            .join("derived_data/subject0/task_x/take_0/3d_objects");
         for e in std::fs::read_dir(&frames).unwrap() {
             let p = e.unwrap().path();
             let text = std::fs::read_to_string(&p).unwrap();
-            let renamed = text.replace(r#""class_name": "whisk""#, r#""class_name": "İstanbul Çay""#);
+            let renamed = text.replace(
+                r#""class_name": "whisk""#,
+                r#""class_name": "İstanbul Çay""#,
+            );
             assert_ne!(renamed, text);
             std::fs::write(&p, renamed).unwrap();
         }
@@ -852,10 +856,8 @@ mod tests {
     #[test]
     fn any_class_name_folds_to_a_channel_name() {
         let obj = |class: &str, inst: &str| Object {
-            bounding_box: serde_json::from_str(
-                r#"{"x0":0,"x1":1,"y0":0,"y1":1,"z0":0,"z1":1}"#,
-            )
-            .unwrap(),
+            bounding_box: serde_json::from_str(r#"{"x0":0,"x1":1,"y0":0,"y1":1,"z0":0,"z1":1}"#)
+                .unwrap(),
             certainty: 1.0,
             class_name: class.into(),
             instance_name: inst.into(),
