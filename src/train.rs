@@ -280,7 +280,7 @@ mod tests {
             ..Default::default()
         };
         let e = train_task(&task, &[0], &bad).unwrap_err();
-        assert_eq!(e.to_string(), "`epsilon` must be in (0, 0.5), found 0.7");
+        assert_eq!(e.to_string(), "`epsilon` must be in [1e-9, 0.5), found 0.7");
         assert!(TrainConfig::default().check().is_ok());
         let dup = vec![
             ("r".into(), task.recordings[0].rec.clone()),

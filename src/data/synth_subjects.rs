@@ -218,8 +218,8 @@ pub const MAX_PER_SUBJECT: usize = 10_000;
 
 /// Refuse sizes outside `1..=MAX_SUBJECTS`, `1..=MAX_PER_SUBJECT`, and a total (tasks x
 /// subjects x per subject) above what a dataset may hold (`dataset::MAX_RECORDINGS`): `train`
-/// and `evaluate` would refuse such a dataset, so it is not written (at about a millisecond
-/// and 50 kB per recording, 5e7 of them would take hours and terabytes).
+/// and `evaluate` would refuse such a dataset, so it is not written (5e7 recordings of the
+/// shipped data's size, 96 in 2.8 MB, would fill about 1.5 TB).
 pub fn check_size(subjects: usize, per_subject: usize) -> Result<()> {
     if !(1..=MAX_SUBJECTS).contains(&subjects) {
         return Err(Error::invalid(
