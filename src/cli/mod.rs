@@ -534,25 +534,10 @@ pub fn main() -> i32 {
     }
 }
 
-/// The library names an invalid parameter by its field; the CLI user knows it by its flag.
-const FLAGS: &[(&str, &str)] = &[
-    ("psm_states", "--states"),
-    ("epsilon", "--epsilon"),
-    ("phmm_states", "--phmm-states"),
-    ("psm_pool", "--pool-size"),
-    ("nms_iou", "--nms-iou"),
-    ("keep_per_block", "--pool-keep"),
-];
-
+/// The library names an invalid parameter by its field; the CLI user knows it by its flag
+/// (`params::PARAM_NAMES`).
 fn flag_names(e: Error) -> Error {
-    match e {
-        Error::Invalid { field, msg } => match FLAGS.iter().find(|(f, _)| *f == field) {
-            Some((_, flag)) => Error::usage(format!("{flag} {msg}")),
-            None => Error::Invalid { field, msg },
-        },
-        Error::Context { context, source } => flag_names(*source).context(context),
-        e => e,
-    }
+    crate::params::named_for(e, crate::params::Surface::Cli)
 }
 
 /// The only place errors become exit codes. Every failure is 2 (the project's contract for bad
@@ -632,32 +617,38 @@ pub fn run(cmd: Command) -> Result<()> {
             per_subject,
             force,
         } => {
-            let files = match subjects {
-                None => crate::data::synth::files(seed),
-                Some(n) => {
-                    use crate::data::synth_subjects as subj;
-                    if !(1..=1000).contains(&n) {
-                        return Err(Error::usage(format!(
-                            "--subjects must be in 1..=1000, found {n}"
-                        )));
-                    }
-                    let per = per_subject.unwrap_or_else(|| subj::default_per_subject(n));
-                    if !(1..=10_000).contains(&per) {
-                        return Err(Error::usage(format!(
-                            "--per-subject must be in 1..=10000, found {per}"
-                        )));
-                    }
-                    let (mut files, styles) = subj::files(seed, n, per);
-                    let json = serde_json::to_string_pretty(&styles).unwrap_or_default();
-                    files.push(("subjects.json".to_string(), json.into_bytes()));
-                    files
-                }
+            let Some(n) = subjects else {
+                let files = crate::data::synth::files(seed);
+                let bytes: usize = files.iter().map(|f| f.1.len()).sum();
+                crate::fsutil::write_dir_atomic(&out, &files, force)?;
+                eprintln!(
+                    "wrote {} recordings ({bytes} bytes) to {}",
+                    files.len(),
+                    out.display()
+                );
+                return Ok(());
             };
-            let bytes: usize = files.iter().map(|f| f.1.len()).sum();
-            crate::fsutil::write_dir_atomic(&out, &files, force)?;
+            // Bounded (a dataset's size), then streamed to disk one recording at a time with a
+            // bar: memory stays one recording whatever the size.
+            use crate::data::synth_subjects as subj;
+            let per = per_subject.unwrap_or_else(|| subj::default_per_subject(n.max(1)));
+            subj::check_size(n, per)?;
+            let mut dir = crate::fsutil::DirWriter::new(&out, force)?;
+            let total = crate::data::synth::task_list().len() * n * per;
+            let bar = progress(total as u64, "synth");
+            let mut bytes = 0usize;
+            for (rel, csv) in subj::recordings(seed, n, per) {
+                dir.add(&rel, &csv)?;
+                bytes += csv.len();
+                bar.inc(1);
+            }
+            bar.finish_and_clear();
+            let json = serde_json::to_string_pretty(&subj::styles(seed, n)).unwrap_or_default();
+            dir.add("subjects.json", json.as_bytes())?;
+            let files = dir.len();
+            dir.commit()?;
             eprintln!(
-                "wrote {} recordings ({bytes} bytes) to {}",
-                files.len(),
+                "wrote {files} recordings ({bytes} bytes) to {}",
                 out.display()
             );
             Ok(())
@@ -700,7 +691,7 @@ pub fn run(cmd: Command) -> Result<()> {
         } => cmd_search(
             &backend,
             &model,
-            &Inputs::new(recordings, out),
+            &Inputs::new(recordings, out, &model),
             top,
             min_len,
             max_len,
@@ -757,7 +748,7 @@ pub fn run(cmd: Command) -> Result<()> {
             cmd_extract(
                 &*backend,
                 &models,
-                &Inputs::new(recordings, out),
+                &Inputs::new(recordings, out, &models),
                 &method,
                 &pool,
                 &view,
