@@ -178,3 +178,245 @@ mod ap_tests {
         assert_eq!(average_precision(&loose, &[], 0.5), None);
     }
 }
+
+/// Whether each of `dets` (in the order given) is a hit under [`count_hits`]'s one-to-one
+/// matching (best score first): what a confidence's reliability is measured against.
+pub fn hit_flags(dets: &[Scored], truth: &[(usize, usize)], min_iou: f64) -> Vec<bool> {
+    let mut order: Vec<usize> = (0..dets.len()).collect();
+    order.sort_by(|&a, &b| {
+        let (a, b) = (&dets[a], &dets[b]);
+        b.score
+            .total_cmp(&a.score)
+            .then(a.start.cmp(&b.start))
+            .then(a.end.cmp(&b.end))
+    });
+    let ranked: Vec<Scored> = order.iter().map(|&i| dets[i]).collect();
+    let flags = ranked_hits(&ranked, truth, min_iou);
+    let mut out = vec![false; dets.len()];
+    for (k, &i) in order.iter().enumerate() {
+        out[i] = flags[k];
+    }
+    out
+}
+
+/// Bins of [`expected_calibration_error`]: equal width over [0, 1].
+pub const ECE_BINS: usize = 10;
+
+/// Expected calibration error of confidences `(p, hit)`: over [`ECE_BINS`] equal-width bins of
+/// p, the mean |fraction of hits - mean p| weighted by the bin's share of detections (Naeini et
+/// al. 2015; Guo et al. 2017, Eq. 3). None without detections.
+pub fn expected_calibration_error(conf: &[(f64, bool)]) -> Option<f64> {
+    if conf.is_empty() {
+        return None;
+    }
+    let mut bins = [(0usize, 0.0f64, 0usize); ECE_BINS];
+    for &(p, hit) in conf {
+        let b = ((p.clamp(0.0, 1.0) * ECE_BINS as f64) as usize).min(ECE_BINS - 1);
+        bins[b].0 += 1;
+        bins[b].1 += p;
+        bins[b].2 += hit as usize;
+    }
+    let n = conf.len() as f64;
+    Some(
+        bins.iter()
+            .filter(|b| b.0 > 0)
+            .map(|&(k, sum_p, hits)| {
+                let k = k as f64;
+                k / n * (hits as f64 / k - sum_p / k).abs()
+            })
+            .sum(),
+    )
+}
+
+/// The label of samples no action covers, in frame-wise output (`extract --frames`).
+pub const BACKGROUND: &str = "background";
+
+/// Per-sample class labels from segments `(class, start, end, rank)` (inclusive bounds): a
+/// sample covered by several segments takes the one of highest `rank` (ties: the first given);
+/// None is background. The frame-wise view temporal action segmentation is scored on.
+pub fn frame_classes(
+    len: usize,
+    segments: impl IntoIterator<Item = (usize, usize, usize, f64)>,
+) -> Vec<Option<usize>> {
+    let mut segs: Vec<(usize, usize, usize, f64)> = segments.into_iter().collect();
+    // Stable: equal ranks keep their given order.
+    segs.sort_by(|a, b| b.3.total_cmp(&a.3));
+    let mut out = vec![None; len];
+    for (class, start, end, _) in segs {
+        for v in out.iter_mut().take(end.saturating_add(1).min(len)).skip(start) {
+            if v.is_none() {
+                *v = Some(class);
+            }
+        }
+    }
+    out
+}
+
+/// The runs of equal non-background labels as `(class, start, end_exclusive)`, in time order
+/// (MS-TCN's `get_labels_start_end_time` with the background class left out).
+pub fn label_segments(labels: &[Option<usize>]) -> Vec<(usize, usize, usize)> {
+    let mut out: Vec<(usize, usize, usize)> = Vec::new();
+    let mut k = 0;
+    while k < labels.len() {
+        let mut e = k + 1;
+        while e < labels.len() && labels[e] == labels[k] {
+            e += 1;
+        }
+        if let Some(c) = labels[k] {
+            out.push((c, k, e));
+        }
+        k = e;
+    }
+    out
+}
+
+/// The standard temporal action segmentation metrics of a frame-wise prediction against the
+/// frame-wise truth (as in MS-TCN's evaluation, Farha & Gall, CVPR 2019, and Lea et al.,
+/// CVPR 2017), all in [0, 1]:
+/// - `frame_accuracy`: the fraction of samples labelled correctly (background included);
+/// - `edit`: the segmental edit score, 1 - Levenshtein(predicted, true segment label
+///   sequences) / the longer sequence's length (1 when both are empty);
+/// - `f1`: F1@{10, 25, 50}: predicted segments in time order, each a true positive when its
+///   best-IoU true segment of the same label reaches the level and is not yet matched.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Segmentation {
+    pub frame_accuracy: f64,
+    pub edit: f64,
+    pub f1: [f64; 3],
+}
+
+/// IoU levels of [`Segmentation::f1`].
+pub const SEG_F1_IOU: [f64; 3] = [0.10, 0.25, 0.50];
+
+/// [`Segmentation`] of `pred` against `truth` (equal length; None is background).
+pub fn segmentation(pred: &[Option<usize>], truth: &[Option<usize>]) -> Segmentation {
+    let n = pred.len().min(truth.len());
+    let correct = (0..n).filter(|&k| pred[k] == truth[k]).count();
+    let p = label_segments(&pred[..n]);
+    let y = label_segments(&truth[..n]);
+    let edit = {
+        let (a, b): (Vec<usize>, Vec<usize>) = (
+            p.iter().map(|s| s.0).collect(),
+            y.iter().map(|s| s.0).collect(),
+        );
+        let longest = a.len().max(b.len());
+        if longest == 0 {
+            1.0
+        } else {
+            1.0 - levenshtein(&a, &b) as f64 / longest as f64
+        }
+    };
+    let f1 = SEG_F1_IOU.map(|level| {
+        let mut used = vec![false; y.len()];
+        let mut tp = 0usize;
+        for s in &p {
+            let best = y
+                .iter()
+                .enumerate()
+                .filter(|(_, t)| t.0 == s.0)
+                .map(|(i, t)| {
+                    let inter = s.2.min(t.2).saturating_sub(s.1.max(t.1));
+                    let union = s.2.max(t.2) - s.1.min(t.1);
+                    (i, inter as f64 / union as f64)
+                })
+                .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)));
+            if let Some((i, iou)) = best {
+                if iou >= level && !used[i] {
+                    used[i] = true;
+                    tp += 1;
+                }
+            }
+        }
+        let (fp, fne) = (p.len() - tp, y.len() - tp);
+        if tp == 0 {
+            0.0
+        } else {
+            2.0 * tp as f64 / (2 * tp + fp + fne) as f64
+        }
+    });
+    Segmentation {
+        frame_accuracy: correct as f64 / n.max(1) as f64,
+        edit,
+        f1,
+    }
+}
+
+fn levenshtein(a: &[usize], b: &[usize]) -> usize {
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, x) in a.iter().enumerate() {
+        let mut prev = row[0];
+        row[0] = i + 1;
+        for (j, y) in b.iter().enumerate() {
+            let cur = row[j + 1];
+            row[j + 1] = (prev + usize::from(x != y)).min(row[j] + 1).min(cur + 1);
+            prev = cur;
+        }
+    }
+    row[b.len()]
+}
+
+#[cfg(test)]
+mod segmentation_tests {
+    use super::*;
+
+    /// Labels from a string: '.' background, a digit a class.
+    fn l(s: &str) -> Vec<Option<usize>> {
+        s.chars()
+            .map(|c| c.to_digit(10).map(|d| d as usize))
+            .collect()
+    }
+
+    #[test]
+    fn segmentation_metrics_by_hand() {
+        // Truth: class 1 on 2..6, class 2 on 8..12 (exclusive ends), 12 samples.
+        let truth = l("..1111..2222");
+        assert_eq!(label_segments(&truth), [(1, 2, 6), (2, 8, 12)]);
+        let s = segmentation(&truth, &truth);
+        assert_eq!((s.frame_accuracy, s.edit, s.f1), (1.0, 1.0, [1.0; 3]));
+        // Prediction: class 1 on 3..5 (IoU 2/4), class 3 on 8..12 (wrong class).
+        // Frames: 0,1 ok; 2 wrong; 3,4 ok; 5 wrong; 6,7 ok; 8..11 wrong: 6/12 correct.
+        let pred = l("...11...3333");
+        let s = segmentation(&pred, &truth);
+        assert_eq!(s.frame_accuracy, 0.5);
+        // Segment labels [1, 3] against [1, 2]: one substitution of two.
+        assert_eq!(s.edit, 0.5);
+        // At 10% and 25%: tp 1, fp 1, fn 1 -> F1 0.5; at 50% IoU 0.5 still counts.
+        assert_eq!(s.f1, [0.5, 0.5, 0.5]);
+        // A shorter overlap: IoU 1/4 passes 10% and 25%, not 50%.
+        let s = segmentation(&l("..1.........")[..], &truth);
+        assert_eq!(s.f1[0], 2.0 / 3.0);
+        assert_eq!(s.f1[2], 0.0);
+        // Over-segmentation: two pieces of one true segment: the second is a false positive
+        // and the edit score counts one insertion of three.
+        let s = segmentation(&l("..11.1..2222"), &truth);
+        assert!((s.edit - (1.0 - 1.0 / 3.0)).abs() < 1e-15);
+        assert_eq!(s.f1[0], 2.0 * 2.0 / (4.0 + 1.0));
+        // Nothing predicted, nothing true: perfect; nothing predicted: F1 0, edit 0.
+        let bg = l("....");
+        assert_eq!(segmentation(&bg, &bg).edit, 1.0);
+        let s = segmentation(&bg, &l(".11."));
+        assert_eq!((s.edit, s.f1[0], s.frame_accuracy), (0.0, 0.0, 0.5));
+        assert_eq!(levenshtein(&[1, 2, 3], &[2, 3, 4, 5]), 3);
+    }
+
+    #[test]
+    fn frames_take_the_best_ranked_segment_and_ece_by_hand() {
+        // Segments (class, start, end inclusive, rank): 1 on 0..=3 rank 1, 2 on 2..=5 rank 2.
+        let f = frame_classes(8, [(1, 0, 3, 1.0), (2, 2, 5, 2.0), (3, 7, 20, 0.0)]);
+        assert_eq!(f, l("112222.3"));
+        // ECE: bin 0.9-1: p 0.95 twice, one hit -> |0.5 - 0.95| * 2/4; bin 0.2-0.3: p 0.25 twice,
+        // no hit -> |0 - 0.25| * 2/4.
+        let e = expected_calibration_error(&[(0.95, true), (0.95, false), (0.25, false), (0.25, false)])
+            .unwrap();
+        assert!((e - (0.45 * 0.5 + 0.25 * 0.5)).abs() < 1e-12, "{e}");
+        assert_eq!(expected_calibration_error(&[(1.0, true)]), Some(0.0));
+        assert_eq!(expected_calibration_error(&[]), None);
+        // Hit flags in the order given, matched best score first.
+        let truth = [(10, 19)];
+        let dets = [
+            Scored { start: 10, end: 19, score: 1.0 },
+            Scored { start: 11, end: 20, score: 2.0 },
+        ];
+        assert_eq!(hit_flags(&dets, &truth, 0.5), [false, true]);
+    }
+}

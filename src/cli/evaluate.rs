@@ -40,10 +40,7 @@ pub(super) fn cmd_evaluate(
         ..cfg.clone()
     };
     let mut w = |w: String| bar.suspend(|| warn(w));
-    let mut p = |name: &str| {
-        bar.set_message(name.to_string());
-        bar.reset_eta();
-    };
+    let mut p = |name: &str| bar.set_message(name.to_string());
     match (what, &test_tasks) {
         (What::Cross(a, b), Some(test)) => {
             let (report, mixed) =
@@ -131,6 +128,30 @@ pub(super) fn print_mixed(r: &evaluate::mixed::MixedReport) {
         }
         line.push_str(&format!(" {:>7.3}", m.map_mean));
         println!("{line}");
+    }
+    println!();
+    println!("Frame-wise (one label per sample, background included; segments of equal labels): frame accuracy, segmental edit score, F1@{{10,25,50}}:");
+    println!(
+        "{:<14} {:>9} {:>6} {:>6} {:>6} {:>6}",
+        "method", "frame_acc", "edit", "F1@10", "F1@25", "F1@50"
+    );
+    for m in &r.methods {
+        let g = &m.segmentation;
+        println!(
+            "{:<14} {:>9.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3}",
+            m.method, g.frame_accuracy, g.edit, g.f1[0], g.f1[1], g.f1[2]
+        );
+    }
+    if let Some(c) = &r.confidence {
+        println!();
+        println!(
+            "Joint decoding's confidence, held out: {} detections, mean confidence {:.3}, precision {:.3}, expected calibration error {:.3} ({} bins)",
+            c.detections,
+            c.mean_confidence,
+            c.precision,
+            c.ece,
+            crate::metrics::ECE_BINS
+        );
     }
     println!();
     println!(

@@ -5,6 +5,7 @@ use crate::backend::Backend;
 use crate::data::recording::Recording;
 use crate::error::{Error, Result};
 use crate::extract::{Detection, Extractor, Method};
+use crate::data::import::units::Units;
 use crate::model;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -17,7 +18,7 @@ pub enum ExtractMode {
     Combined,
 }
 
-/// What `extract` shows besides the accepted detections.
+/// What `extract` reads and shows besides the accepted detections.
 pub struct View {
     /// The rejected best windows too, marked as rejected.
     pub candidates: bool,
@@ -25,22 +26,74 @@ pub struct View {
     pub truth: bool,
     /// Timeline SVG to write.
     pub plot: Option<PathBuf>,
+    /// One label per sample (CSV `t,label`) to write.
+    pub frames: Option<PathBuf>,
+    /// Keep only detections of at least this confidence (joint decoding).
+    pub min_confidence: Option<f64>,
+    /// The recording's length unit (`--units`); None: metres, refused when surely not.
+    pub units: Option<Units>,
+}
+
+/// The method `extract` runs: the one named, else `extract::default_method` with a one-line
+/// note on stderr saying which and why.
+fn choose(method: Option<&Method>, models: &[&model::ActionModel]) -> Method {
+    if let Some(m) = method {
+        return m.clone();
+    }
+    let (m, why) = crate::extract::default_method(models);
+    match why {
+        None => warn(format!(
+            "note: method {}: joint decoding with all {} loaded models (trained together with              open-world calibration); --per-model for the best window per model instead",
+            m.name(),
+            models.len()
+        )),
+        Some(why) => warn(format!(
+            "note: method {}, the best window per model: no joint decoding because {why}",
+            m.name()
+        )),
+    }
+    m
 }
 
 pub(super) fn cmd_extract(
     backend: &dyn Backend,
     models: &Path,
     inputs: &Inputs,
-    method: &Method,
+    method: Option<&Method>,
     pool: &PoolArgs,
     view: &View,
     json: bool,
 ) -> Result<()> {
     let models = model::load_all(models)?;
+    let method = &choose(method, &models.iter().collect::<Vec<_>>());
+    if let Some(p) = view.min_confidence {
+        if !(0.0..=1.0).contains(&p) {
+            return Err(Error::usage(format!(
+                "--min-confidence must lie in [0, 1], found {p}"
+            )));
+        }
+        if *method != Method::Joint {
+            return Err(Error::usage(format!(
+                "--min-confidence applies to joint decoding (--decode, the default for models                  trained together), not to {}",
+                method.name()
+            )));
+        }
+        if let Some(m) = models.iter().find(|m| {
+            m.calibration
+                .as_ref()
+                .and_then(|c| c.open_world.as_ref())
+                .is_some_and(|o| o.confidence.is_none())
+        }) {
+            return Err(Error::usage(format!(
+                "--min-confidence: model {}/{} was calibrated without confidences (retrain:                  `actionspot train DATASET --out DIR --force`)",
+                m.task, m.action
+            )));
+        }
+    }
     let Some(recording) = inputs.single() else {
-        if view.plot.is_some() {
+        if view.plot.is_some() || view.frames.is_some() {
             return Err(Error::usage(
-                "--plot draws one recording: give one recording file and no --out",
+                "--plot and --frames write one recording's file: give one recording file and no                  --out",
             ));
         }
         let extractor = Extractor::new(&models, backend, pool.config()?)?;
@@ -52,7 +105,7 @@ pub(super) fn cmd_extract(
                 "actions": found.iter().filter(|d| d.accepted || view.candidates).collect::<Vec<_>>(),
             });
             if view.truth {
-                let (rows, total) = truth_of(&rec, &names, &found);
+                let (rows, total) = truth_of(path, &rec, &names, &found)?;
                 v["truth"] = json!({ "actions": rows, "total": total });
             }
             Ok(v)
@@ -75,7 +128,27 @@ pub(super) fn cmd_extract(
         .iter()
         .filter(|d| d.accepted || view.candidates)
         .collect();
-    let truth = view.truth.then(|| truth_of(&rec, &names, &found));
+    if let Some(path) = &view.frames {
+        let mut csv = String::with_capacity(rec.len() * 24);
+        csv.push_str("t,label\n");
+        let labels: Vec<String> = names
+            .iter()
+            .map(|(t, a)| crate::data::mixed::label(t, a))
+            .collect();
+        for (k, c) in crate::extract::labels_per_frame(&found, rec.len())
+            .into_iter()
+            .enumerate()
+        {
+            let l = c.map_or(crate::metrics::BACKGROUND, |c| labels[c].as_str());
+            csv.push_str(&format!("{},{l}\n", rec.t[k]));
+        }
+        crate::fsutil::write_atomic(path, csv.as_bytes())?;
+    }
+    let truth = if view.truth {
+        Some(truth_of(recording, &rec, &names, &found)?)
+    } else {
+        None
+    };
     if json {
         let mut v = json!({ "method": method.name(), "actions": detections });
         if let Some((rows, total)) = &truth {
@@ -135,7 +208,7 @@ fn extract_one(
     method: &Method,
     view: &View,
 ) -> Result<(Recording, Vec<Detection>)> {
-    let rec = load_recording(recording)?;
+    let mut rec = load_recording(recording)?;
     if view.truth && !rec.has_labels() {
         return Err(Error::input(
             recording,
@@ -143,12 +216,20 @@ fn extract_one(
         ));
     }
     let name = recording.display().to_string();
+    match view.units {
+        Some(u) => crate::extract::sanity::to_metres(&mut rec, u),
+        None => crate::extract::sanity::check_units(&rec, extractor.models())
+            .map_err(|e| Error::input(recording, e))?,
+    }
     crate::extract::sanity::warnings(&name, &rec, extractor.models(), None)
         .into_iter()
         .for_each(warn);
-    let found = extractor
+    let mut found = extractor
         .run(&rec, method)
         .map_err(|e| e.context(name.clone()))?;
+    if let Some(p) = view.min_confidence {
+        found.retain(|d| d.confidence.is_some_and(|c| c >= p));
+    }
     Ok((rec, found))
 }
 
@@ -162,13 +243,16 @@ fn names_of(extractor: &Extractor) -> Vec<(String, String)> {
 
 /// The accepted detections scored against the recording's own labels (`--truth`).
 fn truth_of(
+    path: &Path,
     rec: &Recording,
     names: &[(String, String)],
     found: &[Detection],
-) -> (
+) -> Result<(
     Vec<crate::evaluate::truth::ActionTruth>,
     crate::evaluate::mixed::Counts,
-) {
+)> {
+    let own = crate::evaluate::truth::own_task(path, rec, names)
+        .map_err(|e| Error::input(path, format!("--truth: {e}")))?;
     let accepted: Vec<(usize, usize, usize, f64)> = found
         .iter()
         .filter(|d| d.accepted)
@@ -181,7 +265,12 @@ fn truth_of(
             )
         })
         .collect();
-    crate::evaluate::truth::score(rec, names, &accepted)
+    Ok(crate::evaluate::truth::score(
+        rec,
+        names,
+        own.as_deref(),
+        &accepted,
+    ))
 }
 
 /// The timeline of `extract --plot`: one lane per model, truth from the file's labels.
@@ -230,8 +319,9 @@ fn timeline_svg(
 }
 
 fn print_detections(detections: &[&crate::extract::Detection], candidates: bool) {
+    let confident = detections.iter().any(|d| d.confidence.is_some());
     println!(
-        "{:<16} {:<10} {:>8} {:>8} {:>9} {:>9} {:>10} {:>14} {:>10} {:>10} {:>9}{}",
+        "{:<16} {:<10} {:>8} {:>8} {:>9} {:>9} {:>10} {:>14} {:>10} {:>10} {:>9}{}{}",
         "task",
         "action",
         "start",
@@ -243,12 +333,13 @@ fn print_detections(detections: &[&crate::extract::Detection], candidates: bool)
         "phmm/n",
         "score",
         "margin",
+        if confident { "  confidence" } else { "" },
         if candidates { "  status" } else { "" }
     );
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4}"));
     for d in detections {
         println!(
-            "{:<16} {:<10} {:>8} {:>8} {:>9.3} {:>9.3} {:>10.4} {:>14.3} {:>10.4} {:>10} {:>9}{}",
+            "{:<16} {:<10} {:>8} {:>8} {:>9.3} {:>9.3} {:>10.4} {:>14.3} {:>10.4} {:>10} {:>9}{}{}",
             d.task,
             d.action,
             d.start,
@@ -260,6 +351,10 @@ fn print_detections(detections: &[&crate::extract::Detection], candidates: bool)
             d.phmm_mean,
             opt(d.score),
             opt(d.margin),
+            match (confident, d.confidence) {
+                (false, _) => String::new(),
+                (true, c) => format!("  {:>10}", c.map_or("-".to_string(), |c| format!("{c:.3}"))),
+            },
             match (candidates, d.accepted) {
                 (false, _) => "",
                 (true, true) => "  accepted",

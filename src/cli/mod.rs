@@ -213,6 +213,9 @@ pub enum Command {
         /// Compute backend of the calibration (pools on held-out recordings).
         #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
         backend: BackendKind,
+        /// Replace model files that exist in OUT.
+        #[arg(long)]
+        force: bool,
         #[arg(long)]
         json: bool,
     },
@@ -253,7 +256,10 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Two-stage extraction (PSM candidates, PHMM rescoring) of every model's action.
+    /// Find the loaded models' actions in observations. By default joint decoding of the whole
+    /// observation with every model (`--decode`) when the models were trained together (with
+    /// open-world calibration), else the best window per model (`--per-model`); a note on
+    /// stderr names the method.
     Extract {
         /// A models directory (or one model file).
         #[arg(long)]
@@ -272,10 +278,15 @@ pub enum Command {
         /// [default: raw].
         #[arg(long, value_enum)]
         ranking: Option<Ranking>,
-        /// paper: K best PSM windows rescored by the PHMM (Section 3.1); diverse: an NMS-diverse
-        /// PSM pool; combined: PSM + PHMM-grid pool and the calibrated combined score.
-        #[arg(long, value_enum, default_value_t = ExtractMode::Combined)]
-        mode: ExtractMode,
+        /// One window per model. paper: K best PSM windows rescored by the PHMM (Section 3.1);
+        /// diverse: an NMS-diverse PSM pool; combined: PSM + PHMM-grid pool and the calibrated
+        /// combined score [default: joint decoding when the models allow it, see above].
+        #[arg(long, value_enum, conflicts_with_all = ["all", "task", "open", "decode", "per_model"])]
+        mode: Option<ExtractMode>,
+        /// The best window per model by the calibrated combined score (`--mode combined`):
+        /// one detection per action, for recordings of one task's demonstration.
+        #[arg(long = "per-model", conflicts_with_all = ["all", "task", "open", "decode"])]
+        per_model: bool,
         /// Every non-overlapping occurrence whose combined score passes the model's calibrated
         /// threshold (implies the combined pool).
         #[arg(long, conflicts_with = "task")]
@@ -288,9 +299,22 @@ pub enum Command {
         #[arg(long, conflicts_with_all = ["all", "task", "decode"])]
         open: bool,
         /// Joint decoding with every loaded model: any sequence of any task's action chains
-        /// and background (needs models trained together: `train DATASET`).
+        /// and background (needs models trained together: `train DATASET`). The default when
+        /// the models allow it.
         #[arg(long, conflicts_with_all = ["all", "task"])]
         decode: bool,
+        /// Keep only detections whose calibrated confidence (P(true occurrence), joint
+        /// decoding) is at least P.
+        #[arg(long = "min-confidence", value_name = "P")]
+        min_confidence: Option<f64>,
+        /// Length unit of the recordings' positions: mm converts them to metres (the unit of
+        /// the shipped data and models trained on it); m runs them as they are. Without it a
+        /// recording surely in millimetres is refused.
+        #[arg(long, value_enum)]
+        units: Option<crate::data::import::units::Units>,
+        /// Write one label per sample to this CSV (`t,label`: `task.action`, or `background`).
+        #[arg(long, value_name = "CSV")]
+        frames: Option<PathBuf>,
         /// Also show the rejected best windows, marked as rejected (default: only accepted).
         #[arg(long)]
         candidates: bool,
@@ -552,11 +576,15 @@ pub(crate) fn warn(msg: String) {
     eprintln!("{msg}");
 }
 
+/// A bar on stderr (hidden when stderr is not a terminal). Of unknown length (0), it stays
+/// hidden until a library hook ([`hook`]) gives it its total, so it never shows "0/0".
 pub(crate) fn progress(len: u64, what: &str) -> ProgressBar {
-    let bar = if std::io::stderr().is_terminal() {
-        ProgressBar::new(len)
-    } else {
+    let bar = if !std::io::stderr().is_terminal() {
         ProgressBar::hidden()
+    } else if len == 0 {
+        ProgressBar::with_draw_target(Some(0), indicatif::ProgressDrawTarget::hidden())
+    } else {
+        ProgressBar::new(len)
     };
     if let Ok(style) = ProgressStyle::with_template(
         "{prefix:>10} [{bar:30}] {pos}/{len} {msg} [{elapsed_precise}, ETA {eta}]",
@@ -567,12 +595,23 @@ pub(crate) fn progress(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
-/// A library progress hook that moves `bar` (length and position from the library).
+/// A library progress hook that moves `bar` (length and position from the library). The
+/// position never shows beyond the length: a shorter total moves the position first.
 pub(crate) fn hook(bar: &ProgressBar) -> crate::progress::Progress {
     let b = bar.clone();
+    let terminal = std::io::stderr().is_terminal();
     crate::progress::Progress::new(move |done, total| {
-        b.set_length(total);
-        b.set_position(done);
+        let done = done.min(total);
+        if b.length().is_some_and(|l| total < l) {
+            b.set_position(done);
+            b.set_length(total);
+        } else {
+            b.set_length(total);
+            b.set_position(done);
+        }
+        if terminal && b.is_hidden() && total > 0 {
+            b.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+        }
     })
 }
 
@@ -652,6 +691,7 @@ pub fn run(cmd: Command) -> Result<()> {
             recordings,
             params,
             phase,
+            force,
             json,
             ..
         } => cmd_train(
@@ -662,6 +702,7 @@ pub fn run(cmd: Command) -> Result<()> {
             recordings.as_deref(),
             &params,
             phase,
+            force,
             json,
         ),
         Command::Score {
@@ -705,26 +746,33 @@ pub fn run(cmd: Command) -> Result<()> {
             plot,
             pool,
             json,
+            per_model,
+            min_confidence,
+            units,
+            frames,
             ..
         } => {
+            let mode = mode.or(per_model.then_some(ExtractMode::Combined));
+            // None: the best method the models support (`extract::default_method`).
             let method = match (all, task, mode) {
-                _ if open => Method::Open,
-                _ if decode => Method::Joint,
-                (true, _, _) => Method::All,
-                (false, Some(task), _) => Method::Decode { task },
-                (false, None, ExtractMode::Paper) => Method::Paper {
+                _ if open => Some(Method::Open),
+                _ if decode => Some(Method::Joint),
+                (true, _, _) => Some(Method::All),
+                (false, Some(task), _) => Some(Method::Decode { task }),
+                (false, None, Some(ExtractMode::Paper)) => Some(Method::Paper {
                     ranking: ranking.unwrap_or(crate::extract::DEFAULT_RANKING),
                     k: top.unwrap_or(DEFAULT_TOP_K),
-                },
-                (false, None, ExtractMode::Diverse) => Method::Diverse,
-                (false, None, ExtractMode::Combined) => Method::Combined,
+                }),
+                (false, None, Some(ExtractMode::Diverse)) => Some(Method::Diverse),
+                (false, None, Some(ExtractMode::Combined)) => Some(Method::Combined),
+                (false, None, None) => None,
             };
             // A command accepts only the flags it uses.
-            let paper = matches!(method, Method::Paper { .. });
+            let paper = matches!(method, Some(Method::Paper { .. }));
             if !paper && (top.is_some() || ranking.is_some()) {
                 return Err(Error::usage(format!(
                     "--top and --ranking apply to --mode paper only, not to {}",
-                    method.name()
+                    method.as_ref().map_or("the default method", |m| m.name())
                 )));
             }
             if paper && pool.given() {
@@ -736,12 +784,15 @@ pub fn run(cmd: Command) -> Result<()> {
                 candidates,
                 truth,
                 plot,
+                frames,
+                min_confidence,
+                units,
             };
             cmd_extract(
                 &*backend,
                 &models,
                 &Inputs::new(recordings, out),
-                &method,
+                method.as_ref(),
                 &pool,
                 &view,
                 json,

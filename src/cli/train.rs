@@ -44,6 +44,25 @@ fn read_recording_list(path: &Path) -> Result<Vec<(String, String, u64)>> {
     Ok(out)
 }
 
+/// The tasks that `out` holds model files of (`<out>/<task>/*.json`).
+fn tasks_in(out: &Path) -> Vec<String> {
+    let Ok(dirs) = std::fs::read_dir(out) else {
+        return Vec::new();
+    };
+    let mut tasks: Vec<String> = dirs
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|d| {
+            std::fs::read_dir(d).is_ok_and(|fs| {
+                fs.filter_map(|e| e.ok())
+                    .any(|f| f.path().extension().and_then(|e| e.to_str()) == Some("json"))
+            })
+        })
+        .filter_map(|d| d.file_name().and_then(|n| n.to_str()).map(str::to_string))
+        .collect();
+    tasks.sort();
+    tasks
+}
+
 #[allow(clippy::too_many_arguments)]
 pub(super) fn cmd_train(
     backend: &dyn Backend,
@@ -53,10 +72,22 @@ pub(super) fn cmd_train(
     list: Option<&Path>,
     params: &TrainArgs,
     phase: crate::analysis::recognize::PhaseMode,
+    force: bool,
     json: bool,
 ) -> Result<()> {
     let cfg = params.config()?;
     let tasks = dataset::load(root, only_task, &mut warn)?;
+    // Refused before minutes of training, not after.
+    let before = tasks_in(out);
+    if !force {
+        if let Some(t) = tasks.iter().find(|t| before.contains(&t.name)) {
+            return Err(Error::usage(format!(
+                "{} already holds models of task {}: pass --force to replace them",
+                out.display(),
+                t.name
+            )));
+        }
+    }
     let selection = list.map(read_recording_list).transpose()?;
     if let (Some(sel), Some(list)) = (&selection, list) {
         for (t, r, line) in sel {
@@ -73,26 +104,45 @@ pub(super) fn cmd_train(
             }
         }
     }
-    // Per recording of each task: the calibration's held-out recordings (the library reports).
-    let bar = progress(0, "train");
+    // The selected training recordings of each task.
+    let selected: Vec<Vec<usize>> = tasks
+        .iter()
+        .map(|task| {
+            (0..task.recordings.len())
+                .filter(|&i| {
+                    selection.as_ref().is_none_or(|sel| {
+                        sel.iter()
+                            .any(|(t, r, _)| t == &task.name && r == &task.recordings[i].name)
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    // One bar for all the work: each task's calibration (a step per held-out recording), then
+    // the open-world calibration's steps (`open_calibrate::steps`).
+    let sizes: Vec<usize> = selected
+        .iter()
+        .map(Vec::len)
+        .filter(|&n| n > 0)
+        .collect();
+    let open_steps = if sizes.len() >= 2 {
+        crate::extract::open_calibrate::steps(&sizes)
+    } else {
+        0
+    };
+    let total = sizes.iter().sum::<usize>() as u64 + open_steps;
+    let bar = progress(total, "train");
+    let whole = hook(&bar);
+    let mut base = 0u64;
     let mut models: Vec<ActionModel> = Vec::new();
     let mut calibrations = Vec::new();
     // Per trained task: (task index, training recordings, its models' range, CV pools).
     let mut trained = Vec::new();
-    for (ti, task) in tasks.iter().enumerate() {
-        bar.set_message(task.name.clone());
-        let idx: Vec<usize> = (0..task.recordings.len())
-            .filter(|&i| {
-                selection.as_ref().is_none_or(|sel| {
-                    sel.iter()
-                        .any(|(t, r, _)| t == &task.name && r == &task.recordings[i].name)
-                })
-            })
-            .collect();
+    for (ti, (task, idx)) in tasks.iter().zip(selected).enumerate() {
         if idx.is_empty() {
             continue;
         }
-        bar.reset_eta();
+        bar.set_message(task.name.clone());
         let mut warnings = Vec::new();
         let (ms, reports, cv) = crate::extract::calibrate::train_calibrated_cv(
             backend,
@@ -102,20 +152,22 @@ pub(super) fn cmd_train(
             &params.pool.config()?,
             DEFAULT_SEED,
             &mut |w| warnings.push(w),
-            &hook(&bar),
+            &whole.part(base, total),
         )?;
+        base += idx.len() as u64;
         let ms = crate::analysis::recognition::apply_phase(task, &idx, ms, phase, &cfg)?;
         warnings.into_iter().for_each(|w| bar.suspend(|| warn(w)));
         trained.push((ti, idx, models.len()..models.len() + ms.len(), cv));
         models.extend(ms);
         calibrations.extend(reports);
     }
-    bar.finish_and_clear();
     if models.is_empty() {
+        bar.finish_and_clear();
         return Err(Error::usage("no recordings selected for training"));
     }
     // With several tasks, each is the others' negatives: open-world calibration.
     if trained.len() >= 2 {
+        bar.set_message("open-world calibration");
         let pool_cfg = params.pool.config()?;
         let fitted = {
             let training: Vec<crate::extract::open_calibrate::TaskTraining> = trained
@@ -129,7 +181,13 @@ pub(super) fn cmd_train(
                     },
                 )
                 .collect();
-            crate::extract::open_calibrate::calibrate(backend, &training, &pool_cfg, DEFAULT_SEED)?
+            crate::extract::open_calibrate::calibrate(
+                backend,
+                &training,
+                &pool_cfg,
+                DEFAULT_SEED,
+                &whole.part(base, total),
+            )?
         };
         for ((_, _, range, _), per_model) in trained.iter().zip(fitted) {
             for (m, [open, _]) in models[range.clone()].iter_mut().zip(per_model) {
@@ -139,12 +197,45 @@ pub(super) fn cmd_train(
             }
         }
     }
+    bar.finish_and_clear();
     // Everything trained: only now write, all files or none.
     let files: Vec<_> = models
         .iter()
         .map(|m| (m.rel_path(), m.to_json().into_bytes()))
         .collect();
+    if let Some((rel, _)) = files.iter().find(|(rel, _)| !force && out.join(rel).exists()) {
+        return Err(Error::usage(format!(
+            "{} exists: pass --force to replace it",
+            out.join(rel).display()
+        )));
+    }
     crate::fsutil::write_files_atomic(out, &files)?;
+    // Models left beside the new ones were calibrated with the models just replaced: joint
+    // decoding needs every loaded model calibrated together.
+    let kept: Vec<&String> = before
+        .iter()
+        .filter(|t| !models.iter().any(|m| &m.task == *t))
+        .collect();
+    if !kept.is_empty() {
+        let trained: Vec<&str> = {
+            let mut v: Vec<&str> = models.iter().map(|m| m.task.as_str()).collect();
+            v.dedup();
+            v
+        };
+        warn(format!(
+            "warning: {} also holds models of {} not trained with {}: their open-world              calibration (joint decoding, `extract --decode` and its default) no longer matches              the set; `extract` on the whole folder runs {}; retrain every task together to              restore it: `actionspot train {} --out {} --force`",
+            out.display(),
+            kept.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "),
+            trained.join(", "),
+            if trained.len() >= 2 {
+                "joint decoding with a stale calibration"
+            } else {
+                "the best window per model (--decode refuses, naming the model)"
+            },
+            root.display(),
+            out.display()
+        ));
+    }
     if json {
         print_json(
             &json!({"models": models.iter().zip(&calibrations).map(|(m, c)| json!({

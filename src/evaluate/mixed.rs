@@ -95,6 +95,20 @@ pub struct MethodResult {
     pub map_mean: f64,
     /// Per task: false alarms of its models lying mostly inside other tasks' recordings.
     pub foreign_false_alarms: Vec<(String, usize)>,
+    /// The detections as one label per sample against the observation's: frame accuracy,
+    /// edit score, F1@{10,25,50} (`metrics::segmentation`; overlaps: the higher-ranked wins).
+    pub segmentation: crate::metrics::Segmentation,
+}
+
+/// The reliability of joint decoding's confidence (`openworld::confidence`) on the held-out
+/// observation: its detections, their mean confidence against their precision, and the
+/// expected calibration error (`metrics::expected_calibration_error`).
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Reliability {
+    pub detections: usize,
+    pub mean_confidence: f64,
+    pub precision: f64,
+    pub ece: f64,
 }
 
 /// What open-world calibration fitted for one action (training candidates only).
@@ -128,6 +142,8 @@ pub struct MixedReport {
     pub recordings: usize,
     pub occurrences: usize,
     pub methods: Vec<MethodResult>,
+    /// Joint decoding's confidence held out (None: models calibrated without it).
+    pub confidence: Option<Reliability>,
     pub calibration: Vec<OpenFit>,
     /// The timeline of `HEADLINE` (`report`): per action, in seconds.
     #[serde(skip)]
@@ -155,6 +171,7 @@ fn score(
     obs: &Recording,
     placed: &[mixed::Part],
     models: &[&ActionModel],
+    truth_frames: &[Option<usize>],
     name: &str,
     dets: &[Det],
 ) -> MethodResult {
@@ -213,7 +230,56 @@ fn score(
         map_mean: map.iter().sum::<f64>() / map.len() as f64,
         map,
         foreign_false_alarms: foreign,
+        segmentation: crate::metrics::segmentation(
+            &crate::metrics::frame_classes(obs.len(), dets.iter().copied()),
+            truth_frames,
+        ),
     }
+}
+
+/// Model index per sample of the observation's `task.action` truth (None: background).
+fn truth_frames(obs: &Recording, models: &[&ActionModel]) -> Vec<Option<usize>> {
+    let mut out = vec![None; obs.len()];
+    for (i, m) in models.iter().enumerate() {
+        for r in obs.runs_of(&mixed::label(&m.task, &m.action)) {
+            out[r.start..=r.end].iter_mut().for_each(|v| *v = Some(i));
+        }
+    }
+    out
+}
+
+/// The reliability of joint decoding's confidences (`dets`: its detections, margin as the
+/// score) against the observation's truth.
+fn reliability(
+    obs: &Recording,
+    models: &[&ActionModel],
+    open: &[[OpenWorld; 2]],
+    dets: &[Det],
+) -> Option<Reliability> {
+    let mut conf: Vec<(f64, bool)> = Vec::new();
+    for (i, m) in models.iter().enumerate() {
+        let truth = crate::metrics::truth_runs(obs, &mixed::label(&m.task, &m.action));
+        let mine: Vec<Scored> = dets
+            .iter()
+            .filter(|d| d.0 == i)
+            .map(|d| Scored {
+                start: d.1,
+                end: d.2,
+                score: d.3,
+            })
+            .collect();
+        let hits = crate::metrics::hit_flags(&mine, &truth, crate::extract::combine::HIT_IOU);
+        for (d, h) in mine.iter().zip(hits) {
+            conf.push((openworld::confidence(&open[i][0], d.score)?, h));
+        }
+    }
+    let n = conf.len();
+    Some(Reliability {
+        detections: n,
+        mean_confidence: conf.iter().map(|c| c.0).sum::<f64>() / n.max(1) as f64,
+        precision: conf.iter().filter(|c| c.1).count() as f64 / n.max(1) as f64,
+        ece: crate::metrics::expected_calibration_error(&conf).unwrap_or(0.0),
+    })
 }
 
 fn verified(v: &[Verified]) -> Vec<Det> {
@@ -371,9 +437,10 @@ pub fn run(
         .collect();
     let (obs, placed) = mixed::build(&parts, repeats, seed)?;
     let dets = detect_all(backend, &obs, models, open, k, pool_cfg)?;
+    let frames = truth_frames(&obs, models);
     let methods = dets
         .iter()
-        .map(|(name, d)| score(&obs, &placed, models, name, d))
+        .map(|(name, d)| score(&obs, &placed, models, &frames, name, d))
         .collect();
     let occurrences = models
         .iter()
@@ -413,6 +480,7 @@ pub fn run(
         recordings: placed.len(),
         occurrences,
         methods,
+        confidence: reliability(&obs, models, open, of("joint")),
         calibration: models
             .iter()
             .zip(open)

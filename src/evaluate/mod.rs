@@ -432,11 +432,24 @@ pub fn evaluate_open(
     warn: &mut dyn FnMut(String),
     progress: &mut dyn FnMut(&str),
 ) -> Result<(Report, Vec<mixed::MixedReport>)> {
+    // One count for all the work (`open_steps`): each task's part, then the open world's.
+    let total = open_steps(tasks, cfg, repeats)?;
+    let mut base = 0;
     let mut trained = Vec::new();
     for task in tasks {
         progress(&task.name);
-        trained.push(evaluate_task_trained(backend, task, cfg, warn)?);
+        let part = EvalConfig {
+            progress: cfg.progress.part(base, total),
+            ..cfg.clone()
+        };
+        let t = evaluate_task_trained(backend, task, &part, warn)?;
+        base += task_steps(t.train.len(), t.test.len(), cfg.mode);
+        trained.push(t);
     }
+    let cfg = &EvalConfig {
+        progress: cfg.progress.part(base, total),
+        ..cfg.clone()
+    };
     let reports = trained.iter().map(|t| t.report.clone()).collect();
     let report = summarise(reports, cfg);
     let training: Vec<crate::extract::open_calibrate::TaskTraining> = tasks
@@ -452,6 +465,30 @@ pub fn evaluate_open(
     let tests: Vec<Vec<usize>> = trained.iter().map(|t| t.test.clone()).collect();
     let mixed = open_world(backend, &training, tasks, &tests, cfg, repeats, progress)?;
     Ok((report, mixed))
+}
+
+/// Steps one task's evaluation reports: each training recording held out by the calibration
+/// (full mode, two or more), then each test recording.
+fn task_steps(train: usize, test: usize, mode: Mode) -> u64 {
+    let cv = if mode == Mode::Full && train >= 2 { train } else { 0 };
+    (cv + test) as u64
+}
+
+/// Steps [`evaluate_open`] reports to `cfg.progress`: every task's (`task_steps`), then in
+/// full mode the open-world calibration's (`open_calibrate::steps`) and one per mixed
+/// observation. Known before any work, so the caller's bar has one total throughout.
+pub fn open_steps(tasks: &[Task], cfg: &EvalConfig, repeats: &[usize]) -> Result<u64> {
+    let mut total = 0;
+    let mut sizes = Vec::new();
+    for t in tasks {
+        let (train, test) = split(t.recordings.len(), cfg.seed, &t.name)?;
+        total += task_steps(train.len(), test.len(), cfg.mode);
+        sizes.push(train.len());
+    }
+    if cfg.mode == Mode::Full && !repeats.is_empty() {
+        total += crate::extract::open_calibrate::steps(&sizes) + repeats.len() as u64;
+    }
+    Ok(total)
 }
 
 /// The open-world benchmark (full mode): calibrate every task's models with negatives on
@@ -471,16 +508,26 @@ fn open_world(
         return Ok(Vec::new());
     }
     progress("open-world calibration");
-    let fitted = crate::extract::open_calibrate::calibrate(backend, training, &cfg.pool, cfg.seed)?;
+    let sizes: Vec<usize> = training.iter().map(|t| t.train.len()).collect();
+    let steps = crate::extract::open_calibrate::steps(&sizes);
+    let total = steps + repeats.len() as u64;
+    let fitted = crate::extract::open_calibrate::calibrate(
+        backend,
+        training,
+        &cfg.pool,
+        cfg.seed,
+        &cfg.progress.part(0, total),
+    )?;
     let models: Vec<&ActionModel> = training.iter().flat_map(|t| t.models.iter()).collect();
     let open: Vec<[crate::extract::openworld::OpenWorld; 2]> =
         fitted.into_iter().flatten().collect();
     let mut out = Vec::new();
-    for &r in repeats {
+    for (i, &r) in repeats.iter().enumerate() {
         progress(&format!("mixed observation x{r}"));
         out.push(mixed::run(
             backend, test_tasks, tests, &models, &open, r, cfg.seed, cfg.k, &cfg.pool,
         )?);
+        cfg.progress.report(steps + i as u64 + 1, total);
     }
     Ok(out)
 }

@@ -1,8 +1,10 @@
 //! `extract REC.csv --truth`: score detections against the file's own `label` column, so a user
 //! can check one labelled file without a dataset. A detection of (task, action) is matched to
 //! the label `task.action` (a mixed observation, `data::mixed::find_label`)
-//! or, when the file has no such label, to `action` (one task's recording); hits are one to
-//! one at IoU >= 0.5.
+//! or, when the file has no such label, to `action` if `task` is the recording's own task
+//! ([`own_task`]; plain labels such as `grasp` name its actions, not every task's `grasp`),
+//! and to nothing otherwise (every detection of another task's model is a false alarm); hits
+//! are one to one at IoU >= 0.5.
 
 use crate::data::mixed;
 use crate::data::recording::Recording;
@@ -21,17 +23,73 @@ pub struct ActionTruth {
     pub counts: Counts,
 }
 
+/// The task a recording with plain labels (`grasp`, not `task.action`) belongs to: the folder
+/// holding it when that names one of the `models`' tasks (a dataset's layout,
+/// `<root>/<task>/<recording>.csv`), else the only task whose actions include every plain
+/// label. None when the labels are all `task.action` (a mixed observation: no own task) or
+/// nothing decides (`Err` with the candidates, for the caller's message).
+pub fn own_task(
+    path: &std::path::Path,
+    rec: &Recording,
+    models: &[(String, String)],
+) -> Result<Option<String>, String> {
+    let names = rec.label_names();
+    let qualified = |l: &String| models.iter().any(|(t, a)| *l == mixed::label(t, a));
+    let plain: Vec<&String> = names.iter().filter(|l| !qualified(l)).collect();
+    if plain.is_empty() {
+        return Ok(None);
+    }
+    let mut tasks: Vec<&str> = models.iter().map(|m| m.0.as_str()).collect();
+    tasks.sort_unstable();
+    tasks.dedup();
+    let folder = path
+        .parent()
+        .and_then(|p| p.file_name())
+        .and_then(|f| f.to_str());
+    if let Some(t) = folder.filter(|f| tasks.contains(f)) {
+        return Ok(Some(t.to_string()));
+    }
+    let covering: Vec<&str> = tasks
+        .iter()
+        .copied()
+        .filter(|t| {
+            plain
+                .iter()
+                .all(|l| models.iter().any(|(mt, a)| mt == t && a == *l))
+        })
+        .collect();
+    match covering[..] {
+        [t] => Ok(Some(t.to_string())),
+        _ => Err(format!(
+            "its plain labels ({}) could be actions of {}: keep the file in a folder named after              its task, or label its samples `task.action`",
+            plain.iter().map(|l| l.as_str()).collect::<Vec<_>>().join(", "),
+            if covering.is_empty() {
+                "none of the loaded tasks".to_string()
+            } else {
+                covering.join(" or ")
+            }
+        )),
+    }
+}
+
 /// Per (task, action) of `models` (in that order), the hits, false alarms and misses of the
-/// detections `(model index, start, end, score)`, and the total over all.
+/// detections `(model index, start, end, score)`, and the total over all. Plain labels count
+/// for `own` task's models only ([`own_task`]).
 pub fn score(
     rec: &Recording,
     models: &[(String, String)],
+    own: Option<&str>,
     dets: &[(usize, usize, usize, f64)],
 ) -> (Vec<ActionTruth>, Counts) {
     let mut rows = Vec::new();
     for (i, (task, action)) in models.iter().enumerate() {
         let label = mixed::find_label(rec, task, action);
-        let truth = crate::metrics::truth_runs(rec, &label);
+        let plain = label == *action;
+        let truth = if plain && own.is_some_and(|o| o != task) {
+            Vec::new()
+        } else {
+            crate::metrics::truth_runs(rec, &label)
+        };
         let mine: Vec<Scored> = dets
             .iter()
             .filter(|d| d.0 == i)
@@ -45,7 +103,11 @@ pub fn score(
         rows.push(ActionTruth {
             task: task.clone(),
             action: action.clone(),
-            label,
+            label: if truth.is_empty() && plain && own.is_some_and(|o| o != task) {
+                "-".to_string()
+            } else {
+                label
+            },
             occurrences: truth.len(),
             counts: Counts::new(h, fa, mi),
         });
@@ -85,7 +147,7 @@ mod tests {
         ];
         // milk.pour: a hit and a false alarm; cereal/pour falls back to "pour": one miss.
         let dets = [(0, 11, 19, 2.0), (0, 60, 70, 1.0), (2, 60, 69, 1.0)];
-        let (rows, total) = score(&rec, &models, &dets);
+        let (rows, total) = score(&rec, &models, None, &dets);
         assert_eq!(rows[0].label, "milk.pour");
         assert_eq!((rows[0].counts.hits, rows[0].counts.false_alarms), (1, 1));
         assert_eq!(rows[1].label, "pour");
@@ -95,5 +157,57 @@ mod tests {
             ("box.open", 1)
         );
         assert_eq!((total.hits, total.false_alarms, total.misses), (2, 1, 1));
+    }
+
+    /// One task's recording (plain labels): only its own task's models have occurrences; a
+    /// detection of the same action name by another task's model is a false alarm.
+    #[test]
+    fn plain_labels_count_for_the_recordings_own_task_only() {
+        let n = 60;
+        let labels: Vec<Option<&str>> = (0..n)
+            .map(|k| match k {
+                5..=14 => Some("grasp"),
+                20..=39 => Some("pour"),
+                _ => None,
+            })
+            .collect();
+        let rec = Recording::new(
+            (0..n).map(|k| k as f64).collect(),
+            vec![false; n],
+            vec![[0.0; 3]; n],
+            &labels,
+        )
+        .unwrap();
+        let models: Vec<(String, String)> = [
+            ("cereal", "grasp"),
+            ("cereal", "pour"),
+            ("milk", "grasp"),
+            ("milk", "pour"),
+            ("peg", "grasp"),
+        ]
+        .iter()
+        .map(|(t, a)| (t.to_string(), a.to_string()))
+        .collect();
+        // Both pouring tasks have grasp and pour: the folder decides.
+        let path = std::path::Path::new("data/milk/rec_001.csv");
+        assert_eq!(own_task(path, &rec, &models).unwrap().as_deref(), Some("milk"));
+        let e = own_task(std::path::Path::new("x.csv"), &rec, &models).unwrap_err();
+        assert!(e.contains("cereal or milk"), "{e}");
+        // Peg has no pour: only milk would be left without cereal.
+        assert_eq!(
+            own_task(std::path::Path::new("x.csv"), &rec, &models[2..])
+                .unwrap()
+                .as_deref(),
+            Some("milk")
+        );
+        let dets = [(2, 5, 14, 1.0), (3, 20, 39, 1.0), (4, 5, 14, 1.0)];
+        let (rows, total) = score(&rec, &models, Some("milk"), &dets);
+        assert_eq!((total.hits, total.false_alarms, total.misses), (2, 1, 0));
+        assert_eq!(rows[0].occurrences, 0);
+        assert_eq!(rows[0].label, "-");
+        assert_eq!((rows[2].label.as_str(), rows[2].counts.hits), ("grasp", 1));
+        // Without an own task, every task's grasp and pour count the file's: cereal misses both.
+        let (_, before) = score(&rec, &models, None, &dets);
+        assert_eq!((before.hits, before.misses), (3, 2));
     }
 }

@@ -141,6 +141,52 @@ pub struct Detection {
     /// Whether the method accepts the window as an occurrence. Methods without a threshold
     /// (the paper's, `psm_only`, `diverse`) always answer one window per model and accept it.
     pub accepted: bool,
+    /// `joint` only: the calibrated probability that the detection is a true occurrence
+    /// (`openworld::confidence`, fitted on the training recordings' joint decoding; absent
+    /// for other methods and for model files calibrated before it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub confidence: Option<f64>,
+}
+
+/// The method `extract` runs when none is named: joint decoding (`Method::Joint`, the best
+/// on a long observation of mixed work: README "Open world") when every model carries
+/// open-world calibration, else the best window per model (`Method::Combined`) with the
+/// reason it could not decode jointly.
+pub fn default_method(models: &[&ActionModel]) -> (Method, Option<String>) {
+    match models.iter().find(|m| {
+        m.calibration
+            .as_ref()
+            .and_then(|c| c.open_world.as_ref())
+            .is_none()
+    }) {
+        None if !models.is_empty() => (Method::Joint, None),
+        None => (Method::Combined, Some("no models".into())),
+        Some(m) => (
+            Method::Combined,
+            Some(format!(
+                "model {}/{} has no open-world calibration (train the tasks together:                  `actionspot train DATASET`)",
+                m.task, m.action
+            )),
+        ),
+    }
+}
+
+/// One class per sample of a recording of `len` samples from its accepted detections
+/// (`extract --frames`): the model index of the detection covering the sample, None for
+/// background; where detections overlap, the larger margin (then score) wins. Label a class
+/// with `data::mixed::label(task, action)`.
+pub fn labels_per_frame(detections: &[Detection], len: usize) -> Vec<Option<usize>> {
+    crate::metrics::frame_classes(
+        len,
+        detections.iter().filter(|d| d.accepted).map(|d| {
+            (
+                d.model,
+                d.start,
+                d.end,
+                d.margin.or(d.score).unwrap_or(d.phmm_score),
+            )
+        }),
+    )
 }
 
 /// Models and backend, ready to extract from any number of recordings.
@@ -383,6 +429,7 @@ impl<'a> Extractor<'a> {
                             .map(|d| Detection {
                                 // Part of the best explanation of the observation.
                                 accepted: true,
+                                confidence: openworld::confidence(open[d.model], d.margin),
                                 ..self.verified(rec, d)
                             })
                             .collect();
@@ -439,8 +486,11 @@ impl<'a> Extractor<'a> {
     fn task_range(&self, task: &str) -> Result<Range<usize>> {
         let first = self.models.iter().position(|m| m.task == task);
         let Some(first) = first else {
+            let mut tasks: Vec<&str> = self.models.iter().map(|m| m.task.as_str()).collect();
+            tasks.dedup();
             return Err(Error::usage(format!(
-                "no models of task {task:?} were found"
+                "no models of task {task:?} were found (tasks: {})",
+                tasks.join(", ")
             )));
         };
         let n = self.models[first..]
@@ -478,6 +528,7 @@ impl<'a> Extractor<'a> {
                         score: None,
                         margin: None,
                         accepted: true,
+                        confidence: None,
                     }
                 })
             })
@@ -504,6 +555,7 @@ impl<'a> Extractor<'a> {
             score,
             margin,
             accepted: margin.is_none_or(|x| x >= 0.0),
+            confidence: None,
         }
     }
 }

@@ -16,5 +16,5 @@ pub mod pool;
 pub mod rivals;
 pub mod sanity;
 
-pub use method::{Detection, Extractor, Method};
+pub use method::{default_method, labels_per_frame, Detection, Extractor, Method};
 pub use paper::{extract, pick, ExtractOptions, ModelResult, Ranking, Scored, DEFAULT_RANKING};

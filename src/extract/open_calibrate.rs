@@ -65,13 +65,34 @@ pub const GAP_COSTS: [f64; 7] = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
 /// so the grid stops at 4 x the per-recording keep.
 pub const JOINT_KEEPS: [usize; 5] = [KEEP_PER_BLOCK, 16, 32, 128, 256];
 
+/// Steps [`calibrate`] reports to its progress hook for tasks of `train_sizes` training
+/// recordings: the training observation's pool, each held-out recording's pool, each task's
+/// rival groups (final models and each fold's), each joint keep of the grammar search, and the
+/// confidence fit. Known before training, so a caller can show one bar for all its work.
+pub fn steps(train_sizes: &[usize]) -> u64 {
+    let per_task: usize = train_sizes
+        .iter()
+        .map(|&n| n + 1 + crate::extract::calibrate::FOLDS.min(n))
+        .sum();
+    (1 + per_task + JOINT_KEEPS.len() + 1) as u64
+}
+
 /// Fit every model's open-world calibration. `seed` orders the training observation.
+/// `progress` counts [`steps`].
 pub fn calibrate(
     backend: &dyn Backend,
     tasks: &[TaskTraining],
     pool_cfg: &PoolConfig,
     seed: u64,
+    progress: &crate::progress::Progress,
 ) -> Result<Fitted> {
+    let total = steps(&tasks.iter().map(|t| t.train.len()).collect::<Vec<_>>());
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let step = || {
+        let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        progress.report(d.min(total), total);
+    };
+    progress.report(0, total);
     let parts: Vec<(&str, usize, &Recording)> = tasks
         .iter()
         .flat_map(|t| {
@@ -94,6 +115,7 @@ pub fn calibrate(
     }
     .check()?;
     let global = pool::pool(backend, &obs, &refs, &weights, &wide_cfg)?;
+    step();
     // Inside its own task's recordings, each model's pool is the held-out fold's.
     let mut held: Vec<Held> = Vec::new();
     let mut first = 0;
@@ -108,6 +130,7 @@ pub fn calibrate(
             };
             let fold: Vec<&ActionModel> = t.cv.fold_models[t.cv.folds[k]].iter().collect();
             let pools = pool::pool(backend, &t.task.recordings[r].rec, &fold, &w, &wide_cfg)?;
+            step();
             held.push(Held {
                 first,
                 part: (part.start, part.end),
@@ -120,7 +143,7 @@ pub fn calibrate(
     let at_keep = |keep: usize| assemble(&global, &held, &refs, &wide_cfg, keep);
     let wide_pools = at_keep(widest)?;
     let pools = at_keep(pool_cfg.keep_per_block)?;
-    let rivals = rivals_of(backend, &obs, &placed, tasks, &wide_pools)?;
+    let rivals = rivals_of(backend, &obs, &placed, tasks, &wide_pools, &step)?;
     let evidence = Evidence::new(&obs, &wide_pools, &rivals);
     let scorer = evidence.scorer();
     let mut fitted: Vec<[OpenWorld; 2]> = Vec::new();
@@ -158,7 +181,7 @@ pub fn calibrate(
     }
     let best = {
         let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
-        choose_grammar(&obs, &evidence, &at_keep, &refs, &open, &sizes, chunk)?
+        choose_grammar(&obs, &evidence, &at_keep, &refs, &open, &sizes, chunk, &step)?
     };
     for f in fitted.iter_mut() {
         for o in f.iter_mut() {
@@ -167,6 +190,22 @@ pub fn calibrate(
         }
         f[0].joint_train_f1 = best.2;
     }
+    // The confidence of a decoded window: Platt scaling of its verifier margin against
+    // whether it is a true occurrence, over the joint decoding of the training observation
+    // with the chosen grammar (one fit for all models: the margins share one scale).
+    let platt = {
+        let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
+        let verified = openworld::verify_pools(&evidence, &at_keep(best.1)?, &refs, &open);
+        let (switch, jump, bonus, gap) = best.0;
+        let grammar = openworld::grammar(switch, jump, bonus, gap, openworld::seconds_per_sample(&obs));
+        let mut d = JointDecoder::new(obs.len(), &refs, &open, &sizes, grammar);
+        let dets = openworld::decode_verified(&mut d, &verified, chunk);
+        openworld::fit_platt(&labelled(&obs, &refs, &dets))
+    };
+    for f in fitted.iter_mut() {
+        f[0].confidence = Some(platt);
+    }
+    progress.report(total, total);
     let mut out = Vec::new();
     let mut it = fitted.into_iter();
     for t in tasks {
@@ -180,7 +219,8 @@ type Costs = (f64, Option<f64>, f64, f64);
 
 /// The grammar and joint keep with the best joint-decoding F1 over the training observation
 /// (the simplest grammar and the per-recording keep first, so they win ties), and that F1.
-/// `pools_at(keep)` gives every model's pool at a keep.
+/// `pools_at(keep)` gives every model's pool at a keep; `step` is called after each keep.
+#[allow(clippy::too_many_arguments)]
 fn choose_grammar(
     obs: &Recording,
     evidence: &Evidence,
@@ -189,6 +229,7 @@ fn choose_grammar(
     open: &[&OpenWorld],
     sizes: &[usize],
     chunk: usize,
+    step: &dyn Fn(),
 ) -> Result<(Costs, usize, f64)> {
     let mut best: (Costs, usize, f64) = ((0.0, None, 0.0, 0.0), KEEP_PER_BLOCK, -1.0);
     let grid: Vec<Costs> = GAP_COSTS
@@ -235,6 +276,7 @@ fn choose_grammar(
                 best = (g, keep, f1);
             }
         }
+        step();
     }
     Ok(best)
 }
@@ -257,6 +299,31 @@ fn joint_f1(truth: &[Vec<(usize, usize)>], dets: &[openworld::Verified]) -> f64 
         (h, fa, mi) = (h + a, fa + b, mi + c);
     }
     2.0 * h as f64 / (2 * h + fa + mi).max(1) as f64
+}
+
+/// Each detection's margin and whether it is a hit (same model's `task/action` truth, one to
+/// one, IoU >= HIT_IOU).
+pub fn labelled(
+    obs: &Recording,
+    refs: &[&ActionModel],
+    dets: &[openworld::Verified],
+) -> Vec<(f64, bool)> {
+    let mut out = Vec::new();
+    for (g, m) in refs.iter().enumerate() {
+        let truth = crate::metrics::truth_runs(obs, &mixed::label(&m.task, &m.action));
+        let mine: Vec<Scored> = dets
+            .iter()
+            .filter(|d| d.model == g)
+            .map(|d| Scored {
+                start: d.features.start,
+                end: d.features.end,
+                score: d.margin,
+            })
+            .collect();
+        let hits = crate::metrics::hit_flags(&mine, &truth, HIT_IOU);
+        out.extend(mine.iter().zip(hits).map(|(d, h)| (d.score, h)));
+    }
+    out
 }
 
 /// One task's recording inside the training observation, pooled with the cross-validation
@@ -310,13 +377,15 @@ fn assemble(
 /// Per pool window, the best rival over the training observation: every other task's models,
 /// but inside a task's own recordings that task's fold models which held the recording out
 /// (its final models were trained on it, and would make rivals look stronger than they are
-/// on new recordings). A window belongs to the recording holding its middle sample.
+/// on new recordings). A window belongs to the recording holding its middle sample. `step`
+/// is called after each group of rivals.
 fn rivals_of(
     backend: &dyn Backend,
     obs: &Recording,
     placed: &[mixed::Part],
     tasks: &[TaskTraining],
     pools: &[Vec<Features>],
+    step: &dyn Fn(),
 ) -> Result<Vec<Vec<f64>>> {
     let owner: Vec<usize> = tasks
         .iter()
@@ -349,6 +418,7 @@ fn rivals_of(
             &finals,
         )?;
         rivals::fold_max(&mut acc, &vals);
+        step();
         for (fold, models) in t.cv.fold_models.iter().enumerate() {
             let group: Vec<&ActionModel> = models.iter().collect();
             let vals = rivals::group_best(
@@ -359,6 +429,7 @@ fn rivals_of(
                 &group,
             )?;
             rivals::fold_max(&mut acc, &vals);
+            step();
         }
     }
     Ok(acc)

@@ -89,6 +89,56 @@ fn logit(p: f64) -> f64 {
     (p / (1.0 - p)).ln()
 }
 
+/// The calibrated confidence of a jointly decoded window of verifier margin `margin`:
+/// P(true occurrence) by the model's Platt scaling (`OpenWorld::confidence`), None for files
+/// calibrated before it.
+pub fn confidence(open: &OpenWorld, margin: f64) -> Option<f64> {
+    open.confidence.map(|[a, b]| sigmoid(a * margin + b))
+}
+
+/// Platt scaling (Platt 1999) of detections `(margin, hit)`: `[a, b]` maximising the
+/// likelihood of P(hit) = sigmoid(a margin + b) against Platt's smoothed targets
+/// ((N+ + 1) / (N+ + 2) for hits, 1 / (N- + 2) otherwise), so the fit stays finite when every
+/// detection is a hit (then a constant (N+ + 1) / (N+ + 2)). Newton's method, 1-D features.
+pub fn fit_platt(dets: &[(f64, bool)]) -> [f64; 2] {
+    let pos = dets.iter().filter(|d| d.1).count() as f64;
+    let neg = dets.len() as f64 - pos;
+    let (hi, lo) = ((pos + 1.0) / (pos + 2.0), 1.0 / (neg + 2.0));
+    let x: Vec<f64> = dets.iter().map(|d| d.0.clamp(-CLAMP, CLAMP)).collect();
+    let y: Vec<f64> = dets.iter().map(|d| if d.1 { hi } else { lo }).collect();
+    let mut w = [0.0, logit((pos + 1.0) / (pos + neg + 2.0))];
+    for _ in 0..100 {
+        let (mut g, mut h) = ([0.0; 2], [[1e-9, 0.0], [0.0, 1e-9]]);
+        for (xi, yi) in x.iter().zip(&y) {
+            let p = sigmoid(w[0] * xi + w[1]);
+            let v = [*xi, 1.0];
+            for i in 0..2 {
+                g[i] += (p - yi) * v[i];
+                for j in 0..2 {
+                    h[i][j] += p * (1.0 - p) * v[i] * v[j];
+                }
+            }
+        }
+        let det = h[0][0] * h[1][1] - h[0][1] * h[1][0];
+        if !(det.abs() > 1e-300) {
+            break;
+        }
+        let step = [
+            (h[1][1] * g[0] - h[0][1] * g[1]) / det,
+            (h[0][0] * g[1] - h[1][0] * g[0]) / det,
+        ];
+        w = [w[0] - step[0], w[1] - step[1]];
+        if step[0].abs().max(step[1].abs()) < 1e-10 {
+            break;
+        }
+    }
+    if w.iter().all(|v| v.is_finite()) {
+        w
+    } else {
+        [0.0, logit((pos + 1.0) / (pos + neg + 2.0))]
+    }
+}
+
 /// A verified detection of model `model` (an index into the caller's models).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Verified {
@@ -406,6 +456,7 @@ pub fn fit(
         gap_cost: 0.0,
         joint_train_f1: 0.0,
         joint_keep: KEEP_PER_BLOCK,
+        confidence: None,
     }
 }
 
@@ -710,6 +761,34 @@ mod tests {
         ]);
         let got: Vec<(usize, usize)> = kept.iter().map(|d| (d.model, d.features.start)).collect();
         assert_eq!(got, vec![(1, 5), (2, 22), (0, 60)]);
+    }
+
+    #[test]
+    fn platt_scaling_is_calibrated_and_finite_on_all_hits() {
+        // Hits more likely at larger margins: P(hit | m) = sigmoid(2 m - 1).
+        let mut rng = crate::rng::Rng::new(9);
+        let dets: Vec<(f64, bool)> = (0..4000)
+            .map(|_| {
+                let m = 3.0 * rng.normal();
+                (m, rng.uniform() < sigmoid(2.0 * m - 1.0))
+            })
+            .collect();
+        let [a, b] = fit_platt(&dets);
+        assert!((a - 2.0).abs() < 0.3 && (b + 1.0).abs() < 0.3, "{a} {b}");
+        // Every detection a hit: finite, constant (N + 1) / (N + 2).
+        let all: Vec<(f64, bool)> = (0..98).map(|k| (k as f64 * 0.1, true)).collect();
+        let [a, b] = fit_platt(&all);
+        assert!(a.abs() < 1e-6, "{a}");
+        assert!((sigmoid(b) - 99.0 / 100.0).abs() < 1e-6, "{b}");
+        let mut o: OpenWorld = serde_json::from_str(
+            r#"{"background":null,"verifier":[0,0,0,0,0,0,0,0],"accept":0.5,
+                "positives":1,"negatives":1,"train_f1":1}"#,
+        )
+        .unwrap();
+        assert_eq!(confidence(&o, 1.0), None);
+        o.confidence = Some([a, b]);
+        let c = confidence(&o, 1.0).unwrap();
+        assert!((0.0..=1.0).contains(&c));
     }
 
     #[test]

@@ -24,6 +24,13 @@ use crate::model::ActionModel;
 
 /// Observation movement / model spread beyond this (or below its inverse) warns.
 pub const SCALE_RATIO: f64 = 30.0;
+/// Observation movement / model spread beyond this is millimetres against metre models, sure
+/// enough to refuse (`check_units`): on the shipped data the 96 recordings in metres give
+/// ratios within a factor of 100 below it and the same recordings in millimetres ratios
+/// several times above it (docs/extraction.md "Units").
+pub const SCALE_REFUSE: f64 = 150.0;
+/// Fewer samples than this (or a hand that never moves) is too little to judge the scale by.
+pub const MIN_SCALE_SAMPLES: usize = 30;
 /// Distance of the observation's mean position from the training recordings' means, in their
 /// standard deviations (largest axis), that warns.
 pub const THETA_FAR: f64 = 8.0;
@@ -36,7 +43,8 @@ pub const EVENT_RATIO_LOW: f64 = 1.0 / 30.0;
 /// The figures the checks compare (for reports and tests).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Sanity {
-    /// Median per-sample movement of the observation / median emission sd of the models.
+    /// Median per-sample movement of the observation / median emission sd of the models; NaN
+    /// (not judged) below [`MIN_SCALE_SAMPLES`] samples or when the positions never change.
     pub scale_ratio: f64,
     /// Largest per-axis distance of the observation's mean position from the training
     /// recordings' mean, in their sd (0 without a [`ThetaRange`]).
@@ -110,6 +118,7 @@ pub fn measure(rec: &Recording, models: &[&ActionModel], range: Option<&ThetaRan
         .map(|c| ((c[0][0] + c[1][1] + c[2][2]) / 3.0).max(0.0).sqrt())
         .collect();
     let model_sd = median(sds);
+    let judged = n >= MIN_SCALE_SAMPLES && movement > 0.0;
     let theta = crate::model::phmm::theta_of(&rec.xyz);
     let theta_distance = range.map_or(0.0, |r| {
         (0..3)
@@ -140,10 +149,37 @@ pub fn measure(rec: &Recording, models: &[&ActionModel], range: Option<&ThetaRan
         .collect();
     let model_rate = p.iter().sum::<f64>() / p.len().max(1) as f64;
     Sanity {
-        scale_ratio: movement / model_sd,
+        scale_ratio: if judged {
+            movement / model_sd
+        } else {
+            f64::NAN
+        },
         theta_distance,
         event_ratio: rate / model_rate,
     }
+}
+
+/// Positions in `units` converted to metres, the unit of the shipped and imported data and of
+/// models trained on them (`extract --units`).
+pub fn to_metres(rec: &mut Recording, units: crate::data::import::units::Units) {
+    let f = units.to_mm() / 1000.0;
+    if f != 1.0 {
+        rec.xyz.iter_mut().for_each(|p| *p = p.map(|c| c * f));
+    }
+}
+
+/// The refusal of an observation whose positions are surely in millimetres while the models'
+/// are in metres (scale ratio above [`SCALE_REFUSE`]): extraction would only produce
+/// nonsense. The message names the remedy.
+pub fn check_units(rec: &Recording, models: &[&ActionModel]) -> Result<(), String> {
+    let s = measure(rec, models, None);
+    if s.scale_ratio > SCALE_REFUSE {
+        return Err(format!(
+            "positions move {:.3e} times the models' emission spread (metre-trained              models give 0.1-1.5): the recording is in millimetres; pass --units mm to convert              it (or --units m to run it as it is)",
+            s.scale_ratio
+        ));
+    }
+    Ok(())
 }
 
 /// One-line warnings for `rec` (named `what`) against `models`, empty when all looks sane.
@@ -286,5 +322,25 @@ mod tests {
         let w = warnings("quiet", &quiet, &refs, None);
         assert!(w.iter().any(|l| l.contains("event rate")), "{w:?}");
         assert_eq!(summary("t", &[rec, &mm], &refs, None).len(), 1);
+        // Millimetres are refused with the remedy; converted back, they pass.
+        let e = check_units(&mm, &refs).unwrap_err();
+        assert!(e.contains("--units mm"), "{e}");
+        assert!(check_units(rec, &refs).is_ok());
+        let mut back = mm.clone();
+        to_metres(&mut back, crate::data::import::units::Units::Mm);
+        assert!(check_units(&back, &refs).is_ok());
+        assert!(warnings("back", &back, &refs, range).is_empty());
+        // Too short or too stationary to judge: no scale warning, no refusal.
+        let still = Recording::new(vec![0.0, 0.1], vec![true, false], vec![[0.3, 0.1, 0.9]; 2], &[])
+            .unwrap();
+        let w = warnings("still", &still, &refs, None);
+        assert!(!w.iter().any(|l| l.contains("length unit")), "{w:?}");
+        assert!(check_units(&still, &refs).is_ok());
+        let mut frozen = rec.clone();
+        frozen.xyz.iter_mut().for_each(|p| *p = [0.3, 0.1, 0.9]);
+        assert!(measure(&frozen, &refs, None).scale_ratio.is_nan());
+        assert!(!warnings("frozen", &frozen, &refs, None)
+            .iter()
+            .any(|l| l.contains("length unit")));
     }
 }

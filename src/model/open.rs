@@ -78,6 +78,11 @@ pub struct OpenWorld {
     /// Files from before: the keep they were decoded with.
     #[serde(default = "keep_before")]
     pub joint_keep: usize,
+    /// Joint decoding's confidence: `[a, b]` of P(true occurrence) = sigmoid(a margin + b) of
+    /// a decoded window's verifier margin (Platt scaling, fitted on the joint decoding of the
+    /// training observation, `extract::open_calibrate`). Files from before: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confidence: Option<[f64; 2]>,
 }
 
 /// Largest `joint_keep` a file may hold: 16 x the calibration grid's top (each retained
@@ -109,6 +114,9 @@ impl OpenWorld {
         }
         if !(self.gap_cost.is_finite() && self.gap_cost >= 0.0) {
             return Err("gap_cost must be finite and >= 0".into());
+        }
+        if self.confidence.is_some_and(|c| c.iter().any(|v| !v.is_finite())) {
+            return Err("confidence coefficients must be finite".into());
         }
         if !(1..=MAX_JOINT_KEEP).contains(&self.joint_keep) {
             return Err(format!(
@@ -152,7 +160,14 @@ mod tests {
         assert_eq!(old.gap_cost, 0.0);
         // ... and the joint retention: the per-recording keep they were decoded with.
         assert_eq!(old.joint_keep, crate::extract::pool::KEEP_PER_BLOCK);
+        // ... and the confidence: none.
+        assert_eq!(old.confidence, None);
         assert!(old.check().is_ok());
+        let bad = OpenWorld {
+            confidence: Some([f64::NAN, 0.0]),
+            ..old.clone()
+        };
+        assert!(bad.check().unwrap_err().contains("confidence"));
         let new: OpenWorld = serde_json::from_str(&json("1,2,3,4,5,6,7,8")).unwrap();
         assert_eq!(new.verifier[7], 8.0);
         let err = serde_json::from_str::<OpenWorld>(&json("1,2,3")).unwrap_err();

@@ -168,15 +168,20 @@ pub fn build(
     };
     cfg.check_ref()?;
     let backend = Cpu;
-    let eval_cfg = EvalConfig {
+    let mut eval_cfg = EvalConfig {
         seed,
         train: cfg.clone(),
         k: DEFAULT_TOP_K,
         ranking: extract::DEFAULT_RANKING,
         mode: evaluate::Mode::Full,
         pool: crate::extract::pool::PoolConfig::default(),
-        progress: progress.clone(),
+        progress: Default::default(),
     };
+    // One count for the whole report: the evaluation's steps, then the recognition, each
+    // task's models, and the figures.
+    let eval_steps = evaluate::open_steps(tasks, &eval_cfg, &[1])?;
+    let total = eval_steps + 1 + tasks.len() as u64 + 1;
+    eval_cfg.progress = progress.part(0, total);
     // The per-recording evaluation and the open-world benchmark (one pass of the held-out set).
     let (report, mixed) =
         evaluate::evaluate_open(&backend, tasks, &eval_cfg, &[1], warn, &mut |_| {})?;
@@ -190,6 +195,8 @@ pub fn build(
         band: crate::analysis::dtw::DEFAULT_BAND,
     };
     let rec = run_recognition(tasks, &rargs, &mut *warn)?;
+    let mut done = eval_steps + 1;
+    progress.report(done, total);
     // The evaluation's models: trained on each task's split training part.
     let mut models: Vec<ActionModel> = Vec::new();
     let mut splits = Vec::new();
@@ -197,6 +204,8 @@ pub fn build(
         let (tr, te) = evaluate::split(t.recordings.len(), seed, &t.name)?;
         let (ms, w) = train::train_task(t, &tr, &cfg)?;
         w.into_iter().for_each(&mut *warn);
+        done += 1;
+        progress.report(done, total);
         models.extend(ms);
         splits.push((tr, te));
     }
@@ -514,6 +523,7 @@ pub fn build(
         files.push((format!("figures/{}.svg", f.name), f.svg.into_bytes()));
         files.push((format!("figures/{}.png", f.name), f.png));
     }
+    progress.report(total, total);
     Ok(files)
 }
 
