@@ -6,7 +6,7 @@
 #   scripts/long-observation.sh OUT.csv [SAMPLES]             # every recording of data/
 #   scripts/long-observation.sh --held-out OUT.csv [SAMPLES]  # a held-out quarter only
 #
-# SAMPLES defaults to 1,080,000 (10 hours at 30 Hz).
+# SAMPLES defaults to 1,080,000 (10 hours at 30 Hz); 0 lays each recording once.
 #
 # The default observation is built from every recording, so models trained on data/ have seen
 # all of it: figures on it are optimistic. --held-out builds it from every 4th recording of each
@@ -54,6 +54,7 @@ set +o pipefail
       echo "#task $(basename "$(dirname "$f")")"
       cat "$f"
     done
+    [ "$N" = 0 ] && break
   done | awk -F, -v n="$N" '
     /^#task / { task = $0; sub(/^#task /, "", task); next }
     $1 == "t" { next }                      # header of each recording
@@ -63,5 +64,5 @@ set +o pipefail
       if (++k == n) exit
     }'
 } > "$OUT"
-echo "wrote $N samples from ${#files[@]} recordings to $OUT" >&2
+echo "wrote $(($(wc -l < "$OUT") - 1)) samples from ${#files[@]} recordings to $OUT" >&2
 if [ "$HELD" = 1 ]; then echo "train on the others: ${OUT%.csv}.train.txt" >&2; fi

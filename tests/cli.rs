@@ -143,6 +143,191 @@ fn open_world_extract_truth_and_plot() {
     );
 }
 
+/// The default `extract`: joint decoding for models trained together, named on stderr, the
+/// same answer as `--decode`; the former default one flag away; models without open-world
+/// calibration fall back, saying why. Confidences in [0, 1] and `--min-confidence` filters;
+/// `--frames` writes one label per sample; a single-task recording's plain labels count for
+/// its own task only; an unknown task lists the tasks.
+#[test]
+fn default_method_confidence_frames_and_truth() {
+    let f = fixture();
+    let rec = f.s("data/milk_pouring/rec_000.csv");
+    let models = f.s("models");
+    let o = run(&["extract", "--models", &models, &rec, "--json"]);
+    let note = stderr(&o);
+    assert!(note.contains("note: method joint") && note.contains("--per-model"), "{note}");
+    let default = json(&o);
+    let decode = json(&run(&["extract", "--models", &models, &rec, "--decode", "--json"]));
+    assert_eq!(default, decode);
+    assert_eq!(default["method"], "joint");
+    let explicit = run(&["extract", "--models", &models, &rec, "--per-model", "--json"]);
+    assert!(!stderr(&explicit).contains("note:"), "{}", stderr(&explicit));
+    assert_eq!(json(&explicit)["method"], "combined");
+    let acts = default["actions"].as_array().unwrap();
+    let conf: Vec<f64> = acts
+        .iter()
+        .map(|a| a["confidence"].as_f64().expect("joint detections carry a confidence"))
+        .collect();
+    assert!(conf.iter().all(|c| (0.0..=1.0).contains(c)), "{conf:?}");
+    // --min-confidence keeps exactly the detections at or above it.
+    if let Some(&mid) = conf.iter().min_by(|a, b| a.total_cmp(b)) {
+        let kept = json(&run(&[
+            "extract", "--models", &models, &rec, "--min-confidence", &format!("{mid}"), "--json",
+        ]));
+        assert_eq!(kept["actions"].as_array().unwrap().len(), acts.len());
+        let none = json(&run(&[
+            "extract", "--models", &models, &rec, "--min-confidence", "1", "--json",
+        ]));
+        let n = conf.iter().filter(|&&c| c >= 1.0).count();
+        assert_eq!(none["actions"].as_array().unwrap().len(), n);
+    }
+    fails_with(
+        &["extract", "--models", &models, &rec, "--per-model", "--min-confidence", "0.5"],
+        &["--min-confidence", "combined"],
+    );
+    fails_with(
+        &["extract", "--models", &models, &rec, "--min-confidence", "2"],
+        &["--min-confidence", "[0, 1]"],
+    );
+    // Frame-wise labels: one line per sample, the detections' labels, background elsewhere.
+    let frames = f.s("frames.csv");
+    let o = run(&["extract", "--models", &models, &rec, "--frames", &frames]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&frames).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let samples = std::fs::read_to_string(&rec).unwrap().lines().count() - 1;
+    assert_eq!(lines[0], "t,label");
+    assert_eq!(lines.len() - 1, samples);
+    let labelled = lines[1..].iter().filter(|l| !l.ends_with(",background")).count();
+    let covered: u64 = acts
+        .iter()
+        .map(|a| a["end"].as_u64().unwrap() - a["start"].as_u64().unwrap() + 1)
+        .sum();
+    assert_eq!(labelled as u64, covered, "joint detections do not overlap");
+    for a in acts {
+        let k = a["start"].as_u64().unwrap() as usize + 1;
+        let want = format!(",{}.{}", a["task"].as_str().unwrap(), a["action"].as_str().unwrap());
+        assert!(lines[k].ends_with(&want), "{} vs {want}", lines[k]);
+    }
+    // --truth on one task's recording: only milk_pouring's models have occurrences.
+    let v = json(&run(&["extract", "--models", &models, &rec, "--truth", "--json"]));
+    let rows = v["truth"]["actions"].as_array().unwrap();
+    for r in rows {
+        let n = r["occurrences"].as_u64().unwrap();
+        if r["task"] == "milk_pouring" {
+            assert!(n >= 1, "{r}");
+        } else {
+            assert_eq!((n, r["label"].as_str()), (0, Some("-")), "{r}");
+        }
+    }
+    let total = &v["truth"]["total"];
+    let milk: u64 = rows
+        .iter()
+        .filter(|r| r["task"] == "milk_pouring")
+        .map(|r| r["occurrences"].as_u64().unwrap())
+        .sum();
+    assert_eq!(
+        total["hits"].as_u64().unwrap() + total["misses"].as_u64().unwrap(),
+        milk,
+        "misses are the recording's own task's only"
+    );
+    // Models of one task (no open-world calibration): the fallback, saying why.
+    let o = run(&["extract", "--models", &f.s("models/milk_pouring"), &rec, "--json"]);
+    let note = stderr(&o);
+    assert!(note.contains("note: method combined") && note.contains("open-world"), "{note}");
+    assert_eq!(json(&o)["method"], "combined");
+    // An unknown task lists the tasks there are.
+    fails_with(
+        &["extract", "--models", &models, &rec, "--task", "milk"],
+        &["\"milk\"", "milk_pouring, peg_in_hole"],
+    );
+}
+
+/// Retraining one task into a model set: refused without --force (before any training);
+/// with it, a warning that the set's joint decoding no longer holds, and `extract` then
+/// falls back saying why while `--decode` refuses naming the model.
+#[test]
+fn retraining_one_task_into_a_set() {
+    let f = fixture();
+    let set = f.path("retrain");
+    for e in walk(&f.path("models")) {
+        let rel = e.strip_prefix(f.path("models")).unwrap();
+        std::fs::create_dir_all(set.join(rel).parent().unwrap()).unwrap();
+        std::fs::copy(&e, set.join(rel)).unwrap();
+    }
+    let set = set.display().to_string();
+    let args = ["train", &f.s("data"), "--task", "peg_in_hole", "--out", &set, "--phmm-states", "12"];
+    fails_with(&args, &["peg_in_hole", "--force"]);
+    let mut forced = args.to_vec();
+    forced.push("--force");
+    let o = run(&forced);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("milk_pouring") && err.contains("--force"), "{err}");
+    let rec = f.s("data/milk_pouring/rec_000.csv");
+    let note = stderr(&run(&["extract", "--models", &set, &rec]));
+    assert!(note.contains("note: method combined") && note.contains("peg_in_hole/"), "{note}");
+    fails_with(
+        &["extract", "--models", &set, &rec, "--decode"],
+        &["peg_in_hole/", "open-world calibration"],
+    );
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// A recording in millimetres is refused with the remedy; `--units mm` converts it and finds
+/// what the metre file finds; a 2-sample stationary file gets no unit warning.
+#[test]
+fn units_refusal_and_conversion() {
+    let f = fixture();
+    let rec = f.s("data/milk_pouring/rec_000.csv");
+    let models = f.s("models");
+    let text = std::fs::read_to_string(&rec).unwrap();
+    let mut mm = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let c: Vec<&str> = line.split(',').collect();
+        if i == 0 {
+            mm.push_str(line);
+        } else {
+            let x = |k: usize| format!("{}", c[k].parse::<f64>().unwrap() * 1000.0);
+            mm.push_str(&format!("{},{},{},{},{},{}", c[0], c[1], x(2), x(3), x(4), c[5..].join(",")));
+        }
+        mm.push('\n');
+    }
+    let mm = write(f, "units/mm.csv", &mm);
+    fails_with(
+        &["extract", "--models", &models, &mm, "--per-model"],
+        &["mm.csv", "millimetres", "--units mm"],
+    );
+    let a = json(&run(&["extract", "--models", &models, &rec, "--per-model", "--json"]));
+    let b = json(&run(&[
+        "extract", "--models", &models, &mm, "--per-model", "--units", "mm", "--json",
+    ]));
+    let spans = |v: &serde_json::Value| -> Vec<(u64, u64)> {
+        v["actions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| (a["start"].as_u64().unwrap(), a["end"].as_u64().unwrap()))
+            .collect()
+    };
+    assert_eq!(spans(&a), spans(&b));
+    let still = write(f, "units/still.csv", "t,event,x,y,z\n0,1,0.3,0.1,0.9\n0.033,0,0.3,0.1,0.9\n");
+    let o = run(&["extract", "--models", &models, &still, "--per-model"]);
+    assert!(!stderr(&o).contains("length unit"), "{}", stderr(&o));
+}
+
 #[test]
 fn happy_path_json_shapes() {
     let f = fixture();
@@ -164,12 +349,14 @@ fn happy_path_json_shapes() {
     assert!(v["psm_log_likelihood"].as_f64().unwrap() < 0.0);
     assert!(v["phmm_log_likelihood"].as_f64().unwrap().is_finite());
     assert_eq!(v["theta"].as_array().unwrap().len(), 3);
-    // With --candidates, one window per model, accepted or not; without, only accepted ones.
+    // --per-model: with --candidates, one window per model, accepted or not; without, only
+    // accepted ones.
     let v = json(&run(&[
         "extract",
         "--models",
         &f.s("models"),
         &rec,
+        "--per-model",
         "--candidates",
         "--json",
     ]));
@@ -181,6 +368,7 @@ fn happy_path_json_shapes() {
         "--models",
         &f.s("models"),
         &rec,
+        "--per-model",
         "--json",
     ]));
     let shown = v["actions"].as_array().unwrap();

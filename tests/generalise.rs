@@ -400,6 +400,7 @@ fn event_channels_are_validated_trained_and_optional() {
         "--models",
         &models,
         &rec,
+        "--per-model",
         "--backend",
         "cpu",
         "--json",
