@@ -43,7 +43,7 @@ fn choose(method: Option<&Method>, models: &[&model::ActionModel]) -> Method {
     let (m, why) = crate::extract::default_method(models);
     match why {
         None => warn(format!(
-            "note: method {}: joint decoding with all {} loaded models (trained together with              open-world calibration); --per-model for the best window per model instead",
+            "note: method {}: joint decoding with all {} loaded models (trained together with open-world calibration); --per-model for the best window per model instead",
             m.name(),
             models.len()
         )),
@@ -74,7 +74,7 @@ pub(super) fn cmd_extract(
         }
         if *method != Method::Joint {
             return Err(Error::usage(format!(
-                "--min-confidence applies to joint decoding (--decode, the default for models                  trained together), not to {}",
+                "--min-confidence applies to joint decoding (--decode, the default for models trained together), not to {}",
                 method.name()
             )));
         }
@@ -85,7 +85,7 @@ pub(super) fn cmd_extract(
                 .is_some_and(|o| o.confidence.is_none())
         }) {
             return Err(Error::usage(format!(
-                "--min-confidence: model {}/{} was calibrated without confidences (retrain:                  `actionspot train DATASET --out DIR --force`)",
+                "--min-confidence: model {}/{} was calibrated without confidences (retrain: `actionspot train DATASET --out DIR --force`)",
                 m.task, m.action
             )));
         }
@@ -93,7 +93,7 @@ pub(super) fn cmd_extract(
     let Some(recording) = inputs.single() else {
         if view.plot.is_some() || view.frames.is_some() {
             return Err(Error::usage(
-                "--plot and --frames write one recording's file: give one recording file and no                  --out",
+                "--plot and --frames write one recording's file: give one recording file and no --out",
             ));
         }
         let extractor = Extractor::new(&models, backend, pool.config()?)?;

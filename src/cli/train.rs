@@ -223,7 +223,7 @@ pub(super) fn cmd_train(
             v
         };
         warn(format!(
-            "warning: {} also holds models of {} not trained with {}: their open-world              calibration (joint decoding, `extract --decode` and its default) no longer matches              the set; `extract` on the whole folder runs {}; retrain every task together to              restore it: `actionspot train {} --out {} --force`",
+            "warning: {} also holds models of {} not trained with {}: their open-world calibration (joint decoding, `extract --decode` and its default) no longer matches the set; `extract` on the whole folder runs {}; retrain every task together to restore it: `actionspot train {} --out {} --force`",
             out.display(),
             kept.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "),
             trained.join(", "),

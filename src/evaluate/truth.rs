@@ -61,7 +61,7 @@ pub fn own_task(
     match covering[..] {
         [t] => Ok(Some(t.to_string())),
         _ => Err(format!(
-            "its plain labels ({}) could be actions of {}: keep the file in a folder named after              its task, or label its samples `task.action`",
+            "its plain labels ({}) could be actions of {}: keep the file in a folder named after its task, or label its samples `task.action`",
             plain.iter().map(|l| l.as_str()).collect::<Vec<_>>().join(", "),
             if covering.is_empty() {
                 "none of the loaded tasks".to_string()

@@ -164,7 +164,7 @@ pub fn default_method(models: &[&ActionModel]) -> (Method, Option<String>) {
         Some(m) => (
             Method::Combined,
             Some(format!(
-                "model {}/{} has no open-world calibration (train the tasks together:                  `actionspot train DATASET`)",
+                "model {}/{} has no open-world calibration (train the tasks together: `actionspot train DATASET`)",
                 m.task, m.action
             )),
         ),

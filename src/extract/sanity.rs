@@ -175,7 +175,7 @@ pub fn check_units(rec: &Recording, models: &[&ActionModel]) -> Result<(), Strin
     let s = measure(rec, models, None);
     if s.scale_ratio > SCALE_REFUSE {
         return Err(format!(
-            "positions move {:.3e} times the models' emission spread (metre-trained              models give 0.1-1.5): the recording is in millimetres; pass --units mm to convert              it (or --units m to run it as it is)",
+            "positions move {:.3e} times the models' emission spread (metre-trained models give 0.1-1.5): the recording is in millimetres; pass --units mm to convert it (or --units m to run it as it is)",
             s.scale_ratio
         ));
     }
