@@ -102,3 +102,47 @@ fn training_calibration_reports_every_recording() {
     let n = idx.len() as u64;
     assert_eq!(seen, (1..=n).map(|d| (d, n)).collect::<Vec<_>>());
 }
+
+/// The whole of an evaluation with the open-world benchmark reports one total throughout
+/// (`evaluate::open_steps`, known before any work), positions that never go back or past it,
+/// the open-world calibration's sub-steps (`open_calibrate::steps`), and ends at the total.
+#[test]
+fn open_world_evaluation_reports_one_total_to_the_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut kept = std::collections::HashMap::new();
+    for (rel, bytes) in synth::files(5) {
+        let task = rel.split('/').next().unwrap().to_string();
+        if task != "milk_pouring" && task != "box_opening" {
+            continue;
+        }
+        let n = kept.entry(task).or_insert(0);
+        if *n < 4 {
+            let p = dir.path().join(&rel);
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            std::fs::write(p, bytes).unwrap();
+            *n += 1;
+        }
+    }
+    let tasks = dataset::load(dir.path(), None, &mut |_| {}).unwrap();
+    let (p, seen) = counting();
+    let cfg = cfg(Mode::Full, p);
+    let total = evaluate::open_steps(&tasks, &cfg, &[1]).unwrap();
+    let sizes: Vec<usize> = tasks
+        .iter()
+        .map(|t| evaluate::split(t.recordings.len(), 7, &t.name).unwrap().0.len())
+        .collect();
+    let open = actionspot::extract::open_calibrate::steps(&sizes);
+    evaluate::evaluate_open(&Cpu, &tasks, &cfg, &[1], &mut |_| {}, &mut |_| {}).unwrap();
+    let seen = seen.lock().unwrap().clone();
+    assert!(seen.iter().all(|s| s.1 == total), "{seen:?}");
+    assert!(seen.windows(2).all(|w| w[0].0 <= w[1].0), "{seen:?}");
+    assert_eq!(seen.last(), Some(&(total, total)));
+    // The open-world part moves through its steps, not in one jump at the end.
+    let before_open = total - open - 1;
+    let open_positions: std::collections::BTreeSet<u64> = seen
+        .iter()
+        .map(|s| s.0)
+        .filter(|&d| d > before_open && d < total)
+        .collect();
+    assert!(open_positions.len() as u64 >= open / 2, "{open_positions:?} of {open}");
+}

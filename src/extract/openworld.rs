@@ -120,7 +120,7 @@ pub fn fit_platt(dets: &[(f64, bool)]) -> [f64; 2] {
             }
         }
         let det = h[0][0] * h[1][1] - h[0][1] * h[1][0];
-        if !(det.abs() > 1e-300) {
+        if det.is_nan() || det.abs() <= 1e-300 {
             break;
         }
         let step = [
