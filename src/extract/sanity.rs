@@ -25,9 +25,9 @@ use crate::model::ActionModel;
 /// Observation movement / model spread beyond this (or below its inverse) warns.
 pub const SCALE_RATIO: f64 = 30.0;
 /// Observation movement / model spread beyond this is millimetres against metre models, sure
-/// enough to refuse (`check_units`): on the shipped data the 96 recordings in metres give
-/// ratios within a factor of 100 below it and the same recordings in millimetres ratios
-/// several times above it (docs/extraction.md "Units").
+/// enough to refuse (`check_units`): against the 15 models trained on the shipped data, its
+/// 96 recordings give 0.41-0.65 in metres (230 times below it) and 411-648 in millimetres
+/// (2.7 times above it; docs/extraction.md "Units", `tests/units.rs`).
 pub const SCALE_REFUSE: f64 = 150.0;
 /// Fewer samples than this (or a hand that never moves) is too little to judge the scale by.
 pub const MIN_SCALE_SAMPLES: usize = 30;
@@ -175,7 +175,7 @@ pub fn check_units(rec: &Recording, models: &[&ActionModel]) -> Result<(), Strin
     let s = measure(rec, models, None);
     if s.scale_ratio > SCALE_REFUSE {
         return Err(format!(
-            "positions move {:.3e} times the models' emission spread (metre-trained models give 0.1-1.5): the recording is in millimetres; pass --units mm to convert it (or --units m to run it as it is)",
+            "positions move {:.3e} times the models' emission spread (recordings in the models' unit give about 0.4-0.7): the recording is in millimetres; pass --units mm to convert it (or --units m to run it as it is)",
             s.scale_ratio
         ));
     }
