@@ -462,6 +462,7 @@ fn event_channels_are_validated_trained_and_optional() {
         "--models",
         &models,
         &rec,
+        "--per-model",
         "--backend",
         "cpu",
         "--json",
