@@ -325,7 +325,8 @@ pub fn detect_all(
     out.push((
         "joint".into(),
         verified(&openworld::decode_pools(
-            obs,
+            obs.len(),
+            openworld::seconds_per_sample(obs),
             &evidence,
             &scan.pools_at(joint_keep, models, pool_cfg)?,
             models,

@@ -81,8 +81,11 @@ fn invert3(m: &[[f64; 3]; 3]) -> Option<([[f64; 3]; 3], f64)> {
 }
 
 /// Prefix sums of one recording's positions, for O(1) window scores under any background.
+/// Held from sample `origin` on, counted from the first sample, like `pool::Prefix`: a stream
+/// appends samples and drops old ones, and windows score as offline.
 pub struct BackgroundScorer {
-    /// `sx[k]` = sum of x over samples `< k`; `sxx[k]` = sum of x x^T (upper triangle).
+    origin: usize,
+    /// `sx[k - origin]` = sum of x over samples `< k`; `sxx` = sum of x x^T (upper triangle).
     sx: Vec<[f64; 3]>,
     sxx: Vec<[f64; 6]>,
 }
@@ -91,22 +94,49 @@ const UPPER: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 
 
 impl BackgroundScorer {
     pub fn new(rec: &Recording) -> Self {
-        let mut sx = vec![[0.0; 3]; rec.len() + 1];
-        let mut sxx = vec![[0.0; 6]; rec.len() + 1];
-        for (k, x) in rec.xyz.iter().enumerate() {
-            for i in 0..3 {
-                sx[k + 1][i] = sx[k][i] + x[i];
-            }
-            for (u, &(i, j)) in UPPER.iter().enumerate() {
-                sxx[k + 1][u] = sxx[k][u] + x[i] * x[j];
-            }
+        let mut s = Self::empty();
+        s.sx.reserve(rec.len());
+        s.sxx.reserve(rec.len());
+        for x in &rec.xyz {
+            s.push(*x);
         }
-        BackgroundScorer { sx, sxx }
+        s
+    }
+
+    /// Before the first sample.
+    pub fn empty() -> Self {
+        BackgroundScorer {
+            origin: 0,
+            sx: vec![[0.0; 3]],
+            sxx: vec![[0.0; 6]],
+        }
+    }
+
+    /// Append the next sample.
+    pub fn push(&mut self, x: [f64; 3]) {
+        let (a, b) = (*self.sx.last().expect("never empty"), *self.sxx.last().expect("never empty"));
+        self.sx.push([0, 1, 2].map(|i| a[i] + x[i]));
+        let mut q = [0.0; 6];
+        for (u, &(i, j)) in UPPER.iter().enumerate() {
+            q[u] = b[u] + x[i] * x[j];
+        }
+        self.sxx.push(q);
+    }
+
+    /// Drop the sums before sample `origin`.
+    pub fn forget_before(&mut self, origin: usize) {
+        if origin > self.origin {
+            let cut = origin - self.origin;
+            self.sx.drain(..cut);
+            self.sxx.drain(..cut);
+            self.origin = origin;
+        }
     }
 
     /// Mean log-likelihood per sample of samples `start..=end` under `bg`, theta = their mean.
     pub fn mean_log_likelihood(&self, bg: &Background, start: usize, end: usize) -> f64 {
         let n = (end + 1 - start) as f64;
+        let (start, end) = (start - self.origin, end - self.origin);
         let sum: Vec<f64> = (0..3)
             .map(|i| self.sx[end + 1][i] - self.sx[start][i])
             .collect();

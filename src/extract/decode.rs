@@ -98,6 +98,8 @@ struct Kept<P> {
     segment: Segment,
     payload: P,
     prev: u32,
+    /// Segments in its chain, itself included (`settled` meets chains by depth).
+    depth: u32,
 }
 
 /// Joint decoding: how chains may reach an action.
@@ -380,10 +382,16 @@ impl<P: Copy> Decoder<P> {
                     let sets_chain = decays && v > self.chain[row + a].0;
                     if sets_best || sets_chain {
                         let (segment, payload) = self.pending[i];
+                        let depth = if prev == NONE {
+                            1
+                        } else {
+                            self.kept[prev as usize].depth + 1
+                        };
                         self.kept.push(Kept {
                             segment,
                             payload,
                             prev,
+                            depth,
                         });
                         let id = (self.kept.len() - 1) as u32;
                         if sets_best {
@@ -478,6 +486,164 @@ impl<P: Copy> Decoder<P> {
         let rows = self.best.iter_mut().chain(&mut self.chain);
         rows.chain(&mut self.any).for_each(|a| a.1 = map(a.1));
         self.live = self.kept.len();
+    }
+
+    /// Segments held: pushed and not yet final, or kept as part of a chain.
+    pub fn pending(&self) -> usize {
+        self.pending.len() + self.kept.len()
+    }
+
+    /// The number of actions.
+    pub fn actions(&self) -> usize {
+        self.n
+    }
+
+    /// The observation ends at `t` samples (at least the positions already final): a
+    /// stream's decoder is made before it knows its length.
+    pub fn set_len(&mut self, t: usize) {
+        self.t = t.max(self.done);
+    }
+
+    /// Partial traceback: the start of the best chain that no segment pushed later can change,
+    /// as a speech recogniser emits the words every live hypothesis shares. A live hypothesis
+    /// is a chain a later segment or the final answer can still read: every running maximum
+    /// from the earliest position a pending or later segment reads on, whose value exceeds
+    /// the lowest cost of a transition (`floor`: a chain worth less is never continued nor
+    /// reported), and the empty chain, while some action could still start a chain of its own
+    /// (`fresh_possible`). Their shared start, the chain up to their deepest common segment,
+    /// is in the final answer whatever comes, and it only grows.
+    pub fn settled(&self) -> Vec<(Segment, P)> {
+        if self.done == 0 || self.kept.is_empty() {
+            return Vec::new();
+        }
+        let first = self
+            .pending
+            .iter()
+            .map(|(s, _)| s.start)
+            .fold(self.done, usize::min);
+        // Predecessors are read at `start - 1`; a segment at 0 always starts its own chain.
+        if first == 0 || self.fresh_possible(first - 1) {
+            return Vec::new();
+        }
+        let from = (first - 1).max(self.base) - self.base;
+        let floor = self.floor();
+        let n = self.n;
+        let mut roots: Vec<u32> = self.best[from * n..]
+            .iter()
+            .chain(if self.decays() { &self.chain[from * n..] } else { &[][..] })
+            .chain(if self.rules.is_some() { &self.any[from..] } else { &[][..] })
+            .filter(|&&(v, id)| v > floor && id != NONE)
+            .map(|&(_, id)| id)
+            .collect();
+        roots.sort_unstable();
+        roots.dedup();
+        let Some((&head, rest)) = roots.split_first() else {
+            return Vec::new();
+        };
+        let mut common = head;
+        for &r in rest {
+            common = self.meet(common, r);
+            if common == NONE {
+                return Vec::new();
+            }
+        }
+        self.trace(common)
+    }
+
+    /// The chain as decoded so far: the best over the positions already final, as if the
+    /// observation ended there (a stream's provisional answer).
+    pub fn so_far(&self) -> Vec<(Segment, P)> {
+        let mut end = NONE;
+        let mut total = 0.0;
+        if self.done > 0 {
+            for a in 0..self.n {
+                let (b, arg) = self.at(a, self.done - 1);
+                if b > total {
+                    total = b;
+                    end = arg;
+                }
+            }
+        }
+        self.trace(end)
+    }
+
+    /// The chain ending at kept segment `end`, in time order.
+    fn trace(&self, mut end: u32) -> Vec<(Segment, P)> {
+        let mut chain = Vec::new();
+        while end != NONE {
+            let k = &self.kept[end as usize];
+            chain.push((k.segment, k.payload));
+            end = k.prev;
+        }
+        chain.reverse();
+        chain
+    }
+
+    /// The deepest kept segment on both chains (NONE: none).
+    fn meet(&self, mut a: u32, mut b: u32) -> u32 {
+        let depth = |i: u32| self.kept[i as usize].depth;
+        let up = |i: u32| self.kept[i as usize].prev;
+        while a != NONE && b != NONE && depth(a) > depth(b) {
+            a = up(a);
+        }
+        while a != NONE && b != NONE && depth(b) > depth(a) {
+            b = up(b);
+        }
+        while a != b && a != NONE && b != NONE {
+            (a, b) = (up(a), up(b));
+        }
+        if a == b {
+            a
+        } else {
+            NONE
+        }
+    }
+
+    /// The lowest cost any transition subtracts (a bonus is a negative cost): a chain worth
+    /// no more than this never beats starting afresh, nor the empty answer.
+    fn floor(&self) -> f64 {
+        let g = &self.grammar;
+        let mut floor = 0.0f64.min(g.restart_cost);
+        if self.rules.is_some() {
+            floor = floor.min(g.restart_cost + g.jump_cost).min(-g.chain_bonus);
+        }
+        floor
+    }
+
+    /// Whether a segment starting after position `j` might start a chain of its own (its
+    /// best predecessor worth nothing): then the empty chain is a live hypothesis. Bounded
+    /// from below by the running maxima that never decrease (chains paying a gap cost do).
+    fn fresh_possible(&self, j: usize) -> bool {
+        if j < self.base {
+            return true;
+        }
+        (0..self.n).any(|to| {
+            let mut bound = f64::NEG_INFINITY;
+            match &self.rules {
+                None => {
+                    for from in 0..self.n {
+                        if let Some(cost) = follows(from, to, self.n, &self.grammar) {
+                            bound = bound.max(self.at(from, j).0 - cost);
+                        }
+                    }
+                }
+                Some(rules) => {
+                    let (rule, g) = (&rules[to], &self.grammar);
+                    let any = self.any_at(j).0;
+                    if rule.first {
+                        bound = bound.max(any - g.restart_cost);
+                    } else if (g.restart_cost + g.jump_cost).is_finite() {
+                        bound = bound.max(any - g.restart_cost - g.jump_cost);
+                    }
+                    if !self.decays() {
+                        for &from in &rule.chained_from {
+                            bound = bound.max(self.at(from, j).0 + g.chain_bonus);
+                        }
+                    }
+                }
+            }
+            bound.is_nan() || bound <= 0.0
+        })
     }
 
     /// The best chain (segments with their payloads, in time order) and its total value.

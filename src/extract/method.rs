@@ -152,6 +152,8 @@ pub struct Extractor<'a> {
     pool: PoolConfig,
     /// Overrides of the models' length bounds for the paper's search.
     lengths: (Option<usize>, Option<usize>),
+    /// Seconds per sample of joint decoding's gap cost (None: the recording's mean step).
+    period: Option<f64>,
 }
 
 impl<'a> Extractor<'a> {
@@ -177,7 +179,29 @@ impl<'a> Extractor<'a> {
             backend,
             pool,
             lengths: (None, None),
+            period: None,
         })
+    }
+
+    /// Joint decoding's gap cost per sample from this sample period instead of the
+    /// recording's mean step, which a stream cannot know before its end (`live`).
+    pub fn with_period(mut self, seconds: Option<f64>) -> Self {
+        self.period = seconds;
+        self
+    }
+
+    /// The sample period joint decoding uses on `rec`.
+    pub fn period(&self, rec: &Recording) -> f64 {
+        self.period
+            .unwrap_or_else(|| openworld::seconds_per_sample(rec))
+    }
+
+    pub(crate) fn backend(&self) -> &'a dyn Backend {
+        self.backend
+    }
+
+    pub(crate) fn pool_config(&self) -> &PoolConfig {
+        &self.pool
     }
 
     /// Override every model's length bounds in the paper's search (`--min-len`, `--max-len`).
@@ -370,7 +394,8 @@ impl<'a> Extractor<'a> {
                         let keep = joint_keep.expect("joint asked for");
                         let pools = scan.pools_at(keep, &self.models, &self.pool)?;
                         let chain = openworld::decode_pools(
-                            rec,
+                            rec.len(),
+                            self.period(rec),
                             evidence.as_ref().expect("scored"),
                             &pools,
                             &self.models,
@@ -395,7 +420,7 @@ impl<'a> Extractor<'a> {
     }
 
     /// Every model's open-world calibration, or an error naming the first model without one.
-    fn open_worlds(&self) -> Result<Vec<&'a OpenWorld>> {
+    pub(crate) fn open_worlds(&self) -> Result<Vec<&'a OpenWorld>> {
         self.models
             .iter()
             .map(|m| {
@@ -414,7 +439,7 @@ impl<'a> Extractor<'a> {
     }
 
     /// Number of models of each task, in model order (tasks are contiguous).
-    fn task_sizes(&self) -> Vec<usize> {
+    pub(crate) fn task_sizes(&self) -> Vec<usize> {
         let mut sizes: Vec<usize> = Vec::new();
         for (i, m) in self.models.iter().enumerate() {
             if i > 0 && self.models[i - 1].task == m.task {
@@ -428,15 +453,20 @@ impl<'a> Extractor<'a> {
 
     /// A verified window as a detection: margin in verifier log-odds over the acceptance level.
     fn verified(&self, rec: &Recording, d: &Verified) -> Detection {
+        self.verified_at(d, &rec.t)
+    }
+
+    /// `verified` with the observation's times.
+    pub(crate) fn verified_at(&self, d: &Verified, t: &[f64]) -> Detection {
         Detection {
             margin: Some(d.margin),
             accepted: d.margin >= 0.0,
-            ..self.detection(rec, d.model, &d.features, Some(d.score))
+            ..self.detection_at(d.model, &d.features, Some(d.score), t)
         }
     }
 
     /// The models of `task`, a contiguous range of [`Self::models`].
-    fn task_range(&self, task: &str) -> Result<Range<usize>> {
+    pub(crate) fn task_range(&self, task: &str) -> Result<Range<usize>> {
         let first = self.models.iter().position(|m| m.task == task);
         let Some(first) = first else {
             return Err(Error::usage(format!(
@@ -485,6 +515,17 @@ impl<'a> Extractor<'a> {
     }
 
     fn detection(&self, rec: &Recording, i: usize, f: &Features, score: Option<f64>) -> Detection {
+        self.detection_at(i, f, score, &rec.t)
+    }
+
+    /// `detection` with the observation's times (`t[k]` for sample k).
+    pub(crate) fn detection_at(
+        &self,
+        i: usize,
+        f: &Features,
+        score: Option<f64>,
+        t: &[f64],
+    ) -> Detection {
         let m = self.models[i];
         let margin = score
             .filter(|_| m.calibration.is_some())
@@ -495,8 +536,8 @@ impl<'a> Extractor<'a> {
             model: i,
             start: f.start,
             end: f.end,
-            start_s: rec.t[f.start],
-            end_s: rec.t[f.end],
+            start_s: t[f.start],
+            end_s: t[f.end],
             psm_score: f.psm,
             phmm_score: f.phmm_raw,
             phmm_mean: f.phmm_mean,

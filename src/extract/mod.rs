@@ -1,12 +1,13 @@
 //! Finding actions in an observation: the paper's two-stage protocol (`paper`), candidate pools
 //! (`pool`), the combined score and its fitting (`combine`, `calibrate`), task decoding
-//! (`decode`), the extraction modes built on them (`modes`), and the one entry point over all
-//! of them (`method`: [`Method`], [`Extractor`], [`Detection`]).
+//! (`decode`), the extraction modes built on them (`modes`), the one entry point over all
+//! of them (`method`: [`Method`], [`Extractor`], [`Detection`]), and its stream (`live`).
 
 pub mod background;
 pub mod calibrate;
 pub mod combine;
 pub mod decode;
+pub mod live;
 pub mod method;
 pub mod modes;
 pub mod open_calibrate;

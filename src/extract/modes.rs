@@ -167,28 +167,7 @@ pub fn scan_keeping(
         &mut |starts, chunk| {
             let clock = std::time::Instant::now();
             for (d, r) in decoders.iter_mut().zip(tasks) {
-                d.advance(starts.start);
-                d.forget_before(starts.start);
-                for i in r.clone() {
-                    let m = models[i];
-                    let [a, b] = decode_value(m);
-                    for f in &chunk[i] {
-                        let score = combined(&w[i], f, m);
-                        let seg = Segment {
-                            action: i - r.start,
-                            start: f.start,
-                            end: f.end,
-                            value: a * score + b,
-                        };
-                        d.push(
-                            seg,
-                            Pick {
-                                features: *f,
-                                score,
-                            },
-                        );
-                    }
-                }
+                feed_task(d, models, &w, r.clone(), starts.start, &chunk, |p| p);
             }
             decoding_s += clock.elapsed().as_secs_f64();
             for (i, c) in chunk.into_iter().enumerate() {
@@ -226,6 +205,42 @@ pub fn scan_keeping(
         times,
         decoding_s,
     })
+}
+
+/// Task decoding's step per chunk (`scan`) or block (`extract::live`): make the positions
+/// before `from` final, then push every window of task `r`'s models starting at `from` or
+/// later (`chunk[i]` for model i), each worth its calibrated value, with `payload(pick)`.
+pub fn feed_task<P: Copy>(
+    d: &mut Decoder<P>,
+    models: &[&ActionModel],
+    w: &[Weights],
+    r: std::ops::Range<usize>,
+    from: usize,
+    chunk: &[Vec<Features>],
+    payload: impl Fn(Pick) -> P,
+) {
+    d.advance(from);
+    d.forget_before(from);
+    for i in r.clone() {
+        let m = models[i];
+        let [a, b] = decode_value(m);
+        for f in &chunk[i] {
+            let score = combined(&w[i], f, m);
+            let seg = Segment {
+                action: i - r.start,
+                start: f.start,
+                end: f.end,
+                value: a * score + b,
+            };
+            d.push(
+                seg,
+                payload(Pick {
+                    features: *f,
+                    score,
+                }),
+            );
+        }
+    }
 }
 
 impl Scan {
@@ -288,7 +303,7 @@ fn decode_value(m: &ActionModel) -> [f64; 2] {
 }
 
 /// The task's grammar: no repeats, the largest calibrated restart cost of its actions.
-fn grammar(models: &[&ActionModel]) -> Grammar {
+pub fn grammar(models: &[&ActionModel]) -> Grammar {
     Grammar {
         restart_cost: models
             .iter()

@@ -138,6 +138,34 @@ impl Evidence {
         Ok(Evidence::new(rec, pools, &r))
     }
 
+    /// A stream's evidence: its background scorer, and no rival values yet (`add_rivals`).
+    pub fn streaming(scorer: BackgroundScorer, models: usize) -> Evidence {
+        Evidence {
+            scorer,
+            rival: vec![HashMap::new(); models],
+        }
+    }
+
+    /// Add rival values (`rivals[i][k]` for `pools[i][k]`), as `new` holds them.
+    pub fn add_rivals(&mut self, pools: &[Vec<Features>], rivals: &[Vec<f64>]) {
+        for ((m, p), r) in self.rival.iter_mut().zip(pools).zip(rivals) {
+            m.extend(p.iter().map(|f| (f.start, f.end)).zip(r.iter().copied()));
+        }
+    }
+
+    /// Drop what no window starting before `k` needs: its rival values and the background's
+    /// sums (windows starting at `k` or later still score).
+    pub fn forget_before(&mut self, k: usize) {
+        for m in &mut self.rival {
+            m.retain(|&(a, _), _| a >= k);
+        }
+        self.scorer.forget_before(k);
+    }
+
+    pub fn scorer_mut(&mut self) -> &mut BackgroundScorer {
+        &mut self.scorer
+    }
+
     /// Model i's best rival on window f (NaN: none, or f is not in model i's pool).
     pub fn rival(&self, i: usize, f: &Features) -> f64 {
         self.rival
@@ -212,7 +240,7 @@ pub fn candidates(pool: &[Features], m: &ActionModel) -> Vec<Features> {
 /// Overlap (intersection over the shorter) above which two detections claim the same time.
 pub const COMPETE_OVERLAP: f64 = 0.5;
 
-fn claims_same(a: &Features, b: &Features) -> bool {
+pub fn claims_same(a: &Features, b: &Features) -> bool {
     let inter = (a.end.min(b.end) + 1).saturating_sub(a.start.max(b.start));
     inter as f64 > COMPETE_OVERLAP * a.len().min(b.len()) as f64
 }
@@ -531,7 +559,39 @@ impl JointDecoder {
         self.best_chain()
     }
 
-    fn best_chain(&mut self) -> Vec<Verified> {
+    /// Make every position before `upto` final: every window ending there has been pushed.
+    pub fn advance(&mut self, upto: usize) {
+        self.decoder.advance(upto);
+    }
+
+    /// The observation ends at `t` samples (a stream's decoder is made before it knows).
+    pub fn set_len(&mut self, t: usize) {
+        self.t = t;
+        self.decoder.set_len(t);
+    }
+
+    /// The start of the decoded chain that no later window can change
+    /// (`decode::Decoder::settled`).
+    pub fn settled(&self) -> Vec<Verified> {
+        self.decoder
+            .settled()
+            .into_iter()
+            .map(|(_, d)| d)
+            .collect()
+    }
+
+    /// Segments the decoder holds (a stream's open hypotheses).
+    pub fn pending(&self) -> usize {
+        self.decoder.pending()
+    }
+
+    /// The chain as decoded so far, if the observation ended at the samples pushed.
+    pub fn so_far(&self) -> Vec<Verified> {
+        self.decoder.so_far().into_iter().map(|(_, d)| d).collect()
+    }
+
+    /// The best chain over everything pushed (`finish`, keeping the decoder).
+    pub fn best_chain(&mut self) -> Vec<Verified> {
         let (chain, _) = self.decoder.best_chain();
         chain.into_iter().map(|(_, d)| d).collect()
     }
@@ -602,11 +662,13 @@ pub fn joint_keep(open: &[&OpenWorld]) -> usize {
         .unwrap_or(KEEP_PER_BLOCK)
 }
 
-/// Joint decoding over already-retained pools (sorted by start), fed chunk by chunk as the
-/// streaming pass would, each chunk verified as it is fed (memory: the pools).
+/// Joint decoding over already-retained pools (sorted by start) of an observation of `t`
+/// samples every `dt` seconds (`seconds_per_sample`), fed chunk by chunk as the streaming
+/// pass would, each chunk verified as it is fed (memory: the pools).
 #[allow(clippy::too_many_arguments)]
 pub fn decode_pools(
-    rec: &Recording,
+    t: usize,
+    dt: f64,
     evidence: &Evidence,
     pools: &[Vec<Features>],
     models: &[&ActionModel],
@@ -614,8 +676,7 @@ pub fn decode_pools(
     task_sizes: &[usize],
     chunk: usize,
 ) -> Vec<Verified> {
-    let t = rec.len();
-    let grammar = joint_grammar(open, seconds_per_sample(rec));
+    let grammar = joint_grammar(open, dt);
     let mut d = JointDecoder::new(t, models, open, task_sizes, grammar);
     by_chunk(
         t,

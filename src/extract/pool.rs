@@ -55,6 +55,12 @@ pub struct PoolConfig {
     pub keep_per_block: usize,
     /// Blocks scored together: one batched forward pass per chunk (memory against batching).
     pub chunk_blocks: usize,
+    /// PSM proposals per block of starts instead of over the whole observation: None (the
+    /// default) keeps the observation's `psm_pool` best distinct windows, which depends on
+    /// every sample; `Some(k)` keeps each block's own `k` best distinct windows, which depends
+    /// only on the block's samples, so a stream can compute it (`extract::live`). The tiles
+    /// then keep `psm_oversample * k * TILE_STARTS / block_starts` windows each (4..=256).
+    pub psm_per_block: Option<usize>,
     /// Called after every chunk with (samples of starts done, samples): `stream`'s progress.
     pub progress: crate::progress::Progress,
 }
@@ -72,6 +78,7 @@ impl Default for PoolConfig {
             block_starts: 1024,
             keep_per_block: KEEP_PER_BLOCK,
             chunk_blocks: 8,
+            psm_per_block: None,
             progress: Default::default(),
         }
     }
@@ -86,6 +93,7 @@ impl ParamGuard for PoolConfig {
             ("block_starts", self.block_starts),
             ("keep_per_block", self.keep_per_block),
             ("chunk_blocks", self.chunk_blocks),
+            ("psm_per_block", self.psm_per_block.unwrap_or(1)),
         ];
         if let Some((field, _)) = at_least_1.iter().find(|(_, v)| *v == 0) {
             return Err(Error::invalid(field, "must be at least 1, found 0"));
@@ -108,6 +116,11 @@ impl ParamGuard for PoolConfig {
 
 /// Default of `PoolConfig::keep_per_block` (chosen by measurement: README "Memory").
 pub const KEEP_PER_BLOCK: usize = 64;
+
+/// `PoolConfig::psm_per_block` of a stream (`extract::live`, `watch`): the share of the
+/// default `psm_pool` (200) a block of 1,024 starts gets in an observation of 25,600 samples,
+/// the size of the shipped mixed observation.
+pub const PSM_PER_BLOCK: usize = 8;
 
 /// One scored window of a pool.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -260,10 +273,29 @@ pub fn psm_tiles(
     models: &[&ActionModel],
     cfg: &PoolConfig,
 ) -> Result<Vec<Vec<Candidate>>> {
-    let t = rec.len();
-    let per_tile = (cfg.psm_oversample * cfg.psm_pool * crate::backend::search::TILE_STARTS)
-        .div_ceil(t.max(1))
-        .clamp(4, 256);
+    tiles_of(backend, &rec.event, models, cfg)
+}
+
+/// Windows each PSM tile keeps: enough for NMS to choose the pool from.
+fn per_tile(cfg: &PoolConfig, t: usize) -> usize {
+    let tile = crate::backend::search::TILE_STARTS;
+    match cfg.psm_per_block {
+        None => (cfg.psm_oversample * cfg.psm_pool * tile).div_ceil(t.max(1)),
+        Some(k) => (cfg.psm_oversample * k * tile).div_ceil(cfg.block_starts),
+    }
+    .clamp(4, 256)
+}
+
+/// `psm_tiles` over `event` (samples of an observation from a tile boundary on; candidates
+/// index `event`).
+fn tiles_of(
+    backend: &dyn Backend,
+    event: &[bool],
+    models: &[&ActionModel],
+    cfg: &PoolConfig,
+) -> Result<Vec<Vec<Candidate>>> {
+    let t = event.len();
+    let per_tile = per_tile(cfg, t);
     let specs: Vec<SearchSpec> = models
         .iter()
         .filter_map(|m| {
@@ -275,7 +307,7 @@ pub fn psm_tiles(
             })
         })
         .collect();
-    let mut lists = backend.psm_search_tiled(&rec.event, &specs)?.into_iter();
+    let mut lists = backend.psm_search_tiled(event, &specs)?.into_iter();
     Ok(models
         .iter()
         .map(|m| match bounds(m, t) {
@@ -285,48 +317,147 @@ pub fn psm_tiles(
         .collect())
 }
 
-/// Rank each model's tile lists and keep `psm_pool` mutually distinct windows (NMS).
+/// Rank each model's tile lists and keep `psm_pool` mutually distinct windows (NMS), or with
+/// `psm_per_block`, each block's own best distinct windows (sorted by block, then rank).
 pub fn thin(lists: Vec<Vec<Candidate>>, cfg: &PoolConfig) -> Vec<Vec<Candidate>> {
     lists
         .into_iter()
-        .map(|mut l| {
-            l.sort_by(rank_order);
-            nms(&l, cfg.nms_iou, cfg.psm_pool)
+        .map(|mut l| match cfg.psm_per_block {
+            None => {
+                l.sort_by(rank_order);
+                nms(&l, cfg.nms_iou, cfg.psm_pool)
+            }
+            Some(k) => {
+                let block = cfg.block_starts;
+                l.sort_by(|a, b| (a.start / block).cmp(&(b.start / block)).then(rank_order(a, b)));
+                l.chunk_by(|a, b| a.start / block == b.start / block)
+                    .flat_map(|g| nms(g, cfg.nms_iou, k))
+                    .collect()
+            }
         })
         .collect()
 }
 
-/// Prefix sums of one recording, built once: every window's PSM mask (of `event` and of each
-/// channel) and theta in O(1).
-struct Prefix {
+/// The causal PSM proposals (`psm_per_block`) of the blocks of `starts`, from the samples an
+/// observation holds (`held`, which must reach every window starting in `starts` that fits
+/// the observation, and begin at a tile boundary at or before `starts.start`).
+pub fn psm_blocks(
+    backend: &dyn Backend,
+    held: &Held,
+    models: &[&ActionModel],
+    cfg: &PoolConfig,
+    starts: std::ops::Range<usize>,
+) -> Result<Vec<Vec<Candidate>>> {
+    debug_assert!(cfg.psm_per_block.is_some());
+    let from = starts.start - held.origin();
+    let to = (from + starts.len() + longest(models)).min(held.event.len());
+    let lists = tiles_of(backend, &held.event[from..to], models, cfg)?
+        .into_iter()
+        .map(|l| {
+            l.into_iter()
+                .map(|c| Candidate {
+                    start: c.start + starts.start,
+                    end: c.end + starts.start,
+                    ..c
+                })
+                .filter(|c| starts.contains(&c.start))
+                .collect()
+        })
+        .collect();
+    Ok(thin(lists, cfg))
+}
+
+/// Prefix sums of an observation, counted from its first sample: every window's PSM mask (of
+/// `event` and of each channel) and theta in O(1). Held from sample `origin` on (entry
+/// `k - origin` is the sum before sample k): a stream appends samples and drops the ones no
+/// window can reach any more, and every window still gets the same numbers as offline.
+pub struct Prefix {
+    origin: usize,
     counts: Vec<u32>,
     channels: Vec<Vec<u32>>,
     pos: Vec<[f64; 3]>,
 }
 
 impl Prefix {
-    fn new(rec: &Recording) -> Prefix {
-        let mut pos = Vec::with_capacity(rec.len() + 1);
-        pos.push([0.0f64; 3]);
-        for (k, p) in rec.xyz.iter().enumerate() {
-            let q: [f64; 3] = pos[k];
-            pos.push([q[0] + p[0], q[1] + p[1], q[2] + p[2]]);
+    pub fn new(rec: &Recording) -> Prefix {
+        let mut p = Prefix::empty();
+        p.pos.reserve(rec.len());
+        p.counts = prefix_counts(&rec.event);
+        for x in &rec.xyz {
+            p.push_pos(*x);
         }
+        p.channels = rec
+            .channels()
+            .iter()
+            .map(|c| prefix_counts(&c.bits))
+            .collect();
+        p
+    }
+
+    /// Before the first sample (no channels).
+    pub fn empty() -> Prefix {
         Prefix {
-            counts: prefix_counts(&rec.event),
-            channels: rec
-                .channels()
-                .iter()
-                .map(|c| prefix_counts(&c.bits))
-                .collect(),
-            pos,
+            origin: 0,
+            counts: vec![0],
+            channels: Vec::new(),
+            pos: vec![[0.0; 3]],
+        }
+    }
+
+    fn push_pos(&mut self, p: [f64; 3]) {
+        let q = *self.pos.last().expect("never empty");
+        self.pos.push([q[0] + p[0], q[1] + p[1], q[2] + p[2]]);
+    }
+
+    /// Append the next sample.
+    pub fn push(&mut self, event: bool, p: [f64; 3]) {
+        let c = *self.counts.last().expect("never empty");
+        self.counts.push(c + event as u32);
+        self.push_pos(p);
+    }
+
+    /// Drop the sums before sample `origin` (windows starting there still score).
+    pub fn forget_before(&mut self, origin: usize) {
+        if origin > self.origin {
+            let cut = origin - self.origin;
+            self.counts.drain(..cut);
+            self.pos.drain(..cut);
+            self.origin = origin;
         }
     }
 
     /// Theta of Eq. (17): the mean position over window [a, b].
     fn theta(&self, a: usize, b: usize) -> [f64; 3] {
         let n = (b - a + 1) as f64;
+        let (a, b) = (a - self.origin, b - self.origin);
         [0, 1, 2].map(|k| (self.pos[b + 1][k] - self.pos[a][k]) / n)
+    }
+}
+
+/// Samples `prefix.origin..` of an observation as held in memory (all of a recording, or a
+/// stream's recent samples), with their prefix sums.
+pub struct Held<'a> {
+    pub xyz: &'a [[f64; 3]],
+    pub event: &'a [bool],
+    pub prefix: &'a Prefix,
+    /// The recording, for its event channels (a stream has none).
+    pub rec: Option<&'a Recording>,
+}
+
+impl<'a> Held<'a> {
+    /// All of `rec`.
+    pub fn all(rec: &'a Recording, prefix: &'a Prefix) -> Held<'a> {
+        Held {
+            xyz: &rec.xyz,
+            event: &rec.event,
+            prefix,
+            rec: Some(rec),
+        }
+    }
+
+    /// The first sample held.
+    pub fn origin(&self) -> usize {
+        self.prefix.origin
     }
 }
 
@@ -337,31 +468,31 @@ pub fn score_windows(
     models: &[&ActionModel],
     windows: &[Vec<(usize, usize)>],
 ) -> Result<Vec<Vec<Features>>> {
-    score_with(backend, rec, &Prefix::new(rec), models, windows)
+    score_held(backend, &Held::all(rec, &Prefix::new(rec)), models, windows)
 }
 
-/// `score_windows` with the recording's prefix sums already built.
-fn score_with(
+/// `score_windows` over the samples held (windows index the observation).
+pub fn score_held(
     backend: &dyn Backend,
-    rec: &Recording,
-    prefix: &Prefix,
+    held: &Held,
     models: &[&ActionModel],
     windows: &[Vec<(usize, usize)>],
 ) -> Result<Vec<Vec<Features>>> {
+    let (prefix, origin) = (held.prefix, held.origin());
     let mut batch = Vec::with_capacity(windows.iter().map(Vec::len).sum());
     for (m, ws) in windows.iter().enumerate() {
         for &(a, b) in ws {
             batch.push(Window {
                 end: EndStates::Tail,
                 model: m,
-                start: a,
+                start: a - origin,
                 len: b - a + 1,
                 theta: prefix.theta(a, b),
             });
         }
     }
     let phmms: Vec<_> = models.iter().map(|m| &m.phmm).collect();
-    let ll = backend.phmm_forward(&rec.xyz, &phmms, &batch)?;
+    let ll = backend.phmm_forward(held.xyz, &phmms, &batch)?;
     drop(batch);
     let mut at = 0;
     Ok(windows
@@ -370,16 +501,22 @@ fn score_with(
         .map(|(m, ws)| {
             let model = models[m];
             let ns = model.psm.states();
-            let lookup = model.channels.as_ref().map(|c| (c, c.lookup(rec)));
+            let lookup = model
+                .channels
+                .as_ref()
+                .zip(held.rec)
+                .map(|(c, rec)| (c, c.lookup(rec)));
             ws.iter()
                 .map(|&(a, b)| {
                     let len = b - a + 1;
                     let offsets = bin_offsets(len, ns);
                     let psm = model
                         .psm
-                        .score_mask(mask_from_prefix(&prefix.counts, a, &offsets));
+                        .score_mask(mask_from_prefix(&prefix.counts, a - origin, &offsets));
                     let channels = lookup.as_ref().map_or(0.0, |(c, at)| {
-                        c.score_with(at, |i| mask_from_prefix(&prefix.channels[i], a, &offsets))
+                        c.score_with(at, |i| {
+                            mask_from_prefix(&prefix.channels[i], a - origin, &offsets)
+                        })
                     });
                     let raw = ll[at];
                     at += 1;
@@ -508,40 +645,66 @@ pub fn stream(
     let clock = Instant::now();
     let psm = thin(tiles, cfg);
     let prefix = Prefix::new(rec);
+    let held = Held::all(rec, &prefix);
     times.pool_building_s += clock.elapsed().as_secs_f64();
 
     let chunk = cfg.block_starts * cfg.chunk_blocks;
     for lo in (0..t).step_by(chunk) {
         let starts = lo..(lo + chunk).min(t);
-        let clock = Instant::now();
-        let windows = coarse_windows(&psm, models, t, cfg, starts.clone());
-        times.pool_building_s += clock.elapsed().as_secs_f64();
-
-        let clock = Instant::now();
-        let coarse = score_with(backend, rec, &prefix, models, &windows)?;
-        times.count(models, &windows);
-        drop(windows);
-        times.phmm_rescoring_s += clock.elapsed().as_secs_f64();
-
-        let clock = Instant::now();
-        let extra = refinement_windows(&coarse, models, weights, t, cfg, starts.clone());
-        let refined = score_with(backend, rec, &prefix, models, &extra)?;
-        times.count(models, &extra);
-        times.refinement_s += clock.elapsed().as_secs_f64();
-
-        let all: Vec<Vec<Features>> = coarse
-            .into_iter()
-            .zip(refined)
-            .map(|(mut c, r)| {
-                c.extend(r);
-                c
-            })
-            .collect();
+        let all = score_chunk(backend, &held, &psm, models, weights, t, cfg, starts.clone(), times)?;
         let done = starts.end as u64;
         visit(starts, all)?;
         cfg.progress.report(done, t as u64);
     }
     Ok(())
+}
+
+/// Every window starting in `starts` (coarse, then refined; per model, before retention) of
+/// an observation of `t` samples so far (`t` is final for every window that fits in it when
+/// all of them end before `t`), from the PSM proposals `psm` and the samples `held`: the
+/// step `stream` repeats and a live stream takes block by block (`extract::live`).
+#[allow(clippy::too_many_arguments)]
+pub fn score_chunk(
+    backend: &dyn Backend,
+    held: &Held,
+    psm: &[Vec<Candidate>],
+    models: &[&ActionModel],
+    weights: &[Weights],
+    t: usize,
+    cfg: &Checked<PoolConfig>,
+    starts: std::ops::Range<usize>,
+    times: &mut PoolTimes,
+) -> Result<Vec<Vec<Features>>> {
+    let clock = Instant::now();
+    let windows = coarse_windows(psm, models, t, cfg, starts.clone());
+    times.pool_building_s += clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    let coarse = score_held(backend, held, models, &windows)?;
+    times.count(models, &windows);
+    drop(windows);
+    times.phmm_rescoring_s += clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    let extra = refinement_windows(&coarse, models, weights, t, cfg, starts);
+    let refined = score_held(backend, held, models, &extra)?;
+    times.count(models, &extra);
+    times.refinement_s += clock.elapsed().as_secs_f64();
+
+    Ok(coarse
+        .into_iter()
+        .zip(refined)
+        .map(|(mut c, r)| {
+            c.extend(r);
+            c
+        })
+        .collect())
+}
+
+/// The longest window any model's pool holds: a block of starts is complete once the
+/// observation reaches this far past its end.
+pub fn longest(models: &[&ActionModel]) -> usize {
+    models.iter().map(|m| m.max_len).max().unwrap_or(0)
 }
 
 /// Per block of starts, keep the `keep_per_block` best windows by the combined score, and the

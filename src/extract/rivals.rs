@@ -30,6 +30,18 @@ pub fn group_best(
     select: impl Fn(usize, &Features) -> bool,
     group: &[&ActionModel],
 ) -> Result<Vec<Vec<f64>>> {
+    let prefix = pool::Prefix::new(rec);
+    group_best_held(backend, &pool::Held::all(rec, &prefix), pools, select, group)
+}
+
+/// `group_best` over the samples an observation holds (`pool::Held`: a stream's).
+pub fn group_best_held(
+    backend: &dyn Backend,
+    held: &pool::Held,
+    pools: &[Vec<Features>],
+    select: impl Fn(usize, &Features) -> bool,
+    group: &[&ActionModel],
+) -> Result<Vec<Vec<f64>>> {
     let mut spans: Vec<(usize, usize)> = pools
         .iter()
         .enumerate()
@@ -48,7 +60,7 @@ pub fn group_best(
             break;
         }
         let per_model = vec![piece.to_vec(); group.len()];
-        for scored in pool::score_windows(backend, rec, group, &per_model)? {
+        for scored in pool::score_held(backend, held, group, &per_model)? {
             for (b, f) in out.iter_mut().zip(&scored) {
                 *b = b.max(f.phmm_mean);
             }
@@ -103,10 +115,21 @@ pub fn best_rival(
     models: &[&ActionModel],
     pools: &[Vec<Features>],
 ) -> Result<Vec<Vec<f64>>> {
+    let prefix = pool::Prefix::new(rec);
+    best_rival_held(backend, &pool::Held::all(rec, &prefix), models, pools)
+}
+
+/// `best_rival` over the samples an observation holds (`pool::Held`: a stream's).
+pub fn best_rival_held(
+    backend: &dyn Backend,
+    held: &pool::Held,
+    models: &[&ActionModel],
+    pools: &[Vec<Features>],
+) -> Result<Vec<Vec<f64>>> {
     let mut acc: Vec<Vec<f64>> = pools.iter().map(|p| vec![f64::NAN; p.len()]).collect();
     for task in tasks(models) {
         let group: Vec<&ActionModel> = models.iter().copied().filter(|m| m.task == task).collect();
-        let vals = group_best(backend, rec, pools, |i, _| models[i].task != task, &group)?;
+        let vals = group_best_held(backend, held, pools, |i, _| models[i].task != task, &group)?;
         fold_max(&mut acc, &vals);
     }
     Ok(acc)
