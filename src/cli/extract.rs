@@ -17,6 +17,12 @@ pub enum ExtractMode {
     Combined,
 }
 
+/// What a stream cannot know that `extract` can be told, to give `watch`'s answer.
+pub struct Stream {
+    pub psm_per_block: Option<usize>,
+    pub period: Option<f64>,
+}
+
 /// What `extract` shows besides the accepted detections.
 pub struct View {
     /// The rejected best windows too, marked as rejected.
@@ -33,17 +39,25 @@ pub(super) fn cmd_extract(
     inputs: &Inputs,
     method: &Method,
     pool: &PoolArgs,
+    stream: &Stream,
     view: &View,
     json: bool,
 ) -> Result<()> {
     let models = model::load_all(models)?;
+    let pool_config = || -> Result<crate::extract::pool::PoolConfig> {
+        Ok(crate::extract::pool::PoolConfig {
+            psm_per_block: stream.psm_per_block,
+            ..pool.config()?
+        })
+    };
     let Some(recording) = inputs.single() else {
         if view.plot.is_some() {
             return Err(Error::usage(
                 "--plot draws one recording: give one recording file and no --out",
             ));
         }
-        let extractor = Extractor::new(&models, backend, pool.config()?)?;
+        let extractor =
+            Extractor::new(&models, backend, pool_config()?)?.with_period(stream.period);
         return inputs.run_batch("extract", &|path| {
             let (rec, found) = extract_one(&extractor, path, method, view)?;
             let names = names_of(&extractor);
@@ -59,10 +73,10 @@ pub(super) fn cmd_extract(
         });
     };
     // One recording: a bar per block of the observation while it is scored.
-    let mut cfg = pool.config()?;
+    let mut cfg = pool_config()?;
     let bar = progress(0, "extract");
     cfg.progress = hook(&bar);
-    let extractor = Extractor::new(&models, backend, cfg)?;
+    let extractor = Extractor::new(&models, backend, cfg)?.with_period(stream.period);
     let result = extract_one(&extractor, recording, method, view);
     bar.finish_and_clear();
     let (rec, found) = result?;

@@ -22,6 +22,7 @@ mod out;
 mod ranges;
 mod search;
 mod train;
+mod watch;
 
 use batch::Inputs;
 use bench::{cmd_bench, cmd_bench_extraction};
@@ -304,11 +305,64 @@ pub enum Command {
         plot: Option<PathBuf>,
         #[command(flatten)]
         pool: PoolArgs,
+        /// PSM proposals per block of starts (K per block) instead of over the whole
+        /// observation: what `watch` does, so its detections are these (docs/live.md).
+        #[arg(long = "psm-per-block", value_name = "K", value_parser = ranges::count::<1, { ranges::MAX_POOL }>)]
+        psm_per_block: Option<usize>,
+        /// Seconds per sample of joint decoding's gap cost [default: the recording's mean step]
+        /// (`watch --period`).
+        #[arg(long, value_name = "S")]
+        period: Option<f64>,
         /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
         #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
         backend: BackendKind,
         #[arg(long)]
         json: bool,
+    },
+    /// Live extraction: CSV rows (header first) from stdin or a file being written, one JSON
+    /// line per detection once it is final (docs/live.md).
+    Watch {
+        /// A models directory (or one model file).
+        #[arg(long)]
+        models: PathBuf,
+        /// The recording being written (`-` or nothing: stdin).
+        input: Option<PathBuf>,
+        /// Every non-overlapping occurrence above each model's threshold (the default).
+        #[arg(long, conflicts_with_all = ["task", "open", "decode"])]
+        all: bool,
+        /// Decode the stream as task TASK's actions in their trained order.
+        #[arg(long, conflicts_with_all = ["open", "decode"])]
+        task: Option<String>,
+        /// Open world: verifier and competition across models.
+        #[arg(long, conflicts_with = "decode")]
+        open: bool,
+        /// Joint decoding with every loaded model.
+        #[arg(long)]
+        decode: bool,
+        /// Keep reading the file as it grows, like `tail -f`.
+        #[arg(long)]
+        follow: bool,
+        /// With --follow: end the stream after S seconds without a new row [default: never].
+        #[arg(long, value_name = "S", requires = "follow")]
+        idle: Option<f64>,
+        /// Also write the current guess for what is not final yet, marked provisional.
+        #[arg(long)]
+        provisional: bool,
+        /// Provisional guesses at most every S seconds of observation time.
+        #[arg(long, value_name = "S", default_value_t = 1.0, requires = "provisional")]
+        every: f64,
+        /// Seconds per sample of joint decoding's gap cost (the stream's own step is unknown
+        /// until it ends; `extract --period` gives the same answer offline).
+        #[arg(long, value_name = "S", default_value_t = 1.0 / 30.0)]
+        period: f64,
+        /// PSM proposals per block of 1,024 starts.
+        #[arg(long = "psm-per-block", value_name = "K", default_value_t = crate::extract::pool::PSM_PER_BLOCK, value_parser = ranges::count::<1, { ranges::MAX_POOL }>)]
+        psm_per_block: usize,
+        #[command(flatten)]
+        pool: PoolArgs,
+        /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+        #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+        backend: BackendKind,
     },
     /// Reproduce the paper's extraction evaluation (Section 3.1) on a dataset.
     Evaluate {
@@ -603,6 +657,7 @@ pub fn run(cmd: Command) -> Result<()> {
         Command::Search { backend, .. }
         | Command::Train { backend, .. }
         | Command::Extract { backend, .. }
+        | Command::Watch { backend, .. }
         | Command::Evaluate { backend, .. } => *backend,
         _ => BackendKind::Cpu,
     };
@@ -704,6 +759,8 @@ pub fn run(cmd: Command) -> Result<()> {
             truth,
             plot,
             pool,
+            psm_per_block,
+            period,
             json,
             ..
         } => {
@@ -737,14 +794,62 @@ pub fn run(cmd: Command) -> Result<()> {
                 truth,
                 plot,
             };
+            if let Some(p) = period.filter(|p| !(p.is_finite() && *p > 0.0)) {
+                return Err(Error::usage(format!("--period must be positive, found {p}")));
+            }
             cmd_extract(
                 &*backend,
                 &models,
                 &Inputs::new(recordings, out),
                 &method,
                 &pool,
+                &crate::cli::extract::Stream {
+                    psm_per_block,
+                    period,
+                },
                 &view,
                 json,
+            )
+        }
+        Command::Watch {
+            models,
+            input,
+            task,
+            open,
+            decode,
+            follow,
+            idle,
+            provisional,
+            every,
+            period,
+            psm_per_block,
+            pool,
+            ..
+        } => {
+            let method = match task {
+                _ if open => Method::Open,
+                _ if decode => Method::Joint,
+                Some(task) => Method::Decode { task },
+                None => Method::All,
+            };
+            for (flag, v) in [("--every", Some(every)), ("--idle", idle)] {
+                if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
+                    return Err(Error::usage(format!("{flag} must be positive, found {v}")));
+                }
+            }
+            watch::cmd_watch(
+                &*backend,
+                &models,
+                input.as_deref(),
+                method,
+                &pool,
+                &watch::WatchArgs {
+                    follow,
+                    provisional: provisional.then_some(every),
+                    idle,
+                    period,
+                    psm_per_block,
+                },
             )
         }
         Command::Evaluate {

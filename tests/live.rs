@@ -1,0 +1,249 @@
+//! Live extraction (`extract::live`): after the whole stream, the detections equal offline
+//! extraction's of the same observation, window for window and bit for bit, whatever the
+//! chunking; a detection reported final is in the offline answer of every longer observation;
+//! a defective chunk is refused whole and the stream goes on.
+
+use actionspot::backend::cpu::Cpu;
+use actionspot::data::recording::Recording;
+use actionspot::extract::live::{Final, LiveExtractor};
+use actionspot::extract::pool::{PoolConfig, PSM_PER_BLOCK};
+use actionspot::extract::{Detection, Extractor, Method};
+use actionspot::model::ActionModel;
+use proptest::prelude::*;
+use std::sync::OnceLock;
+
+mod common;
+
+struct Fixture {
+    models: Vec<ActionModel>,
+    obs: Recording,
+    _dir: tempfile::TempDir,
+}
+
+/// Models of two tasks trained together (open-world calibration), and their recordings end to
+/// end: about 6,000 samples, 24 blocks of 256 starts.
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let data = common::small_dataset(
+            dir.path(),
+            "data",
+            3,
+            &["milk_pouring", "peg_in_hole"],
+            usize::MAX,
+        );
+        let models = dir.path().join("models");
+        common::ok(&[
+            "train",
+            data.to_str().unwrap(),
+            "--out",
+            models.to_str().unwrap(),
+            "--phmm-states",
+            "12",
+        ]);
+        let mut recs = Vec::new();
+        for task in ["milk_pouring", "peg_in_hole"] {
+            let mut files: Vec<_> = std::fs::read_dir(data.join(task))
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .collect();
+            files.sort();
+            for f in files.iter().take(4) {
+                recs.push((task, Recording::load(f).unwrap()));
+            }
+        }
+        let parts: Vec<(&str, usize, &Recording)> = recs
+            .iter()
+            .enumerate()
+            .map(|(i, (t, r))| (*t, i, r))
+            .collect();
+        let (obs, _) = actionspot::data::mixed::build(&parts, 1, 7).unwrap();
+        Fixture {
+            models: actionspot::model::load_all(&models).unwrap(),
+            obs,
+            _dir: dir,
+        }
+    })
+}
+
+/// Small blocks, so the observation has many and the stream decides often.
+fn config() -> PoolConfig {
+    PoolConfig {
+        block_starts: 256,
+        psm_per_block: Some(PSM_PER_BLOCK),
+        ..Default::default()
+    }
+}
+
+fn methods() -> Vec<Method> {
+    vec![
+        Method::All,
+        Method::Decode {
+            task: "milk_pouring".into(),
+        },
+        Method::Open,
+        Method::Joint,
+    ]
+}
+
+fn period(rec: &Recording) -> f64 {
+    actionspot::extract::openworld::seconds_per_sample(rec)
+}
+
+fn offline(f: &Fixture, rec: &Recording, m: &Method) -> Vec<Detection> {
+    let ex = Extractor::new(&f.models, &Cpu, config())
+        .unwrap()
+        .with_period(Some(period(&f.obs)));
+    let mut v = ex.run(rec, m).unwrap();
+    v.sort_by_key(|d| (d.model, d.start));
+    v
+}
+
+fn stream(f: &Fixture, m: &Method, sizes: &[usize]) -> Vec<Final> {
+    let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+    let mut s = LiveExtractor::new(ex, m.clone(), period(&f.obs)).unwrap();
+    let rec = &f.obs;
+    let mut out = Vec::new();
+    let (mut a, mut k) = (0, 0);
+    while a < rec.len() {
+        let b = (a + sizes[k % sizes.len()]).min(rec.len());
+        k += 1;
+        out.extend(s.push(&rec.t[a..b], &rec.event[a..b], &rec.xyz[a..b]).unwrap());
+        a = b;
+    }
+    out.extend(s.finish().unwrap());
+    out
+}
+
+fn sorted(v: &[Final]) -> Vec<Detection> {
+    let mut d: Vec<Detection> = v.iter().map(|f| f.detection.clone()).collect();
+    d.sort_by_key(|d| (d.model, d.start));
+    d
+}
+
+/// After the whole stream: exactly offline's detections, each decided no earlier than the
+/// sample it ends at; and some are decided long before the end, so the stream is live.
+#[test]
+fn the_stream_ends_with_offline_detections_decided_as_they_happen() {
+    let f = fixture();
+    let last = f.obs.len() - 1;
+    for m in methods() {
+        let want = offline(f, &f.obs, &m);
+        assert!(!want.is_empty(), "{}: a weak test", m.name());
+        let got = stream(f, &m, &[97]);
+        assert_eq!(sorted(&got), want, "{}", m.name());
+        for d in &got {
+            assert!(d.decided >= d.detection.end, "{}: decided before its end", m.name());
+            assert!(d.decided <= last);
+            assert_eq!(d.decided_s, f.obs.t[d.decided]);
+        }
+        let early = got.iter().filter(|d| d.decided < last).count();
+        eprintln!(
+            "{}: {} detections, {early} final before the end",
+            m.name(),
+            got.len()
+        );
+        if m == Method::All || m == Method::Open {
+            assert!(early * 2 >= got.len(), "{}: {early} of {}", m.name(), got.len());
+        }
+    }
+}
+
+/// What a stream reports as final before its end is in the offline answer of the whole
+/// observation, for a stream cut anywhere: no later sample changed it.
+#[test]
+fn final_means_no_later_sample_changes_it() {
+    let f = fixture();
+    for m in methods() {
+        let want = offline(f, &f.obs, &m);
+        for cut in [1500, 3333, f.obs.len() * 3 / 4] {
+            let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+            let mut s = LiveExtractor::new(ex, m.clone(), period(&f.obs)).unwrap();
+            let r = &f.obs;
+            let early = s.push(&r.t[..cut], &r.event[..cut], &r.xyz[..cut]).unwrap();
+            for d in &early {
+                assert!(
+                    want.contains(&d.detection),
+                    "{} cut {cut}: {:?} final but not in the whole answer",
+                    m.name(),
+                    (d.detection.model, d.detection.start, d.detection.end)
+                );
+            }
+        }
+    }
+}
+
+/// Defects refuse the chunk, naming the field and the sample, and change nothing: the
+/// stream carries on to the offline answer.
+#[test]
+fn a_defective_chunk_is_refused_whole() {
+    let f = fixture();
+    let r = &f.obs;
+    let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+    let mut s = LiveExtractor::new(ex, Method::All, period(r)).unwrap();
+    let mut out = s.push(&r.t[..500], &r.event[..500], &r.xyz[..500]).unwrap();
+    // A repeated timestamp, a time going backwards, a non-finite position, short columns.
+    let mut t = r.t[500..600].to_vec();
+    t[10] = t[9];
+    let e = s.push(&t, &r.event[500..600], &r.xyz[500..600]).unwrap_err();
+    assert!(e.to_string().contains("sample 510"), "{e}");
+    t[10] = r.t[400];
+    assert!(s.push(&t, &r.event[500..600], &r.xyz[500..600]).is_err());
+    let mut xyz = r.xyz[500..600].to_vec();
+    xyz[3][1] = f64::NAN;
+    let e = s.push(&r.t[500..600], &r.event[500..600], &xyz).unwrap_err();
+    assert!(e.to_string().contains("xyz") && e.to_string().contains("sample 503"), "{e}");
+    assert!(s.push(&r.t[500..600], &r.event[500..599], &r.xyz[500..600]).is_err());
+    assert_eq!(s.len(), 500);
+    let n = r.len();
+    out.extend(s.push(&r.t[500..n], &r.event[500..n], &r.xyz[500..n]).unwrap());
+    out.extend(s.finish().unwrap());
+    assert_eq!(sorted(&out), offline(f, r, &Method::All));
+    assert!(s.push(&r.t[..1], &r.event[..1], &r.xyz[..1]).is_err(), "pushed after finish");
+}
+
+/// The methods that answer one window per model for the whole observation are refused, and
+/// so is a stream too short for a model.
+#[test]
+fn whole_observation_methods_and_short_streams_are_refused() {
+    let f = fixture();
+    for m in [Method::Combined, Method::paper(), Method::PsmOnly, Method::Diverse] {
+        let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+        let e = LiveExtractor::new(ex, m, 1.0 / 30.0).err().unwrap();
+        assert!(e.to_string().contains("cannot extract from a stream"), "{e}");
+    }
+    let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+    let mut s = LiveExtractor::new(ex, Method::All, 1.0 / 30.0).unwrap();
+    s.push(&f.obs.t[..3], &f.obs.event[..3], &f.obs.xyz[..3])
+        .unwrap();
+    let e = s.finish().unwrap_err();
+    assert!(e.to_string().contains("fewer than the min length"), "{e}");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 4, ..ProptestConfig::default() })]
+
+    /// Any chunking, 1 to 10,000 samples at a time, gives what one chunk gives, decisions
+    /// included, for every method `watch` offers.
+    #[test]
+    fn any_chunking_gives_the_one_shot_answer(
+        sizes in prop::collection::vec(prop_oneof![1usize..8, 8usize..400, 400usize..=10_000], 1..12),
+        which in 0usize..4,
+    ) {
+        let f = fixture();
+        let m = &methods()[which];
+        let one = stream(f, m, &[f.obs.len()]);
+        let many = stream(f, m, &sizes);
+        prop_assert_eq!(sorted(&many), sorted(&one));
+        // Decided at the same sample: a block is decided when the sample completing it
+        // arrives, whatever chunk brought it.
+        let key = |v: &[Final]| {
+            let mut k: Vec<(usize, usize, usize)> =
+                v.iter().map(|d| (d.detection.model, d.detection.start, d.decided)).collect();
+            k.sort();
+            k
+        };
+        prop_assert_eq!(key(&many), key(&one));
+    }
+}
