@@ -17,7 +17,7 @@ mod common;
 struct Fixture {
     models: Vec<ActionModel>,
     obs: Recording,
-    _dir: tempfile::TempDir,
+    dir: tempfile::TempDir,
 }
 
 /// Models of two tasks trained together (open-world calibration), and their recordings end to
@@ -62,7 +62,7 @@ fn fixture() -> &'static Fixture {
         Fixture {
             models: actionspot::model::load_all(&models).unwrap(),
             obs,
-            _dir: dir,
+            dir,
         }
     })
 }
@@ -246,4 +246,130 @@ proptest! {
         };
         prop_assert_eq!(key(&many), key(&one));
     }
+}
+
+/// `watch` on stdin with `flags`: (exit code, final detections as (task, action, start, end),
+/// stderr).
+fn watch(f: &Fixture, csv: &str, flags: &[&str]) -> (i32, Vec<(String, String, u64, u64)>, String) {
+    use std::io::Write;
+    let models = f.dir.path().join("models");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_actionspot"))
+        .args(["watch", "--models", models.to_str().unwrap()])
+        .args(flags)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let text = csv.to_string();
+    let writer = std::thread::spawn(move || stdin.write_all(text.as_bytes()));
+    let o = child.wait_with_output().unwrap();
+    writer.join().unwrap().unwrap();
+    let mut dets: Vec<(String, String, u64, u64)> = String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).expect("one JSON object a line");
+            assert!(v["decided_s"].is_f64() && v["wall_s"].is_f64(), "{l}");
+            (
+                v["task"].as_str().unwrap().to_string(),
+                v["action"].as_str().unwrap().to_string(),
+                v["start"].as_u64().unwrap(),
+                v["end"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    dets.sort();
+    (o.status.code().unwrap_or(-1), dets, common::stderr(&o))
+}
+
+/// `extract` of a file with `watch`'s stream settings.
+fn extract_cli(f: &Fixture, csv: &str, flags: &[&str]) -> Vec<(String, String, u64, u64)> {
+    let path = f.dir.path().join(format!("obs-{}.csv", std::process::id()));
+    std::fs::write(&path, csv).unwrap();
+    let models = f.dir.path().join("models");
+    let period = (1.0f64 / 30.0).to_string();
+    let mut args = vec!["extract", "--models", models.to_str().unwrap(), path.to_str().unwrap()];
+    args.extend(flags);
+    args.extend(["--psm-per-block", "8", "--period", &period, "--json"]);
+    let v = common::json(&args);
+    let mut d: Vec<(String, String, u64, u64)> = v["actions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| {
+            (
+                a["task"].as_str().unwrap().to_string(),
+                a["action"].as_str().unwrap().to_string(),
+                a["start"].as_u64().unwrap(),
+                a["end"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    d.sort();
+    d
+}
+
+/// `watch` writes what `extract` finds in the whole file (with the stream's settings), for
+/// every method it offers; and each stream anomaly gets its documented answer without losing
+/// a final detection.
+#[test]
+fn watch_equals_extract_and_answers_every_anomaly() {
+    let f = fixture();
+    let csv = f.obs.to_csv();
+    for flags in [&["--all"][..], &["--task", "milk_pouring"], &["--open"], &["--decode"]] {
+        let (code, got, err) = watch(f, &csv, flags);
+        assert_eq!(code, 0, "{flags:?}: {err}");
+        assert_eq!(got, extract_cli(f, &csv, flags), "{flags:?}");
+        assert!(!got.is_empty(), "{flags:?}: a weak test");
+    }
+    let clean = watch(f, &csv, &["--all"]).1;
+    let lines: Vec<&str> = csv.lines().collect();
+    let with = |k: usize, row: &str| -> String {
+        let mut v: Vec<&str> = lines.clone();
+        v.insert(k, row);
+        v.join("\n") + "\n"
+    };
+    // A repeated timestamp and a time going backwards: the row is skipped, named.
+    for (row, what) in [(lines[2000], "repeated timestamp"), (lines[1000], "time goes back")] {
+        let (code, got, err) = watch(f, &with(2001, row), &["--all"]);
+        assert_eq!(code, 0, "{err}");
+        assert!(err.contains(what) && err.contains("line 2002:"), "{err}");
+        assert_eq!(got, clean, "{what}");
+    }
+    // A gap of 60 s: kept, with a warning; the same as extract of the same file.
+    let t_col = 0;
+    let gapped: String = lines
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            if k > 3000 {
+                let mut fields: Vec<String> = l.split(',').map(str::to_string).collect();
+                let t: f64 = fields[t_col].parse().unwrap();
+                fields[t_col] = (t + 60.0).to_string();
+                fields.join(",")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+        + "\n";
+    let (code, got, err) = watch(f, &gapped, &["--all"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("a gap of 60.0") && err.contains("line 3002:"), "{err}");
+    assert_eq!(got, extract_cli(f, &gapped, &["--all"]));
+    // A truncated last line: skipped, named.
+    let cut = format!("{csv}{}", &lines[5][..7]);
+    let (code, got, err) = watch(f, &cut, &["--all"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("no newline"), "{err}");
+    assert_eq!(got, clean);
+    // A header mid-stream: an error naming the line, exit 2, after what was final.
+    let (code, got, err) = watch(f, &with(5001, lines[0]), &["--all"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("line 5002:") && err.contains("header"), "{err}");
+    assert!(!got.is_empty(), "nothing was final before line 5002: a weak test");
+    assert!(got.iter().all(|d| clean.contains(d)), "a detection written was not final");
 }

@@ -16,7 +16,7 @@ use super::*;
 use crate::extract::live::{Final, LiveExtractor};
 use crate::extract::{Detection, Extractor};
 use serde_json::json;
-use std::io::{BufRead, Read};
+use std::io::Read;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// A step above this many seconds is reported as a gap.
@@ -135,15 +135,16 @@ impl Lines {
         let mut waited = Instant::now();
         loop {
             if let Some(i) = self.buf[self.at..].iter().position(|&b| b == b'\n') {
-                let line = &self.buf[self.at..self.at + i];
+                let line = std::str::from_utf8(&self.buf[self.at..self.at + i])
+                    .map_err(|_| Error::input(path, "not valid UTF-8"))?
+                    .trim_end_matches('\r')
+                    .to_string();
                 self.at += i + 1;
                 if self.at > 1 << 16 {
                     self.buf.drain(..self.at);
                     self.at = 0;
                 }
-                let s = std::str::from_utf8(line)
-                    .map_err(|_| Error::input(path, "not valid UTF-8"))?;
-                return Ok(Some(s.trim_end_matches('\r').to_string()));
+                return Ok(Some(line));
             }
             if self.buf.len() - self.at > crate::data::recording::MAX_LINE_BYTES {
                 return Err(Error::input(path, "a line is longer than the line limit"));
@@ -243,23 +244,23 @@ pub(super) fn cmd_watch(
         if let Some(p) = prev_t {
             if t == p {
                 warn(format!(
-                    "warning: {}:{n}: repeated timestamp {t}: row skipped",
-                    path.display()
+                    "warning: {}: line {n}: repeated timestamp {t}: row skipped",
+                    crate::error::shown_path(&path)
                 ));
                 continue;
             }
             if t < p {
                 warn(format!(
-                    "warning: {}:{n}: time goes back from {p} to {t}: row skipped",
-                    path.display()
+                    "warning: {}: line {n}: time goes back from {p} to {t}: row skipped",
+                    crate::error::shown_path(&path)
                 ));
                 continue;
             }
             if t - p > GAP_WARN_S {
                 warn(format!(
-                    "warning: {}:{n}: a gap of {:.3} s after {p}: kept, the samples either \
+                    "warning: {}: line {n}: a gap of {:.3} s after {p}: kept, the samples either \
                      side are consecutive",
-                    path.display(),
+                    crate::error::shown_path(&path),
                     t - p
                 ));
             }
@@ -293,8 +294,8 @@ pub(super) fn cmd_watch(
     }
     if !lines.rest().iter().all(|b| b.is_ascii_whitespace()) {
         warn(format!(
-            "warning: {}:{}: the last line has no newline (cut off?): skipped",
-            path.display(),
+            "warning: {}: line {}: the last line has no newline (cut off?): skipped",
+            crate::error::shown_path(&path),
             n + 1
         ));
     }
