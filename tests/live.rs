@@ -109,7 +109,10 @@ fn stream(f: &Fixture, m: &Method, sizes: &[usize]) -> Vec<Final> {
     while a < rec.len() {
         let b = (a + sizes[k % sizes.len()]).min(rec.len());
         k += 1;
-        out.extend(s.push(&rec.t[a..b], &rec.event[a..b], &rec.xyz[a..b]).unwrap());
+        out.extend(
+            s.push(&rec.t[a..b], &rec.event[a..b], &rec.xyz[a..b])
+                .unwrap(),
+        );
         a = b;
     }
     out.extend(s.finish().unwrap());
@@ -134,18 +137,39 @@ fn the_stream_ends_with_offline_detections_decided_as_they_happen() {
         let got = stream(f, &m, &[97]);
         assert_eq!(sorted(&got), want, "{}", m.name());
         for d in &got {
-            assert!(d.decided >= d.detection.end, "{}: decided before its end", m.name());
+            assert!(
+                d.decided >= d.detection.end,
+                "{}: decided before its end",
+                m.name()
+            );
             assert!(d.decided <= last);
             assert_eq!(d.decided_s, f.obs.t[d.decided]);
         }
         let early = got.iter().filter(|d| d.decided < last).count();
+        // Decision latency in observation time, over the detections (not a timing).
+        let mut lat: Vec<f64> = got
+            .iter()
+            .map(|d| d.decided_s - d.detection.end_s)
+            .collect();
+        lat.sort_by(f64::total_cmp);
+        let q = |p: f64| lat[((lat.len() - 1) as f64 * p).round() as usize];
         eprintln!(
-            "{}: {} detections, {early} final before the end",
+            "{}: {} detections, {early} final before the end; decided_s - end_s p50 {:.1} s, \
+             p95 {:.1} s, max {:.1} s ({} samples, blocks of 256 starts)",
             m.name(),
-            got.len()
+            got.len(),
+            q(0.5),
+            q(0.95),
+            q(1.0),
+            f.obs.len()
         );
         if m == Method::All || m == Method::Open {
-            assert!(early * 2 >= got.len(), "{}: {early} of {}", m.name(), got.len());
+            assert!(
+                early * 2 >= got.len(),
+                "{}: {early} of {}",
+                m.name(),
+                got.len()
+            );
         }
     }
 }
@@ -186,21 +210,36 @@ fn a_defective_chunk_is_refused_whole() {
     // A repeated timestamp, a time going backwards, a non-finite position, short columns.
     let mut t = r.t[500..600].to_vec();
     t[10] = t[9];
-    let e = s.push(&t, &r.event[500..600], &r.xyz[500..600]).unwrap_err();
+    let e = s
+        .push(&t, &r.event[500..600], &r.xyz[500..600])
+        .unwrap_err();
     assert!(e.to_string().contains("sample 510"), "{e}");
     t[10] = r.t[400];
     assert!(s.push(&t, &r.event[500..600], &r.xyz[500..600]).is_err());
     let mut xyz = r.xyz[500..600].to_vec();
     xyz[3][1] = f64::NAN;
-    let e = s.push(&r.t[500..600], &r.event[500..600], &xyz).unwrap_err();
-    assert!(e.to_string().contains("xyz") && e.to_string().contains("sample 503"), "{e}");
-    assert!(s.push(&r.t[500..600], &r.event[500..599], &r.xyz[500..600]).is_err());
+    let e = s
+        .push(&r.t[500..600], &r.event[500..600], &xyz)
+        .unwrap_err();
+    assert!(
+        e.to_string().contains("xyz") && e.to_string().contains("sample 503"),
+        "{e}"
+    );
+    assert!(s
+        .push(&r.t[500..600], &r.event[500..599], &r.xyz[500..600])
+        .is_err());
     assert_eq!(s.len(), 500);
     let n = r.len();
-    out.extend(s.push(&r.t[500..n], &r.event[500..n], &r.xyz[500..n]).unwrap());
+    out.extend(
+        s.push(&r.t[500..n], &r.event[500..n], &r.xyz[500..n])
+            .unwrap(),
+    );
     out.extend(s.finish().unwrap());
     assert_eq!(sorted(&out), offline(f, r, &Method::All));
-    assert!(s.push(&r.t[..1], &r.event[..1], &r.xyz[..1]).is_err(), "pushed after finish");
+    assert!(
+        s.push(&r.t[..1], &r.event[..1], &r.xyz[..1]).is_err(),
+        "pushed after finish"
+    );
 }
 
 /// The methods that answer one window per model for the whole observation are refused, and
@@ -208,10 +247,18 @@ fn a_defective_chunk_is_refused_whole() {
 #[test]
 fn whole_observation_methods_and_short_streams_are_refused() {
     let f = fixture();
-    for m in [Method::Combined, Method::paper(), Method::PsmOnly, Method::Diverse] {
+    for m in [
+        Method::Combined,
+        Method::paper(),
+        Method::PsmOnly,
+        Method::Diverse,
+    ] {
         let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
         let e = LiveExtractor::new(ex, m, 1.0 / 30.0).err().unwrap();
-        assert!(e.to_string().contains("cannot extract from a stream"), "{e}");
+        assert!(
+            e.to_string().contains("cannot extract from a stream"),
+            "{e}"
+        );
     }
     let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
     let mut s = LiveExtractor::new(ex, Method::All, 1.0 / 30.0).unwrap();
@@ -248,9 +295,12 @@ proptest! {
     }
 }
 
+/// Detections as (task, action, start, end), sorted.
+type Found = Vec<(String, String, u64, u64)>;
+
 /// `watch` on stdin with `flags`: (exit code, final detections as (task, action, start, end),
 /// stderr).
-fn watch(f: &Fixture, csv: &str, flags: &[&str]) -> (i32, Vec<(String, String, u64, u64)>, String) {
+fn watch(f: &Fixture, csv: &str, flags: &[&str]) -> (i32, Found, String) {
     use std::io::Write;
     let models = f.dir.path().join("models");
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_actionspot"))
@@ -266,7 +316,7 @@ fn watch(f: &Fixture, csv: &str, flags: &[&str]) -> (i32, Vec<(String, String, u
     let writer = std::thread::spawn(move || stdin.write_all(text.as_bytes()));
     let o = child.wait_with_output().unwrap();
     writer.join().unwrap().unwrap();
-    let mut dets: Vec<(String, String, u64, u64)> = String::from_utf8(o.stdout)
+    let mut dets: Found = String::from_utf8(o.stdout.clone())
         .unwrap()
         .lines()
         .map(|l| {
@@ -285,16 +335,21 @@ fn watch(f: &Fixture, csv: &str, flags: &[&str]) -> (i32, Vec<(String, String, u
 }
 
 /// `extract` of a file with `watch`'s stream settings.
-fn extract_cli(f: &Fixture, csv: &str, flags: &[&str]) -> Vec<(String, String, u64, u64)> {
+fn extract_cli(f: &Fixture, csv: &str, flags: &[&str]) -> Found {
     let path = f.dir.path().join(format!("obs-{}.csv", std::process::id()));
     std::fs::write(&path, csv).unwrap();
     let models = f.dir.path().join("models");
     let period = (1.0f64 / 30.0).to_string();
-    let mut args = vec!["extract", "--models", models.to_str().unwrap(), path.to_str().unwrap()];
+    let mut args = vec![
+        "extract",
+        "--models",
+        models.to_str().unwrap(),
+        path.to_str().unwrap(),
+    ];
     args.extend(flags);
     args.extend(["--psm-per-block", "8", "--period", &period, "--json"]);
     let v = common::json(&args);
-    let mut d: Vec<(String, String, u64, u64)> = v["actions"]
+    let mut d: Found = v["actions"]
         .as_array()
         .unwrap()
         .iter()
@@ -318,7 +373,12 @@ fn extract_cli(f: &Fixture, csv: &str, flags: &[&str]) -> Vec<(String, String, u
 fn watch_equals_extract_and_answers_every_anomaly() {
     let f = fixture();
     let csv = f.obs.to_csv();
-    for flags in [&["--all"][..], &["--task", "milk_pouring"], &["--open"], &["--decode"]] {
+    for flags in [
+        &["--all"][..],
+        &["--task", "milk_pouring"],
+        &["--open"],
+        &["--decode"],
+    ] {
         let (code, got, err) = watch(f, &csv, flags);
         assert_eq!(code, 0, "{flags:?}: {err}");
         assert_eq!(got, extract_cli(f, &csv, flags), "{flags:?}");
@@ -332,7 +392,10 @@ fn watch_equals_extract_and_answers_every_anomaly() {
         v.join("\n") + "\n"
     };
     // A repeated timestamp and a time going backwards: the row is skipped, named.
-    for (row, what) in [(lines[2000], "repeated timestamp"), (lines[1000], "time goes back")] {
+    for (row, what) in [
+        (lines[2000], "repeated timestamp"),
+        (lines[1000], "time goes back"),
+    ] {
         let (code, got, err) = watch(f, &with(2001, row), &["--all"]);
         assert_eq!(code, 0, "{err}");
         assert!(err.contains(what) && err.contains("line 2002:"), "{err}");
@@ -358,7 +421,10 @@ fn watch_equals_extract_and_answers_every_anomaly() {
         + "\n";
     let (code, got, err) = watch(f, &gapped, &["--all"]);
     assert_eq!(code, 0, "{err}");
-    assert!(err.contains("a gap of 60.0") && err.contains("line 3002:"), "{err}");
+    assert!(
+        err.contains("a gap of 60.0") && err.contains("line 3002:"),
+        "{err}"
+    );
     assert_eq!(got, extract_cli(f, &gapped, &["--all"]));
     // A truncated last line: skipped, named.
     let cut = format!("{csv}{}", &lines[5][..7]);
@@ -369,7 +435,16 @@ fn watch_equals_extract_and_answers_every_anomaly() {
     // A header mid-stream: an error naming the line, exit 2, after what was final.
     let (code, got, err) = watch(f, &with(5001, lines[0]), &["--all"]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("line 5002:") && err.contains("header"), "{err}");
-    assert!(!got.is_empty(), "nothing was final before line 5002: a weak test");
-    assert!(got.iter().all(|d| clean.contains(d)), "a detection written was not final");
+    assert!(
+        err.contains("line 5002:") && err.contains("header"),
+        "{err}"
+    );
+    assert!(
+        !got.is_empty(),
+        "nothing was final before line 5002: a weak test"
+    );
+    assert!(
+        got.iter().all(|d| clean.contains(d)),
+        "a detection written was not final"
+    );
 }

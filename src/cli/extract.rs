@@ -33,6 +33,7 @@ pub struct View {
     pub plot: Option<PathBuf>,
 }
 
+#[allow(clippy::too_many_arguments)]
 pub(super) fn cmd_extract(
     backend: &dyn Backend,
     models: &Path,

@@ -349,7 +349,12 @@ pub enum Command {
         #[arg(long)]
         provisional: bool,
         /// Provisional guesses at most every S seconds of observation time.
-        #[arg(long, value_name = "S", default_value_t = 1.0, requires = "provisional")]
+        #[arg(
+            long,
+            value_name = "S",
+            default_value_t = 1.0,
+            requires = "provisional"
+        )]
         every: f64,
         /// Seconds per sample of joint decoding's gap cost (the stream's own step is unknown
         /// until it ends; `extract --period` gives the same answer offline).
@@ -795,7 +800,9 @@ pub fn run(cmd: Command) -> Result<()> {
                 plot,
             };
             if let Some(p) = period.filter(|p| !(p.is_finite() && *p > 0.0)) {
-                return Err(Error::usage(format!("--period must be positive, found {p}")));
+                return Err(Error::usage(format!(
+                    "--period must be positive, found {p}"
+                )));
             }
             cmd_extract(
                 &*backend,

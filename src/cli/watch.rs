@@ -34,6 +34,7 @@ pub struct WatchArgs {
 }
 
 /// The columns a row needs, by position.
+#[derive(Debug)]
 struct Columns {
     t: usize,
     event: usize,
@@ -56,7 +57,12 @@ fn columns(line: &str, path: &Path) -> Result<Columns> {
                 Some(name),
                 "required column missing from the header",
             )),
-            _ => Err(Error::at(path, Some(1), Some(name), "column appears more than once")),
+            _ => Err(Error::at(
+                path,
+                Some(1),
+                Some(name),
+                "column appears more than once",
+            )),
         }
     };
     Ok(Columns {
@@ -95,7 +101,12 @@ fn row(line: &str, c: &Columns, path: &Path, n: u64) -> Result<(f64, bool, [f64;
             .parse()
             .map_err(|_| Error::at(path, Some(n), Some(name), format!("not a number: {s:.40}")))?;
         if !v.is_finite() || (name != "t" && v.abs() > crate::data::recording::MAX_ABS_COORD) {
-            return Err(Error::at(path, Some(n), Some(name), format!("out of range: {s:.40}")));
+            return Err(Error::at(
+                path,
+                Some(n),
+                Some(name),
+                format!("out of range: {s:.40}"),
+            ));
         }
         Ok(v)
     };
@@ -226,7 +237,12 @@ pub(super) fn cmd_watch(
         eof: false,
     };
     let Some(header) = lines.next(&path)? else {
-        return Err(Error::at(&path, Some(1), None, "empty input: expected a header row"));
+        return Err(Error::at(
+            &path,
+            Some(1),
+            None,
+            "empty input: expected a header row",
+        ));
     };
     let cols = columns(&header, &path)?;
     let status = std::io::stderr().is_terminal();
@@ -339,15 +355,23 @@ mod tests {
     fn rows_name_line_and_field() {
         let p = Path::new("x.csv");
         let c = columns("t,event,x,y,z,label", p).unwrap();
-        assert_eq!(row("0.5,1,1,2,3,", &c, p, 2).unwrap(), (0.5, true, [1.0, 2.0, 3.0]));
+        assert_eq!(
+            row("0.5,1,1,2,3,", &c, p, 2).unwrap(),
+            (0.5, true, [1.0, 2.0, 3.0])
+        );
         let e = row("0.5,2,1,2,3,", &c, p, 7).unwrap_err().to_string();
         assert!(e.contains("7") && e.contains("event"), "{e}");
         let e = row("0.5,1,1,nan,3,", &c, p, 8).unwrap_err().to_string();
         assert!(e.contains("8") && e.contains("y"), "{e}");
-        let e = row("t,event,x,y,z,label", &c, p, 9).unwrap_err().to_string();
+        let e = row("t,event,x,y,z,label", &c, p, 9)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("9") && e.contains("header"), "{e}");
         let e = row("0.5,1,1,2", &c, p, 10).unwrap_err().to_string();
         assert!(e.contains("10") && e.contains("fields"), "{e}");
-        assert!(columns("t,x,y,z", p).unwrap_err().to_string().contains("event"));
+        assert!(columns("t,x,y,z", p)
+            .unwrap_err()
+            .to_string()
+            .contains("event"));
     }
 }

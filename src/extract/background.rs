@@ -114,7 +114,10 @@ impl BackgroundScorer {
 
     /// Append the next sample.
     pub fn push(&mut self, x: [f64; 3]) {
-        let (a, b) = (*self.sx.last().expect("never empty"), *self.sxx.last().expect("never empty"));
+        let (a, b) = (
+            *self.sx.last().expect("never empty"),
+            *self.sxx.last().expect("never empty"),
+        );
         self.sx.push([0, 1, 2].map(|i| a[i] + x[i]));
         let mut q = [0.0; 6];
         for (u, &(i, j)) in UPPER.iter().enumerate() {

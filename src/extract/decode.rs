@@ -530,8 +530,16 @@ impl<P: Copy> Decoder<P> {
         let n = self.n;
         let mut roots: Vec<u32> = self.best[from * n..]
             .iter()
-            .chain(if self.decays() { &self.chain[from * n..] } else { &[][..] })
-            .chain(if self.rules.is_some() { &self.any[from..] } else { &[][..] })
+            .chain(if self.decays() {
+                &self.chain[from * n..]
+            } else {
+                &[][..]
+            })
+            .chain(if self.rules.is_some() {
+                &self.any[from..]
+            } else {
+                &[][..]
+            })
             .filter(|&&(v, id)| v > floor && id != NONE)
             .map(|&(_, id)| id)
             .collect();

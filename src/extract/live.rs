@@ -114,7 +114,10 @@ impl<'a> LiveExtractor<'a> {
         if !cfg.block_starts.is_multiple_of(tile) {
             return Err(Error::invalid(
                 "block_starts",
-                format!("must be a multiple of {tile} for a stream, found {}", cfg.block_starts),
+                format!(
+                    "must be a multiple of {tile} for a stream, found {}",
+                    cfg.block_starts
+                ),
             ));
         }
         if !(period.is_finite() && period > 0.0) {
@@ -406,7 +409,10 @@ impl<'a> LiveExtractor<'a> {
         for (k, (&tv, p)) in t.iter().zip(xyz).enumerate() {
             let at = base + k;
             if !tv.is_finite() {
-                return Err(Error::invalid("t", format!("sample {at}: not finite ({tv})")));
+                return Err(Error::invalid(
+                    "t",
+                    format!("sample {at}: not finite ({tv})"),
+                ));
             }
             if let Some(p) = prev.filter(|&p| tv <= p) {
                 return Err(Error::invalid(
@@ -415,8 +421,7 @@ impl<'a> LiveExtractor<'a> {
                 ));
             }
             prev = Some(tv);
-            if p
-                .iter()
+            if p.iter()
                 .any(|v| !v.is_finite() || v.abs() > crate::data::recording::MAX_ABS_COORD)
             {
                 return Err(Error::invalid(
@@ -489,7 +494,11 @@ impl<'a> LiveExtractor<'a> {
         let closing = self.finished;
         match &mut self.state {
             State::All(greedy) => {
-                for (i, (g, c)) in greedy.iter_mut().zip(retain(self.cfg.keep_per_block)?).enumerate() {
+                for (i, (g, c)) in greedy
+                    .iter_mut()
+                    .zip(retain(self.cfg.keep_per_block)?)
+                    .enumerate()
+                {
                     let m = models[i];
                     let (w, tau) = (self.weights[i], threshold(m));
                     g.pending.extend(
@@ -514,7 +523,15 @@ impl<'a> LiveExtractor<'a> {
                 emitted,
             } => {
                 let r = *first..*first + decoder.actions();
-                modes::feed_task(decoder, models, &self.weights, r, starts.start, &chunk, |p| p);
+                modes::feed_task(
+                    decoder,
+                    models,
+                    &self.weights,
+                    r,
+                    starts.start,
+                    &chunk,
+                    |p| p,
+                );
                 decoder.advance(frontier);
                 if !closing {
                     let settled = decoder.settled();
@@ -539,7 +556,8 @@ impl<'a> LiveExtractor<'a> {
                 let verified = verify(backend, &held, models, open, evidence, &pools)?;
                 for (i, (g, v)) in candidates.iter_mut().zip(verified).enumerate() {
                     g.pending.extend(v);
-                    let decided = g.settle(by_score_v, overlap_v, |d| open_at(d.features.end), frontier);
+                    let decided =
+                        g.settle(by_score_v, overlap_v, |d| open_at(d.features.end), frontier);
                     sort_candidates(decided, i, compete, rejected);
                 }
                 // A window not yet decided as a candidate may still claim an accepted one's
@@ -763,7 +781,6 @@ impl<T: Copy + HasSpan> Greedy<T> {
         self.taken.retain(|t| t.span().1 >= horizon);
         taken
     }
-
 }
 
 /// An item's first and last sample.

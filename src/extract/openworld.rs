@@ -573,11 +573,7 @@ impl JointDecoder {
     /// The start of the decoded chain that no later window can change
     /// (`decode::Decoder::settled`).
     pub fn settled(&self) -> Vec<Verified> {
-        self.decoder
-            .settled()
-            .into_iter()
-            .map(|(_, d)| d)
-            .collect()
+        self.decoder.settled().into_iter().map(|(_, d)| d).collect()
     }
 
     /// Segments the decoder holds (a stream's open hypotheses).

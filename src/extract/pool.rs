@@ -329,7 +329,11 @@ pub fn thin(lists: Vec<Vec<Candidate>>, cfg: &PoolConfig) -> Vec<Vec<Candidate>>
             }
             Some(k) => {
                 let block = cfg.block_starts;
-                l.sort_by(|a, b| (a.start / block).cmp(&(b.start / block)).then(rank_order(a, b)));
+                l.sort_by(|a, b| {
+                    (a.start / block)
+                        .cmp(&(b.start / block))
+                        .then(rank_order(a, b))
+                });
                 l.chunk_by(|a, b| a.start / block == b.start / block)
                     .flat_map(|g| nms(g, cfg.nms_iou, k))
                     .collect()
@@ -510,9 +514,11 @@ pub fn score_held(
                 .map(|&(a, b)| {
                     let len = b - a + 1;
                     let offsets = bin_offsets(len, ns);
-                    let psm = model
-                        .psm
-                        .score_mask(mask_from_prefix(&prefix.counts, a - origin, &offsets));
+                    let psm = model.psm.score_mask(mask_from_prefix(
+                        &prefix.counts,
+                        a - origin,
+                        &offsets,
+                    ));
                     let channels = lookup.as_ref().map_or(0.0, |(c, at)| {
                         c.score_with(at, |i| {
                             mask_from_prefix(&prefix.channels[i], a - origin, &offsets)
@@ -651,7 +657,17 @@ pub fn stream(
     let chunk = cfg.block_starts * cfg.chunk_blocks;
     for lo in (0..t).step_by(chunk) {
         let starts = lo..(lo + chunk).min(t);
-        let all = score_chunk(backend, &held, &psm, models, weights, t, cfg, starts.clone(), times)?;
+        let all = score_chunk(
+            backend,
+            &held,
+            &psm,
+            models,
+            weights,
+            t,
+            cfg,
+            starts.clone(),
+            times,
+        )?;
         let done = starts.end as u64;
         visit(starts, all)?;
         cfg.progress.report(done, t as u64);

@@ -31,7 +31,13 @@ pub fn group_best(
     group: &[&ActionModel],
 ) -> Result<Vec<Vec<f64>>> {
     let prefix = pool::Prefix::new(rec);
-    group_best_held(backend, &pool::Held::all(rec, &prefix), pools, select, group)
+    group_best_held(
+        backend,
+        &pool::Held::all(rec, &prefix),
+        pools,
+        select,
+        group,
+    )
 }
 
 /// `group_best` over the samples an observation holds (`pool::Held`: a stream's).

@@ -312,3 +312,81 @@ fn collection_bounds_the_kept_segments() {
         "kept {most} of {pushed} pushed"
     );
 }
+
+/// Partial traceback: after every batch, what `settled` reports is the start of the final
+/// chain (no later segment changed it), it only grows, and on streams where chains are worth
+/// much (so no action can start afresh) it reports most of the chain before the end. Task
+/// decoding and joint decoding, with and without a gap cost and a jump cost.
+#[test]
+fn settled_is_always_the_start_of_the_final_chain() {
+    let mut rng = crate::rng::Rng::new(23);
+    let (mut early, mut total) = (0, 0);
+    for case in 0..300 {
+        let t = 200 + rng.below(600) as usize;
+        let n = 1 + rng.below(3) as usize;
+        let mut segs: Vec<Segment> = (0..rng.below(300))
+            .map(|_| {
+                let a = rng.below(t as u64) as usize;
+                let b = (a + 2 + rng.below(20) as usize).min(t - 1);
+                let joint_n = n + 2;
+                seg(
+                    rng.below(joint_n as u64) as usize,
+                    a,
+                    b,
+                    rng.range(-1.0, 4.0),
+                )
+            })
+            .collect();
+        segs.sort_by_key(|s| s.start);
+        let g = Grammar {
+            repeat: rng.bernoulli(0.3),
+            restart_cost: rng.range(0.0, 2.0),
+            jump_cost: if rng.bernoulli(0.5) {
+                rng.range(0.0, 2.0)
+            } else {
+                f64::INFINITY
+            },
+            chain_bonus: rng.range(0.0, 1.0),
+            gap_cost: if rng.bernoulli(0.5) {
+                rng.range(0.0, 0.1)
+            } else {
+                0.0
+            },
+        };
+        let joint = rng.bernoulli(0.5);
+        let make = || {
+            if joint {
+                Decoder::joint(t, &[n, 2], g)
+            } else {
+                Decoder::new(t, n + 2, g)
+            }
+        };
+        let (chain, _) = push_all(make(), &segs).finish();
+        let chain: Vec<usize> = chain.into_iter().map(|(_, i)| i).collect();
+        let batch = 1 + rng.below(60) as usize;
+        let mut d = make();
+        d.collect_at = 1 + rng.below(4) as usize;
+        let (mut i, mut shown) = (0, 0);
+        for lo in (0..t).step_by(batch) {
+            d.advance(lo);
+            d.forget_before(lo);
+            while i < segs.len() && segs[i].start < lo + batch {
+                d.push(segs[i], i);
+                i += 1;
+            }
+            let s: Vec<usize> = d.settled().into_iter().map(|(_, i)| i).collect();
+            assert!(s.len() >= shown || s.is_empty(), "case {case}: shrank");
+            assert!(
+                chain.starts_with(&s),
+                "case {case}: settled {s:?} is not the start of {chain:?}"
+            );
+            shown = shown.max(s.len());
+        }
+        early += shown;
+        total += chain.len();
+    }
+    assert!(
+        early * 4 >= total,
+        "settled {early} of {total} chain segments early: a weak test"
+    );
+}
