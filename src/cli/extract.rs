@@ -18,6 +18,12 @@ pub enum ExtractMode {
     Combined,
 }
 
+/// What a stream cannot know that `extract` can be told, to give `watch`'s answer.
+pub struct Stream {
+    pub psm_per_block: Option<usize>,
+    pub period: Option<f64>,
+}
+
 /// What `extract` reads and shows besides the accepted detections.
 pub struct View {
     /// The rejected best windows too, marked as rejected.
@@ -55,12 +61,14 @@ fn choose(method: Option<&Method>, models: &[&model::ActionModel]) -> Method {
     m
 }
 
+#[allow(clippy::too_many_arguments)]
 pub(super) fn cmd_extract(
     backend: &dyn Backend,
     models: &Path,
     inputs: &Inputs,
     method: Option<&Method>,
     pool: &PoolArgs,
+    stream: &Stream,
     view: &View,
     json: bool,
 ) -> Result<()> {
@@ -96,13 +104,20 @@ pub(super) fn cmd_extract(
             )));
         }
     }
+    let pool_config = || -> Result<crate::extract::pool::PoolConfig> {
+        Ok(crate::extract::pool::PoolConfig {
+            psm_per_block: stream.psm_per_block,
+            ..pool.config()?
+        })
+    };
     let Some(recording) = inputs.single() else {
         if view.plot.is_some() || view.frames.is_some() {
             return Err(Error::usage(
                 "--plot and --frames write one recording's file: give one recording file and no --out",
             ));
         }
-        let extractor = Extractor::new(&models, backend, pool.config()?)?;
+        let extractor =
+            Extractor::new(&models, backend, pool_config()?)?.with_period(stream.period);
         return inputs.run_batch("extract", &|path| {
             let (rec, found) = extract_one(&extractor, path, method, view)?;
             let names = names_of(&extractor);
@@ -118,10 +133,10 @@ pub(super) fn cmd_extract(
         });
     };
     // One recording: a bar per block of the observation while it is scored.
-    let mut cfg = pool.config()?;
+    let mut cfg = pool_config()?;
     let bar = progress(0, "extract");
     cfg.progress = hook(&bar);
-    let extractor = Extractor::new(&models, backend, cfg)?;
+    let extractor = Extractor::new(&models, backend, cfg)?.with_period(stream.period);
     let result = extract_one(&extractor, recording, method, view);
     bar.finish_and_clear();
     let (rec, found) = result?;

@@ -1,0 +1,450 @@
+//! Live extraction (`extract::live`): after the whole stream, the detections equal offline
+//! extraction's of the same observation, window for window and bit for bit, whatever the
+//! chunking; a detection reported final is in the offline answer of every longer observation;
+//! a defective chunk is refused whole and the stream goes on.
+
+use actionspot::backend::cpu::Cpu;
+use actionspot::data::recording::Recording;
+use actionspot::extract::live::{Final, LiveExtractor};
+use actionspot::extract::pool::{PoolConfig, PSM_PER_BLOCK};
+use actionspot::extract::{Detection, Extractor, Method};
+use actionspot::model::ActionModel;
+use proptest::prelude::*;
+use std::sync::OnceLock;
+
+mod common;
+
+struct Fixture {
+    models: Vec<ActionModel>,
+    obs: Recording,
+    dir: tempfile::TempDir,
+}
+
+/// Models of two tasks trained together (open-world calibration), and their recordings end to
+/// end: about 6,000 samples, 24 blocks of 256 starts.
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let data = common::small_dataset(
+            dir.path(),
+            "data",
+            3,
+            &["milk_pouring", "peg_in_hole"],
+            usize::MAX,
+        );
+        let models = dir.path().join("models");
+        common::ok(&[
+            "train",
+            data.to_str().unwrap(),
+            "--out",
+            models.to_str().unwrap(),
+            "--phmm-states",
+            "12",
+        ]);
+        let mut recs = Vec::new();
+        for task in ["milk_pouring", "peg_in_hole"] {
+            let mut files: Vec<_> = std::fs::read_dir(data.join(task))
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .collect();
+            files.sort();
+            for f in files.iter().take(4) {
+                recs.push((task, Recording::load(f).unwrap()));
+            }
+        }
+        let parts: Vec<(&str, usize, &Recording)> = recs
+            .iter()
+            .enumerate()
+            .map(|(i, (t, r))| (*t, i, r))
+            .collect();
+        let (obs, _) = actionspot::data::mixed::build(&parts, 1, 7).unwrap();
+        Fixture {
+            models: actionspot::model::load_all(&models).unwrap(),
+            obs,
+            dir,
+        }
+    })
+}
+
+/// Small blocks, so the observation has many and the stream decides often.
+fn config() -> PoolConfig {
+    PoolConfig {
+        block_starts: 256,
+        psm_per_block: Some(PSM_PER_BLOCK),
+        ..Default::default()
+    }
+}
+
+fn methods() -> Vec<Method> {
+    vec![
+        Method::All,
+        Method::Decode {
+            task: "milk_pouring".into(),
+        },
+        Method::Open,
+        Method::Joint,
+    ]
+}
+
+fn period(rec: &Recording) -> f64 {
+    actionspot::extract::openworld::seconds_per_sample(rec)
+}
+
+fn offline(f: &Fixture, rec: &Recording, m: &Method) -> Vec<Detection> {
+    let ex = Extractor::new(&f.models, &Cpu, config())
+        .unwrap()
+        .with_period(Some(period(&f.obs)));
+    let mut v = ex.run(rec, m).unwrap();
+    v.sort_by_key(|d| (d.model, d.start));
+    v
+}
+
+fn stream(f: &Fixture, m: &Method, sizes: &[usize]) -> Vec<Final> {
+    let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+    let mut s = LiveExtractor::new(ex, m.clone(), period(&f.obs)).unwrap();
+    let rec = &f.obs;
+    let mut out = Vec::new();
+    let (mut a, mut k) = (0, 0);
+    while a < rec.len() {
+        let b = (a + sizes[k % sizes.len()]).min(rec.len());
+        k += 1;
+        out.extend(
+            s.push(&rec.t[a..b], &rec.event[a..b], &rec.xyz[a..b])
+                .unwrap(),
+        );
+        a = b;
+    }
+    out.extend(s.finish().unwrap());
+    out
+}
+
+fn sorted(v: &[Final]) -> Vec<Detection> {
+    let mut d: Vec<Detection> = v.iter().map(|f| f.detection.clone()).collect();
+    d.sort_by_key(|d| (d.model, d.start));
+    d
+}
+
+/// After the whole stream: exactly offline's detections, each decided no earlier than the
+/// sample it ends at; and some are decided long before the end, so the stream is live.
+#[test]
+fn the_stream_ends_with_offline_detections_decided_as_they_happen() {
+    let f = fixture();
+    let last = f.obs.len() - 1;
+    for m in methods() {
+        let want = offline(f, &f.obs, &m);
+        assert!(!want.is_empty(), "{}: a weak test", m.name());
+        let got = stream(f, &m, &[97]);
+        assert_eq!(sorted(&got), want, "{}", m.name());
+        for d in &got {
+            assert!(
+                d.decided >= d.detection.end,
+                "{}: decided before its end",
+                m.name()
+            );
+            assert!(d.decided <= last);
+            assert_eq!(d.decided_s, f.obs.t[d.decided]);
+        }
+        let early = got.iter().filter(|d| d.decided < last).count();
+        // Decision latency in observation time, over the detections (not a timing).
+        let mut lat: Vec<f64> = got
+            .iter()
+            .map(|d| d.decided_s - d.detection.end_s)
+            .collect();
+        lat.sort_by(f64::total_cmp);
+        let q = |p: f64| lat[((lat.len() - 1) as f64 * p).round() as usize];
+        eprintln!(
+            "{}: {} detections, {early} final before the end; decided_s - end_s p50 {:.1} s, \
+             p95 {:.1} s, max {:.1} s ({} samples, blocks of 256 starts)",
+            m.name(),
+            got.len(),
+            q(0.5),
+            q(0.95),
+            q(1.0),
+            f.obs.len()
+        );
+        if m == Method::All || m == Method::Open {
+            assert!(
+                early * 2 >= got.len(),
+                "{}: {early} of {}",
+                m.name(),
+                got.len()
+            );
+        }
+    }
+}
+
+/// What a stream reports as final before its end is in the offline answer of the whole
+/// observation, for a stream cut anywhere: no later sample changed it.
+#[test]
+fn final_means_no_later_sample_changes_it() {
+    let f = fixture();
+    for m in methods() {
+        let want = offline(f, &f.obs, &m);
+        for cut in [1500, 3333, f.obs.len() * 3 / 4] {
+            let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+            let mut s = LiveExtractor::new(ex, m.clone(), period(&f.obs)).unwrap();
+            let r = &f.obs;
+            let early = s.push(&r.t[..cut], &r.event[..cut], &r.xyz[..cut]).unwrap();
+            for d in &early {
+                assert!(
+                    want.contains(&d.detection),
+                    "{} cut {cut}: {:?} final but not in the whole answer",
+                    m.name(),
+                    (d.detection.model, d.detection.start, d.detection.end)
+                );
+            }
+        }
+    }
+}
+
+/// Defects refuse the chunk, naming the field and the sample, and change nothing: the
+/// stream carries on to the offline answer.
+#[test]
+fn a_defective_chunk_is_refused_whole() {
+    let f = fixture();
+    let r = &f.obs;
+    let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+    let mut s = LiveExtractor::new(ex, Method::All, period(r)).unwrap();
+    let mut out = s.push(&r.t[..500], &r.event[..500], &r.xyz[..500]).unwrap();
+    // A repeated timestamp, a time going backwards, a non-finite position, short columns.
+    let mut t = r.t[500..600].to_vec();
+    t[10] = t[9];
+    let e = s
+        .push(&t, &r.event[500..600], &r.xyz[500..600])
+        .unwrap_err();
+    assert!(e.to_string().contains("sample 510"), "{e}");
+    t[10] = r.t[400];
+    assert!(s.push(&t, &r.event[500..600], &r.xyz[500..600]).is_err());
+    let mut xyz = r.xyz[500..600].to_vec();
+    xyz[3][1] = f64::NAN;
+    let e = s
+        .push(&r.t[500..600], &r.event[500..600], &xyz)
+        .unwrap_err();
+    assert!(
+        e.to_string().contains("xyz") && e.to_string().contains("sample 503"),
+        "{e}"
+    );
+    assert!(s
+        .push(&r.t[500..600], &r.event[500..599], &r.xyz[500..600])
+        .is_err());
+    assert_eq!(s.len(), 500);
+    let n = r.len();
+    out.extend(
+        s.push(&r.t[500..n], &r.event[500..n], &r.xyz[500..n])
+            .unwrap(),
+    );
+    out.extend(s.finish().unwrap());
+    assert_eq!(sorted(&out), offline(f, r, &Method::All));
+    assert!(
+        s.push(&r.t[..1], &r.event[..1], &r.xyz[..1]).is_err(),
+        "pushed after finish"
+    );
+}
+
+/// The methods that answer one window per model for the whole observation are refused, and
+/// so is a stream too short for a model.
+#[test]
+fn whole_observation_methods_and_short_streams_are_refused() {
+    let f = fixture();
+    for m in [
+        Method::Combined,
+        Method::paper(),
+        Method::PsmOnly,
+        Method::Diverse,
+    ] {
+        let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+        let e = LiveExtractor::new(ex, m, 1.0 / 30.0).err().unwrap();
+        assert!(
+            e.to_string().contains("cannot extract from a stream"),
+            "{e}"
+        );
+    }
+    let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+    let mut s = LiveExtractor::new(ex, Method::All, 1.0 / 30.0).unwrap();
+    s.push(&f.obs.t[..3], &f.obs.event[..3], &f.obs.xyz[..3])
+        .unwrap();
+    let e = s.finish().unwrap_err();
+    assert!(e.to_string().contains("fewer than the min length"), "{e}");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 4, ..ProptestConfig::default() })]
+
+    /// Any chunking, 1 to 10,000 samples at a time, gives what one chunk gives, decisions
+    /// included, for every method `watch` offers.
+    #[test]
+    fn any_chunking_gives_the_one_shot_answer(
+        sizes in prop::collection::vec(prop_oneof![1usize..8, 8usize..400, 400usize..=10_000], 1..12),
+        which in 0usize..4,
+    ) {
+        let f = fixture();
+        let m = &methods()[which];
+        let one = stream(f, m, &[f.obs.len()]);
+        let many = stream(f, m, &sizes);
+        prop_assert_eq!(sorted(&many), sorted(&one));
+        // Decided at the same sample: a block is decided when the sample completing it
+        // arrives, whatever chunk brought it.
+        let key = |v: &[Final]| {
+            let mut k: Vec<(usize, usize, usize)> =
+                v.iter().map(|d| (d.detection.model, d.detection.start, d.decided)).collect();
+            k.sort();
+            k
+        };
+        prop_assert_eq!(key(&many), key(&one));
+    }
+}
+
+/// Detections as (task, action, start, end), sorted.
+type Found = Vec<(String, String, u64, u64)>;
+
+/// `watch` on stdin with `flags`: (exit code, final detections as (task, action, start, end),
+/// stderr).
+fn watch(f: &Fixture, csv: &str, flags: &[&str]) -> (i32, Found, String) {
+    use std::io::Write;
+    let models = f.dir.path().join("models");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_actionspot"))
+        .args(["watch", "--models", models.to_str().unwrap()])
+        .args(flags)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let text = csv.to_string();
+    let writer = std::thread::spawn(move || stdin.write_all(text.as_bytes()));
+    let o = child.wait_with_output().unwrap();
+    writer.join().unwrap().unwrap();
+    let mut dets: Found = String::from_utf8(o.stdout.clone())
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).expect("one JSON object a line");
+            assert!(v["decided_s"].is_f64() && v["wall_s"].is_f64(), "{l}");
+            (
+                v["task"].as_str().unwrap().to_string(),
+                v["action"].as_str().unwrap().to_string(),
+                v["start"].as_u64().unwrap(),
+                v["end"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    dets.sort();
+    (o.status.code().unwrap_or(-1), dets, common::stderr(&o))
+}
+
+/// `extract` of a file with `watch`'s stream settings.
+fn extract_cli(f: &Fixture, csv: &str, flags: &[&str]) -> Found {
+    let path = f.dir.path().join(format!("obs-{}.csv", std::process::id()));
+    std::fs::write(&path, csv).unwrap();
+    let models = f.dir.path().join("models");
+    let period = (1.0f64 / 30.0).to_string();
+    let mut args = vec![
+        "extract",
+        "--models",
+        models.to_str().unwrap(),
+        path.to_str().unwrap(),
+    ];
+    args.extend(flags);
+    args.extend(["--psm-per-block", "8", "--period", &period, "--json"]);
+    let v = common::json(&args);
+    let mut d: Found = v["actions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| {
+            (
+                a["task"].as_str().unwrap().to_string(),
+                a["action"].as_str().unwrap().to_string(),
+                a["start"].as_u64().unwrap(),
+                a["end"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    d.sort();
+    d
+}
+
+/// `watch` writes what `extract` finds in the whole file (with the stream's settings), for
+/// every method it offers; and each stream anomaly gets its documented answer without losing
+/// a final detection.
+#[test]
+fn watch_equals_extract_and_answers_every_anomaly() {
+    let f = fixture();
+    let csv = f.obs.to_csv();
+    for flags in [
+        &["--all"][..],
+        &["--task", "milk_pouring"],
+        &["--open"],
+        &["--decode"],
+    ] {
+        let (code, got, err) = watch(f, &csv, flags);
+        assert_eq!(code, 0, "{flags:?}: {err}");
+        assert_eq!(got, extract_cli(f, &csv, flags), "{flags:?}");
+        assert!(!got.is_empty(), "{flags:?}: a weak test");
+    }
+    let clean = watch(f, &csv, &["--all"]).1;
+    let lines: Vec<&str> = csv.lines().collect();
+    let with = |k: usize, row: &str| -> String {
+        let mut v: Vec<&str> = lines.clone();
+        v.insert(k, row);
+        v.join("\n") + "\n"
+    };
+    // A repeated timestamp and a time going backwards: the row is skipped, named.
+    for (row, what) in [
+        (lines[2000], "repeated timestamp"),
+        (lines[1000], "time goes back"),
+    ] {
+        let (code, got, err) = watch(f, &with(2001, row), &["--all"]);
+        assert_eq!(code, 0, "{err}");
+        assert!(err.contains(what) && err.contains("line 2002:"), "{err}");
+        assert_eq!(got, clean, "{what}");
+    }
+    // A gap of 60 s: kept, with a warning; the same as extract of the same file.
+    let t_col = 0;
+    let gapped: String = lines
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            if k > 3000 {
+                let mut fields: Vec<String> = l.split(',').map(str::to_string).collect();
+                let t: f64 = fields[t_col].parse().unwrap();
+                fields[t_col] = (t + 60.0).to_string();
+                fields.join(",")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+        + "\n";
+    let (code, got, err) = watch(f, &gapped, &["--all"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains("a gap of 60.0") && err.contains("line 3002:"),
+        "{err}"
+    );
+    assert_eq!(got, extract_cli(f, &gapped, &["--all"]));
+    // A truncated last line: skipped, named.
+    let cut = format!("{csv}{}", &lines[5][..7]);
+    let (code, got, err) = watch(f, &cut, &["--all"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("no newline"), "{err}");
+    assert_eq!(got, clean);
+    // A header mid-stream: an error naming the line, exit 2, after what was final.
+    let (code, got, err) = watch(f, &with(5001, lines[0]), &["--all"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("line 5002:") && err.contains("header"),
+        "{err}"
+    );
+    assert!(
+        !got.is_empty(),
+        "nothing was final before line 5002: a weak test"
+    );
+    assert!(
+        got.iter().all(|d| clean.contains(d)),
+        "a detection written was not final"
+    );
+}
