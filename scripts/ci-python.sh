@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # CI for the Python package (python/): lint the binding crate, build and install it into a
 # virtual environment the way a user does (`pip install ./python`), then run its pytest suite,
-# which compares every Python result with the CLI's on the shipped data and runs the Dask
-# scale-out on a LocalCluster of 2 worker processes.
+# which compares every Python result with the CLI's on the shipped data, runs the Dask
+# scale-out on a LocalCluster of 2 worker processes, the pandas/Parquet readers, the
+# scikit-learn estimator and the hostile-input rows of issue 20.
 #
 #   scripts/ci-python.sh            # venv in target/py-venv (kept: later runs are warm)
 #   PY_VENV=/tmp/v ACTIONSPOT_BIN=target/debug/actionspot scripts/ci-python.sh
@@ -31,8 +32,11 @@ if [ ! -x "$venv/bin/python" ]; then
   "$python" -m venv "$venv"
 fi
 venv=$(cd "$venv" && pwd)
-echo "ci-python: pip install maturin numpy pytest dask distributed"
-"$venv/bin/pip" install -q --disable-pip-version-check maturin numpy pytest dask distributed
+# pandas, pyarrow (writes the Parquet test files) and scikit-learn: without them their tests
+# would be skipped, so CI installs them.
+echo "ci-python: pip install maturin numpy pytest dask distributed pandas pyarrow scikit-learn"
+"$venv/bin/pip" install -q --disable-pip-version-check maturin numpy pytest dask distributed \
+  pandas pyarrow scikit-learn
 echo "ci-python: pip install ./python"
 "$venv/bin/pip" install -q --disable-pip-version-check ./python
 

@@ -6,7 +6,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 import numpy.typing as npt
 
-from ._native import Model as Model, load_models as load_models
+from ._native import Model as Model
 
 _Path = Union[str, PathLike[str]]
 
@@ -17,9 +17,15 @@ class Recording:
         events: npt.ArrayLike,
         xyz: npt.ArrayLike,
         labels: Optional[Sequence[Optional[str]]] = None,
+        channels: Optional[Dict[str, npt.ArrayLike]] = None,
     ) -> None: ...
     @classmethod
     def load(cls, path: _Path) -> Recording: ...
+    @classmethod
+    def from_parquet(cls, path: _Path) -> Recording: ...
+    @classmethod
+    def from_dataframe(cls, df: Any) -> Recording: ...
+    def to_dataframe(self) -> Any: ...
     @classmethod
     def from_csv(cls, text: str, name: str = "<string>") -> Recording: ...
     def to_csv(self) -> str: ...
@@ -32,6 +38,12 @@ class Recording:
     def xyz(self) -> npt.NDArray[np.float64]: ...
     @property
     def labels(self) -> List[Optional[str]]: ...
+    @property
+    def channels(self) -> Dict[str, npt.NDArray[np.bool_]]: ...
+
+def recordings_from_dataframe(df: Any) -> List[Tuple[str, Recording]]: ...
+def recordings_from_parquet(path: _Path) -> List[Tuple[str, Recording]]: ...
+def load_models(path: _Path) -> List[Model]: ...
 
 @dataclass(frozen=True)
 class Detection:
@@ -85,7 +97,22 @@ def extract(
     nms_iou: float = 0.5,
     pool_keep: int = 64,
     backend: str = "cpu",
-) -> List[Detection]: ...
+    candidates: bool = False,
+    as_frame: bool = False,
+) -> Any: ...
+def truth(
+    models: Union[Model, Sequence[Model], _Path],
+    recording: Union[Recording, _Path],
+    method: str = "combined",
+    *,
+    k: int = 30,
+    task: Optional[str] = None,
+    pool_size: int = 200,
+    nms_iou: float = 0.5,
+    pool_keep: int = 64,
+    backend: str = "cpu",
+) -> Dict[str, Any]: ...
+def detections_frame(detections: Sequence[Detection]) -> Any: ...
 def search(
     model: Model,
     recording: Union[Recording, _Path],

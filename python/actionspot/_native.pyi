@@ -14,9 +14,12 @@ class Recording:
         events: npt.NDArray[np.bool_],
         xyz: npt.NDArray[np.float64],
         labels: Optional[Sequence[Optional[str]]] = None,
+        channels: Optional[Sequence[Tuple[str, npt.NDArray[np.bool_]]]] = None,
     ) -> None: ...
     @staticmethod
     def load(path: _Path) -> Recording: ...
+    @staticmethod
+    def load_parquet(path: _Path) -> List[Tuple[str, Recording]]: ...
     @staticmethod
     def from_csv(text: str, name: str = "<string>") -> Recording: ...
     def to_csv(self) -> str: ...
@@ -29,6 +32,8 @@ class Recording:
     def xyz(self) -> npt.NDArray[np.float64]: ...
     @property
     def labels(self) -> List[Optional[str]]: ...
+    @property
+    def channels(self) -> List[Tuple[str, npt.NDArray[np.bool_]]]: ...
 
 class Model:
     @staticmethod
@@ -70,7 +75,12 @@ def extract_json(
     nms_iou: float = 0.5,
     pool_keep: int = 64,
     backend: str = "cpu",
+    candidates: bool = False,
+    truth: bool = False,
 ) -> str: ...
+def check_extract(
+    method: str, k: int, task: Optional[str], pool_size: int, nms_iou: float, pool_keep: int
+) -> None: ...
 def search_json(
     model: Model,
     recording: Recording,

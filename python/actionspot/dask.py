@@ -7,18 +7,43 @@ The models travel once: they are serialised to their JSON text, scattered to eve
 
     from dask.distributed import Client
     from actionspot.dask import extract_many
-    rows = extract_many(paths, "models", client=Client("tcp://scheduler:8786"), method="all")
+    batch = extract_many(paths, "models", client=Client("tcp://scheduler:8786"), method="all")
+    batch.rows, batch.failures, batch.to_pandas()
+
+As the CLI's batch, a recording that fails does not lose the others: its error comes back in
+``failures`` beside the rows of the rest.
 """
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import actionspot as _asp
 
 #: One table row per detection: the recording's path, then every ``Detection`` field.
 COLUMNS = ("recording",) + tuple(_asp.Detection.__dataclass_fields__)
+
+
+@dataclass
+class Batch:
+    """What ``extract_many`` returns: the detections of every recording that succeeded, as
+    rows (dicts with ``COLUMNS``, in the order of the paths), and one entry per recording that
+    failed: ``{"recording": path, "error": message, "type": exception class name}``, as the
+    CLI's batch writes ``{"recording": PATH, "error": MESSAGE}``."""
+
+    rows: List[Dict[str, Any]] = field(default_factory=list)
+    failures: List[Dict[str, str]] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """Whether every recording succeeded (the CLI's exit code 0)."""
+        return not self.failures
+
+    def to_pandas(self) -> Any:
+        """The rows as a ``pandas.DataFrame`` with ``COLUMNS`` (kept when there are no rows)."""
+        return _asp._pandas().DataFrame(self.rows, columns=list(COLUMNS))
 
 # Per worker process: models parsed from the scattered JSON, keyed by the JSON's identity.
 _CACHE: Dict[int, List[_asp.Model]] = {}
@@ -33,13 +58,19 @@ def _parsed(texts: Tuple[str, ...]) -> List[_asp.Model]:
 
 
 def _extract_one(path: str, texts: Tuple[str, ...], method: str, options: Dict[str, Any]):
+    """(rows, None) or (None, failure): a bad recording is data for the caller, not an
+    exception that would cancel the gather."""
     models = _parsed(texts)
+    try:
+        dets = _asp.extract(models, path, method, **options)
+    except (ValueError, OSError) as e:
+        return None, {"recording": path, "error": str(e), "type": type(e).__name__}
     rows = []
-    for d in _asp.extract(models, path, method, **options):
+    for d in dets:
         row = {"recording": path}
         row.update(d.as_dict())
         rows.append(row)
-    return rows
+    return rows, None
 
 
 def extract_many(
@@ -48,18 +79,23 @@ def extract_many(
     client: Optional[Any] = None,
     method: str = "combined",
     **options: Any,
-) -> List[Dict[str, Any]]:
-    """Detections of ``method`` in every recording of ``paths`` (CSV files the workers can
-    read), one Dask task per recording; ``options`` as for ``actionspot.extract``.
+) -> Batch:
+    """Detections of ``method`` in every recording of ``paths`` (CSV or Parquet files the
+    workers can read), one Dask task per recording; ``options`` as for ``actionspot.extract``.
 
-    Returns the table as a list of rows (dicts with ``COLUMNS``), in the order of ``paths``
-    and, within a recording, in ``extract``'s order; ``pandas.DataFrame(rows)`` makes a frame.
-    ``client`` is a ``dask.distributed.Client``; without one the current default client is
-    used (``distributed.get_client()``). A failing recording raises its ``ValueError``, as
-    ``extract`` would.
+    Returns a ``Batch``: ``rows`` (dicts with ``COLUMNS``) in the order of ``paths`` and,
+    within a recording, in ``extract``'s order; ``failures`` for the recordings that raised
+    (``ValueError``/``OSError``: unreadable or invalid files), the others carrying on as the
+    CLI's batch does. ``client`` is a ``dask.distributed.Client``; without one the current
+    default client is used (``distributed.get_client()``). Errors before any recording runs
+    (no models, a bad option) raise.
     """
     from distributed import get_client
 
+    if "as_frame" in options:
+        raise TypeError("extract_many returns a Batch: use Batch.to_pandas() for a frame")
+    # A bad option is refused once, here, not once per recording.
+    _asp._check_extract_options(method, **options)
     if client is None:
         client = get_client()
     if isinstance(models, (str, os.PathLike)):
@@ -79,7 +115,10 @@ def extract_many(
         options=options,
         pure=False,
     )
-    rows: List[Dict[str, Any]] = []
-    for part in client.gather(futures):
-        rows.extend(part)
-    return rows
+    batch = Batch()
+    for rows, failure in client.gather(futures):
+        if failure is not None:
+            batch.failures.append(failure)
+        else:
+            batch.rows.extend(rows)
+    return batch

@@ -47,7 +47,9 @@ def main():
                 best = float("inf")
                 for _ in range(a.reps):
                     t = time.perf_counter()
-                    rows = extract_many(paths, d, client=c, method=a.method)
+                    batch = extract_many(paths, d, client=c, method=a.method)
+                    assert batch.ok, batch.failures
+                    rows = batch.rows
                     best = min(best, time.perf_counter() - t)
                 print(f"{workers} worker(s): {len(paths)} recordings, {len(rows)} detections, "
                       f"best of {a.reps}: {best:.2f} s = {len(paths) / best:.1f} recordings/s")

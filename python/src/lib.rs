@@ -7,6 +7,7 @@
 
 use actionspot::backend::search::SearchSpec;
 use actionspot::backend::{self, Backend, BackendKind};
+use actionspot::data::channels::Channel;
 use actionspot::data::dataset::{self, Task};
 use actionspot::data::recording::Recording as Rec;
 use actionspot::error::{Error, ErrorKind};
@@ -14,18 +15,44 @@ use actionspot::evaluate::{self, EvalConfig, Mode};
 use actionspot::extract::pool::PoolConfig;
 use actionspot::extract::{Extractor, Method, Ranking};
 use actionspot::model::{self, ActionModel};
+use actionspot::params::ParamGuard;
 use actionspot::train::TrainConfig;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::{PyOSError, PyValueError};
+use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyValueError};
 use pyo3::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+/// The library names an invalid parameter by its field; a Python caller knows it by its
+/// keyword (the CLI's `flag_names` does the same for flags).
+const KEYWORDS: &[(&str, &str)] = &[("psm_pool", "pool_size"), ("keep_per_block", "pool_keep")];
+
+fn keyword_names(e: Error) -> Error {
+    match e {
+        Error::Invalid { field, msg } => match KEYWORDS.iter().find(|(f, _)| *f == field) {
+            Some((_, kw)) => Error::invalid(*kw, msg),
+            None => Error::Invalid { field, msg },
+        },
+        Error::Context { context, source } => keyword_names(*source).context(context),
+        e => e,
+    }
+}
+
 fn py_err(e: Error) -> PyErr {
+    let e = keyword_names(e);
     match e.kind() {
         ErrorKind::Io => PyOSError::new_err(e.to_string()),
         _ => PyValueError::new_err(e.to_string()),
     }
+}
+
+/// An error of a call given `path`: a path that does not exist is `FileNotFoundError` (an
+/// `OSError`) whatever the library's wording, so Python callers can catch I/O as I/O.
+fn path_err(path: &Path, e: Error) -> PyErr {
+    if std::fs::symlink_metadata(path).is_err() {
+        return PyFileNotFoundError::new_err(keyword_names(e).to_string());
+    }
+    py_err(e)
 }
 
 fn json_err(e: serde_json::Error) -> PyErr {
@@ -54,13 +81,15 @@ impl Recording {
 impl Recording {
     /// From arrays: `t` (float64, n), `events` (bool, n), `xyz` (float64, n x 3), `labels`
     /// (n entries of str or None, or None for an unlabelled recording).
+    /// `channels`: (name, bool array of n) per event channel (the CSV's `event:<name>`).
     #[new]
-    #[pyo3(signature = (t, events, xyz, labels=None))]
+    #[pyo3(signature = (t, events, xyz, labels=None, channels=None))]
     fn new(
         t: PyReadonlyArray1<'_, f64>,
         events: PyReadonlyArray1<'_, bool>,
         xyz: PyReadonlyArray2<'_, f64>,
         labels: Option<Vec<Option<String>>>,
+        channels: Option<Vec<(String, PyReadonlyArray1<'_, bool>)>>,
     ) -> PyResult<Self> {
         let xyz_view = xyz.as_array();
         if xyz_view.ncols() != 3 {
@@ -78,17 +107,50 @@ impl Recording {
             .collect();
         let labels = labels.unwrap_or_default();
         let refs: Vec<Option<&str>> = labels.iter().map(|l| l.as_deref()).collect();
-        let rec = Rec::new(t, events, xyz, &refs).map_err(py_err)?;
+        let mut rec = Rec::new(t, events, xyz, &refs).map_err(py_err)?;
+        if let Some(chans) = channels {
+            let chans = chans
+                .into_iter()
+                .map(|(name, bits)| Channel {
+                    name,
+                    bits: bits.as_array().to_vec(),
+                })
+                .collect();
+            rec = rec.with_channels(chans).map_err(py_err)?;
+        }
         Ok(Recording {
             rec: Arc::new(rec),
             path: None,
         })
     }
 
+    /// The recordings of a Parquet file (`data::parquet`): (name, Recording) in order of
+    /// first appearance; one named after the file without a `recording` column.
+    #[staticmethod]
+    fn load_parquet(py: Python<'_>, path: PathBuf) -> PyResult<Vec<(String, Self)>> {
+        let all = py
+            .detach(|| actionspot::data::parquet::load_all(&path))
+            .map_err(|e| path_err(&path, e))?;
+        Ok(all
+            .into_iter()
+            .map(|(name, rec)| {
+                (
+                    name,
+                    Recording {
+                        rec: Arc::new(rec),
+                        path: Some(path.clone()),
+                    },
+                )
+            })
+            .collect())
+    }
+
     /// Load and validate a recording CSV (the data contract of the README).
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
-        let rec = py.detach(|| Rec::load(&path)).map_err(py_err)?;
+        let rec = py
+            .detach(|| Rec::load(&path))
+            .map_err(|e| path_err(&path, e))?;
         Ok(Recording {
             rec: Arc::new(rec),
             path: Some(path),
@@ -128,6 +190,16 @@ impl Recording {
     fn xyz<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let rows: Vec<Vec<f64>> = self.rec.xyz.iter().map(|p| p.to_vec()).collect();
         PyArray2::from_vec2(py, &rows).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+
+    /// The event channels: (name, bool array) in column order (empty without channels).
+    #[getter]
+    fn channels<'py>(&self, py: Python<'py>) -> Vec<(String, Bound<'py, PyArray1<bool>>)> {
+        self.rec
+            .channels()
+            .iter()
+            .map(|c| (c.name.clone(), PyArray1::from_slice(py, &c.bits)))
+            .collect()
     }
 
     /// Per sample, the label or None (None for every sample of an unlabelled recording).
@@ -206,7 +278,9 @@ impl Model {
 /// A model file or a models directory (`<dir>/<task>/<action>.json`), as `--models` takes.
 #[pyfunction]
 fn load_models(py: Python<'_>, path: PathBuf) -> PyResult<Vec<Model>> {
-    let ms = py.detach(|| model::load_all(&path)).map_err(py_err)?;
+    let ms = py
+        .detach(|| model::load_all(&path))
+        .map_err(|e| path_err(&path, e))?;
     Ok(ms.into_iter().map(|m| Model { m }).collect())
 }
 
@@ -261,12 +335,15 @@ fn train(
         ..Default::default()
     };
     let pool = pool_config(pool_size, nms_iou, pool_keep);
+    // Every parameter is refused before anything is read or trained, as the CLI refuses it.
+    cfg.check_ref().map_err(py_err)?;
+    pool.check_ref().map_err(py_err)?;
     let be = backend_of(backend)?;
     let mut warnings = Vec::new();
     let tasks: Vec<Task> = match (dataset, recordings) {
         (Some(root), None) => py
             .detach(|| dataset::load(&root, task.as_deref(), &mut |w| warnings.push(w)))
-            .map_err(py_err)?,
+            .map_err(|e| path_err(&root, e))?,
         (None, Some(recs)) => {
             let name = task.ok_or_else(|| {
                 PyValueError::new_err("training from recordings needs `task` (its name)")
@@ -309,7 +386,8 @@ fn train(
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
 #[pyo3(signature = (models, recording, method="combined", k=30, task=None, min_len=None,
-    max_len=None, pool_size=200, nms_iou=0.5, pool_keep=64, backend="cpu"))]
+    max_len=None, pool_size=200, nms_iou=0.5, pool_keep=64, backend="cpu", candidates=false,
+    truth=false))]
 fn extract_json(
     py: Python<'_>,
     models: Vec<PyRef<'_, Model>>,
@@ -323,19 +401,56 @@ fn extract_json(
     nms_iou: f64,
     pool_keep: usize,
     backend: &str,
+    candidates: bool,
+    truth: bool,
 ) -> PyResult<String> {
     let method = Method::from_name(method, k, task).map_err(py_err)?;
     let models: Vec<ActionModel> = models.iter().map(|m| m.m.clone()).collect();
     let be = backend_of(backend)?;
     let rec = recording.rec.clone();
     let pool = pool_config(pool_size, nms_iou, pool_keep);
-    let dets = py
+    // A bad parameter is the call's, not the recording's: refused before the recording is named.
+    pool.check_ref().map_err(py_err)?;
+    let (dets, names) = py
         .detach(|| {
             let ex = Extractor::new(&models, &*be, pool)?.with_lengths(min_len, max_len);
-            ex.run(&rec, &method)
+            let names: Vec<(String, String)> = ex
+                .models()
+                .iter()
+                .map(|m| (m.task.clone(), m.action.clone()))
+                .collect();
+            ex.run(&rec, &method).map(|d| (d, names))
         })
         .map_err(|e| py_err(recording.about(e)))?;
-    serde_json::to_string(&dets).map_err(json_err)
+    // As the CLI: the accepted detections, and the rejected best windows only when asked.
+    let shown: Vec<_> = dets.iter().filter(|d| d.accepted || candidates).collect();
+    if !truth {
+        return serde_json::to_string(&shown).map_err(json_err);
+    }
+    // `extract --truth --json`: the accepted detections against the recording's own labels.
+    let (rows, total) = actionspot::evaluate::truth::score_accepted(&rec, &names, &dets);
+    serde_json::to_string(&serde_json::json!({
+        "actions": shown,
+        "truth": { "actions": rows, "total": total },
+    }))
+    .map_err(json_err)
+}
+
+/// `extract_json`'s parameter checks alone (method, `k`, pools), so a batch refuses a bad
+/// option once, before any recording runs.
+#[pyfunction]
+fn check_extract(
+    method: &str,
+    k: usize,
+    task: Option<&str>,
+    pool_size: usize,
+    nms_iou: f64,
+    pool_keep: usize,
+) -> PyResult<()> {
+    Method::from_name(method, k, task).map_err(py_err)?;
+    pool_config(pool_size, nms_iou, pool_keep)
+        .check_ref()
+        .map_err(py_err)
 }
 
 /// The CLI's `search --json` `candidates` (the PSM stage alone) as JSON text.
@@ -350,9 +465,7 @@ fn search_json(
     max_len: Option<usize>,
     backend: &str,
 ) -> PyResult<String> {
-    if k == 0 {
-        return Err(py_err(Error::invalid("k", "must be at least 1, found 0")));
-    }
+    backend::search::check_top_k(k).map_err(py_err)?;
     let be = backend_of(backend)?;
     let m = &model.m;
     let rec = recording.rec.clone();
@@ -452,6 +565,10 @@ fn evaluate_json(
         pool: pool_config(pool_size, nms_iou, pool_keep),
         progress: Default::default(),
     };
+    // Refused before the dataset is read, as the CLI refuses its flags.
+    backend::search::check_top_k(cfg.k).map_err(py_err)?;
+    cfg.train.check_ref().map_err(py_err)?;
+    cfg.pool.check_ref().map_err(py_err)?;
     let be = backend_of(backend)?;
     let mut warnings = Vec::new();
     // As `actionspot evaluate --json`: the per-recording report and, in full mode, the
@@ -468,7 +585,7 @@ fn evaluate_json(
                 &mut |_| {},
             )
         })
-        .map_err(py_err)?;
+        .map_err(|e| path_err(&dataset, e))?;
     let mut v = serde_json::to_value(&report).map_err(json_err)?;
     v["mixed"] = serde_json::to_value(&mixed).map_err(json_err)?;
     Ok((v.to_string(), warnings))
@@ -481,6 +598,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load_models, m)?)?;
     m.add_function(wrap_pyfunction!(train, m)?)?;
     m.add_function(wrap_pyfunction!(extract_json, m)?)?;
+    m.add_function(wrap_pyfunction!(check_extract, m)?)?;
     m.add_function(wrap_pyfunction!(search_json, m)?)?;
     m.add_function(wrap_pyfunction!(score_json, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_json, m)?)?;

@@ -54,3 +54,21 @@ def cli_models(tmp_path_factory):
 def task_recordings():
     """The shipped peg_in_hole recordings, by path."""
     return sorted((DATA / TASK).glob("*.csv"))
+
+
+@pytest.fixture(scope="session")
+def open_world_models(tmp_path_factory):
+    """Models of two tasks trained together by `actionspot train` (so with open-world
+    calibration, whose verifier rejects windows), on six recordings of each to keep it quick."""
+    root = tmp_path_factory.mktemp("two_tasks")
+    tasks = ("peg_in_hole", "box_opening")
+    for t in tasks:
+        (root / t).symlink_to(DATA / t)
+    listing = root / "recordings.txt"
+    listing.write_text("".join(f"{t}/rec_{i:03}\n" for t in tasks for i in range(6)))
+    out = tmp_path_factory.mktemp("two_task_models")
+    run_cli(
+        "train", root, "--out", out / "m", "--recordings", listing,
+        "--phmm-states", PHMM_STATES, "--backend", "cpu",
+    )
+    return out / "m"

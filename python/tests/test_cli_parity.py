@@ -173,3 +173,29 @@ def test_the_gil_is_released_during_compute(cli_models):
     assert elapsed > 0.02, "the call was too quick to tell"
     # Held GIL: the spinner gets at most a switch interval (5 ms) per call, a few ticks.
     assert during >= 5, f"{during} ticks in {elapsed:.3f} s"
+
+
+def test_extract_returns_what_the_cli_returns_by_default(open_world_models):
+    """Accepted detections only, as `extract --json`; `candidates=True` adds the rejected best
+    windows, as `--candidates`. Models of two tasks on a third task's recording reject some."""
+    models = asp.load_models(open_world_models)
+    rec_path = DATA / "bottle_opening" / "rec_003.csv"
+    base = ["extract", "--models", open_world_models, rec_path, "--backend", "cpu",
+            "--mode", "combined"]
+    want = cli_json(*base)["actions"]
+    want_all = cli_json(*base, "--candidates")["actions"]
+    got = asp.extract(models, rec_path, "combined")
+    got_all = asp.extract(models, rec_path, "combined", candidates=True)
+    assert [d.as_dict() for d in got] == [{"channel_score": None, **w} for w in want]
+    assert [d.as_dict() for d in got_all] == [{"channel_score": None, **w} for w in want_all]
+    assert all(d.accepted for d in got)
+    assert [d for d in got_all if d.accepted] == got
+    assert any(not d.accepted for d in got_all), "no rejected window: the check would be empty"
+
+
+def test_truth_equals_the_cli(cli_models):
+    rec_path = task_recordings()[-1]
+    want = cli_json("extract", "--models", cli_models, rec_path, "--backend", "cpu",
+                    "--mode", "combined", "--truth")["truth"]
+    got = asp.truth(asp.load_models(cli_models), rec_path, "combined")
+    assert got == want and got["total"]["hits"] > 0

@@ -17,6 +17,22 @@ pub use crate::backend::shared::TILE_STARTS;
 /// The paper's K (Section 3.1: "Thirty best matches were passed to the lower level").
 pub const DEFAULT_TOP_K: usize = 30;
 
+/// Most candidates kept per model (`--top` in the CLI, `k` in Python): every kept window is
+/// rescored by the PHMM, so the bound is on work as well as memory.
+pub const MAX_TOP_K: usize = 100_000;
+
+/// `k` in `1..=MAX_TOP_K`, the one range every surface (CLI, Python, library) applies.
+pub fn check_top_k(k: usize) -> Result<()> {
+    if (1..=MAX_TOP_K).contains(&k) {
+        Ok(())
+    } else {
+        Err(Error::invalid(
+            "k",
+            format!("must be in 1..={MAX_TOP_K}, found {k}"),
+        ))
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Candidate {
     pub start: usize,

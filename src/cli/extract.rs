@@ -169,19 +169,7 @@ fn truth_of(
     Vec<crate::evaluate::truth::ActionTruth>,
     crate::evaluate::mixed::Counts,
 ) {
-    let accepted: Vec<(usize, usize, usize, f64)> = found
-        .iter()
-        .filter(|d| d.accepted)
-        .map(|d| {
-            (
-                d.model,
-                d.start,
-                d.end,
-                d.margin.or(d.score).unwrap_or(d.phmm_score),
-            )
-        })
-        .collect();
-    crate::evaluate::truth::score(rec, names, &accepted)
+    crate::evaluate::truth::score_accepted(rec, names, found)
 }
 
 /// The timeline of `extract --plot`: one lane per model, truth from the file's labels.

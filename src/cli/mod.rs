@@ -525,6 +525,8 @@ const FLAGS: &[(&str, &str)] = &[
     ("psm_pool", "--pool-size"),
     ("nms_iou", "--nms-iou"),
     ("keep_per_block", "--pool-keep"),
+    ("k", "--top"),
+    ("task", "--task"),
 ];
 
 fn flag_names(e: Error) -> Error {

@@ -1,11 +1,10 @@
 //! Ranges of the numeric flags, checked by clap when the command line is parsed, so an
 //! absurd number is refused with a one-line error before anything is read or allocated.
 
-/// Most candidates a command keeps per model (`--top`): the paper uses 30; every kept window
-/// is rescored by the PHMM, so the bound is on work as well as memory.
-pub const MAX_TOP_K: usize = 100_000;
-/// Most windows a pool keeps (`--pool-size`, `--pool-keep` per block).
-pub const MAX_POOL: usize = 100_000;
+/// The library defines the ranges it checks (`k`, the pools), so Python refuses what the CLI
+/// refuses.
+pub use crate::backend::search::MAX_TOP_K;
+pub use crate::extract::pool::MAX_POOL;
 /// Samples of `bench --extraction`: at least a few actions, at most 24 hours at 30 Hz.
 pub const MIN_BENCH_SAMPLES: usize = 1_000;
 pub const MAX_BENCH_SAMPLES: usize = 24 * 3600 * 30;

@@ -32,8 +32,10 @@ impl Task {
     /// A task from recordings held in memory (arrays from numpy, a bag, a simulator): no
     /// files. Each recording's `path` is `<task>/<name>`, used only in messages.
     pub fn from_recordings(name: &str, recordings: Vec<(String, Recording)>) -> Result<Task> {
-        if name.is_empty() {
-            return Err(Error::invalid("task", "name is empty"));
+        // The task name becomes the models' directory (`<out>/<task>/`): checked here, where
+        // it enters, so no caller can write outside its output directory.
+        if let Some(problem) = crate::names::problem(name) {
+            return Err(Error::invalid("task", problem));
         }
         if recordings.is_empty() {
             return Err(Error::invalid(
@@ -45,6 +47,12 @@ impl Task {
         let recordings = recordings
             .into_iter()
             .map(|(rname, rec)| {
+                if let Some(problem) = crate::names::problem(&rname) {
+                    return Err(Error::invalid(
+                        "recordings",
+                        format!("task {name:?}: recording name: {problem}"),
+                    ));
+                }
                 if !seen.insert(rname.clone()) {
                     return Err(Error::invalid(
                         "recordings",
@@ -130,6 +138,9 @@ pub fn load(
     only_task: Option<&str>,
     warn: &mut dyn FnMut(String),
 ) -> Result<Vec<Task>> {
+    if let Some(problem) = only_task.and_then(crate::names::problem) {
+        return Err(Error::invalid("task", problem));
+    }
     if !root.is_dir() {
         return Err(Error::input(root, "dataset directory not found"));
     }
@@ -152,8 +163,11 @@ pub fn load(
             return Err(Error::input(&dir, format!("task directory: {problem}")));
         }
         let mut recordings = Vec::new();
+        let mut seen = std::collections::HashSet::new();
         for file in sorted_entries(&dir)? {
-            if file.extension().and_then(|e| e.to_str()) != Some("csv") || !file.is_file() {
+            let csv = file.extension().and_then(|e| e.to_str()) == Some("csv");
+            let parquet = crate::data::recording::has_parquet_extension(&file);
+            if !(csv || parquet) || !file.is_file() {
                 continue;
             }
             total += 1;
@@ -176,6 +190,12 @@ pub fn load(
                 return Err(Error::input(
                     &file,
                     format!("recording file name: {problem}"),
+                ));
+            }
+            if !seen.insert(rname.clone()) {
+                return Err(Error::input(
+                    &file,
+                    "a recording of this name is already in the task (a .csv and a .parquet?)",
                 ));
             }
             recordings.push(NamedRecording {
@@ -203,4 +223,43 @@ pub fn load(
         ));
     }
     Ok(tasks)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec() -> Recording {
+        Recording::new(vec![0.0, 0.1], vec![false, true], vec![[0.0; 3]; 2], &[]).unwrap()
+    }
+
+    /// Issue 20 item 14: a task or recording name becomes a path, so one that is not a plain
+    /// path component is refused where it enters, before anything is trained or written.
+    #[test]
+    fn names_that_would_leave_the_output_directory_are_refused() {
+        for bad in ["../../escaped", "/tmp/anywhere", "a/b", "..", ""] {
+            let e = Task::from_recordings(bad, vec![("r".into(), rec())]).unwrap_err();
+            assert!(
+                matches!(e, Error::Invalid { field: "task", .. }),
+                "{bad}: {e}"
+            );
+            let e = Task::from_recordings("ok", vec![(bad.into(), rec())]).unwrap_err();
+            assert!(
+                matches!(
+                    e,
+                    Error::Invalid {
+                        field: "recordings",
+                        ..
+                    }
+                ),
+                "{bad}: {e}"
+            );
+            let e = load(Path::new("data"), Some(bad), &mut |_| {}).unwrap_err();
+            assert!(
+                matches!(e, Error::Invalid { field: "task", .. }),
+                "{bad}: {e}"
+            );
+        }
+        assert!(Task::from_recordings("peg_in_hole", vec![("rec_000".into(), rec())]).is_ok());
+    }
 }

@@ -7,6 +7,8 @@ pub mod channels;
 pub mod dataset;
 pub mod import;
 pub mod mixed;
+#[cfg(feature = "parquet")]
+pub mod parquet;
 pub mod recording;
 pub mod synth;
 pub mod synth_subjects;

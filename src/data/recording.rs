@@ -244,8 +244,18 @@ impl Recording {
         (dt.len(), median)
     }
 
-    /// Load and validate a recording CSV.
+    /// Load and validate a recording: a CSV file, or a `.parquet` file of one recording with
+    /// the same columns (`data::parquet`; without the `parquet` feature, refused naming it).
     pub fn load(path: &Path) -> Result<Recording> {
+        if has_parquet_extension(path) {
+            #[cfg(feature = "parquet")]
+            return crate::data::parquet::load_one(path);
+            #[cfg(not(feature = "parquet"))]
+            return Err(Error::input(
+                path,
+                "a Parquet file: this build has no Parquet support (cargo feature `parquet`)",
+            ));
+        }
         let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
         if meta.is_dir() {
             return Err(Error::input(
@@ -444,6 +454,14 @@ impl Recording {
         }
         out
     }
+}
+
+/// Whether `path` names a Parquet recording (`.parquet`, any case), with or without the
+/// feature that reads it.
+pub fn has_parquet_extension(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("parquet"))
 }
 
 /// The `event:<name>` columns of a header: (column, channel name) in header order; a bad name,

@@ -294,6 +294,10 @@ pub(crate) fn evaluate_on_trained(
     cfg: &EvalConfig,
     warn: &mut dyn FnMut(String),
 ) -> Result<(TaskReport, Vec<ActionModel>, CvPools)> {
+    // The ranges every surface shares, refused before any training starts.
+    crate::backend::search::check_top_k(cfg.k)?;
+    crate::params::ParamGuard::check_ref(&cfg.train)?;
+    crate::params::ParamGuard::check_ref(&cfg.pool)?;
     let cv_n = match cfg.mode {
         Mode::Full if train.len() >= 2 => train.len() as u64,
         _ => 0,

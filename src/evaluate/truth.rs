@@ -56,6 +56,29 @@ pub fn score(
     (rows, total)
 }
 
+/// [`score`] of an extraction's accepted detections (`extract --truth`, Python's `truth`),
+/// `names` the (task, action) of each model in [`Detection::model`] order; each is ranked by
+/// the score that decided it (margin, else combined score, else PHMM score).
+pub fn score_accepted(
+    rec: &Recording,
+    names: &[(String, String)],
+    found: &[crate::extract::Detection],
+) -> (Vec<ActionTruth>, Counts) {
+    let accepted: Vec<(usize, usize, usize, f64)> = found
+        .iter()
+        .filter(|d| d.accepted)
+        .map(|d| {
+            (
+                d.model,
+                d.start,
+                d.end,
+                d.margin.or(d.score).unwrap_or(d.phmm_score),
+            )
+        })
+        .collect();
+    score(rec, names, &accepted)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

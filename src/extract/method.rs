@@ -82,6 +82,9 @@ impl Method {
 
     /// A method from its name (`paper` is `paper_raw`); `decode` needs the task.
     pub fn from_name(name: &str, k: usize, task: Option<&str>) -> Result<Method> {
+        if matches!(name, "paper" | "paper_raw" | "paper_mean") {
+            crate::backend::search::check_top_k(k)?;
+        }
         Ok(match name {
             "paper" | "paper_raw" => Method::Paper {
                 ranking: Ranking::Raw,

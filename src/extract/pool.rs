@@ -90,6 +90,17 @@ impl ParamGuard for PoolConfig {
         if let Some((field, _)) = at_least_1.iter().find(|(_, v)| *v == 0) {
             return Err(Error::invalid(field, "must be at least 1, found 0"));
         }
+        for (field, v) in [
+            ("psm_pool", self.psm_pool),
+            ("keep_per_block", self.keep_per_block),
+        ] {
+            if v > MAX_POOL {
+                return Err(Error::invalid(
+                    field,
+                    format!("must be in 1..={MAX_POOL}, found {v}"),
+                ));
+            }
+        }
         if !(self.nms_iou > 0.0 && self.nms_iou <= 1.0) {
             return Err(Error::invalid(
                 "nms_iou",
@@ -105,6 +116,10 @@ impl ParamGuard for PoolConfig {
         Ok(())
     }
 }
+
+/// Most windows a pool keeps (`psm_pool`, and `keep_per_block` per block): the CLI's
+/// `--pool-size`/`--pool-keep` and Python's `pool_size`/`pool_keep` share this range.
+pub const MAX_POOL: usize = 100_000;
 
 /// Default of `PoolConfig::keep_per_block` (chosen by measurement: README "Memory").
 pub const KEEP_PER_BLOCK: usize = 64;
@@ -730,7 +745,8 @@ pub(crate) mod tests {
         }
         let coarse = coarse_pool(&Cpu, rec, &[&m], &cfg).unwrap();
         let everything = PoolConfig {
-            keep_per_block: usize::MAX,
+            // Every window of a block (fewer than the range's top).
+            keep_per_block: MAX_POOL,
             ..cfg.clone().into_inner()
         }
         .check()
@@ -869,7 +885,7 @@ pub(crate) mod tests {
         let rec = long_recording(2050);
         let w = [DEFAULT_WEIGHTS];
         let cfg = small_blocks(12, 2);
-        let all = pool(&Cpu, &rec, &[&m], &w, &small_blocks(usize::MAX, 2)).unwrap();
+        let all = pool(&Cpu, &rec, &[&m], &w, &small_blocks(MAX_POOL, 2)).unwrap();
         let kept = pool(&Cpu, &rec, &[&m], &w, &cfg).unwrap();
         let score = |f: &Features| combined(&w[0], f, &m);
         let blocks = rec.len().div_ceil(300);

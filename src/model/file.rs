@@ -499,7 +499,8 @@ pub fn load_all(path: &Path) -> Result<Vec<ActionModel>> {
         let mut fs: Vec<PathBuf> = std::fs::read_dir(&d)
             .map_err(|e| Error::io(&d, e))?
             .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("json"))
+            // Regular files only: opening a FIFO named `x.json` would block for ever.
+            .filter(|p| p.is_file() && p.extension().and_then(|e| e.to_str()) == Some("json"))
             .collect();
         fs.sort();
         files.extend(fs);

@@ -1,0 +1,38 @@
+# Type stubs of actionspot/sklearn.py.
+from typing import Any, List, Optional, Sequence, Union
+
+from sklearn.base import BaseEstimator
+
+from . import Detection, Recording
+
+class ActionSpotter(BaseEstimator):
+    method: str
+    task: str
+    k: int
+    psm_states: int
+    epsilon: float
+    phmm_states: int
+    pool_size: int
+    nms_iou: float
+    pool_keep: int
+    seed: int
+    backend: str
+    def __init__(
+        self,
+        method: str = "combined",
+        task: str = "task",
+        k: int = 30,
+        psm_states: int = 10,
+        epsilon: float = 0.01,
+        phmm_states: int = 50,
+        pool_size: int = 200,
+        nms_iou: float = 0.5,
+        pool_keep: int = 64,
+        seed: int = 2014,
+        backend: str = "cpu",
+    ) -> None: ...
+    def fit(self, X: Any, y: Optional[Any] = None) -> ActionSpotter: ...
+    def predict(
+        self, X: Union[Recording, Sequence[Any]]
+    ) -> Union[List[Detection], List[List[Detection]]]: ...
+    def score(self, X: Any, y: Optional[Any] = None) -> float: ...
