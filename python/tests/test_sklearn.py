@@ -18,7 +18,8 @@ from actionspot.sklearn import ActionSpotter  # noqa: E402
 
 
 def recordings():
-    return [(p.stem, asp.Recording.load(p)) for p in task_recordings()]
+    # Six recordings keep the grid search's five trainings quick.
+    return [(p.stem, asp.Recording.load(p)) for p in task_recordings()[:6]]
 
 
 @pytest.mark.parametrize("check", [
