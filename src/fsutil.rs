@@ -215,6 +215,15 @@ pub enum Entry {
 /// directories (a link back into the tree would loop, one out of it leaves the tree) and
 /// `.ext` entries that are not regular files (a FIFO would block, a device never end).
 pub fn list_dir(dir: &Path, ext: &str, warn: &mut dyn FnMut(String)) -> Result<Vec<Entry>> {
+    list_dir_of(dir, &[ext], warn)
+}
+
+/// [`list_dir`] with files of any of the extensions `exts`.
+pub fn list_dir_of(
+    dir: &Path,
+    exts: &[&str],
+    warn: &mut dyn FnMut(String),
+) -> Result<Vec<Entry>> {
     let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
     let mut out = Vec::new();
     for (n, entry) in rd.enumerate() {
@@ -229,7 +238,10 @@ pub fn list_dir(dir: &Path, ext: &str, warn: &mut dyn FnMut(String)) -> Result<V
         if entry.file_name().to_string_lossy().starts_with('.') {
             continue;
         }
-        let wanted = p.extension().and_then(|e| e.to_str()) == Some(ext);
+        let wanted = p
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| exts.contains(&e));
         let shown = || crate::error::shown_path(&p);
         let ty = entry.file_type().map_err(|e| Error::io(&p, e))?;
         if ty.is_dir() {

@@ -76,6 +76,8 @@ pub const PARAM_NAMES: &[ParamName] = &[
     name("psm_pool", "--pool-size", "pool_size"),
     name("nms_iou", "--nms-iou", "nms_iou"),
     name("keep_per_block", "--pool-keep", "pool_keep"),
+    name("k", "--top", "k"),
+    name("task", "--task", "task"),
 ];
 
 /// Who is being told about a bad parameter.

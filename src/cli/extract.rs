@@ -274,23 +274,11 @@ fn truth_of(
 )> {
     let own = crate::evaluate::truth::own_task(path, rec, names)
         .map_err(|e| Error::input(path, format!("--truth: {e}")))?;
-    let accepted: Vec<(usize, usize, usize, f64)> = found
-        .iter()
-        .filter(|d| d.accepted)
-        .map(|d| {
-            (
-                d.model,
-                d.start,
-                d.end,
-                d.margin.or(d.score).unwrap_or(d.phmm_score),
-            )
-        })
-        .collect();
-    Ok(crate::evaluate::truth::score(
+    Ok(crate::evaluate::truth::score_accepted(
         rec,
         names,
         own.as_deref(),
-        &accepted,
+        found,
     ))
 }
 
