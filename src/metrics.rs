@@ -243,7 +243,11 @@ pub fn frame_classes(
     segs.sort_by(|a, b| b.3.total_cmp(&a.3));
     let mut out = vec![None; len];
     for (class, start, end, _) in segs {
-        for v in out.iter_mut().take(end.saturating_add(1).min(len)).skip(start) {
+        for v in out
+            .iter_mut()
+            .take(end.saturating_add(1).min(len))
+            .skip(start)
+        {
             if v.is_none() {
                 *v = Some(class);
             }
@@ -406,16 +410,29 @@ mod segmentation_tests {
         assert_eq!(f, l("112222.3"));
         // ECE: bin 0.9-1: p 0.95 twice, one hit -> |0.5 - 0.95| * 2/4; bin 0.2-0.3: p 0.25 twice,
         // no hit -> |0 - 0.25| * 2/4.
-        let e = expected_calibration_error(&[(0.95, true), (0.95, false), (0.25, false), (0.25, false)])
-            .unwrap();
+        let e = expected_calibration_error(&[
+            (0.95, true),
+            (0.95, false),
+            (0.25, false),
+            (0.25, false),
+        ])
+        .unwrap();
         assert!((e - (0.45 * 0.5 + 0.25 * 0.5)).abs() < 1e-12, "{e}");
         assert_eq!(expected_calibration_error(&[(1.0, true)]), Some(0.0));
         assert_eq!(expected_calibration_error(&[]), None);
         // Hit flags in the order given, matched best score first.
         let truth = [(10, 19)];
         let dets = [
-            Scored { start: 10, end: 19, score: 1.0 },
-            Scored { start: 11, end: 20, score: 2.0 },
+            Scored {
+                start: 10,
+                end: 19,
+                score: 1.0,
+            },
+            Scored {
+                start: 11,
+                end: 20,
+                score: 2.0,
+            },
         ];
         assert_eq!(hit_flags(&dets, &truth, 0.5), [false, true]);
     }

@@ -155,38 +155,85 @@ fn default_method_confidence_frames_and_truth() {
     let models = f.s("models");
     let o = run(&["extract", "--models", &models, &rec, "--json"]);
     let note = stderr(&o);
-    assert!(note.contains("note: method joint") && note.contains("--per-model"), "{note}");
+    assert!(
+        note.contains("note: method joint") && note.contains("--per-model"),
+        "{note}"
+    );
     let default = json(&o);
-    let decode = json(&run(&["extract", "--models", &models, &rec, "--decode", "--json"]));
+    let decode = json(&run(&[
+        "extract", "--models", &models, &rec, "--decode", "--json",
+    ]));
     assert_eq!(default, decode);
     assert_eq!(default["method"], "joint");
-    let explicit = run(&["extract", "--models", &models, &rec, "--per-model", "--json"]);
-    assert!(!stderr(&explicit).contains("note:"), "{}", stderr(&explicit));
+    let explicit = run(&[
+        "extract",
+        "--models",
+        &models,
+        &rec,
+        "--per-model",
+        "--json",
+    ]);
+    assert!(
+        !stderr(&explicit).contains("note:"),
+        "{}",
+        stderr(&explicit)
+    );
     assert_eq!(json(&explicit)["method"], "combined");
     let acts = default["actions"].as_array().unwrap();
     let conf: Vec<f64> = acts
         .iter()
-        .map(|a| a["confidence"].as_f64().expect("joint detections carry a confidence"))
+        .map(|a| {
+            a["confidence"]
+                .as_f64()
+                .expect("joint detections carry a confidence")
+        })
         .collect();
     assert!(conf.iter().all(|c| (0.0..=1.0).contains(c)), "{conf:?}");
     // --min-confidence keeps exactly the detections at or above it.
     if let Some(&mid) = conf.iter().min_by(|a, b| a.total_cmp(b)) {
         let kept = json(&run(&[
-            "extract", "--models", &models, &rec, "--min-confidence", &format!("{mid}"), "--json",
+            "extract",
+            "--models",
+            &models,
+            &rec,
+            "--min-confidence",
+            &format!("{mid}"),
+            "--json",
         ]));
         assert_eq!(kept["actions"].as_array().unwrap().len(), acts.len());
         let none = json(&run(&[
-            "extract", "--models", &models, &rec, "--min-confidence", "1", "--json",
+            "extract",
+            "--models",
+            &models,
+            &rec,
+            "--min-confidence",
+            "1",
+            "--json",
         ]));
         let n = conf.iter().filter(|&&c| c >= 1.0).count();
         assert_eq!(none["actions"].as_array().unwrap().len(), n);
     }
     fails_with(
-        &["extract", "--models", &models, &rec, "--per-model", "--min-confidence", "0.5"],
+        &[
+            "extract",
+            "--models",
+            &models,
+            &rec,
+            "--per-model",
+            "--min-confidence",
+            "0.5",
+        ],
         &["--min-confidence", "combined"],
     );
     fails_with(
-        &["extract", "--models", &models, &rec, "--min-confidence", "2"],
+        &[
+            "extract",
+            "--models",
+            &models,
+            &rec,
+            "--min-confidence",
+            "2",
+        ],
         &["--min-confidence", "[0, 1]"],
     );
     // Frame-wise labels: one line per sample, the detections' labels, background elsewhere.
@@ -198,7 +245,10 @@ fn default_method_confidence_frames_and_truth() {
     let samples = std::fs::read_to_string(&rec).unwrap().lines().count() - 1;
     assert_eq!(lines[0], "t,label");
     assert_eq!(lines.len() - 1, samples);
-    let labelled = lines[1..].iter().filter(|l| !l.ends_with(",background")).count();
+    let labelled = lines[1..]
+        .iter()
+        .filter(|l| !l.ends_with(",background"))
+        .count();
     let covered: u64 = acts
         .iter()
         .map(|a| a["end"].as_u64().unwrap() - a["start"].as_u64().unwrap() + 1)
@@ -206,11 +256,17 @@ fn default_method_confidence_frames_and_truth() {
     assert_eq!(labelled as u64, covered, "joint detections do not overlap");
     for a in acts {
         let k = a["start"].as_u64().unwrap() as usize + 1;
-        let want = format!(",{}.{}", a["task"].as_str().unwrap(), a["action"].as_str().unwrap());
+        let want = format!(
+            ",{}.{}",
+            a["task"].as_str().unwrap(),
+            a["action"].as_str().unwrap()
+        );
         assert!(lines[k].ends_with(&want), "{} vs {want}", lines[k]);
     }
     // --truth on one task's recording: only milk_pouring's models have occurrences.
-    let v = json(&run(&["extract", "--models", &models, &rec, "--truth", "--json"]));
+    let v = json(&run(&[
+        "extract", "--models", &models, &rec, "--truth", "--json",
+    ]));
     let rows = v["truth"]["actions"].as_array().unwrap();
     for r in rows {
         let n = r["occurrences"].as_u64().unwrap();
@@ -232,9 +288,18 @@ fn default_method_confidence_frames_and_truth() {
         "misses are the recording's own task's only"
     );
     // Models of one task (no open-world calibration): the fallback, saying why.
-    let o = run(&["extract", "--models", &f.s("models/milk_pouring"), &rec, "--json"]);
+    let o = run(&[
+        "extract",
+        "--models",
+        &f.s("models/milk_pouring"),
+        &rec,
+        "--json",
+    ]);
     let note = stderr(&o);
-    assert!(note.contains("note: method combined") && note.contains("open-world"), "{note}");
+    assert!(
+        note.contains("note: method combined") && note.contains("open-world"),
+        "{note}"
+    );
     assert_eq!(json(&o)["method"], "combined");
     // An unknown task lists the tasks there are.
     fails_with(
@@ -256,17 +321,32 @@ fn retraining_one_task_into_a_set() {
         std::fs::copy(&e, set.join(rel)).unwrap();
     }
     let set = set.display().to_string();
-    let args = ["train", &f.s("data"), "--task", "peg_in_hole", "--out", &set, "--phmm-states", "12"];
+    let args = [
+        "train",
+        &f.s("data"),
+        "--task",
+        "peg_in_hole",
+        "--out",
+        &set,
+        "--phmm-states",
+        "12",
+    ];
     fails_with(&args, &["peg_in_hole", "--force"]);
     let mut forced = args.to_vec();
     forced.push("--force");
     let o = run(&forced);
     assert!(o.status.success(), "{}", stderr(&o));
     let err = stderr(&o);
-    assert!(err.contains("milk_pouring") && err.contains("--force"), "{err}");
+    assert!(
+        err.contains("milk_pouring") && err.contains("--force"),
+        "{err}"
+    );
     let rec = f.s("data/milk_pouring/rec_000.csv");
     let note = stderr(&run(&["extract", "--models", &set, &rec]));
-    assert!(note.contains("note: method combined") && note.contains("peg_in_hole/"), "{note}");
+    assert!(
+        note.contains("note: method combined") && note.contains("peg_in_hole/"),
+        "{note}"
+    );
     fails_with(
         &["extract", "--models", &set, &rec, "--decode"],
         &["peg_in_hole/", "open-world calibration"],
@@ -301,7 +381,15 @@ fn units_refusal_and_conversion() {
             mm.push_str(line);
         } else {
             let x = |k: usize| format!("{}", c[k].parse::<f64>().unwrap() * 1000.0);
-            mm.push_str(&format!("{},{},{},{},{},{}", c[0], c[1], x(2), x(3), x(4), c[5..].join(",")));
+            mm.push_str(&format!(
+                "{},{},{},{},{},{}",
+                c[0],
+                c[1],
+                x(2),
+                x(3),
+                x(4),
+                c[5..].join(",")
+            ));
         }
         mm.push('\n');
     }
@@ -310,9 +398,23 @@ fn units_refusal_and_conversion() {
         &["extract", "--models", &models, &mm, "--per-model"],
         &["mm.csv", "millimetres", "--units mm"],
     );
-    let a = json(&run(&["extract", "--models", &models, &rec, "--per-model", "--json"]));
+    let a = json(&run(&[
+        "extract",
+        "--models",
+        &models,
+        &rec,
+        "--per-model",
+        "--json",
+    ]));
     let b = json(&run(&[
-        "extract", "--models", &models, &mm, "--per-model", "--units", "mm", "--json",
+        "extract",
+        "--models",
+        &models,
+        &mm,
+        "--per-model",
+        "--units",
+        "mm",
+        "--json",
     ]));
     let spans = |v: &serde_json::Value| -> Vec<(u64, u64)> {
         v["actions"]
@@ -323,7 +425,11 @@ fn units_refusal_and_conversion() {
             .collect()
     };
     assert_eq!(spans(&a), spans(&b));
-    let still = write(f, "units/still.csv", "t,event,x,y,z\n0,1,0.3,0.1,0.9\n0.033,0,0.3,0.1,0.9\n");
+    let still = write(
+        f,
+        "units/still.csv",
+        "t,event,x,y,z\n0,1,0.3,0.1,0.9\n0.033,0,0.3,0.1,0.9\n",
+    );
     let o = run(&["extract", "--models", &models, &still, "--per-model"]);
     assert!(!stderr(&o).contains("length unit"), "{}", stderr(&o));
 }

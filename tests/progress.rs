@@ -129,7 +129,12 @@ fn open_world_evaluation_reports_one_total_to_the_end() {
     let total = evaluate::open_steps(&tasks, &cfg, &[1]).unwrap();
     let sizes: Vec<usize> = tasks
         .iter()
-        .map(|t| evaluate::split(t.recordings.len(), 7, &t.name).unwrap().0.len())
+        .map(|t| {
+            evaluate::split(t.recordings.len(), 7, &t.name)
+                .unwrap()
+                .0
+                .len()
+        })
         .collect();
     let open = actionspot::extract::open_calibrate::steps(&sizes);
     evaluate::evaluate_open(&Cpu, &tasks, &cfg, &[1], &mut |_| {}, &mut |_| {}).unwrap();
@@ -144,5 +149,8 @@ fn open_world_evaluation_reports_one_total_to_the_end() {
         .map(|s| s.0)
         .filter(|&d| d > before_open && d < total)
         .collect();
-    assert!(open_positions.len() as u64 >= open / 2, "{open_positions:?} of {open}");
+    assert!(
+        open_positions.len() as u64 >= open / 2,
+        "{open_positions:?} of {open}"
+    );
 }

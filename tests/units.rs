@@ -42,6 +42,9 @@ fn metres_and_millimetres_are_far_apart_on_the_shipped_data() {
         b.0,
         b.1
     );
-    assert!(a.1 < SCALE_RATIO && a.0 > 1.0 / SCALE_RATIO, "metres warn: {a:?}");
+    assert!(
+        a.1 < SCALE_RATIO && a.0 > 1.0 / SCALE_RATIO,
+        "metres warn: {a:?}"
+    );
     assert!(b.0 > SCALE_REFUSE, "millimetres not refused: {b:?}");
 }

@@ -2,10 +2,10 @@
 
 use super::*;
 use crate::backend::Backend;
+use crate::data::import::units::Units;
 use crate::data::recording::Recording;
 use crate::error::{Error, Result};
 use crate::extract::{Detection, Extractor, Method};
-use crate::data::import::units::Units;
 use crate::model;
 use serde_json::json;
 use std::path::{Path, PathBuf};

@@ -120,11 +120,7 @@ pub(super) fn cmd_train(
         .collect();
     // One bar for all the work: each task's calibration (a step per held-out recording), then
     // the open-world calibration's steps (`open_calibrate::steps`).
-    let sizes: Vec<usize> = selected
-        .iter()
-        .map(Vec::len)
-        .filter(|&n| n > 0)
-        .collect();
+    let sizes: Vec<usize> = selected.iter().map(Vec::len).filter(|&n| n > 0).collect();
     let open_steps = if sizes.len() >= 2 {
         crate::extract::open_calibrate::steps(&sizes)
     } else {
@@ -203,7 +199,10 @@ pub(super) fn cmd_train(
         .iter()
         .map(|m| (m.rel_path(), m.to_json().into_bytes()))
         .collect();
-    if let Some((rel, _)) = files.iter().find(|(rel, _)| !force && out.join(rel).exists()) {
+    if let Some((rel, _)) = files
+        .iter()
+        .find(|(rel, _)| !force && out.join(rel).exists())
+    {
         return Err(Error::usage(format!(
             "{} exists: pass --force to replace it",
             out.join(rel).display()

@@ -470,7 +470,11 @@ pub fn evaluate_open(
 /// Steps one task's evaluation reports: each training recording held out by the calibration
 /// (full mode, two or more), then each test recording.
 fn task_steps(train: usize, test: usize, mode: Mode) -> u64 {
-    let cv = if mode == Mode::Full && train >= 2 { train } else { 0 };
+    let cv = if mode == Mode::Full && train >= 2 {
+        train
+    } else {
+        0
+    };
     (cv + test) as u64
 }
 

@@ -190,7 +190,10 @@ mod tests {
         .collect();
         // Both pouring tasks have grasp and pour: the folder decides.
         let path = std::path::Path::new("data/milk/rec_001.csv");
-        assert_eq!(own_task(path, &rec, &models).unwrap().as_deref(), Some("milk"));
+        assert_eq!(
+            own_task(path, &rec, &models).unwrap().as_deref(),
+            Some("milk")
+        );
         let e = own_task(std::path::Path::new("x.csv"), &rec, &models).unwrap_err();
         assert!(e.contains("cereal or milk"), "{e}");
         // Peg has no pour: only milk would be left without cereal.

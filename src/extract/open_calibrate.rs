@@ -181,7 +181,9 @@ pub fn calibrate(
     }
     let best = {
         let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
-        choose_grammar(&obs, &evidence, &at_keep, &refs, &open, &sizes, chunk, &step)?
+        choose_grammar(
+            &obs, &evidence, &at_keep, &refs, &open, &sizes, chunk, &step,
+        )?
     };
     for f in fitted.iter_mut() {
         for o in f.iter_mut() {
@@ -197,7 +199,13 @@ pub fn calibrate(
         let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
         let verified = openworld::verify_pools(&evidence, &at_keep(best.1)?, &refs, &open);
         let (switch, jump, bonus, gap) = best.0;
-        let grammar = openworld::grammar(switch, jump, bonus, gap, openworld::seconds_per_sample(&obs));
+        let grammar = openworld::grammar(
+            switch,
+            jump,
+            bonus,
+            gap,
+            openworld::seconds_per_sample(&obs),
+        );
         let mut d = JointDecoder::new(obs.len(), &refs, &open, &sizes, grammar);
         let dets = openworld::decode_verified(&mut d, &verified, chunk);
         openworld::fit_platt(&labelled(&obs, &refs, &dets))

@@ -331,8 +331,13 @@ mod tests {
         assert!(check_units(&back, &refs).is_ok());
         assert!(warnings("back", &back, &refs, range).is_empty());
         // Too short or too stationary to judge: no scale warning, no refusal.
-        let still = Recording::new(vec![0.0, 0.1], vec![true, false], vec![[0.3, 0.1, 0.9]; 2], &[])
-            .unwrap();
+        let still = Recording::new(
+            vec![0.0, 0.1],
+            vec![true, false],
+            vec![[0.3, 0.1, 0.9]; 2],
+            &[],
+        )
+        .unwrap();
         let w = warnings("still", &still, &refs, None);
         assert!(!w.iter().any(|l| l.contains("length unit")), "{w:?}");
         assert!(check_units(&still, &refs).is_ok());

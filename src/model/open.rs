@@ -115,7 +115,10 @@ impl OpenWorld {
         if !(self.gap_cost.is_finite() && self.gap_cost >= 0.0) {
             return Err("gap_cost must be finite and >= 0".into());
         }
-        if self.confidence.is_some_and(|c| c.iter().any(|v| !v.is_finite())) {
+        if self
+            .confidence
+            .is_some_and(|c| c.iter().any(|v| !v.is_finite()))
+        {
             return Err("confidence coefficients must be finite".into());
         }
         if !(1..=MAX_JOINT_KEEP).contains(&self.joint_keep) {
