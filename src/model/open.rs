@@ -116,7 +116,10 @@ impl OpenWorld {
                 return Err(format!("{what} must be in [0, {max:e}], found {v}"));
             }
         }
-        if self.confidence.is_some_and(|c| c.iter().any(|v| !v.is_finite())) {
+        if self
+            .confidence
+            .is_some_and(|c| c.iter().any(|v| !v.is_finite()))
+        {
             return Err("confidence coefficients must be finite".into());
         }
         if !(1..=MAX_JOINT_KEEP).contains(&self.joint_keep) {
