@@ -802,7 +802,7 @@ impl HasSpan for Verified {
 
 impl<'a> LiveExtractor<'a> {
     /// Feed a whole recording in chunks of `chunk` samples and finish: every final detection
-    /// in the order decided (tests, benchmarks, the Python `Stream`'s batch use).
+    /// in the order decided (a recording replayed as a stream).
     pub fn run_chunked(
         mut self,
         rec: &crate::data::recording::Recording,
