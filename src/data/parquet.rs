@@ -369,6 +369,8 @@ fn shown(f: &Field) -> String {
     match f {
         Field::Null => "null".to_string(),
         Field::Str(s) => format!("the string {}", excerpt(s)),
+        Field::Double(v) => format!("the floating-point value {v}"),
+        Field::Float(v) => format!("the floating-point value {v}"),
         other => excerpt(&other.to_string()),
     }
 }
