@@ -208,7 +208,14 @@ fn the_zed_sample_imports_with_positions_and_events() {
     let v = import_json(&src, &out, &[]);
     assert_eq!(v["units"], serde_json::json!(["m"]));
     let recs = v["recordings"].as_array().unwrap();
-    assert_eq!(recs.len(), 20);
+    // Two people (subjects 2 and 3), 10 takes each, both hands.
+    assert_eq!(recs.len(), 40);
+    let rates = v["event_rates"].as_array().unwrap();
+    assert_eq!(rates.len(), 4, "one row per person and hand: {rates:?}");
+    for r in rates {
+        assert_eq!(r["takes"], 10, "{r}");
+        assert!(r["per_second"].as_f64().unwrap() > 0.0, "{r}");
+    }
     for r in recs {
         assert!(r["events"].as_u64().unwrap() >= 2, "{r}");
         assert!(r["samples"].as_u64().unwrap() > 500, "{r}");
