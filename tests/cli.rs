@@ -287,14 +287,17 @@ fn default_method_confidence_frames_and_truth() {
         milk,
         "misses are the recording's own task's only"
     );
-    // Models of one task (no open-world calibration): the fallback, saying why.
-    let o = run(&[
-        "extract",
-        "--models",
-        &f.s("models/milk_pouring"),
-        &rec,
-        "--json",
-    ]);
+    // Models without open-world calibration: the fallback, saying why.
+    let mut m: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(f.path("models/milk_pouring/grasp.json")).unwrap(),
+    )
+    .unwrap();
+    m["calibration"]
+        .as_object_mut()
+        .unwrap()
+        .remove("open_world");
+    let lone = write(f, "lone/milk_pouring/grasp.json", &m.to_string());
+    let o = run(&["extract", "--models", &lone, &rec, "--json"]);
     let note = stderr(&o);
     assert!(
         note.contains("note: method combined") && note.contains("open-world"),
