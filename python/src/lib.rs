@@ -30,7 +30,7 @@ const KEYWORDS: &[(&str, &str)] = &[("psm_pool", "pool_size"), ("keep_per_block"
 fn keyword_names(e: Error) -> Error {
     match e {
         Error::Invalid { field, msg } => match KEYWORDS.iter().find(|(f, _)| *f == field) {
-            Some((_, kw)) => Error::invalid(*kw, msg),
+            Some((_, kw)) => Error::invalid(kw, msg),
             None => Error::Invalid { field, msg },
         },
         Error::Context { context, source } => keyword_names(*source).context(context),
