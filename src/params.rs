@@ -89,18 +89,16 @@ pub enum Surface {
 
 /// `e` with a parameter error (an [`Error::Invalid`](crate::Error::Invalid), inside any
 /// context) reworded with the name `surface` knows the parameter by: `--cov-shrink must be in
-/// [0, 1], found 1.5` for the CLI, `cov_shrink must be ...` for Python. Other errors pass.
+/// [0, 1], found 1.5` for the CLI, `` `cov_shrink` must be ...`` (still a parameter error) for
+/// Python. Other errors pass.
 pub fn named_for(e: crate::Error, surface: Surface) -> crate::Error {
     use crate::Error;
     match e {
         Error::Invalid { field, msg } => match PARAM_NAMES.iter().find(|n| n.field == field) {
-            Some(n) => Error::usage(format!(
-                "{} {msg}",
-                match surface {
-                    Surface::Cli => n.flag,
-                    Surface::Python => n.keyword,
-                }
-            )),
+            Some(n) => match surface {
+                Surface::Cli => Error::usage(format!("{} {msg}", n.flag)),
+                Surface::Python => Error::invalid(n.keyword, msg),
+            },
             None => Error::Invalid { field, msg },
         },
         Error::Context { context, source } => named_for(*source, surface).context(context),
@@ -140,13 +138,16 @@ mod tests {
             "{e}"
         );
         let e = named_for(bad(|c| c.augment.copies = 99), Surface::Python).context("train");
-        assert_eq!(e.to_string(), "train: augment must be in 0..=20, found 99");
+        assert_eq!(
+            e.to_string(),
+            "train: `augment` must be in 0..=20, found 99"
+        );
         let pool = crate::extract::pool::PoolConfig {
             keep_per_block: 0,
             ..Default::default()
         };
         let e = named_for(pool.check_ref().unwrap_err(), Surface::Python);
-        assert!(e.to_string().starts_with("pool_keep "), "{e}");
+        assert!(e.to_string().starts_with("`pool_keep` "), "{e}");
         // Fields the user does not set pass unchanged.
         let e = crate::Error::invalid("grid_stride", "must be in (0, 1]");
         assert_eq!(

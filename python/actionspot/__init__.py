@@ -117,6 +117,12 @@ def _real(name: str, v: Any) -> float:
     return float(v)
 
 
+def _bool(name: str, v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise TypeError(f"`{name}` must be a bool, found {type(v).__name__}")
+    return v
+
+
 def _str(name: str, v: Any, optional: bool = False) -> Optional[str]:
     if v is None and optional:
         return None
@@ -441,10 +447,17 @@ def train(
     pool_keep: int = 64,
     seed: int = 2014,
     backend: str = "cpu",
+    calibrate_shift: bool = False,
+    duration_spread: float = 0.0,
+    subject_folds: bool = False,
 ) -> List[Model]:
     """Train calibrated models, as ``actionspot train``: from a dataset directory
     (``<root>/<task>/<recording>.csv`` or ``.parquet``; all tasks or ``task``), or from
-    in-memory ``recordings`` (``[(name, Recording), ...]``, labelled) of one ``task``."""
+    in-memory ``recordings`` (``[(name, Recording), ...]``, labelled) of one ``task``.
+
+    For models to run on other people: ``calibrate_shift``, ``duration_spread`` and
+    ``subject_folds`` are ``train --calibrate-shift``, ``--duration-spread`` and
+    ``--subject-folds`` (docs/generalise.md, "A person the models never saw")."""
     models, warns = _native.train(
         None if dataset is None else _path("dataset", dataset),
         None if recordings is None else _named_recordings(recordings),
@@ -457,6 +470,9 @@ def train(
         _count("pool_keep", pool_keep),
         _count("seed", seed),
         _str("backend", backend),
+        _bool("calibrate_shift", calibrate_shift),
+        _real("duration_spread", duration_spread),
+        _bool("subject_folds", subject_folds),
     )
     _warn(warns)
     return models

@@ -83,6 +83,9 @@ def train(
     pool_keep: int = 64,
     seed: int = 2014,
     backend: str = "cpu",
+    calibrate_shift: bool = False,
+    duration_spread: float = 0.0,
+    subject_folds: bool = False,
 ) -> List[Model]: ...
 def extract(
     models: Union[Model, Sequence[Model], _Path],

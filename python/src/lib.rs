@@ -304,7 +304,8 @@ fn pool_config(pool_size: usize, nms_iou: f64, pool_keep: usize) -> PoolConfig {
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
 #[pyo3(signature = (dataset=None, recordings=None, task=None, psm_states=10, epsilon=0.01,
-    phmm_states=50, pool_size=200, nms_iou=0.5, pool_keep=64, seed=2014, backend="cpu"))]
+    phmm_states=50, pool_size=200, nms_iou=0.5, pool_keep=64, seed=2014, backend="cpu",
+    calibrate_shift=false, duration_spread=0.0, subject_folds=false))]
 fn train(
     py: Python<'_>,
     dataset: Option<PathBuf>,
@@ -318,11 +319,18 @@ fn train(
     pool_keep: usize,
     seed: u64,
     backend: &str,
+    calibrate_shift: bool,
+    duration_spread: f64,
+    subject_folds: bool,
 ) -> PyResult<(Vec<Model>, Vec<String>)> {
     let cfg = TrainConfig {
         psm_states,
         epsilon,
         phmm_states,
+        calibration_shift: calibrate_shift
+            .then_some(actionspot::data::augment::CALIBRATION_SHIFT),
+        duration_spread,
+        subject_folds,
         ..Default::default()
     };
     let pool = pool_config(pool_size, nms_iou, pool_keep);
