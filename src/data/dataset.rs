@@ -136,7 +136,7 @@ pub fn load(
     only_task: Option<&str>,
     warn: &mut dyn FnMut(String),
 ) -> Result<Vec<Task>> {
-    use crate::fsutil::{list_dir_of, Entry};
+    use crate::fsutil::{list_dir, list_dir_of, Entry};
     if let Some(problem) = only_task.and_then(crate::names::problem) {
         return Err(Error::invalid("task", problem));
     }
