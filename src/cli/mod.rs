@@ -278,6 +278,11 @@ pub enum Command {
     /// observation with every model (`--decode`) when the models were trained together (with
     /// open-world calibration), else the best window per model (`--per-model`); a note on
     /// stderr names the method.
+    ///
+    /// A person the models never saw: add a few of their labelled takes to the training set
+    /// (on the ZED people, three takes raise joint decoding's F1 from 0.29-0.43 to 0.80-0.81);
+    /// with none, train with `--calibrate-shift` or `--duration-spread 0.2` (F1 0.29 -> 0.66-0.68
+    /// one way, unchanged the other; both cost within one person). docs/generalise.md.
     Extract {
         /// A models directory (or one model file).
         #[arg(long)]
