@@ -219,11 +219,7 @@ pub fn list_dir(dir: &Path, ext: &str, warn: &mut dyn FnMut(String)) -> Result<V
 }
 
 /// [`list_dir`] with files of any of the extensions `exts`.
-pub fn list_dir_of(
-    dir: &Path,
-    exts: &[&str],
-    warn: &mut dyn FnMut(String),
-) -> Result<Vec<Entry>> {
+pub fn list_dir_of(dir: &Path, exts: &[&str], warn: &mut dyn FnMut(String)) -> Result<Vec<Entry>> {
     let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
     let mut out = Vec::new();
     for (n, entry) in rd.enumerate() {

@@ -327,8 +327,7 @@ fn train(
         psm_states,
         epsilon,
         phmm_states,
-        calibration_shift: calibrate_shift
-            .then_some(actionspot::data::augment::CALIBRATION_SHIFT),
+        calibration_shift: calibrate_shift.then_some(actionspot::data::augment::CALIBRATION_SHIFT),
         duration_spread,
         subject_folds,
         ..Default::default()
