@@ -9,7 +9,7 @@ use actionspot::extract::sanity::{measure, SCALE_RATIO, SCALE_REFUSE};
 use actionspot::model::{self, ActionModel};
 
 #[test]
-#[ignore]
+#[ignore = "needs trained models in $ACTIONSPOT_MODELS: actionspot train data --out DIR"]
 fn metres_and_millimetres_are_far_apart_on_the_shipped_data() {
     let Ok(dir) = std::env::var("ACTIONSPOT_MODELS") else {
         eprintln!("ACTIONSPOT_MODELS unset: skipped");

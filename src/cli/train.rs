@@ -53,8 +53,10 @@ fn tasks_in(out: &Path) -> Vec<String> {
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|d| {
             std::fs::read_dir(d).is_ok_and(|fs| {
-                fs.filter_map(|e| e.ok())
-                    .any(|f| f.path().extension().and_then(|e| e.to_str()) == Some("json"))
+                fs.filter_map(|e| e.ok()).any(|f| {
+                    f.file_type().is_ok_and(|t| t.is_file())
+                        && f.path().extension().and_then(|e| e.to_str()) == Some("json")
+                })
             })
         })
         .filter_map(|d| d.file_name().and_then(|n| n.to_str()).map(str::to_string))

@@ -10,7 +10,9 @@ use super::{
 use crate::backend::Backend;
 use crate::data::dataset::Task;
 use crate::error::{Error, Result};
+use crate::extract::calibrate::CvPools;
 use crate::extract::open_calibrate::TaskTraining;
+use crate::model::ActionModel;
 use serde::Serialize;
 
 /// Train on every recording of each task of `train`, test on every recording of the task of
@@ -60,15 +62,7 @@ pub fn cross_dataset(
             "the training and test datasets have no task name in common",
         ));
     }
-    let training: Vec<TaskTraining> = fitted
-        .iter()
-        .map(|(task, train, models, cv)| TaskTraining {
-            task,
-            train,
-            models,
-            cv,
-        })
-        .collect();
+    let training = trainings(&fitted);
     let tests: Vec<Vec<usize>> = test_tasks
         .iter()
         .map(|t| (0..t.recordings.len()).collect())
@@ -86,6 +80,22 @@ pub fn cross_dataset(
 }
 
 pub use crate::data::dataset::subject_of;
+
+/// One task's training as open-world calibration reads it: the task, its training
+/// recordings, the models trained on them and the calibration's held-out pools.
+type Fitted<'a> = (&'a Task, Vec<usize>, Vec<ActionModel>, CvPools);
+
+fn trainings<'a>(fitted: &'a [Fitted<'a>]) -> Vec<TaskTraining<'a>> {
+    fitted
+        .iter()
+        .map(|(task, train, models, cv)| TaskTraining {
+            task,
+            train,
+            models,
+            cv,
+        })
+        .collect()
+}
 
 /// Refuse a test task whose recordings hold no labelled occurrence of the training task's
 /// actions: every score would be vacuous (no miss possible, mean IoU 1 by convention).
@@ -167,8 +177,10 @@ pub fn leave_subject_out(
     for s in &subjects {
         let mut held_tasks: Vec<TaskReport> = Vec::new();
         let mut within_tasks: Vec<TaskReport> = Vec::new();
-        // Per task with recordings on both sides: (task, train, test, models, cv pools).
+        // Per task with recordings on both sides: (task, train, models, cv pools), and its
+        // test recordings.
         let mut fitted = Vec::new();
+        let mut tests: Vec<Vec<usize>> = Vec::new();
         for t in tasks {
             let of = |i: &usize| subject_of(&t.recordings[*i].name) == Some(s.as_str());
             let (te, tr): (Vec<usize>, Vec<usize>) = (0..t.recordings.len()).partition(of);
@@ -184,7 +196,8 @@ pub fn leave_subject_out(
             progress(&format!("{s} {}", t.name));
             let (report, models, cv) = evaluate_on_trained(backend, t, &tr, t, &te, cfg, warn)?;
             held_tasks.push(report);
-            fitted.push((t, tr, te.clone(), models, cv));
+            fitted.push((t, tr, models, cv));
+            tests.push(te.clone());
             let own = Task {
                 name: t.name.clone(),
                 recordings: te.iter().map(|&i| t.recordings[i].clone()).collect(),
@@ -195,17 +208,8 @@ pub fn leave_subject_out(
         }
         held.push(as_row(s, summarise(held_tasks, cfg)));
         within.push(as_row(s, summarise(within_tasks, cfg)));
-        let training: Vec<TaskTraining> = fitted
-            .iter()
-            .map(|(task, train, _, models, cv)| TaskTraining {
-                task,
-                train,
-                models,
-                cv,
-            })
-            .collect();
+        let training = trainings(&fitted);
         let test_tasks: Vec<Task> = fitted.iter().map(|f| f.0.clone()).collect();
-        let tests: Vec<Vec<usize>> = fitted.iter().map(|f| f.2.clone()).collect();
         if !training.is_empty() {
             progress(&format!("{s} open world"));
             let mixed = open_world(

@@ -671,10 +671,7 @@ fn task_detection(ex: &Extractor, model: usize, p: &Pick, t: &[f64]) -> Detectio
 }
 
 fn joint_detection(ex: &Extractor, d: &Verified, t: &[f64]) -> Detection {
-    Detection {
-        accepted: true,
-        ..ex.verified_at(d, t)
-    }
+    ex.joint_at(d, t)
 }
 
 /// `combine::occurrences`' order: best score first, then earlier start, then earlier end.

@@ -483,12 +483,7 @@ impl<'a> Extractor<'a> {
                         );
                         let mut v: Vec<Detection> = chain
                             .iter()
-                            .map(|d| Detection {
-                                // Part of the best explanation of the observation.
-                                accepted: true,
-                                confidence: openworld::confidence(open[d.model], d.margin),
-                                ..self.verified(rec, d)
-                            })
+                            .map(|d| self.joint_at(d, &rec.t))
                             .collect();
                         v.sort_by_key(|d| (d.model, d.start));
                         v
@@ -546,6 +541,21 @@ impl<'a> Extractor<'a> {
             margin: Some(d.margin),
             accepted: d.margin >= 0.0,
             ..self.detection_at(d.model, &d.features, Some(d.score), t)
+        }
+    }
+
+    /// A jointly decoded window: accepted (part of the best explanation of the observation)
+    /// with its calibrated confidence (`openworld::confidence`). Offline and live decoding
+    /// both build their detections here.
+    pub(crate) fn joint_at(&self, d: &Verified, t: &[f64]) -> Detection {
+        let open = self.models[d.model]
+            .calibration
+            .as_ref()
+            .and_then(|c| c.open_world.as_ref());
+        Detection {
+            accepted: true,
+            confidence: open.and_then(|o| openworld::confidence(o, d.margin)),
+            ..self.verified_at(d, t)
         }
     }
 
