@@ -214,12 +214,9 @@ pub(super) fn cmd_watch(
     cfg.psm_per_block = Some(args.psm_per_block);
     let ex = Extractor::new(&models, backend, cfg)?;
     let mut live = LiveExtractor::new(ex, method, args.period)?;
-    let stdin = input.is_none_or(|p| p == Path::new("-"));
-    let path = if stdin {
-        PathBuf::from("<stdin>")
-    } else {
-        input.expect("a file").to_path_buf()
-    };
+    let file = input.filter(|p| *p != Path::new("-"));
+    let stdin = file.is_none();
+    let path = file.map_or_else(|| PathBuf::from("<stdin>"), Path::to_path_buf);
     if stdin && args.follow {
         return Err(Error::usage("--follow follows a file: give its path"));
     }

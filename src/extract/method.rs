@@ -481,10 +481,8 @@ impl<'a> Extractor<'a> {
                             &sizes,
                             chunk,
                         );
-                        let mut v: Vec<Detection> = chain
-                            .iter()
-                            .map(|d| self.joint_at(d, &rec.t))
-                            .collect();
+                        let mut v: Vec<Detection> =
+                            chain.iter().map(|d| self.joint_at(d, &rec.t)).collect();
                         v.sort_by_key(|d| (d.model, d.start));
                         v
                     }
