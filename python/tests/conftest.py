@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -63,7 +64,8 @@ def open_world_models(tmp_path_factory):
     root = tmp_path_factory.mktemp("two_tasks")
     tasks = ("peg_in_hole", "box_opening")
     for t in tasks:
-        (root / t).symlink_to(DATA / t)
+        # Copied, not linked: dataset walks do not follow links to directories.
+        shutil.copytree(DATA / t, root / t)
     listing = root / "recordings.txt"
     listing.write_text("".join(f"{t}/rec_{i:03}\n" for t in tasks for i in range(6)))
     out = tmp_path_factory.mktemp("two_task_models")
