@@ -19,10 +19,9 @@ fn only(root: &Path, task: &str) {
 
 const FAST: [&str; 6] = ["--mode", "paper", "--phmm-states", "5", "--backend", "cpu"];
 
-#[test]
-fn subjects_are_generated_and_left_out_one_at_a_time() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("subj");
+/// `synth --subjects 2 --per-subject 3 --seed SEED --out <dir>/subj`: the dataset and its path.
+fn two_subjects(dir: &Path, seed: &str) -> (std::path::PathBuf, String) {
+    let out = dir.join("subj");
     let o = out.display().to_string();
     ok(&[
         "synth",
@@ -31,10 +30,17 @@ fn subjects_are_generated_and_left_out_one_at_a_time() {
         "--per-subject",
         "3",
         "--seed",
-        "3",
+        seed,
         "--out",
         &o,
     ]);
+    (out, o)
+}
+
+#[test]
+fn subjects_are_generated_and_left_out_one_at_a_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, o) = two_subjects(dir.path(), "3");
     let styles: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("subjects.json")).unwrap()).unwrap();
     assert_eq!(styles.as_array().unwrap().len(), 2);
@@ -82,19 +88,7 @@ fn subjects_are_generated_and_left_out_one_at_a_time() {
 #[test]
 fn leave_subject_out_runs_the_open_world_benchmark_per_person() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("subj");
-    let o = out.display().to_string();
-    ok(&[
-        "synth",
-        "--subjects",
-        "2",
-        "--per-subject",
-        "3",
-        "--seed",
-        "5",
-        "--out",
-        &o,
-    ]);
+    let (out, o) = two_subjects(dir.path(), "5");
     for e in std::fs::read_dir(&out).unwrap() {
         let p = e.unwrap().path();
         let keep = ["peg_in_hole", "box_opening"];
