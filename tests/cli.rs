@@ -165,6 +165,65 @@ fn default_method_confidence_frames_and_truth() {
     ]));
     assert_eq!(default, decode);
     assert_eq!(default["method"], "joint");
+    // `--method NAME` is the long form of every method flag: the same answers.
+    for (name, flag) in [("joint", "--decode"), ("open", "--open"), ("all", "--all")] {
+        let by_name = json(&run(&[
+            "extract", "--models", &models, &rec, "--method", name, "--json",
+        ]));
+        let by_flag = json(&run(&[
+            "extract", "--models", &models, &rec, flag, "--json",
+        ]));
+        assert_eq!(by_name, by_flag, "--method {name} vs {flag}");
+    }
+    let by_name = json(&run(&[
+        "extract",
+        "--models",
+        &models,
+        &rec,
+        "--method",
+        "decode",
+        "--task",
+        "milk_pouring",
+        "--json",
+    ]));
+    let by_flag = json(&run(&[
+        "extract",
+        "--models",
+        &models,
+        &rec,
+        "--task",
+        "milk_pouring",
+        "--json",
+    ]));
+    assert_eq!(by_name, by_flag);
+    fails_with(
+        &["extract", "--models", &models, &rec, "--method", "nope"],
+        &["unknown method", "nope"],
+    );
+    fails_with(
+        &[
+            "extract",
+            "--models",
+            &models,
+            &rec,
+            "--method",
+            "all",
+            "--task",
+            "milk_pouring",
+        ],
+        &["--task", "decode"],
+    );
+    fails_with(
+        &[
+            "extract",
+            "--models",
+            &models,
+            &rec,
+            "--method",
+            "verified_nobg",
+        ],
+        &["only `evaluate`"],
+    );
     let explicit = run(&[
         "extract",
         "--models",

@@ -11,7 +11,7 @@ use actionspot::data::channels::Channel;
 use actionspot::data::dataset::{self, Task};
 use actionspot::data::recording::Recording as Rec;
 use actionspot::error::{Error, ErrorKind};
-use actionspot::evaluate::{self, EvalConfig, Mode};
+use actionspot::evaluate::{self, EvalConfig, Scope};
 use actionspot::extract::pool::PoolConfig;
 use actionspot::extract::{Extractor, Method, Ranking};
 use actionspot::model::{self, ActionModel};
@@ -276,17 +276,7 @@ fn load_models(py: Python<'_>, path: PathBuf) -> PyResult<Vec<Model>> {
 }
 
 fn backend_of(name: &str) -> PyResult<Box<dyn Backend>> {
-    let kind = match name {
-        "cpu" => BackendKind::Cpu,
-        "gpu" => BackendKind::Gpu,
-        "auto" => BackendKind::Auto,
-        "software" => BackendKind::Software,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "unknown backend {other:?} (cpu, gpu, auto, software)"
-            )))
-        }
-    };
+    let kind: BackendKind = name.parse().map_err(py_err)?;
     backend::select(kind).map_err(py_err)
 }
 
@@ -534,24 +524,8 @@ fn evaluate_json(
     pool_keep: usize,
     backend: &str,
 ) -> PyResult<(String, Vec<String>)> {
-    let ranking = match ranking {
-        "raw" => Ranking::Raw,
-        "mean" => Ranking::Mean,
-        o => {
-            return Err(PyValueError::new_err(format!(
-                "unknown ranking {o:?} (raw, mean)"
-            )))
-        }
-    };
-    let mode = match mode {
-        "paper" => Mode::Paper,
-        "full" => Mode::Full,
-        o => {
-            return Err(PyValueError::new_err(format!(
-                "unknown mode {o:?} (paper, full)"
-            )))
-        }
-    };
+    let ranking: Ranking = ranking.parse().map_err(py_err)?;
+    let mode: Scope = mode.parse().map_err(py_err)?;
     let cfg = EvalConfig {
         seed,
         train: TrainConfig {

@@ -8,16 +8,16 @@
 //! `psm_pass` (tiled PSM search of all models), `pool_building` (NMS, PHMM grid, theta),
 //! `phmm_rescoring` (batched forward of the pool), `refinement` (local grid, scored), and
 //! `decoding` (the streaming decoder of each task fed every chunk, plus the per-model best and
-//! `--all` occurrences), all summed over the chunks of one pass (`extract::modes::scan`).
+//! `--all` occurrences), all summed over the chunks of one pass (`extract::select::scan`).
 
-use crate::backend::Backend;
-use crate::data::dataset::{NamedRecording, Task};
-use crate::data::recording::Recording;
-use crate::error::Result;
-use crate::extract::modes;
-use crate::extract::pool::PoolConfig;
-use crate::model::ActionModel;
-use crate::train::{train_task, TrainConfig};
+use actionspot::backend::Backend;
+use actionspot::data::dataset::{NamedRecording, Task};
+use actionspot::data::recording::Recording;
+use actionspot::error::Result;
+use actionspot::extract::pool::PoolConfig;
+use actionspot::extract::select;
+use actionspot::model::ActionModel;
+use actionspot::train::{train_task, TrainConfig};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -44,7 +44,7 @@ pub struct StageTimes {
 /// The shipped dataset as tasks, and one long observation made of its recordings.
 pub fn workload(samples: usize) -> (Vec<Task>, Recording) {
     let mut tasks: Vec<Task> = Vec::new();
-    for r in crate::data::synth::generate(crate::rng::DEFAULT_SEED) {
+    for r in actionspot::data::synth::generate(actionspot::rng::DEFAULT_SEED) {
         let named = NamedRecording {
             name: r.name.clone(),
             path: format!("{}/{}.csv", r.task, r.name).into(),
@@ -104,12 +104,12 @@ pub fn run(
         let at = tasks.last().map_or(0, |r: &std::ops::Range<usize>| r.end);
         tasks.push(at..at + ms.len());
     }
-    let scan = modes::scan(backend, rec, &models, &tasks, cfg)?;
+    let scan = select::scan(backend, rec, &models, &tasks, cfg)?;
     let times = scan.times;
 
     let t0 = Instant::now();
-    let _best = modes::best(&scan.pools, &models);
-    let _all = modes::all(&scan.pools, &models);
+    let _best = select::best(&scan.pools, &models);
+    let _all = select::all(&scan.pools, &models);
     let decoding_s = scan.decoding_s + t0.elapsed().as_secs_f64();
 
     Ok(StageTimes {

@@ -8,21 +8,20 @@
 
 pub mod extraction;
 
-use crate::backend::cpu::Cpu;
-use crate::backend::gpu::{AdapterInfo, Gpu, GpuRequest, Phases};
-use crate::backend::search::{count_subsequences, Candidate, SearchSpec};
-use crate::backend::{Backend, BackendKind, Window};
-use crate::error::Result;
-use crate::model::phmm::Phmm;
-use crate::model::psm::Psm;
-use crate::testkit;
+use actionspot::backend::cpu::Cpu;
+use actionspot::backend::gpu::{AdapterInfo, Gpu, GpuRequest, Phases};
+use actionspot::backend::search::{count_subsequences, Candidate, SearchSpec};
+use actionspot::backend::{Backend, BackendKind, Window};
+use actionspot::error::Result;
+use actionspot::model::phmm::Phmm;
+use actionspot::model::psm::Psm;
+use actionspot::testkit;
 use serde::Serialize;
 use std::time::{Duration, Instant};
 
 /// How much to measure: `small` takes seconds on a CPU; `full` is the grid
 /// (T up to 10^6, lengths up to 5,000, 15 models, 10^5 windows) and is meant for a GPU host.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum BenchSize {
     Small,
@@ -127,7 +126,7 @@ fn phmm_cases(size: BenchSize) -> Vec<usize> {
 /// The GPU `kind` asks for: `None` for `cpu` (and for `auto` without a hardware adapter).
 pub fn gpu_for(kind: BackendKind) -> Result<Option<Gpu>> {
     if kind != BackendKind::Cpu {
-        crate::backend::quiet_mesa();
+        actionspot::backend::quiet_mesa();
     }
     match kind {
         BackendKind::Cpu => Ok(None),
@@ -135,19 +134,6 @@ pub fn gpu_for(kind: BackendKind) -> Result<Option<Gpu>> {
         BackendKind::Software => Gpu::new(GpuRequest::Software).map(Some),
         BackendKind::Auto => Ok(Gpu::new(GpuRequest::Hardware).ok()),
     }
-}
-
-/// The GPU of the criterion benches: a hardware adapter, or the software one with
-/// `ACTIONSPOT_BENCH_SOFTWARE=1` (lavapipe is slow, so it is opt-in); None, saying so, if absent.
-pub fn criterion_gpu() -> Option<Gpu> {
-    let req = if std::env::var("ACTIONSPOT_BENCH_SOFTWARE").as_deref() == Ok("1") {
-        GpuRequest::Software
-    } else {
-        GpuRequest::Hardware
-    };
-    Gpu::new(req)
-        .map_err(|e| eprintln!("GPU benches skipped: {e}"))
-        .ok()
 }
 
 /// Measure every target on the same seeded inputs.
@@ -289,7 +275,8 @@ fn fastest<T>(
             best = Some((d, r));
         }
     }
-    let (d, r) = best.ok_or_else(|| crate::error::Error::usage("bench needs at least one run"))?;
+    let (d, r) =
+        best.ok_or_else(|| actionspot::error::Error::usage("bench needs at least one run"))?;
     Ok((d.as_secs_f64(), r))
 }
 

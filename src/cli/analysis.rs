@@ -2,16 +2,18 @@
 //! from `cli.rs` so that file only routes. Same conventions: a table, or one JSON document with
 //! `--json`; errors are one line and exit code 2; outputs are written atomically.
 
-use crate::analysis::compare::DISTANCES;
-use crate::analysis::recognition::{distance_matrices, run_recognition, section, RecognizeArgs};
-use crate::analysis::recognize::{self, Matrix};
-use crate::analysis::tune;
-use crate::data::dataset::{self, Task};
-use crate::error::{Error, Result};
-use crate::fsutil::{write_dir_atomic, write_files_atomic};
-use crate::model::{self};
-use crate::params::ParamGuard;
-use crate::train::{self, TrainConfig};
+use actionspot::analysis::compare::DISTANCES;
+use actionspot::analysis::recognition::{
+    distance_matrices, run_recognition, section, RecognizeArgs,
+};
+use actionspot::analysis::recognize::{self, Matrix};
+use actionspot::analysis::tune;
+use actionspot::data::dataset::{self, Task};
+use actionspot::error::{Error, Result};
+use actionspot::fsutil::{write_dir_atomic, write_files_atomic};
+use actionspot::model::{self};
+use actionspot::params::ParamGuard;
+use actionspot::train::{self, TrainConfig};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 
@@ -265,7 +267,7 @@ pub fn cmd_report(
     let tasks = load_tasks(root, &[])?;
     // Per recording of each task's evaluation (most of the report's time).
     let bar = super::progress(0, "report");
-    let files = crate::report::build(
+    let files = actionspot::report::build(
         &tasks,
         root,
         seed,

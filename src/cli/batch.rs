@@ -11,7 +11,7 @@
 //! concurrent runs never interleave lines and an interrupted run leaves the old file; it must
 //! not be an input (`fsutil::check_output`).
 
-use crate::error::{Error, Result};
+use actionspot::error::{Error, Result};
 use rayon::prelude::*;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -44,7 +44,7 @@ impl Inputs {
             .map(|p| (p.as_path(), "csv"))
             .collect();
         read.push((&self.models, "json"));
-        crate::fsutil::check_output(path, flag, &read)
+        actionspot::fsutil::check_output(path, flag, &read)
     }
 
     /// The one recording of a plain call (printed as a table or one JSON document), or None
@@ -81,11 +81,11 @@ pub(crate) fn expand(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for p in paths {
         if p.is_dir() {
-            let found = crate::fsutil::walk(p, "csv", &mut super::warn)?;
+            let found = actionspot::fsutil::walk(p, "csv", &mut super::warn)?;
             if found.is_empty() {
                 return Err(Error::usage(format!(
                     "{}: no *.csv recordings",
-                    crate::error::shown_path(p)
+                    actionspot::error::shown_path(p)
                 )));
             }
             out.extend(found);
@@ -105,7 +105,7 @@ pub(crate) fn run_many(
     each: &(dyn Fn(&Path) -> Result<serde_json::Value> + Sync),
 ) -> Result<()> {
     enum Sink {
-        File(crate::fsutil::AtomicFile),
+        File(actionspot::fsutil::AtomicFile),
         Stdout(std::io::Stdout),
     }
     impl Write for Sink {
@@ -123,7 +123,7 @@ pub(crate) fn run_many(
         }
     }
     let sink = match out {
-        Some(p) => Sink::File(crate::fsutil::AtomicFile::create(p)?),
+        Some(p) => Sink::File(actionspot::fsutil::AtomicFile::create(p)?),
         None => Sink::Stdout(std::io::stdout()),
     };
     let sink = Mutex::new(sink);
@@ -156,7 +156,7 @@ pub(crate) fn run_many(
     });
     bar.finish_and_clear();
     if let Some(e) = write_err.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        let name = out.map_or("stdout".to_string(), crate::error::shown_path);
+        let name = out.map_or("stdout".to_string(), actionspot::error::shown_path);
         return Err(Error::usage(format!("{name}: {e}")));
     }
     if let Sink::File(f) = sink.into_inner().unwrap_or_else(|p| p.into_inner()) {

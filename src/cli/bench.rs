@@ -1,10 +1,10 @@
 //! `bench`: kernel throughput and the staged extraction benchmark.
 
 use super::*;
-use crate::backend::cpu::Cpu;
-use crate::backend::{self, Backend, BackendKind};
-use crate::error::{Error, Result};
-use crate::train::TrainConfig;
+use actionspot::backend::cpu::Cpu;
+use actionspot::backend::{self, Backend, BackendKind};
+use actionspot::error::{Error, Result};
+use actionspot::train::TrainConfig;
 use serde_json::json;
 
 pub(super) fn cmd_bench_extraction(
@@ -19,7 +19,7 @@ pub(super) fn cmd_bench_extraction(
     }
     let (tasks, rec) = be::workload(samples);
     let models = be::models(&tasks, &TrainConfig::default())?;
-    let cfg = crate::extract::pool::PoolConfig::default();
+    let cfg = actionspot::extract::pool::PoolConfig::default();
     let other = backend::select(kind)?;
     let mut rows = Vec::new();
     if !no_cpu || other.name() == Cpu.name() {

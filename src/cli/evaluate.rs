@@ -1,11 +1,93 @@
 //! `evaluate`: the split evaluation and its table.
 
 use super::*;
-use crate::backend::Backend;
-use crate::data::dataset;
-use crate::error::Result;
-use crate::evaluate::{self, cross, EvalConfig};
+use actionspot::backend::Backend;
+use actionspot::data::dataset;
+use actionspot::error::Result;
+use actionspot::evaluate::{self, cross, EvalConfig};
 use std::path::PathBuf;
+
+// The arguments of `evaluate`; the command's doc comment (its `--help`) is on `Command`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[arg(default_value = "data")]
+    pub dataset: PathBuf,
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    pub seed: u64,
+    #[arg(long = "top", default_value_t = DEFAULT_TOP_K, value_parser = ranges::count::<1, { ranges::MAX_TOP_K }>)]
+    pub top: usize,
+    /// Ranking of the paper protocol's headline (both are always reported).
+    #[arg(long, value_enum, default_value_t = actionspot::extract::DEFAULT_RANKING)]
+    pub ranking: Ranking,
+    /// paper: the paper's protocol exactly and its baselines; full: also every extraction
+    /// mode of actionspot (pools, combined score, occurrences, task decoding).
+    #[arg(long, value_enum, default_value_t = actionspot::evaluate::Scope::Full)]
+    pub mode: actionspot::evaluate::Scope,
+    #[command(flatten)]
+    pub params: TrainArgs,
+    /// Open-world benchmark: also the observation repeating the held-out set 3 times
+    /// (the one-pass observation is always evaluated in full mode).
+    #[arg(long)]
+    pub mixed: bool,
+    /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+    #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+    pub backend: BackendKind,
+    /// Cross-dataset: train on every recording of this dataset (with --test; DATASET is
+    /// then unused).
+    #[arg(long, requires = "test_set")]
+    pub train: Option<PathBuf>,
+    /// Cross-dataset: test on every recording of this dataset, task by task name.
+    #[arg(long = "test", id = "test_set", requires = "train")]
+    pub test: Option<PathBuf>,
+    /// Per subject (recording names `subject_<N>_...`): train on the other subjects, test
+    /// on this one; also the within-subject split of each subject.
+    #[arg(long, conflicts_with = "train")]
+    pub leave_subject_out: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `evaluate`: the arguments checked and turned into the library's types, then the command.
+pub fn run(args: Args) -> Result<()> {
+    let backend = actionspot::backend::select(args.backend)?;
+    let Args {
+        dataset,
+        seed,
+        top,
+        ranking,
+        mode,
+        params,
+        mixed,
+        train,
+        test,
+        leave_subject_out,
+        json,
+        ..
+    } = args;
+    check_top(top)?;
+    // A command accepts only the flags it uses: the paper's protocol has no pools.
+    if mode == actionspot::evaluate::Scope::Paper && params.pool.given() {
+        return Err(Error::usage(
+            "--pool-size, --nms-iou and --pool-keep do not apply to --mode paper",
+        ));
+    }
+    let cfg = EvalConfig {
+        seed,
+        train: params.config()?,
+        k: top,
+        ranking,
+        mode,
+        pool: params.pool.config()?,
+        progress: Default::default(),
+    };
+    let repeats: &[usize] = if mixed { &[1, 3] } else { &[1] };
+    let what = match (train, test) {
+        (Some(a), Some(b)) => What::Cross(a, b),
+        _ if leave_subject_out => What::LeaveSubjectOut(dataset),
+        _ => What::Split(dataset),
+    };
+    cmd_evaluate(&*backend, &what, &cfg, repeats, json)
+}
 
 /// What `evaluate` measures.
 pub(super) enum What {
@@ -160,7 +242,7 @@ pub(super) fn print_mixed(r: &evaluate::mixed::MixedReport) {
             c.mean_confidence,
             c.precision,
             c.ece,
-            crate::metrics::ECE_BINS
+            actionspot::metrics::ECE_BINS
         );
     }
     println!();

@@ -1,21 +1,211 @@
 //! `extract`: one extraction method over one recording, through [`Extractor`].
 
 use super::*;
-use crate::backend::Backend;
-use crate::data::import::units::Units;
-use crate::data::recording::Recording;
-use crate::error::{Error, Result};
-use crate::extract::{Detection, Extractor, Method};
-use crate::model;
+use actionspot::backend::Backend;
+use actionspot::data::import::units::Units;
+use actionspot::data::recording::Recording;
+use actionspot::error::{Error, Result};
+use actionspot::extract::{Detection, Extractor, Method};
+use actionspot::model;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
-/// Single-window methods of `extract --mode` (`--all` and `--task` choose the others).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum ExtractMode {
-    Paper,
-    Diverse,
-    Combined,
+// The arguments of `extract`; the command's doc comment (its `--help`) is on `Command`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// A models directory (or one model file).
+    #[arg(long)]
+    pub models: PathBuf,
+    /// Recordings (CSV files or directories of them). Several, a directory, or `--out`:
+    /// in parallel, one JSON line per recording (README "Many recordings per call").
+    #[arg(required = true)]
+    pub recordings: Vec<PathBuf>,
+    /// Write the JSON lines of a batch here instead of stdout.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// K of `--mode paper`: PSM windows rescored by the PHMM [default: 30].
+    #[arg(long = "top", value_parser = ranges::count::<1, { ranges::MAX_TOP_K }>)]
+    pub top: Option<usize>,
+    /// PHMM ranking of `--mode paper`: raw log-likelihood (the paper) or mean per sample
+    /// [default: raw].
+    #[arg(long, value_enum)]
+    pub ranking: Option<Ranking>,
+    /// One window per model. paper: K best PSM windows rescored by the PHMM (Section 3.1);
+    /// diverse: an NMS-diverse PSM pool; combined: PSM + PHMM-grid pool and the calibrated
+    /// combined score [default: joint decoding when the models allow it, see above].
+    #[arg(long, value_parser = ["paper", "diverse", "combined"], conflicts_with_all = ["all", "task", "open", "decode", "per_model"])]
+    pub mode: Option<String>,
+    /// The method by name: joint, open, all, decode (with --task), combined, diverse,
+    /// paper, paper_mean, psm_only. --decode, --open, --all, --task, --per-model and
+    /// --mode are its short forms.
+    #[arg(long, value_name = "NAME", conflicts_with_all = ["all", "open", "decode", "per_model", "mode"])]
+    pub method: Option<String>,
+    /// The best window per model by the calibrated combined score (`--mode combined`):
+    /// one detection per action, for recordings of one task's demonstration.
+    #[arg(long = "per-model", conflicts_with_all = ["all", "task", "open", "decode"])]
+    pub per_model: bool,
+    /// Every non-overlapping occurrence whose combined score passes the model's calibrated
+    /// threshold (implies the combined pool).
+    #[arg(long, conflicts_with = "task")]
+    pub all: bool,
+    /// Decode the whole observation as task TASK's actions in their trained order.
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Open world: every model's candidates judged by its verifier (calibrated with
+    /// negatives, background model), competition across models for shared time.
+    #[arg(long, conflicts_with_all = ["all", "task", "decode"])]
+    pub open: bool,
+    /// Joint decoding with every loaded model: any sequence of any task's action chains
+    /// and background (needs models trained together: `train DATASET`). The default when
+    /// the models allow it.
+    #[arg(long, conflicts_with_all = ["all", "task"])]
+    pub decode: bool,
+    /// Keep only detections whose calibrated confidence (P(true occurrence), joint
+    /// decoding) is at least P.
+    #[arg(long = "min-confidence", value_name = "P")]
+    pub min_confidence: Option<f64>,
+    /// Length unit of the recordings' positions: mm converts them to metres (the unit of
+    /// the shipped data and models trained on it); m runs them as they are. Without it a
+    /// recording surely in millimetres is refused.
+    #[arg(long, value_enum)]
+    pub units: Option<actionspot::data::import::units::Units>,
+    /// Write one label per sample to this CSV (`t,label`: `task.action`, or `background`).
+    #[arg(long, value_name = "CSV")]
+    pub frames: Option<PathBuf>,
+    /// Also show the rejected best windows, marked as rejected (default: only accepted).
+    #[arg(long)]
+    pub candidates: bool,
+    /// Score the detections against the recording's own `label` column (hits, false
+    /// alarms, misses per action).
+    #[arg(long)]
+    pub truth: bool,
+    /// Draw a timeline (one lane per action: true occurrences, accepted and rejected
+    /// detections) to this SVG file.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    #[command(flatten)]
+    pub pool: PoolArgs,
+    /// PSM proposals per block of starts (K per block) instead of over the whole
+    /// observation: what `watch` does, so its detections are these (docs/live.md).
+    #[arg(long = "psm-per-block", value_name = "K", value_parser = ranges::count::<1, { ranges::MAX_POOL }>)]
+    pub psm_per_block: Option<usize>,
+    /// Seconds per sample of joint decoding's gap cost [default: the recording's mean step]
+    /// (`watch --period`).
+    #[arg(long, value_name = "S")]
+    pub period: Option<f64>,
+    /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+    #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+    pub backend: BackendKind,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `extract`: the method the flags name (`--method` or its short forms; None: the models'
+/// best, `default_method`), the checked pool settings, then `cmd_extract`.
+pub fn run(args: Args) -> Result<()> {
+    let backend = actionspot::backend::select(args.backend)?;
+    let Args {
+        models,
+        recordings,
+        out,
+        top,
+        ranking,
+        mode,
+        method,
+        per_model,
+        all,
+        task,
+        open,
+        decode,
+        min_confidence,
+        units,
+        frames,
+        candidates,
+        truth,
+        plot,
+        pool,
+        psm_per_block,
+        period,
+        json,
+        ..
+    } = args;
+    let mode = mode.or(per_model.then(|| "combined".to_string()));
+    // None: the best method the models support (`extract::default_method`).
+    let method = match (all, task, mode) {
+        (_, task, _) if method.is_some() => Some(method_named(
+            method.as_deref().unwrap_or_default(),
+            top,
+            ranking,
+            task,
+        )?),
+        _ if open => Some(Method::Open),
+        _ if decode => Some(Method::Joint),
+        (true, _, _) => Some(Method::All),
+        (false, Some(task), _) => Some(Method::Decode { task }),
+        (false, None, Some(mode)) => Some(method_named(&mode, top, ranking, None)?),
+        (false, None, None) => None,
+    };
+    // A command accepts only the flags it uses.
+    let paper = matches!(method, Some(Method::Paper { .. }));
+    if !paper && (top.is_some() || ranking.is_some()) {
+        return Err(Error::usage(format!(
+            "--top and --ranking apply to --mode paper only, not to {}",
+            method.as_ref().map_or("the default method", |m| m.name())
+        )));
+    }
+    if paper && pool.given() {
+        return Err(Error::usage(
+            "--pool-size, --nms-iou and --pool-keep do not apply to --mode paper",
+        ));
+    }
+    let view = crate::cli::extract::View {
+        candidates,
+        truth,
+        plot,
+        frames,
+        min_confidence,
+        units,
+    };
+    if let Some(p) = period.filter(|p| !(p.is_finite() && *p > 0.0)) {
+        return Err(Error::usage(format!(
+            "--period must be positive, found {p}"
+        )));
+    }
+    cmd_extract(
+        &*backend,
+        &models,
+        &Inputs::new(recordings, out, &models),
+        method.as_ref(),
+        &pool,
+        &crate::cli::extract::Stream {
+            psm_per_block,
+            period,
+        },
+        &view,
+        json,
+    )
+}
+
+/// `--method NAME` as a [`Method`] (`Method::from_name`, the parser Python shares), with the
+/// flags that qualify it: `--top` and `--ranking` for the paper's, `--task` for decode and
+/// for nothing else.
+pub(crate) fn method_named(
+    name: &str,
+    top: Option<usize>,
+    ranking: Option<Ranking>,
+    task: Option<String>,
+) -> Result<Method> {
+    let mut method = Method::from_name(name, top.unwrap_or(DEFAULT_TOP_K), task.as_deref())?;
+    if let (Method::Paper { ranking: r, .. }, Some(given)) = (&mut method, ranking) {
+        *r = given;
+    }
+    if task.is_some() && !matches!(method, Method::Decode { .. }) {
+        return Err(Error::usage(format!(
+            "--task applies to --method decode only, not to {}",
+            method.name()
+        )));
+    }
+    Ok(method)
 }
 
 /// What a stream cannot know that `extract` can be told, to give `watch`'s answer.
@@ -46,7 +236,7 @@ fn choose(method: Option<&Method>, models: &[&model::ActionModel]) -> Method {
     if let Some(m) = method {
         return m.clone();
     }
-    let (m, why) = crate::extract::default_method(models);
+    let (m, why) = actionspot::extract::default_method(models);
     match why {
         None => warn(format!(
             "note: method {}: joint decoding with all {} loaded models (trained together with open-world calibration); --per-model for the best window per model instead",
@@ -104,8 +294,8 @@ pub(super) fn cmd_extract(
             )));
         }
     }
-    let pool_config = || -> Result<crate::extract::pool::PoolConfig> {
-        Ok(crate::extract::pool::PoolConfig {
+    let pool_config = || -> Result<actionspot::extract::pool::PoolConfig> {
+        Ok(actionspot::extract::pool::PoolConfig {
             psm_per_block: stream.psm_per_block,
             ..pool.config()?
         })
@@ -143,9 +333,9 @@ pub(super) fn cmd_extract(
     let names = names_of(&extractor);
     if let Some(path) = &view.plot {
         let svg = timeline_svg(&rec, recording, method, &names, &found);
-        crate::fsutil::write_atomic(path, svg.as_bytes())?;
+        actionspot::fsutil::write_atomic(path, svg.as_bytes())?;
     }
-    let detections: Vec<&crate::extract::Detection> = found
+    let detections: Vec<&actionspot::extract::Detection> = found
         .iter()
         .filter(|d| d.accepted || view.candidates)
         .collect();
@@ -154,16 +344,16 @@ pub(super) fn cmd_extract(
         csv.push_str("t,label\n");
         let labels: Vec<String> = names
             .iter()
-            .map(|(t, a)| crate::data::mixed::label(t, a))
+            .map(|(t, a)| actionspot::data::mixed::label(t, a))
             .collect();
-        for (k, c) in crate::extract::labels_per_frame(&found, rec.len())
+        for (k, c) in actionspot::extract::labels_per_frame(&found, rec.len())
             .into_iter()
             .enumerate()
         {
-            let l = c.map_or(crate::metrics::BACKGROUND, |c| labels[c].as_str());
+            let l = c.map_or(actionspot::metrics::BACKGROUND, |c| labels[c].as_str());
             csv.push_str(&format!("{},{l}\n", rec.t[k]));
         }
-        crate::fsutil::write_atomic(path, csv.as_bytes())?;
+        actionspot::fsutil::write_atomic(path, csv.as_bytes())?;
     }
     let truth = if view.truth {
         Some(truth_of(recording, &rec, &names, &found)?)
@@ -238,11 +428,11 @@ fn extract_one(
     }
     let name = recording.display().to_string();
     match view.units {
-        Some(u) => crate::extract::sanity::to_metres(&mut rec, u),
-        None => crate::extract::sanity::check_units(&rec, extractor.models())
+        Some(u) => actionspot::extract::sanity::to_metres(&mut rec, u),
+        None => actionspot::extract::sanity::check_units(&rec, extractor.models())
             .map_err(|e| Error::input(recording, e))?,
     }
-    crate::extract::sanity::warnings(&name, &rec, extractor.models(), None)
+    actionspot::extract::sanity::warnings(&name, &rec, extractor.models(), None)
         .into_iter()
         .for_each(warn);
     let mut found = extractor
@@ -269,12 +459,12 @@ fn truth_of(
     names: &[(String, String)],
     found: &[Detection],
 ) -> Result<(
-    Vec<crate::evaluate::truth::ActionTruth>,
-    crate::evaluate::mixed::Counts,
+    Vec<actionspot::evaluate::truth::ActionTruth>,
+    actionspot::evaluate::mixed::Counts,
 )> {
-    let own = crate::evaluate::truth::own_task(path, rec, names)
+    let own = actionspot::evaluate::truth::own_task(path, rec, names)
         .map_err(|e| Error::input(path, format!("--truth: {e}")))?;
-    Ok(crate::evaluate::truth::score_accepted(
+    Ok(actionspot::evaluate::truth::score_accepted(
         rec,
         names,
         own.as_deref(),
@@ -284,18 +474,18 @@ fn truth_of(
 
 /// The timeline of `extract --plot`: one lane per model, truth from the file's labels.
 fn timeline_svg(
-    rec: &crate::data::recording::Recording,
+    rec: &actionspot::data::recording::Recording,
     path: &Path,
     method: &Method,
     names: &[(String, String)],
-    found: &[crate::extract::Detection],
+    found: &[actionspot::extract::Detection],
 ) -> String {
-    use crate::report::timeline::{svg, Lane};
+    use actionspot::report::timeline::{svg, Lane};
     let lanes: Vec<Lane> = names
         .iter()
         .enumerate()
         .map(|(i, (task, action))| {
-            let label = crate::data::mixed::find_label(rec, task, action);
+            let label = actionspot::data::mixed::find_label(rec, task, action);
             let secs = |a: usize, b: usize| (rec.t[a], rec.t[b]);
             let mine = found.iter().filter(|d| d.model == i);
             Lane {
@@ -327,7 +517,7 @@ fn timeline_svg(
     )
 }
 
-fn print_detections(detections: &[&crate::extract::Detection], candidates: bool) {
+fn print_detections(detections: &[&actionspot::extract::Detection], candidates: bool) {
     let confident = detections.iter().any(|d| d.confidence.is_some());
     println!(
         "{:<16} {:<10} {:>8} {:>8} {:>9} {:>9} {:>10} {:>14} {:>10} {:>10} {:>9}{}{}",

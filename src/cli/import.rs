@@ -1,10 +1,79 @@
 //! `import kit-bimacs`: the importer streams into the dataset directory; this prints its
 //! summary (the library prints nothing).
 
-use super::{print_json, warn};
-use crate::data::import::kit_source::{import_to_dir, ImportOptions, ImportSummary};
-use crate::error::Result;
+use super::*;
+use actionspot::data::import::kit_source::{import_to_dir, ImportOptions, ImportSummary};
+use actionspot::error::Result;
 use std::path::Path;
+
+// The arguments of `import`; the command's doc comment (its `--help`) is on `Command`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[arg(value_enum)]
+    pub format: ImportFormat,
+    /// The source tree (for kit-bimacs: the folder holding *derived_data and *ground_truth).
+    pub src: PathBuf,
+    /// Output dataset directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, value_enum, default_value_t = actionspot::data::import::kit::HandChoice::Both)]
+    pub hand: actionspot::data::import::kit::HandChoice,
+    /// Frame rate: t = frame / fps (the motion-capture sample is about 60 Hz; the ZED sample
+    /// does not state its rate).
+    #[arg(long, default_value_t = 60.0)]
+    pub fps: f64,
+    /// Coordinate units of the source: auto (decided from box sizes), mm or m.
+    #[arg(long, default_value = "auto")]
+    pub units: actionspot::data::import::units::UnitsChoice,
+    /// Semantic events: touch (box-centre distances), relations (the source's
+    /// spatial_relations files, debounced) or both.
+    #[arg(long, default_value = "touch")]
+    pub events: actionspot::data::import::kit_source::EventSource,
+    /// Relation names that make relation events (comma-separated).
+    #[arg(long, default_value = "moving together", value_delimiter = ',')]
+    pub relations: Vec<String>,
+    /// Event channels: none (only `event`) or objects (also one `event:<class>` column per
+    /// object class, which object's touching changed; needs --events touch).
+    #[arg(long, value_enum, default_value_t = ChannelChoice::None)]
+    pub channels: ChannelChoice,
+    /// Touch thresholds in millimetres: ON,OFF (start below ON, stop above OFF).
+    #[arg(long, default_value = "140,150")]
+    pub touch: String,
+    /// Replace OUT if it exists.
+    #[arg(long)]
+    pub force: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `import`: the options checked and turned into the importer's, then the import.
+pub fn run(args: Args) -> Result<()> {
+    let Args {
+        format: ImportFormat::KitBimacs,
+        src,
+        out,
+        hand,
+        fps,
+        units,
+        events,
+        relations,
+        channels,
+        touch,
+        force,
+        json,
+    } = args;
+    let opts = actionspot::data::import::kit_source::ImportOptions {
+        hands: hand,
+        fps,
+        rule: parse_touch(&touch)?,
+        units,
+        events,
+        relations,
+        channels: channels == ChannelChoice::Objects,
+        progress: Default::default(),
+    };
+    import::cmd_import(&src, &out, &opts, force, json)
+}
 
 pub(super) fn cmd_import(
     src: &Path,
@@ -58,7 +127,7 @@ fn units_line(s: &ImportSummary) -> String {
 
 /// Events per second per person and hand: a person whose rate differs several-fold from the
 /// training person's will not match the models' event timing.
-fn print_rates(rates: &[crate::data::import::kit_source::EventRate]) {
+fn print_rates(rates: &[actionspot::data::import::kit_source::EventRate]) {
     println!();
     println!(
         "{:<34} {:<12} {:>5} {:>8} {:>7} {:>10}",

@@ -3,8 +3,8 @@
 
 /// The library defines the ranges it checks (`k`, the pools), so Python refuses what the CLI
 /// refuses.
-pub use crate::backend::search::MAX_TOP_K;
-pub use crate::extract::pool::MAX_POOL;
+pub use actionspot::backend::search::MAX_TOP_K;
+pub use actionspot::extract::pool::MAX_POOL;
 /// Samples of `bench --extraction`: at least a few actions, at most 24 hours at 30 Hz.
 pub const MIN_BENCH_SAMPLES: usize = 1_000;
 pub const MAX_BENCH_SAMPLES: usize = 24 * 3600 * 30;

@@ -1,11 +1,11 @@
 //! `score` and `search`: one model over one recording, the PSM stage alone.
 
 use super::*;
-use crate::backend::search::{Candidate, SearchSpec};
-use crate::backend::Backend;
-use crate::error::{Error, Result};
-use crate::model::phmm::theta_of;
-use crate::model::ActionModel;
+use actionspot::backend::search::{Candidate, SearchSpec};
+use actionspot::backend::Backend;
+use actionspot::error::{Error, Result};
+use actionspot::model::phmm::theta_of;
+use actionspot::model::ActionModel;
 use serde_json::json;
 use std::path::Path;
 

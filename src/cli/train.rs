@@ -1,13 +1,69 @@
 //! `train`: demonstrations to calibrated models, written per task and action.
 
 use super::*;
-use crate::backend::Backend;
-use crate::data::dataset;
-use crate::error::{Error, Result};
-use crate::model::ActionModel;
-use crate::rng::DEFAULT_SEED;
+use actionspot::backend::Backend;
+use actionspot::data::dataset;
+use actionspot::error::{Error, Result};
+use actionspot::model::ActionModel;
+use actionspot::rng::DEFAULT_SEED;
 use serde_json::json;
 use std::path::Path;
+
+// The arguments of `train`; the command's doc comment (its `--help`) is on `Command`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    pub dataset: PathBuf,
+    /// Output directory; models go to <out>/<task>/<action>.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Only this task.
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Train only on the recordings listed in FILE (one `<task>/<recording>` per line).
+    #[arg(long)]
+    pub recordings: Option<PathBuf>,
+    #[command(flatten)]
+    pub params: TrainArgs,
+    /// Phase mapping of the PSM: uniform (Eq. 2) or dtw (Section 3.3; search still maps
+    /// windows uniformly, so dtw models are for analysis).
+    #[arg(long, value_enum, default_value_t = actionspot::analysis::recognize::PhaseMode::Uniform)]
+    pub phase: actionspot::analysis::recognize::PhaseMode,
+    /// Compute backend of the calibration (pools on held-out recordings).
+    #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+    pub backend: BackendKind,
+    /// Replace model files that exist in OUT.
+    #[arg(long)]
+    pub force: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `train`: the arguments checked and turned into the library's types, then the command.
+pub fn run(args: Args) -> Result<()> {
+    let backend = actionspot::backend::select(args.backend)?;
+    let Args {
+        dataset,
+        out,
+        task,
+        recordings,
+        params,
+        phase,
+        force,
+        json,
+        ..
+    } = args;
+    cmd_train(
+        &*backend,
+        &dataset,
+        &out,
+        task.as_deref(),
+        recordings.as_deref(),
+        &params,
+        phase,
+        force,
+        json,
+    )
+}
 
 /// A `--recordings` list names at most `dataset::MAX_RECORDINGS` recordings: a few MB.
 const MAX_LIST_BYTES: u64 = 16 << 20;
@@ -15,7 +71,7 @@ const MAX_LIST_BYTES: u64 = 16 << 20;
 /// Parse a `--recordings` list: `<task>/<recording>` per line (a `.csv` suffix is optional);
 /// blank lines and `#` comments are skipped. Returns (task, recording) pairs.
 fn read_recording_list(path: &Path) -> Result<Vec<(String, String, u64)>> {
-    let bytes = crate::fsutil::read_capped(path, MAX_LIST_BYTES)?;
+    let bytes = actionspot::fsutil::read_capped(path, MAX_LIST_BYTES)?;
     let text = String::from_utf8(bytes).map_err(|_| Error::input(path, "not valid UTF-8"))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
@@ -35,7 +91,7 @@ fn read_recording_list(path: &Path) -> Result<Vec<(String, String, u64)>> {
                     None,
                     format!(
                         "expected <task>/<recording>, found {}",
-                        crate::error::excerpt(line)
+                        actionspot::error::excerpt(line)
                     ),
                 ))
             }
@@ -73,7 +129,7 @@ pub(super) fn cmd_train(
     only_task: Option<&str>,
     list: Option<&Path>,
     params: &TrainArgs,
-    phase: crate::analysis::recognize::PhaseMode,
+    phase: actionspot::analysis::recognize::PhaseMode,
     force: bool,
     json: bool,
 ) -> Result<()> {
@@ -124,7 +180,7 @@ pub(super) fn cmd_train(
     // the open-world calibration's steps (`open_calibrate::steps`).
     let sizes: Vec<usize> = selected.iter().map(Vec::len).filter(|&n| n > 0).collect();
     let open_steps = if sizes.len() >= 2 {
-        crate::extract::open_calibrate::steps(&sizes)
+        actionspot::extract::open_calibrate::steps(&sizes)
     } else {
         0
     };
@@ -142,7 +198,7 @@ pub(super) fn cmd_train(
         }
         bar.set_message(task.name.clone());
         let mut warnings = Vec::new();
-        let (ms, reports, cv) = crate::extract::calibrate::train_calibrated_cv(
+        let (ms, reports, cv) = actionspot::extract::calibrate::train_calibrated_cv(
             backend,
             task,
             &idx,
@@ -153,7 +209,7 @@ pub(super) fn cmd_train(
             &whole.part(base, total),
         )?;
         base += idx.len() as u64;
-        let ms = crate::analysis::recognition::apply_phase(task, &idx, ms, phase, &cfg)?;
+        let ms = actionspot::analysis::recognition::apply_phase(task, &idx, ms, phase, &cfg)?;
         warnings.into_iter().for_each(|w| bar.suspend(|| warn(w)));
         trained.push((ti, idx, models.len()..models.len() + ms.len(), cv));
         models.extend(ms);
@@ -168,10 +224,10 @@ pub(super) fn cmd_train(
         bar.set_message("open-world calibration");
         let pool_cfg = params.pool.config()?;
         let fitted = {
-            let training: Vec<crate::extract::open_calibrate::TaskTraining> = trained
+            let training: Vec<actionspot::extract::open_calibrate::TaskTraining> = trained
                 .iter()
                 .map(
-                    |(ti, idx, range, cv)| crate::extract::open_calibrate::TaskTraining {
+                    |(ti, idx, range, cv)| actionspot::extract::open_calibrate::TaskTraining {
                         task: &tasks[*ti],
                         train: idx,
                         models: &models[range.clone()],
@@ -179,7 +235,7 @@ pub(super) fn cmd_train(
                     },
                 )
                 .collect();
-            crate::extract::open_calibrate::calibrate(
+            actionspot::extract::open_calibrate::calibrate(
                 backend,
                 &training,
                 &pool_cfg,
@@ -210,7 +266,7 @@ pub(super) fn cmd_train(
             out.join(rel).display()
         )));
     }
-    crate::fsutil::write_files_atomic(out, &files)?;
+    actionspot::fsutil::write_files_atomic(out, &files)?;
     // Models left beside the new ones were calibrated with the models just replaced: joint
     // decoding needs every loaded model calibrated together.
     let kept: Vec<&String> = before

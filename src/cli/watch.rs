@@ -13,8 +13,8 @@
 //!   since its end is unknown).
 
 use super::*;
-use crate::extract::live::{Final, LiveExtractor};
-use crate::extract::{Detection, Extractor};
+use actionspot::extract::live::{Final, LiveExtractor};
+use actionspot::extract::{Detection, Extractor};
 use serde_json::json;
 use std::io::Read;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -100,7 +100,7 @@ fn row(line: &str, c: &Columns, path: &Path, n: u64) -> Result<(f64, bool, [f64;
         let v: f64 = s
             .parse()
             .map_err(|_| Error::at(path, Some(n), Some(name), format!("not a number: {s:.40}")))?;
-        if !v.is_finite() || (name != "t" && v.abs() > crate::data::recording::MAX_ABS_COORD) {
+        if !v.is_finite() || (name != "t" && v.abs() > actionspot::data::recording::MAX_ABS_COORD) {
             return Err(Error::at(
                 path,
                 Some(n),
@@ -157,7 +157,7 @@ impl Lines {
                 }
                 return Ok(Some(line));
             }
-            if self.buf.len() - self.at > crate::data::recording::MAX_LINE_BYTES {
+            if self.buf.len() - self.at > actionspot::data::recording::MAX_LINE_BYTES {
                 return Err(Error::input(path, "a line is longer than the line limit"));
             }
             if self.eof {
@@ -202,14 +202,14 @@ fn emit_provisional(d: &Detection, at_s: f64) {
 }
 
 pub(super) fn cmd_watch(
-    backend: &dyn crate::backend::Backend,
+    backend: &dyn actionspot::backend::Backend,
     models: &Path,
     input: Option<&Path>,
     method: Method,
     pool: &PoolArgs,
     args: &WatchArgs,
 ) -> Result<()> {
-    let models = crate::model::load_all(models)?;
+    let models = actionspot::model::load_all(models)?;
     let mut cfg = pool.config()?;
     cfg.psm_per_block = Some(args.psm_per_block);
     let ex = Extractor::new(&models, backend, cfg)?;
@@ -258,14 +258,14 @@ pub(super) fn cmd_watch(
             if t == p {
                 warn(format!(
                     "warning: {}: line {n}: repeated timestamp {t}: row skipped",
-                    crate::error::shown_path(&path)
+                    actionspot::error::shown_path(&path)
                 ));
                 continue;
             }
             if t < p {
                 warn(format!(
                     "warning: {}: line {n}: time goes back from {p} to {t}: row skipped",
-                    crate::error::shown_path(&path)
+                    actionspot::error::shown_path(&path)
                 ));
                 continue;
             }
@@ -273,7 +273,7 @@ pub(super) fn cmd_watch(
                 warn(format!(
                     "warning: {}: line {n}: a gap of {:.3} s after {p}: kept, the samples either \
                      side are consecutive",
-                    crate::error::shown_path(&path),
+                    actionspot::error::shown_path(&path),
                     t - p
                 ));
             }
@@ -308,7 +308,7 @@ pub(super) fn cmd_watch(
     if !lines.rest().iter().all(|b| b.is_ascii_whitespace()) {
         warn(format!(
             "warning: {}: line {}: the last line has no newline (cut off?): skipped",
-            crate::error::shown_path(&path),
+            actionspot::error::shown_path(&path),
             n + 1
         ));
     }

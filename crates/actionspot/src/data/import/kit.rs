@@ -1,0 +1,977 @@
+//! Importer for the KIT Bimanual Actions Dataset's derived-data format (see docs/kit.md).
+//!
+//! Source layout (as published, and as in `../shared/kit-bimacs/`):
+//! `<src>/*derived_data/<subject>/<task>/take_K/3d_objects/frame_N.json` (one JSON list of
+//! tracked objects per frame, bounding boxes in millimetres) and
+//! `<src>/*ground_truth/<subject>/<task>/take_K.json` (per hand a flat list
+//! `[f0, [action_id, object_id, object_name], f1, ..., f_last]`; action i covers frames
+//! `[f_i, f_{i+1})`). The subject folder is spelled `subject0` on one side and `subject_0` on
+//! the other, so subjects are matched with underscores removed.
+//!
+//! Output: one recording CSV per take and hand, `<out>/kit_<task>_<hand>/<subject>_take_K.csv`,
+//! with `t = frame / fps`, the hand's box centre in metres, semantic events and KIT labels.
+//!
+//! Semantic events (the paper's Section 1.1): a change of the touching relation between the
+//! hand and any other tracked object (the other hand included), or a track appearing or
+//! disappearing. The touching rule is [`TouchRule`]; its thresholds were chosen from the
+//! geometry of all frames without labels (docs/kit.md).
+
+use crate::data::recording::Recording;
+use crate::error::{Error, Result};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// One frame file lists a handful of objects (a few kB); anything this big is not a frame.
+pub const MAX_FRAME_BYTES: u64 = 4 << 20;
+/// A ground-truth file is a few hundred bytes per hand.
+pub const MAX_GROUND_TRUTH_BYTES: u64 = 16 << 20;
+/// Frames per take (about 4.6 hours at 60 Hz): bounds memory and the output size.
+pub const MAX_FRAMES: usize = 1_000_000;
+/// Objects in one frame.
+pub const MAX_OBJECTS: usize = 10_000;
+/// Takes over the whole source tree.
+pub const MAX_TAKES: usize = 10_000;
+/// Segments in one hand's ground-truth list.
+pub const MAX_SEGMENTS: usize = 100_000;
+/// A track whose `certainty` is below this is absent (the tracker's "invalid"). In the shipped
+/// recordings every certainty is above 0.99, so no track ever disappears there.
+pub const MIN_CERTAINTY: f64 = 0.5;
+
+/// Box coordinates beyond 1,000 km are not a tabletop recording.
+pub const MAX_COORDINATE_MM: f64 = 1e9;
+
+/// KIT action ids 1..=13 (0 is idle, which is no label).
+pub const ACTIONS: [&str; 13] = [
+    "approach", "retreat", "lift", "place", "hold", "pour", "cut", "hammer", "saw", "stir",
+    "screw", "drink", "wipe",
+];
+
+/// Label name of a KIT action id: `None` for idle, an error for an unknown id.
+pub fn action_name(id: u64) -> Option<Option<&'static str>> {
+    match id {
+        0 => Some(None),
+        1..=13 => Some(Some(ACTIONS[id as usize - 1])),
+        _ => None,
+    }
+}
+
+/// Touching with hysteresis on the distance between box centres (mm): a pair starts touching
+/// when the distance drops below `on` and stops when it rises above `off`.
+///
+/// Why centres and not overlap: the boxes have nominal sizes centred on the tracked poses, so
+/// a grasped object sits at a fixed centre distance (the rigid-grasp mode of the histograms:
+/// hand-whisk 110-139 mm, hand-bottle 100-129 mm) while its box may not overlap the hand's box
+/// at all (hand-whisk boxes are 60-70 mm apart during whisking), and a hand resting beside an
+/// object overlaps it without touching (hand-bottle boxes overlap in 69% of all frames).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TouchRule {
+    pub on: f64,
+    pub off: f64,
+}
+
+/// The rule of docs/kit.md: the upper edge of the rigid-grasp modes (140 mm), 10 mm hysteresis.
+pub const DEFAULT_TOUCH: TouchRule = TouchRule {
+    on: 140.0,
+    off: 150.0,
+};
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+pub struct BoundingBox {
+    pub x0: f64,
+    pub x1: f64,
+    pub y0: f64,
+    pub y1: f64,
+    pub z0: f64,
+    pub z1: f64,
+}
+
+impl BoundingBox {
+    /// Centre in millimetres.
+    pub fn centre(&self) -> [f64; 3] {
+        [
+            0.5 * (self.x0 + self.x1),
+            0.5 * (self.y0 + self.y1),
+            0.5 * (self.z0 + self.z1),
+        ]
+    }
+}
+
+/// One tracked object of a frame (other fields of the format are ignored).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+pub struct Object {
+    pub bounding_box: BoundingBox,
+    pub certainty: f64,
+    #[serde(default)]
+    pub class_name: String,
+    pub instance_name: String,
+}
+
+/// Parse one `frame_N.json`. Objects with non-finite coordinates or certainty are errors (they
+/// would poison the CSV). The same instance may appear twice in one frame (two tracker messages
+/// merged; 878 of 7,597 shipped frames): the entry with the highest certainty is kept.
+pub fn parse_frame(bytes: &[u8], path: &Path) -> Result<Vec<Object>> {
+    Ok(parse_frame_raw(bytes, path)?.0)
+}
+
+/// [`parse_frame`], also returning every entry's instance name in file order (the indices of
+/// `spatial_relations` files point into that list).
+pub fn parse_frame_raw(bytes: &[u8], path: &Path) -> Result<(Vec<Object>, Vec<String>)> {
+    let objs: Vec<Object> = serde_json::from_slice(bytes).map_err(|e| json_error(path, &e))?;
+    if objs.len() > MAX_OBJECTS {
+        return Err(Error::input(
+            path,
+            format!("{} objects, above the limit of {MAX_OBJECTS}", objs.len()),
+        ));
+    }
+    let names: Vec<String> = objs.iter().map(|o| o.instance_name.clone()).collect();
+    let mut out: Vec<Object> = Vec::with_capacity(objs.len());
+    for (i, o) in objs.into_iter().enumerate() {
+        let b = &o.bounding_box;
+        // Bounded, not just finite: centres and distances of huge finite coordinates would
+        // overflow to infinity and end up in the CSV (found by fuzz/kit_import).
+        let sane = [b.x0, b.x1, b.y0, b.y1, b.z0, b.z1]
+            .iter()
+            .all(|v| v.abs() <= MAX_COORDINATE_MM);
+        if !sane || !o.certainty.is_finite() {
+            return Err(Error::at(
+                path,
+                None,
+                Some(&format!("[{i}].bounding_box")),
+                format!(
+                    "coordinates must lie within +-{MAX_COORDINATE_MM:e} mm and certainty must \
+                     be finite"
+                ),
+            ));
+        }
+        match out.iter_mut().find(|x| x.instance_name == o.instance_name) {
+            Some(prev) if prev.certainty < o.certainty => *prev = o,
+            Some(_) => {}
+            None => out.push(o),
+        }
+    }
+    Ok((out, names))
+}
+
+fn json_error(path: &Path, e: &serde_json::Error) -> Error {
+    let line = (e.line() > 0).then_some(e.line() as u64);
+    Error::at(path, line, None, e.to_string())
+}
+
+/// Which hand(s) to import.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum HandChoice {
+    Left,
+    Right,
+    Both,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Hand {
+    Left,
+    Right,
+}
+
+impl Hand {
+    pub fn name(self) -> &'static str {
+        match self {
+            Hand::Left => "left",
+            Hand::Right => "right",
+        }
+    }
+    pub fn key(self) -> &'static str {
+        match self {
+            Hand::Left => "left_hand",
+            Hand::Right => "right_hand",
+        }
+    }
+    /// The hand's name with case, spaces and underscores removed.
+    fn folded(self) -> &'static str {
+        match self {
+            Hand::Left => "lefthand",
+            Hand::Right => "righthand",
+        }
+    }
+    /// Whether `o` is this hand's track, by class or instance name in any case and spacing:
+    /// `RightHand` / `RightHand_4` (motion capture), `right hand` / `right hand_1` (ZED).
+    pub fn is(self, o: &Object) -> bool {
+        fold(&o.class_name) == self.folded() || {
+            let inst = fold(&o.instance_name);
+            inst.trim_end_matches(|c: char| c.is_ascii_digit()) == self.folded()
+        }
+    }
+}
+
+/// Lower case, letters and digits only: `right hand_1` and `RightHand_1` both fold to
+/// `righthand1`. Lower-cased before filtering, since lower case can add marks that are not
+/// letters (`İ` is `i` and a combining dot), and cut to the 64 bytes a channel name may hold
+/// (`data::channels::name_problem`), so any class name folds to a valid channel name.
+fn fold(name: &str) -> String {
+    let mut out = String::new();
+    for c in name
+        .chars()
+        .flat_map(char::to_lowercase)
+        .filter(|c| c.is_alphanumeric())
+    {
+        if out.len() + c.len_utf8() > crate::data::channels::MAX_NAME_BYTES {
+            break;
+        }
+        out.push(c);
+    }
+    out
+}
+
+impl HandChoice {
+    pub fn hands(self) -> Vec<Hand> {
+        match self {
+            HandChoice::Left => vec![Hand::Left],
+            HandChoice::Right => vec![Hand::Right],
+            HandChoice::Both => vec![Hand::Left, Hand::Right],
+        }
+    }
+}
+
+/// One hand's ground truth: (first frame, label) segments sorted by frame, and the last frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HandTruth {
+    pub segments: Vec<(u64, Option<&'static str>)>,
+    pub last: u64,
+    /// The list's frames were not in order and were sorted.
+    pub sorted: bool,
+}
+
+impl HandTruth {
+    /// Label of every frame `0..n`: segment i covers `[f_i, f_{i+1})` (the last one up to
+    /// `last`); frames outside every segment are unlabelled.
+    pub fn labels(&self, n: usize) -> Vec<Option<&'static str>> {
+        self.labels_from(0, n)
+    }
+
+    /// Labels of frames `first..first + n`.
+    pub fn labels_from(&self, first: u64, n: usize) -> Vec<Option<&'static str>> {
+        let mut out = vec![None; n];
+        let local = |f: u64| (f.saturating_sub(first) as usize).min(n);
+        for (i, &(f, label)) in self.segments.iter().enumerate() {
+            let end = self.segments.get(i + 1).map_or(self.last, |s| s.0);
+            let (a, b) = (local(f), local(end));
+            for v in &mut out[a..b.max(a)] {
+                *v = label;
+            }
+        }
+        out
+    }
+}
+
+/// Parse `take_K.json`: `{"left_hand": [...], "right_hand": [...]}`. A hand missing from the
+/// file has no truth (an error only when that hand is imported).
+pub fn parse_ground_truth(bytes: &[u8], path: &Path) -> Result<BTreeMap<String, HandTruth>> {
+    let v: serde_json::Value = serde_json::from_slice(bytes).map_err(|e| json_error(path, &e))?;
+    let obj = v
+        .as_object()
+        .ok_or_else(|| Error::input(path, "expected a JSON object with left_hand/right_hand"))?;
+    let mut out = BTreeMap::new();
+    for key in ["left_hand", "right_hand"] {
+        let Some(list) = obj.get(key) else { continue };
+        out.insert(key.to_string(), parse_hand(list, path, key)?);
+    }
+    if out.is_empty() {
+        return Err(Error::input(
+            path,
+            "neither `left_hand` nor `right_hand` is present",
+        ));
+    }
+    Ok(out)
+}
+
+fn parse_hand(list: &serde_json::Value, path: &Path, key: &str) -> Result<HandTruth> {
+    let bad = |i: Option<usize>, msg: &str| {
+        let field = match i {
+            Some(i) => format!("{key}[{i}]"),
+            None => key.to_string(),
+        };
+        Error::at(path, None, Some(&field), msg)
+    };
+    let items = list
+        .as_array()
+        .ok_or_else(|| bad(None, "expected a list [frame, [action, object, name], ...]"))?;
+    if items.len() < 3 || items.len() % 2 == 0 {
+        return Err(bad(
+            None,
+            "expected an odd-length list: frame, [action, ...], ..., last frame",
+        ));
+    }
+    if items.len() / 2 > MAX_SEGMENTS {
+        return Err(bad(None, &format!("more than {MAX_SEGMENTS} segments")));
+    }
+    let frame = |i: usize| -> Result<u64> {
+        items[i]
+            .as_u64()
+            .filter(|&f| f < MAX_FRAMES as u64)
+            .ok_or_else(|| {
+                bad(
+                    Some(i),
+                    &format!("expected a frame index in 0..{MAX_FRAMES}"),
+                )
+            })
+    };
+    let mut segments = Vec::with_capacity(items.len() / 2);
+    for i in (0..items.len() - 1).step_by(2) {
+        let f = frame(i)?;
+        let id = items[i + 1]
+            .as_array()
+            .and_then(|a| a.first())
+            .and_then(|x| x.as_u64())
+            .ok_or_else(|| bad(Some(i + 1), "expected [action_id, object_id, object_name]"))?;
+        let label = action_name(id)
+            .ok_or_else(|| bad(Some(i + 1), &format!("unknown KIT action id {id} (0..=13)")))?;
+        segments.push((f, label));
+    }
+    let last = frame(items.len() - 1)?;
+    let sorted = segments.windows(2).any(|w| w[1].0 < w[0].0);
+    // Stable: segments that share a frame keep their order (the later one wins that frame).
+    segments.sort_by_key(|s| s.0);
+    let last = last.max(segments.last().map_or(0, |s| s.0));
+    Ok(HandTruth {
+        segments,
+        last,
+        sorted,
+    })
+}
+
+/// Per-frame input of the event derivation: the frame's objects (`None` = the frame file is
+/// missing, a dropped message).
+pub type Frames = Vec<Option<Vec<Object>>>;
+
+/// What [`hand_recording`] did, for the import summary.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TrackStats {
+    pub events: usize,
+    pub touch_events: usize,
+    pub track_events: usize,
+    /// Frames where the hand's own track was absent (position held).
+    pub hand_missing: usize,
+}
+
+/// What [`hand_track`] derives for one hand: positions (metres), the any-object events, the
+/// same events per object class (`event` is their OR) and statistics.
+pub struct HandTrack {
+    pub xyz: Vec<[f64; 3]>,
+    pub event: Vec<bool>,
+    /// Per object class, in name order: a touch change with an object of the class, or an
+    /// object of the class appearing or vanishing (the hands are classes too).
+    pub channels: Vec<crate::data::channels::Channel>,
+    pub stats: TrackStats,
+}
+
+/// An object's channel name: its class (`bowl`, `LeftHand`, `left hand`; the instance name
+/// without its `_<n>` when the class is empty), folded like the hand names, so instances
+/// `cup_1` and `cup_2` and both sources' spellings share one channel.
+pub fn channel_of(o: &Object) -> String {
+    let class = fold(&o.class_name);
+    if !class.is_empty() {
+        return class;
+    }
+    let inst = o
+        .instance_name
+        .trim_end_matches(|c: char| c.is_ascii_digit())
+        .trim_end_matches('_');
+    match fold(inst) {
+        s if s.is_empty() => "object".to_string(),
+        s => s,
+    }
+}
+
+/// Positions (metres), events and statistics of one hand over all frames.
+///
+/// Missing frames and frames without a valid hand track hold the last known position (before
+/// the first sighting: the first known one), so the trajectory has no jumps to the origin;
+/// they produce no touch changes (the state is held too). An object whose track disappears
+/// stops touching without a second event (its disappearance is the event).
+pub fn hand_track(frames: &Frames, hand: Hand, rule: TouchRule) -> HandTrack {
+    let n = frames.len();
+    let mut xyz: Vec<Option<[f64; 3]>> = vec![None; n];
+    let mut event = vec![false; n];
+    let mut stats = TrackStats::default();
+    // Channel bits per class, and each instance's class (for one that has vanished).
+    let mut chans: BTreeMap<String, Vec<bool>> = BTreeMap::new();
+    let mut class: BTreeMap<String, String> = BTreeMap::new();
+    // Present valid tracks of the previous data frame, and the touching state per instance.
+    let mut present: Option<Vec<String>> = None;
+    let mut touching: BTreeMap<String, bool> = BTreeMap::new();
+    for (k, frame) in frames.iter().enumerate() {
+        let Some(objs) = frame else { continue };
+        let valid: Vec<&Object> = objs
+            .iter()
+            .filter(|o| o.certainty >= MIN_CERTAINTY)
+            .collect();
+        let mut names: Vec<String> = valid.iter().map(|o| o.instance_name.clone()).collect();
+        names.sort();
+        for o in &valid {
+            let c = channel_of(o);
+            chans.entry(c.clone()).or_insert_with(|| vec![false; n]);
+            class.insert(o.instance_name.clone(), c);
+        }
+        if let Some(prev) = &present {
+            if *prev != names {
+                event[k] = true;
+                stats.track_events += 1;
+                let changed = prev
+                    .iter()
+                    .filter(|p| names.binary_search(p).is_err())
+                    .chain(names.iter().filter(|m| prev.binary_search(m).is_err()));
+                for inst in changed {
+                    if let Some(bits) = class.get(inst).and_then(|c| chans.get_mut(c)) {
+                        bits[k] = true;
+                    }
+                }
+            }
+        }
+        touching.retain(|name, _| names.binary_search(name).is_ok());
+        let me = valid.iter().find(|o| hand.is(o));
+        if let Some(me) = me {
+            let c = me.bounding_box.centre();
+            xyz[k] = Some([c[0] / 1000.0, c[1] / 1000.0, c[2] / 1000.0]);
+            let mut changed = false;
+            for o in valid.iter().filter(|o| o.instance_name != me.instance_name) {
+                let d = dist(c, o.bounding_box.centre());
+                let was = touching.get(&o.instance_name).copied();
+                let now = match was {
+                    Some(true) => d <= rule.off,
+                    _ => d < rule.on,
+                };
+                // The first sighting sets the state without an event (nothing changed yet),
+                // unless the object has just appeared (counted as a track event above).
+                if was.is_some_and(|w| w != now) {
+                    changed = true;
+                    if let Some(bits) = chans.get_mut(&channel_of(o)) {
+                        bits[k] = true;
+                    }
+                }
+                touching.insert(o.instance_name.clone(), now);
+            }
+            if changed {
+                stats.touch_events += 1;
+                event[k] = true;
+            }
+        } else {
+            stats.hand_missing += 1;
+            // Without the hand no relation is known: forget them, so the hand's reappearance
+            // (a track event) restarts them.
+            touching.clear();
+        }
+        present = Some(names);
+    }
+    stats.events = event.iter().filter(|&&e| e).count();
+    stats.hand_missing += frames.iter().filter(|f| f.is_none()).count();
+    // Hold the last position (the first known one before the first sighting).
+    let first = xyz.iter().flatten().next().copied().unwrap_or([0.0; 3]);
+    let mut last = first;
+    let held = xyz
+        .into_iter()
+        .map(|p| {
+            if let Some(p) = p {
+                last = p;
+            }
+            last
+        })
+        .collect();
+    let channels = chans
+        .into_iter()
+        .map(|(name, bits)| crate::data::channels::Channel { name, bits })
+        .collect();
+    HandTrack {
+        xyz: held,
+        event,
+        channels,
+        stats,
+    }
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Read a file after checking its size against `limit`.
+pub(crate) fn read_capped(path: &Path, limit: u64) -> Result<Vec<u8>> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if !meta.is_file() {
+        return Err(Error::input(path, "expected a file"));
+    }
+    if meta.len() > limit {
+        return Err(Error::input(
+            path,
+            format!("file is {} bytes, above the {limit} byte limit", meta.len()),
+        ));
+    }
+    std::fs::read(path).map_err(|e| Error::io(path, e))
+}
+
+pub(crate) fn sorted_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
+        let p = entry.map_err(|e| Error::io(dir, e))?.path();
+        if p.is_dir() {
+            out.push(p);
+        }
+        if out.len() > MAX_TAKES {
+            return Err(Error::input(dir, format!("more than {MAX_TAKES} entries")));
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+pub(crate) fn name_of(p: &Path) -> String {
+    p.file_name()
+        .unwrap_or_default()
+        .to_string_lossy()
+        .to_string()
+}
+
+/// Build one hand's recording from a take's frames (frame 0 first) and ground truth.
+pub fn take_recording(
+    frames: &Frames,
+    truth: &HandTruth,
+    hand: Hand,
+    fps: f64,
+    rule: TouchRule,
+) -> Result<(Recording, TrackStats)> {
+    take_recording_from(0, frames, truth, hand, fps, rule, false)
+}
+
+/// [`take_recording`] for frames that start at frame number `first` (`t = frame / fps`), with
+/// one event channel per object class when `channels` is set.
+pub fn take_recording_from(
+    first: u64,
+    frames: &Frames,
+    truth: &HandTruth,
+    hand: Hand,
+    fps: f64,
+    rule: TouchRule,
+    channels: bool,
+) -> Result<(Recording, TrackStats)> {
+    let n = frames.len();
+    let track = hand_track(frames, hand, rule);
+    let t: Vec<f64> = (0..n).map(|k| (first + k as u64) as f64 / fps).collect();
+    let labels: Vec<Option<&str>> = truth.labels_from(first, n);
+    let mut rec = Recording::new(t, track.event, track.xyz, &labels)?;
+    if channels {
+        rec = rec.with_channels(track.channels)?;
+    }
+    Ok((rec, track.stats))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::kit_source::{import_files, ImportOptions};
+    use super::*;
+
+    fn import(
+        src: &Path,
+        opts: &ImportOptions,
+        warn: &mut dyn FnMut(String),
+    ) -> Result<(
+        super::super::kit_source::DatasetFiles,
+        Vec<super::super::kit_source::Imported>,
+    )> {
+        import_files(src, opts, warn).map(|(f, s)| (f, s.recordings))
+    }
+
+    fn obj(name: &str, class: &str, c: [f64; 3], certainty: f64) -> String {
+        format!(
+            r#"{{"bounding_box": {{"x0": {}, "x1": {}, "y0": {}, "y1": {}, "z0": {}, "z1": {}}},
+                "certainty": {certainty}, "class_index": 0, "class_name": "{class}",
+                "colour": [0, 0, 0], "instance_name": "{name}"}}"#,
+            c[0] - 50.0,
+            c[0] + 50.0,
+            c[1] - 100.0,
+            c[1] + 100.0,
+            c[2] - 25.0,
+            c[2] + 25.0
+        )
+    }
+
+    /// A take where the right hand reaches the whisk (frame 2), holds it, and lets go (frame 5).
+    fn write_take(dir: &Path, gt: &str, skip: &[usize]) {
+        let frames = dir.join("derived_data/subject0/task_x/take_0/3d_objects");
+        std::fs::create_dir_all(&frames).unwrap();
+        let gt_dir = dir.join("ground_truth/subject_0/task_x");
+        std::fs::create_dir_all(&gt_dir).unwrap();
+        std::fs::write(gt_dir.join("take_0.json"), gt).unwrap();
+        let hand_x = [400.0, 250.0, 100.0, 100.0, 100.0, 300.0, 400.0];
+        for (k, &x) in hand_x.iter().enumerate() {
+            if skip.contains(&k) {
+                continue;
+            }
+            let body = format!(
+                "[{}, {}, {}]",
+                obj("RightHand_4", "RightHand", [x, 0.0, 0.0], 0.99),
+                obj(
+                    "LeftHand_5",
+                    "LeftHand",
+                    [-900.0 - k as f64, 0.0, 0.0],
+                    0.99
+                ),
+                obj("whisk_2", "whisk", [0.0, 0.0, 0.0], 0.99)
+            );
+            std::fs::write(frames.join(format!("frame_{k}.json")), body).unwrap();
+        }
+    }
+
+    const GT: &str = r#"{"right_hand": [0, [0, null, null], 1, [1, 4, "whisk_2"], 2, [5, 4, "whisk_2"], 5, [2, 4, "whisk_2"], 6],
+                          "left_hand": [0, [0, null, null], 6]}"#;
+
+    fn opts() -> ImportOptions {
+        ImportOptions::default()
+    }
+
+    /// The progress hook hears of each take, of all the source's takes.
+    #[test]
+    fn import_reports_each_take() {
+        let dir = tempfile::tempdir().unwrap();
+        write_take(dir.path(), GT, &[]);
+        let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let s = seen.clone();
+        let opts = ImportOptions {
+            progress: crate::progress::Progress::new(move |d, t| s.lock().unwrap().push((d, t))),
+            ..opts()
+        };
+        import(dir.path(), &opts, &mut |_| {}).unwrap();
+        assert_eq!(*seen.lock().unwrap(), [(1, 1)]);
+    }
+
+    /// `--channels objects`: one column per object class, `event` their OR, the names in the
+    /// summary; without it the recordings are as before (no channel column).
+    #[test]
+    fn import_writes_one_channel_per_object_class() {
+        let dir = tempfile::tempdir().unwrap();
+        write_take(dir.path(), GT, &[]);
+        let with = ImportOptions {
+            channels: true,
+            ..opts()
+        };
+        let (files, rows) = import(dir.path(), &with, &mut |_| {}).unwrap();
+        let (plain, _) = import(dir.path(), &opts(), &mut |_| {}).unwrap();
+        assert_eq!(rows[1].channels, ["lefthand", "righthand", "whisk"]);
+        for ((_, bytes), (_, plain)) in files.iter().zip(&plain) {
+            let rec = Recording::parse(bytes, Path::new("r.csv")).unwrap();
+            let base = Recording::parse(plain, Path::new("r.csv")).unwrap();
+            assert!(base.channels().is_empty());
+            assert_eq!(rec.event, base.event);
+            let or: Vec<bool> = (0..rec.len())
+                .map(|k| rec.channels().iter().any(|c| c.bits[k]))
+                .collect();
+            assert_eq!(or, rec.event);
+        }
+        let right = Recording::parse(&files[1].1, Path::new("r.csv")).unwrap();
+        assert!(
+            right.event.iter().any(|&e| e),
+            "the test needs touch events"
+        );
+        let whisk = &right.channels()[2];
+        assert_eq!(
+            whisk.bits, right.event,
+            "every right-hand change is the whisk's"
+        );
+        let e = import(
+            dir.path(),
+            &ImportOptions {
+                events: super::super::kit_source::EventSource::Both,
+                ..with
+            },
+            &mut |_| {},
+        )
+        .unwrap_err();
+        assert!(e
+            .to_string()
+            .contains("--channels objects needs --events touch"));
+    }
+
+    #[test]
+    fn import_derives_events_labels_and_positions() {
+        let dir = tempfile::tempdir().unwrap();
+        write_take(dir.path(), GT, &[]);
+        let mut warnings = Vec::new();
+        let (files, rows) = import(dir.path(), &opts(), &mut |w| warnings.push(w)).unwrap();
+        assert!(warnings.is_empty(), "{warnings:?}");
+        assert_eq!(files.len(), 2);
+        assert_eq!(files[1].0, "kit_task_x_right/subject0_take_0.csv");
+        let rec = Recording::parse(&files[1].1, Path::new("r.csv")).unwrap();
+        assert_eq!(rec.len(), 7);
+        // Touch at frame 2 (100 mm < 140), release at frame 5 (300 mm > 150).
+        assert_eq!(
+            rec.event,
+            vec![false, false, true, false, false, true, false]
+        );
+        assert_eq!(rec.xyz[0], [0.4, 0.0, 0.0]);
+        assert_eq!(rows[1].units.name(), "mm");
+        assert!((rec.t[3] - 3.0 / 60.0).abs() < 1e-15);
+        let labels: Vec<Option<&str>> = (0..7).map(|k| rec.label(k)).collect();
+        assert_eq!(
+            labels,
+            vec![
+                None,
+                Some("approach"),
+                Some("hold"),
+                Some("hold"),
+                Some("hold"),
+                Some("retreat"),
+                None
+            ]
+        );
+        assert_eq!(rows[1].touch_events, 2);
+        // The left hand never comes near anything.
+        let left = Recording::parse(&files[0].1, Path::new("l.csv")).unwrap();
+        assert!(left.event.iter().all(|e| !e));
+        assert!(!left.has_labels());
+    }
+
+    #[test]
+    fn hysteresis_keeps_contact_between_on_and_off() {
+        let o = |x: f64| {
+            Some(vec![
+                Object {
+                    bounding_box: BoundingBox {
+                        x0: x - 1.0,
+                        x1: x + 1.0,
+                        y0: -1.0,
+                        y1: 1.0,
+                        z0: -1.0,
+                        z1: 1.0,
+                    },
+                    certainty: 1.0,
+                    class_name: "RightHand".into(),
+                    instance_name: "RightHand_1".into(),
+                },
+                Object {
+                    bounding_box: BoundingBox {
+                        x0: -1.0,
+                        x1: 1.0,
+                        y0: -1.0,
+                        y1: 1.0,
+                        z0: -1.0,
+                        z1: 1.0,
+                    },
+                    certainty: 1.0,
+                    class_name: "cup".into(),
+                    instance_name: "cup_1".into(),
+                },
+            ])
+        };
+        // 200 (far), 139 (touch), 145 (still touching), 139, 151 (release), 145 (still apart).
+        let frames = vec![o(200.0), o(139.0), o(145.0), o(139.0), o(151.0), o(145.0)];
+        let tr = hand_track(&frames, Hand::Right, DEFAULT_TOUCH);
+        assert_eq!(tr.event, vec![false, true, false, false, true, false]);
+        assert_eq!(tr.stats.touch_events, 2);
+        // One channel per class: the cup's touch changes; the hand never changed.
+        let names: Vec<&str> = tr.channels.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["cup", "righthand"]);
+        assert_eq!(tr.channels[0].bits, tr.event);
+        assert!(tr.channels[1].bits.iter().all(|&b| !b));
+    }
+
+    #[test]
+    fn missing_frames_hold_the_last_position_and_tracks_can_vanish() {
+        let dir = tempfile::tempdir().unwrap();
+        write_take(dir.path(), GT, &[3, 4]);
+        let mut warnings = Vec::new();
+        let (files, rows) = import(dir.path(), &opts(), &mut |w| warnings.push(w)).unwrap();
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(warnings[0].contains("2 frame files missing"));
+        let rec = Recording::parse(&files[1].1, Path::new("r.csv")).unwrap();
+        assert_eq!(rec.len(), 7);
+        assert_eq!(rec.xyz[3], rec.xyz[2]);
+        assert_eq!(rows[1].missing_frames, 2);
+
+        // A low-certainty whisk is absent: its disappearance and reappearance are events.
+        let mk = |c: f64| {
+            let body = format!(
+                "[{}, {}]",
+                obj("RightHand_4", "RightHand", [900.0, 0.0, 0.0], 1.0),
+                obj("whisk_2", "whisk", [0.0, 0.0, 0.0], c)
+            );
+            Some(parse_frame(body.as_bytes(), Path::new("f.json")).unwrap())
+        };
+        let frames: Frames = vec![mk(1.0), mk(0.1), mk(0.1), mk(1.0)];
+        let tr = hand_track(&frames, Hand::Right, DEFAULT_TOUCH);
+        assert_eq!(tr.event, vec![false, true, false, true]);
+        assert_eq!(tr.stats.track_events, 2);
+        // The whisk's disappearance and return are the whisk channel's events.
+        let whisk = tr.channels.iter().find(|c| c.name == "whisk").unwrap();
+        assert_eq!(whisk.bits, tr.event);
+    }
+
+    #[test]
+    fn backwards_ground_truth_is_sorted_with_a_warning() {
+        let dir = tempfile::tempdir().unwrap();
+        let gt = r#"{"right_hand": [0, [0, null, null], 3, [1, 4, "w"], 2, [3, 4, "w"], 5, [0, null, null], 6],
+                     "left_hand": [0, [0, null, null], 6]}"#;
+        write_take(dir.path(), gt, &[]);
+        let mut warnings = Vec::new();
+        let (files, _) = import(dir.path(), &opts(), &mut |w| warnings.push(w)).unwrap();
+        assert_eq!(warnings.len(), 1);
+        assert!(
+            warnings[0].contains("subject0/task_x/take_0") && warnings[0].contains("right_hand"),
+            "{}",
+            warnings[0]
+        );
+        let rec = Recording::parse(&files[1].1, Path::new("r.csv")).unwrap();
+        assert_eq!(rec.label(2), Some("lift"));
+        assert_eq!(rec.label(3), Some("approach"));
+        assert_eq!(rec.label(5), None);
+    }
+
+    /// The whole import with `--channels objects` takes a class whose lower case is not all
+    /// letters (`İstanbul Çay`): it becomes the channel `istanbulçay`, not an error.
+    #[test]
+    fn import_takes_class_names_of_any_script() {
+        let dir = tempfile::tempdir().unwrap();
+        write_take(dir.path(), GT, &[]);
+        let frames = dir
+            .path()
+            .join("derived_data/subject0/task_x/take_0/3d_objects");
+        for e in std::fs::read_dir(&frames).unwrap() {
+            let p = e.unwrap().path();
+            let text = std::fs::read_to_string(&p).unwrap();
+            let renamed = text.replace(
+                r#""class_name": "whisk""#,
+                r#""class_name": "İstanbul Çay""#,
+            );
+            assert_ne!(renamed, text);
+            std::fs::write(&p, renamed).unwrap();
+        }
+        let with = ImportOptions {
+            channels: true,
+            ..opts()
+        };
+        let (files, rows) = import(dir.path(), &with, &mut |_| {}).unwrap();
+        assert_eq!(rows[1].channels, ["istanbulçay", "lefthand", "righthand"]);
+        let right = Recording::parse(&files[1].1, Path::new("r.csv")).unwrap();
+        assert_eq!(right.channels()[0].name, "istanbulçay");
+    }
+
+    /// Class names of any script fold to valid channel names: `İstanbul Çay` lower-cases to a
+    /// combining dot, which is dropped; a 300-byte class is cut to the longest channel name.
+    #[test]
+    fn any_class_name_folds_to_a_channel_name() {
+        let obj = |class: &str, inst: &str| Object {
+            bounding_box: serde_json::from_str(r#"{"x0":0,"x1":1,"y0":0,"y1":1,"z0":0,"z1":1}"#)
+                .unwrap(),
+            certainty: 1.0,
+            class_name: class.into(),
+            instance_name: inst.into(),
+        };
+        let long = "Ä".repeat(150);
+        for (class, inst, want) in [
+            ("İstanbul Çay", "i_1", "istanbulçay"),
+            ("", "Çay_Bardağı_2", "çaybardağı"),
+            ("..//::", "__1", "object"),
+            ("RightHand", "RightHand_4", "righthand"),
+            (long.as_str(), "x", &"ä".repeat(32)),
+        ] {
+            let c = channel_of(&obj(class, inst));
+            assert_eq!(c, want, "{class:?}");
+            assert_eq!(crate::data::channels::name_problem(&c), None, "{c:?}");
+        }
+        assert!(Hand::Right.is(&obj("RIGHT HAND", "")));
+    }
+
+    #[test]
+    fn malformed_inputs_name_file_and_field() {
+        let p = Path::new("take_1.json");
+        let e = |s: &str| parse_ground_truth(s.as_bytes(), p).unwrap_err().to_string();
+        assert!(e("{").starts_with("take_1.json: line 1"), "{}", e("{"));
+        assert!(e("[]").contains("expected a JSON object"));
+        assert!(e(r#"{"left_hand": [0, [0], 5, 6]}"#).contains("odd-length"));
+        let m = e(r#"{"left_hand": [0, [14, 1, "x"], 5]}"#);
+        assert!(
+            m.contains("field `left_hand[1]`") && m.contains("unknown KIT action id 14"),
+            "{m}"
+        );
+        let m = e(r#"{"left_hand": [0, [1, 1, "x"], -5]}"#);
+        assert!(m.contains("field `left_hand[2]`"), "{m}");
+        let m = e(r#"{"left_hand": ["a", [1, 1, "x"], 5]}"#);
+        assert!(m.contains("field `left_hand[0]`"), "{m}");
+        assert!(e(r#"{"other": 1}"#).contains("neither"));
+
+        let f = Path::new("frame_3.json");
+        let m = parse_frame(br#"[{"certainty": 1.0, "instance_name": "a"}]"#, f)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            m.starts_with("frame_3.json") && m.contains("bounding_box"),
+            "{m}"
+        );
+        assert!(parse_frame(b"{}", f).is_err());
+
+        // Missing source pieces.
+        let dir = tempfile::tempdir().unwrap();
+        let m = import(dir.path(), &opts(), &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(m.contains("derived_data"), "{m}");
+        write_take(dir.path(), GT, &[]);
+        std::fs::remove_file(dir.path().join("ground_truth/subject_0/task_x/take_0.json")).unwrap();
+        let m = import(dir.path(), &opts(), &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(m.contains("take_0.json"), "{m}");
+        let bad = ImportOptions { fps: 0.0, ..opts() };
+        assert!(import(dir.path(), &bad, &mut |_| {}).is_err());
+    }
+
+    #[test]
+    fn oversized_files_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        write_take(dir.path(), GT, &[]);
+        let f = dir
+            .path()
+            .join("derived_data/subject0/task_x/take_0/3d_objects/frame_1.json");
+        std::fs::write(&f, vec![b' '; MAX_FRAME_BYTES as usize + 1]).unwrap();
+        let m = import(dir.path(), &opts(), &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(
+            m.contains("frame_1.json") && m.contains("byte limit"),
+            "{m}"
+        );
+        let f = dir
+            .path()
+            .join("derived_data/subject0/task_x/take_0/3d_objects/frame_99999999.json");
+        std::fs::write(&f, "[]").unwrap();
+        let m = import(dir.path(), &opts(), &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(m.contains("frame number"), "{m}");
+    }
+
+    /// The shipped real recordings: every take imports, take 5's right hand is sorted.
+    #[test]
+    fn real_kit_data_imports() {
+        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/kit-bimacs");
+        let src = if src.is_dir() {
+            src
+        } else {
+            PathBuf::from("/work/shared/kit-bimacs")
+        };
+        if !src.join("optitrack_derived_data").is_dir() {
+            // Straight to stderr, past the test harness's capture, so the skip is seen.
+            use std::io::Write;
+            let _ = writeln!(
+                std::io::stderr(),
+                "SKIPPED real_kit_data_imports: {} is absent",
+                src.display()
+            );
+            return;
+        }
+        let mut warnings = Vec::new();
+        let (files, rows) = import(&src, &opts(), &mut |w| warnings.push(w)).unwrap();
+        assert_eq!(files.len(), 20);
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(warnings[0].contains("take_5") && warnings[0].contains("right_hand"));
+        for r in &rows {
+            assert!(r.samples > 600 && r.events >= 2, "{r:?}");
+        }
+    }
+}

@@ -1,0 +1,819 @@
+//! Live extraction: detections from an observation while it is being recorded, each reported
+//! once it is **final** (no later sample can change it), and after the last sample exactly
+//! the detections [`Extractor::run`] finds in the whole observation (same windows, same
+//! scores, bit for bit: the stream runs the same steps on the same numbers).
+//!
+//! Samples come in chunks of any size ([`LiveExtractor::push`]). Windows are grouped by start
+//! into blocks of `block_starts` samples as offline (`pool::stream`); a block is scored
+//! (`pool::score_chunk`) as soon as the observation reaches the model's maximum length past
+//! its end, so every window starting in it exists, and then handed to the method:
+//!
+//! - `all`: a window is taken greedily by score unless it overlaps a taken one
+//!   (`combine::occurrences`). It is final once every window that could overlap it has been
+//!   scored (it ends before the next block's first start) and every better window
+//!   overlapping it is final ([`Greedy`]).
+//! - `open`: the same rule twice, for each model's candidates and then for the competition
+//!   across models (`openworld::compete`); a model's best rejected window is known at the end.
+//! - `decode` (`--task T`) and `joint`: the partial traceback of the exact dynamic programme
+//!   (`decode::Decoder::settled`): the start of the chain every live hypothesis shares.
+//!
+//! The methods with one window per model over the whole observation (the paper's, `psm_only`,
+//! `diverse`, `combined`) cannot answer before the end and are refused.
+//!
+//! Two things offline extraction reads from the whole observation a stream cannot know, so a
+//! stream fixes them and `Extractor` does the same when asked: the PSM proposals are each
+//! block's own (`PoolConfig::psm_per_block`) and joint decoding's gap cost counts samples of a
+//! given period (`Extractor::with_period`).
+//!
+//! **Memory** is the models, the samples of the current block and its lookahead, every
+//! sample's time (8 bytes, for the detections' seconds), the windows not yet final and the
+//! decoder's live chains: bounded by the block, not by the observation's length.
+
+use crate::error::{Error, Result};
+use crate::extract::background::BackgroundScorer;
+use crate::extract::decode::Decoder;
+use crate::extract::openworld::{self, Evidence, JointDecoder, OpenWorld, Verified};
+use crate::extract::pool::{self, Features, Held, PoolConfig, PoolTimes, Prefix};
+use crate::extract::rivals;
+use crate::extract::select::{self, threshold, weights, Pick};
+use crate::extract::{Detection, Extractor, Method};
+use crate::model::{ActionModel, Weights};
+use crate::params::{Checked, ParamGuard};
+use serde::Serialize;
+use std::cmp::Ordering;
+
+/// A detection that became final, with the sample at which it did.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Final {
+    #[serde(flatten)]
+    pub detection: Detection,
+    /// The sample whose arrival made it final (the last sample at the end of the stream).
+    pub decided: usize,
+    /// That sample's time, in seconds.
+    pub decided_s: f64,
+}
+
+/// A live extractor over one stream: models, method, and the state of the observation so far.
+pub struct LiveExtractor<'a> {
+    ex: Extractor<'a>,
+    method: Method,
+    cfg: Checked<PoolConfig>,
+    weights: Vec<Weights>,
+    /// Samples a block needs past its last start (the longest window).
+    lookahead: usize,
+    /// Every sample's time.
+    times: Vec<f64>,
+    /// Samples from `prefix`'s origin on (the next block's first start).
+    event: Vec<bool>,
+    xyz: Vec<[f64; 3]>,
+    prefix: Prefix,
+    /// The first start of the next block to score.
+    next: usize,
+    state: State<'a>,
+    pool_times: PoolTimes,
+    finished: bool,
+}
+
+enum State<'a> {
+    All(Vec<Greedy<Pick>>),
+    Task {
+        first: usize,
+        decoder: Decoder<Pick>,
+        emitted: usize,
+    },
+    Open {
+        open: Vec<&'a OpenWorld>,
+        evidence: Evidence,
+        /// Per model, its candidates (`openworld::candidates`), verified.
+        candidates: Vec<Greedy<Verified>>,
+        /// The accepted candidates of every model in competition.
+        compete: Greedy<Verified>,
+        /// Per model, its best rejected candidate, and whether any of its candidates was kept.
+        rejected: Vec<Option<Verified>>,
+        kept: Vec<bool>,
+    },
+    Joint {
+        open: Vec<&'a OpenWorld>,
+        evidence: Evidence,
+        keep: usize,
+        decoder: JointDecoder,
+        emitted: usize,
+    },
+}
+
+impl<'a> LiveExtractor<'a> {
+    /// A stream extracting `method` with `ex`'s models and pool settings, except that PSM
+    /// proposals are per block (`psm_per_block`, `pool::PSM_PER_BLOCK` unless set). `period`
+    /// is the sample period in seconds joint decoding's gap cost counts with (the
+    /// recording's mean step offline: `Extractor::with_period` gives the offline twin).
+    pub fn new(ex: Extractor<'a>, method: Method, period: f64) -> Result<LiveExtractor<'a>> {
+        let mut cfg = ex.pool_config().clone();
+        cfg.psm_per_block.get_or_insert(pool::PSM_PER_BLOCK);
+        let cfg = cfg.check()?;
+        let tile = crate::backend::search::TILE_STARTS;
+        if !cfg.block_starts.is_multiple_of(tile) {
+            return Err(Error::invalid(
+                "block_starts",
+                format!(
+                    "must be a multiple of {tile} for a stream, found {}",
+                    cfg.block_starts
+                ),
+            ));
+        }
+        if !(period.is_finite() && period > 0.0) {
+            return Err(Error::invalid(
+                "period",
+                format!("must be a positive number of seconds, found {period}"),
+            ));
+        }
+        let models = ex.models();
+        if models.iter().any(|m| m.channels.is_some()) {
+            return Err(Error::usage(
+                "models with event channels cannot extract from a stream (it has only `event`)",
+            ));
+        }
+        let n = models.len();
+        let state = match &method {
+            Method::All => State::All((0..n).map(|_| Greedy::default()).collect()),
+            Method::Decode { task } => {
+                let r = ex.task_range(task)?;
+                let grammar = select::grammar(&models[r.clone()]);
+                State::Task {
+                    first: r.start,
+                    decoder: Decoder::new(usize::MAX, r.len(), grammar),
+                    emitted: 0,
+                }
+            }
+            Method::Open => State::Open {
+                open: ex.open_worlds()?,
+                evidence: Evidence::streaming(BackgroundScorer::empty(), n),
+                candidates: (0..n).map(|_| Greedy::default()).collect(),
+                compete: Greedy::default(),
+                rejected: vec![None; n],
+                kept: vec![false; n],
+            },
+            Method::Joint => {
+                let open = ex.open_worlds()?;
+                let grammar = openworld::joint_grammar(&open, period);
+                let decoder =
+                    JointDecoder::new(usize::MAX, models, &open, &ex.task_sizes(), grammar);
+                State::Joint {
+                    keep: openworld::joint_keep(&open),
+                    open,
+                    evidence: Evidence::streaming(BackgroundScorer::empty(), n),
+                    decoder,
+                    emitted: 0,
+                }
+            }
+            other => {
+                return Err(Error::usage(format!(
+                    "method {} answers one window per model for the whole observation: it \
+                     cannot extract from a stream (all, decode, open, joint can)",
+                    other.name()
+                )))
+            }
+        };
+        Ok(LiveExtractor {
+            weights: models.iter().map(|m| weights(m)).collect(),
+            lookahead: pool::longest(models),
+            method,
+            cfg,
+            ex,
+            times: Vec::new(),
+            event: Vec::new(),
+            xyz: Vec::new(),
+            prefix: Prefix::empty(),
+            next: 0,
+            state,
+            pool_times: PoolTimes::default(),
+            finished: false,
+        })
+    }
+
+    /// The models, in the order [`Detection::model`] indexes.
+    pub fn models(&self) -> &[&'a ActionModel] {
+        self.ex.models()
+    }
+
+    pub fn method(&self) -> &Method {
+        &self.method
+    }
+
+    /// Samples pushed so far.
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
+
+    /// Where the scoring time went (`pool::PoolTimes`).
+    pub fn times(&self) -> &PoolTimes {
+        &self.pool_times
+    }
+
+    /// Windows held that are not final yet (the status line's open hypotheses).
+    pub fn open_hypotheses(&self) -> usize {
+        match &self.state {
+            State::All(g) => g.iter().map(|g| g.pending.len()).sum(),
+            State::Task { decoder, .. } => decoder.pending(),
+            State::Open {
+                candidates,
+                compete,
+                ..
+            } => candidates.iter().map(|g| g.pending.len()).sum::<usize>() + compete.pending.len(),
+            State::Joint { decoder, .. } => decoder.pending(),
+        }
+    }
+
+    /// Append samples (`t`, `event`, `xyz`: one entry per sample, the recording's contract:
+    /// finite, strictly increasing times after the last sample pushed) and return the
+    /// detections that became final. A defect refuses the whole chunk, naming the field and
+    /// the sample (counted from the stream's first), and leaves the stream as it was.
+    pub fn push(&mut self, t: &[f64], event: &[bool], xyz: &[[f64; 3]]) -> Result<Vec<Final>> {
+        if self.finished {
+            return Err(Error::usage("the stream has finished"));
+        }
+        self.check(t, event, xyz)?;
+        for k in 0..t.len() {
+            self.times.push(t[k]);
+            self.event.push(event[k]);
+            self.xyz.push(xyz[k]);
+            self.prefix.push(event[k], xyz[k]);
+            self.scorer_push(xyz[k]);
+        }
+        let mut out = Vec::new();
+        let block = self.cfg.block_starts;
+        while self.next + block + self.lookahead <= self.times.len() {
+            let starts = self.next..self.next + block;
+            // The sample that completed the block.
+            let decided = starts.end + self.lookahead - 1;
+            self.block(starts, self.times.len(), decided, &mut out)?;
+        }
+        Ok(out)
+    }
+
+    /// The end of the stream: every detection not yet final, then nothing more can be pushed.
+    /// After it, the detections of `push` and `finish` together are [`Extractor::run`]'s on
+    /// the whole observation (with `psm_per_block` and the period set alike).
+    pub fn finish(&mut self) -> Result<Vec<Final>> {
+        if self.finished {
+            return Ok(Vec::new());
+        }
+        let t = self.times.len();
+        if let Some(m) = self.ex.models().iter().find(|m| m.min_len > t) {
+            return Err(Error::usage(format!(
+                "the observation has {t} samples, fewer than the min length {} of {}/{}",
+                m.min_len, m.task, m.action
+            )));
+        }
+        self.finished = true;
+        let decided = t - 1;
+        let mut out = Vec::new();
+        while self.next < t {
+            let starts = self.next..(self.next + self.cfg.block_starts).min(t);
+            self.block(starts, t, decided, &mut out)?;
+        }
+        let ex = &self.ex;
+        let times = &self.times;
+        let fin = |detection: Detection| Final {
+            detection,
+            decided,
+            decided_s: times[decided],
+        };
+        match &mut self.state {
+            State::All(greedy) => {
+                for (i, g) in greedy.iter_mut().enumerate() {
+                    for p in g.settle(by_score, overlap, |_| false, t) {
+                        out.push(fin(ex.detection_at(i, &p.features, Some(p.score), times)));
+                    }
+                }
+            }
+            State::Task {
+                first,
+                decoder,
+                emitted,
+            } => {
+                decoder.set_len(t);
+                let chain = decoder.best_chain().0;
+                out.extend(
+                    chain[*emitted..]
+                        .iter()
+                        .map(|(s, p)| fin(task_detection(ex, *first + s.action, p, times))),
+                );
+            }
+            State::Open {
+                candidates,
+                compete,
+                rejected,
+                kept,
+                ..
+            } => {
+                for (i, g) in candidates.iter_mut().enumerate() {
+                    let decided = g.settle(by_score_v, overlap_v, |_| false, t);
+                    sort_candidates(decided, i, compete, rejected);
+                }
+                for d in compete.settle(by_margin, claims, |_| false, t) {
+                    kept[d.model] = true;
+                    out.push(fin(ex.verified_at(&d, times)));
+                }
+                for (i, r) in rejected.iter().enumerate() {
+                    if let (Some(d), false) = (r, kept[i]) {
+                        out.push(fin(ex.verified_at(d, times)));
+                    }
+                }
+            }
+            State::Joint {
+                decoder, emitted, ..
+            } => {
+                decoder.set_len(t);
+                let chain = decoder.best_chain();
+                out.extend(
+                    chain[*emitted..]
+                        .iter()
+                        .map(|d| fin(joint_detection(ex, d, times))),
+                );
+            }
+        }
+        Ok(out)
+    }
+
+    /// The current best guess for what is not final yet: what the method would answer if the
+    /// observation ended at the last block scored (marked by the caller as provisional).
+    pub fn provisional(&self) -> Vec<Detection> {
+        let ex = &self.ex;
+        let t = &self.times;
+        match &self.state {
+            State::All(g) => g
+                .iter()
+                .enumerate()
+                .flat_map(|(i, g)| {
+                    g.clone()
+                        .settle(by_score, overlap, |_| false, 0)
+                        .into_iter()
+                        .map(move |p| ex.detection_at(i, &p.features, Some(p.score), t))
+                })
+                .collect(),
+            State::Task {
+                first,
+                decoder,
+                emitted,
+            } => decoder
+                .so_far()
+                .iter()
+                .skip(*emitted)
+                .map(|(s, p)| task_detection(ex, *first + s.action, p, t))
+                .collect(),
+            State::Open {
+                candidates,
+                compete,
+                ..
+            } => {
+                let mut c = compete.clone();
+                for g in candidates {
+                    let mut g = g.clone();
+                    c.pending.extend(
+                        g.settle(by_score_v, overlap_v, |_| false, 0)
+                            .into_iter()
+                            .filter(|d| d.margin >= 0.0),
+                    );
+                }
+                c.settle(by_margin, claims, |_| false, 0)
+                    .iter()
+                    .map(|d| ex.verified_at(d, t))
+                    .collect()
+            }
+            State::Joint {
+                decoder, emitted, ..
+            } => decoder
+                .so_far()
+                .iter()
+                .skip(*emitted)
+                .map(|d| joint_detection(ex, d, t))
+                .collect(),
+        }
+    }
+
+    fn check(&self, t: &[f64], event: &[bool], xyz: &[[f64; 3]]) -> Result<()> {
+        let base = self.times.len();
+        for (field, len) in [("events", event.len()), ("xyz", xyz.len())] {
+            if len != t.len() {
+                return Err(Error::invalid(
+                    field,
+                    format!("has {len} samples, `t` has {}", t.len()),
+                ));
+            }
+        }
+        let mut prev = self.times.last().copied();
+        for (k, (&tv, p)) in t.iter().zip(xyz).enumerate() {
+            let at = base + k;
+            if !tv.is_finite() {
+                return Err(Error::invalid(
+                    "t",
+                    format!("sample {at}: not finite ({tv})"),
+                ));
+            }
+            if let Some(p) = prev.filter(|&p| tv <= p) {
+                return Err(Error::invalid(
+                    "t",
+                    format!("sample {at}: time must be strictly increasing: {tv} after {p}"),
+                ));
+            }
+            prev = Some(tv);
+            if p.iter()
+                .any(|v| !v.is_finite() || v.abs() > crate::data::recording::MAX_ABS_COORD)
+            {
+                return Err(Error::invalid(
+                    "xyz",
+                    format!("sample {at}: not finite or outside +-1e6 ({p:?})"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn scorer_push(&mut self, x: [f64; 3]) {
+        if let State::Open { evidence, .. } | State::Joint { evidence, .. } = &mut self.state {
+            evidence.scorer_mut().push(x);
+        }
+    }
+
+    /// Score the block of `starts` (the observation has `t` samples so far, every window
+    /// starting there fits), hand it to the method, and drop the samples it no longer needs.
+    fn block(
+        &mut self,
+        starts: std::ops::Range<usize>,
+        t: usize,
+        decided: usize,
+        out: &mut Vec<Final>,
+    ) -> Result<()> {
+        let models = self.ex.models();
+        let backend = self.ex.backend();
+        let held = Held {
+            xyz: &self.xyz,
+            event: &self.event,
+            prefix: &self.prefix,
+            rec: None,
+        };
+        let psm = pool::psm_blocks(backend, &held, models, &self.cfg, starts.clone())?;
+        let chunk = pool::score_chunk(
+            backend,
+            &held,
+            &psm,
+            models,
+            &self.weights,
+            t,
+            &self.cfg,
+            starts.clone(),
+            &mut self.pool_times,
+        )?;
+        let retain = |keep: usize| -> Result<Vec<Vec<Features>>> {
+            let cfg = PoolConfig {
+                keep_per_block: keep,
+                ..(*self.cfg).clone()
+            }
+            .check()?;
+            Ok(chunk
+                .iter()
+                .zip(models)
+                .zip(&self.weights)
+                .map(|((c, m), w)| pool::retain(c.clone(), w, m, &cfg))
+                .collect())
+        };
+        // Everything not yet scored starts at `frontier` or later.
+        let frontier = starts.end;
+        let ex = &self.ex;
+        let times = &self.times;
+        let fin = |detection: Detection| Final {
+            detection,
+            decided,
+            decided_s: times[decided],
+        };
+        let open_at = |end: usize| end >= frontier;
+        let closing = self.finished;
+        match &mut self.state {
+            State::All(greedy) => {
+                for (i, (g, c)) in greedy
+                    .iter_mut()
+                    .zip(retain(self.cfg.keep_per_block)?)
+                    .enumerate()
+                {
+                    let m = models[i];
+                    let (w, tau) = (self.weights[i], threshold(m));
+                    g.pending.extend(
+                        c.into_iter()
+                            .map(|f| Pick {
+                                score: pool::combined(&w, &f, m),
+                                features: f,
+                            })
+                            .filter(|p| p.score >= tau),
+                    );
+                    let taken = g.settle(by_score, overlap, |p| open_at(p.features.end), frontier);
+                    out.extend(
+                        taken
+                            .iter()
+                            .map(|p| fin(ex.detection_at(i, &p.features, Some(p.score), times))),
+                    );
+                }
+            }
+            State::Task {
+                first,
+                decoder,
+                emitted,
+            } => {
+                let r = *first..*first + decoder.actions();
+                select::feed_task(
+                    decoder,
+                    models,
+                    &self.weights,
+                    r,
+                    starts.start,
+                    &chunk,
+                    |p| p,
+                );
+                decoder.advance(frontier);
+                if !closing {
+                    let settled = decoder.settled();
+                    out.extend(
+                        settled
+                            .iter()
+                            .skip(*emitted)
+                            .map(|(s, p)| fin(task_detection(ex, *first + s.action, p, times))),
+                    );
+                    *emitted = (*emitted).max(settled.len());
+                }
+            }
+            State::Open {
+                open,
+                evidence,
+                candidates,
+                compete,
+                rejected,
+                kept,
+            } => {
+                let pools = retain(self.cfg.keep_per_block)?;
+                let verified = verify(backend, &held, models, open, evidence, &pools)?;
+                for (i, (g, v)) in candidates.iter_mut().zip(verified).enumerate() {
+                    g.pending.extend(v);
+                    let decided =
+                        g.settle(by_score_v, overlap_v, |d| open_at(d.features.end), frontier);
+                    sort_candidates(decided, i, compete, rejected);
+                }
+                // A window not yet decided as a candidate may still claim an accepted one's
+                // time.
+                let undecided: Vec<(usize, usize)> = candidates
+                    .iter()
+                    .flat_map(|g| g.pending.iter().map(|d| (d.features.start, d.features.end)))
+                    .collect();
+                let horizon = undecided.iter().map(|w| w.0).fold(frontier, usize::min);
+                let taken = compete.settle(
+                    by_margin,
+                    claims,
+                    |d| {
+                        open_at(d.features.end)
+                            || undecided
+                                .iter()
+                                .any(|&(a, b)| a <= d.features.end && d.features.start <= b)
+                    },
+                    horizon,
+                );
+                for d in taken {
+                    kept[d.model] = true;
+                    out.push(fin(ex.verified_at(&d, times)));
+                }
+            }
+            State::Joint {
+                open,
+                evidence,
+                keep,
+                decoder,
+                emitted,
+            } => {
+                let pools = retain(*keep)?;
+                let verified = verify(backend, &held, models, open, evidence, &pools)?;
+                let refs: Vec<&[Verified]> = verified.iter().map(Vec::as_slice).collect();
+                decoder.push_chunk(starts.clone(), &refs);
+                decoder.advance(frontier);
+                if !closing {
+                    let settled = decoder.settled();
+                    out.extend(
+                        settled
+                            .iter()
+                            .skip(*emitted)
+                            .map(|d| fin(joint_detection(ex, d, times))),
+                    );
+                    *emitted = (*emitted).max(settled.len());
+                }
+            }
+        }
+        // The next block needs the samples from its first start on.
+        self.next = frontier;
+        let cut = frontier.min(t) - self.prefix_origin();
+        self.event.drain(..cut);
+        self.xyz.drain(..cut);
+        self.prefix.forget_before(frontier.min(t));
+        if let State::Open { evidence, .. } | State::Joint { evidence, .. } = &mut self.state {
+            evidence.forget_before(frontier.min(t));
+        }
+        Ok(())
+    }
+
+    fn prefix_origin(&self) -> usize {
+        self.times.len() - self.xyz.len()
+    }
+}
+
+/// Model `i`'s newly decided candidates: accepted ones go to the competition, the best
+/// rejected one is remembered (`openworld::detect_with_rejected`: the first in rank order
+/// among equal margins).
+fn sort_candidates(
+    decided: Vec<Verified>,
+    i: usize,
+    compete: &mut Greedy<Verified>,
+    rejected: &mut [Option<Verified>],
+) {
+    for d in decided {
+        if d.margin >= 0.0 {
+            compete.pending.push(d);
+        } else if rejected[i].is_none_or(|b| {
+            d.margin > b.margin || (d.margin == b.margin && by_score_v(&d, &b) == Ordering::Less)
+        }) {
+            rejected[i] = Some(d);
+        }
+    }
+}
+
+fn claims(a: &Verified, b: &Verified) -> bool {
+    openworld::claims_same(&a.features, &b.features)
+}
+
+/// Every retained window verified, its rival values scored from the samples held.
+fn verify(
+    backend: &dyn crate::backend::Backend,
+    held: &Held,
+    models: &[&ActionModel],
+    open: &[&OpenWorld],
+    evidence: &mut Evidence,
+    pools: &[Vec<Features>],
+) -> Result<Vec<Vec<Verified>>> {
+    let r = rivals::best_rival_held(backend, held, models, pools)?;
+    evidence.add_rivals(pools, &r);
+    Ok(openworld::verify_pools(evidence, pools, models, open))
+}
+
+fn task_detection(ex: &Extractor, model: usize, p: &Pick, t: &[f64]) -> Detection {
+    Detection {
+        // A decoded segment is part of the best explanation of the observation.
+        accepted: true,
+        ..ex.detection_at(model, &p.features, Some(p.score), t)
+    }
+}
+
+fn joint_detection(ex: &Extractor, d: &Verified, t: &[f64]) -> Detection {
+    ex.joint_at(d, t)
+}
+
+/// `combine::occurrences`' order: best score first, then earlier start, then earlier end.
+fn by_score(a: &Pick, b: &Pick) -> Ordering {
+    b.score
+        .total_cmp(&a.score)
+        .then(a.features.start.cmp(&b.features.start))
+        .then(a.features.end.cmp(&b.features.end))
+}
+
+fn by_score_v(a: &Verified, b: &Verified) -> Ordering {
+    b.score
+        .total_cmp(&a.score)
+        .then(a.features.start.cmp(&b.features.start))
+        .then(a.features.end.cmp(&b.features.end))
+}
+
+/// `openworld::compete`'s order.
+fn by_margin(a: &Verified, b: &Verified) -> Ordering {
+    b.margin
+        .total_cmp(&a.margin)
+        .then(a.features.start.cmp(&b.features.start))
+        .then(a.model.cmp(&b.model))
+}
+
+fn overlap(a: &Pick, b: &Pick) -> bool {
+    a.features.start <= b.features.end && b.features.start <= a.features.end
+}
+
+fn overlap_v(a: &Verified, b: &Verified) -> bool {
+    a.features.start <= b.features.end && b.features.start <= a.features.end
+}
+
+/// Greedy selection decided as the observation grows: in rank order, an item is taken unless
+/// it conflicts with a taken one (the offline rule). An item is decided once it is *closed*
+/// (no item still to come can conflict with it) and every better item conflicting with it is
+/// decided; by induction over the rank order, it is then decided as offline.
+#[derive(Clone, Debug)]
+pub struct Greedy<T> {
+    /// Items not yet decided.
+    pub pending: Vec<T>,
+    /// Taken items a pending or later item may still conflict with.
+    taken: Vec<T>,
+}
+
+impl<T> Default for Greedy<T> {
+    fn default() -> Self {
+        Greedy {
+            pending: Vec::new(),
+            taken: Vec::new(),
+        }
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Decision {
+    Taken,
+    Dropped,
+    Open,
+}
+
+impl<T: Copy + HasSpan> Greedy<T> {
+    /// Decide what can be decided; returns the items newly taken, in rank order. `open(x)`:
+    /// an item still to come may conflict with x. Taken items ending before `horizon` (no
+    /// pending or later item reaches back so far) are forgotten.
+    pub fn settle(
+        &mut self,
+        rank: impl Fn(&T, &T) -> Ordering,
+        conflict: impl Fn(&T, &T) -> bool,
+        open: impl Fn(&T) -> bool,
+        horizon: usize,
+    ) -> Vec<T> {
+        self.pending.sort_by(&rank);
+        let mut state = Vec::with_capacity(self.pending.len());
+        for (i, x) in self.pending.iter().enumerate() {
+            let before = || self.pending[..i].iter().zip(&state);
+            let d = if self.taken.iter().any(|t| conflict(t, x))
+                || before().any(|(y, s)| *s == Decision::Taken && conflict(y, x))
+            {
+                Decision::Dropped
+            } else if open(x) || before().any(|(y, s)| *s == Decision::Open && conflict(y, x)) {
+                Decision::Open
+            } else {
+                Decision::Taken
+            };
+            state.push(d);
+        }
+        let mut taken = Vec::new();
+        let mut still = Vec::new();
+        for (x, s) in self.pending.drain(..).zip(state) {
+            match s {
+                Decision::Taken => taken.push(x),
+                Decision::Open => still.push(x),
+                Decision::Dropped => {}
+            }
+        }
+        self.pending = still;
+        self.taken.extend(&taken);
+        let horizon = self
+            .pending
+            .iter()
+            .map(|x| x.span().0)
+            .fold(horizon, usize::min);
+        self.taken.retain(|t| t.span().1 >= horizon);
+        taken
+    }
+}
+
+/// An item's first and last sample.
+pub trait HasSpan {
+    fn span(&self) -> (usize, usize);
+}
+
+impl HasSpan for Pick {
+    fn span(&self) -> (usize, usize) {
+        (self.features.start, self.features.end)
+    }
+}
+
+impl HasSpan for Verified {
+    fn span(&self) -> (usize, usize) {
+        (self.features.start, self.features.end)
+    }
+}
+
+impl<'a> LiveExtractor<'a> {
+    /// Feed a whole recording in chunks of `chunk` samples and finish: every final detection
+    /// in the order decided (a recording replayed as a stream).
+    pub fn run_chunked(
+        mut self,
+        rec: &crate::data::recording::Recording,
+        chunk: usize,
+    ) -> Result<Vec<Final>> {
+        let mut out = Vec::new();
+        let chunk = chunk.max(1);
+        let mut a = 0;
+        while a < rec.len() {
+            let b = (a + chunk).min(rec.len());
+            out.extend(self.push(&rec.t[a..b], &rec.event[a..b], &rec.xyz[a..b])?);
+            a = b;
+        }
+        out.extend(self.finish()?);
+        Ok(out)
+    }
+}

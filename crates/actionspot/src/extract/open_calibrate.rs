@@ -1,0 +1,495 @@
+//! Open-world calibration with negatives, on the training recordings only.
+//!
+//! The training recordings of every task go end to end into one seeded mixed observation
+//! (`data::mixed`), and every model gets a pool over all of it that it has not been trained
+//! on: inside its own task's recordings, the pool of the cross-validation fold that held the
+//! recording out (`calibrate::CvPools`, pooled as extraction pools: PSM, grid, refinement,
+//! retention); elsewhere, the final model's pool (it never saw the other tasks' recordings).
+//! On that observation, with its `task/action` truth,
+//! - each action's background model is fitted on its non-action samples (`background`);
+//! - its verifier on its candidates: true occurrences against unlabelled spans, other actions
+//!   and other tasks' work (`openworld::fit`), so the acceptance level sees the mix an
+//!   observation of all the tasks' work has;
+//! - each window's rival (`rivals`): the best other task's model on the same samples; inside a
+//!   task's own recordings that task's fold model which held the recording out, as for pools;
+//! - the joint decoder's grammar: the successors seen in each task's training recordings, and
+//!   the switch cost, jump cost, chain bonus, gap cost and the pool retention it decodes
+//!   (windows kept per block, `JOINT_KEEPS`) chosen together from a small grid by the F1 of
+//!   joint decoding over the whole observation. The pools are retained once at the widest keep and narrowed
+//!   (`pool::narrow`), so the verifier's pools are those of the per-recording keep.
+
+use crate::backend::Backend;
+use crate::data::dataset::Task;
+use crate::data::mixed;
+use crate::data::recording::Recording;
+use crate::error::Result;
+use crate::extract::background;
+use crate::extract::calibrate::CvPools;
+use crate::extract::combine::HIT_IOU;
+use crate::extract::openworld::{self, Evidence, Example, JointDecoder, OpenWorld};
+use crate::extract::pool::{self, combined, Features, PoolConfig, KEEP_PER_BLOCK};
+use crate::extract::rivals;
+use crate::extract::select;
+use crate::metrics::{count_hits, Scored};
+use crate::model::ActionModel;
+use crate::params::{Checked, ParamGuard};
+use rayon::prelude::*;
+
+/// One task's training side: its recordings, training split, final models and CV pools.
+pub struct TaskTraining<'a> {
+    pub task: &'a Task,
+    pub train: &'a [usize],
+    pub models: &'a [ActionModel],
+    pub cv: &'a CvPools,
+}
+
+/// Per task and model: the open-world calibration with the background model, and the same
+/// verifier fitted without it (for the evaluation's side-by-side).
+pub type Fitted = Vec<Vec<[OpenWorld; 2]>>;
+
+/// Task-switch costs tried for joint decoding (in verifier log-odds).
+pub const SWITCH_COSTS: [f64; 7] = [0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0];
+
+/// Extra costs of any other transition tried (None: not allowed), in verifier log-odds.
+pub const JUMP_COSTS: [Option<f64>; 5] = [None, Some(0.0), Some(1.0), Some(2.0), Some(4.0)];
+
+/// Chain bonuses tried, in verifier log-odds per in-task transition.
+pub const CHAIN_BONUSES: [f64; 6] = [0.0, 1.0, 2.0, 3.0, 4.0, 6.0];
+
+/// Gap costs tried, in verifier log-odds per second between an action and the next one of
+/// its chain (0 first: gaps free, so it wins ties).
+pub const GAP_COSTS: [f64; 7] = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
+
+/// Windows per block retained for joint decoding, tried with every grammar (the per-recording
+/// keep first, so it wins ties). Each retained window costs a rival scoring in extraction,
+/// so the grid stops at 4 x the per-recording keep.
+pub const JOINT_KEEPS: [usize; 5] = [KEEP_PER_BLOCK, 16, 32, 128, 256];
+
+/// Steps [`calibrate`] reports to its progress hook for tasks of `train_sizes` training
+/// recordings: the training observation's pool, each held-out recording's pool, each task's
+/// rival groups (final models and each fold's), each joint keep of the grammar search, and the
+/// confidence fit. Known before training, so a caller can show one bar for all its work.
+pub fn steps(train_sizes: &[usize]) -> u64 {
+    let per_task: usize = train_sizes
+        .iter()
+        .map(|&n| n + 1 + crate::extract::calibrate::FOLDS.min(n))
+        .sum();
+    (1 + per_task + JOINT_KEEPS.len() + 1) as u64
+}
+
+/// Fit every model's open-world calibration. `seed` orders the training observation.
+/// `progress` counts [`steps`].
+pub fn calibrate(
+    backend: &dyn Backend,
+    tasks: &[TaskTraining],
+    pool_cfg: &PoolConfig,
+    seed: u64,
+    progress: &crate::progress::Progress,
+) -> Result<Fitted> {
+    let total = steps(&tasks.iter().map(|t| t.train.len()).collect::<Vec<_>>());
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let step = || {
+        let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        progress.report(d.min(total), total);
+    };
+    progress.report(0, total);
+    let parts: Vec<(&str, usize, &Recording)> = tasks
+        .iter()
+        .flat_map(|t| {
+            t.train
+                .iter()
+                .map(move |&r| (t.task.name.as_str(), r, t.cv.recording(t.task, r)))
+        })
+        .collect();
+    let (obs, placed) = mixed::build(&parts, 1, seed)?;
+    let pool_cfg = &pool_cfg.clone().check()?;
+    let refs: Vec<&ActionModel> = tasks.iter().flat_map(|t| t.models.iter()).collect();
+    let weights: Vec<_> = refs.iter().map(|m| select::weights(m)).collect();
+    // Pooled once at the widest keep tried; every other keep is narrowed from it (exact).
+    let widest = JOINT_KEEPS
+        .into_iter()
+        .fold(pool_cfg.keep_per_block, usize::max);
+    let wide_cfg = PoolConfig {
+        keep_per_block: widest,
+        ..(**pool_cfg).clone()
+    }
+    .check()?;
+    let global = pool::pool(backend, &obs, &refs, &weights, &wide_cfg)?;
+    step();
+    // Inside its own task's recordings, each model's pool is the held-out fold's.
+    let mut held: Vec<Held> = Vec::new();
+    let mut first = 0;
+    for t in tasks {
+        let w: Vec<_> = t.models.iter().map(select::weights).collect();
+        for (k, &r) in t.cv.recordings.iter().enumerate() {
+            let Some(part) = placed
+                .iter()
+                .find(|p| p.task == t.task.name && p.recording == r)
+            else {
+                continue;
+            };
+            let fold: Vec<&ActionModel> = t.cv.fold_models[t.cv.folds[k]].iter().collect();
+            let pools = pool::pool(backend, t.cv.recording(t.task, r), &fold, &w, &wide_cfg)?;
+            step();
+            held.push(Held {
+                first,
+                part: (part.start, part.end),
+                models: fold,
+                pools,
+            });
+        }
+        first += t.models.len();
+    }
+    let at_keep = |keep: usize| assemble(&global, &held, &refs, &wide_cfg, keep);
+    let wide_pools = at_keep(widest)?;
+    let pools = at_keep(pool_cfg.keep_per_block)?;
+    let rivals = rivals_of(backend, &obs, &placed, tasks, &wide_pools, &step)?;
+    let evidence = Evidence::new(&obs, &wide_pools, &rivals);
+    let scorer = evidence.scorer();
+    let mut fitted: Vec<[OpenWorld; 2]> = Vec::new();
+    for (g, m) in refs.iter().enumerate() {
+        let label = mixed::label(&m.task, &m.action);
+        let typical = m.duration.log_mean.exp().round() as usize;
+        let bg = background::fit(&[(&obs, Some(label.as_str()))], typical.max(m.min_len));
+        let w = weights[g];
+        let truth = obs.runs_of(&label);
+        let cands = openworld::candidates(&pools[g], m);
+        let examples: Vec<Example> = openworld::label(&cands, &truth, |f| {
+            let b = bg
+                .as_ref()
+                .map(|b| scorer.mean_log_likelihood(b, f.start, f.end));
+            openworld::features(m, f, combined(&w, f, m), b, evidence.rival(g, f))
+        });
+        fitted.push([
+            openworld::fit(&examples, truth.len(), bg.clone(), true),
+            openworld::fit(&examples, truth.len(), bg, false),
+        ]);
+    }
+    // The grammar: the successors seen in training, then the costs and keep of the best
+    // joint-decoding F1 over the training observation (`choose_grammar`).
+    let sizes: Vec<usize> = tasks.iter().map(|t| t.models.len()).collect();
+    let chunk = pool_cfg.block_starts.max(1) * pool_cfg.chunk_blocks.max(1);
+    // Models are numbered task after task, as `refs`.
+    let mut fits = fitted.iter_mut();
+    for t in tasks {
+        let actions: Vec<&str> = t.models.iter().map(|m| m.action.as_str()).collect();
+        for (m, f) in t.models.iter().zip(fits.by_ref()) {
+            let recs = t.train.iter().map(|&r| &t.task.recordings[r].rec);
+            let next = successors(recs, &actions, &m.action);
+            f.iter_mut().for_each(|o| o.next = next.clone());
+        }
+    }
+    let best = {
+        let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
+        choose_grammar(
+            &obs, &evidence, &at_keep, &refs, &open, &sizes, chunk, &step,
+        )?
+    };
+    for f in fitted.iter_mut() {
+        for o in f.iter_mut() {
+            (o.switch_cost, o.jump_cost, o.chain_bonus, o.gap_cost) = best.0;
+            o.joint_keep = best.1;
+        }
+        f[0].joint_train_f1 = best.2;
+    }
+    // The confidence of a decoded window: Platt scaling of its verifier margin against
+    // whether it is a true occurrence, over the joint decoding of the training observation
+    // with the chosen grammar (one fit for all models: the margins share one scale).
+    let platt = {
+        let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
+        let verified = openworld::verify_pools(&evidence, &at_keep(best.1)?, &refs, &open);
+        let (switch, jump, bonus, gap) = best.0;
+        let grammar = openworld::grammar(
+            switch,
+            jump,
+            bonus,
+            gap,
+            openworld::seconds_per_sample(&obs),
+        );
+        let mut d = JointDecoder::new(obs.len(), &refs, &open, &sizes, grammar);
+        let dets = openworld::decode_verified(&mut d, &verified, chunk);
+        openworld::fit_platt(&labelled(&obs, &refs, &dets))
+    };
+    for f in fitted.iter_mut() {
+        f[0].confidence = Some(platt);
+    }
+    progress.report(total, total);
+    let mut out = Vec::new();
+    let mut it = fitted.into_iter();
+    for t in tasks {
+        out.push(it.by_ref().take(t.models.len()).collect());
+    }
+    Ok(out)
+}
+
+/// A grammar of joint decoding: switch cost, jump cost, chain bonus, gap cost per second.
+type Costs = (f64, Option<f64>, f64, f64);
+
+/// The grammar and joint keep with the best joint-decoding F1 over the training observation
+/// (the simplest grammar and the per-recording keep first, so they win ties), and that F1.
+/// `pools_at(keep)` gives every model's pool at a keep; `step` is called after each keep.
+#[allow(clippy::too_many_arguments)]
+fn choose_grammar(
+    obs: &Recording,
+    evidence: &Evidence,
+    pools_at: &dyn Fn(usize) -> Result<Vec<Vec<Features>>>,
+    refs: &[&ActionModel],
+    open: &[&OpenWorld],
+    sizes: &[usize],
+    chunk: usize,
+    step: &dyn Fn(),
+) -> Result<(Costs, usize, f64)> {
+    let mut best: (Costs, usize, f64) = ((0.0, None, 0.0, 0.0), KEEP_PER_BLOCK, -1.0);
+    let grid: Vec<Costs> = GAP_COSTS
+        .into_iter()
+        .flat_map(|gap| {
+            CHAIN_BONUSES.into_iter().flat_map(move |bonus| {
+                JUMP_COSTS
+                    .into_iter()
+                    .flat_map(move |jump| SWITCH_COSTS.map(|switch| (switch, jump, bonus, gap)))
+            })
+        })
+        .collect();
+    let dt = openworld::seconds_per_sample(obs);
+    let truth: Vec<_> = refs
+        .iter()
+        .map(|m| crate::metrics::truth_runs(obs, &mixed::label(&m.task, &m.action)))
+        .collect();
+    for keep in JOINT_KEEPS {
+        // The verifier does not depend on the grammar: each window verified once per keep,
+        // then every grammar decodes the same windows (in parallel, each worker reusing one
+        // decoder's memory; the first best wins).
+        let verified = openworld::verify_pools(evidence, &pools_at(keep)?, refs, open);
+        let f1: Vec<f64> = grid
+            .par_iter()
+            .map_init(
+                || None,
+                |decoder: &mut Option<JointDecoder>, &(switch, jump, bonus, gap)| {
+                    let grammar = openworld::grammar(switch, jump, bonus, gap, dt);
+                    let d = match decoder {
+                        Some(d) => {
+                            d.reset(grammar);
+                            d
+                        }
+                        None => {
+                            decoder.insert(JointDecoder::new(obs.len(), refs, open, sizes, grammar))
+                        }
+                    };
+                    joint_f1(&truth, &openworld::decode_verified(d, &verified, chunk))
+                },
+            )
+            .collect();
+        for (&g, f1) in grid.iter().zip(f1) {
+            if f1 > best.2 {
+                best = (g, keep, f1);
+            }
+        }
+        step();
+    }
+    Ok(best)
+}
+
+/// Joint decoding's F1 over the training observation's `task/action` truth (`truth[g]` for
+/// model g, IoU >= HIT_IOU).
+fn joint_f1(truth: &[Vec<(usize, usize)>], dets: &[openworld::Verified]) -> f64 {
+    let (mut h, mut fa, mut mi) = (0, 0, 0);
+    for (g, truth) in truth.iter().enumerate() {
+        let mine: Vec<Scored> = dets
+            .iter()
+            .filter(|d| d.model == g)
+            .map(|d| Scored {
+                start: d.features.start,
+                end: d.features.end,
+                score: d.margin,
+            })
+            .collect();
+        let (a, b, c) = count_hits(&mine, truth, HIT_IOU);
+        (h, fa, mi) = (h + a, fa + b, mi + c);
+    }
+    2.0 * h as f64 / (2 * h + fa + mi).max(1) as f64
+}
+
+/// Each detection's margin and whether it is a hit (same model's `task/action` truth, one to
+/// one, IoU >= HIT_IOU).
+pub fn labelled(
+    obs: &Recording,
+    refs: &[&ActionModel],
+    dets: &[openworld::Verified],
+) -> Vec<(f64, bool)> {
+    let mut out = Vec::new();
+    for (g, m) in refs.iter().enumerate() {
+        let truth = crate::metrics::truth_runs(obs, &mixed::label(&m.task, &m.action));
+        let mine: Vec<Scored> = dets
+            .iter()
+            .filter(|d| d.model == g)
+            .map(|d| Scored {
+                start: d.features.start,
+                end: d.features.end,
+                score: d.margin,
+            })
+            .collect();
+        let hits = crate::metrics::hit_flags(&mine, &truth, HIT_IOU);
+        out.extend(mine.iter().zip(hits).map(|(d, h)| (d.score, h)));
+    }
+    out
+}
+
+/// One task's recording inside the training observation, pooled with the cross-validation
+/// fold that held it out: models `first..` of the observation's numbering.
+struct Held<'a> {
+    first: usize,
+    part: (usize, usize),
+    models: Vec<&'a ActionModel>,
+    pools: Vec<Vec<Features>>,
+}
+
+/// Every model's pool over the training observation at `keep` per block: the final model's
+/// pool, but inside its own task's recordings the held-out fold's, each narrowed from the
+/// pools retained at `cfg`'s (wider) keep in its own recording's blocks, as they were pooled.
+fn assemble(
+    global: &[Vec<Features>],
+    held: &[Held],
+    refs: &[&ActionModel],
+    cfg: &Checked<PoolConfig>,
+    keep: usize,
+) -> Result<Vec<Vec<Features>>> {
+    let mut pools: Vec<Vec<Features>> = global
+        .iter()
+        .zip(refs)
+        .map(|(p, m)| pool::narrow(p, &select::weights(m), m, cfg, keep))
+        .collect::<Result<_>>()?;
+    for h in held {
+        let (lo, hi) = h.part;
+        for (i, (p, m)) in h.pools.iter().zip(&h.models).enumerate() {
+            // The final model's weights: the fold's pools were retained with them.
+            let w = select::weights(refs[h.first + i]);
+            let g = &mut pools[h.first + i];
+            g.retain(|f| f.end < lo || f.start > hi);
+            g.extend(
+                pool::narrow(p, &w, m, cfg, keep)?
+                    .into_iter()
+                    .map(|f| Features {
+                        start: f.start + lo,
+                        end: f.end + lo,
+                        ..f
+                    }),
+            );
+        }
+    }
+    pools
+        .iter_mut()
+        .for_each(|p| p.sort_by_key(|f| (f.start, f.end)));
+    Ok(pools)
+}
+
+/// Per pool window, the best rival over the training observation: every other task's models,
+/// but inside a task's own recordings that task's fold models which held the recording out
+/// (its final models were trained on it, and would make rivals look stronger than they are
+/// on new recordings). A window belongs to the recording holding its middle sample. `step`
+/// is called after each group of rivals.
+fn rivals_of(
+    backend: &dyn Backend,
+    obs: &Recording,
+    placed: &[mixed::Part],
+    tasks: &[TaskTraining],
+    pools: &[Vec<Features>],
+    step: &dyn Fn(),
+) -> Result<Vec<Vec<f64>>> {
+    let owner: Vec<usize> = tasks
+        .iter()
+        .enumerate()
+        .flat_map(|(ti, t)| std::iter::repeat_n(ti, t.models.len()))
+        .collect();
+    let mut acc: Vec<Vec<f64>> = pools.iter().map(|p| vec![f64::NAN; p.len()]).collect();
+    for (ti, t) in tasks.iter().enumerate() {
+        // (start, end, fold) of this task's recordings in the observation, by start.
+        let mut parts: Vec<(usize, usize, usize)> = placed
+            .iter()
+            .filter(|p| p.task == t.task.name)
+            .filter_map(|p| {
+                let k = t.cv.recordings.iter().position(|&r| r == p.recording)?;
+                Some((p.start, p.end, t.cv.folds[k]))
+            })
+            .collect();
+        parts.sort_unstable();
+        let fold_of = |f: &Features| -> Option<usize> {
+            let mid = (f.start + f.end) / 2;
+            let k = parts.partition_point(|p| p.0 <= mid).checked_sub(1)?;
+            (parts[k].1 >= mid).then_some(parts[k].2)
+        };
+        let finals: Vec<&ActionModel> = t.models.iter().collect();
+        let vals = rivals::group_best(
+            backend,
+            obs,
+            pools,
+            |i, f| owner[i] != ti && fold_of(f).is_none(),
+            &finals,
+        )?;
+        rivals::fold_max(&mut acc, &vals);
+        step();
+        for (fold, models) in t.cv.fold_models.iter().enumerate() {
+            let group: Vec<&ActionModel> = models.iter().collect();
+            let vals = rivals::group_best(
+                backend,
+                obs,
+                pools,
+                |i, f| owner[i] != ti && fold_of(f) == Some(fold),
+                &group,
+            )?;
+            rivals::fold_max(&mut acc, &vals);
+            step();
+        }
+    }
+    Ok(acc)
+}
+
+/// The actions of `actions` seen directly after `action` in `recordings` (the next labelled
+/// run in time; `action` itself when it is performed twice in a row), sorted.
+fn successors<'r>(
+    recordings: impl Iterator<Item = &'r Recording>,
+    actions: &[&str],
+    action: &str,
+) -> Vec<String> {
+    let mut next: Vec<String> = Vec::new();
+    for rec in recordings {
+        let mut runs: Vec<(usize, &str)> = actions
+            .iter()
+            .flat_map(|&a| rec.runs_of(a).into_iter().map(move |run| (run.start, a)))
+            .collect();
+        runs.sort_unstable();
+        for w in runs.windows(2) {
+            if w[0].1 == action && !next.iter().any(|n| n == w[1].1) {
+                next.push(w[1].1.to_string());
+            }
+        }
+    }
+    next.sort();
+    next
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn successors_are_the_next_labelled_runs_repeats_included() {
+        // KIT's left hand: approach hold retreat approach lift, with gaps of no label.
+        let labels = [
+            "", "approach", "hold", "", "retreat", "approach", "approach", "", "approach", "lift",
+        ];
+        let n = labels.len();
+        let rec = Recording::new(
+            (0..n).map(|k| k as f64).collect(),
+            vec![false; n],
+            vec![[0.0; 3]; n],
+            &labels.map(|l| (!l.is_empty()).then_some(l)),
+        )
+        .unwrap();
+        let acts = ["approach", "hold", "retreat", "lift"];
+        let next = |a| successors(std::iter::once(&rec), &acts, a);
+        assert_eq!(next("approach"), ["approach", "hold", "lift"]);
+        assert_eq!(next("hold"), ["retreat"]);
+        assert_eq!(next("retreat"), ["approach"]);
+        assert!(next("lift").is_empty());
+    }
+}

@@ -1,0 +1,67 @@
+//! actionspot: find known manipulation actions in long observations.
+//!
+//! Each folder is a layer that only uses the layers listed before it:
+//! [`model`] (what an action model is: phase mapping, PSM, PHMM, the model file) ->
+//! [`data`] (recordings, datasets, synthetic data, importers) -> [`backend`] (where the
+//! numbers are computed: the search contract, CPU oracle, GPU) -> [`train`] (demonstrations
+//! to models) -> [`extract`] (finding actions) -> [`evaluate`], [`analysis`], [`bench`] ->
+//! [`report`] -> [`cli`] (the shell). [`error`], [`params`], [`rng`], [`metrics`], [`names`]
+//! and [`fsutil`] are used throughout.
+//!
+//! Cargo features (all default): `gpu` (the wgpu backend and `bench`), `figures` (plotters:
+//! `report`), `cli` (clap, indicatif: the `actionspot` binary; needs the other two).
+//! `--no-default-features` builds the core: models, data, CPU backend, training, extraction,
+//! evaluation and analysis.
+//!
+//! Training on demonstrations held in memory and extracting every occurrence of each action
+//! from a new observation (the CLI's `train` and `extract --all` do the same from files):
+//!
+//! ```
+//! use actionspot::backend::cpu::Cpu;
+//! use actionspot::data::{dataset::Task, synth};
+//! use actionspot::extract::{Extractor, Method};
+//! use actionspot::train::{train_task, TrainConfig};
+//!
+//! let peg: Vec<_> = synth::generate(7).into_iter().filter(|r| r.task == "peg_in_hole").collect();
+//! let demos = peg[..4].iter().map(|r| (r.name.clone(), r.rec.clone())).collect();
+//! let task = Task::from_recordings("peg_in_hole", demos)?;
+//! let cfg = TrainConfig { phmm_states: 10, ..Default::default() };
+//! let (models, _warnings) = train_task(&task, &[0, 1, 2, 3], &cfg)?;
+//! let extractor = Extractor::new(&models, &Cpu, Default::default())?;
+//! for d in extractor.run(&peg[4].rec, &Method::All)? {
+//!     println!("{}/{} from {:.2} s to {:.2} s", d.task, d.action, d.start_s, d.end_s);
+//! }
+//! # Ok::<(), actionspot::Error>(())
+//! ```
+
+// Numeric code indexes several parallel arrays by state or bin; index loops read clearer there.
+#![allow(clippy::needless_range_loop)]
+
+pub mod error;
+pub mod fsutil;
+pub mod metrics;
+pub mod names;
+pub mod params;
+pub mod progress;
+pub mod rng;
+
+pub mod model;
+
+pub mod data;
+
+pub mod backend;
+
+pub mod train;
+
+pub mod extract;
+
+pub mod analysis;
+pub mod evaluate;
+
+#[cfg(feature = "figures")]
+pub mod report;
+
+#[cfg(any(test, feature = "testkit"))]
+pub mod testkit;
+
+pub use error::{Error, Result};
