@@ -332,11 +332,20 @@ fn reliability(
     })
 }
 
+/// Every method's detections over one observation (`detect_all`).
+pub struct Detected<'a> {
+    /// The extractor's models: the order `Ranked::model` indexes.
+    pub models: Vec<&'a ActionModel>,
+    /// Per method of `MIXED_METHODS`, then the truth: the detections as the benchmark ranks
+    /// them.
+    pub methods: Vec<(String, Vec<Ranked>)>,
+    /// Joint decoding's detections, with their confidence.
+    pub joint: Vec<crate::extract::Detection>,
+}
+
 /// Every method's detections over one observation, each run by one [`Extractor`] over all
 /// models (`open[i]`: model i's open-world calibration with and without the background
-/// model), in `MIXED_METHODS` order, then the truth. Returns the extractor's models (the
-/// order `Ranked::model` indexes), the detections per method as the benchmark ranks them,
-/// and joint decoding's detections.
+/// model), in `MIXED_METHODS` order, then the truth.
 pub fn detect_all<'a>(
     backend: &'a dyn Backend,
     obs: &Recording,
@@ -344,11 +353,7 @@ pub fn detect_all<'a>(
     open: &'a [[OpenWorld; 2]],
     k: usize,
     pool_cfg: &PoolConfig,
-) -> Result<(
-    Vec<&'a ActionModel>,
-    Vec<(String, Vec<Ranked>)>,
-    Vec<crate::extract::Detection>,
-)> {
+) -> Result<Detected<'a>> {
     let ex = Extractor::new(models.iter().copied(), backend, pool_cfg.clone())?
         .with_open_worlds(open)?;
     let mut tasks: Vec<&str> = ex.models().iter().map(|m| m.task.as_str()).collect();
@@ -395,7 +400,11 @@ pub fn detect_all<'a>(
         })
         .collect();
     out.push((TRUTH.into(), truth));
-    Ok((ex.models().to_vec(), out, joint))
+    Ok(Detected {
+        models: ex.models().to_vec(),
+        methods: out,
+        joint,
+    })
 }
 
 /// Build the mixed observation of the test recordings (`tests[t]` for task t), `repeats`
@@ -421,7 +430,11 @@ pub fn run(
         })
         .collect();
     let (obs, placed) = mixed::build(&parts, repeats, seed)?;
-    let (ordered, dets, joint) = detect_all(backend, &obs, models, open, k, pool_cfg)?;
+    let Detected {
+        models: ordered,
+        methods: dets,
+        joint,
+    } = detect_all(backend, &obs, models, open, k, pool_cfg)?;
     let frames = truth_frames(&obs, &ordered);
     let methods = dets
         .iter()
