@@ -26,6 +26,9 @@ import numpy as np
 
 from . import _native
 from ._native import Model
+
+# Every keyword default below, from the library's one definition of each (`extract::defaults`).
+_D: Dict[str, Any] = json.loads(_native.defaults_json())
 from ._native import load_models as _load_models
 
 __all__ = [
@@ -439,13 +442,13 @@ def train(
     *,
     recordings: Optional[Sequence[Tuple[str, Recording]]] = None,
     task: Optional[str] = None,
-    psm_states: int = 10,
-    epsilon: float = 0.01,
-    phmm_states: int = 50,
-    pool_size: int = 200,
-    nms_iou: float = 0.5,
-    pool_keep: int = 64,
-    seed: int = 2014,
+    psm_states: int = _D["psm_states"],
+    epsilon: float = _D["epsilon"],
+    phmm_states: int = _D["phmm_states"],
+    pool_size: int = _D["pool_size"],
+    nms_iou: float = _D["nms_iou"],
+    pool_keep: int = _D["pool_keep"],
+    seed: int = _D["seed"],
     backend: str = "cpu",
     calibrate_shift: bool = False,
     duration_spread: float = 0.0,
@@ -514,13 +517,13 @@ def _extract_native(models, recording, method, k, task, min_len, max_len, pool_s
 def _check_extract_options(
     method: str = "combined",
     *,
-    k: int = 30,
+    k: int = _D["k"],
     task: Optional[str] = None,
     min_len: Optional[int] = None,
     max_len: Optional[int] = None,
-    pool_size: int = 200,
-    nms_iou: float = 0.5,
-    pool_keep: int = 64,
+    pool_size: int = _D["pool_size"],
+    nms_iou: float = _D["nms_iou"],
+    pool_keep: int = _D["pool_keep"],
     backend: str = "cpu",
     candidates: bool = False,
 ) -> None:
@@ -545,13 +548,13 @@ def extract(
     recording: Union[Recording, PathLike],
     method: str = "combined",
     *,
-    k: int = 30,
+    k: int = _D["k"],
     task: Optional[str] = None,
     min_len: Optional[int] = None,
     max_len: Optional[int] = None,
-    pool_size: int = 200,
-    nms_iou: float = 0.5,
-    pool_keep: int = 64,
+    pool_size: int = _D["pool_size"],
+    nms_iou: float = _D["nms_iou"],
+    pool_keep: int = _D["pool_keep"],
     backend: str = "cpu",
     candidates: bool = False,
     as_frame: bool = False,
@@ -572,11 +575,11 @@ def truth(
     recording: Union[Recording, PathLike],
     method: str = "combined",
     *,
-    k: int = 30,
+    k: int = _D["k"],
     task: Optional[str] = None,
-    pool_size: int = 200,
-    nms_iou: float = 0.5,
-    pool_keep: int = 64,
+    pool_size: int = _D["pool_size"],
+    nms_iou: float = _D["nms_iou"],
+    pool_keep: int = _D["pool_keep"],
     backend: str = "cpu",
 ) -> Dict[str, Any]:
     """The accepted detections of ``method`` scored against the recording's own labels, as
@@ -599,7 +602,7 @@ def search(
     model: Model,
     recording: Union[Recording, PathLike],
     *,
-    k: int = 30,
+    k: int = _D["k"],
     min_len: Optional[int] = None,
     max_len: Optional[int] = None,
     backend: str = "cpu",
@@ -640,16 +643,16 @@ def score(
 def evaluate(
     dataset: PathLike,
     *,
-    seed: int = 2014,
-    k: int = 30,
+    seed: int = _D["seed"],
+    k: int = _D["k"],
     ranking: str = "raw",
     mode: str = "full",
-    psm_states: int = 10,
-    epsilon: float = 0.01,
-    phmm_states: int = 50,
-    pool_size: int = 200,
-    nms_iou: float = 0.5,
-    pool_keep: int = 64,
+    psm_states: int = _D["psm_states"],
+    epsilon: float = _D["epsilon"],
+    phmm_states: int = _D["phmm_states"],
+    pool_size: int = _D["pool_size"],
+    nms_iou: float = _D["nms_iou"],
+    pool_keep: int = _D["pool_keep"],
     backend: str = "cpu",
 ) -> Dict[str, Any]:
     """The split evaluation (train on a seeded split, test on the rest), as

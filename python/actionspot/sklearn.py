@@ -20,6 +20,7 @@ from typing import Any, List, Optional, Sequence, Tuple, Union
 from sklearn.base import BaseEstimator
 
 import actionspot as _asp
+from actionspot import _D
 
 __all__ = ["ActionSpotter"]
 
@@ -56,14 +57,14 @@ class ActionSpotter(BaseEstimator):
         self,
         method: str = "combined",
         task: str = "task",
-        k: int = 30,
-        psm_states: int = 10,
-        epsilon: float = 0.01,
-        phmm_states: int = 50,
-        pool_size: int = 200,
-        nms_iou: float = 0.5,
-        pool_keep: int = 64,
-        seed: int = 2014,
+        k: int = _D["k"],
+        psm_states: int = _D["psm_states"],
+        epsilon: float = _D["epsilon"],
+        phmm_states: int = _D["phmm_states"],
+        pool_size: int = _D["pool_size"],
+        nms_iou: float = _D["nms_iou"],
+        pool_keep: int = _D["pool_keep"],
+        seed: int = _D["seed"],
         backend: str = "cpu",
     ) -> None:
         # scikit-learn's contract: store the parameters as given, validate in fit.

@@ -12,6 +12,7 @@ use actionspot::data::dataset::{self, Task};
 use actionspot::data::recording::Recording as Rec;
 use actionspot::error::{Error, ErrorKind};
 use actionspot::evaluate::{self, EvalConfig, Scope};
+use actionspot::extract::defaults::defaults;
 use actionspot::extract::pool::PoolConfig;
 use actionspot::extract::{Extractor, Method, Ranking};
 use actionspot::model::{self, ActionModel};
@@ -293,8 +294,8 @@ fn pool_config(pool_size: usize, nms_iou: f64, pool_keep: usize) -> PoolConfig {
 /// one task (`recordings`: list of (name, Recording)). Returns (models, warnings).
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (dataset=None, recordings=None, task=None, psm_states=10, epsilon=0.01,
-    phmm_states=50, pool_size=200, nms_iou=0.5, pool_keep=64, seed=2014, backend="cpu",
+#[pyo3(signature = (dataset=None, recordings=None, task=None, psm_states=defaults().psm_states, epsilon=defaults().epsilon,
+    phmm_states=defaults().phmm_states, pool_size=defaults().pool_size, nms_iou=defaults().nms_iou, pool_keep=defaults().pool_keep, seed=defaults().seed, backend="cpu",
     calibrate_shift=false, duration_spread=0.0, subject_folds=false))]
 fn train(
     py: Python<'_>,
@@ -373,8 +374,8 @@ fn train(
 /// The CLI's `extract --json` `actions`: detections as JSON text.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (models, recording, method="combined", k=30, task=None, min_len=None,
-    max_len=None, pool_size=200, nms_iou=0.5, pool_keep=64, backend="cpu", candidates=false,
+#[pyo3(signature = (models, recording, method="combined", k=defaults().k, task=None, min_len=None,
+    max_len=None, pool_size=defaults().pool_size, nms_iou=defaults().nms_iou, pool_keep=defaults().pool_keep, backend="cpu", candidates=false,
     truth=false))]
 fn extract_json(
     py: Python<'_>,
@@ -446,7 +447,7 @@ fn check_extract(
 
 /// The CLI's `search --json` `candidates` (the PSM stage alone) as JSON text.
 #[pyfunction]
-#[pyo3(signature = (model, recording, k=30, min_len=None, max_len=None, backend="cpu"))]
+#[pyo3(signature = (model, recording, k=defaults().k, min_len=None, max_len=None, backend="cpu"))]
 fn search_json(
     py: Python<'_>,
     model: PyRef<'_, Model>,
@@ -507,8 +508,8 @@ fn score_json(
 /// The CLI's `evaluate --json`: the split evaluation of a dataset, as JSON text.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (dataset, seed=2014, k=30, ranking="raw", mode="full", psm_states=10,
-    epsilon=0.01, phmm_states=50, pool_size=200, nms_iou=0.5, pool_keep=64, backend="cpu"))]
+#[pyo3(signature = (dataset, seed=defaults().seed, k=defaults().k, ranking="raw", mode="full", psm_states=defaults().psm_states,
+    epsilon=defaults().epsilon, phmm_states=defaults().phmm_states, pool_size=defaults().pool_size, nms_iou=defaults().nms_iou, pool_keep=defaults().pool_keep, backend="cpu"))]
 fn evaluate_json(
     py: Python<'_>,
     dataset: PathBuf,
@@ -566,8 +567,16 @@ fn evaluate_json(
     Ok((v.to_string(), warnings))
 }
 
+/// The defaults of every keyword above as JSON (`extract::defaults`: one definition each),
+/// which the Python wrappers show as theirs.
+#[pyfunction]
+fn defaults_json() -> String {
+    serde_json::to_string(&defaults()).unwrap_or_default()
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(defaults_json, m)?)?;
     m.add_class::<Recording>()?;
     m.add_class::<Model>()?;
     m.add_function(wrap_pyfunction!(load_models, m)?)?;

@@ -7,13 +7,13 @@ use super::*;
 #[derive(clap::Args, Debug, Clone)]
 pub struct TrainArgs {
     /// PSM bins N_s.
-    #[arg(long = "states", default_value_t = 10, value_parser = ranges::count::<1, { actionspot::model::phase::MAX_BINS }>)]
+    #[arg(long = "states", default_value_t = defaults().psm_states, value_parser = ranges::count::<1, { actionspot::model::phase::MAX_BINS }>)]
     pub states: usize,
     /// PSM probability clamp epsilon.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = defaults().epsilon)]
     pub epsilon: f64,
     /// PHMM states (reduced automatically for short examples).
-    #[arg(long = "phmm-states", default_value_t = 50, value_parser = PHMM_STATES)]
+    #[arg(long = "phmm-states", default_value_t = defaults().phmm_states, value_parser = PHMM_STATES)]
     pub phmm_states: usize,
     /// PHMM states from the training lengths: median example length / K (at most
     /// --phmm-states). Recorded in the model file.
@@ -56,13 +56,13 @@ pub(crate) const PHMM_STATES: fn(&str) -> std::result::Result<usize, String> =
 #[derive(clap::Args, Debug, Clone)]
 pub struct ModelArgs {
     /// PSM bins N_s.
-    #[arg(long = "states", default_value_t = 10, value_parser = ranges::count::<1, { actionspot::model::phase::MAX_BINS }>)]
+    #[arg(long = "states", default_value_t = defaults().psm_states, value_parser = ranges::count::<1, { actionspot::model::phase::MAX_BINS }>)]
     pub states: usize,
     /// PSM probability clamp epsilon.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = defaults().epsilon)]
     pub epsilon: f64,
     /// PHMM states (reduced automatically for short examples).
-    #[arg(long = "phmm-states", default_value_t = 50, value_parser = PHMM_STATES)]
+    #[arg(long = "phmm-states", default_value_t = defaults().phmm_states, value_parser = PHMM_STATES)]
     pub phmm_states: usize,
 }
 

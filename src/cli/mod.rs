@@ -37,6 +37,7 @@ use actionspot::backend::{self, BackendKind};
 use actionspot::data::dataset;
 use actionspot::data::recording::Recording;
 use actionspot::error::{Error, Result};
+use actionspot::extract::defaults::defaults;
 use actionspot::extract::{Method, Ranking};
 use actionspot::params::ParamGuard;
 use actionspot::train::TrainConfig;
@@ -228,7 +229,7 @@ pub enum Command {
         /// Only these tasks (repeatable; default all).
         #[arg(long = "task")]
         tasks: Vec<String>,
-        #[arg(long = "phmm-states", default_value_t = 50, value_parser = PHMM_STATES)]
+        #[arg(long = "phmm-states", default_value_t = defaults().phmm_states, value_parser = PHMM_STATES)]
         phmm_states: usize,
         #[arg(long)]
         json: bool,
@@ -261,7 +262,7 @@ pub enum Command {
         out: PathBuf,
         #[arg(long, default_value_t = DEFAULT_SEED)]
         seed: u64,
-        #[arg(long = "phmm-states", default_value_t = 50, value_parser = PHMM_STATES)]
+        #[arg(long = "phmm-states", default_value_t = defaults().phmm_states, value_parser = PHMM_STATES)]
         phmm_states: usize,
         /// Replace OUT if it exists.
         #[arg(long)]

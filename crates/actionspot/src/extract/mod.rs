@@ -8,6 +8,7 @@ pub mod background;
 pub mod calibrate;
 pub mod combine;
 pub mod decode;
+pub mod defaults;
 pub mod detection;
 pub mod extractor;
 pub mod live;

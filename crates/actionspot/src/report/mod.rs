@@ -4,10 +4,11 @@
 //! figure is also written as `figures/<name>.svg` and `figures/<name>.png`.
 
 pub mod figures;
+mod page;
 pub mod timeline;
 
 use crate::analysis::recognition::{distance_matrices, run_recognition, RecognizeArgs};
-use crate::analysis::recognize::{self, Matrix, PhaseMode, Protocol};
+use crate::analysis::recognize::{Matrix, PhaseMode, Protocol};
 use crate::backend::cpu::Cpu;
 use crate::backend::search::{SearchSpec, DEFAULT_TOP_K};
 use crate::backend::Backend;
@@ -20,7 +21,6 @@ use crate::model::ActionModel;
 use crate::params::ParamGuard;
 use crate::train::{self, TrainConfig};
 use figures::{Figure, Plot, Segment};
-use std::fmt::Write as _;
 use std::path::Path;
 
 /// HTML-escape text.
@@ -78,97 +78,8 @@ fn focus(tasks: &[Task]) -> usize {
         .unwrap_or(0)
 }
 
-fn table(head: &[&str], rows: &[Vec<String>]) -> String {
-    let mut s = String::from("<table><tr>");
-    for h in head {
-        let _ = write!(s, "<th>{}</th>", esc(h));
-    }
-    s.push_str("</tr>");
-    for r in rows {
-        s.push_str("<tr>");
-        for c in r {
-            let _ = write!(s, "<td>{}</td>", esc(c));
-        }
-        s.push_str("</tr>");
-    }
-    s.push_str("</table>");
-    s
-}
-
-fn f3(x: f64) -> String {
-    format!("{x:.3}")
-}
-
-/// The open-world section: the detections table of every method on the mixed observation and
-/// the timeline of `mixed::HEADLINE` (inline); returns the timeline's SVG.
-fn open_world_section(h: &mut String, m: &evaluate::mixed::MixedReport) -> String {
-    let rows: Vec<Vec<String>> = m
-        .methods
-        .iter()
-        .map(|r| {
-            let c = &r.overall;
-            vec![
-                r.method.clone(),
-                c.hits.to_string(),
-                c.false_alarms.to_string(),
-                c.misses.to_string(),
-                c.precision.map_or("-".into(), f3),
-                f3(c.recall),
-                f3(c.f1),
-                f3(r.map_mean),
-            ]
-        })
-        .collect();
-    let _ = write!(
-        h,
-        "<h2>Open world: every task's held-out recordings end to end</h2><p>{} recordings, {} \
-         samples ({:.0} s), {} true occurrences, all {} models loaded at once. Hit: same task and \
-         action, one to one, IoU &gt;= 0.5; mAP: mean over actions of the average precision at \
-         tIoU 0.3, 0.5, 0.7.</p>{}",
-        m.recordings,
-        m.samples,
-        m.seconds,
-        m.occurrences,
-        m.timeline.len(),
-        table(
-            &[
-                "method",
-                "hits",
-                "false alarms",
-                "misses",
-                "precision",
-                "recall",
-                "F1",
-                "mAP"
-            ],
-            &rows
-        )
-    );
-    let lanes: Vec<timeline::Lane> = m
-        .timeline
-        .iter()
-        .map(|l| timeline::Lane {
-            name: l.name.clone(),
-            truth: l.truth.clone(),
-            accepted: l.accepted.clone(),
-            rejected: l.rejected.clone(),
-        })
-        .collect();
-    let title = format!(
-        "Timeline of the mixed observation: true occurrences, detections of method {} (solid) \
-         and the per-recording `all` detections it did not keep (light)",
-        evaluate::mixed::HEADLINE
-    );
-    let svg = timeline::svg(&title, 0.0, m.seconds, &lanes, 1200);
-    let _ = writeln!(
-        h,
-        "<figure id=\"timeline_open_world\">{svg}<figcaption>{}</figcaption></figure>",
-        esc(&title)
-    );
-    svg
-}
-
-/// Build the report's files (relative path, bytes).
+/// Build the report's files (relative path, bytes): measure (evaluation, recognition, the
+/// evaluation's models), draw the paper's figures, then write the page.
 pub fn build(
     tasks: &[Task],
     root: &Path,
@@ -177,6 +88,48 @@ pub fn build(
     warn: &mut dyn FnMut(String),
     progress: &crate::progress::Progress,
 ) -> Result<Vec<(String, Vec<u8>)>> {
+    // One count for the whole report: the evaluation's steps, then the recognition, each
+    // task's models, and the figures.
+    let m = measure(tasks, seed, phmm_states, warn, progress)?;
+    let figs = paper_figures(tasks, &m)?;
+    let (html, timeline) = page::html(root, seed, &m, &figs);
+    let mut files = vec![("index.html".to_string(), html.into_bytes())];
+    if let Some(svg) = timeline {
+        files.push((
+            "figures/timeline_open_world.svg".to_string(),
+            svg.into_bytes(),
+        ));
+    }
+    for f in figs {
+        files.push((format!("figures/{}.svg", f.name), f.svg.into_bytes()));
+        files.push((format!("figures/{}.png", f.name), f.png));
+    }
+    progress.report(m.total, m.total);
+    Ok(files)
+}
+
+/// What the report shows, measured: the evaluation and the open-world benchmark, the
+/// recognition of Section 3.2, and the evaluation's models with each task's split.
+struct Measured {
+    cfg: TrainConfig,
+    eval_cfg: EvalConfig,
+    report: evaluate::Report,
+    mixed: Vec<evaluate::mixed::MixedReport>,
+    recognition: crate::analysis::recognition::Recognition,
+    models: Vec<ActionModel>,
+    splits: Vec<(Vec<usize>, Vec<usize>)>,
+    /// The progress count of the whole report.
+    total: u64,
+}
+
+/// Run everything the report shows (CPU), reporting progress as it goes.
+fn measure(
+    tasks: &[Task],
+    seed: u64,
+    phmm_states: usize,
+    warn: &mut dyn FnMut(String),
+    progress: &crate::progress::Progress,
+) -> Result<Measured> {
     let cfg = TrainConfig {
         phmm_states,
         ..Default::default()
@@ -209,7 +162,7 @@ pub fn build(
         phmm_states,
         band: crate::analysis::dtw::DEFAULT_BAND,
     };
-    let rec = run_recognition(tasks, &rargs, &mut *warn)?;
+    let recognition = run_recognition(tasks, &rargs, &mut *warn)?;
     let mut done = eval_steps + 1;
     progress.report(done, total);
     // The evaluation's models: trained on each task's split training part.
@@ -224,6 +177,22 @@ pub fn build(
         models.extend(ms);
         splits.push((tr, te));
     }
+    Ok(Measured {
+        cfg,
+        eval_cfg,
+        report,
+        mixed,
+        recognition,
+        models,
+        splits,
+        total,
+    })
+}
+
+/// The paper's figures (Figs. 4-6, 8, 18-20) from what was measured.
+fn paper_figures(tasks: &[Task], m: &Measured) -> Result<Vec<Figure>> {
+    let backend = Cpu;
+    let (models, splits, rec) = (&m.models, &m.splits, &m.recognition);
     let mut figs: Vec<Figure> = Vec::new();
     // Fig. 4: PSM bars per task.
     for t in tasks {
@@ -365,7 +334,7 @@ pub fn build(
         ),
         (960, 900),
     )?);
-    let dm = distance_matrices(&models)?;
+    let dm = distance_matrices(models)?;
     let labels: Vec<String> = models
         .iter()
         .map(|m| format!("{}/{}", m.task, m.action))
@@ -402,144 +371,7 @@ pub fn build(
         (960, 700),
     )?);
 
-    // The page.
-    let mut h = String::new();
-    let _ = write!(
-        h,
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
-         <title>actionspot report</title><style>\
-         body{{font-family:sans-serif;margin:24px;max-width:1000px;color:#222}}\
-         table{{border-collapse:collapse;margin:8px 0 20px}}td,th{{border:1px solid #bbb;padding:3px 7px;font-size:13px;text-align:right}}\
-         th{{background:#eee}}td:first-child{{text-align:left}}figure{{margin:16px 0}}svg{{max-width:100%;height:auto}}\
-         </style></head><body>\n<h1>actionspot report</h1>\n"
-    );
-    let _ = write!(
-        h,
-        "<h2>Settings</h2>{}",
-        table(
-            &["setting", "value"],
-            &[
-                vec!["dataset".into(), root.display().to_string()],
-                vec!["seed".into(), seed.to_string()],
-                vec!["PSM bins Ns".into(), cfg.psm_states.to_string()],
-                vec!["epsilon".into(), cfg.epsilon.to_string()],
-                vec!["PHMM states".into(), phmm_states.to_string()],
-                vec!["K (PSM candidates)".into(), DEFAULT_TOP_K.to_string()],
-                vec!["ranking".into(), format!("{:?}", eval_cfg.ranking)],
-                vec!["backend".into(), backend.name()],
-            ],
-        )
-    );
-    let mut rows = Vec::new();
-    for t in &report.tasks {
-        let mut row = vec![
-            t.task.clone(),
-            t.test_recordings.to_string(),
-            t.paper_accuracy.map_or("-".into(), f3),
-        ];
-        for (_, m) in &t.methods {
-            row.push(format!("{:.3} / {:.3}", m.accuracy, m.mean_iou));
-        }
-        rows.push(row);
-    }
-    let mut row = vec!["mean".into(), String::new(), "0.90".into()];
-    for (_, m) in &report.methods {
-        row.push(format!("{:.3} / {:.3}", m.accuracy, m.mean_iou));
-    }
-    rows.push(row);
-    let mut head = vec!["task", "test", "paper"];
-    head.extend(report.methods.iter().map(|(n, _)| n.as_str()));
-    let _ = write!(
-        h,
-        "<h2>Extraction (Section 3.1)</h2><p>Eq. (18) accuracy / mean IoU per method.</p>{}",
-        table(&head, &rows)
-    );
-    let mut rrows = Vec::new();
-    for (name, m) in [
-        ("PSM, exact subset average", &rec.psm),
-        ("PHMM, raw log-likelihood", &rec.phmm_raw),
-        ("PHMM, mean per sample", &rec.phmm_mean),
-    ] {
-        let c = recognize::classify(m, &rec.class_task);
-        let rj = recognize::rejection(m, &rec.class_task);
-        rrows.push(vec![
-            name.to_string(),
-            m.rows.len().to_string(),
-            f3(c.accuracy),
-            f3(c.within_task_accuracy),
-            f3(rj.frr),
-            f3(rj.system_far),
-            f3(rj.mean_model_far),
-        ]);
-    }
-    let _ = write!(
-        h,
-        "<h2>Recognition of presegmented actions (Section 3.2)</h2>{}<p>Thresholds: lowest \
-         held-out own-action likelihood; FRR by leave-one-out over those scores; FAR: examples of \
-         the other tasks presented as unknown (system: accepted by any other-task model).</p>",
-        table(
-            &[
-                "scores",
-                "examples",
-                "accuracy",
-                "within task",
-                "FRR",
-                "FAR (system)",
-                "FAR (per model)"
-            ],
-            &rrows
-        )
-    );
-    let timeline = mixed.first().map(|m| open_world_section(&mut h, m));
-    for f in &figs {
-        let _ = writeln!(
-            h,
-            "<figure id=\"{}\">{}<figcaption>{}</figcaption></figure>",
-            esc(&f.name),
-            f.svg,
-            esc(&f.title)
-        );
-    }
-    let mrows: Vec<Vec<String>> = models
-        .iter()
-        .map(|m| {
-            vec![
-                format!("{}/{}", m.task, m.action),
-                m.psm.states().to_string(),
-                m.psm.epsilon().to_string(),
-                m.psm
-                    .p_event()
-                    .iter()
-                    .map(|p| format!("{p:.2}"))
-                    .collect::<Vec<_>>()
-                    .join(" "),
-                m.phmm.states().to_string(),
-                format!("{}..{}", m.min_len, m.max_len),
-            ]
-        })
-        .collect();
-    let _ = write!(
-        h,
-        "<h2>Models (trained on each task's training split)</h2>{}",
-        table(
-            &["model", "Ns", "eps", "p_event", "PHMM states", "length"],
-            &mrows
-        )
-    );
-    h.push_str("</body></html>\n");
-    let mut files = vec![("index.html".to_string(), h.into_bytes())];
-    if let Some(svg) = timeline {
-        files.push((
-            "figures/timeline_open_world.svg".to_string(),
-            svg.into_bytes(),
-        ));
-    }
-    for f in figs {
-        files.push((format!("figures/{}.svg", f.name), f.svg.into_bytes()));
-        files.push((format!("figures/{}.png", f.name), f.png));
-    }
-    progress.report(total, total);
-    Ok(files)
+    Ok(figs)
 }
 
 #[cfg(test)]
