@@ -15,7 +15,7 @@
 #   actionspot train data --recordings long.train.txt --out models-heldout
 #   actionspot extract --models models-heldout long.csv --truth
 #
-# The 10-hour timing of issue 12 (target <= 4 minutes on the CPU, README "PHMM forward on the CPU"):
+# The 10-hour timing of issue 12 (target <= 4 minutes on the CPU, docs/performance.md "PHMM forward on the CPU"):
 #   actionspot train data --out models
 #   scripts/long-observation.sh long10h.csv
 #   /usr/bin/time -v actionspot extract --models models long10h.csv --all --backend cpu --json > out.json

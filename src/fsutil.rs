@@ -197,9 +197,10 @@ fn absolute(p: &Path) -> PathBuf {
 
 /// Deepest directory level a walk descends to below its root.
 pub const MAX_WALK_DEPTH: usize = 16;
-/// Most entries one directory may hold, and most files one walk may return: the number of
-/// recordings a dataset may hold (`dataset::MAX_RECORDINGS`).
-pub const MAX_WALK_ENTRIES: usize = crate::data::dataset::MAX_RECORDINGS;
+/// Most entries one directory may hold, and most files one walk may return; also the number
+/// of recordings a dataset may hold (`data::dataset::MAX_RECORDINGS` is defined as this), so a
+/// dataset folder is never cut short by the walk.
+pub const MAX_WALK_ENTRIES: usize = 100_000;
 
 /// One entry of a directory as a walk sees it.
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -1,12 +1,16 @@
 //! actionspot: find known manipulation actions in long observations.
 //!
-//! Each folder is a layer that only uses the layers listed before it:
-//! [`model`] (what an action model is: phase mapping, PSM, PHMM, the model file) ->
-//! [`data`] (recordings, datasets, synthetic data, importers) -> [`backend`] (where the
-//! numbers are computed: the search contract, CPU oracle, GPU) -> [`train`] (demonstrations
-//! to models) -> [`extract`] (finding actions) -> [`evaluate`], [`analysis`], [`bench`] ->
-//! [`report`] -> [`cli`] (the shell). [`error`], [`params`], [`rng`], [`metrics`], [`names`]
-//! and [`fsutil`] are used throughout.
+//! Each module is a layer that uses only the layers before it (tests/layering.rs checks every
+//! `use crate::` against this order, and that no sibling files use each other in a circle):
+//! [`error`] -> [`names`] -> [`rng`] -> [`progress`] -> [`params`] -> [`fsutil`] (the
+//! utilities every layer may use) -> [`data`] (recordings, datasets, synthetic data, importers)
+//! -> [`metrics`] (IoU, hits, average precision over recordings' labels) -> [`model`] (what an
+//! action model is: phase mapping, PSM, PHMM, the model file, which records the data
+//! augmentation it was trained with) -> [`backend`] (where the numbers are computed: the search
+//! contract, CPU oracle, GPU) -> [`testkit`] (seeded models and windows for tests and
+//! benchmarks) -> [`train`] (demonstrations to models) -> [`extract`] (finding actions) ->
+//! [`evaluate`], [`analysis`], [`bench`] (consumers of extraction, independent of each other)
+//! -> [`report`] -> [`cli`] (the shell).
 //!
 //! Cargo features (all default): `gpu` (the wgpu backend and `bench`), `figures` (plotters:
 //! `report`), `cli` (clap, indicatif: the `actionspot` binary; needs the other two).

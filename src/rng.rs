@@ -110,6 +110,15 @@ impl Rng {
     }
 }
 
+/// Stable 64-bit FNV-1a of a name, to derive a seeded stream per name ([`Rng::derive`]): a
+/// class's split or an augmented copy depends only on the seed and the name, never on the order
+/// names are met in.
+pub fn fnv1a(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

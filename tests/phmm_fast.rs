@@ -202,7 +202,7 @@ fn mixed_precision_on_extraction_like_windows() {
 /// windows of a recording of the same task: its covariances are tight, so the tail states
 /// of a window that ends early sit hundreds below the maximum, where f32's ulp is ~1e-5 and
 /// `EndStates::Tail` reads them. MIXED_TOL is set by this case (measured 3.6e-5 at worst on
-/// the 15 models of `data/`, README "PHMM forward on the CPU").
+/// the 15 models of `data/`, docs/performance.md "PHMM forward on the CPU").
 #[test]
 fn mixed_precision_on_a_trained_model() {
     use actionspot::data::dataset::{NamedRecording, Task};

@@ -182,7 +182,7 @@ class Recording:
 
     @classmethod
     def from_parquet(cls, path: PathLike) -> "Recording":
-        """The one recording of a Parquet file (docs/formats.md); a long table whose
+        """The one recording of a Parquet file (docs/data-format.md); a long table whose
         ``recording`` column names several is refused: see ``recordings_from_parquet``."""
         all_ = recordings_from_parquet(path)
         if len(all_) != 1:
@@ -328,7 +328,7 @@ def recordings_from_dataframe(df: Any) -> List[Tuple[str, Recording]]:
 
 
 def recordings_from_parquet(path: PathLike) -> List[Tuple[str, Recording]]:
-    """The recordings of a Parquet file (docs/formats.md), ``[(name, Recording), ...]``: one
+    """The recordings of a Parquet file (docs/data-format.md), ``[(name, Recording), ...]``: one
     per distinct value of its ``recording`` column, in order of first appearance, or the
     one recording (named after the file) of a file without that column."""
     return [

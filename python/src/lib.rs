@@ -136,7 +136,7 @@ impl Recording {
             .collect())
     }
 
-    /// Load and validate a recording CSV (the data contract of the README).
+    /// Load and validate a recording CSV (docs/data-format.md "Data contract").
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
         let rec = py

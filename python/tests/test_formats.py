@@ -1,4 +1,4 @@
-"""pandas both ways and Parquet (docs/formats.md): a frame or a Parquet file with the CSV's
+"""pandas both ways and Parquet (docs/data-format.md): a frame or a Parquet file with the CSV's
 column names is the same recording as the CSV; detections come back as a frame; defects name
 the column and the row. Skipped, saying so, where pandas or pyarrow is not installed
 (scripts/ci-python.sh installs both, so CI runs these)."""

@@ -30,7 +30,7 @@ use crate::error::{Error, Result};
 use crate::model::phase::occupancy;
 use crate::model::phmm::{self, theta_of, TrainOptions};
 use crate::model::psm::bin_counts;
-use crate::rng::Rng;
+use crate::rng::{fnv1a, Rng};
 use serde::Serialize;
 use std::collections::HashMap;
 
@@ -569,13 +569,6 @@ pub fn full_models(
                 .collect()
         })
         .collect()
-}
-
-/// Stable 64-bit FNV-1a, so a class's split depends only on the seed and its name.
-pub fn fnv1a(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
-    })
 }
 
 /// Seeded split of one class's examples into (train, held-out), round(3/4 n) training (at

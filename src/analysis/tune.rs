@@ -61,7 +61,7 @@ pub fn tune_task(task: &Task, train: &[usize], seed: u64, folds: usize) -> Resul
         )));
     }
     let mut order = train.to_vec();
-    Rng::derive(seed, crate::analysis::recognize::fnv1a(&task.name)).shuffle(&mut order);
+    Rng::derive(seed, crate::rng::fnv1a(&task.name)).shuffle(&mut order);
     let actions = task.actions();
     let g = grid();
     let def = g

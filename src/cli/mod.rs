@@ -256,7 +256,7 @@ pub enum Command {
         #[arg(long)]
         model: PathBuf,
         /// Recordings (CSV files or directories of them). Several, a directory, or `--out`:
-        /// in parallel, one JSON line per recording (README "Many recordings per call").
+        /// in parallel, one JSON line per recording (docs/cli.md "Many recordings per call").
         #[arg(required = true)]
         recordings: Vec<PathBuf>,
         /// Write the JSON lines of a batch here instead of stdout.
@@ -288,7 +288,7 @@ pub enum Command {
         #[arg(long)]
         models: PathBuf,
         /// Recordings (CSV files or directories of them). Several, a directory, or `--out`:
-        /// in parallel, one JSON line per recording (README "Many recordings per call").
+        /// in parallel, one JSON line per recording (docs/cli.md "Many recordings per call").
         #[arg(required = true)]
         recordings: Vec<PathBuf>,
         /// Write the JSON lines of a batch here instead of stdout.

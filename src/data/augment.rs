@@ -110,7 +110,7 @@ impl Augment {
         if rec.len() < 2 {
             return Ok(rec.clone());
         }
-        let stream = crate::analysis::recognize::fnv1a(name) ^ ((copy as u64 + 1) << 48);
+        let stream = crate::rng::fnv1a(name) ^ ((copy as u64 + 1) << 48);
         let mut rng = Rng::derive(self.seed, stream);
         let tempo = 1.0 + rng.range(-self.tempo, self.tempo);
         let scale = 1.0 + rng.range(-self.scale, self.scale);

@@ -6,7 +6,7 @@ use crate::error::{Error, Result};
 use std::path::{Path, PathBuf};
 
 /// Refuse to walk absurd trees (protects against pointing the tool at `/`).
-pub const MAX_RECORDINGS: usize = 100_000;
+pub const MAX_RECORDINGS: usize = crate::fsutil::MAX_WALK_ENTRIES;
 
 #[derive(Clone, Debug)]
 pub struct NamedRecording {

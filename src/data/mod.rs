@@ -6,6 +6,7 @@ pub mod augment;
 pub mod channels;
 pub mod dataset;
 pub mod import;
+mod load;
 pub mod mixed;
 #[cfg(feature = "parquet")]
 pub mod parquet;

@@ -1,7 +1,7 @@
 //! Recordings in Parquet files (feature `parquet`): the CSV data contract with the same column
 //! names (`t`, `event`, `x`, `y`, `z`, optional `label`, optional `event:<name>` channels), one
 //! recording per file, or one long table of many with a `recording` column naming each row's
-//! recording (docs/formats.md).
+//! recording (docs/data-format.md).
 //!
 //! Types: `t`, `x`, `y`, `z` any integer or floating-point column; `event` and the channels
 //! booleans or integers 0/1; `label` and `recording` strings (`label` null or empty: no label).

@@ -1,4 +1,4 @@
-//! The recording format: one CSV file per observation (see README "Data contract").
+//! The recording format: one CSV file per observation (docs/data-format.md "Data contract").
 //!
 //! Columns, in any order, one header row: `t` (seconds, strictly increasing, finite), `event`
 //! (0 or 1), `x`, `y`, `z` (hand position, finite), optional `label` (ground-truth action, empty
@@ -242,41 +242,6 @@ impl Recording {
         let median = sorted[sorted.len() / 2];
         dt.retain(|d| (d - median).abs() > 0.5 * median);
         (dt.len(), median)
-    }
-
-    /// Load and validate a recording: a CSV file, or a `.parquet` file of one recording with
-    /// the same columns (`data::parquet`; without the `parquet` feature, refused naming it).
-    pub fn load(path: &Path) -> Result<Recording> {
-        if has_parquet_extension(path) {
-            #[cfg(feature = "parquet")]
-            return crate::data::parquet::load_one(path);
-            #[cfg(not(feature = "parquet"))]
-            return Err(Error::input(
-                path,
-                "a Parquet file: this build has no Parquet support (cargo feature `parquet`)",
-            ));
-        }
-        let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
-        if meta.is_dir() {
-            return Err(Error::input(
-                path,
-                "is a directory, expected a recording CSV file",
-            ));
-        }
-        if meta.len() > MAX_RECORDING_BYTES {
-            return Err(Error::input(
-                path,
-                format!(
-                    "file is {} bytes, above the {} byte limit for one recording",
-                    meta.len(),
-                    MAX_RECORDING_BYTES
-                ),
-            ));
-        }
-        // The size above is what the file system reports (0 for a pipe or a device): cap the
-        // bytes actually read as well.
-        let bytes = crate::fsutil::read_capped_lines(path, MAX_RECORDING_BYTES, MAX_LINE_BYTES)?;
-        Self::parse(&bytes, path)
     }
 
     /// Parse CSV bytes; `path` is only used in error messages.

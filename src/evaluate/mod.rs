@@ -20,7 +20,7 @@ use crate::extract::pool::PoolConfig;
 use crate::extract::{Extractor, Method, Ranking};
 use crate::metrics::score_detections;
 use crate::model::ActionModel;
-use crate::rng::Rng;
+use crate::rng::{fnv1a, Rng};
 use crate::train::{train_task, TrainConfig};
 use serde::Serialize;
 
@@ -37,13 +37,6 @@ pub const PAPER_ACCURACY: [(&str, f64); 5] = [
 
 pub fn paper_accuracy(task: &str) -> Option<f64> {
     PAPER_ACCURACY.iter().find(|(t, _)| *t == task).map(|p| p.1)
-}
-
-/// Stable 64-bit FNV-1a of a name: the split of a task depends on the seed and its name only.
-fn fnv1a(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
-    })
 }
 
 /// Seeded split of `n` recordings into (train, test) index lists, both sorted.

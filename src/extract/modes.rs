@@ -1,4 +1,4 @@
-//! The extraction modes beyond the paper's (see README "Extraction that works"): diverse
+//! The extraction modes beyond the paper's (docs/extraction.md "Modes beyond the paper's"): diverse
 //! PSM pools, combined-score pools, every occurrence, task decoding.
 
 use crate::backend::Backend;

@@ -3,7 +3,8 @@
 //!
 //! The paper ranks the second stage by the raw forward log-likelihood. That favours short
 //! windows (every extra sample adds a negative term), so we also offer the mean log-likelihood
-//! per sample; `evaluate` measures both and the README says which one is the default and why.
+//! per sample; `evaluate` measures both, and docs/extraction.md ("Reading the results table")
+//! says which one is the default and why.
 
 use crate::backend::search::{Candidate, SearchSpec};
 use crate::backend::{Backend, Window};
@@ -23,7 +24,7 @@ pub enum Ranking {
     Mean,
 }
 
-/// The default ranking of the PHMM stage (chosen by measurement, see README).
+/// The default ranking of the PHMM stage (chosen by measurement: docs/extraction.md, "Reading the results table").
 pub const DEFAULT_RANKING: Ranking = Ranking::Raw;
 
 impl Ranking {

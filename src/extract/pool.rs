@@ -129,8 +129,9 @@ impl ParamGuard for PoolConfig {
 /// `--pool-size`/`--pool-keep` and Python's `pool_size`/`pool_keep` share this range.
 pub const MAX_POOL: usize = 100_000;
 
-/// Default of `PoolConfig::keep_per_block` (chosen by measurement: README "Memory").
-pub const KEEP_PER_BLOCK: usize = 64;
+/// Default of `PoolConfig::keep_per_block`, defined beside the model file's `joint_keep`
+/// (which defaults to it) so the model layer need not look up to extraction.
+pub use crate::model::open::KEEP_PER_BLOCK;
 
 /// `PoolConfig::psm_per_block` of a stream (`extract::live`, `watch`): the share of the
 /// default `psm_pool` (200) a block of 1,024 starts gets in an observation of 25,600 samples,

@@ -5,6 +5,10 @@
 //! other, so an invalid model cannot reach the search.
 
 use crate::error::{Error, Result};
+use crate::model::limits::{
+    fail, Fail, MAX_ABS_B, MAX_ABS_CALIBRATION, MAX_ABS_LOG_MEAN, MAX_ABS_W, MAX_ACTION_LEN,
+    MAX_LOG_SD, MAX_PHMM_STATES, MIN_LOG_SD,
+};
 use crate::model::phmm::Phmm;
 use crate::model::psm::Psm;
 use serde::{Deserialize, Serialize};
@@ -230,7 +234,7 @@ impl ModelFile {
         if self.task.is_empty() || self.action.is_empty() {
             return Err(fail("action", "task and action must be non-empty".into()));
         }
-        super::limits::check_file(&self)?;
+        check_limits(&self)?;
         let LengthBounds { min, max } = self.length;
         if min < 2 || max < min {
             return Err(fail(
@@ -347,6 +351,74 @@ impl ModelFile {
             channels,
         })
     }
+}
+
+/// The checks against `model::limits` that need no model built: names, sizes and ranges. Run
+/// before anything is built from the file, so an oversized model costs nothing. They live here,
+/// beside the file they read, so `limits` (the bounds) needs nothing from this module.
+fn check_limits(f: &ModelFile) -> std::result::Result<(), Fail> {
+    for (field, name) in [("task", &f.task), ("action", &f.action)] {
+        if let Some(p) = crate::names::problem(name) {
+            return Err(fail(field, p));
+        }
+    }
+    if f.length.max > MAX_ACTION_LEN {
+        return Err(fail(
+            "length",
+            format!(
+                "max {} is above the {MAX_ACTION_LEN} samples an action may last",
+                f.length.max
+            ),
+        ));
+    }
+    let p = &f.phmm;
+    let s = p.states.max(p.initial.len()).max(p.transition.len());
+    if s > MAX_PHMM_STATES {
+        return Err(fail(
+            "phmm.states",
+            format!("{s} states, above the {MAX_PHMM_STATES} a model may hold"),
+        ));
+    }
+    for (i, w) in p.w.iter().enumerate() {
+        if w.iter().flatten().any(|v| v.abs() > MAX_ABS_W) {
+            return Err(fail(
+                "phmm.w",
+                format!("w[{i}] has an entry beyond +-{MAX_ABS_W:e}"),
+            ));
+        }
+    }
+    for (i, b) in p.b.iter().enumerate() {
+        if b.iter().any(|v| v.abs() > MAX_ABS_B) {
+            return Err(fail(
+                "phmm.b",
+                format!("b[{i}] has an entry beyond +-{MAX_ABS_B:e}"),
+            ));
+        }
+    }
+    if let Some(d) = &f.duration {
+        if !(MIN_LOG_SD..=MAX_LOG_SD).contains(&d.log_sd)
+            || !(-MAX_ABS_LOG_MEAN..=MAX_ABS_LOG_MEAN).contains(&d.log_mean)
+        {
+            return Err(fail(
+                "duration",
+                format!(
+                    "need log_sd in [{MIN_LOG_SD}, {MAX_LOG_SD}] and |log_mean| <= {MAX_ABS_LOG_MEAN}, found log_sd {:e}, log_mean {:e}",
+                    d.log_sd, d.log_mean
+                ),
+            ));
+        }
+    }
+    if let Some(c) = &f.calibration {
+        if !c.numbers().iter().all(|v| v.abs() <= MAX_ABS_CALIBRATION) {
+            return Err(fail(
+                "calibration",
+                format!(
+                    "weights, threshold and decode values must be finite and within +-{MAX_ABS_CALIBRATION:e}"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The stored channel PSMs, validated: 1..=`MAX_CHANNELS` distinct valid names, each PSM with

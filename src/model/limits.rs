@@ -5,7 +5,6 @@
 //! 1e-300) overflow to inf and NaN in scoring. Every bound below is far outside what the
 //! trainer writes, so a trained model always loads.
 
-use super::file::ModelFile;
 use super::phmm::Phmm;
 
 /// Most PHMM states: the trainer's own limit (`--phmm-states` 1..=1000).
@@ -22,6 +21,10 @@ pub const MAX_ABS_B: f64 = 1e7;
 /// `recording::MAX_ABS_COORD` every Mahalanobis term stays finite.
 pub const MIN_COV_EIGEN: f64 = 1e-12;
 pub const MAX_COV_EIGEN: f64 = 1e14;
+// A model trained with the largest eigenvalue floor training accepts still loads
+// (`regularise::MAX_COV_FLOOR`); asserted here, beside the bound, so the training side needs
+// nothing from this module.
+const _: () = assert!(super::regularise::MAX_COV_FLOOR * 10.0 <= MAX_COV_EIGEN);
 /// Duration prior: log-normal spread and centre (ln samples).
 pub const MIN_LOG_SD: f64 = 1e-3;
 pub const MAX_LOG_SD: f64 = 10.0;
@@ -29,77 +32,11 @@ pub const MAX_ABS_LOG_MEAN: f64 = 50.0;
 /// Largest |calibration weight, threshold or decode value|.
 pub const MAX_ABS_CALIBRATION: f64 = 1e12;
 
-type Fail = (String, String);
+/// A refused field and why, as `ModelFile::check` returns it.
+pub(super) type Fail = (String, String);
 
-fn fail(field: &str, msg: String) -> Fail {
+pub(super) fn fail(field: &str, msg: String) -> Fail {
     (field.to_string(), msg)
-}
-
-/// Checks that need no model built: names, sizes and ranges. Run before anything is built
-/// from the file, so an oversized model costs nothing.
-pub fn check_file(f: &ModelFile) -> Result<(), Fail> {
-    for (field, name) in [("task", &f.task), ("action", &f.action)] {
-        if let Some(p) = crate::names::problem(name) {
-            return Err(fail(field, p));
-        }
-    }
-    if f.length.max > MAX_ACTION_LEN {
-        return Err(fail(
-            "length",
-            format!(
-                "max {} is above the {MAX_ACTION_LEN} samples an action may last",
-                f.length.max
-            ),
-        ));
-    }
-    let p = &f.phmm;
-    let s = p.states.max(p.initial.len()).max(p.transition.len());
-    if s > MAX_PHMM_STATES {
-        return Err(fail(
-            "phmm.states",
-            format!("{s} states, above the {MAX_PHMM_STATES} a model may hold"),
-        ));
-    }
-    for (i, w) in p.w.iter().enumerate() {
-        if w.iter().flatten().any(|v| v.abs() > MAX_ABS_W) {
-            return Err(fail(
-                "phmm.w",
-                format!("w[{i}] has an entry beyond +-{MAX_ABS_W:e}"),
-            ));
-        }
-    }
-    for (i, b) in p.b.iter().enumerate() {
-        if b.iter().any(|v| v.abs() > MAX_ABS_B) {
-            return Err(fail(
-                "phmm.b",
-                format!("b[{i}] has an entry beyond +-{MAX_ABS_B:e}"),
-            ));
-        }
-    }
-    if let Some(d) = &f.duration {
-        if !(MIN_LOG_SD..=MAX_LOG_SD).contains(&d.log_sd)
-            || !(-MAX_ABS_LOG_MEAN..=MAX_ABS_LOG_MEAN).contains(&d.log_mean)
-        {
-            return Err(fail(
-                "duration",
-                format!(
-                    "need log_sd in [{MIN_LOG_SD}, {MAX_LOG_SD}] and |log_mean| <= {MAX_ABS_LOG_MEAN}, found log_sd {:e}, log_mean {:e}",
-                    d.log_sd, d.log_mean
-                ),
-            ));
-        }
-    }
-    if let Some(c) = &f.calibration {
-        if !c.numbers().iter().all(|v| v.abs() <= MAX_ABS_CALIBRATION) {
-            return Err(fail(
-                "calibration",
-                format!(
-                    "weights, threshold and decode values must be finite and within +-{MAX_ABS_CALIBRATION:e}"
-                ),
-            ));
-        }
-    }
-    Ok(())
 }
 
 /// Checks of the built PHMM: its cost per sample and its covariances' eigenvalues.

@@ -89,8 +89,13 @@ pub struct OpenWorld {
 /// window costs a rival scoring, so a hostile value must not make extraction unbounded).
 pub const MAX_JOINT_KEEP: usize = 4096;
 
+/// Windows a pool keeps per block by default (`extract::pool::PoolConfig::keep_per_block`,
+/// chosen by measurement: docs/extraction.md "Pools stream through long observations"), and the `joint_keep` of a file
+/// written before joint decoding was calibrated.
+pub const KEEP_PER_BLOCK: usize = 64;
+
 fn keep_before() -> usize {
-    crate::extract::pool::KEEP_PER_BLOCK
+    KEEP_PER_BLOCK
 }
 
 impl OpenWorld {
@@ -167,7 +172,7 @@ mod tests {
         assert!(old.next.is_empty());
         assert_eq!(old.gap_cost, 0.0);
         // ... and the joint retention: the per-recording keep they were decoded with.
-        assert_eq!(old.joint_keep, crate::extract::pool::KEEP_PER_BLOCK);
+        assert_eq!(old.joint_keep, KEEP_PER_BLOCK);
         // ... and the confidence: none.
         assert_eq!(old.confidence, None);
         assert!(old.check().is_ok());

@@ -35,11 +35,10 @@ impl Regularisation {
 
 /// Largest eigenvalue floor: the variance of coordinates spread over the whole range a
 /// recording may hold (`recording::MAX_ABS_COORD` squared). Every floored covariance then
-/// stays inside the eigenvalue range a model file may hold (`limits::MAX_COV_EIGEN`), so a
+/// stays inside the eigenvalue range a model file may hold (`limits::MAX_COV_EIGEN`, asserted there), so a
 /// model trained with any accepted floor loads.
 pub const MAX_COV_FLOOR: f64 =
     crate::data::recording::MAX_ABS_COORD * crate::data::recording::MAX_ABS_COORD;
-const _: () = assert!(MAX_COV_FLOOR * 10.0 <= crate::model::limits::MAX_COV_EIGEN);
 
 impl crate::params::ParamGuard for Regularisation {
     fn check_ref(&self) -> Result<()> {

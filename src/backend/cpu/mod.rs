@@ -4,6 +4,7 @@
 mod phmm_f32;
 pub mod phmm_fast;
 pub mod phmm_forward;
+mod phmm_prep;
 pub mod psm_search;
 
 use super::{Backend, Window};

@@ -26,10 +26,10 @@
 //!
 //! Error against the f64 oracle: `|mixed - oracle| <= 1e-4 (len + |oracle|)`, asserted by
 //! tests/phmm_fast.rs (random models, windows of 1-5,000 samples, observations far from the
-//! means, both end-state sets, a trained model); README "PHMM forward on the CPU" has the
+//! means, both end-state sets, a trained model); docs/performance.md "PHMM forward on the CPU" has the
 //! measured figures and what it does to detections.
 
-use super::phmm_fast::{emissions, theta_offsets, Madd, Prepared, Scratch};
+use super::phmm_prep::{emissions, theta_offsets, Madd, Prepared, Scratch};
 use crate::backend::EndStates;
 
 const NEG: f32 = f32::NEG_INFINITY;
@@ -39,7 +39,7 @@ const BLOCK: usize = 16;
 /// fourth power (`ln1p32`'s Estrin scheme squares twice) is still a normal f32: a denormal
 /// intermediate costs a microcode assist, and unreachable states, padding and states far
 /// below their neighbour (a gap under -87) hit one at every update. Clamping made the kernel
-/// 1.6-1.8x faster (README "PHMM forward on the CPU"); the error is below 7.6e-10 per state
+/// 1.6-1.8x faster (docs/performance.md "PHMM forward on the CPU"); the error is below 7.6e-10 per state
 /// and sample, beside f32's 6e-8 rounding.
 const MIN_GAP: f32 = -21.0;
 
@@ -215,7 +215,7 @@ pub(super) fn forward<M: Madd>(
 
 #[cfg(test)]
 mod tests {
-    use super::super::phmm_fast::{Fused, Plain};
+    use super::super::phmm_prep::{Fused, Plain};
     use super::*;
 
     #[test]
