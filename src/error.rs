@@ -8,20 +8,28 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+/// Every failure of the library, by who must act on it (the user's file, the caller's
+/// request, the system, the GPU), so the CLI can decide exit codes in one place.
 #[derive(Debug)]
 pub enum Error {
     /// Bad content in a user file (recording, model, dataset layout).
     Input {
+        /// The file at fault.
         file: PathBuf,
+        /// Its 1-based line, where the defect has one.
         line: Option<u64>,
+        /// The column or field, where the defect has one.
         field: Option<String>,
+        /// What is wrong, in words.
         msg: String,
     },
     /// Bad arguments or an impossible request (e.g. min_len > T).
     Usage(String),
     /// The operating system refused (missing file, permissions, disk full).
     Io {
+        /// The path the operation was on.
         path: PathBuf,
+        /// The system's error.
         source: std::io::Error,
     },
     /// The GPU backend could not run (no adapter, limits, shader failure).
@@ -29,24 +37,41 @@ pub enum Error {
     /// An invalid value given to the library in memory: a parameter refused by `check()`
     /// (`field` is the struct field's name; the CLI renames it to its flag) or an array of a
     /// recording built from arrays.
-    Invalid { field: &'static str, msg: String },
+    Invalid {
+        /// The struct field (or array) refused.
+        field: &'static str,
+        /// Why, with the value found.
+        msg: String,
+    },
     /// `source` happened while doing `context` (e.g. `task "x", action "y"`).
-    Context { context: String, source: Box<Error> },
+    Context {
+        /// Where: what was being done.
+        context: String,
+        /// The error that happened there.
+        source: Box<Error>,
+    },
 }
 
 /// What went wrong, with any [`Error::Context`] wrappers looked through.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ErrorKind {
+    /// [`Error::Input`].
     Input,
+    /// [`Error::Usage`].
     Usage,
+    /// [`Error::Io`].
     Io,
+    /// [`Error::Gpu`].
     Gpu,
+    /// [`Error::Invalid`].
     Invalid,
 }
 
+/// The library's result type.
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {
+    /// Bad content in `file`, with no line or field to name.
     pub fn input(file: impl AsRef<Path>, msg: impl Into<String>) -> Self {
         Error::Input {
             file: file.as_ref().to_path_buf(),
@@ -56,6 +81,7 @@ impl Error {
         }
     }
 
+    /// Bad content in `file` at `line` and `field`, where known.
     pub fn at(
         file: impl AsRef<Path>,
         line: Option<u64>,
@@ -70,10 +96,12 @@ impl Error {
         }
     }
 
+    /// A bad request ([`Error::Usage`]).
     pub fn usage(msg: impl Into<String>) -> Self {
         Error::Usage(msg.into())
     }
 
+    /// A refused value of `field` ([`Error::Invalid`]).
     pub fn invalid(field: &'static str, msg: impl Into<String>) -> Self {
         Error::Invalid {
             field,
@@ -97,6 +125,7 @@ impl Error {
         }
     }
 
+    /// What went wrong, looking through every [`Error::Context`].
     pub fn kind(&self) -> ErrorKind {
         match self.root() {
             Error::Input { .. } => ErrorKind::Input,
@@ -108,6 +137,7 @@ impl Error {
         }
     }
 
+    /// The system refused an operation on `path`.
     pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
         Error::Io {
             path: path.as_ref().to_path_buf(),
@@ -215,6 +245,8 @@ impl std::error::Error for Error {
 
 /// `.context(..)` on results: `phmm::train(..).context(|| format!("task {t:?}"))?`.
 pub trait ResultExt<T> {
+    /// Wrap an error with where it happened ([`Error::context`]); the closure runs only on
+    /// an error.
     fn context<C: Into<String>>(self, context: impl FnOnce() -> C) -> Result<T>;
 }
 

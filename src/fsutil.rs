@@ -75,6 +75,7 @@ pub struct AtomicFile {
 }
 
 impl AtomicFile {
+    /// A temporary beside `path` (same directory, so the rename is atomic).
     pub fn create(path: &Path) -> Result<AtomicFile> {
         let tmp = temp_file_in(parent_of(path)).map_err(|e| Error::io(path, plain(e)))?;
         Ok(AtomicFile {
@@ -575,6 +576,7 @@ impl DirWriter {
         self.files
     }
 
+    /// Whether no file was written yet.
     pub fn is_empty(&self) -> bool {
         self.files == 0
     }

@@ -40,6 +40,10 @@
 
 // Numeric code indexes several parallel arrays by state or bin; index loops read clearer there.
 #![allow(clippy::needless_range_loop)]
+// Every public item says what it is for. The modules marked `allow(missing_docs)` below still
+// have public items without a doc comment (struct fields and enum variants mostly); an allow
+// goes when its module is documented, and the lint keeps every other module so.
+#![warn(missing_docs)]
 
 pub mod error;
 pub mod fsutil;
@@ -49,25 +53,33 @@ pub mod params;
 pub mod progress;
 pub mod rng;
 
+#[allow(missing_docs)]
 pub mod model;
 
+#[allow(missing_docs)]
 pub mod data;
 
 pub mod backend;
 
 pub mod train;
 
+#[allow(missing_docs)]
 pub mod extract;
 
+#[allow(missing_docs)]
 pub mod analysis;
 #[cfg(feature = "gpu")]
+#[allow(missing_docs)]
 pub mod bench;
+#[allow(missing_docs)]
 pub mod evaluate;
 
 #[cfg(feature = "figures")]
+#[allow(missing_docs)]
 pub mod report;
 
 #[cfg(feature = "cli")]
+#[allow(missing_docs)]
 pub mod cli;
 
 pub mod testkit;

@@ -53,8 +53,11 @@ mod tests {
 /// One scored detection of one class (an action), inclusive sample bounds.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Scored {
+    /// First sample.
     pub start: usize,
+    /// Last sample (inclusive).
     pub end: usize,
+    /// Rank key: higher is more confident.
     pub score: f64,
 }
 
@@ -284,8 +287,11 @@ pub fn label_segments(labels: &[Option<usize>]) -> Vec<(usize, usize, usize)> {
 ///   best-IoU true segment of the same label reaches the level and is not yet matched.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Segmentation {
+    /// Share of samples whose label is right.
     pub frame_accuracy: f64,
+    /// Edit score (above).
     pub edit: f64,
+    /// F1@10, F1@25, F1@50.
     pub f1: [f64; 3],
 }
 

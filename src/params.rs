@@ -6,10 +6,12 @@
 
 use crate::error::Result;
 
+/// A parameter struct that can check itself (linfa's pattern): built freely, checked once.
 pub trait ParamGuard: Sized {
     /// The first invalid field, as `Error::Invalid { field, .. }`.
     fn check_ref(&self) -> Result<()>;
 
+    /// `self` as [`Checked`], or the first invalid field.
     fn check(self) -> Result<Checked<Self>> {
         self.check_ref()?;
         Ok(Checked(self))
@@ -21,6 +23,7 @@ pub trait ParamGuard: Sized {
 pub struct Checked<T>(T);
 
 impl<T> Checked<T> {
+    /// The checked parameters, given back unchecked (to edit and check again).
     pub fn into_inner(self) -> T {
         self.0
     }
@@ -44,8 +47,11 @@ impl<T> AsRef<T> for Checked<T> {
 /// package by its keyword. One table, so the two cannot drift apart.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ParamName {
+    /// The struct field a check names.
     pub field: &'static str,
+    /// The CLI's flag for it.
     pub flag: &'static str,
+    /// The Python package's keyword for it.
     pub keyword: &'static str,
 }
 
@@ -83,7 +89,9 @@ pub const PARAM_NAMES: &[ParamName] = &[
 /// Who is being told about a bad parameter.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Surface {
+    /// The command line: flags.
     Cli,
+    /// The Python package: keywords.
     Python,
 }
 

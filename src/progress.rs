@@ -10,10 +10,12 @@ use std::sync::Arc;
 pub struct Progress(Option<Arc<dyn Fn(u64, u64) + Send + Sync>>);
 
 impl Progress {
+    /// Report through `f(done, total)`.
     pub fn new(f: impl Fn(u64, u64) + Send + Sync + 'static) -> Progress {
         Progress(Some(Arc::new(f)))
     }
 
+    /// `done` of `total` units finished (nothing without a callback).
     pub fn report(&self, done: u64, total: u64) {
         if let Some(f) = &self.0 {
             f(done, total);

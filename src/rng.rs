@@ -24,6 +24,7 @@ fn splitmix64(state: &mut u64) -> u64 {
 }
 
 impl Rng {
+    /// The generator for `seed` (SplitMix64 expands it to the state).
     pub fn new(seed: u64) -> Self {
         let mut st = seed;
         let s = [
@@ -45,6 +46,7 @@ impl Rng {
         Rng::new(splitmix64(&mut st))
     }
 
+    /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
         let result = self.s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
         let t = self.s[1] << 17;
@@ -80,6 +82,7 @@ impl Rng {
         lo + self.below((hi - lo + 1) as u64) as i64
     }
 
+    /// True with probability `p`.
     pub fn bernoulli(&mut self, p: f64) -> bool {
         self.uniform() < p
     }
@@ -97,6 +100,7 @@ impl Rng {
         r * c
     }
 
+    /// Normal with `mean` and standard deviation `sd`.
     pub fn gauss(&mut self, mean: f64, sd: f64) -> f64 {
         mean + sd * self.normal()
     }

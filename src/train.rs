@@ -12,10 +12,13 @@ use crate::model::regularise::Regularisation;
 use crate::model::ActionModel;
 use crate::params::ParamGuard;
 
+/// How to train the models of a task (and calibrate their extraction): checked with
+/// [`ParamGuard::check`] before use.
 #[derive(Clone, Debug)]
 pub struct TrainConfig {
     /// N_s of the PSM (the paper uses 10).
     pub psm_states: usize,
+    /// Clamp of the PSM's event probabilities to [eps, 1 - eps] (the paper's 0.01).
     pub epsilon: f64,
     /// PHMM states (the paper uses 50; reduced automatically for short examples).
     pub phmm_states: usize,

@@ -1,8 +1,10 @@
 //! The paper's Sections 3.2-3.3: recognition of whole demonstrations, model comparison,
-//! parameter tuning and phase mapping by dynamic time warping.
+//! parameter tuning and phase mapping by dynamic time warping. `recognize` scores presegmented
+//! examples (score matrices, classification, rejection); `recognize_run` is one `recognize` run
+//! as a library call (every matrix and the models' distances, for the CLI and the report).
 
 pub mod compare;
 pub mod dtw;
-pub mod recognition;
 pub mod recognize;
+pub mod recognize_run;
 pub mod tune;

@@ -24,12 +24,18 @@ use crate::model::phmm::Phmm;
 pub struct Window {
     /// Which end states the log-likelihood sums over.
     pub end: EndStates,
+    /// Index into the batch's models.
     pub model: usize,
+    /// First sample of the window.
     pub start: usize,
+    /// Samples in the window (at least 1).
     pub len: usize,
+    /// Eq. (17)'s parameter: the mean x, y, z of the window's samples.
     pub theta: [f64; 3],
 }
 
+/// Where the numbers are computed: the search contract's two kernels (PSM search, batched PHMM
+/// forward), run on the CPU or a GPU with the same results within the stated tolerances.
 pub trait Backend: Send + Sync {
     /// Human-readable name, e.g. `cpu (rayon, 2 threads)` or the GPU adapter.
     fn name(&self) -> String;

@@ -33,17 +33,23 @@ pub fn check_top_k(k: usize) -> Result<()> {
     }
 }
 
+/// One scored window of a search: inclusive sample bounds and its PSM score.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Candidate {
+    /// First sample.
     pub start: usize,
+    /// Last sample (inclusive).
     pub end: usize,
+    /// The PSM log-likelihood (`Psm::score_mask` of the window's occupancy mask).
     pub score: f64,
 }
 
 impl Candidate {
+    /// Samples in the window.
     pub fn len(&self) -> usize {
         self.end - self.start + 1
     }
+    /// Always false: a window holds at least one sample.
     pub fn is_empty(&self) -> bool {
         false
     }
@@ -61,9 +67,13 @@ pub fn rank_order(a: &Candidate, b: &Candidate) -> Ordering {
 /// One model's search request.
 #[derive(Clone, Copy, Debug)]
 pub struct SearchSpec<'a> {
+    /// The model's PSM.
     pub psm: &'a Psm,
+    /// Shortest window searched, in samples.
     pub min_len: usize,
+    /// Longest window searched, in samples.
     pub max_len: usize,
+    /// How many of the best windows to keep.
     pub k: usize,
 }
 
@@ -128,6 +138,7 @@ pub struct TopK {
 }
 
 impl TopK {
+    /// An empty selection keeping the best `k`.
     pub fn new(k: usize) -> Self {
         TopK {
             k,
@@ -142,6 +153,7 @@ impl TopK {
         self.floor
     }
 
+    /// Keep the window if it ranks among the best `k` so far (contract order).
     #[inline]
     pub fn offer(&mut self, start: usize, end: usize, score: f64) {
         if score < self.floor || self.k == 0 {
@@ -163,6 +175,7 @@ impl TopK {
         }
     }
 
+    /// The best `k` of both selections (a thread's or a tile's partial results).
     pub fn merge(mut self, other: TopK) -> TopK {
         for w in other.heap {
             self.offer(w.0.start, w.0.end, w.0.score);

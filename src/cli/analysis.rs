@@ -3,8 +3,8 @@
 //! `--json`; errors are one line and exit code 2; outputs are written atomically.
 
 use crate::analysis::compare::DISTANCES;
-use crate::analysis::recognition::{distance_matrices, run_recognition, section, RecognizeArgs};
 use crate::analysis::recognize::{self, Matrix};
+use crate::analysis::recognize_run::{distance_matrices, run_recognition, section, RecognizeArgs};
 use crate::analysis::tune;
 use crate::data::dataset::{self, Task};
 use crate::error::{Error, Result};

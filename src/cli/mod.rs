@@ -989,7 +989,7 @@ pub fn run(cmd: Command) -> Result<()> {
         } => crate::cli::analysis::cmd_recognize(
             &dataset,
             &tasks,
-            &crate::analysis::recognition::RecognizeArgs {
+            &crate::analysis::recognize_run::RecognizeArgs {
                 seed,
                 protocol,
                 phase,

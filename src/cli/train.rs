@@ -153,7 +153,7 @@ pub(super) fn cmd_train(
             &whole.part(base, total),
         )?;
         base += idx.len() as u64;
-        let ms = crate::analysis::recognition::apply_phase(task, &idx, ms, phase, &cfg)?;
+        let ms = crate::analysis::recognize_run::apply_phase(task, &idx, ms, phase, &cfg)?;
         warnings.into_iter().for_each(|w| bar.suspend(|| warn(w)));
         trained.push((ti, idx, models.len()..models.len() + ms.len(), cv));
         models.extend(ms);

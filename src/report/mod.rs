@@ -6,8 +6,8 @@
 pub mod figures;
 pub mod timeline;
 
-use crate::analysis::recognition::{distance_matrices, run_recognition, RecognizeArgs};
 use crate::analysis::recognize::{self, Matrix, PhaseMode, Protocol};
+use crate::analysis::recognize_run::{distance_matrices, run_recognition, RecognizeArgs};
 use crate::backend::cpu::Cpu;
 use crate::backend::search::{SearchSpec, DEFAULT_TOP_K};
 use crate::backend::Backend;

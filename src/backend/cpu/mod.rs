@@ -12,6 +12,7 @@ use crate::backend::search::{Candidate, SearchSpec};
 use crate::error::Result;
 use crate::model::phmm::Phmm;
 
+/// The CPU backend: rayon over windows and models, the fast forward path for the PHMM.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Cpu;
 

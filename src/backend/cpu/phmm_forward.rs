@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 use crate::model::phmm::Phmm;
 use rayon::prelude::*;
 
+/// Every window's log-likelihood with the default precision (`Precision::Mixed`).
 pub fn phmm_forward(xyz: &[[f64; 3]], models: &[&Phmm], windows: &[Window]) -> Result<Vec<f64>> {
     phmm_forward_with(Precision::Mixed, xyz, models, windows)
 }

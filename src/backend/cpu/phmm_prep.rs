@@ -31,6 +31,7 @@ pub struct Prepared {
 }
 
 impl Prepared {
+    /// `m` in the kernels' layout (padded per-state arrays, L W and L b per state).
     pub fn new(m: &Phmm) -> Prepared {
         let s = m.states();
         let band = m.band();

@@ -29,6 +29,7 @@ const DENSE: u32 = 12;
 /// Widths kept per thread (consecutive lengths share bin widths).
 const WIDTH_CACHE: usize = 6;
 
+/// Each spec's best K windows over `events`, in contract order (exactly brute force's).
 pub fn psm_search(events: &[bool], specs: &[SearchSpec]) -> Result<Vec<Vec<Candidate>>> {
     search_each(
         events,

@@ -29,9 +29,13 @@ pub enum GpuRequest {
 /// What the adapter says about itself, for tables and reports.
 #[derive(Clone, Debug, Serialize)]
 pub struct AdapterInfo {
+    /// The adapter's name, e.g. `llvmpipe (LLVM 15.0.6, 256 bits)`.
     pub name: String,
+    /// The graphics API (Vulkan, GL, ...).
     pub backend: String,
+    /// Discrete, integrated, CPU, ...
     pub device_type: String,
+    /// Driver name and version.
     pub driver: String,
 }
 
@@ -39,8 +43,11 @@ pub struct AdapterInfo {
 /// passes alone, `upload` and `readback` are the buffer transfers (timed separately).
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct Phases {
+    /// Buffer uploads.
     pub upload: Duration,
+    /// The compute passes, submit to completion.
     pub kernel: Duration,
+    /// Reading the results back.
     pub readback: Duration,
 }
 
@@ -140,6 +147,7 @@ impl Gpu {
         })
     }
 
+    /// What the adapter in use says about itself.
     pub fn adapter(&self) -> &AdapterInfo {
         &self.info
     }

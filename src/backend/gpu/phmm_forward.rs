@@ -82,6 +82,7 @@ fn f32_or_neg(v: f64) -> f32 {
     }
 }
 
+/// Every window's log-likelihood on the GPU, with the time of each phase.
 pub fn phmm_forward(
     gpu: &Gpu,
     xyz: &[[f64; 3]],

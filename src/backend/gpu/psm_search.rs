@@ -79,6 +79,8 @@ struct Job {
     scores: Vec<f64>,
 }
 
+/// Each spec's best K windows on the GPU (the CPU's candidates, bit-identical), with the
+/// time of each phase.
 pub fn psm_search(
     gpu: &Gpu,
     events: &[bool],
