@@ -53,7 +53,6 @@ pub mod params;
 pub mod progress;
 pub mod rng;
 
-#[allow(missing_docs)]
 pub mod model;
 
 #[allow(missing_docs)]

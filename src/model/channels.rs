@@ -20,7 +20,9 @@ use crate::model::psm::Psm;
 /// The channel PSMs of one action, in order of first appearance in training.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ChannelPsms {
+    /// The channels' names (`event:<name>` without the prefix).
     pub names: Vec<String>,
+    /// One PSM per channel, in the order of `names`.
     pub psms: Vec<Psm>,
 }
 

@@ -14,36 +14,54 @@ use crate::model::psm::Psm;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// The format string a model file must carry.
 pub const FORMAT: &str = "actionspot.model.v1";
 /// Model files are small (a 50-state PHMM is ~40 kB); refuse anything absurd before parsing.
 pub const MAX_MODEL_BYTES: u64 = 64 << 20;
 
+/// Length bounds of the search, in samples.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LengthBounds {
+    /// Shortest window.
     pub min: usize,
+    /// Longest window.
     pub max: usize,
 }
 
+/// The PSM as stored.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PsmFile {
+    /// Phase bins (Ns).
     pub states: usize,
+    /// The clamp eps.
     pub epsilon: f64,
+    /// P(event in bin i), stored clamped.
     pub p_event: Vec<f64>,
 }
 
+/// The PHMM as stored.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PhmmFile {
+    /// Number of states.
     pub states: usize,
+    /// Observation dimension (3).
     pub dim: usize,
+    /// Parameter dimension (3).
     pub param_dim: usize,
+    /// What theta is (`mean_xyz`).
     pub theta: String,
+    /// Initial state distribution.
     pub initial: Vec<f64>,
+    /// Transition matrix rows.
     pub transition: Vec<Vec<f64>>,
+    /// `W` per state (dim x param_dim).
     pub w: Vec<Vec<Vec<f64>>>,
+    /// `b` per state.
     pub b: Vec<Vec<f64>>,
+    /// Covariance per state (dim x dim).
     pub cov: Vec<Vec<Vec<f64>>>,
 }
 
@@ -52,7 +70,9 @@ pub struct PhmmFile {
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Duration {
+    /// Mean of ln(length in samples).
     pub log_mean: f64,
+    /// Standard deviation of ln(length).
     pub log_sd: f64,
 }
 
@@ -105,6 +125,7 @@ fn is_zero(v: &f64) -> bool {
 pub struct Calibration {
     /// Position of the action in its task's sequence (the order seen in training).
     pub order: usize,
+    /// Weights of the combined score's features.
     pub weights: Weights,
     /// Combined score an occurrence must reach (`extract --all`, task decoding).
     pub threshold: f64,
@@ -152,8 +173,10 @@ pub struct Training {
         default,
         skip_serializing_if = "crate::model::regularise::Regularisation::is_none"
     )]
+    /// PHMM regularisation used (absent: none).
     pub regularisation: crate::model::regularise::Regularisation,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Augmentation of the training recordings (absent: none).
     pub augment: Option<crate::data::augment::Augment>,
 }
 
@@ -161,24 +184,37 @@ pub struct Training {
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ChannelPsmFile {
+    /// The channel's name.
     pub name: String,
+    /// P(event of this channel in bin i).
     pub p_event: Vec<f64>,
 }
 
+/// One model file as written on disk (`<models>/<task>/<action>.json`); [`ModelFile::check`]
+/// turns it into an [`ActionModel`].
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ModelFile {
+    /// Must be [`FORMAT`].
     pub format: String,
+    /// The task's name.
     pub task: String,
+    /// The action's name (a label value).
     pub action: String,
+    /// Default search length bounds.
     pub length: LengthBounds,
+    /// The PSM.
     pub psm: PsmFile,
+    /// The PHMM.
     pub phmm: PhmmFile,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Log-normal duration prior (absent: derived from `length`).
     pub duration: Option<Duration>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// What calibration chose (absent: defaults).
     pub calibration: Option<Calibration>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// How it was trained, where that differs from the paper.
     pub training: Option<Training>,
     /// Per-channel PSMs, for data with event channels (absent otherwise: older files load).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -188,13 +224,21 @@ pub struct ModelFile {
 /// A validated action model: PSM, PHMM and the default search length bounds.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ActionModel {
+    /// The task's name.
     pub task: String,
+    /// The action's name.
     pub action: String,
+    /// Shortest search window.
     pub min_len: usize,
+    /// Longest search window.
     pub max_len: usize,
+    /// The PSM.
     pub psm: Psm,
+    /// The PHMM.
     pub phmm: Phmm,
+    /// Duration prior.
     pub duration: Duration,
+    /// Calibrated values (absent: defaults).
     pub calibration: Option<Calibration>,
     /// How it was trained, where that differs from the paper (recorded, not used in search).
     pub training: Option<Training>,
@@ -462,6 +506,7 @@ fn check_channels(
 }
 
 impl ActionModel {
+    /// The file form, for writing (every f64 round-trips).
     pub fn to_file(&self) -> ModelFile {
         let p = &self.phmm;
         ModelFile {
@@ -519,6 +564,7 @@ impl ActionModel {
         s
     }
 
+    /// Parse and validate a model from JSON; `path` names it in errors.
     pub fn from_json(text: &str, path: &Path) -> Result<ActionModel> {
         let file: ModelFile = serde_json::from_str(text).map_err(|e| {
             Error::at(
@@ -532,6 +578,7 @@ impl ActionModel {
             .map_err(|(field, msg)| Error::at(path, None, Some(&field), msg))
     }
 
+    /// Load and validate a model file.
     pub fn load(path: &Path) -> Result<ActionModel> {
         let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
         if meta.len() > MAX_MODEL_BYTES {

@@ -16,10 +16,12 @@ pub const MAX_PHMM_WORK: usize = 2 * MAX_PHMM_STATES;
 pub const MAX_ACTION_LEN: usize = 100_000;
 /// Largest |W| entry (state mean per unit of theta) and |b| entry (a position).
 pub const MAX_ABS_W: f64 = 1e6;
+/// Largest |b| entry.
 pub const MAX_ABS_B: f64 = 1e7;
 /// Range of covariance eigenvalues (squared position units): with coordinates bounded by
 /// `recording::MAX_ABS_COORD` every Mahalanobis term stays finite.
 pub const MIN_COV_EIGEN: f64 = 1e-12;
+/// Largest covariance eigenvalue.
 pub const MAX_COV_EIGEN: f64 = 1e14;
 // A model trained with the largest eigenvalue floor training accepts still loads
 // (`regularise::MAX_COV_FLOOR`); asserted here, beside the bound, so the training side needs
@@ -27,7 +29,9 @@ pub const MAX_COV_EIGEN: f64 = 1e14;
 const _: () = assert!(super::regularise::MAX_COV_FLOOR * 10.0 <= MAX_COV_EIGEN);
 /// Duration prior: log-normal spread and centre (ln samples).
 pub const MIN_LOG_SD: f64 = 1e-3;
+/// Largest log-normal spread of the duration prior.
 pub const MAX_LOG_SD: f64 = 10.0;
+/// Largest |centre| of the duration prior.
 pub const MAX_ABS_LOG_MEAN: f64 = 50.0;
 /// Largest |calibration weight, threshold or decode value|.
 pub const MAX_ABS_CALIBRATION: f64 = 1e12;

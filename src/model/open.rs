@@ -27,7 +27,9 @@ fn verifier_compat<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; VERIFIER_LEN
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Background {
+    /// Inverse covariance of the non-action samples.
     pub precision: [[f64; 3]; 3],
+    /// ln |Sigma| of that covariance.
     pub log_det: f64,
     /// Windows of non-action samples it was fitted on.
     pub windows: usize,
@@ -48,7 +50,9 @@ pub struct OpenWorld {
     pub accept: f64,
     /// Training candidates: true occurrences found, negatives, F1 at `accept`.
     pub positives: usize,
+    /// Negatives (other tasks' and unlabelled windows) among the training candidates.
     pub negatives: usize,
+    /// F1 of the training candidates at `accept`.
     pub train_f1: f64,
     /// Joint decoding: cost of starting a task's chain (the same for every model; chosen by
     /// the F1 of joint decoding on the training observation, `joint_train_f1`).
@@ -72,6 +76,7 @@ pub struct OpenWorld {
     #[serde(default)]
     pub gap_cost: f64,
     #[serde(default)]
+    /// F1 of joint decoding on the training observation with the chosen values.
     pub joint_train_f1: f64,
     /// Joint decoding: windows retained per block and model for it (chosen with the grammar on
     /// the training observation); the per-recording methods keep `PoolConfig::keep_per_block`.

@@ -33,12 +33,16 @@ const LN_2PI: f64 = 1.837_877_066_409_345_5;
 /// matching only the first states (a hand at rest matches the start of every reach).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum EndStates {
+    /// Every state (the paper's sum).
     #[default]
     All,
     /// States `>= Phmm::tail_start()`.
     Tail,
 }
 
+/// A left-to-right Gaussian HMM whose state means are linear in theta (Eq. 17), validated on
+/// construction; the caches of the forward pass (log parameters, Cholesky factors) are built
+/// once here.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Phmm {
     initial: Vec<f64>,
@@ -61,6 +65,7 @@ pub struct Phmm {
 pub type Means = Vec<[f64; 3]>;
 
 impl Phmm {
+    /// Check and build a PHMM from its parameters; the error says which one is wrong.
     pub fn new(
         initial: Vec<f64>,
         transition: Vec<Vec<f64>>,
@@ -171,24 +176,31 @@ impl Phmm {
         })
     }
 
+    /// Number of states.
     pub fn states(&self) -> usize {
         self.initial.len()
     }
+    /// Largest forward jump of the transition matrix (1: stay or move one state on).
     pub fn band(&self) -> usize {
         self.band
     }
+    /// Initial state distribution.
     pub fn initial(&self) -> &[f64] {
         &self.initial
     }
+    /// Transition matrix, row-stochastic and upper triangular.
     pub fn transition(&self) -> &[Vec<f64>] {
         &self.transition
     }
+    /// `W` of each state: mean per unit of theta.
     pub fn w(&self) -> &[[[f64; 3]; 3]] {
         &self.w
     }
+    /// `b` of each state: mean at theta = 0.
     pub fn b(&self) -> &[[f64; 3]] {
         &self.b
     }
+    /// Covariance of each state.
     pub fn cov(&self) -> &[[[f64; 3]; 3]] {
         &self.cov
     }
@@ -196,6 +208,7 @@ impl Phmm {
     pub fn ln_trans(&self, i: usize, d: usize) -> f64 {
         self.ln_trans[i * (self.band + 1) + d]
     }
+    /// ln of the initial probability of state `i`.
     pub fn ln_init(&self, i: usize) -> f64 {
         self.ln_init[i]
     }
@@ -203,6 +216,7 @@ impl Phmm {
     pub fn chol_inv(&self, i: usize) -> [f64; 6] {
         self.chol_inv[i]
     }
+    /// Normalising constant of state `i`'s Gaussian, in log space.
     pub fn ln_norm(&self, i: usize) -> f64 {
         self.ln_norm[i]
     }
@@ -325,6 +339,7 @@ pub fn theta_of(x: &[[f64; 3]]) -> [f64; 3] {
     s.map(|v| v / n)
 }
 
+/// ln sum exp, stable for any mix of finite values and -inf (all -inf gives -inf).
 pub fn log_sum_exp(v: &[f64]) -> f64 {
     let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     if m == f64::NEG_INFINITY {
@@ -336,10 +351,13 @@ pub fn log_sum_exp(v: &[f64]) -> f64 {
 /// Options of the parametric Baum-Welch.
 #[derive(Clone, Debug)]
 pub struct TrainOptions {
+    /// PHMM states wanted (reduced for short examples).
     pub states: usize,
+    /// Most Baum-Welch iterations.
     pub max_iter: usize,
     /// Stop when the total log-likelihood improves by less than this fraction.
     pub tol: f64,
+    /// Regularisation for few examples (none by default: the paper's training).
     pub regularisation: Regularisation,
 }
 
@@ -357,9 +375,13 @@ impl Default for TrainOptions {
 /// What training did, for the user.
 #[derive(Clone, Debug)]
 pub struct TrainReport {
+    /// States the model has (fewer than asked where examples are short).
     pub states_used: usize,
+    /// Baum-Welch iterations run.
     pub iterations: usize,
+    /// Total log-likelihood of the examples at the end.
     pub log_likelihood: f64,
+    /// Why states were reduced, and similar notes for the user.
     pub warnings: Vec<String>,
 }
 

@@ -17,8 +17,11 @@ use crate::model::phase::{occupancy, MAX_BINS};
 /// rounds to 1 and ln(1 - p) is -inf, so a PSM score would be infinite; at 0.5 every bin is
 /// 0.5. The same range for training and for model files.
 pub const MIN_EPSILON: f64 = 1e-9;
+/// Largest epsilon.
 pub const MAX_EPSILON: f64 = 0.5;
 
+/// A probabilistic semantic model: per phase bin, the probability that an event occurs there
+/// (clamped to [eps, 1 - eps]). `score_mask` is the one score definition.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Psm {
     epsilon: f64,
@@ -75,14 +78,17 @@ impl Psm {
         Psm::new(epsilon, p).map_err(Error::usage)
     }
 
+    /// Number of phase bins (Ns).
     pub fn states(&self) -> usize {
         self.p_event.len()
     }
 
+    /// The clamp eps.
     pub fn epsilon(&self) -> f64 {
         self.epsilon
     }
 
+    /// P(event in bin i), clamped.
     pub fn p_event(&self) -> &[f64] {
         &self.p_event
     }
@@ -111,6 +117,7 @@ impl Psm {
 /// exactly `score_mask`, so a table lookup and a direct sum are interchangeable.
 pub const MAX_TABLE_BINS: usize = 16;
 
+/// The score of every occupancy mask, where the model has at most `MAX_TABLE_BINS` bins.
 pub fn score_table(psm: &Psm) -> Option<Vec<f64>> {
     (psm.states() <= MAX_TABLE_BINS).then(|| {
         (0..1u64 << psm.states())
