@@ -201,3 +201,32 @@ def test_truth_equals_the_cli(cli_models):
                     "--mode", "combined", "--truth")["truth"]
     got = asp.truth(asp.load_models(cli_models), rec_path, "combined")
     assert got == want and got["total"]["hits"] > 0
+
+
+def test_keyword_defaults_are_the_clis():
+    """Every keyword default comes from the library's one definition, so Python's equal the
+    CLI's: the `[default: N]` of each flag in `--help`, the keyword's default in the
+    signature."""
+    import inspect
+    import re
+
+    flags = {
+        "psm_states": ("train", "--states"),
+        "epsilon": ("train", "--epsilon"),
+        "phmm_states": ("train", "--phmm-states"),
+        "pool_size": ("extract", "--pool-size"),
+        "nms_iou": ("extract", "--nms-iou"),
+        "pool_keep": ("extract", "--pool-keep"),
+        "k": ("evaluate", "--top"),
+        "seed": ("evaluate", "--seed"),
+    }
+    helps = {c: run_cli(c, "--help")[0] for c in {c for c, _ in flags.values()}}
+    for key, (cmd, flag) in flags.items():
+        text = helps[cmd]
+        i = text.index(flag)
+        m = re.search(r"\[default: ([0-9.]+)\]", text[i:])
+        assert m, f"{cmd} {flag}: no default in --help"
+        assert float(m.group(1)) == asp._D[key], (key, m.group(1), asp._D[key])
+    params = {**inspect.signature(asp.train).parameters, **inspect.signature(asp.extract).parameters}
+    for key in ["psm_states", "epsilon", "phmm_states", "pool_size", "nms_iou", "pool_keep", "k"]:
+        assert params[key].default == asp._D[key], key

@@ -3,7 +3,7 @@
 //! `--json`; errors are one line and exit code 2; outputs are written atomically.
 
 use actionspot::analysis::compare::DISTANCES;
-use actionspot::analysis::recognition::{
+use actionspot::analysis::recognize_run::{
     distance_matrices, run_recognition, section, RecognizeArgs,
 };
 use actionspot::analysis::recognize::{self, Matrix};

@@ -17,7 +17,7 @@ pub struct Args {
     #[arg(long)]
     pub models: PathBuf,
     /// Recordings (CSV files or directories of them). Several, a directory, or `--out`:
-    /// in parallel, one JSON line per recording (README "Many recordings per call").
+    /// in parallel, one JSON line per recording (docs/cli.md "Many recordings per call").
     #[arg(required = true)]
     pub recordings: Vec<PathBuf>,
     /// Write the JSON lines of a batch here instead of stdout.

@@ -1,16 +1,23 @@
 //! actionspot: find known manipulation actions in long observations.
 //!
-//! Each folder is a layer that only uses the layers listed before it:
-//! [`model`] (what an action model is: phase mapping, PSM, PHMM, the model file) ->
-//! [`data`] (recordings, datasets, synthetic data, importers) -> [`backend`] (where the
-//! numbers are computed: the search contract, CPU oracle, GPU) -> [`train`] (demonstrations
-//! to models) -> [`extract`] (finding actions) -> [`evaluate`], [`analysis`], [`bench`] ->
-//! [`report`] -> [`cli`] (the shell). [`error`], [`params`], [`rng`], [`metrics`], [`names`]
-//! and [`fsutil`] are used throughout.
+//! Each module is a layer that uses only the layers before it (tests/layering.rs checks every
+//! `use crate::` against this order, and that no sibling files use each other in a circle):
+//! [`error`] -> [`names`] -> [`rng`] -> [`progress`] -> [`params`] -> [`fsutil`] (the
+//! utilities every layer may use) -> [`data`] (recordings, datasets, synthetic data, importers)
+//! -> [`metrics`] (IoU, hits, average precision over recordings' labels) -> [`model`] (what an
+//! action model is: phase mapping, PSM, PHMM, the model file, which records the data
+//! augmentation it was trained with) -> [`backend`] (where the numbers are computed: the search
+//! contract, CPU oracle, GPU) -> [`testkit`] (seeded models and windows for tests and
+//! benchmarks) -> [`train`] (demonstrations to models) -> [`extract`] (finding actions) ->
+//! [`evaluate`], [`analysis`] (consumers of extraction, independent of each other) ->
+//! [`report`]. The command line is its own crate (the `actionspot` binary at the workspace
+//! root: argument parsing, progress bars, `bench`), a thin shell over this one, as is the
+//! Python package (`python/`).
 //!
-//! Cargo features (all default): `gpu` (the wgpu backend and `bench`), `figures` (plotters:
-//! `report`), `cli` (clap, indicatif: the `actionspot` binary; needs the other two).
-//! `--no-default-features` builds the core: models, data, CPU backend, training, extraction,
+//! Cargo features, none by default: `gpu` (the wgpu backend), `figures` (plotters: `report`),
+//! `parquet` (recordings in Parquet files), `testkit` (the seeded inputs of benchmarks and
+//! parity tests), `clap` (`clap::ValueEnum` on the option enums, for a command line). With
+//! none the crate is the core: models, data, the CPU backend, training, extraction,
 //! evaluation and analysis.
 //!
 //! Training on demonstrations held in memory and extracting every occurrence of each action
@@ -36,6 +43,10 @@
 
 // Numeric code indexes several parallel arrays by state or bin; index loops read clearer there.
 #![allow(clippy::needless_range_loop)]
+// Every public item says what it is for. The modules marked `allow(missing_docs)` below still
+// have public items without a doc comment (struct fields and enum variants mostly); an allow
+// goes when its module is documented, and the lint keeps every other module so.
+#![warn(missing_docs)]
 
 pub mod error;
 pub mod fsutil;
@@ -47,18 +58,23 @@ pub mod rng;
 
 pub mod model;
 
+#[allow(missing_docs)]
 pub mod data;
 
 pub mod backend;
 
 pub mod train;
 
+#[allow(missing_docs)]
 pub mod extract;
 
+#[allow(missing_docs)]
 pub mod analysis;
+#[allow(missing_docs)]
 pub mod evaluate;
 
 #[cfg(feature = "figures")]
+#[allow(missing_docs)]
 pub mod report;
 
 #[cfg(any(test, feature = "testkit"))]

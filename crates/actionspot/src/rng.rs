@@ -24,6 +24,7 @@ fn splitmix64(state: &mut u64) -> u64 {
 }
 
 impl Rng {
+    /// The generator for `seed` (SplitMix64 expands it to the state).
     pub fn new(seed: u64) -> Self {
         let mut st = seed;
         let s = [
@@ -45,6 +46,7 @@ impl Rng {
         Rng::new(splitmix64(&mut st))
     }
 
+    /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
         let result = self.s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
         let t = self.s[1] << 17;
@@ -80,6 +82,7 @@ impl Rng {
         lo + self.below((hi - lo + 1) as u64) as i64
     }
 
+    /// True with probability `p`.
     pub fn bernoulli(&mut self, p: f64) -> bool {
         self.uniform() < p
     }
@@ -97,6 +100,7 @@ impl Rng {
         r * c
     }
 
+    /// Normal with `mean` and standard deviation `sd`.
     pub fn gauss(&mut self, mean: f64, sd: f64) -> f64 {
         mean + sd * self.normal()
     }
@@ -108,6 +112,15 @@ impl Rng {
             items.swap(i, j);
         }
     }
+}
+
+/// Stable 64-bit FNV-1a of a name, to derive a seeded stream per name ([`Rng::derive`]): a
+/// class's split or an augmented copy depends only on the seed and the name, never on the order
+/// names are met in.
+pub fn fnv1a(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    })
 }
 
 #[cfg(test)]

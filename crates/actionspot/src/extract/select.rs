@@ -1,4 +1,4 @@
-//! Choosing windows from the pools (README "Extraction that works"): the calibrated weights
+//! Choosing windows from the pools (docs/extraction.md "Modes beyond the paper's"): the calibrated weights
 //! and threshold of a model, the streaming pass over an observation (`scan`), each model's
 //! best window (`best`), every occurrence (`all`), the NMS-diverse pool and task decoding.
 

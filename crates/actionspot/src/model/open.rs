@@ -27,7 +27,9 @@ fn verifier_compat<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; VERIFIER_LEN
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Background {
+    /// Inverse covariance of the non-action samples.
     pub precision: [[f64; 3]; 3],
+    /// ln |Sigma| of that covariance.
     pub log_det: f64,
     /// Windows of non-action samples it was fitted on.
     pub windows: usize,
@@ -48,7 +50,9 @@ pub struct OpenWorld {
     pub accept: f64,
     /// Training candidates: true occurrences found, negatives, F1 at `accept`.
     pub positives: usize,
+    /// Negatives (other tasks' and unlabelled windows) among the training candidates.
     pub negatives: usize,
+    /// F1 of the training candidates at `accept`.
     pub train_f1: f64,
     /// Joint decoding: cost of starting a task's chain (the same for every model; chosen by
     /// the F1 of joint decoding on the training observation, `joint_train_f1`).
@@ -72,6 +76,7 @@ pub struct OpenWorld {
     #[serde(default)]
     pub gap_cost: f64,
     #[serde(default)]
+    /// F1 of joint decoding on the training observation with the chosen values.
     pub joint_train_f1: f64,
     /// Joint decoding: windows retained per block and model for it (chosen with the grammar on
     /// the training observation); the per-recording methods keep `PoolConfig::keep_per_block`.
@@ -89,8 +94,13 @@ pub struct OpenWorld {
 /// window costs a rival scoring, so a hostile value must not make extraction unbounded).
 pub const MAX_JOINT_KEEP: usize = 4096;
 
+/// Windows a pool keeps per block by default (`extract::pool::PoolConfig::keep_per_block`,
+/// chosen by measurement: docs/extraction.md "Pools stream through long observations"), and the `joint_keep` of a file
+/// written before joint decoding was calibrated.
+pub const KEEP_PER_BLOCK: usize = 64;
+
 fn keep_before() -> usize {
-    crate::extract::pool::KEEP_PER_BLOCK
+    KEEP_PER_BLOCK
 }
 
 impl OpenWorld {
@@ -167,7 +177,7 @@ mod tests {
         assert!(old.next.is_empty());
         assert_eq!(old.gap_cost, 0.0);
         // ... and the joint retention: the per-recording keep they were decoded with.
-        assert_eq!(old.joint_keep, crate::extract::pool::KEEP_PER_BLOCK);
+        assert_eq!(old.joint_keep, KEEP_PER_BLOCK);
         // ... and the confidence: none.
         assert_eq!(old.confidence, None);
         assert!(old.check().is_ok());

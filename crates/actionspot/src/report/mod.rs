@@ -7,8 +7,8 @@ pub mod figures;
 mod page;
 pub mod timeline;
 
-use crate::analysis::recognition::{distance_matrices, run_recognition, RecognizeArgs};
 use crate::analysis::recognize::{Matrix, PhaseMode, Protocol};
+use crate::analysis::recognize_run::{distance_matrices, run_recognition, RecognizeArgs};
 use crate::backend::cpu::Cpu;
 use crate::backend::search::{SearchSpec, DEFAULT_TOP_K};
 use crate::backend::Backend;
@@ -115,7 +115,7 @@ struct Measured {
     eval_cfg: EvalConfig,
     report: evaluate::Report,
     mixed: Vec<evaluate::mixed::MixedReport>,
-    recognition: crate::analysis::recognition::Recognition,
+    recognition: crate::analysis::recognize_run::Recognition,
     models: Vec<ActionModel>,
     splits: Vec<(Vec<usize>, Vec<usize>)>,
     /// The progress count of the whole report.

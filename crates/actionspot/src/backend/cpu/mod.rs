@@ -4,6 +4,7 @@
 mod phmm_f32;
 pub mod phmm_fast;
 pub mod phmm_forward;
+mod phmm_prep;
 pub mod psm_search;
 
 use super::{Backend, Window};
@@ -11,6 +12,7 @@ use crate::backend::search::{Candidate, SearchSpec};
 use crate::error::Result;
 use crate::model::phmm::Phmm;
 
+/// The CPU backend: rayon over windows and models, the fast forward path for the PHMM.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Cpu;
 
