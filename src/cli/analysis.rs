@@ -3,10 +3,10 @@
 //! `--json`; errors are one line and exit code 2; outputs are written atomically.
 
 use actionspot::analysis::compare::DISTANCES;
+use actionspot::analysis::recognize::{self, Matrix};
 use actionspot::analysis::recognize_run::{
     distance_matrices, run_recognition, section, RecognizeArgs,
 };
-use actionspot::analysis::recognize::{self, Matrix};
 use actionspot::analysis::tune;
 use actionspot::data::dataset::{self, Task};
 use actionspot::error::{Error, Result};
