@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """PHMM forward throughput: actionspot's CPU backend against hmmlearn, one run, one table.
 
-The shape is the benchmark's (benches/phmm.rs, `actionspot bench`): a 50-state left-to-right
+The shape is the benchmark's (crates/actionspot/benches/phmm.rs, `actionspot bench`): a 50-state left-to-right
 model (band 1) with full 3x3 covariances, 1,000 windows of 100-300 samples. hmmlearn scores each
 window with `GaussianHMM.score` (the forward algorithm; one call over all windows via `lengths`) in both of its implementations,
 "scaling" and "log", on windows sampled from the model (hmmlearn's scaling forward fails with
