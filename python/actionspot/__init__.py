@@ -33,6 +33,7 @@ __all__ = [
     "Model",
     "Detection",
     "Candidate",
+    "Stream",
     "recordings_from_parquet",
     "recordings_from_dataframe",
     "load_models",
@@ -355,6 +356,11 @@ class Detection:
     accepted: bool
     #: Channel score, for models trained on data with event channels (``event:<name>``).
     channel_score: Optional[float] = None
+    #: ``joint`` only: the calibrated probability that the detection is a true occurrence.
+    confidence: Optional[float] = None
+    #: ``Stream`` only: the sample whose arrival made the detection final, and its time (s).
+    decided: Optional[int] = None
+    decided_s: Optional[float] = None
 
     def as_dict(self) -> Dict[str, Any]:
         return asdict(self)
@@ -565,6 +571,99 @@ def extract(
                            nms_iou, pool_keep, backend, candidates, False)
     dets = [Detection(**d) for d in json.loads(text)]
     return detections_frame(dets) if as_frame else dets
+
+
+def _stream_chunk(t: Any, events: Any, xyz: Any) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One chunk of samples as the arrays the engine takes: ``t`` 1-D float64, ``events`` 1-D
+    bool (0/1 accepted), ``xyz`` n x 3 float64 (an empty chunk may be given as ``[]``)."""
+    t = _real_array("t", t)
+    if t.ndim != 1:
+        raise ValueError(f"`t` must be 1-dimensional, found shape {t.shape}")
+    ev = _events(events)
+    xyz = _real_array("xyz", xyz)
+    if xyz.size == 0 and xyz.ndim == 1:
+        xyz = xyz.reshape(0, 3)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ValueError(f"`xyz` must be n x 3 (x, y, z per sample), found shape {xyz.shape}")
+    for name, n in (("events", ev.shape[0]), ("xyz", xyz.shape[0])):
+        if n != t.shape[0]:
+            raise ValueError(f"`{name}` has {n} samples, `t` has {t.shape[0]}")
+    return t, ev, xyz
+
+
+def _finals(text: str) -> List[Detection]:
+    return [Detection(**d) for d in json.loads(text)]
+
+
+class Stream:
+    """Live extraction, as ``actionspot watch``: push samples in chunks of any size as they
+    are recorded; each ``push`` returns the detections that became final (no later sample
+    can change them), with ``decided`` (the sample that made each final) and ``decided_s``.
+    After ``finish()``, the detections returned together are those ``extract`` finds in the
+    whole observation with ``psm_per_block`` proposals per block and ``period`` as the
+    sample period of joint decoding (``actionspot extract --psm-per-block 8 --period S``).
+
+        s = asp.Stream(models, method="joint")
+        for t, ev, xyz in chunks:          # numpy arrays or lists
+            for d in s.push(t, ev, xyz):
+                print(d.task, d.action, d.start_s, d.end_s, d.decided_s)
+        rest = s.finish()
+
+    ``method``: ``all``, ``decode`` (with ``task``), ``open`` or ``joint`` (the methods
+    answering one window per model for the whole observation cannot stream and are refused).
+    The GIL is released while a chunk is scored."""
+
+    __slots__ = ("_native",)
+
+    def __init__(
+        self,
+        models: Union[Model, Sequence[Model], PathLike],
+        method: str = "joint",
+        *,
+        task: Optional[str] = None,
+        period: float = 1.0 / 30.0,
+        psm_per_block: int = 8,
+        pool_size: int = 200,
+        nms_iou: float = 0.5,
+        pool_keep: int = 64,
+        backend: str = "cpu",
+    ) -> None:
+        self._native = _native.Stream(
+            _models(models),
+            _str("method", method),
+            _str("task", task, optional=True),
+            _real("period", period),
+            _count("psm_per_block", psm_per_block),
+            _count("pool_size", pool_size),
+            _real("nms_iou", nms_iou),
+            _count("pool_keep", pool_keep),
+            _str("backend", backend),
+        )
+
+    def push(self, t: Any, events: Any, xyz: Any) -> List[Detection]:
+        """Append samples (``t`` strictly increasing after the last pushed, ``events`` 0/1,
+        ``xyz`` n x 3) and return the detections that became final. A defective chunk raises
+        ``ValueError`` naming the field and sample and leaves the stream as it was."""
+        return _finals(self._native.push(*_stream_chunk(t, events, xyz)))
+
+    def finish(self) -> List[Detection]:
+        """The end of the stream: every detection not yet final. ``push`` is refused after."""
+        return _finals(self._native.finish())
+
+    def provisional(self) -> List[Detection]:
+        """The current best guess for what is not final yet (may change with later samples)."""
+        return _finals(self._native.provisional())
+
+    @property
+    def open_hypotheses(self) -> int:
+        """Windows held that are not final yet."""
+        return self._native.open_hypotheses
+
+    def __len__(self) -> int:
+        return len(self._native)
+
+    def __repr__(self) -> str:
+        return f"Stream({len(self)} samples, {self.open_hypotheses} open hypotheses)"
 
 
 def truth(

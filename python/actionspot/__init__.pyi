@@ -61,7 +61,31 @@ class Detection:
     margin: Optional[float]
     accepted: bool
     channel_score: Optional[float] = None
+    confidence: Optional[float] = None
+    decided: Optional[int] = None
+    decided_s: Optional[float] = None
     def as_dict(self) -> Dict[str, Any]: ...
+
+class Stream:
+    def __init__(
+        self,
+        models: Union[Model, Sequence[Model], _Path],
+        method: str = "joint",
+        *,
+        task: Optional[str] = None,
+        period: float = ...,
+        psm_per_block: int = 8,
+        pool_size: int = 200,
+        nms_iou: float = 0.5,
+        pool_keep: int = 64,
+        backend: str = "cpu",
+    ) -> None: ...
+    def push(self, t: Any, events: Any, xyz: Any) -> List[Detection]: ...
+    def finish(self) -> List[Detection]: ...
+    def provisional(self) -> List[Detection]: ...
+    @property
+    def open_hypotheses(self) -> int: ...
+    def __len__(self) -> int: ...
 
 @dataclass(frozen=True)
 class Candidate:

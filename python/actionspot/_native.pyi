@@ -49,6 +49,31 @@ class Model:
     @property
     def max_len(self) -> int: ...
 
+class Stream:
+    def __init__(
+        self,
+        models: Sequence[Model],
+        method: str = "joint",
+        task: Optional[str] = None,
+        period: float = ...,
+        psm_per_block: int = 8,
+        pool_size: int = 200,
+        nms_iou: float = 0.5,
+        pool_keep: int = 64,
+        backend: str = "cpu",
+    ) -> None: ...
+    def push(
+        self,
+        t: npt.NDArray[np.float64],
+        events: npt.NDArray[np.bool_],
+        xyz: npt.NDArray[np.float64],
+    ) -> str: ...
+    def finish(self) -> str: ...
+    def provisional(self) -> str: ...
+    @property
+    def open_hypotheses(self) -> int: ...
+    def __len__(self) -> int: ...
+
 def load_models(path: _Path) -> List[Model]: ...
 def train(
     dataset: Optional[_Path],

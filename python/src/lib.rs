@@ -12,6 +12,7 @@ use actionspot::data::dataset::{self, Task};
 use actionspot::data::recording::Recording as Rec;
 use actionspot::error::{Error, ErrorKind};
 use actionspot::evaluate::{self, EvalConfig, Mode};
+use actionspot::extract::live::{Final, OwnedLiveExtractor};
 use actionspot::extract::pool::PoolConfig;
 use actionspot::extract::{Extractor, Method, Ranking};
 use actionspot::model::{self, ActionModel};
@@ -592,10 +593,112 @@ fn evaluate_json(
     Ok((v.to_string(), warnings))
 }
 
+/// The CLI's `watch` as an object: samples pushed in chunks, detections returned as JSON text
+/// (`watch`'s lines without `wall_s`) the moment they are final. It owns its models (copies of
+/// the `Model`s given) and its backend, so it lives as long as Python keeps it.
+#[pyclass(module = "actionspot._native")]
+struct Stream {
+    live: OwnedLiveExtractor,
+}
+
+fn finals_json(finals: &[Final]) -> PyResult<String> {
+    serde_json::to_string(finals).map_err(json_err)
+}
+
+#[pymethods]
+impl Stream {
+    /// `method`: all, decode (with `task`), open or joint; `period`: seconds per sample of
+    /// joint decoding's gap cost; `psm_per_block`: PSM proposals per block of 1,024 starts
+    /// (`watch --period`, `--psm-per-block`).
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (models, method="joint", task=None, period=1.0/30.0, psm_per_block=8,
+        pool_size=200, nms_iou=0.5, pool_keep=64, backend="cpu"))]
+    fn new(
+        models: Vec<PyRef<'_, Model>>,
+        method: &str,
+        task: Option<&str>,
+        period: f64,
+        psm_per_block: usize,
+        pool_size: usize,
+        nms_iou: f64,
+        pool_keep: usize,
+        backend: &str,
+    ) -> PyResult<Self> {
+        let method = Method::from_name(method, 1, task).map_err(py_err)?;
+        let models: Vec<ActionModel> = models.iter().map(|m| m.m.clone()).collect();
+        let pool = PoolConfig {
+            psm_per_block: Some(psm_per_block),
+            ..pool_config(pool_size, nms_iou, pool_keep)
+        };
+        let be: Arc<dyn Backend> = Arc::from(backend_of(backend)?);
+        let live = OwnedLiveExtractor::new(models, be, pool, method, period).map_err(py_err)?;
+        Ok(Stream { live })
+    }
+
+    /// Append samples (`t` float64 n, `events` bool n, `xyz` float64 n x 3): the detections
+    /// that became final, as JSON text. A defective chunk is refused whole (`ValueError`
+    /// naming the field and the sample, counted from the stream's first); the stream stays
+    /// as it was.
+    fn push(
+        &mut self,
+        py: Python<'_>,
+        t: PyReadonlyArray1<'_, f64>,
+        events: PyReadonlyArray1<'_, bool>,
+        xyz: PyReadonlyArray2<'_, f64>,
+    ) -> PyResult<String> {
+        let xyz_view = xyz.as_array();
+        if xyz_view.ncols() != 3 {
+            return Err(py_err(Error::invalid(
+                "xyz",
+                format!("must have 3 columns (x, y, z), found {}", xyz_view.ncols()),
+            )));
+        }
+        let t = t.as_array().to_vec();
+        let events = events.as_array().to_vec();
+        let xyz: Vec<[f64; 3]> = xyz_view
+            .rows()
+            .into_iter()
+            .map(|r| [r[0], r[1], r[2]])
+            .collect();
+        let live = &mut self.live;
+        let finals = py
+            .detach(|| live.push(&t, &events, &xyz))
+            .map_err(py_err)?;
+        finals_json(&finals)
+    }
+
+    /// The end of the stream: every detection not yet final (JSON text); after it, `push`
+    /// is refused.
+    fn finish(&mut self, py: Python<'_>) -> PyResult<String> {
+        let live = &mut self.live;
+        let finals = py.detach(|| live.finish()).map_err(py_err)?;
+        finals_json(&finals)
+    }
+
+    /// The current guess for what is not final yet (JSON text of detections).
+    fn provisional(&self, py: Python<'_>) -> PyResult<String> {
+        let live = &self.live;
+        let dets = py.detach(|| live.provisional()).map_err(py_err)?;
+        serde_json::to_string(&dets).map_err(json_err)
+    }
+
+    fn __len__(&self) -> usize {
+        self.live.len()
+    }
+
+    /// Windows held that are not final yet.
+    #[getter]
+    fn open_hypotheses(&self) -> usize {
+        self.live.open_hypotheses()
+    }
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Recording>()?;
     m.add_class::<Model>()?;
+    m.add_class::<Stream>()?;
     m.add_function(wrap_pyfunction!(load_models, m)?)?;
     m.add_function(wrap_pyfunction!(train, m)?)?;
     m.add_function(wrap_pyfunction!(extract_json, m)?)?;

@@ -42,6 +42,9 @@ def test_models_round_trip_json(cli_models, tmp_path):
     assert model_files(tmp_path) == model_files(cli_models)
 
 
+# The Detection fields the CLI's JSON omits where they have no value.
+ABSENT = {"channel_score": None, "confidence": None, "decided": None, "decided_s": None}
+
 CLI_METHOD = {
     "paper": ["--mode", "paper"],
     "paper_mean": ["--mode", "paper", "--ranking", "mean"],
@@ -61,8 +64,9 @@ def test_extract_equals_cli(cli_models, method):
     task = TASK if method == "decode" else None
     got = asp.extract(models, asp.Recording.load(rec_path), method, task=task)
     assert want, "the CLI found nothing: the comparison would be empty"
-    # The CLI omits `channel_score` for models without event channels; the dataclass has None.
-    assert [d.as_dict() for d in got] == [{"channel_score": None, **w} for w in want]
+    # The CLI omits `channel_score` for models without event channels and `confidence` but
+    # for joint decoding; the dataclass has None (and `decided`, `decided_s` are a Stream's).
+    assert [d.as_dict() for d in got] == [{**ABSENT, **w} for w in want]
     # A recording from arrays gives the same detections as the file.
     r = asp.Recording.load(rec_path)
     from_arrays = asp.Recording(r.t, r.events, r.xyz)
@@ -188,8 +192,8 @@ def test_extract_returns_what_the_cli_returns_by_default(open_world_models):
     want_all = cli_json(*base, "--candidates")["actions"]
     got = asp.extract(models, rec_path, "combined")
     got_all = asp.extract(models, rec_path, "combined", candidates=True)
-    assert [d.as_dict() for d in got] == [{"channel_score": None, **w} for w in want]
-    assert [d.as_dict() for d in got_all] == [{"channel_score": None, **w} for w in want_all]
+    assert [d.as_dict() for d in got] == [{**ABSENT, **w} for w in want]
+    assert [d.as_dict() for d in got_all] == [{**ABSENT, **w} for w in want_all]
     assert all(d.accepted for d in got)
     assert [d for d in got_all if d.accepted] == got
     assert any(not d.accepted for d in got_all), "no rejected window: the check would be empty"

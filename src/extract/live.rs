@@ -29,6 +29,7 @@
 //! sample's time (8 bytes, for the detections' seconds), the windows not yet final and the
 //! decoder's live chains: bounded by the block, not by the observation's length.
 
+use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::extract::background::BackgroundScorer;
 use crate::extract::decode::Decoder;
@@ -41,6 +42,7 @@ use crate::model::{ActionModel, Weights};
 use crate::params::{Checked, ParamGuard};
 use serde::Serialize;
 use std::cmp::Ordering;
+use std::sync::Arc;
 
 /// A detection that became final, with the sample at which it did.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -54,8 +56,17 @@ pub struct Final {
 }
 
 /// A live extractor over one stream: models, method, and the state of the observation so far.
+/// It borrows its models and backend; [`OwnedLiveExtractor`] owns them (for a caller that
+/// cannot hold a borrow, as a Python object cannot).
 pub struct LiveExtractor<'a> {
     ex: Extractor<'a>,
+    live: Live,
+}
+
+/// A stream's state without its models: every call takes the extractor it was made with (the
+/// two wrappers above guarantee it), so the borrowing and the owning extractor run the same
+/// code.
+struct Live {
     method: Method,
     cfg: Checked<PoolConfig>,
     weights: Vec<Weights>,
@@ -69,12 +80,12 @@ pub struct LiveExtractor<'a> {
     prefix: Prefix,
     /// The first start of the next block to score.
     next: usize,
-    state: State<'a>,
+    state: State,
     pool_times: PoolTimes,
     finished: bool,
 }
 
-enum State<'a> {
+enum State {
     All(Vec<Greedy<Pick>>),
     Task {
         first: usize,
@@ -82,7 +93,6 @@ enum State<'a> {
         emitted: usize,
     },
     Open {
-        open: Vec<&'a OpenWorld>,
         evidence: Evidence,
         /// Per model, its candidates (`openworld::candidates`), verified.
         candidates: Vec<Greedy<Verified>>,
@@ -93,7 +103,6 @@ enum State<'a> {
         kept: Vec<bool>,
     },
     Joint {
-        open: Vec<&'a OpenWorld>,
         evidence: Evidence,
         keep: usize,
         decoder: JointDecoder,
@@ -107,6 +116,147 @@ impl<'a> LiveExtractor<'a> {
     /// is the sample period in seconds joint decoding's gap cost counts with (the
     /// recording's mean step offline: `Extractor::with_period` gives the offline twin).
     pub fn new(ex: Extractor<'a>, method: Method, period: f64) -> Result<LiveExtractor<'a>> {
+        let live = Live::new(&ex, method, period)?;
+        Ok(LiveExtractor { ex, live })
+    }
+
+    /// The models, in the order [`Detection::model`] indexes.
+    pub fn models(&self) -> &[&'a ActionModel] {
+        self.ex.models()
+    }
+
+    pub fn method(&self) -> &Method {
+        &self.live.method
+    }
+
+    /// Samples pushed so far.
+    pub fn len(&self) -> usize {
+        self.live.times.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.live.times.is_empty()
+    }
+
+    /// Where the scoring time went (`pool::PoolTimes`).
+    pub fn times(&self) -> &PoolTimes {
+        &self.live.pool_times
+    }
+
+    /// Windows held that are not final yet (the status line's open hypotheses).
+    pub fn open_hypotheses(&self) -> usize {
+        self.live.open_hypotheses()
+    }
+
+    /// Append samples (`t`, `event`, `xyz`: one entry per sample, the recording's contract:
+    /// finite, strictly increasing times after the last sample pushed) and return the
+    /// detections that became final. A defect refuses the whole chunk, naming the field and
+    /// the sample (counted from the stream's first), and leaves the stream as it was.
+    pub fn push(&mut self, t: &[f64], event: &[bool], xyz: &[[f64; 3]]) -> Result<Vec<Final>> {
+        self.live.push(&self.ex, t, event, xyz)
+    }
+
+    /// The end of the stream: every detection not yet final, then nothing more can be pushed.
+    /// After it, the detections of `push` and `finish` together are [`Extractor::run`]'s on
+    /// the whole observation (with `psm_per_block` and the period set alike).
+    pub fn finish(&mut self) -> Result<Vec<Final>> {
+        self.live.finish(&self.ex)
+    }
+
+    /// The current best guess for what is not final yet: what the method would answer if the
+    /// observation ended at the last block scored (marked by the caller as provisional).
+    pub fn provisional(&self) -> Vec<Detection> {
+        self.live.provisional(&self.ex)
+    }
+}
+
+/// A [`LiveExtractor`] that owns its models and backend, for a caller that cannot hold a
+/// borrow (a Python object). It keeps the models and pool settings and lends an [`Extractor`]
+/// over them to each call; `Extractor::new` orders the same models the same way every time,
+/// so every call sees the extractor the stream was made with, and the detections are a
+/// `LiveExtractor`'s over the same models.
+pub struct OwnedLiveExtractor {
+    models: Arc<[ActionModel]>,
+    backend: Arc<dyn Backend>,
+    pool: PoolConfig,
+    live: Live,
+}
+
+/// The extractor an owned stream lends its calls (from parts, so the stream's state can be
+/// borrowed mutably beside it).
+fn lend<'m>(
+    models: &'m [ActionModel],
+    backend: &'m dyn Backend,
+    pool: &PoolConfig,
+) -> Result<Extractor<'m>> {
+    Extractor::new(models, backend, pool.clone())
+}
+
+impl OwnedLiveExtractor {
+    /// As [`LiveExtractor::new`] with `Extractor::new(models, backend, pool)`.
+    pub fn new(
+        models: impl Into<Arc<[ActionModel]>>,
+        backend: Arc<dyn Backend>,
+        pool: PoolConfig,
+        method: Method,
+        period: f64,
+    ) -> Result<OwnedLiveExtractor> {
+        let models = models.into();
+        let live = Live::new(&lend(&models, &*backend, &pool)?, method, period)?;
+        Ok(OwnedLiveExtractor {
+            models,
+            backend,
+            pool,
+            live,
+        })
+    }
+
+    /// The models in the order [`Detection::model`] indexes (`Extractor::models`).
+    pub fn models(&self) -> Result<Vec<&ActionModel>> {
+        Ok(lend(&self.models, &*self.backend, &self.pool)?
+            .models()
+            .to_vec())
+    }
+
+    pub fn method(&self) -> &Method {
+        &self.live.method
+    }
+
+    /// Samples pushed so far.
+    pub fn len(&self) -> usize {
+        self.live.times.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.live.times.is_empty()
+    }
+
+    /// Windows held that are not final yet.
+    pub fn open_hypotheses(&self) -> usize {
+        self.live.open_hypotheses()
+    }
+
+    /// [`LiveExtractor::push`].
+    pub fn push(&mut self, t: &[f64], event: &[bool], xyz: &[[f64; 3]]) -> Result<Vec<Final>> {
+        let ex = lend(&self.models, &*self.backend, &self.pool)?;
+        self.live.push(&ex, t, event, xyz)
+    }
+
+    /// [`LiveExtractor::finish`].
+    pub fn finish(&mut self) -> Result<Vec<Final>> {
+        let ex = lend(&self.models, &*self.backend, &self.pool)?;
+        self.live.finish(&ex)
+    }
+
+    /// [`LiveExtractor::provisional`].
+    pub fn provisional(&self) -> Result<Vec<Detection>> {
+        let ex = lend(&self.models, &*self.backend, &self.pool)?;
+        Ok(self.live.provisional(&ex))
+    }
+}
+
+impl Live {
+    fn new(ex: &Extractor, method: Method, period: f64) -> Result<Live> {
         let mut cfg = ex.pool_config().clone();
         cfg.psm_per_block.get_or_insert(pool::PSM_PER_BLOCK);
         let cfg = cfg.check()?;
@@ -144,14 +294,18 @@ impl<'a> LiveExtractor<'a> {
                     emitted: 0,
                 }
             }
-            Method::Open => State::Open {
-                open: ex.open_worlds()?,
-                evidence: Evidence::streaming(BackgroundScorer::empty(), n),
-                candidates: (0..n).map(|_| Greedy::default()).collect(),
-                compete: Greedy::default(),
-                rejected: vec![None; n],
-                kept: vec![false; n],
-            },
+            Method::Open => {
+                // Models without open-world calibration are refused now, not at the first
+                // block.
+                ex.open_worlds()?;
+                State::Open {
+                    evidence: Evidence::streaming(BackgroundScorer::empty(), n),
+                    candidates: (0..n).map(|_| Greedy::default()).collect(),
+                    compete: Greedy::default(),
+                    rejected: vec![None; n],
+                    kept: vec![false; n],
+                }
+            }
             Method::Joint => {
                 let open = ex.open_worlds()?;
                 let grammar = openworld::joint_grammar(&open, period);
@@ -159,7 +313,6 @@ impl<'a> LiveExtractor<'a> {
                     JointDecoder::new(usize::MAX, models, &open, &ex.task_sizes(), grammar);
                 State::Joint {
                     keep: openworld::joint_keep(&open),
-                    open,
                     evidence: Evidence::streaming(BackgroundScorer::empty(), n),
                     decoder,
                     emitted: 0,
@@ -173,12 +326,11 @@ impl<'a> LiveExtractor<'a> {
                 )))
             }
         };
-        Ok(LiveExtractor {
+        Ok(Live {
             weights: models.iter().map(|m| weights(m)).collect(),
             lookahead: pool::longest(models),
             method,
             cfg,
-            ex,
             times: Vec::new(),
             event: Vec::new(),
             xyz: Vec::new(),
@@ -190,31 +342,7 @@ impl<'a> LiveExtractor<'a> {
         })
     }
 
-    /// The models, in the order [`Detection::model`] indexes.
-    pub fn models(&self) -> &[&'a ActionModel] {
-        self.ex.models()
-    }
-
-    pub fn method(&self) -> &Method {
-        &self.method
-    }
-
-    /// Samples pushed so far.
-    pub fn len(&self) -> usize {
-        self.times.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.times.is_empty()
-    }
-
-    /// Where the scoring time went (`pool::PoolTimes`).
-    pub fn times(&self) -> &PoolTimes {
-        &self.pool_times
-    }
-
-    /// Windows held that are not final yet (the status line's open hypotheses).
-    pub fn open_hypotheses(&self) -> usize {
+    fn open_hypotheses(&self) -> usize {
         match &self.state {
             State::All(g) => g.iter().map(|g| g.pending.len()).sum(),
             State::Task { decoder, .. } => decoder.pending(),
@@ -227,11 +355,13 @@ impl<'a> LiveExtractor<'a> {
         }
     }
 
-    /// Append samples (`t`, `event`, `xyz`: one entry per sample, the recording's contract:
-    /// finite, strictly increasing times after the last sample pushed) and return the
-    /// detections that became final. A defect refuses the whole chunk, naming the field and
-    /// the sample (counted from the stream's first), and leaves the stream as it was.
-    pub fn push(&mut self, t: &[f64], event: &[bool], xyz: &[[f64; 3]]) -> Result<Vec<Final>> {
+    fn push(
+        &mut self,
+        ex: &Extractor,
+        t: &[f64],
+        event: &[bool],
+        xyz: &[[f64; 3]],
+    ) -> Result<Vec<Final>> {
         if self.finished {
             return Err(Error::usage("the stream has finished"));
         }
@@ -249,20 +379,17 @@ impl<'a> LiveExtractor<'a> {
             let starts = self.next..self.next + block;
             // The sample that completed the block.
             let decided = starts.end + self.lookahead - 1;
-            self.block(starts, self.times.len(), decided, &mut out)?;
+            self.block(ex, starts, self.times.len(), decided, &mut out)?;
         }
         Ok(out)
     }
 
-    /// The end of the stream: every detection not yet final, then nothing more can be pushed.
-    /// After it, the detections of `push` and `finish` together are [`Extractor::run`]'s on
-    /// the whole observation (with `psm_per_block` and the period set alike).
-    pub fn finish(&mut self) -> Result<Vec<Final>> {
+    fn finish(&mut self, ex: &Extractor) -> Result<Vec<Final>> {
         if self.finished {
             return Ok(Vec::new());
         }
         let t = self.times.len();
-        if let Some(m) = self.ex.models().iter().find(|m| m.min_len > t) {
+        if let Some(m) = ex.models().iter().find(|m| m.min_len > t) {
             return Err(Error::usage(format!(
                 "the observation has {t} samples, fewer than the min length {} of {}/{}",
                 m.min_len, m.task, m.action
@@ -273,9 +400,8 @@ impl<'a> LiveExtractor<'a> {
         let mut out = Vec::new();
         while self.next < t {
             let starts = self.next..(self.next + self.cfg.block_starts).min(t);
-            self.block(starts, t, decided, &mut out)?;
+            self.block(ex, starts, t, decided, &mut out)?;
         }
-        let ex = &self.ex;
         let times = &self.times;
         let fin = |detection: Detection| Final {
             detection,
@@ -339,10 +465,7 @@ impl<'a> LiveExtractor<'a> {
         Ok(out)
     }
 
-    /// The current best guess for what is not final yet: what the method would answer if the
-    /// observation ended at the last block scored (marked by the caller as provisional).
-    pub fn provisional(&self) -> Vec<Detection> {
-        let ex = &self.ex;
+    fn provisional(&self, ex: &Extractor) -> Vec<Detection> {
         let t = &self.times;
         match &self.state {
             State::All(g) => g
@@ -443,13 +566,14 @@ impl<'a> LiveExtractor<'a> {
     /// starting there fits), hand it to the method, and drop the samples it no longer needs.
     fn block(
         &mut self,
+        ex: &Extractor,
         starts: std::ops::Range<usize>,
         t: usize,
         decided: usize,
         out: &mut Vec<Final>,
     ) -> Result<()> {
-        let models = self.ex.models();
-        let backend = self.ex.backend();
+        let models = ex.models();
+        let backend = ex.backend();
         let held = Held {
             xyz: &self.xyz,
             event: &self.event,
@@ -483,7 +607,6 @@ impl<'a> LiveExtractor<'a> {
         };
         // Everything not yet scored starts at `frontier` or later.
         let frontier = starts.end;
-        let ex = &self.ex;
         let times = &self.times;
         let fin = |detection: Detection| Final {
             detection,
@@ -545,7 +668,6 @@ impl<'a> LiveExtractor<'a> {
                 }
             }
             State::Open {
-                open,
                 evidence,
                 candidates,
                 compete,
@@ -553,7 +675,8 @@ impl<'a> LiveExtractor<'a> {
                 kept,
             } => {
                 let pools = retain(self.cfg.keep_per_block)?;
-                let verified = verify(backend, &held, models, open, evidence, &pools)?;
+                let open = ex.open_worlds()?;
+                let verified = verify(backend, &held, models, &open, evidence, &pools)?;
                 for (i, (g, v)) in candidates.iter_mut().zip(verified).enumerate() {
                     g.pending.extend(v);
                     let decided =
@@ -584,14 +707,14 @@ impl<'a> LiveExtractor<'a> {
                 }
             }
             State::Joint {
-                open,
                 evidence,
                 keep,
                 decoder,
                 emitted,
             } => {
                 let pools = retain(*keep)?;
-                let verified = verify(backend, &held, models, open, evidence, &pools)?;
+                let open = ex.open_worlds()?;
+                let verified = verify(backend, &held, models, &open, evidence, &pools)?;
                 let refs: Vec<&[Verified]> = verified.iter().map(Vec::as_slice).collect();
                 decoder.push_chunk(starts.clone(), &refs);
                 decoder.advance(frontier);
