@@ -7,6 +7,7 @@
 //! Every GPU result is also checked against the CPU's (identical PSM lists, PHMM within 1e-4).
 
 pub mod extraction;
+pub mod live;
 
 use crate::backend::cpu::Cpu;
 use crate::backend::gpu::{AdapterInfo, Gpu, GpuRequest, Phases};

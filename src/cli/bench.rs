@@ -58,3 +58,72 @@ pub(super) fn cmd_bench(
     }
     Ok(())
 }
+
+pub(super) fn cmd_bench_live(
+    kind: BackendKind,
+    data: &Path,
+    models: Option<&Path>,
+    hours: &[f64],
+    chunk: usize,
+    json: bool,
+) -> Result<()> {
+    use crate::bench::live as bl;
+    if let Some(h) = hours.iter().find(|h| !(h.is_finite() && **h > 0.0 && **h <= 240.0)) {
+        return Err(Error::usage(format!(
+            "--hours must be in (0, 240], found {h}"
+        )));
+    }
+    let backend = backend::select(kind)?;
+    let tasks = crate::data::dataset::load(data, None, &mut |w| warn(w))?;
+    let given = models.map(crate::model::load_all).transpose()?;
+    let eval = crate::evaluate::EvalConfig {
+        seed: DEFAULT_SEED,
+        train: TrainConfig::default(),
+        k: DEFAULT_TOP_K,
+        ranking: crate::extract::DEFAULT_RANKING,
+        mode: crate::evaluate::Mode::Full,
+        pool: crate::extract::pool::PoolConfig::default(),
+        progress: Default::default(),
+    };
+    let w = bl::workload(&*backend, &tasks, &eval, given, &mut |m| warn(m))?;
+    let cfg = bl::LiveBenchConfig {
+        chunk,
+        ..Default::default()
+    };
+    let methods = bl::methods(&w.models)
+        .iter()
+        .map(|m| bl::run_method(&*backend, &w.obs, &w.models, &eval.pool, m, &cfg))
+        .collect::<Result<Vec<_>>>()?;
+    let memory = if hours.is_empty() {
+        None
+    } else {
+        Some(bl::memory(
+            &*backend,
+            &w.obs,
+            &w.models,
+            &eval.pool,
+            &crate::extract::Method::Joint,
+            hours,
+            &cfg,
+        )?)
+    };
+    let report = bl::LiveReport {
+        backend: backend.name(),
+        models: w.models.len(),
+        models_trained_here: w.trained,
+        samples: w.obs.len(),
+        seconds: w.obs.t[w.obs.len() - 1] - w.obs.t[0],
+        chunk: cfg.chunk,
+        every_s: cfg.every_s,
+        period: cfg.period,
+        psm_per_block: cfg.psm_per_block,
+        methods,
+        memory,
+    };
+    if json {
+        print_json(&serde_json::to_value(&report).unwrap_or_default());
+    } else {
+        print!("{}", bl::table(&report));
+    }
+    Ok(())
+}

@@ -471,6 +471,26 @@ pub enum Command {
         /// host's long observations, where the CPU row would take most of the time).
         #[arg(long, requires = "extraction")]
         no_cpu: bool,
+        /// Instead of the kernels: live extraction (`watch`) replayed on `evaluate`'s
+        /// open-world observation: decision latency, throughput and memory per stream, per
+        /// method a stream runs (docs/live.md "Figures").
+        #[arg(long, conflicts_with_all = ["extraction", "size"])]
+        live: bool,
+        /// With `--live`: the dataset whose `evaluate` split gives the observation.
+        #[arg(long, value_name = "DIR", default_value = "data", requires = "live")]
+        data: PathBuf,
+        /// With `--live`: these models instead of training as `evaluate` trains them (they
+        /// should not have seen the split's test recordings).
+        #[arg(long, value_name = "DIR", requires = "live")]
+        models: Option<PathBuf>,
+        /// With `--live`: memory of one joint stream over the observation repeated to these
+        /// lengths in hours, read at each (comma-separated; e.g. 1,4,24).
+        #[arg(long, value_name = "H,...", value_delimiter = ',', requires = "live")]
+        hours: Vec<f64>,
+        /// With `--live`: samples per push.
+        #[arg(long, default_value_t = 30, requires = "live",
+              value_parser = ranges::count::<1, 100_000>)]
+        chunk: usize,
         #[arg(long)]
         json: bool,
     },
@@ -961,6 +981,16 @@ pub fn run(cmd: Command) -> Result<()> {
             };
             cmd_evaluate(&*backend, &what, &cfg, repeats, json)
         }
+        Command::Bench {
+            backend,
+            live: true,
+            data,
+            models,
+            hours,
+            chunk,
+            json,
+            ..
+        } => bench::cmd_bench_live(backend, &data, models.as_deref(), &hours, chunk, json),
         Command::Bench {
             backend,
             extraction: true,

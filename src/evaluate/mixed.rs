@@ -414,6 +414,25 @@ pub fn detect_all(
     Ok(out)
 }
 
+/// The observation [`run`] scores: the test recordings (`tests[t]` of `tasks[t]`) end to end,
+/// `repeats` passes in seeded order (`data::mixed::build`); also the live benchmark's.
+pub(crate) fn observation(
+    tasks: &[Task],
+    tests: &[Vec<usize>],
+    repeats: usize,
+    seed: u64,
+) -> Result<(Recording, Vec<mixed::Part>)> {
+    let parts: Vec<(&str, usize, &Recording)> = tasks
+        .iter()
+        .zip(tests)
+        .flat_map(|(t, test)| {
+            test.iter()
+                .map(move |&r| (t.name.as_str(), r, &t.recordings[r].rec))
+        })
+        .collect();
+    mixed::build(&parts, repeats, seed)
+}
+
 /// Build the mixed observation of the test recordings (`tests[t]` for task t), `repeats`
 /// passes, and score every method on it.
 #[allow(clippy::too_many_arguments)]
@@ -428,15 +447,7 @@ pub fn run(
     k: usize,
     pool_cfg: &PoolConfig,
 ) -> Result<MixedReport> {
-    let parts: Vec<(&str, usize, &Recording)> = tasks
-        .iter()
-        .zip(tests)
-        .flat_map(|(t, test)| {
-            test.iter()
-                .map(move |&r| (t.name.as_str(), r, &t.recordings[r].rec))
-        })
-        .collect();
-    let (obs, placed) = mixed::build(&parts, repeats, seed)?;
+    let (obs, placed) = observation(tasks, tests, repeats, seed)?;
     let dets = detect_all(backend, &obs, models, open, k, pool_cfg)?;
     let frames = truth_frames(&obs, models);
     let methods = dets
