@@ -10,11 +10,9 @@ import actionspot as asp
 from conftest import DATA, run_cli
 
 PERIOD = 1.0 / 30.0
-# The flag of `watch` per Stream method.
+# The flag of `watch` (and `extract`) per Stream method.
 WATCH_FLAG = {"all": ["--all"], "open": ["--open"], "joint": ["--decode"],
               "decode": ["--task", "peg_in_hole"]}
-EXTRACT_FLAG = {"all": ["--all"], "open": ["--mode", "open"], "joint": ["--mode", "joint"],
-                "decode": ["--task", "peg_in_hole"]}
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +103,7 @@ def test_stream_equals_chunked_watch_and_extract(open_world_models, stream_file,
     if method == "open":
         flags.append("--candidates")
     ex = json.loads(run_cli("extract", "--models", open_world_models, path,
-                            *EXTRACT_FLAG[method], *flags)[0])["actions"]
+                            *WATCH_FLAG[method], *flags)[0])["actions"]
     absent = {"channel_score": None, "confidence": None}
     assert by_window([{**absent, **d} for d in ex]) == by_window(
         [without_decision(d) for d in want])
