@@ -662,9 +662,7 @@ impl Stream {
             .map(|r| [r[0], r[1], r[2]])
             .collect();
         let live = &mut self.live;
-        let finals = py
-            .detach(|| live.push(&t, &events, &xyz))
-            .map_err(py_err)?;
+        let finals = py.detach(|| live.push(&t, &events, &xyz)).map_err(py_err)?;
         finals_json(&finals)
     }
 

@@ -184,6 +184,12 @@ pub struct MethodRow {
     pub samples_per_s: f64,
     /// `samples_per_s / 30`: 30 Hz streams one such process keeps up with.
     pub streams_30hz: f64,
+    /// CPU seconds of the process (all threads) over the same pushes and finish, and the
+    /// samples per CPU second: what a shared machine's load does not change much.
+    pub cpu_s: Option<f64>,
+    pub samples_per_cpu_s: Option<f64>,
+    /// `samples_per_cpu_s * 2 / 30`: 30 Hz streams two fully used cores keep up with.
+    pub streams_30hz_2_cores: Option<f64>,
     /// The final detections are `Extractor::run`'s of the whole observation, one by one.
     pub equals_offline: bool,
 }
@@ -222,12 +228,14 @@ pub fn run_method(
     let mut first_guess: HashMap<(usize, usize, usize), f64> = HashMap::new();
     let mut next_poll = obs.t[0];
     let mut wall = 0.0;
+    let mut cpu = Some(0.0);
     let mut a = 0;
     while a < obs.len() {
         let b = (a + chunk).min(obs.len());
-        let clock = Instant::now();
+        let (clock, c0) = (Instant::now(), cpu_s());
         finals.extend(live.push(&obs.t[a..b], &obs.event[a..b], &obs.xyz[a..b])?);
         wall += clock.elapsed().as_secs_f64();
+        cpu = cpu.zip(c0.zip(cpu_s())).map(|(c, (x, y))| c + y - x);
         let now = obs.t[b - 1];
         if now >= next_poll {
             next_poll = now + cfg.every_s;
@@ -237,9 +245,10 @@ pub fn run_method(
         }
         a = b;
     }
-    let clock = Instant::now();
+    let (clock, c0) = (Instant::now(), cpu_s());
     finals.extend(live.finish()?);
     wall += clock.elapsed().as_secs_f64();
+    cpu = cpu.zip(c0.zip(cpu_s())).map(|(c, (x, y))| c + y - x);
     let last = obs.len() - 1;
 
     // Occurrences found: per model, truth runs matched one to one to accepted detections.
@@ -310,8 +319,22 @@ pub fn run_method(
         wall_s: wall,
         samples_per_s: obs.len() as f64 / wall.max(1e-9),
         streams_30hz: obs.len() as f64 / wall.max(1e-9) / 30.0,
+        cpu_s: cpu,
+        samples_per_cpu_s: cpu.map(|c| obs.len() as f64 / c.max(1e-9)),
+        streams_30hz_2_cores: cpu.map(|c| obs.len() as f64 / c.max(1e-9) * 2.0 / 30.0),
         equals_offline: streamed == off,
     })
+}
+
+/// CPU seconds (user and system, all threads) this process has used, from `/proc/self/stat`
+/// (clock ticks of 1/100 s, Linux's `USER_HZ`); None where the file is not there.
+pub fn cpu_s() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // The fields after the command name (which may hold spaces, so after its `)`).
+    let mut f = s.get(s.rfind(')')? + 2..)?.split_whitespace();
+    let utime: f64 = f.nth(11)?.parse().ok()?;
+    let stime: f64 = f.next()?.parse().ok()?;
+    Some((utime + stime) / 100.0)
 }
 
 /// Resident memory of this process, from `/proc/self/status` (kB): the current (`VmRSS`) and
@@ -349,6 +372,8 @@ pub struct MemoryPoint {
     /// Wall seconds so far, and the rate over the whole stream so far.
     pub wall_s: f64,
     pub samples_per_s: f64,
+    /// Samples per CPU second so far (all threads).
+    pub samples_per_cpu_s: Option<f64>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -392,6 +417,7 @@ pub fn memory(
     let mut points = Vec::new();
     let mut done = 0usize;
     let mut wall = 0.0;
+    let cpu0 = cpu_s();
     for &h in &hours {
         let target = (h * 3600.0 / cfg.period).round() as usize;
         while done < target {
@@ -419,6 +445,9 @@ pub fn memory(
             open_hypotheses: live.open_hypotheses(),
             wall_s: wall,
             samples_per_s: done as f64 / wall.max(1e-9),
+            samples_per_cpu_s: cpu0
+                .zip(cpu_s())
+                .map(|(a, b)| done as f64 / (b - a).max(1e-9)),
         });
     }
     live.finish()?;
@@ -471,7 +500,7 @@ pub fn table(r: &LiveReport) -> String {
         r.every_s
     );
     s += &format!(
-        "{:<24} {:>6} {:>6} {:>11}  {:>22}  {:>22}  {:>9} {:>7}  {}\n",
+        "{:<24} {:>6} {:>6} {:>11}  {:>22}  {:>22}  {:>9} {:>7} {:>9} {:>8}  {}\n",
         "method",
         "dets",
         "early",
@@ -480,11 +509,13 @@ pub fn table(r: &LiveReport) -> String {
         "guess p50 p95 max s",
         "samples/s",
         "streams",
+        "per cpu s",
+        "2 cores",
         "= offline"
     );
     for m in &r.methods {
         s += &format!(
-            "{:<24} {:>6} {:>6} {:>11}  {}  {}  {:>9.0} {:>7.0}  {}\n",
+            "{:<24} {:>6} {:>6} {:>11}  {}  {}  {:>9.0} {:>7.0} {:>9} {:>8}  {}\n",
             m.method,
             m.detections,
             m.final_before_end,
@@ -493,6 +524,10 @@ pub fn table(r: &LiveReport) -> String {
             q(&m.provisional_latency_s),
             m.samples_per_s,
             m.streams_30hz,
+            m.samples_per_cpu_s
+                .map_or("-".into(), |v| format!("{v:.0}")),
+            m.streams_30hz_2_cores
+                .map_or("-".into(), |v| format!("{v:.0}")),
             if m.equals_offline { "yes" } else { "NO" }
         );
     }

@@ -68,7 +68,10 @@ pub(super) fn cmd_bench_live(
     json: bool,
 ) -> Result<()> {
     use crate::bench::live as bl;
-    if let Some(h) = hours.iter().find(|h| !(h.is_finite() && **h > 0.0 && **h <= 240.0)) {
+    if let Some(h) = hours
+        .iter()
+        .find(|h| !(h.is_finite() && **h > 0.0 && **h <= 240.0))
+    {
         return Err(Error::usage(format!(
             "--hours must be in (0, 240], found {h}"
         )));
