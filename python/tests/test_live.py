@@ -152,3 +152,15 @@ def test_methods_a_stream_cannot_run_are_refused(open_world_models):
         asp.Stream(models, "joint", period=0.0)
     with pytest.raises(TypeError, match=r"`method` must be a str"):
         asp.Stream(models, 3)
+
+
+def test_extract_joint_carries_confidence(open_world_models, stream_file):
+    """Joint decoding's detections have a calibrated confidence, which the dataclass holds."""
+    path, _ = stream_file
+    models = asp.load_models(open_world_models)
+    want = json.loads(run_cli("extract", "--models", open_world_models, path, "--decode",
+                              "--backend", "cpu", "--json")[0])["actions"]
+    got = asp.extract(models, path, "joint")
+    assert want and all(d.confidence is not None for d in got)
+    assert [d.as_dict() for d in got] == [
+        {"channel_score": None, "decided": None, "decided_s": None, **w} for w in want]
