@@ -25,6 +25,10 @@
 //! block's own (`PoolConfig::psm_per_block`) and joint decoding's gap cost counts samples of a
 //! given period (`Extractor::with_period`).
 //!
+//! [`LiveExtractor`] borrows its models and backend; [`OwnedLiveExtractor`] owns them (for a
+//! caller that cannot hold a borrow, as a Python object cannot). Both hand the same private
+//! state (`Live`) the extractor it was made with, so there is one implementation.
+//!
 //! **Memory** is the models, the samples of the current block and its lookahead, every
 //! sample's time (8 bytes, for the detections' seconds), the windows not yet final and the
 //! decoder's live chains: bounded by the block, not by the observation's length.
