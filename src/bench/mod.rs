@@ -7,6 +7,7 @@
 //! Every GPU result is also checked against the CPU's (identical PSM lists, PHMM within 1e-4).
 
 pub mod extraction;
+pub mod live;
 
 use actionspot::backend::cpu::Cpu;
 use actionspot::backend::gpu::{AdapterInfo, Gpu, GpuRequest, Phases};

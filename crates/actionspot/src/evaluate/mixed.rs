@@ -407,6 +407,25 @@ pub fn detect_all<'a>(
     })
 }
 
+/// The observation [`run`] scores: the test recordings (`tests[t]` of `tasks[t]`) end to end,
+/// `repeats` passes in seeded order (`data::mixed::build`); also the live benchmark's.
+pub fn observation(
+    tasks: &[Task],
+    tests: &[Vec<usize>],
+    repeats: usize,
+    seed: u64,
+) -> Result<(Recording, Vec<mixed::Part>)> {
+    let parts: Vec<(&str, usize, &Recording)> = tasks
+        .iter()
+        .zip(tests)
+        .flat_map(|(t, test)| {
+            test.iter()
+                .map(move |&r| (t.name.as_str(), r, &t.recordings[r].rec))
+        })
+        .collect();
+    mixed::build(&parts, repeats, seed)
+}
+
 /// Build the mixed observation of the test recordings (`tests[t]` for task t), `repeats`
 /// passes, and score every method on it.
 #[allow(clippy::too_many_arguments)]
@@ -421,15 +440,7 @@ pub fn run(
     k: usize,
     pool_cfg: &PoolConfig,
 ) -> Result<MixedReport> {
-    let parts: Vec<(&str, usize, &Recording)> = tasks
-        .iter()
-        .zip(tests)
-        .flat_map(|(t, test)| {
-            test.iter()
-                .map(move |&r| (t.name.as_str(), r, &t.recordings[r].rec))
-        })
-        .collect();
-    let (obs, placed) = mixed::build(&parts, repeats, seed)?;
+    let (obs, placed) = observation(tasks, tests, repeats, seed)?;
     let Detected {
         models: ordered,
         methods: dets,
