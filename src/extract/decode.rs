@@ -324,7 +324,6 @@ impl<P: Copy> Decoder<P> {
         if self.done >= upto {
             return;
         }
-        let (n, decays) = (self.n, self.decays());
         // The segments ending before `upto`, by end (push order among equal ends), as
         // indices: sorting the segments themselves would move their payloads.
         let mut ready = std::mem::take(&mut self.ready);
@@ -337,6 +336,29 @@ impl<P: Copy> Decoder<P> {
                 .map(|(i, (s, _))| (s.end, i as u32)),
         );
         ready.sort_unstable();
+        let pending = std::mem::take(&mut self.pending);
+        self.run(
+            upto,
+            ready.len(),
+            |j| pending[ready[j].1 as usize].0,
+            |j| pending[ready[j].1 as usize].1,
+        );
+        self.pending = pending;
+        self.ready = ready;
+        self.pending.retain(|(s, _)| s.end >= upto);
+    }
+
+    /// The DP over positions `done..upto`: `segment(j)` for j < `count` are the segments
+    /// ending there, sorted by end (push order among equal ends), none ending before `done`;
+    /// `payload(j)` is read only for the few that set a running maximum.
+    fn run(
+        &mut self,
+        upto: usize,
+        count: usize,
+        segment: impl Fn(usize) -> Segment,
+        payload: impl Fn(usize) -> P,
+    ) {
+        let (n, decays) = (self.n, self.decays());
         let mut next = 0;
         let mut winner: Vec<Option<(f64, u32, usize)>> = vec![None; n];
         while self.done < upto {
@@ -361,9 +383,9 @@ impl<P: Copy> Decoder<P> {
             // chain here, or continue the best compatible chain before it.
             winner.fill(None);
             let first = next;
-            while next < ready.len() && ready[next].0 == k {
-                let i = ready[next].1 as usize;
-                let s = self.pending[i].0;
+            while next < count && segment(next).end == k {
+                let i = next;
+                let s = segment(i);
                 let (b, p) = self.predecessor(&s);
                 let (v, p) = if b > f64::NEG_INFINITY && b + s.value > s.value {
                     (b + s.value, p)
@@ -381,7 +403,7 @@ impl<P: Copy> Decoder<P> {
                     let sets_best = v > self.best[row + a].0;
                     let sets_chain = decays && v > self.chain[row + a].0;
                     if sets_best || sets_chain {
-                        let (segment, payload) = self.pending[i];
+                        let (segment, payload) = (segment(i), payload(i));
                         let depth = if prev == NONE {
                             1
                         } else {
@@ -414,8 +436,6 @@ impl<P: Copy> Decoder<P> {
             }
             self.done += 1;
         }
-        self.ready = ready;
-        self.pending.retain(|(s, _)| s.end >= upto);
     }
 
     /// Drop the running maxima that no segment can read any more: the caller promises that no
@@ -681,6 +701,60 @@ impl<P: Copy> Decoder<P> {
         }
         chain.reverse();
         (chain, total)
+    }
+}
+
+impl<P: Copy> Decoder<P> {
+    /// `best_chain` of a fresh decoder (`reset` to its current grammar) fed `sorted`'s
+    /// segments: the same chain and value, bit for bit (tested), without the streaming's
+    /// per-batch filtering and sorting. A grid of grammars over one observation sorts its
+    /// segments once and decodes each grammar this way.
+    pub fn decode_sorted(&mut self, sorted: &Sorted<P>) -> (Vec<(Segment, P)>, f64) {
+        assert_eq!(sorted.n, self.n, "segments sorted for another decoder");
+        self.reset(sorted.t, self.grammar);
+        let (segs, payloads) = (&sorted.segments, &sorted.payloads);
+        self.run(sorted.t, segs.len(), |j| segs[j], |j| payloads[j]);
+        self.best_chain()
+    }
+}
+
+/// Segments of one observation sorted by end once, push order kept among equal ends (what
+/// `Decoder::advance` sorts on every call), for `Decoder::decode_sorted`. Segments and
+/// payloads are held apart: every decoding reads every segment, few payloads.
+#[derive(Clone, Debug)]
+pub struct Sorted<P> {
+    t: usize,
+    n: usize,
+    segments: Vec<Segment>,
+    payloads: Vec<P>,
+}
+
+impl<P: Copy> Sorted<P> {
+    /// `pushed`, in the order a decoder of `n` actions over `t` samples would be pushed them;
+    /// the segments `Decoder::push` ignores are left out.
+    pub fn new(t: usize, n: usize, pushed: impl IntoIterator<Item = (Segment, P)>) -> Self {
+        let mut all: Vec<(Segment, P)> = pushed
+            .into_iter()
+            .filter(|(s, _)| s.start <= s.end && s.end < t && s.action < n)
+            .collect();
+        // Stable: push order among equal ends.
+        all.sort_by_key(|(s, _)| s.end);
+        let (segments, payloads) = all.into_iter().unzip();
+        Sorted {
+            t,
+            n,
+            segments,
+            payloads,
+        }
+    }
+
+    /// Segments held.
+    pub fn len(&self) -> usize {
+        self.segments.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.segments.is_empty()
     }
 }
 

@@ -256,10 +256,12 @@ fn choose_grammar(
         .map(|m| crate::metrics::truth_runs(obs, &mixed::label(&m.task, &m.action)))
         .collect();
     for keep in JOINT_KEEPS {
-        // The verifier does not depend on the grammar: each window verified once per keep,
-        // then every grammar decodes the same windows (in parallel, each worker reusing one
-        // decoder's memory; the first best wins).
+        // The verifier does not depend on the grammar: each window verified once per keep
+        // and sorted for decoding once, then every grammar decodes the same windows (in
+        // parallel, each worker reusing one decoder's memory; the first best wins).
         let verified = openworld::verify_pools(evidence, &pools_at(keep)?, refs, open);
+        let sorted = openworld::sort_verified(obs.len(), &verified, chunk);
+        drop(verified);
         let f1: Vec<f64> = grid
             .par_iter()
             .map_init(
@@ -275,7 +277,7 @@ fn choose_grammar(
                             decoder.insert(JointDecoder::new(obs.len(), refs, open, sizes, grammar))
                         }
                     };
-                    joint_f1(&truth, &openworld::decode_verified(d, &verified, chunk))
+                    joint_f1(&truth, &d.decode_sorted(&sorted))
                 },
             )
             .collect();

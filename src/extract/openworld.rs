@@ -19,7 +19,7 @@ use crate::data::recording::{Recording, Run};
 use crate::error::Result;
 use crate::extract::background::BackgroundScorer;
 use crate::extract::combine::{self, HIT_IOU};
-use crate::extract::decode::{Decoder, Grammar, Segment};
+use crate::extract::decode::{Decoder, Grammar, Segment, Sorted};
 use crate::extract::pool::{combined, Features, KEEP_PER_BLOCK};
 use crate::extract::rivals;
 pub use crate::model::open::{Background, OpenWorld, VERIFIER_LEN};
@@ -589,6 +589,13 @@ impl JointDecoder {
         self.decoder.reset(self.t, grammar);
     }
 
+    /// `decode_verified` with the grammar of the last `new` or `reset`, over windows sorted
+    /// once (`sort_verified`): the same chain (tested), for a grid of grammars.
+    pub fn decode_sorted(&mut self, sorted: &Sorted<Verified>) -> Vec<Verified> {
+        let (chain, _) = self.decoder.decode_sorted(sorted);
+        chain.into_iter().map(|(_, d)| d).collect()
+    }
+
     /// Feed one chunk of verified windows (every window starting in `starts`, per model), in
     /// increasing order of chunks.
     pub fn push_chunk(&mut self, starts: std::ops::Range<usize>, chunk: &[&[Verified]]) {
@@ -757,6 +764,30 @@ pub fn decode_verified(
     d.best_chain()
 }
 
+/// Windows already verified (`verify_pools`) of an observation of `t` samples, in the order
+/// `decode_verified` pushes them chunk by chunk, sorted once for `JointDecoder::decode_sorted`.
+pub fn sort_verified(t: usize, verified: &[Vec<Verified>], chunk: usize) -> Sorted<Verified> {
+    let mut pushed = Vec::with_capacity(verified.iter().map(Vec::len).sum());
+    by_chunk(
+        t,
+        chunk,
+        verified,
+        |v| v.features.start,
+        |_, part| {
+            pushed.extend(part.iter().flat_map(|c| c.iter()).map(|d| {
+                let seg = Segment {
+                    action: d.model,
+                    start: d.features.start,
+                    end: d.features.end,
+                    value: d.margin,
+                };
+                (seg, *d)
+            }))
+        },
+    );
+    Sorted::new(t, verified.len(), pushed)
+}
+
 /// Per chunk of `chunk` starts, in order, each model's items starting in it (`pools` sorted
 /// by start).
 fn by_chunk<T>(
@@ -805,6 +836,84 @@ mod tests {
             score: 0.0,
             p: 0.5,
             margin,
+        }
+    }
+
+    /// The grammar grid's path (windows sorted once, `decode_sorted`) decodes what
+    /// `decode_verified` decodes chunk by chunk, on random verified pools of two tasks with
+    /// learned successors, for random grammars and chunk sizes.
+    #[test]
+    fn sorted_decoding_equals_decoding_chunk_by_chunk() {
+        let model = |task: &str, action: &str| -> ActionModel {
+            let json = serde_json::json!({
+                "format": "actionspot.model.v1", "task": task, "action": action,
+                "length": {"min": 2, "max": 40},
+                "psm": {"states": 2, "epsilon": 0.01, "p_event": [0.5, 0.5]},
+                "phmm": {"states": 1, "dim": 3, "param_dim": 3, "theta": "mean_xyz",
+                         "initial": [1.0], "transition": [[1.0]],
+                         "w": [[[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]],
+                         "b": [[0.0, 0.0, 0.0]],
+                         "cov": [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]]}
+            });
+            let file: crate::model::ModelFile = serde_json::from_value(json).unwrap();
+            file.check().unwrap()
+        };
+        let models = [
+            model("x", "a"),
+            model("x", "b"),
+            model("y", "c"),
+            model("y", "d"),
+            model("y", "e"),
+        ];
+        let refs: Vec<&ActionModel> = models.iter().collect();
+        let sizes = [2, 3];
+        let mut rng = crate::rng::Rng::new(5);
+        for case in 0..60 {
+            let opens: Vec<OpenWorld> = models
+                .iter()
+                .map(|m| {
+                    let mut o = fit(&[], 0, None, false);
+                    o.next = ["a", "b", "c", "d", "e"]
+                        .iter()
+                        .filter(|_| rng.bernoulli(0.5))
+                        .map(|a| a.to_string())
+                        .filter(|a| m.task == "y" || a.as_str() < "c")
+                        .collect();
+                    o
+                })
+                .collect();
+            let open: Vec<&OpenWorld> = opens.iter().collect();
+            let t = 50 + rng.below(400) as usize;
+            let verified: Vec<Vec<Verified>> = (0..models.len())
+                .map(|i| {
+                    let mut p: Vec<Verified> = (0..rng.below(300))
+                        .map(|_| {
+                            let a = rng.below(t as u64) as usize;
+                            let b = (a + 1 + rng.below(39) as usize).min(t - 1);
+                            v(i, a, b, (rng.range(-4.0, 3.0) * 8.0).round() / 8.0)
+                        })
+                        .collect();
+                    p.sort_by_key(|d| (d.features.start, d.features.end));
+                    p.dedup_by_key(|d| (d.features.start, d.features.end));
+                    p
+                })
+                .collect();
+            let chunk = 1 + rng.below(120) as usize;
+            let sorted = sort_verified(t, &verified, chunk);
+            let jump = rng.bernoulli(0.5).then(|| rng.range(0.0, 2.0));
+            let g = grammar(
+                rng.range(0.0, 3.0),
+                jump,
+                rng.range(0.0, 4.0),
+                rng.range(0.0, 2.0),
+                0.05,
+            );
+            let mut d = JointDecoder::new(t, &refs, &open, &sizes, g);
+            let chunked = decode_verified(&mut d, &verified, chunk);
+            let mut e = JointDecoder::new(t, &refs, &open, &sizes, Grammar::default());
+            e.decode_sorted(&sorted);
+            e.reset(g);
+            assert_eq!(e.decode_sorted(&sorted), chunked, "case {case}");
         }
     }
 

@@ -390,3 +390,81 @@ fn settled_is_always_the_start_of_the_final_chain() {
         "settled {early} of {total} chain segments early: a weak test"
     );
 }
+
+/// `decode_sorted` (segments sorted once, one pass) gives the chain, payloads and value of
+/// streaming the same segments in batches, bit for bit, for one task and for joint decoding
+/// (fixed and learned successors, jump and gap costs), with equal ends and invalid segments
+/// among them, and again after decoding another grammar.
+#[test]
+fn decoding_sorted_segments_equals_streaming() {
+    let mut rng = crate::rng::Rng::new(77);
+    for case in 0..400 {
+        let t = 1 + rng.below(250) as usize;
+        let sizes: Vec<usize> = (0..1 + rng.below(3))
+            .map(|_| 1 + rng.below(3) as usize)
+            .collect();
+        let n: usize = sizes.iter().sum();
+        let mut segs: Vec<Segment> = (0..rng.below(200))
+            .map(|_| {
+                let a = rng.below(t as u64) as usize;
+                // Some end past the observation or of an unknown action: ignored by both.
+                let b = a + rng.below(25) as usize;
+                let action = rng.below(n as u64 + 1) as usize;
+                // Coarse values, so ties happen.
+                seg(action, a, b, (rng.range(-3.0, 3.0) * 4.0).round() / 4.0)
+            })
+            .collect();
+        segs.sort_by_key(|s| s.start);
+        let g = Grammar {
+            repeat: rng.bernoulli(0.3),
+            restart_cost: rng.range(0.0, 2.0),
+            jump_cost: if rng.bernoulli(0.5) {
+                f64::INFINITY
+            } else {
+                rng.range(0.0, 2.0)
+            },
+            chain_bonus: rng.range(0.0, 2.0),
+            gap_cost: if rng.bernoulli(0.5) {
+                0.0
+            } else {
+                rng.range(0.0, 0.3)
+            },
+        };
+        let kind = rng.below(3);
+        let succ: Vec<Vec<bool>> = (0..n)
+            .map(|_| (0..n).map(|_| rng.bernoulli(0.4)).collect())
+            .collect();
+        let make = |g: Grammar| -> Decoder<usize> {
+            match kind {
+                0 => Decoder::new(t, n, g),
+                1 => Decoder::joint(t, &sizes, g),
+                _ => Decoder::joint_learned(t, &sizes, g, succ.clone()),
+            }
+        };
+        let batch = 1 + rng.below(50) as usize;
+        let mut d = make(g);
+        let mut i = 0;
+        for lo in (0..t).step_by(batch) {
+            d.advance(lo);
+            d.forget_before(lo);
+            while i < segs.len() && segs[i].start < lo + batch {
+                d.push(segs[i], i);
+                i += 1;
+            }
+        }
+        let (streamed, v) = d.finish();
+        let sorted = Sorted::new(t, n, segs.iter().copied().zip(0..));
+        let other = Grammar {
+            restart_cost: 0.5,
+            chain_bonus: 3.0,
+            gap_cost: 0.1,
+            ..g
+        };
+        let mut d = make(other);
+        d.decode_sorted(&sorted);
+        d.reset(t, g);
+        let (once, w) = d.decode_sorted(&sorted);
+        assert_eq!(w.to_bits(), v.to_bits(), "case {case}");
+        assert_eq!(once, streamed, "case {case}");
+    }
+}
