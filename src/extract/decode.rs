@@ -397,6 +397,21 @@ impl<P: Copy> Decoder<P> {
                 }
                 next += 1;
             }
+            // The best of the row over every action (first wins ties), kept up to date as
+            // entries rise: a rising entry only takes it over by beating it, or by equalling
+            // it from an earlier action.
+            let (mut any, mut any_action) = match k.checked_sub(self.base + 1) {
+                Some(prev) if self.rules.is_some() => {
+                    let b = self.any[prev];
+                    let a = if b.1 == NONE {
+                        n
+                    } else {
+                        self.kept[b.1 as usize].segment.action
+                    };
+                    (b, a)
+                }
+                _ => ((f64::NEG_INFINITY, NONE), n),
+            };
             if next > first {
                 for (a, w) in winner.iter().enumerate() {
                     let Some((v, prev, i)) = *w else { continue };
@@ -418,6 +433,9 @@ impl<P: Copy> Decoder<P> {
                         let id = (self.kept.len() - 1) as u32;
                         if sets_best {
                             self.best[row + a] = (v, id);
+                            if v > any.0 || (v == any.0 && a < any_action) {
+                                (any, any_action) = ((v, id), a);
+                            }
                         }
                         if sets_chain {
                             self.chain[row + a] = (v, id);
@@ -426,12 +444,15 @@ impl<P: Copy> Decoder<P> {
                 }
             }
             if self.rules.is_some() {
-                let mut any = (f64::NEG_INFINITY, NONE);
-                for &b in &self.best[row..row + n] {
-                    if b.0 > any.0 {
-                        any = b;
+                debug_assert_eq!(any, {
+                    let mut any = (f64::NEG_INFINITY, NONE);
+                    for &b in &self.best[row..row + n] {
+                        if b.0 > any.0 {
+                            any = b;
+                        }
                     }
-                }
+                    any
+                });
                 self.any.push(any);
             }
             self.done += 1;
@@ -705,13 +726,17 @@ impl<P: Copy> Decoder<P> {
 }
 
 impl<P: Copy> Decoder<P> {
-    /// `best_chain` of a fresh decoder (`reset` to its current grammar) fed `sorted`'s
-    /// segments: the same chain and value, bit for bit (tested), without the streaming's
-    /// per-batch filtering and sorting. A grid of grammars over one observation sorts its
-    /// segments once and decodes each grammar this way.
-    pub fn decode_sorted(&mut self, sorted: &Sorted<P>) -> (Vec<(Segment, P)>, f64) {
+    /// `best_chain` of this decoder `reset` to `grammar` and fed `sorted`'s segments: the
+    /// same chain and value, bit for bit (tested), without the streaming's per-batch
+    /// filtering and sorting. A grid of grammars over one observation sorts its segments once
+    /// and decodes each grammar this way.
+    pub fn decode_sorted(
+        &mut self,
+        grammar: Grammar,
+        sorted: &Sorted<P>,
+    ) -> (Vec<(Segment, P)>, f64) {
         assert_eq!(sorted.n, self.n, "segments sorted for another decoder");
-        self.reset(sorted.t, self.grammar);
+        self.reset(sorted.t, grammar);
         let (segs, payloads) = (&sorted.segments, &sorted.payloads);
         self.run(sorted.t, segs.len(), |j| segs[j], |j| payloads[j]);
         self.best_chain()

@@ -27,7 +27,7 @@ use crate::extract::background;
 use crate::extract::calibrate::CvPools;
 use crate::extract::combine::HIT_IOU;
 use crate::extract::modes;
-use crate::extract::openworld::{self, Evidence, Example, JointDecoder, OpenWorld};
+use crate::extract::openworld::{self, Evidence, Example, GridDecoder, JointDecoder, OpenWorld};
 use crate::extract::pool::{self, combined, Features, PoolConfig, KEEP_PER_BLOCK};
 use crate::extract::rivals;
 use crate::metrics::{count_hits, Scored};
@@ -265,19 +265,10 @@ fn choose_grammar(
         let f1: Vec<f64> = grid
             .par_iter()
             .map_init(
-                || None,
-                |decoder: &mut Option<JointDecoder>, &(switch, jump, bonus, gap)| {
+                || GridDecoder::new(obs.len(), refs, open, sizes),
+                |d, &(switch, jump, bonus, gap)| {
                     let grammar = openworld::grammar(switch, jump, bonus, gap, dt);
-                    let d = match decoder {
-                        Some(d) => {
-                            d.reset(grammar);
-                            d
-                        }
-                        None => {
-                            decoder.insert(JointDecoder::new(obs.len(), refs, open, sizes, grammar))
-                        }
-                    };
-                    joint_f1(&truth, &d.decode_sorted(&sorted))
+                    joint_f1(&truth, &d.decode(grammar, &sorted))
                 },
             )
             .collect();

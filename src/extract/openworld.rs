@@ -564,22 +564,7 @@ impl JointDecoder {
         task_sizes: &[usize],
         grammar: Grammar,
     ) -> Self {
-        // Learned successors (`OpenWorld::next`) where calibration stored them.
-        let decoder = if open.iter().any(|o| !o.next.is_empty()) {
-            let succ = models
-                .iter()
-                .zip(open)
-                .map(|(a, o)| {
-                    models
-                        .iter()
-                        .map(|b| b.task == a.task && o.next.contains(&b.action))
-                        .collect()
-                })
-                .collect();
-            Decoder::joint_learned(t, task_sizes, grammar, succ)
-        } else {
-            Decoder::joint(t, task_sizes, grammar)
-        };
+        let decoder = joint_decoder(t, models, open, task_sizes, grammar);
         JointDecoder { t, decoder }
     }
 
@@ -587,13 +572,6 @@ impl JointDecoder {
     /// (`decode_verified`).
     pub fn reset(&mut self, grammar: Grammar) {
         self.decoder.reset(self.t, grammar);
-    }
-
-    /// `decode_verified` with the grammar of the last `new` or `reset`, over windows sorted
-    /// once (`sort_verified`): the same chain (tested), for a grid of grammars.
-    pub fn decode_sorted(&mut self, sorted: &Sorted<Verified>) -> Vec<Verified> {
-        let (chain, _) = self.decoder.decode_sorted(sorted);
-        chain.into_iter().map(|(_, d)| d).collect()
     }
 
     /// Feed one chunk of verified windows (every window starting in `starts`, per model), in
@@ -648,6 +626,69 @@ impl JointDecoder {
     pub fn best_chain(&mut self) -> Vec<Verified> {
         let (chain, _) = self.decoder.best_chain();
         chain.into_iter().map(|(_, d)| d).collect()
+    }
+}
+
+/// `JointDecoder`'s DP, its payloads of type `P`.
+fn joint_decoder<P: Copy>(
+    t: usize,
+    models: &[&ActionModel],
+    open: &[&OpenWorld],
+    task_sizes: &[usize],
+    grammar: Grammar,
+) -> Decoder<P> {
+    // Learned successors (`OpenWorld::next`) where calibration stored them.
+    if open.iter().any(|o| !o.next.is_empty()) {
+        let succ = models
+            .iter()
+            .zip(open)
+            .map(|(a, o)| {
+                models
+                    .iter()
+                    .map(|b| b.task == a.task && o.next.contains(&b.action))
+                    .collect()
+            })
+            .collect();
+        Decoder::joint_learned(t, task_sizes, grammar, succ)
+    } else {
+        Decoder::joint(t, task_sizes, grammar)
+    }
+}
+
+/// Verified windows of one observation sorted once for joint decoding (`sort_verified`):
+/// the decoder reads the segments, and each window's index into `verified`.
+pub struct SortedVerified {
+    sorted: Sorted<u32>,
+    verified: Vec<Verified>,
+}
+
+/// Joint decoding of windows sorted once (`SortedVerified`) under grammar after grammar (the
+/// calibration grid): `JointDecoder`'s chain (tested), a decoder's memory allocated once, and
+/// the DP carrying window indices rather than whole windows.
+pub struct GridDecoder {
+    decoder: Decoder<u32>,
+}
+
+impl GridDecoder {
+    /// As `JointDecoder::new`; the grammar is given to each `decode`.
+    pub fn new(
+        t: usize,
+        models: &[&ActionModel],
+        open: &[&OpenWorld],
+        task_sizes: &[usize],
+    ) -> Self {
+        GridDecoder {
+            decoder: joint_decoder(t, models, open, task_sizes, Grammar::default()),
+        }
+    }
+
+    /// The chain `decode_verified` decodes with `grammar` over the windows of `sorted`.
+    pub fn decode(&mut self, grammar: Grammar, sorted: &SortedVerified) -> Vec<Verified> {
+        let (chain, _) = self.decoder.decode_sorted(grammar, &sorted.sorted);
+        chain
+            .into_iter()
+            .map(|(_, i)| sorted.verified[i as usize])
+            .collect()
     }
 }
 
@@ -765,27 +806,29 @@ pub fn decode_verified(
 }
 
 /// Windows already verified (`verify_pools`) of an observation of `t` samples, in the order
-/// `decode_verified` pushes them chunk by chunk, sorted once for `JointDecoder::decode_sorted`.
-pub fn sort_verified(t: usize, verified: &[Vec<Verified>], chunk: usize) -> Sorted<Verified> {
+/// `decode_verified` pushes them chunk by chunk, sorted once for `GridDecoder::decode`.
+pub fn sort_verified(t: usize, verified: &[Vec<Verified>], chunk: usize) -> SortedVerified {
     let mut pushed = Vec::with_capacity(verified.iter().map(Vec::len).sum());
     by_chunk(
         t,
         chunk,
         verified,
         |v| v.features.start,
-        |_, part| {
-            pushed.extend(part.iter().flat_map(|c| c.iter()).map(|d| {
-                let seg = Segment {
-                    action: d.model,
-                    start: d.features.start,
-                    end: d.features.end,
-                    value: d.margin,
-                };
-                (seg, *d)
-            }))
-        },
+        |_, part| pushed.extend(part.iter().flat_map(|c| c.iter()).copied()),
     );
-    Sorted::new(t, verified.len(), pushed)
+    let segments = pushed.iter().zip(0u32..).map(|(d, i)| {
+        let seg = Segment {
+            action: d.model,
+            start: d.features.start,
+            end: d.features.end,
+            value: d.margin,
+        };
+        (seg, i)
+    });
+    SortedVerified {
+        sorted: Sorted::new(t, verified.len(), segments),
+        verified: pushed,
+    }
 }
 
 /// Per chunk of `chunk` starts, in order, each model's items starting in it (`pools` sorted
@@ -910,10 +953,9 @@ mod tests {
             );
             let mut d = JointDecoder::new(t, &refs, &open, &sizes, g);
             let chunked = decode_verified(&mut d, &verified, chunk);
-            let mut e = JointDecoder::new(t, &refs, &open, &sizes, Grammar::default());
-            e.decode_sorted(&sorted);
-            e.reset(g);
-            assert_eq!(e.decode_sorted(&sorted), chunked, "case {case}");
+            let mut e = GridDecoder::new(t, &refs, &open, &sizes);
+            e.decode(Grammar::default(), &sorted);
+            assert_eq!(e.decode(g, &sorted), chunked, "case {case}");
         }
     }
 

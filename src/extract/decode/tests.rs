@@ -461,9 +461,8 @@ fn decoding_sorted_segments_equals_streaming() {
             ..g
         };
         let mut d = make(other);
-        d.decode_sorted(&sorted);
-        d.reset(t, g);
-        let (once, w) = d.decode_sorted(&sorted);
+        d.decode_sorted(other, &sorted);
+        let (once, w) = d.decode_sorted(g, &sorted);
         assert_eq!(w.to_bits(), v.to_bits(), "case {case}");
         assert_eq!(once, streamed, "case {case}");
     }
