@@ -26,7 +26,7 @@ use crate::error::Result;
 use crate::extract::background;
 use crate::extract::calibrate::CvPools;
 use crate::extract::combine::HIT_IOU;
-use crate::extract::openworld::{self, Evidence, Example, JointDecoder, OpenWorld};
+use crate::extract::openworld::{self, Evidence, Example, GridDecoder, JointDecoder, OpenWorld};
 use crate::extract::pool::{self, combined, Features, PoolConfig, KEEP_PER_BLOCK};
 use crate::extract::rivals;
 use crate::extract::select;
@@ -256,26 +256,19 @@ fn choose_grammar(
         .map(|m| crate::metrics::truth_runs(obs, &mixed::label(&m.task, &m.action)))
         .collect();
     for keep in JOINT_KEEPS {
-        // The verifier does not depend on the grammar: each window verified once per keep,
-        // then every grammar decodes the same windows (in parallel, each worker reusing one
-        // decoder's memory; the first best wins).
+        // The verifier does not depend on the grammar: each window verified once per keep
+        // and sorted for decoding once, then every grammar decodes the same windows (in
+        // parallel, each worker reusing one decoder's memory; the first best wins).
         let verified = openworld::verify_pools(evidence, &pools_at(keep)?, refs, open);
+        let sorted = openworld::sort_verified(obs.len(), &verified, chunk);
+        drop(verified);
         let f1: Vec<f64> = grid
             .par_iter()
             .map_init(
-                || None,
-                |decoder: &mut Option<JointDecoder>, &(switch, jump, bonus, gap)| {
+                || GridDecoder::new(obs.len(), refs, open, sizes),
+                |d, &(switch, jump, bonus, gap)| {
                     let grammar = openworld::grammar(switch, jump, bonus, gap, dt);
-                    let d = match decoder {
-                        Some(d) => {
-                            d.reset(grammar);
-                            d
-                        }
-                        None => {
-                            decoder.insert(JointDecoder::new(obs.len(), refs, open, sizes, grammar))
-                        }
-                    };
-                    joint_f1(&truth, &openworld::decode_verified(d, &verified, chunk))
+                    joint_f1(&truth, &d.decode(grammar, &sorted))
                 },
             )
             .collect();
