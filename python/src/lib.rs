@@ -84,20 +84,7 @@ impl Recording {
         labels: Option<Vec<Option<String>>>,
         channels: Option<Vec<(String, PyReadonlyArray1<'_, bool>)>>,
     ) -> PyResult<Self> {
-        let xyz_view = xyz.as_array();
-        if xyz_view.ncols() != 3 {
-            return Err(py_err(Error::invalid(
-                "xyz",
-                format!("must have 3 columns (x, y, z), found {}", xyz_view.ncols()),
-            )));
-        }
-        let t = t.as_array().to_vec();
-        let events = events.as_array().to_vec();
-        let xyz: Vec<[f64; 3]> = xyz_view
-            .rows()
-            .into_iter()
-            .map(|r| [r[0], r[1], r[2]])
-            .collect();
+        let (t, events, xyz) = samples(&t, &events, &xyz)?;
         let labels = labels.unwrap_or_default();
         let refs: Vec<Option<&str>> = labels.iter().map(|l| l.as_deref()).collect();
         let mut rec = Rec::new(t, events, xyz, &refs).map_err(py_err)?;
@@ -630,20 +617,7 @@ impl Stream {
         events: PyReadonlyArray1<'_, bool>,
         xyz: PyReadonlyArray2<'_, f64>,
     ) -> PyResult<String> {
-        let xyz_view = xyz.as_array();
-        if xyz_view.ncols() != 3 {
-            return Err(py_err(Error::invalid(
-                "xyz",
-                format!("must have 3 columns (x, y, z), found {}", xyz_view.ncols()),
-            )));
-        }
-        let t = t.as_array().to_vec();
-        let events = events.as_array().to_vec();
-        let xyz: Vec<[f64; 3]> = xyz_view
-            .rows()
-            .into_iter()
-            .map(|r| [r[0], r[1], r[2]])
-            .collect();
+        let (t, events, xyz) = samples(&t, &events, &xyz)?;
         let live = &mut self.live;
         let finals = py.detach(|| live.push(&t, &events, &xyz)).map_err(py_err)?;
         finals_json(&finals)
@@ -673,6 +647,29 @@ impl Stream {
     fn open_hypotheses(&self) -> usize {
         self.live.open_hypotheses()
     }
+}
+
+/// Samples from numpy: times, event flags and an (n, 3) position array, whose width is
+/// checked here (the lengths are the recording's or the stream's to check).
+type Samples = (Vec<f64>, Vec<bool>, Vec<[f64; 3]>);
+
+fn samples(
+    t: &PyReadonlyArray1<'_, f64>,
+    events: &PyReadonlyArray1<'_, bool>,
+    xyz: &PyReadonlyArray2<'_, f64>,
+) -> PyResult<Samples> {
+    let xyz = xyz.as_array();
+    if xyz.ncols() != 3 {
+        return Err(py_err(Error::invalid(
+            "xyz",
+            format!("must have 3 columns (x, y, z), found {}", xyz.ncols()),
+        )));
+    }
+    Ok((
+        t.as_array().to_vec(),
+        events.as_array().to_vec(),
+        xyz.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect(),
+    ))
 }
 
 #[pymodule]
