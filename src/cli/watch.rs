@@ -339,23 +339,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_line_counts_with_its_newline_only() {
+    fn a_line_counts_with_its_newline_only() -> Result<()> {
         let p = Path::new("x");
         let mut l = lines_of("t,event,x,y,z\n0,0,1,2,3\r\n0.1,1,1,2");
-        assert_eq!(l.next(p).unwrap().as_deref(), Some("t,event,x,y,z"));
-        assert_eq!(l.next(p).unwrap().as_deref(), Some("0,0,1,2,3"));
-        assert_eq!(l.next(p).unwrap(), None);
+        assert_eq!(l.next(p)?.as_deref(), Some("t,event,x,y,z"));
+        assert_eq!(l.next(p)?.as_deref(), Some("0,0,1,2,3"));
+        assert_eq!(l.next(p)?, None);
         assert_eq!(l.rest(), b"0.1,1,1,2");
+        Ok(())
     }
 
     #[test]
-    fn rows_name_line_and_field() {
+    fn rows_name_line_and_field() -> Result<()> {
         let p = Path::new("x.csv");
-        let c = columns("t,event,x,y,z,label", p).unwrap();
-        assert_eq!(
-            row("0.5,1,1,2,3,", &c, p, 2).unwrap(),
-            (0.5, true, [1.0, 2.0, 3.0])
-        );
+        let c = columns("t,event,x,y,z,label", p)?;
+        assert_eq!(row("0.5,1,1,2,3,", &c, p, 2)?, (0.5, true, [1.0, 2.0, 3.0]));
         let e = row("0.5,2,1,2,3,", &c, p, 7).unwrap_err().to_string();
         assert!(e.contains("7") && e.contains("event"), "{e}");
         let e = row("0.5,1,1,nan,3,", &c, p, 8).unwrap_err().to_string();
@@ -370,5 +368,6 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("event"));
+        Ok(())
     }
 }
