@@ -55,9 +55,10 @@ pub const MIXED_METHODS: [(&str, &str); 11] = [
 /// The row of `MIXED_METHODS` that is not a method: the truth scored as detections.
 const TRUTH: &str = "truth";
 
-/// The methods of `MIXED_METHODS`, each run by `Extractor` (`decode`: one per task of
-/// `tasks`, reported together), with K for the paper's.
-fn mixed_methods(tasks: &[&str], k: usize) -> Vec<(&'static str, Vec<Method>)> {
+/// The methods of `MIXED_METHODS` (its rows but `truth`, in its order; each row's name is its
+/// methods' `Method::name`), each run by `Extractor`; `decode` is one per task of `tasks`,
+/// reported together. K is the paper's.
+fn mixed_methods(tasks: &[&str], k: usize) -> Vec<Vec<Method>> {
     let decode = tasks
         .iter()
         .map(|t| Method::Decode {
@@ -65,25 +66,19 @@ fn mixed_methods(tasks: &[&str], k: usize) -> Vec<(&'static str, Vec<Method>)> {
         })
         .collect();
     vec![
-        (
-            "paper_raw",
-            vec![Method::Paper {
-                ranking: Ranking::Raw,
-                k,
-            }],
-        ),
-        ("psm_only", vec![Method::PsmOnly]),
-        ("combined", vec![Method::Combined]),
-        ("all", vec![Method::All]),
-        ("decode", decode),
-        ("all_compete", vec![Method::AllCompete]),
-        (
-            "verified_nobg",
-            vec![Method::Verified { background: false }],
-        ),
-        ("verified", vec![Method::Verified { background: true }]),
-        ("open", vec![Method::Open]),
-        ("joint", vec![Method::Joint]),
+        vec![Method::Paper {
+            ranking: Ranking::Raw,
+            k,
+        }],
+        vec![Method::PsmOnly],
+        vec![Method::Combined],
+        vec![Method::All],
+        decode,
+        vec![Method::AllCompete],
+        vec![Method::Verified { background: false }],
+        vec![Method::Verified { background: true }],
+        vec![Method::Open],
+        vec![Method::Joint],
     ]
 }
 
@@ -359,11 +354,11 @@ pub fn detect_all<'a>(
     let mut tasks: Vec<&str> = ex.models().iter().map(|m| m.task.as_str()).collect();
     tasks.dedup();
     let named = mixed_methods(&tasks, k);
-    let methods: Vec<Method> = named.iter().flat_map(|(_, ms)| ms.clone()).collect();
+    let methods: Vec<Method> = named.iter().flatten().cloned().collect();
     let mut found = ex.run_many(obs, &methods)?.into_iter().zip(&methods);
     let mut out: Vec<(String, Vec<Ranked>)> = Vec::new();
     let mut joint = Vec::new();
-    for (name, ms) in &named {
+    for ms in &named {
         let mut ranked = Vec::new();
         for (dets, method) in found.by_ref().take(ms.len()) {
             // A method answering occurrences is scored on the ones it accepts; one answering
@@ -382,7 +377,7 @@ pub fn detect_all<'a>(
                 joint = dets;
             }
         }
-        out.push((name.to_string(), ranked));
+        out.push((ms[0].name().to_string(), ranked));
     }
     let truth: Vec<Ranked> = ex
         .models()
@@ -512,4 +507,24 @@ pub fn run(
             .collect(),
         timeline,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The methods run are the table's rows, in its order, `truth` last.
+    #[test]
+    fn the_methods_run_are_the_tables_rows() {
+        let names: Vec<&str> = mixed_methods(&["a", "b"], 30)
+            .iter()
+            .map(|ms| {
+                assert!(ms.iter().all(|m| m.name() == ms[0].name()));
+                ms[0].name()
+            })
+            .chain([TRUTH])
+            .collect();
+        let rows: Vec<&str> = MIXED_METHODS.iter().map(|r| r.0).collect();
+        assert_eq!(names, rows);
+    }
 }
