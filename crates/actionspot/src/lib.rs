@@ -58,7 +58,6 @@ pub mod rng;
 
 pub mod model;
 
-#[allow(missing_docs)]
 pub mod data;
 
 pub mod backend;

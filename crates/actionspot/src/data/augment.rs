@@ -24,6 +24,8 @@ pub const MAX_COPIES: usize = 20;
 pub struct Augment {
     /// Augmented copies per training recording (0: no augmentation).
     pub copies: usize,
+    /// Seed of the copies' transforms; each copy draws from the stream named by its recording and
+    /// copy number, so the same seed gives the same copies in any order.
     pub seed: u64,
     /// Tempo factor in `[1 - tempo, 1 + tempo]` (the recording resampled).
     pub tempo: f64,
@@ -31,8 +33,9 @@ pub struct Augment {
     pub scale: f64,
     /// Rotation about the vertical (z) axis through the median position, in degrees.
     pub rotation_deg: f64,
-    /// Event jitter (sd, samples) and per-event drop probability.
+    /// Event jitter: sd of each event's shift, in samples.
     pub event_jitter: f64,
+    /// Probability that an event of a copy is dropped (the detector missing a contact).
     pub event_drop: f64,
 }
 

@@ -18,7 +18,9 @@ pub const COLUMN_PREFIX: &str = "event:";
 /// One event channel: its name and one flag per sample.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Channel {
+    /// Object name, the part after `event:` in the CSV header (checked by `name_problem`).
     pub name: String,
+    /// One flag per sample of the recording: an event of this object at that sample.
     pub bits: Vec<bool>,
 }
 

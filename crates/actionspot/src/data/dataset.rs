@@ -8,16 +8,24 @@ use std::path::{Path, PathBuf};
 /// Refuse to walk absurd trees (protects against pointing the tool at `/`).
 pub const MAX_RECORDINGS: usize = crate::fsutil::MAX_WALK_ENTRIES;
 
+/// A recording of a dataset with the name and path it was read from.
 #[derive(Clone, Debug)]
 pub struct NamedRecording {
+    /// Recording name (the file stem), unique within its task: how outputs name it.
     pub name: String,
+    /// Where it was read from (`<task>/<name>` for a task built in memory), for messages only.
     pub path: PathBuf,
+    /// The recording itself.
     pub rec: Recording,
 }
 
+/// One task of a dataset: its directory name and its recordings, sorted by name so that
+/// folds and seeds do not depend on the order the file system lists them in.
 #[derive(Clone, Debug)]
 pub struct Task {
+    /// Directory name, also the models' directory (`<models>/<task>/`): a checked safe name.
     pub name: String,
+    /// The task's recordings, sorted by name, names unique.
     pub recordings: Vec<NamedRecording>,
 }
 
@@ -37,7 +45,9 @@ pub fn subject_of(name: &str) -> Option<&str> {
 /// One training example: a run of an action's label inside one recording.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Example {
+    /// Index into the task's `recordings`.
     pub recording: usize,
+    /// Samples of that recording the example covers.
     pub run: Run,
 }
 

@@ -10,11 +10,14 @@ use crate::rng::Rng;
 /// One part of a mixed observation: where a recording landed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Part {
+    /// Task the recording comes from.
     pub task: String,
     /// Index of the recording in its task.
     pub recording: usize,
-    /// Samples `start..=end` of the mixed observation.
+    /// First sample of the recording in the mixed observation (its samples are
+    /// `start..=end`).
     pub start: usize,
+    /// Last sample (inclusive) of the recording in the mixed observation.
     pub end: usize,
 }
 

@@ -27,8 +27,13 @@ const NO_LABEL: u32 = u32::MAX;
 /// One observation: per-sample time, semantic-event flag, hand position and optional label.
 #[derive(Clone, Debug)]
 pub struct Recording {
+    /// Time of each sample in seconds: finite and strictly increasing.
     pub t: Vec<f64>,
+    /// Whether a semantic event (any object) was recorded at each sample: the stream the PSM
+    /// bins into phase intervals (the paper's Eqs. 8 and 14).
     pub event: Vec<bool>,
+    /// Hand position of each sample (metres in the shipped data), each coordinate within
+    /// [`MAX_ABS_COORD`]: the PHMM's observation (Section 2.4).
     pub xyz: Vec<[f64; 3]>,
     /// Index into `label_names` per sample, `NO_LABEL` where unlabelled.
     label: Vec<u32>,
@@ -54,14 +59,18 @@ impl PartialEq for Recording {
 /// A maximal run of one label: samples `start..=end`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Run {
+    /// First sample of the run.
     pub start: usize,
+    /// Last sample of the run (inclusive, `>= start`).
     pub end: usize,
 }
 
 impl Run {
+    /// Samples in the run (at least 1: `end` is inclusive).
     pub fn len(&self) -> usize {
         self.end - self.start + 1
     }
+    /// Always false: a run holds at least one sample (for `len` without a clippy warning).
     pub fn is_empty(&self) -> bool {
         false
     }
@@ -179,14 +188,17 @@ impl Recording {
         &self.channels
     }
 
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.t.len()
     }
 
+    /// Whether the recording has no samples.
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
 
+    /// Ground-truth label of sample `k`, `None` where unlabelled. Panics if `k` is out of range.
     pub fn label(&self, k: usize) -> Option<&str> {
         match self.label[k] {
             NO_LABEL => None,

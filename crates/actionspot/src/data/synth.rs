@@ -73,21 +73,26 @@ use tasks::{ActionEvents, MainMotion, TaskProfile, TASKS};
 /// One generated recording and where it belongs.
 #[derive(Clone, Debug)]
 pub struct SynthRecording {
+    /// Task (the dataset directory) the recording belongs to.
     pub task: String,
+    /// Recording name, unique within the task: `rec_000` and on.
     pub name: String,
+    /// The generated samples, labelled.
     pub rec: Recording,
 }
 
 type V3 = [f64; 3];
 
+/// Samples per second of every generated recording (times are jittered around it).
 pub const SAMPLE_RATE_HZ: f64 = 30.0;
 /// Frame-timing jitter as a fraction of one step (t_k = (k + U[0, TIME_JITTER)) / rate).
 const TIME_JITTER: f64 = 0.15;
 /// Stream ids: task index times this plus recording index.
 const STREAM_STRIDE: u64 = 1000;
 
-/// Table geometry (metres).
+/// Centre of the table top in x and y (metres).
 pub const TABLE_CENTRE: [f64; 2] = [0.0, 0.50];
+/// Height of the table top (metres): objects rest on it.
 pub const TABLE_Z: f64 = 0.80;
 /// Objects are placed uniformly within +- this of the table centre in x and y.
 const OBJECT_SPREAD: f64 = 0.30;

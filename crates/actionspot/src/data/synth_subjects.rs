@@ -36,20 +36,25 @@ const RECORDING_STREAM: u64 = 1 << 41;
 /// One simulated person's style (drawn by [`Style::draw`]).
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Style {
-    /// Mean tempo (> 1: faster, fewer samples) and its per-recording spread (sd).
+    /// Mean tempo factor (> 1: faster, fewer samples).
     pub tempo: f64,
+    /// Per-recording spread of the tempo (sd of the factor).
     pub tempo_sd: f64,
     /// Scale of heights above the table (reach height and arc).
     pub reach: f64,
-    /// Rotation about the vertical axis (radians) and shift (metres) of the whole scene.
+    /// Rotation of the whole scene about the vertical axis through the table centre (radians).
     pub rotation: f64,
+    /// Shift of the whole scene in x and y (metres, up to [`SHIFT_M`]).
     pub shift: [f64; 2],
+    /// Mirrors the scene in x about the table centre (a left hand doing the right's work).
     pub left_handed: bool,
-    /// Probability of a pause inside each action, and its length range (samples).
+    /// Probability of a pause inside each action (5 to 20 samples held, with sensor noise).
     pub hesitation_p: f64,
-    /// Per-event drop probability, jitter sd (samples) and spurious events per sample.
+    /// Probability that each event is dropped.
     pub event_drop: f64,
+    /// Jitter of each event, sd in samples.
     pub event_jitter: f64,
+    /// Spurious events per sample.
     pub event_extra: f64,
 }
 
@@ -100,8 +105,11 @@ fn round4(v: f64) -> f64 {
 /// moved by a Gaussian jitter of sd `jitter` samples; spurious events at `extra` per sample.
 #[derive(Clone, Copy, Debug)]
 pub struct EventNoise {
+    /// Probability that each event is dropped.
     pub drop: f64,
+    /// Sd of each event's shift, in samples.
     pub jitter: f64,
+    /// Spurious events per sample.
     pub extra: f64,
 }
 

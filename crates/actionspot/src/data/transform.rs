@@ -8,6 +8,7 @@ use crate::data::recording::Recording;
 use crate::error::Result;
 use std::str::FromStr;
 
+/// Which position feature `transform` writes in place of x, y, z.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Features {
     /// Positions minus the recording's per-axis median (translation removed).

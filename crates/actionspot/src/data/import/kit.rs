@@ -66,7 +66,10 @@ pub fn action_name(id: u64) -> Option<Option<&'static str>> {
 /// object overlaps it without touching (hand-bottle boxes overlap in 69% of all frames).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TouchRule {
+    /// Centre distance (mm) below which a pair starts touching.
     pub on: f64,
+    /// Centre distance (mm) above which a touching pair stops touching; above `on`, so a pair
+    /// hovering near one distance does not flicker between the two states.
     pub off: f64,
 }
 
@@ -76,13 +79,21 @@ pub const DEFAULT_TOUCH: TouchRule = TouchRule {
     off: 150.0,
 };
 
+/// An object's axis-aligned box as the KIT files give it, in the source's length unit
+/// (millimetres or metres, `units`).
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
 pub struct BoundingBox {
+    /// Low x edge.
     pub x0: f64,
+    /// High x edge.
     pub x1: f64,
+    /// Low y edge.
     pub y0: f64,
+    /// High y edge.
     pub y1: f64,
+    /// Low z edge.
     pub z0: f64,
+    /// High z edge.
     pub z1: f64,
 }
 
@@ -100,10 +111,15 @@ impl BoundingBox {
 /// One tracked object of a frame (other fields of the format are ignored).
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 pub struct Object {
+    /// The object's box; its centre is the position the touch rule measures.
     pub bounding_box: BoundingBox,
+    /// Tracker confidence in `[0, 1]`; below [`MIN_CERTAINTY`] the track counts as absent.
     pub certainty: f64,
+    /// Object class (`cup`, `LeftHand`); may be empty, then the instance name stands in.
     #[serde(default)]
     pub class_name: String,
+    /// Unique name of the tracked instance within the take (`cup_1`): how a track is followed
+    /// from frame to frame.
     pub instance_name: String,
 }
 
@@ -162,24 +178,32 @@ fn json_error(path: &Path, e: &serde_json::Error) -> Error {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum HandChoice {
+    /// The left hand only.
     Left,
+    /// The right hand only.
     Right,
+    /// Each hand as its own task (`kit_<task>_left`, `kit_<task>_right`).
     Both,
 }
 
+/// One hand: whose track gives a recording's position and whose ground truth its labels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Hand {
+    /// The left hand.
     Left,
+    /// The right hand.
     Right,
 }
 
 impl Hand {
+    /// Name in output task directories (`kit_<task>_left`).
     pub fn name(self) -> &'static str {
         match self {
             Hand::Left => "left",
             Hand::Right => "right",
         }
     }
+    /// Key of the hand's list in a ground-truth file.
     pub fn key(self) -> &'static str {
         match self {
             Hand::Left => "left_hand",
@@ -223,6 +247,7 @@ fn fold(name: &str) -> String {
 }
 
 impl HandChoice {
+    /// The hands to import, in output order (left before right).
     pub fn hands(self) -> Vec<Hand> {
         match self {
             HandChoice::Left => vec![Hand::Left],
@@ -235,7 +260,9 @@ impl HandChoice {
 /// One hand's ground truth: (first frame, label) segments sorted by frame, and the last frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HandTruth {
+    /// Each segment's first frame and its label (`None`: idle), sorted by frame.
     pub segments: Vec<(u64, Option<&'static str>)>,
+    /// The list's final frame: the last segment ends there.
     pub last: u64,
     /// The list's frames were not in order and were sorted.
     pub sorted: bool,
@@ -346,8 +373,11 @@ pub type Frames = Vec<Option<Vec<Object>>>;
 /// What [`hand_recording`] did, for the import summary.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct TrackStats {
+    /// Frames with a semantic event: a touch or a track change (a frame with both counts once).
     pub events: usize,
+    /// Frames where the hand's touching relation ([`TouchRule`]) with another object changed.
     pub touch_events: usize,
+    /// Frames where the set of valid tracks changed (one appeared or vanished).
     pub track_events: usize,
     /// Frames where the hand's own track was absent (position held).
     pub hand_missing: usize,
@@ -356,11 +386,14 @@ pub struct TrackStats {
 /// What [`hand_track`] derives for one hand: positions (metres), the any-object events, the
 /// same events per object class (`event` is their OR) and statistics.
 pub struct HandTrack {
+    /// Hand position per frame, metres (held over frames where the hand's track is absent).
     pub xyz: Vec<[f64; 3]>,
+    /// The any-object semantic events per frame.
     pub event: Vec<bool>,
     /// Per object class, in name order: a touch change with an object of the class, or an
     /// object of the class appearing or vanishing (the hands are classes too).
     pub channels: Vec<crate::data::channels::Channel>,
+    /// What the derivation counted.
     pub stats: TrackStats,
 }
 

@@ -45,11 +45,15 @@ impl std::str::FromStr for EventSource {
 /// Options of [`import`].
 #[derive(Clone, Debug)]
 pub struct ImportOptions {
+    /// Which hands become recordings.
     pub hands: HandChoice,
+    /// Frames per second of the source: `t = frame / fps` (60 for the shipped samples).
     pub fps: f64,
     /// Touch thresholds in millimetres (whatever the source's unit).
     pub rule: TouchRule,
+    /// The source's length unit, or `Auto` to decide it from the box sizes.
     pub units: UnitsChoice,
+    /// Which changes count as semantic events.
     pub events: EventSource,
     /// Relation names that count for [`EventSource::Relations`].
     pub relations: Vec<String>,
@@ -81,20 +85,30 @@ impl Default for ImportOptions {
 /// One imported recording, for the summary.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Imported {
+    /// Output task directory, `kit_<task>_<hand>`.
     pub task: String,
+    /// Output recording name, `<subject>_take_K`.
     pub recording: String,
+    /// Samples written (frames from the take's first to its last).
     pub samples: usize,
+    /// Samples with a semantic event written (whichever [`EventSource`] was chosen).
     pub events: usize,
+    /// Frames with a touch change ([`super::kit::TrackStats`]), whether or not written.
     pub touch_events: usize,
+    /// Frames where a track appeared or vanished, whether or not written.
     pub track_events: usize,
+    /// Frames where the hand's `spatial_relations` set changed (0 without relation files).
     pub relation_events: usize,
     /// The recording's event channels (empty without `--channels objects`).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub channels: Vec<String>,
+    /// Frames between the take's first and last without a frame file (positions held).
     pub missing_frames: usize,
+    /// Samples with a KIT action label (the rest are idle).
     pub labelled_samples: usize,
-    /// The source's length unit and whether it was decided from the data or by `--units`.
+    /// The source's length unit.
     pub units: Units,
+    /// `"data"` when the unit was decided from the box sizes, `"--units"` when it was forced.
     pub units_from: &'static str,
     /// Median largest box side, in the source's unit (what the unit was decided from).
     pub median_box: f64,
@@ -103,6 +117,7 @@ pub struct Imported {
 /// What an import did: the recordings written, and the units the source was read in.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct ImportSummary {
+    /// Every recording written, in the order written (source order, left hand first).
     pub recordings: Vec<Imported>,
     /// Units of the takes, e.g. `["m"]`; more than one only for a mixed source (warned).
     pub units: Vec<Units>,
@@ -113,12 +128,17 @@ pub struct ImportSummary {
 /// match them (docs/generalise.md measures this across the ZED people).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct EventRate {
+    /// Task of the row (`kit_<task>_<hand>`).
     pub task: String,
     /// The subject (`subject_of` of the recording name; `-` when it has none).
     pub subject: String,
+    /// Takes counted.
     pub takes: usize,
+    /// Samples over those takes.
     pub samples: usize,
+    /// Semantic events over those takes.
     pub events: usize,
+    /// `events` per second at the import's frame rate.
     pub per_second: f64,
 }
 
@@ -183,8 +203,11 @@ pub type FrameRelations = Vec<Option<Vec<(String, String)>>>;
 /// One take's frames, numbered from `first`, and (when relations are wanted and present) its
 /// relation pairs.
 pub struct Take {
+    /// Number of the take's first frame file (frame files need not start at 0).
     pub first: u64,
+    /// Each frame from `first` on; `None` where the frame file is missing.
     pub frames: Frames,
+    /// The relation pairs per frame, when relation events were asked for and the take has them.
     pub relations: Option<FrameRelations>,
 }
 
@@ -539,11 +562,13 @@ fn hand_relation_events(
     relations::events(&states, relations::MIN_FRAMES)
 }
 
-/// [`import`] into memory (tests, small sources).
-/// The range of `--fps` (frames per second).
+/// Smallest accepted `--fps` (frames per second): a zero or negative rate would make
+/// `t = frame / fps` infinite or decreasing.
 pub const MIN_FPS: f64 = 1e-3;
+/// Largest accepted `--fps` (frames per second).
 pub const MAX_FPS: f64 = 1e6;
 
+/// [`import`] into memory (tests, small sources): the files it would write, with the summary.
 pub fn import_files(
     src: &Path,
     opts: &ImportOptions,

@@ -5,11 +5,14 @@
 use super::kit::Object;
 use std::str::FromStr;
 
+/// A source's length unit: the factor from its boxes to the importer's millimetres.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Units {
+    /// Millimetres (the motion-capture sample).
     Mm,
+    /// Metres (the ZED depth-camera sample).
     M,
 }
 
@@ -21,6 +24,7 @@ impl Units {
             Units::M => 1000.0,
         }
     }
+    /// The unit as `--units` and the import summary spell it.
     pub fn name(self) -> &'static str {
         match self {
             Units::Mm => "mm",
@@ -32,7 +36,9 @@ impl Units {
 /// `--units`: decided from the data, or forced.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum UnitsChoice {
+    /// Decide from the median box size ([`decide`]).
     Auto,
+    /// This unit, whatever the boxes look like.
     Fixed(Units),
 }
 
