@@ -69,7 +69,6 @@ pub mod extract;
 
 #[allow(missing_docs)]
 pub mod analysis;
-#[allow(missing_docs)]
 pub mod evaluate;
 
 #[cfg(feature = "figures")]

@@ -124,8 +124,11 @@ fn check_labelled(train: &Task, test: &Task, te: &[usize]) -> Result<()> {
 /// recordings (`within`). In both reports the rows ("tasks") are subjects.
 #[derive(Clone, Debug, Serialize)]
 pub struct SubjectReport {
+    /// Every subject found, in name order: the rows of both reports.
     pub subjects: Vec<String>,
+    /// Per subject: trained on every other subject, tested on this one's recordings.
     pub held_out: Report,
+    /// Per subject: the usual seeded split of this subject's own recordings, to compare with.
     pub within: Report,
     /// In full mode, per held-out subject: the open-world benchmark (every task's models
     /// trained and calibrated on the other subjects, all loaded at once on the subject's
@@ -136,7 +139,9 @@ pub struct SubjectReport {
 /// The open-world benchmark of one held-out subject.
 #[derive(Clone, Debug, Serialize)]
 pub struct SubjectOpenWorld {
+    /// The held-out subject.
     pub subject: String,
+    /// One report per entry of `repeats`.
     pub mixed: Vec<MixedReport>,
 }
 

@@ -85,15 +85,23 @@ fn mixed_methods(tasks: &[&str], k: usize) -> Vec<Vec<Method>> {
 /// Hits, false alarms, misses and the derived rates.
 #[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
 pub struct Counts {
+    /// True occurrences matched by a detection of the same task and action (IoU >= 0.5, one to
+    /// one).
     pub hits: usize,
+    /// Detections matched to no true occurrence.
     pub false_alarms: usize,
+    /// True occurrences matched by no detection.
     pub misses: usize,
+    /// hits / (hits + false alarms); None when nothing was detected.
     pub precision: Option<f64>,
+    /// hits / (hits + misses); 0 when there is nothing to find.
     pub recall: f64,
+    /// 2 hits / (2 hits + false alarms + misses): the harmonic mean of precision and recall.
     pub f1: f64,
 }
 
 impl Counts {
+    /// The counts with their rates derived, so the rates always agree with the counts.
     pub fn new(hits: usize, false_alarms: usize, misses: usize) -> Counts {
         Counts {
             hits,
@@ -106,6 +114,7 @@ impl Counts {
         }
     }
 
+    /// The counts of both added and the rates derived again (rates do not add).
     pub fn plus(self, o: Counts) -> Counts {
         Counts::new(
             self.hits + o.hits,
@@ -115,13 +124,18 @@ impl Counts {
     }
 }
 
+/// One method's figures on a mixed observation.
 #[derive(Clone, Debug, Serialize)]
 pub struct MethodResult {
+    /// The method's name (a row of [`MIXED_METHODS`]).
     pub method: String,
+    /// Per task, in the order of the models: its models' detections against their truth.
     pub tasks: Vec<(String, Counts)>,
+    /// Over every task.
     pub overall: Counts,
-    /// mAP at each of `TIOU`, and their mean.
+    /// mAP (mean over actions of the average precision) at each of [`TIOU`].
     pub map: Vec<f64>,
+    /// Mean of `map` over the [`TIOU`] levels.
     pub map_mean: f64,
     /// Per task: false alarms of its models lying mostly inside other tasks' recordings.
     pub foreign_false_alarms: Vec<(String, usize)>,
@@ -135,45 +149,64 @@ pub struct MethodResult {
 /// expected calibration error (`metrics::expected_calibration_error`).
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct Reliability {
+    /// Joint decoding's detections that carry a confidence.
     pub detections: usize,
+    /// Their mean confidence.
     pub mean_confidence: f64,
+    /// Fraction of them that are hits: what the mean confidence should match.
     pub precision: f64,
+    /// Expected calibration error of the confidences (0 when there are none).
     pub ece: f64,
 }
 
 /// What open-world calibration fitted for one action (training candidates only).
 #[derive(Clone, Debug, Serialize)]
 pub struct OpenFit {
+    /// The action's truth label, `task.action`.
     pub label: String,
+    /// Training candidates that were true occurrences.
     pub positives: usize,
+    /// Training candidates that were not (other tasks' and unlabelled windows).
     pub negatives: usize,
+    /// Verifier probability at or above which a window is accepted (maximum training F1).
     pub accept: f64,
+    /// F1 of the training candidates at `accept`.
     pub train_f1: f64,
-    /// Joint decoding's grammar (switch cost, extra cost of any other transition, repeats)
-    /// and its F1 on the training observation.
+    /// Joint decoding: cost of starting a task's chain (chosen by `joint_train_f1`).
     pub switch_cost: f64,
+    /// Joint decoding: extra cost of any other transition (None: not allowed).
     pub jump_cost: Option<f64>,
+    /// Joint decoding: value added per in-task transition along `next`.
     pub chain_bonus: f64,
     /// Cost per second of gap inside a chain.
     pub gap_cost: f64,
     /// The actions seen following this one in training (joint decoding's free transitions).
     pub next: Vec<String>,
+    /// F1 of joint decoding on the training observation with the chosen grammar.
     pub joint_train_f1: f64,
     /// Windows per block retained for joint decoding.
     pub joint_keep: usize,
 }
 
+/// The open-world benchmark on one mixed observation: its size, every method's figures, the
+/// reliability of joint decoding's confidence and what calibration fitted.
 #[derive(Clone, Debug, Serialize)]
 pub struct MixedReport {
     /// Passes over the held-out set (1 or 3).
     pub repeats: usize,
+    /// Samples of the observation.
     pub samples: usize,
+    /// Its duration in seconds (last time minus first).
     pub seconds: f64,
+    /// Recordings placed end to end in it.
     pub recordings: usize,
+    /// True occurrences of the models' actions in it.
     pub occurrences: usize,
+    /// Per method, in [`MIXED_METHODS`] order.
     pub methods: Vec<MethodResult>,
     /// Joint decoding's confidence held out (None: models calibrated without it).
     pub confidence: Option<Reliability>,
+    /// Per model, what open-world calibration fitted.
     pub calibration: Vec<OpenFit>,
     /// The timeline of `HEADLINE` (`report`): per action, in seconds.
     #[serde(skip)]
@@ -187,9 +220,13 @@ pub const HEADLINE: &str = "joint";
 /// `all` detections it did not keep (light: what a per-recording threshold would also report).
 #[derive(Clone, Debug, Default)]
 pub struct TimelineLane {
+    /// The action's truth label, `task.action`.
     pub name: String,
+    /// True occurrences, (start, end) in seconds.
     pub truth: Vec<(f64, f64)>,
+    /// `HEADLINE`'s detections, (start, end) in seconds.
     pub accepted: Vec<(f64, f64)>,
+    /// `all`'s detections that `HEADLINE` did not keep, (start, end) in seconds.
     pub rejected: Vec<(f64, f64)>,
 }
 
@@ -197,9 +234,13 @@ pub struct TimelineLane {
 /// models), window, and the score its method ranks it by (`Method::rank_score`).
 #[derive(Clone, Copy, Debug)]
 pub struct Ranked {
+    /// Index into the extractor's models.
     pub model: usize,
+    /// First sample of the window.
     pub start: usize,
+    /// Last sample of the window (inclusive).
     pub end: usize,
+    /// What the method ranks by (higher first): the order of the average precision.
     pub score: f64,
 }
 

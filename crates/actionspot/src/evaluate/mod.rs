@@ -35,6 +35,8 @@ pub const PAPER_ACCURACY: [(&str, f64); 5] = [
     ("peg_in_hole", 0.89),
 ];
 
+/// The paper's Eq. (18) figure for `task` ([`PAPER_ACCURACY`]), None for a task it did not
+/// report.
 pub fn paper_accuracy(task: &str) -> Option<f64> {
     PAPER_ACCURACY.iter().find(|(t, _)| *t == task).map(|p| p.1)
 }
@@ -155,52 +157,81 @@ pub const HEADLINE_FULL: &str = "decode";
 /// Eq. (18) accuracy, mean IoU and detection counts (hit: IoU >= 0.5, one-to-one).
 #[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
 pub struct Metrics {
+    /// Eq. (18): per-sample accuracy averaged over the actions of a recording, then over
+    /// recordings (true negatives count, so it flatters short actions).
     pub accuracy: f64,
+    /// IoU of extracted and true samples, averaged over (recording, action) pairs: the figure
+    /// that labelling nothing cannot win.
     pub mean_iou: f64,
     /// hits / (hits + false alarms); None when nothing was detected.
     pub precision: Option<f64>,
     /// hits / (hits + misses).
     pub recall: f64,
+    /// True occurrences matched by a detection (IoU >= 0.5, one to one).
     pub hits: usize,
+    /// Detections matched to no true occurrence.
     pub false_alarms: usize,
+    /// True occurrences matched by no detection.
     pub misses: usize,
 }
 
+/// One task's evaluation: its split and every method's figures on its test recordings.
 #[derive(Clone, Debug, Serialize)]
 pub struct TaskReport {
+    /// Task name (the dataset directory; a subject in `cross::leave_subject_out`).
     pub task: String,
+    /// Recordings the models were trained (and calibrated) on.
     pub train_recordings: usize,
+    /// Recordings the figures are measured on.
     pub test_recordings: usize,
-    /// Eq. (18) and mean IoU of the headline method.
+    /// Eq. (18) accuracy of the headline method.
     pub accuracy: f64,
+    /// Mean IoU of the headline method.
     pub mean_iou: f64,
+    /// The paper's figure for this task, to set beside `accuracy` (None: not in the paper).
     pub paper_accuracy: Option<f64>,
     /// Every method run, in `METHODS` order.
     pub methods: Vec<(String, Metrics)>,
 }
 
+/// An evaluation of several tasks: the options it ran with, each task's report and the means.
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
+    /// Seed of the splits and of training, so the report can be reproduced.
     pub seed: u64,
+    /// Which methods ran.
     pub mode: Scope,
+    /// The method whose figures `mean_accuracy` and `mean_iou` give ([`headline`]).
     pub headline: String,
+    /// Which PHMM score picks the paper's window: decides the headline in paper mode.
     pub ranking: Ranking,
+    /// K of the paper's protocol: PSM windows rescored by the PHMM per model.
     pub k: usize,
+    /// Per task, in the order evaluated.
     pub tasks: Vec<TaskReport>,
-    /// Means over tasks of the headline method.
+    /// Mean over tasks of the headline method's Eq. (18) accuracy.
     pub mean_accuracy: f64,
+    /// Mean over tasks of the headline method's IoU.
     pub mean_iou: f64,
     /// Means over tasks (accuracy, IoU) and sums (counts), per method.
     pub methods: Vec<(String, Metrics)>,
 }
 
+/// What an evaluation runs: the split's seed, training, the methods and their options. The
+/// ranges are checked before any training starts.
 #[derive(Clone)]
 pub struct EvalConfig {
+    /// Seed of the train/test split (per task, with its name) and of training.
     pub seed: u64,
+    /// How the models are trained on the training recordings.
     pub train: TrainConfig,
+    /// K of the paper's protocol: PSM windows per model rescored by the PHMM.
     pub k: usize,
+    /// Which PHMM score the headline of paper mode uses.
     pub ranking: Ranking,
+    /// Which methods run (paper mode trains without calibration).
     pub mode: Scope,
+    /// Candidate pools of the calibrated methods (full mode) and of extraction.
     pub pool: PoolConfig,
     /// Recordings of the task being evaluated: the calibration's held-out recordings (full
     /// mode), then the test recordings, reported after each (the task's name comes first,
@@ -253,10 +284,15 @@ pub fn evaluate_task(
 /// A task's evaluation with what it trained: the split, the final models (in task order) and
 /// the calibration's held-out pools (the open-world benchmark reuses them).
 pub struct Trained {
+    /// The task's figures.
     pub report: TaskReport,
+    /// Indices of the training recordings in the task, sorted.
     pub train: Vec<usize>,
+    /// Indices of the test recordings in the task, sorted.
     pub test: Vec<usize>,
+    /// The final models, in task order (calibration's `order`).
     pub models: Vec<ActionModel>,
+    /// The calibration's held-out pools (empty in paper mode).
     pub cv: CvPools,
 }
 
@@ -418,6 +454,8 @@ fn metrics(per_rec: &[f64], rows: &[Row]) -> Metrics {
     )
 }
 
+/// Evaluate every task of `tasks` ([`evaluate_task`]) and the means over tasks; `progress`
+/// gets each task's name before it starts.
 pub fn evaluate(
     backend: &dyn Backend,
     tasks: &[Task],

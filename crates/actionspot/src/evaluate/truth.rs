@@ -15,11 +15,15 @@ use serde::Serialize;
 /// One action's figures in the file.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct ActionTruth {
+    /// The model's task.
     pub task: String,
+    /// The model's action.
     pub action: String,
     /// The label it was matched against.
     pub label: String,
+    /// Runs of `label` in the file: the occurrences to find.
     pub occurrences: usize,
+    /// The action's detections against those occurrences.
     pub counts: Counts,
 }
 
