@@ -67,7 +67,6 @@ pub mod train;
 #[allow(missing_docs)]
 pub mod extract;
 
-#[allow(missing_docs)]
 pub mod analysis;
 pub mod evaluate;
 

@@ -19,19 +19,28 @@
 use crate::error::{Error, Result};
 use serde::Serialize;
 
+/// Largest common grid of two models' bins (lcm of their Ns): bounds the work and memory of
+/// one comparison.
 pub const MAX_GRID: usize = 4096;
 
+/// A histogram distance between two PSMs' normalised event probabilities (the module doc has
+/// the formulas).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Distance {
+    /// Earth Mover's distance in phase units, in [0, 1]: how far the event mass must move.
     Emd,
+    /// Chi-squared distance, in [0, 1]: bin by bin, blind to how far apart bins are.
     ChiSquared,
+    /// Quadratic-form distance with the bins' proximity as weights.
     QuadraticForm,
 }
 
+/// Every distance, in report order.
 pub const DISTANCES: [Distance; 3] = [Distance::Emd, Distance::ChiSquared, Distance::QuadraticForm];
 
 impl Distance {
+    /// The name reports and JSON use (snake case, as serialised).
     pub fn name(self) -> &'static str {
         match self {
             Distance::Emd => "emd",

@@ -22,8 +22,11 @@ pub const DEFAULT_BAND: f64 = 0.1;
 /// (Lx - 1, Lr - 1).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Alignment {
+    /// Sum of the local (Euclidean) costs along the path.
     pub cost: f64,
+    /// `cost` divided by the path length: comparable across lengths (the medoid's criterion).
     pub normalised_cost: f64,
+    /// Aligned (example, reference) sample pairs from (0, 0) to (Lx - 1, Lr - 1).
     pub path: Vec<(usize, usize)>,
 }
 

@@ -37,11 +37,14 @@ use std::collections::HashMap;
 /// One action of one task: a model column and a class of rows.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Class {
+    /// Task name.
     pub task: String,
+    /// Action name (a label value of the task).
     pub action: String,
 }
 
 impl Class {
+    /// `task/action`: the class's row and column name in matrices and reports.
     pub fn label(&self) -> String {
         format!("{}/{}", self.task, self.action)
     }
@@ -50,9 +53,13 @@ impl Class {
 /// One labelled segment.
 #[derive(Clone, Debug)]
 pub struct ExampleRef {
+    /// Index into the corpus's `classes`.
     pub class: usize,
+    /// Index into the corpus's `tasks`.
     pub task: usize,
+    /// Index into that task's recordings.
     pub recording: usize,
+    /// Samples of that recording the example covers.
     pub run: Run,
     /// `task/action/recording/start-end`.
     pub label: String,
@@ -60,11 +67,15 @@ pub struct ExampleRef {
 
 /// Every example of every action of every task, grouped by class.
 pub struct Corpus<'a> {
+    /// The dataset the examples point into.
     pub tasks: &'a [Task],
+    /// Every action of every task, in task then action order: the models' columns.
     pub classes: Vec<Class>,
     /// Task index of each class.
     pub class_task: Vec<usize>,
+    /// Every example, grouped by class in class order: the matrices' rows.
     pub examples: Vec<ExampleRef>,
+    /// Per class, the indices of its examples in `examples`.
     pub by_class: Vec<Vec<usize>>,
 }
 
@@ -127,16 +138,19 @@ impl<'a> Corpus<'a> {
         })
     }
 
+    /// Semantic events of example `e`.
     pub fn events(&self, e: usize) -> &[bool] {
         let x = &self.examples[e];
         &self.tasks[x.task].recordings[x.recording].rec.event[x.run.start..=x.run.end]
     }
 
+    /// Hand positions of example `e`.
     pub fn xyz(&self, e: usize) -> &[[f64; 3]] {
         let x = &self.examples[e];
         &self.tasks[x.task].recordings[x.recording].rec.xyz[x.run.start..=x.run.end]
     }
 
+    /// `Class::label` of every class, in column order.
     pub fn class_labels(&self) -> Vec<String> {
         self.classes.iter().map(Class::label).collect()
     }
@@ -154,6 +168,8 @@ pub enum Protocol {
 }
 
 impl Protocol {
+    /// Examples per training subset drawn from `n_others` other examples: round(3/4 N) clamped to
+    /// `1..=N` for the paper's subsets, all N for leave-one-out.
     pub fn subset_size(self, n_others: usize) -> usize {
         match self {
             Protocol::Subsets => ((0.75 * n_others as f64).round() as usize).clamp(1, n_others),
@@ -226,10 +242,13 @@ fn score_with(logs: &[(f64, f64)], mask: u64) -> f64 {
 /// A score matrix: rows = examples, columns = models.
 #[derive(Clone, Debug, Serialize)]
 pub struct Matrix {
+    /// Row names: each example's `task/action/recording/start-end`.
     pub rows: Vec<String>,
     /// Class index of each row (into `columns`).
     pub row_class: Vec<usize>,
+    /// Column names: each model's `task/action`.
     pub columns: Vec<String>,
+    /// `values[row][column]`: the model's log-likelihood of the example (higher: more alike).
     pub values: Vec<Vec<f64>>,
 }
 
@@ -275,6 +294,8 @@ fn argmax(v: impl Iterator<Item = (usize, f64)>) -> Option<usize> {
     best.map(|b| b.0)
 }
 
+/// Classification figures of a score matrix: argmax over all models and within the row's
+/// task (`class_task`: task index of each class); NaN scores never win.
 pub fn classify(m: &Matrix, class_task: &[usize]) -> Classification {
     let k = m.columns.len();
     let mut confusion = vec![vec![0usize; k]; k];
@@ -303,21 +324,28 @@ pub fn classify(m: &Matrix, class_task: &[usize]) -> Classification {
 /// Rejection statistics of one model.
 #[derive(Clone, Debug, Serialize)]
 pub struct ModelRejection {
+    /// The model's `task/action`.
     pub model: String,
     /// The lowest held-out likelihood of the model's own examples.
     pub threshold: f64,
+    /// Examples of the model's own action scored.
     pub own_examples: usize,
     /// Own examples below the leave-one-out threshold of the others.
     pub false_rejects: usize,
+    /// `false_rejects / own_examples`.
     pub frr: f64,
-    /// Examples of other tasks presented, and how many reached the threshold.
+    /// Examples of other tasks presented as unknown actions.
     pub unknown_examples: usize,
+    /// Examples of other tasks that reached the threshold.
     pub false_accepts: usize,
+    /// `false_accepts / unknown_examples`.
     pub far: f64,
 }
 
+/// Unknown-action rejection (Section 2.3) of a score matrix, per model and for the system.
 #[derive(Clone, Debug, Serialize)]
 pub struct Rejection {
+    /// Per model, in column order.
     pub per_model: Vec<ModelRejection>,
     /// All own-example decisions pooled.
     pub frr: f64,
@@ -328,6 +356,8 @@ pub struct Rejection {
     pub mean_model_far: f64,
 }
 
+/// Rejection figures of a score matrix (the module doc's protocol); `class_task` is the task
+/// index of each class.
 pub fn rejection(m: &Matrix, class_task: &[usize]) -> Rejection {
     let k = m.columns.len();
     let mut per_model = Vec::new();
@@ -411,6 +441,8 @@ pub struct Phases<'c, 'a> {
 }
 
 impl<'c, 'a> Phases<'c, 'a> {
+    /// Masks of the corpus's examples over `ns` bins under `mode`; in DTW mode the within-class
+    /// DTW costs (band `band`) are computed here, once.
     pub fn new(corpus: &'c Corpus<'a>, ns: usize, mode: PhaseMode, band: f64) -> Self {
         let class_cost = match mode {
             PhaseMode::Uniform => Vec::new(),
@@ -588,7 +620,9 @@ pub fn split_examples(ids: &[usize], seed: u64, label: &str) -> (Vec<usize>, Vec
 /// Trajectory-only recognition (Section 3.2.2, Fig. 20).
 #[derive(Clone, Debug, Serialize)]
 pub struct PhmmRecognition {
+    /// Seed of the per-action train/held-out split.
     pub seed: u64,
+    /// PHMM states of every model.
     pub phmm_states: usize,
     /// Training examples per class.
     pub train_examples: Vec<usize>,
@@ -598,6 +632,8 @@ pub struct PhmmRecognition {
     pub mean: Matrix,
 }
 
+/// Trajectory-only recognition: per action, PHMMs trained on a seeded 3/4 of its examples
+/// score every held-out example of every action (raw and per sample).
 pub fn phmm_recognition(
     corpus: &Corpus,
     seed: u64,

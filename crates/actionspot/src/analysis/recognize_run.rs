@@ -20,16 +20,25 @@ fn to_value<T: serde::Serialize>(t: &T) -> Value {
 /// Settings of `recognize`.
 #[derive(Clone, Debug)]
 pub struct RecognizeArgs {
+    /// Seed of the PHMM split.
     pub seed: u64,
+    /// How the PSM scores average over training subsets.
     pub protocol: Protocol,
+    /// Phase mapping: `Dtw` adds the DTW-mapped PSM section to the uniform one.
     pub phase: PhaseMode,
+    /// PSM bins (the paper's Ns).
     pub states: usize,
+    /// PSM clamp: event probabilities are kept in `[eps, 1 - eps]` so no score is `-inf`.
     pub epsilon: f64,
+    /// PHMM states of the trajectory models.
     pub phmm_states: usize,
+    /// Sakoe-Chiba half-width of DTW as a fraction of the reference length, in (0, 1].
     pub band: f64,
 }
 
 impl RecognizeArgs {
+    /// The ranges training shares (states, epsilon, PHMM states) and the band's, refused as a
+    /// usage error before any work.
     pub fn check(&self) -> Result<()> {
         TrainConfig {
             psm_states: self.states,
@@ -50,14 +59,22 @@ impl RecognizeArgs {
 
 /// Everything `recognize` computes, as one JSON document plus the matrices.
 pub struct Recognition {
+    /// The report: settings, model names, and per section (psm, dtw, phmm) classification,
+    /// rejection and matrix.
     pub json: Value,
+    /// PSM scores with uniform phase (Fig. 18).
     pub psm: Matrix,
+    /// PSM scores with the DTW phase mapping (only with `PhaseMode::Dtw`).
     pub dtw: Option<Matrix>,
+    /// PHMM forward log-likelihoods of the held-out examples.
     pub phmm_raw: Matrix,
+    /// The same per sample, comparable across lengths.
     pub phmm_mean: Matrix,
+    /// Task index of each class (column).
     pub class_task: Vec<usize>,
 }
 
+/// Classification and rejection figures of one score matrix.
 pub fn section(m: &Matrix, class_task: &[usize]) -> (Classification, Rejection) {
     (
         recognize::classify(m, class_task),
@@ -65,6 +82,8 @@ pub fn section(m: &Matrix, class_task: &[usize]) -> (Classification, Rejection) 
     )
 }
 
+/// Recognition of every labelled segment of `tasks` by every action model (Section 3.2):
+/// checks `a`, then the PSM, optional DTW and PHMM sections.
 pub fn run_recognition(
     tasks: &[Task],
     a: &RecognizeArgs,

@@ -17,30 +17,49 @@ use crate::model::psm::Psm;
 use crate::rng::Rng;
 use serde::Serialize;
 
+/// Ns values tried per action.
 pub const NS_GRID: [usize; 6] = [5, 8, 10, 12, 15, 20];
+/// Epsilon values tried per action.
 pub const EPS_GRID: [f64; 4] = [0.001, 0.01, 0.05, 0.1];
+/// Ns where coordinate ascent starts and ties are broken towards: training's default, equal
+/// to `TrainConfig::default().psm_states`.
 pub const DEFAULT_NS: usize = 10;
+/// Epsilon where coordinate ascent starts and ties are broken towards: training's default,
+/// equal to `TrainConfig::default().epsilon`.
 pub const DEFAULT_EPS: f64 = 0.01;
+/// Cross-validation folds of `tune` when none are given.
 pub const DEFAULT_FOLDS: usize = 4;
 
+/// The values chosen for one action.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Choice {
+    /// Action name.
     pub action: String,
+    /// Chosen PSM bins (Ns).
     pub states: usize,
+    /// Chosen clamp epsilon.
     pub epsilon: f64,
 }
 
+/// One task's tuning: the choices and the cross-validated criterion before and after.
 #[derive(Clone, Debug, Serialize)]
 pub struct TaskTuning {
+    /// Task name.
     pub task: String,
+    /// Folds used (`folds` capped by the training recordings).
     pub folds: usize,
+    /// Held-out examples pooled over folds: the criterion's denominator.
     pub held_out_examples: usize,
+    /// Per action, in the task's action order.
     pub choices: Vec<Choice>,
-    /// Held-out within-task accuracy with the defaults and with the chosen values.
+    /// Held-out within-task accuracy with the defaults.
     pub default_accuracy: f64,
+    /// Held-out within-task accuracy with the chosen values (selection-biased: measured on the
+    /// criterion that chose them).
     pub tuned_accuracy: f64,
-    /// Mean held-out own-action log-likelihood per bin, defaults and chosen.
+    /// Mean held-out own-action log-likelihood per bin with the defaults (the tie-break).
     pub default_loglik_per_bin: f64,
+    /// Mean held-out own-action log-likelihood per bin with the chosen values.
     pub tuned_loglik_per_bin: f64,
 }
 
