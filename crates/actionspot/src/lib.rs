@@ -71,7 +71,6 @@ pub mod analysis;
 pub mod evaluate;
 
 #[cfg(feature = "figures")]
-#[allow(missing_docs)]
 pub mod report;
 
 #[cfg(any(test, feature = "testkit"))]

@@ -24,7 +24,9 @@ fn register_font() {
 /// One horizontal segment of a labelled action, in the row's x units.
 #[derive(Clone, Debug)]
 pub struct Segment {
+    /// Where the segment starts, in the row's x units.
     pub from: f64,
+    /// Where it ends (`>= from`), in the row's x units.
     pub to: f64,
     /// Index into the figure's legend.
     pub kind: usize,
@@ -35,44 +37,65 @@ pub struct Segment {
 pub enum Plot {
     /// Fig. 4: one panel of P(event) per bin for each action.
     PsmBars {
+        /// Figure title.
         title: String,
+        /// Per action: its name and its P(event) per bin.
         panels: Vec<(String, Vec<f64>)>,
     },
     /// Fig. 5: rows of event times with labelled segments behind them.
     Events {
+        /// Figure title.
         title: String,
+        /// Label of the x axis (the unit of the event times and segments).
         x_label: String,
+        /// Action names; a segment's `kind` indexes this, and picks its colour.
         legend: Vec<String>,
+        /// Per row: its name, its event times and its labelled segments.
         rows: Vec<(String, Vec<f64>, Vec<Segment>)>,
     },
     /// Fig. 6: the top-K PSM windows as lines (rank 1 at the bottom) over the event sequence.
     Hypotheses {
+        /// Figure title.
         title: String,
+        /// Samples of the observation: the x axis.
         len: usize,
+        /// Samples with a semantic event.
         events: Vec<usize>,
+        /// The windows (first, last sample), best first.
         windows: Vec<(usize, usize)>,
+        /// The true occurrence (first, last sample), drawn behind the windows when known.
         truth: Option<(usize, usize)>,
     },
     /// Fig. 8: x, y, z over time, true segments and extracted segments beneath.
     Trajectory {
+        /// Figure title.
         title: String,
+        /// Time of each sample (seconds): the x axis.
         t: Vec<f64>,
+        /// Position of each sample, one line per axis.
         xyz: Vec<[f64; 3]>,
+        /// Action names; a segment's `kind` indexes this, and picks its colour.
         legend: Vec<String>,
+        /// True occurrences, in seconds.
         truth: Vec<Segment>,
+        /// Extracted occurrences, in seconds, drawn beneath the truth to compare.
         extracted: Vec<Segment>,
     },
     /// Figs. 18-20: a matrix with row groups, column labels and a colour bar.
     Heatmap {
+        /// Figure title.
         title: String,
         /// (label, first row, last row) of each row group.
         row_groups: Vec<(String, usize, usize)>,
+        /// Column labels, one per column of `values`.
         columns: Vec<String>,
+        /// `values[row][column]`, coloured on `range`.
         values: Vec<Vec<f64>>,
         /// Colour range; values outside are clipped.
         range: (f64, f64),
         /// Low values warm (distances) instead of high values warm (likelihoods).
         low_is_warm: bool,
+        /// Label of the colour bar (what a value is).
         value_label: String,
     },
 }
@@ -80,9 +103,13 @@ pub enum Plot {
 /// A rendered figure.
 #[derive(Clone, Debug)]
 pub struct Figure {
+    /// File stem: the report writes `figures/<name>.svg` and `figures/<name>.png`.
     pub name: String,
+    /// The plot's title: the figure's caption on the report page.
     pub title: String,
+    /// The figure as an SVG document (text in the viewer's sans-serif font).
     pub svg: String,
+    /// The same figure as PNG bytes (text in the compiled-in font).
     pub png: Vec<u8>,
 }
 

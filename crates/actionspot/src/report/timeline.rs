@@ -8,9 +8,13 @@ use std::fmt::Write as _;
 /// One action's lane: intervals in seconds.
 #[derive(Clone, Debug, Default)]
 pub struct Lane {
+    /// Lane label (`task/action`).
     pub name: String,
+    /// True occurrences, (start, end) in seconds.
     pub truth: Vec<(f64, f64)>,
+    /// Accepted detections, drawn solid.
     pub accepted: Vec<(f64, f64)>,
+    /// Windows found but not accepted, drawn light: near misses of the threshold to judge by eye.
     pub rejected: Vec<(f64, f64)>,
 }
 
