@@ -7,7 +7,7 @@
 //!   sums; it is in phase units, between 0 and 1.
 //! - chi-squared: `0.5 sum_i (h_i - g_i)^2 / (h_i + g_i)`, between 0 and 1.
 //! - quadratic form: `sqrt((h - g)^T A (h - g))` with `A_ij = 1 - |i - j| / (Ns - 1)`
-//!   (A = [1] when Ns = 1); A is not positive definite, but on differences of histograms
+//!   (`A = [1]` when Ns = 1); A is not positive definite, but on differences of histograms
 //!   (which sum to 0) the form equals `(1/(Ns-1)) sum_ij |i-j| d_i d_j` negated, which is never
 //!   negative; rounding below 0 is clamped.
 //!

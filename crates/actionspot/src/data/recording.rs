@@ -3,7 +3,7 @@
 //! Columns, in any order, one header row: `t` (seconds, strictly increasing, finite), `event`
 //! (0 or 1), `x`, `y`, `z` (hand position, finite), optional `label` (ground-truth action, empty
 //! = none), optional event channels `event:<name>` (0 or 1 each, at most
-//! [`MAX_CHANNELS`](crate::data::channels::MAX_CHANNELS); see `data::channels`). Other columns
+//! [`MAX_CHANNELS`]; see `data::channels`). Other columns
 //! are ignored. Every defect is reported with file, line and field.
 
 use crate::data::channels::{self, Channel, COLUMN_PREFIX, MAX_CHANNELS};

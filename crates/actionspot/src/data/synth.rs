@@ -15,7 +15,7 @@
 //! every step stays within about +-15% of 1/30 s, so no irregular-step warnings).
 //!
 //! # Durations and speed variation
-//! Each task has nominal action durations (samples at 30 Hz, see [`TASKS`]). Every demonstration
+//! Each task has nominal action durations (samples at 30 Hz, see `TASKS`). Every demonstration
 //! draws one overall speed factor (`DEMO_SPEED`) and one per-action factor (`ACTION_SPEED`), so
 //! durations vary by roughly +-30% between demonstrations; they are clamped to
 //! `ACTION_LEN_RANGE`. Sub-phases of each motion (e.g. lift / transfer / tilt of a pour) have
@@ -160,7 +160,7 @@ pub fn generate(seed: u64) -> Vec<SynthRecording> {
     out
 }
 
-/// (relative path "<task>/<name>.csv", CSV bytes) for every recording; deterministic bytes.
+/// (relative path `<task>/<name>.csv`, CSV bytes) for every recording; deterministic bytes.
 pub fn files(seed: u64) -> Vec<(String, Vec<u8>)> {
     generate(seed)
         .into_iter()

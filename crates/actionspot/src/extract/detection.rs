@@ -9,7 +9,7 @@ use serde::Serialize;
 pub struct Detection {
     pub task: String,
     pub action: String,
-    /// Index of the model in [`Extractor::models`].
+    /// Index of the model in [`Extractor::models`](crate::extract::Extractor::models).
     pub model: usize,
     /// First and last sample (inclusive).
     pub start: usize,

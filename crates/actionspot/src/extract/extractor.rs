@@ -3,7 +3,7 @@
 //! ablations included), the report, live extraction and the Python package all call
 //! [`Extractor::run`] / [`Extractor::run_many`], so a method means the same thing everywhere.
 //!
-//! `run_many` first plans the work methods share on one recording ([`Shared`]: one PSM search
+//! `run_many` first plans the work methods share on one recording (`Shared`: one PSM search
 //! and forward pass per K for the paper's methods, one streaming pool pass for `combined`,
 //! `all`, every `decode` and the open-world methods, one scoring of the open-world evidence),
 //! then answers each method with one small function over it.

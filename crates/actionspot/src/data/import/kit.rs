@@ -370,7 +370,7 @@ fn parse_hand(list: &serde_json::Value, path: &Path, key: &str) -> Result<HandTr
 /// missing, a dropped message).
 pub type Frames = Vec<Option<Vec<Object>>>;
 
-/// What [`hand_recording`] did, for the import summary.
+/// What [`hand_track`] counted, for the import summary.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct TrackStats {
     /// Frames with a semantic event: a touch or a track change (a frame with both counts once).
