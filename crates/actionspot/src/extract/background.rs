@@ -93,6 +93,7 @@ pub struct BackgroundScorer {
 const UPPER: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
 
 impl BackgroundScorer {
+    /// Prefix sums over every sample of `rec` (origin 0): the offline scorer.
     pub fn new(rec: &Recording) -> Self {
         let mut s = Self::empty();
         s.sx.reserve(rec.len());

@@ -25,12 +25,15 @@ pub const FOLDS: usize = 3;
 /// What calibration measured, per action.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct ActionCalibration {
+    /// The model's action.
     pub action: String,
+    /// Held-out (recording, action) samples the calibration was fitted on.
     pub held_out: usize,
     /// Held-out mean IoU of the best window by the fitted weights.
     pub mean_iou: f64,
     /// Held-out mean IoU of task decoding (over the task's actions) with the fitted values.
     pub decode_iou: f64,
+    /// What was fitted and stored in the model file.
     pub calibration: Calibration,
 }
 
@@ -54,9 +57,14 @@ pub fn train_calibrated(
 /// `fold_models[f]` are that fold's models in the order of the final ones.
 #[derive(Clone, Debug, Default)]
 pub struct CvPools {
+    /// `samples[model][k]`: the pool and truth of held-out recording `recordings[k]`.
     pub samples: Vec<Vec<Sample>>,
+    /// `recordings[k]`: the task's index of the k-th held-out recording.
     pub recordings: Vec<usize>,
+    /// `folds[k]`: the fold whose models scored held-out recording `k`.
     pub folds: Vec<usize>,
+    /// `fold_models[f]`: fold f's models (trained without its held-out recordings), in the order
+    /// of the final models.
     pub fold_models: Vec<Vec<ActionModel>>,
     /// With `TrainConfig::calibration_shift`: the recordings as calibration scored them
     /// (moved to a synthetic person), indexed like the task's; empty otherwise.

@@ -32,7 +32,9 @@ pub const HIT_IOU: f64 = 0.5;
 /// One held-out (recording, action): its pool and the true occurrences.
 #[derive(Clone, Debug)]
 pub struct Sample {
+    /// Every scored window the model's pool held on the recording.
     pub pool: Vec<Features>,
+    /// The true occurrences of the action in it.
     pub truth: Vec<Run>,
     /// Length of the recording.
     pub t: usize,

@@ -34,8 +34,11 @@
 /// A candidate segment of action `action` (index in task order), inclusive bounds.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Segment {
+    /// Index of the action in task order (the grammar's order).
     pub action: usize,
+    /// First sample.
     pub start: usize,
+    /// Last sample (inclusive).
     pub end: usize,
     /// Combined score minus the action's threshold.
     pub value: f64,
@@ -778,6 +781,7 @@ impl<P: Copy> Sorted<P> {
         self.segments.len()
     }
 
+    /// Whether no segment is held.
     pub fn is_empty(&self) -> bool {
         self.segments.is_empty()
     }

@@ -7,20 +7,25 @@ use serde::Serialize;
 /// One found occurrence of an action: the same type for every method.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Detection {
+    /// The model's task.
     pub task: String,
+    /// The model's action.
     pub action: String,
     /// Index of the model in [`Extractor::models`](crate::extract::Extractor::models).
     pub model: usize,
-    /// First and last sample (inclusive).
+    /// First sample.
     pub start: usize,
+    /// Last sample (inclusive).
     pub end: usize,
-    /// The recording's `t` at `start` and `end`, in seconds.
+    /// The recording's `t` at `start`, in seconds.
     pub start_s: f64,
+    /// The recording's `t` at `end`, in seconds.
     pub end_s: f64,
     /// PSM score (Eq. 15) of the window.
     pub psm_score: f64,
-    /// ln P(window) under the PHMM and its mean per sample.
+    /// ln P(window) under the PHMM.
     pub phmm_score: f64,
+    /// `phmm_score` divided by the window's length: comparable across lengths.
     pub phmm_mean: f64,
     /// Channel score (`model::channels`) for models with event channels; absent otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -51,6 +51,7 @@ use std::sync::Arc;
 /// A detection that became final, with the sample at which it did.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Final {
+    /// What was found (its fields flattened into the JSON object).
     #[serde(flatten)]
     pub detection: Detection,
     /// The sample whose arrival made it final (the last sample at the end of the stream).
@@ -129,6 +130,7 @@ impl<'a> LiveExtractor<'a> {
         self.ex.models()
     }
 
+    /// The method the stream runs.
     pub fn method(&self) -> &Method {
         &self.live.method
     }
@@ -138,6 +140,7 @@ impl<'a> LiveExtractor<'a> {
         self.live.times.len()
     }
 
+    /// Whether no sample has been pushed yet.
     pub fn is_empty(&self) -> bool {
         self.live.times.is_empty()
     }
@@ -222,6 +225,7 @@ impl OwnedLiveExtractor {
             .to_vec())
     }
 
+    /// The method the stream runs.
     pub fn method(&self) -> &Method {
         &self.live.method
     }
@@ -231,6 +235,7 @@ impl OwnedLiveExtractor {
         self.live.times.len()
     }
 
+    /// Whether no sample has been pushed yet.
     pub fn is_empty(&self) -> bool {
         self.live.times.is_empty()
     }
@@ -909,6 +914,8 @@ impl<T: Copy + HasSpan> Greedy<T> {
 
 /// An item's first and last sample.
 pub trait HasSpan {
+    /// First and last sample (inclusive): `Greedy::settle` forgets taken items that end before
+    /// every pending one starts.
     fn span(&self) -> (usize, usize);
 }
 

@@ -14,7 +14,12 @@ use serde::Serialize;
 pub enum Method {
     /// The paper's protocol (Section 3.1): the K best PSM windows, the best by the PHMM under
     /// `ranking` wins. One detection per model.
-    Paper { ranking: Ranking, k: usize },
+    Paper {
+        /// How the PHMM ranks the K windows.
+        ranking: Ranking,
+        /// PSM windows per model rescored by the PHMM (the paper's K).
+        k: usize,
+    },
     /// The best PSM window alone (the paper's first stage). One detection per model.
     PsmOnly,
     /// An NMS-diverse PSM pool, best by the raw PHMM log-likelihood. One per model.
@@ -26,7 +31,10 @@ pub enum Method {
     All,
     /// Task decoding: the best ordered segmentation of the observation into `task`'s actions
     /// (`decode`), with gaps of unrelated activity.
-    Decode { task: String },
+    Decode {
+        /// The task whose models' actions are decoded (its name, as in the model files).
+        task: String,
+    },
     /// Open world (`openworld`): every model's candidates judged by its verifier (calibrated
     /// with negatives, background likelihood ratio); accepted ones compete across models for
     /// shared time. Needs models with open-world calibration (`train` with several tasks).
@@ -41,7 +49,10 @@ pub enum Method {
     /// competition across models of `open`. `background: false` uses the verifier fitted
     /// without the background likelihood ratio, which only `evaluate` fits
     /// (`Extractor::with_open_worlds`).
-    Verified { background: bool },
+    Verified {
+        /// Whether the verifier uses the background likelihood ratio.
+        background: bool,
+    },
 }
 
 impl Method {

@@ -37,9 +37,13 @@ use rayon::prelude::*;
 
 /// One task's training side: its recordings, training split, final models and CV pools.
 pub struct TaskTraining<'a> {
+    /// The task, with its recordings.
     pub task: &'a Task,
+    /// Indices of its training recordings in `task`.
     pub train: &'a [usize],
+    /// Its final models, calibrated (`calibrate`).
     pub models: &'a [ActionModel],
+    /// Their cross-validation's held-out pools: the positives' candidates.
     pub cv: &'a CvPools,
 }
 

@@ -14,6 +14,7 @@ use crate::model::phmm::theta_of;
 use crate::model::ActionModel;
 use serde::Serialize;
 
+/// How the second stage ranks the K PSM windows by the PHMM.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
@@ -43,6 +44,8 @@ impl std::str::FromStr for Ranking {
 pub const DEFAULT_RANKING: Ranking = Ranking::Raw;
 
 impl Ranking {
+    /// The value the ranking sorts by (higher wins): `log_likelihood` of a window of `len`
+    /// samples, raw or per sample.
     pub fn key(self, log_likelihood: f64, len: usize) -> f64 {
         match self {
             Ranking::Raw => log_likelihood,
@@ -54,10 +57,13 @@ impl Ranking {
 /// Search options shared by every model of one extraction.
 #[derive(Clone, Copy, Debug)]
 pub struct ExtractOptions {
+    /// PSM windows per model passed to the PHMM (the paper's K).
     pub k: usize,
+    /// How the PHMM ranks them.
     pub ranking: Ranking,
-    /// Override the models' length bounds.
+    /// Override the models' shortest window.
     pub min_len: Option<usize>,
+    /// Override the models' longest window.
     pub max_len: Option<usize>,
 }
 
@@ -75,22 +81,29 @@ impl Default for ExtractOptions {
 /// A PSM candidate with its PHMM score.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Scored {
+    /// First sample of the window.
     pub start: usize,
+    /// Last sample of the window (inclusive).
     pub end: usize,
+    /// PSM score (Eq. 15), the first stage's ranking.
     pub psm_score: f64,
+    /// ln P(window) under the PHMM: the paper's second-stage criterion.
     pub phmm_score: f64,
+    /// `phmm_score` per sample: the `Mean` ranking.
     pub phmm_mean: f64,
 }
 
 /// One model's result: its K candidates (PSM order) with PHMM scores, and the winner.
 #[derive(Clone, Debug)]
 pub struct ModelResult {
+    /// The K PSM candidates with PHMM scores, in PSM order (best PSM score first).
     pub candidates: Vec<Scored>,
     /// Index into `candidates` of the PHMM winner (None when there are no candidates).
     pub best: Option<usize>,
 }
 
 impl ModelResult {
+    /// The candidate that won the PHMM ranking (None when there are no candidates).
     pub fn winner(&self) -> Option<&Scored> {
         self.best.map(|i| &self.candidates[i])
     }

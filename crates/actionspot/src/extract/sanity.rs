@@ -34,10 +34,12 @@ pub const MIN_SCALE_SAMPLES: usize = 30;
 /// Distance of the observation's mean position from the training recordings' means, in their
 /// standard deviations (largest axis), that warns.
 pub const THETA_FAR: f64 = 8.0;
-/// Observation event rate / model event rate above this warns, and below [`EVENT_RATIO_LOW`]:
+/// Observation event rate / model event rate above this warns (as does one below
+/// [`EVENT_RATIO_LOW`]):
 /// measured 0.1-0.8 on same-source test data (PSM bins floor at epsilon, so rates far below
 /// the models' are common on quiet data and the low bound is loose).
 pub const EVENT_RATIO: f64 = 4.0;
+/// Observation event rate / model event rate below this warns.
 pub const EVENT_RATIO_LOW: f64 = 1.0 / 30.0;
 
 /// The figures the checks compare (for reports and tests).
@@ -69,7 +71,9 @@ fn norm(a: [f64; 3]) -> f64 {
 /// Mean and sd over training recordings of their mean positions (theta of each recording).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct ThetaRange {
+    /// Mean over the recordings of their mean positions (theta, per axis).
     pub mean: [f64; 3],
+    /// Sd over the recordings of their mean positions, per axis, at least [`MIN_THETA_SD`].
     pub sd: [f64; 3],
 }
 
@@ -78,6 +82,7 @@ pub struct ThetaRange {
 pub const MIN_THETA_SD: f64 = 0.02;
 
 impl ThetaRange {
+    /// The range of the non-empty recordings of `recs`; None when there are none.
     pub fn of(recs: &[&Recording]) -> Option<ThetaRange> {
         let thetas: Vec<[f64; 3]> = recs
             .iter()

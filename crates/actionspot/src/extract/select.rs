@@ -11,12 +11,16 @@ use crate::extract::pool::{self, combined, Features, PoolConfig};
 use crate::model::{ActionModel, Weights};
 use crate::params::ParamGuard;
 
+/// The model's calibrated weights of the combined score, or [`DEFAULT_WEIGHTS`] for a model
+/// without calibration.
 pub fn weights(m: &ActionModel) -> Weights {
     m.calibration
         .as_ref()
         .map_or(DEFAULT_WEIGHTS, |c| c.weights)
 }
 
+/// The model's calibrated threshold on the combined score (0 without calibration): a window
+/// scoring at or above it is accepted.
 pub fn threshold(m: &ActionModel) -> f64 {
     m.calibration.as_ref().map_or(0.0, |c| c.threshold)
 }
@@ -25,7 +29,9 @@ pub fn threshold(m: &ActionModel) -> f64 {
 /// [`Detection`](crate::extract::Detection)).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Pick {
+    /// The window and its features.
     pub features: Features,
+    /// The combined score (the model's weights applied to `features`).
     pub score: f64,
 }
 
@@ -107,6 +113,7 @@ pub struct Scan {
     pub wide_keep: Option<usize>,
     /// Per requested task, the decoded chain: (model index, detection) in time order.
     pub chains: Vec<Vec<(usize, Pick)>>,
+    /// Where the pool's time and work went.
     pub times: pool::PoolTimes,
     /// Time spent in the decoders (inside the pass).
     pub decoding_s: f64,
