@@ -10,9 +10,9 @@ use std::str::FromStr;
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Units {
-    /// Millimetres (the motion-capture sample).
+    /// Millimetres (e.g. the KIT motion-capture sample).
     Mm,
-    /// Metres (the ZED depth-camera sample).
+    /// Metres (e.g. the KIT ZED sample and the shipped data).
     M,
 }
 
