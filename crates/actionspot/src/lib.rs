@@ -43,9 +43,8 @@
 
 // Numeric code indexes several parallel arrays by state or bin; index loops read clearer there.
 #![allow(clippy::needless_range_loop)]
-// Every public item says what it is for. The modules marked `allow(missing_docs)` below still
-// have public items without a doc comment (struct fields and enum variants mostly); an allow
-// goes when its module is documented, and the lint keeps every other module so.
+// Every public item says what it is for, struct fields and enum variants included; the lint
+// keeps it so (CI's clippy runs with -D warnings).
 #![warn(missing_docs)]
 
 pub mod error;
@@ -64,7 +63,6 @@ pub mod backend;
 
 pub mod train;
 
-#[allow(missing_docs)]
 pub mod extract;
 
 pub mod analysis;

@@ -8,6 +8,8 @@ use crate::model::ActionModel;
 /// Overlap (intersection over the shorter) above which two detections claim the same time.
 pub const COMPETE_OVERLAP: f64 = 0.5;
 
+/// Whether two windows claim the same time: their intersection exceeds [`COMPETE_OVERLAP`] of
+/// the shorter one.
 pub fn claims_same(a: &Features, b: &Features) -> bool {
     let inter = (a.end.min(b.end) + 1).saturating_sub(a.start.max(b.start));
     inter as f64 > COMPETE_OVERLAP * a.len().min(b.len()) as f64

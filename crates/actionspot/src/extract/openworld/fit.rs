@@ -60,7 +60,9 @@ pub fn fit_platt(dets: &[(f64, bool)]) -> [f64; 2] {
 /// One labelled training candidate: features, and whether it is a true occurrence.
 #[derive(Clone, Copy, Debug)]
 pub struct Example {
+    /// The candidate's verifier features.
     pub x: [f64; NF],
+    /// Whether it matches a true occurrence (IoU >= 0.5).
     pub hit: bool,
 }
 

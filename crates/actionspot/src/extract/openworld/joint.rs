@@ -17,6 +17,8 @@ pub struct JointDecoder {
 }
 
 impl JointDecoder {
+    /// A decoder of an observation of `t` samples over `models` (grouped by task, `task_sizes`
+    /// per group) with their open-world calibrations and `grammar`'s costs.
     pub fn new(
         t: usize,
         models: &[&ActionModel],

@@ -77,7 +77,9 @@ pub(super) fn logit(p: f64) -> f64 {
 /// A verified detection of model `model` (an index into the caller's models).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Verified {
+    /// Index of the model in the caller's models.
     pub model: usize,
+    /// The window and its features.
     pub features: Features,
     /// Combined score.
     pub score: f64,
@@ -147,6 +149,7 @@ impl Evidence {
         self.scorer.forget_before(k);
     }
 
+    /// The background scorer, to push a stream's new samples.
     pub fn scorer_mut(&mut self) -> &mut BackgroundScorer {
         &mut self.scorer
     }
@@ -160,6 +163,7 @@ impl Evidence {
             .unwrap_or(f64::NAN)
     }
 
+    /// The background scorer (prefix sums of the recording's positions).
     pub fn scorer(&self) -> &BackgroundScorer {
         &self.scorer
     }
@@ -174,6 +178,8 @@ pub struct Verifier<'a> {
 }
 
 impl<'a> Verifier<'a> {
+    /// Model `index` of the caller's models, with its open-world calibration `open` and the
+    /// recording's `evidence`.
     pub fn new(
         index: usize,
         model: &'a ActionModel,
@@ -188,6 +194,7 @@ impl<'a> Verifier<'a> {
         }
     }
 
+    /// The verifier features of window `f` ([`features`]), from the model and the evidence.
     pub fn features(&self, f: &Features) -> [f64; NF] {
         let w = crate::extract::select::weights(self.model);
         let bg = self
@@ -199,6 +206,7 @@ impl<'a> Verifier<'a> {
         features(self.model, f, combined(&w, f, self.model), bg, rival)
     }
 
+    /// Window `f` judged: verifier probability and margin over the model's acceptance level.
     pub fn verify(&self, f: &Features) -> Verified {
         let model = self.index;
         let z = log_odds(&self.open.verifier, &self.features(f));

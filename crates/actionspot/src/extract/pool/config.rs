@@ -3,6 +3,8 @@
 use crate::error::{Error, Result};
 use crate::params::ParamGuard;
 
+/// How extraction builds each model's pool of candidate windows: the PSM pass, the PHMM grid,
+/// refinement and retention ([`crate::extract::pool`]). Checked by `ParamGuard` before it runs.
 #[derive(Clone, Debug)]
 pub struct PoolConfig {
     /// Oversampling of the PSM pass: each tile of starts keeps its best
@@ -17,8 +19,9 @@ pub struct PoolConfig {
     pub grid_stride: f64,
     /// Grid: number of lengths between the model's bounds (geometric spacing).
     pub grid_lengths: usize,
-    /// Refinement: windows refined per block, and the local grid's half-width in steps.
+    /// Refinement: windows refined per block.
     pub refine_top: usize,
+    /// Refinement: half-width of the local grid around a refined window, in grid steps.
     pub refine_radius: usize,
     /// Starts per block: the unit of refinement and retention.
     pub block_starts: usize,

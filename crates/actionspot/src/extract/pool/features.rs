@@ -6,11 +6,17 @@ use serde::Serialize;
 /// One scored window of a pool.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Features {
+    /// First sample of the window.
     pub start: usize,
+    /// Last sample of the window (inclusive).
     pub end: usize,
+    /// PSM score (Eq. 15) of the window.
     pub psm: f64,
+    /// ln P(window) under the PHMM (forward algorithm).
     pub phmm_raw: f64,
+    /// `phmm_raw` per sample: comparable across lengths.
     pub phmm_mean: f64,
+    /// Log-normal log density of the window's length under the model's duration prior.
     pub log_prior: f64,
     /// Channel score (`model::channels`): 0 for models or recordings without channels, and
     /// then not written, so detections of data without channels are as before.
@@ -23,9 +29,11 @@ fn is_zero(v: &f64) -> bool {
 }
 
 impl Features {
+    /// Samples in the window (at least 1: `end` is inclusive).
     pub fn len(&self) -> usize {
         self.end - self.start + 1
     }
+    /// Always false: a window holds at least one sample (for `len` without a clippy warning).
     pub fn is_empty(&self) -> bool {
         false
     }

@@ -19,6 +19,7 @@ pub struct Prefix {
 }
 
 impl Prefix {
+    /// The sums of every sample of `rec` (origin 0), channels included: the offline prefix.
     pub fn new(rec: &Recording) -> Prefix {
         let mut p = Prefix::empty();
         p.pos.reserve(rec.len());
@@ -77,8 +78,11 @@ impl Prefix {
 /// Samples `prefix.origin..` of an observation as held in memory (all of a recording, or a
 /// stream's recent samples), with their prefix sums.
 pub struct Held<'a> {
+    /// Positions of the held samples, from `prefix`'s origin on.
     pub xyz: &'a [[f64; 3]],
+    /// Semantic events of the held samples.
     pub event: &'a [bool],
+    /// Their prefix sums (PSM masks and theta in O(1)).
     pub prefix: &'a Prefix,
     /// The recording, for its event channels (a stream has none).
     pub rec: Option<&'a Recording>,

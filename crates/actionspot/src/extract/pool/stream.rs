@@ -56,12 +56,20 @@ pub fn coarse_windows(
 /// Where the time and work of building a pool went (`bench --extraction`).
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct PoolTimes {
+    /// Seconds in the PSM pass over the observation (the tiles of best windows).
     pub psm_pass_s: f64,
+    /// Seconds thinning the PSM windows and building each chunk's grid of windows.
     pub pool_building_s: f64,
+    /// Seconds scoring the coarse windows with the PHMM.
     pub phmm_rescoring_s: f64,
+    /// Seconds building and scoring the refinement windows.
     pub refinement_s: f64,
+    /// Windows scored by the PHMM (coarse and refined).
     pub windows_scored: usize,
+    /// PHMM forward updates: window length times states, summed over the windows scored (the
+    /// work measure, independent of the machine).
     pub state_sample_updates: u64,
+    /// Windows left in the retained pools.
     pub windows_retained: usize,
 }
 
