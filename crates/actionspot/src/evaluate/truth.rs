@@ -123,9 +123,10 @@ pub fn score(
 }
 
 /// [`score`] of an extraction's accepted detections (`extract --truth`, Python's `truth`),
-/// `names` the (task, action) of each model in [`Detection::model`](crate::extract::Detection::model) order; each is ranked by
-/// the score that decided it (margin, else combined score, else PHMM score); plain labels
-/// count for `own` task's models only ([`own_task`]).
+/// `names` the (task, action) of each model in
+/// [`Detection::model`](crate::extract::Detection::model) order; each is ranked by the score
+/// that decided it (margin, else combined score, else PHMM score); plain labels count for
+/// `own` task's models only ([`own_task`]).
 pub fn score_accepted(
     rec: &Recording,
     names: &[(String, String)],
