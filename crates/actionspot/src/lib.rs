@@ -7,10 +7,10 @@
 //! -> [`metrics`] (IoU, hits, average precision over recordings' labels) -> [`model`] (what an
 //! action model is: phase mapping, PSM, PHMM, the model file, which records the data
 //! augmentation it was trained with) -> [`backend`] (where the numbers are computed: the search
-//! contract, CPU oracle, GPU) -> `testkit` (seeded models and windows for tests and
+//! contract, CPU oracle, GPU) -> [`testkit`] (seeded models and windows for tests and
 //! benchmarks) -> [`train`] (demonstrations to models) -> [`extract`] (finding actions) ->
 //! [`evaluate`], [`analysis`] (consumers of extraction, independent of each other) ->
-//! `report`. The command line is its own crate (the `actionspot` binary at the workspace
+//! [`report`]. The command line is its own crate (the `actionspot` binary at the workspace
 //! root: argument parsing, progress bars, `bench`), a thin shell over this one, as is the
 //! Python package (`python/`).
 //!
@@ -40,6 +40,11 @@
 //! }
 //! # Ok::<(), actionspot::Error>(())
 //! ```
+
+// `testkit` and `report` are behind features; without them their links in the layer list
+// above point to this page (whose features paragraph names them).
+#![cfg_attr(not(feature = "testkit"), doc = "[`testkit`]: crate")]
+#![cfg_attr(not(feature = "figures"), doc = "[`report`]: crate")]
 
 // Numeric code indexes several parallel arrays by state or bin; index loops read clearer there.
 #![allow(clippy::needless_range_loop)]
