@@ -45,7 +45,6 @@
 // above point to this page (whose features paragraph names them).
 #![cfg_attr(not(feature = "testkit"), doc = "[`testkit`]: crate")]
 #![cfg_attr(not(feature = "figures"), doc = "[`report`]: crate")]
-
 // Numeric code indexes several parallel arrays by state or bin; index loops read clearer there.
 #![allow(clippy::needless_range_loop)]
 // Every public item says what it is for, struct fields and enum variants included; the lint
