@@ -8,14 +8,14 @@
 //! `psm_pass` (tiled PSM search of all models), `pool_building` (NMS, PHMM grid, theta),
 //! `phmm_rescoring` (batched forward of the pool), `refinement` (local grid, scored), and
 //! `decoding` (the streaming decoder of each task fed every chunk, plus the per-model best and
-//! `--all` occurrences), all summed over the chunks of one pass (`extract::select::scan`).
+//! `--all` occurrences), all summed over the chunks of one pass (`Extractor::time_pass`).
 
 use actionspot::backend::Backend;
 use actionspot::data::dataset::{NamedRecording, Task};
 use actionspot::data::recording::Recording;
 use actionspot::error::Result;
 use actionspot::extract::pool::PoolConfig;
-use actionspot::extract::select;
+use actionspot::extract::Extractor;
 use actionspot::model::ActionModel;
 use actionspot::train::{train_task, TrainConfig};
 use serde::Serialize;
@@ -97,25 +97,15 @@ pub fn run(
     by_task: &[(String, Vec<ActionModel>)],
     cfg: &PoolConfig,
 ) -> Result<StageTimes> {
-    let models: Vec<&ActionModel> = by_task.iter().flat_map(|(_, ms)| ms.iter()).collect();
+    let ex = Extractor::new(by_task.iter().flat_map(|(_, ms)| ms), backend, cfg.clone())?;
     let start = Instant::now();
-    let mut tasks = Vec::new();
-    for (_, ms) in by_task {
-        let at = tasks.last().map_or(0, |r: &std::ops::Range<usize>| r.end);
-        tasks.push(at..at + ms.len());
-    }
-    let scan = select::scan(backend, rec, &models, &tasks, cfg)?;
-    let times = scan.times;
-
-    let t0 = Instant::now();
-    let _best = select::best(&scan.pools, &models);
-    let _all = select::all(&scan.pools, &models);
-    let decoding_s = scan.decoding_s + t0.elapsed().as_secs_f64();
+    let pass = ex.time_pass(rec)?;
+    let (times, decoding_s) = (pass.pool, pass.decoding_s);
 
     Ok(StageTimes {
         backend: backend.name(),
         samples: rec.len(),
-        models: models.len(),
+        models: ex.models().len(),
         windows_scored: times.windows_scored,
         windows_retained: times.windows_retained,
         state_sample_updates: times.state_sample_updates,

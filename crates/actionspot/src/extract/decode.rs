@@ -772,15 +772,6 @@ impl<P: Copy> Sorted<P> {
             payloads,
         }
     }
-
-    /// Segments held.
-    pub fn len(&self) -> usize {
-        self.segments.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.segments.is_empty()
-    }
 }
 
 /// The best chain (indices into `segments`, in time order) and its total value, all segments

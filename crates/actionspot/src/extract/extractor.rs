@@ -15,10 +15,10 @@ use crate::extract::detection::Detection;
 use crate::extract::method::Method;
 use crate::extract::openworld::{self, Evidence, OpenWorld, Verified};
 use crate::extract::paper::{extract, pick, ExtractOptions, ModelResult, Ranking, Scored};
-use crate::extract::pool::{Features, PoolConfig};
+use crate::extract::pool::{Features, PoolConfig, PoolTimes};
 use crate::extract::select::{self, threshold, Scan};
 use crate::model::ActionModel;
-use crate::params::ParamGuard;
+use crate::params::{Checked, ParamGuard};
 use std::collections::BTreeMap;
 use std::ops::Range;
 
@@ -30,7 +30,7 @@ pub struct Extractor<'a> {
     /// For each of `models`, its place in the order they were given (`with_open_worlds`).
     given: Vec<usize>,
     backend: &'a dyn Backend,
-    pool: PoolConfig,
+    pool: Checked<PoolConfig>,
     /// Overrides of the models' length bounds for the paper's search.
     lengths: (Option<usize>, Option<usize>),
     /// Seconds per sample of joint decoding's gap cost (None: the recording's mean step).
@@ -38,6 +38,15 @@ pub struct Extractor<'a> {
     /// Open-world calibrations given beside the models (`evaluate`, which fits them after
     /// the models), with and without the background model; None: the models' own.
     open: Option<Vec<[&'a OpenWorld; 2]>>,
+}
+
+/// Where [`Extractor::time_pass`] spent its time.
+#[derive(Clone, Debug, Default)]
+pub struct PassTimes {
+    /// The streaming pool pass, stage by stage.
+    pub pool: PoolTimes,
+    /// Task decoding (inside the pass), each model's best window and every occurrence.
+    pub decoding_s: f64,
 }
 
 /// The work several methods share on one recording, done once (`Extractor::plan`).
@@ -75,7 +84,15 @@ impl<'a> Extractor<'a> {
         backend: &'a dyn Backend,
         pool: PoolConfig,
     ) -> Result<Extractor<'a>> {
-        pool.check_ref()?;
+        Extractor::checked(models, backend, pool.check()?)
+    }
+
+    /// [`Extractor::new`] with pool settings already checked.
+    pub(crate) fn checked(
+        models: impl IntoIterator<Item = &'a ActionModel>,
+        backend: &'a dyn Backend,
+        pool: Checked<PoolConfig>,
+    ) -> Result<Extractor<'a>> {
         let mut refs: Vec<(usize, &ActionModel)> = models.into_iter().enumerate().collect();
         if refs.is_empty() {
             return Err(Error::usage("no models to extract with"));
@@ -135,7 +152,7 @@ impl<'a> Extractor<'a> {
         self.backend
     }
 
-    pub(crate) fn pool_config(&self) -> &PoolConfig {
+    pub(crate) fn pool_config(&self) -> &Checked<PoolConfig> {
         &self.pool
     }
 
@@ -148,6 +165,27 @@ impl<'a> Extractor<'a> {
     /// The models, in the order [`Detection::model`] indexes.
     pub fn models(&self) -> &[&'a ActionModel] {
         &self.models
+    }
+
+    /// One pass of the work the pool methods (`combined`, `all`, `decode`) share on `rec`, timed
+    /// by stage (`bench --extraction`): the streaming pool pass with every task decoded, then
+    /// each model's best window and every occurrence. It makes no detections.
+    pub fn time_pass(&self, rec: &Recording) -> Result<PassTimes> {
+        let mut tasks: Vec<Range<usize>> = Vec::new();
+        for (i, m) in self.models.iter().enumerate() {
+            match tasks.last_mut() {
+                Some(r) if self.models[r.start].task == m.task => r.end = i + 1,
+                _ => tasks.push(i..i + 1),
+            }
+        }
+        let scan = select::scan(self.backend, rec, &self.models, &tasks, &self.pool)?;
+        let clock = std::time::Instant::now();
+        let _best = select::best(&scan.pools, &self.models);
+        let _all = select::all(&scan.pools, &self.models);
+        Ok(PassTimes {
+            decoding_s: scan.decoding_s + clock.elapsed().as_secs_f64(),
+            pool: scan.times,
+        })
     }
 
     /// The detections of one method, in time order per model, models in [`Self::models`] order.

@@ -182,7 +182,7 @@ impl<'a> LiveExtractor<'a> {
 pub struct OwnedLiveExtractor {
     models: Arc<[ActionModel]>,
     backend: Arc<dyn Backend>,
-    pool: PoolConfig,
+    pool: Checked<PoolConfig>,
     live: Live,
 }
 
@@ -191,9 +191,9 @@ pub struct OwnedLiveExtractor {
 fn lend<'m>(
     models: &'m [ActionModel],
     backend: &'m dyn Backend,
-    pool: &PoolConfig,
+    pool: &Checked<PoolConfig>,
 ) -> Result<Extractor<'m>> {
-    Extractor::new(models, backend, pool.clone())
+    Extractor::checked(models, backend, pool.clone())
 }
 
 impl OwnedLiveExtractor {
@@ -206,6 +206,7 @@ impl OwnedLiveExtractor {
         period: f64,
     ) -> Result<OwnedLiveExtractor> {
         let models = models.into();
+        let pool = pool.check()?;
         let live = Live::new(&lend(&models, &*backend, &pool)?, method, period)?;
         Ok(OwnedLiveExtractor {
             models,
@@ -261,7 +262,7 @@ impl OwnedLiveExtractor {
 
 impl Live {
     fn new(ex: &Extractor, method: Method, period: f64) -> Result<Live> {
-        let mut cfg = ex.pool_config().clone();
+        let mut cfg = ex.pool_config().clone().into_inner();
         cfg.psm_per_block.get_or_insert(pool::PSM_PER_BLOCK);
         let cfg = cfg.check()?;
         let tile = crate::backend::search::TILE_STARTS;

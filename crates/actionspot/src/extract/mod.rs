@@ -4,10 +4,10 @@
 //! the one entry point over all of them: a [`Method`] (`method`) run by an [`Extractor`]
 //! (`extractor`) answers [`Detection`]s (`detection`), offline or from a stream (`live`).
 
-pub mod background;
+pub(crate) mod background;
 pub mod calibrate;
-pub mod combine;
-pub mod decode;
+pub(crate) mod combine;
+pub(crate) mod decode;
 pub mod defaults;
 pub mod detection;
 pub mod extractor;
@@ -17,11 +17,11 @@ pub mod open_calibrate;
 pub mod openworld;
 pub mod paper;
 pub mod pool;
-pub mod rivals;
+pub(crate) mod rivals;
 pub mod sanity;
-pub mod select;
+pub(crate) mod select;
 
 pub use detection::{labels_per_frame, Detection};
-pub use extractor::Extractor;
+pub use extractor::{Extractor, PassTimes};
 pub use method::{default_method, Method};
 pub use paper::{extract, pick, ExtractOptions, ModelResult, Ranking, Scored, DEFAULT_RANKING};

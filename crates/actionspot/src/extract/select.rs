@@ -9,7 +9,7 @@ use crate::extract::combine::{self, DEFAULT_WEIGHTS};
 use crate::extract::decode::{Decoder, Grammar, Segment};
 use crate::extract::pool::{self, combined, Features, PoolConfig};
 use crate::model::{ActionModel, Weights};
-use crate::params::ParamGuard;
+use crate::params::{Checked, ParamGuard};
 
 pub fn weights(m: &ActionModel) -> Weights {
     m.calibration
@@ -34,7 +34,7 @@ pub fn diverse(
     backend: &dyn Backend,
     rec: &Recording,
     models: &[&ActionModel],
-    cfg: &PoolConfig,
+    cfg: &Checked<PoolConfig>,
 ) -> Result<Vec<Option<Features>>> {
     let psm = pool::psm_proposals(backend, rec, models, cfg)?;
     let windows: Vec<Vec<(usize, usize)>> = psm
@@ -49,18 +49,6 @@ pub fn diverse(
                 .reduce(|a, b| if b.phmm_raw > a.phmm_raw { b } else { a })
         })
         .collect())
-}
-
-/// The full pools (PSM proposals, PHMM grid, refinement) of every model.
-pub fn pools(
-    backend: &dyn Backend,
-    rec: &Recording,
-    models: &[&ActionModel],
-    cfg: &PoolConfig,
-) -> Result<Vec<Vec<Features>>> {
-    let cfg = &cfg.clone().check()?;
-    let w: Vec<Weights> = models.iter().map(|m| weights(m)).collect();
-    pool::pool(backend, rec, models, &w, cfg)
 }
 
 /// Best window per model by the combined score.
@@ -121,7 +109,7 @@ pub fn scan(
     rec: &Recording,
     models: &[&ActionModel],
     tasks: &[std::ops::Range<usize>],
-    cfg: &PoolConfig,
+    cfg: &Checked<PoolConfig>,
 ) -> Result<Scan> {
     scan_keeping(backend, rec, models, tasks, cfg, None)
 }
@@ -134,10 +122,9 @@ pub fn scan_keeping(
     rec: &Recording,
     models: &[&ActionModel],
     tasks: &[std::ops::Range<usize>],
-    cfg: &PoolConfig,
+    cfg: &Checked<PoolConfig>,
     wide_keep: Option<usize>,
 ) -> Result<Scan> {
-    let cfg = &cfg.clone().check()?;
     let wide_cfg = wide_keep
         .filter(|&k| k > cfg.keep_per_block)
         .map(|k| {
@@ -252,9 +239,8 @@ impl Scan {
         &self,
         keep: usize,
         models: &[&ActionModel],
-        cfg: &PoolConfig,
+        cfg: &Checked<PoolConfig>,
     ) -> Result<std::borrow::Cow<'_, [Vec<Features>]>> {
-        let cfg = cfg.clone().check()?;
         if keep == cfg.keep_per_block {
             return Ok(std::borrow::Cow::Borrowed(&self.pools));
         }
@@ -269,7 +255,7 @@ impl Scan {
             }
         };
         // Narrowing at the wide keep itself changes nothing (`pool::narrow`).
-        narrow_all(src, models, &cfg, keep).map(std::borrow::Cow::Owned)
+        narrow_all(src, models, cfg, keep).map(std::borrow::Cow::Owned)
     }
 
     /// The widest pools scanned: the ones every `pools_at` is drawn from.
@@ -285,7 +271,7 @@ impl Scan {
 fn narrow_all(
     pools: &[Vec<Features>],
     models: &[&ActionModel],
-    cfg: &crate::params::Checked<PoolConfig>,
+    cfg: &Checked<PoolConfig>,
     keep: usize,
 ) -> Result<Vec<Vec<Features>>> {
     pools
@@ -326,7 +312,7 @@ mod tests {
     fn wide_scans_keep_the_usual_pools_and_serve_every_keep() {
         let m = model();
         let rec = long_recording(2050);
-        let at = |keep: usize| small_blocks(keep, 2).into_inner();
+        let at = |keep: usize| small_blocks(keep, 2);
         let one_task: Vec<_> = std::iter::once(0..1).collect();
         let plain = scan(&Cpu, &rec, &[&m], &one_task, &at(12)).unwrap();
         let wide = scan_keeping(&Cpu, &rec, &[&m], &one_task, &at(12), Some(40)).unwrap();

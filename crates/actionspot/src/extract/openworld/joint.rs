@@ -28,12 +28,6 @@ impl JointDecoder {
         JointDecoder { t, decoder }
     }
 
-    /// Decode the same observation again with another grammar's costs, reusing the memory
-    /// (`decode_verified`).
-    pub fn reset(&mut self, grammar: Grammar) {
-        self.decoder.reset(self.t, grammar);
-    }
-
     /// Feed one chunk of verified windows (every window starting in `starts`, per model), in
     /// increasing order of chunks.
     pub fn push_chunk(&mut self, starts: std::ops::Range<usize>, chunk: &[&[Verified]]) {
@@ -248,8 +242,7 @@ pub fn decode_pools(
 }
 
 /// `decode_pools` over windows already verified (`verify_pools`), by a decoder made for their
-/// observation (`JointDecoder::new`, or `reset` to another grammar): a grid of grammars then
-/// verifies each window once and allocates the decoder's memory once.
+/// observation (`JointDecoder::new`): windows verified once serve several decodings.
 pub fn decode_verified(
     d: &mut JointDecoder,
     verified: &[Vec<Verified>],

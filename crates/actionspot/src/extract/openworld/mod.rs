@@ -20,13 +20,14 @@ mod joint;
 mod verifier;
 
 pub use crate::model::open::{Background, OpenWorld, VERIFIER_LEN};
-pub use detect::{claims_same, compete, detect, detect_with_rejected, COMPETE_OVERLAP};
-pub use fit::{confidence, fit, fit_accept, fit_logistic, fit_platt, label, Example};
-pub use joint::{
-    decode_pools, decode_verified, grammar, joint_grammar, joint_keep, seconds_per_sample,
-    sort_verified, verify_pools, GridDecoder, JointDecoder, SortedVerified,
+pub(crate) use detect::{claims_same, compete, detect, detect_with_rejected};
+pub(crate) use fit::{confidence, fit, fit_platt, label, Example};
+pub use joint::seconds_per_sample;
+pub(crate) use joint::{
+    decode_pools, decode_verified, grammar, joint_grammar, joint_keep, sort_verified, verify_pools,
+    GridDecoder, JointDecoder,
 };
-pub use verifier::{candidates, features, log_odds, Evidence, Verified, Verifier, NF};
+pub(crate) use verifier::{candidates, features, log_odds, Evidence, Verified, Verifier, NF};
 
 /// Fixtures the open world's tests share.
 #[cfg(test)]

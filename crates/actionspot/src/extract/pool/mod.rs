@@ -32,13 +32,15 @@ mod score;
 mod stream;
 
 pub use config::{PoolConfig, KEEP_PER_BLOCK, MAX_POOL, PSM_PER_BLOCK};
-pub use features::{combined, feature_vector, weighted_sum, Features, NUM_FEATURES};
-pub use grid::longest;
-pub use proposals::{psm_blocks, psm_proposals, psm_tiles, thin};
-pub use refinement::refinement_windows;
-pub use retention::{narrow, retain};
-pub use score::{score_held, score_windows, Held, Prefix};
-pub use stream::{coarse_pool, coarse_windows, pool, score_chunk, stream, PoolTimes};
+pub use features::Features;
+pub(crate) use features::{combined, feature_vector, weighted_sum, NUM_FEATURES};
+pub(crate) use grid::longest;
+pub(crate) use proposals::{psm_blocks, psm_proposals, psm_tiles, thin};
+pub(crate) use refinement::refinement_windows;
+pub(crate) use retention::{narrow, retain};
+pub(crate) use score::{score_held, score_windows, Held, Prefix};
+pub use stream::PoolTimes;
+pub(crate) use stream::{coarse_pool, pool, score_chunk, stream};
 
 /// Fixtures the pool's tests share with `extract::select`'s.
 #[cfg(test)]
