@@ -527,7 +527,6 @@ fn evaluate_json(
         ranking,
         mode,
         pool: pool_config(pool_size, nms_iou, pool_keep),
-        progress: Default::default(),
     };
     // Refused before the dataset is read, as the CLI refuses its flags.
     backend::search::check_top_k(cfg.k).map_err(py_err)?;
@@ -544,6 +543,7 @@ fn evaluate_json(
                 &*be,
                 &tasks,
                 &cfg,
+                &Default::default(),
                 &[1],
                 &mut |w| warnings.push(w),
                 &mut |_| {},

@@ -94,7 +94,7 @@ pub fn workload(
     }
     let trained: Vec<evaluate::Trained> = tasks
         .iter()
-        .map(|t| evaluate::evaluate_task_trained(backend, t, eval, warn))
+        .map(|t| evaluate::evaluate_task_trained(backend, t, eval, &Default::default(), warn))
         .collect::<Result<_>>()?;
     let fitted = {
         let training: Vec<actionspot::extract::open_calibrate::TaskTraining> = tasks

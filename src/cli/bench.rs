@@ -86,7 +86,6 @@ pub(super) fn cmd_bench_live(
         ranking: actionspot::extract::DEFAULT_RANKING,
         mode: actionspot::evaluate::Scope::Full,
         pool: actionspot::extract::pool::PoolConfig::default(),
-        progress: Default::default(),
     };
     let w = bl::workload(&*backend, &tasks, &eval, given, &mut |m| warn(m))?;
     let cfg = bl::LiveBenchConfig {

@@ -78,7 +78,6 @@ pub fn run(args: Args) -> Result<()> {
         ranking,
         mode,
         pool: params.pool.config()?,
-        progress: Default::default(),
     };
     let repeats: &[usize] = if mixed { &[1, 3] } else { &[1] };
     let what = match (train, test) {
@@ -117,16 +116,13 @@ pub(super) fn cmd_evaluate(
     };
     // Per recording of each task (the library reports them), the task's name as the message.
     let bar = progress(0, "evaluate");
-    let cfg = &EvalConfig {
-        progress: hook(&bar),
-        ..cfg.clone()
-    };
+    let steps = &hook(&bar);
     let mut w = |w: String| bar.suspend(|| warn(w));
     let mut p = |name: &str| bar.set_message(name.to_string());
     match (what, &test_tasks) {
         (What::Cross(a, b), Some(test)) => {
             let (report, mixed) =
-                cross::cross_dataset(backend, &tasks, test, cfg, repeats, &mut w, &mut p)?;
+                cross::cross_dataset(backend, &tasks, test, cfg, steps, repeats, &mut w, &mut p)?;
             bar.finish_and_clear();
             if json {
                 let mut v = serde_json::to_value(&report).unwrap_or_default();
@@ -146,7 +142,8 @@ pub(super) fn cmd_evaluate(
             }
         }
         (What::LeaveSubjectOut(_), _) => {
-            let report = cross::leave_subject_out(backend, &tasks, cfg, repeats, &mut w, &mut p)?;
+            let report =
+                cross::leave_subject_out(backend, &tasks, cfg, steps, repeats, &mut w, &mut p)?;
             bar.finish_and_clear();
             if json {
                 print_json(&serde_json::to_value(&report).unwrap_or_default());
@@ -170,7 +167,7 @@ pub(super) fn cmd_evaluate(
         }
         _ => {
             let (report, mixed) =
-                evaluate::evaluate_open(backend, &tasks, cfg, repeats, &mut w, &mut p)?;
+                evaluate::evaluate_open(backend, &tasks, cfg, steps, repeats, &mut w, &mut p)?;
             bar.finish_and_clear();
             if json {
                 let mut v = serde_json::to_value(&report).unwrap_or_default();

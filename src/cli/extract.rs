@@ -323,10 +323,10 @@ pub(super) fn cmd_extract(
         });
     };
     // One recording: a bar per block of the observation while it is scored.
-    let mut cfg = pool_config()?;
     let bar = progress(0, "extract");
-    cfg.progress = hook(&bar);
-    let extractor = Extractor::new(&models, backend, cfg)?.with_period(stream.period);
+    let extractor = Extractor::new(&models, backend, pool_config()?)?
+        .with_period(stream.period)
+        .with_progress(hook(&bar));
     let result = extract_one(&extractor, recording, method, view);
     bar.finish_and_clear();
     let (rec, found) = result?;

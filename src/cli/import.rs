@@ -70,7 +70,6 @@ pub fn run(args: Args) -> Result<()> {
         events,
         relations,
         channels: channels == ChannelChoice::Objects,
-        progress: Default::default(),
     };
     import::cmd_import(&src, &out, &opts, force, json)
 }
@@ -84,11 +83,10 @@ pub(super) fn cmd_import(
 ) -> Result<()> {
     // Per take (a recording per hand): the library reports after each.
     let bar = super::progress(0, "import");
-    let opts = &ImportOptions {
-        progress: super::hook(&bar),
-        ..opts.clone()
-    };
-    let summary = import_to_dir(src, out, opts, force, &mut |w| bar.suspend(|| warn(w)));
+    let steps = super::hook(&bar);
+    let summary = import_to_dir(src, out, opts, force, &steps, &mut |w| {
+        bar.suspend(|| warn(w))
+    });
     bar.finish_and_clear();
     let summary = summary?;
     let rates = summary.event_rates(opts.fps);

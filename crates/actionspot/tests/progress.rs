@@ -40,7 +40,7 @@ fn task(n: usize) -> (tempfile::TempDir, Vec<dataset::Task>) {
     (dir, tasks)
 }
 
-fn cfg(mode: Scope, progress: Progress) -> EvalConfig {
+fn cfg(mode: Scope) -> EvalConfig {
     EvalConfig {
         seed: 7,
         train: TrainConfig {
@@ -51,7 +51,6 @@ fn cfg(mode: Scope, progress: Progress) -> EvalConfig {
         ranking: actionspot::extract::DEFAULT_RANKING,
         mode,
         pool: PoolConfig::default(),
-        progress,
     }
 }
 
@@ -63,7 +62,7 @@ fn evaluation_reports_every_recording() {
     for mode in [Scope::Paper, Scope::Full] {
         let (p, seen) = counting();
         let mut names = Vec::new();
-        evaluate::evaluate_open(&Cpu, &tasks, &cfg(mode, p), &[], &mut |_| {}, &mut |s| {
+        evaluate::evaluate_open(&Cpu, &tasks, &cfg(mode), &p, &[], &mut |_| {}, &mut |s| {
             names.push(s.to_string())
         })
         .unwrap();
@@ -125,7 +124,7 @@ fn open_world_evaluation_reports_one_total_to_the_end() {
     }
     let tasks = dataset::load(dir.path(), None, &mut |_| {}).unwrap();
     let (p, seen) = counting();
-    let cfg = cfg(Scope::Full, p);
+    let cfg = cfg(Scope::Full);
     let total = evaluate::open_steps(&tasks, &cfg, &[1]).unwrap();
     let sizes: Vec<usize> = tasks
         .iter()
@@ -137,7 +136,7 @@ fn open_world_evaluation_reports_one_total_to_the_end() {
         })
         .collect();
     let open = actionspot::extract::open_calibrate::steps(&sizes);
-    evaluate::evaluate_open(&Cpu, &tasks, &cfg, &[1], &mut |_| {}, &mut |_| {}).unwrap();
+    evaluate::evaluate_open(&Cpu, &tasks, &cfg, &p, &[1], &mut |_| {}, &mut |_| {}).unwrap();
     let seen = seen.lock().unwrap().clone();
     assert!(seen.iter().all(|s| s.1 == total), "{seen:?}");
     assert!(seen.windows(2).all(|w| w[0].0 <= w[1].0), "{seen:?}");

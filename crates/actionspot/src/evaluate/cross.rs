@@ -13,17 +13,20 @@ use crate::error::{Error, Result};
 use crate::extract::calibrate::CvPools;
 use crate::extract::open_calibrate::TaskTraining;
 use crate::model::ActionModel;
+use crate::progress::Progress;
 use serde::Serialize;
 
 /// Train on every recording of each task of `train`, test on every recording of the task of
 /// the same name in `test`. Tasks found on one side only are skipped with a warning. In full
 /// mode the open-world benchmark follows (`repeats` passes): every task's models calibrated
 /// with negatives on `train`, all loaded at once on `test`'s recordings end to end.
+#[allow(clippy::too_many_arguments)]
 pub fn cross_dataset(
     backend: &dyn Backend,
     train: &[Task],
     test: &[Task],
     cfg: &EvalConfig,
+    steps: &Progress,
     repeats: &[usize],
     warn: &mut dyn FnMut(String),
     progress: &mut dyn FnMut(&str),
@@ -44,7 +47,7 @@ pub fn cross_dataset(
         let te: Vec<usize> = (0..b.recordings.len()).collect();
         check_labelled(t, b, &te)?;
         progress(&t.name);
-        let (report, models, cv) = evaluate_on_trained(backend, t, &tr, b, &te, cfg, warn)?;
+        let (report, models, cv) = evaluate_on_trained(backend, t, &tr, b, &te, cfg, steps, warn)?;
         reports.push(report);
         fitted.push((t, tr, models, cv));
         test_tasks.push(b.clone());
@@ -73,6 +76,7 @@ pub fn cross_dataset(
         &test_tasks,
         &tests,
         cfg,
+        steps,
         repeats,
         progress,
     )?;
@@ -145,6 +149,7 @@ pub fn leave_subject_out(
     backend: &dyn Backend,
     tasks: &[Task],
     cfg: &EvalConfig,
+    steps: &Progress,
     repeats: &[usize],
     warn: &mut dyn FnMut(String),
     progress: &mut dyn FnMut(&str),
@@ -194,7 +199,8 @@ pub fn leave_subject_out(
                 continue;
             }
             progress(&format!("{s} {}", t.name));
-            let (report, models, cv) = evaluate_on_trained(backend, t, &tr, t, &te, cfg, warn)?;
+            let (report, models, cv) =
+                evaluate_on_trained(backend, t, &tr, t, &te, cfg, steps, warn)?;
             held_tasks.push(report);
             fitted.push((t, tr, models, cv));
             tests.push(te.clone());
@@ -203,7 +209,7 @@ pub fn leave_subject_out(
                 recordings: te.iter().map(|&i| t.recordings[i].clone()).collect(),
             };
             if own.recordings.len() >= 2 {
-                within_tasks.push(evaluate_task(backend, &own, cfg, warn)?);
+                within_tasks.push(evaluate_task(backend, &own, cfg, steps, warn)?);
             }
         }
         held.push(as_row(s, summarise(held_tasks, cfg)));
@@ -218,6 +224,7 @@ pub fn leave_subject_out(
                 &test_tasks,
                 &tests,
                 cfg,
+                steps,
                 repeats,
                 progress,
             )?;

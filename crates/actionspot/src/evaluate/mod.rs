@@ -20,6 +20,7 @@ use crate::extract::pool::PoolConfig;
 use crate::extract::{Extractor, Method, Ranking};
 use crate::metrics::score_detections;
 use crate::model::ActionModel;
+use crate::progress::Progress;
 use crate::rng::{fnv1a, Rng};
 use crate::train::{train_task, TrainConfig};
 use serde::Serialize;
@@ -202,10 +203,6 @@ pub struct EvalConfig {
     pub ranking: Ranking,
     pub mode: Scope,
     pub pool: PoolConfig,
-    /// Recordings of the task being evaluated: the calibration's held-out recordings (full
-    /// mode), then the test recordings, reported after each (the task's name comes first,
-    /// through the `progress` callback of `evaluate`).
-    pub progress: crate::progress::Progress,
 }
 
 /// Per method: (Eq. 18 term, IoU, hits, false alarms, misses) of one (recording, action).
@@ -240,14 +237,16 @@ fn detect(ex: &Extractor, rec: &Recording, methods: &[Method]) -> Result<Detecti
 }
 
 /// Train (and calibrate, in full mode) on the split's training recordings and evaluate every
-/// method on its test recordings.
+/// method on its test recordings. `steps` hears the task's recordings: the calibration's
+/// held-out recordings (full mode), then the test recordings, reported after each.
 pub fn evaluate_task(
     backend: &dyn Backend,
     task: &Task,
     cfg: &EvalConfig,
+    steps: &Progress,
     warn: &mut dyn FnMut(String),
 ) -> Result<TaskReport> {
-    evaluate_task_trained(backend, task, cfg, warn).map(|t| t.report)
+    evaluate_task_trained(backend, task, cfg, steps, warn).map(|t| t.report)
 }
 
 /// A task's evaluation with what it trained: the split, the final models (in task order) and
@@ -265,10 +264,12 @@ pub fn evaluate_task_trained(
     backend: &dyn Backend,
     task: &Task,
     cfg: &EvalConfig,
+    steps: &Progress,
     warn: &mut dyn FnMut(String),
 ) -> Result<Trained> {
     let (train, test) = split(task.recordings.len(), cfg.seed, &task.name)?;
-    let (report, models, cv) = evaluate_on_trained(backend, task, &train, task, &test, cfg, warn)?;
+    let (report, models, cv) =
+        evaluate_on_trained(backend, task, &train, task, &test, cfg, steps, warn)?;
     Ok(Trained {
         report,
         train,
@@ -280,6 +281,7 @@ pub fn evaluate_task_trained(
 
 /// Train on `train` of `trained_on` and evaluate every method on `test` of `task` (the same
 /// task of another dataset for cross-dataset evaluation, see [`cross`]).
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate_on(
     backend: &dyn Backend,
     trained_on: &Task,
@@ -287,12 +289,14 @@ pub fn evaluate_on(
     task: &Task,
     test: &[usize],
     cfg: &EvalConfig,
+    steps: &Progress,
     warn: &mut dyn FnMut(String),
 ) -> Result<TaskReport> {
-    evaluate_on_trained(backend, trained_on, train, task, test, cfg, warn).map(|r| r.0)
+    evaluate_on_trained(backend, trained_on, train, task, test, cfg, steps, warn).map(|r| r.0)
 }
 
 /// `evaluate_on`, keeping the models (in task order) and the calibration's held-out pools.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn evaluate_on_trained(
     backend: &dyn Backend,
     trained_on: &Task,
@@ -300,6 +304,7 @@ pub(crate) fn evaluate_on_trained(
     task: &Task,
     test: &[usize],
     cfg: &EvalConfig,
+    steps: &Progress,
     warn: &mut dyn FnMut(String),
 ) -> Result<(TaskReport, Vec<ActionModel>, CvPools)> {
     // The ranges every surface shares, refused before any training starts.
@@ -311,7 +316,7 @@ pub(crate) fn evaluate_on_trained(
         _ => 0,
     };
     let total = cv_n + test.len() as u64;
-    cfg.progress.report(0, total);
+    steps.report(0, total);
     let (mut models, cv) = match cfg.mode {
         Scope::Paper => {
             let (m, w) = train_task(trained_on, train, &cfg.train)?;
@@ -327,7 +332,7 @@ pub(crate) fn evaluate_on_trained(
                 &cfg.pool,
                 cfg.seed,
                 warn,
-                &cfg.progress.part(0, total),
+                &steps.part(0, total),
             )?;
             (m, cv)
         }
@@ -357,7 +362,7 @@ pub(crate) fn evaluate_on_trained(
         let rec = &task.recordings[r].rec;
         let det = detect(&ex, rec, &run)
             .map_err(|e| e.context(task.recordings[r].path.display().to_string()))?;
-        cfg.progress.report(cv_n + done as u64 + 1, total);
+        steps.report(cv_n + done as u64 + 1, total);
         for (meth, det) in det.iter().enumerate() {
             let mut acc = 0.0;
             for (m, model) in ex.models().iter().enumerate() {
@@ -422,24 +427,26 @@ pub fn evaluate(
     backend: &dyn Backend,
     tasks: &[Task],
     cfg: &EvalConfig,
+    steps: &Progress,
     warn: &mut dyn FnMut(String),
     progress: &mut dyn FnMut(&str),
 ) -> Result<Report> {
     let mut reports = Vec::new();
     for task in tasks {
         progress(&task.name);
-        reports.push(evaluate_task(backend, task, cfg, warn)?);
+        reports.push(evaluate_task(backend, task, cfg, steps, warn)?);
     }
     Ok(summarise(reports, cfg))
 }
 
 /// The per-recording report of every task, and (full mode) the open-world benchmark: the
 /// models calibrated with negatives (`extract::open_calibrate`), then `mixed::run` for each
-/// of `repeats`.
+/// of `repeats`. `steps` hears one total throughout ([`open_steps`]).
 pub fn evaluate_open(
     backend: &dyn Backend,
     tasks: &[Task],
     cfg: &EvalConfig,
+    steps: &Progress,
     repeats: &[usize],
     warn: &mut dyn FnMut(String),
     progress: &mut dyn FnMut(&str),
@@ -450,18 +457,11 @@ pub fn evaluate_open(
     let mut trained = Vec::new();
     for task in tasks {
         progress(&task.name);
-        let part = EvalConfig {
-            progress: cfg.progress.part(base, total),
-            ..cfg.clone()
-        };
-        let t = evaluate_task_trained(backend, task, &part, warn)?;
+        let t = evaluate_task_trained(backend, task, cfg, &steps.part(base, total), warn)?;
         base += task_steps(t.train.len(), t.test.len(), cfg.mode);
         trained.push(t);
     }
-    let cfg = &EvalConfig {
-        progress: cfg.progress.part(base, total),
-        ..cfg.clone()
-    };
+    let steps = &steps.part(base, total);
     let reports = trained.iter().map(|t| t.report.clone()).collect();
     let report = summarise(reports, cfg);
     let training: Vec<crate::extract::open_calibrate::TaskTraining> = tasks
@@ -475,7 +475,9 @@ pub fn evaluate_open(
         })
         .collect();
     let tests: Vec<Vec<usize>> = trained.iter().map(|t| t.test.clone()).collect();
-    let mixed = open_world(backend, &training, tasks, &tests, cfg, repeats, progress)?;
+    let mixed = open_world(
+        backend, &training, tasks, &tests, cfg, steps, repeats, progress,
+    )?;
     Ok((report, mixed))
 }
 
@@ -490,7 +492,7 @@ fn task_steps(train: usize, test: usize, mode: Scope) -> u64 {
     (cv + test) as u64
 }
 
-/// Steps [`evaluate_open`] reports to `cfg.progress`: every task's (`task_steps`), then in
+/// Steps [`evaluate_open`] reports to its `steps`: every task's (`task_steps`), then in
 /// full mode the open-world calibration's (`open_calibrate::steps`) and one per mixed
 /// observation. Known before any work, so the caller's bar has one total throughout.
 pub fn open_steps(tasks: &[Task], cfg: &EvalConfig, repeats: &[usize]) -> Result<u64> {
@@ -511,12 +513,14 @@ pub fn open_steps(tasks: &[Task], cfg: &EvalConfig, repeats: &[usize]) -> Result
 /// their training recordings (`extract::open_calibrate`), then `mixed::run` on the test
 /// recordings `tests[t]` of `test_tasks[t]` (the same task as `training[t]`, in the same
 /// order) for each of `repeats`.
+#[allow(clippy::too_many_arguments)]
 fn open_world(
     backend: &dyn Backend,
     training: &[crate::extract::open_calibrate::TaskTraining],
     test_tasks: &[Task],
     tests: &[Vec<usize>],
     cfg: &EvalConfig,
+    steps: &Progress,
     repeats: &[usize],
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<mixed::MixedReport>> {
@@ -525,14 +529,14 @@ fn open_world(
     }
     progress("open-world calibration");
     let sizes: Vec<usize> = training.iter().map(|t| t.train.len()).collect();
-    let steps = crate::extract::open_calibrate::steps(&sizes);
-    let total = steps + repeats.len() as u64;
+    let calibration = crate::extract::open_calibrate::steps(&sizes);
+    let total = calibration + repeats.len() as u64;
     let fitted = crate::extract::open_calibrate::calibrate(
         backend,
         training,
         &cfg.pool,
         cfg.seed,
-        &cfg.progress.part(0, total),
+        &steps.part(0, total),
     )?;
     let models: Vec<&ActionModel> = training.iter().flat_map(|t| t.models.iter()).collect();
     let open: Vec<[crate::extract::openworld::OpenWorld; 2]> =
@@ -543,7 +547,7 @@ fn open_world(
         out.push(mixed::run(
             backend, test_tasks, tests, &models, &open, r, cfg.seed, cfg.k, &cfg.pool,
         )?);
-        cfg.progress.report(steps + i as u64 + 1, total);
+        steps.report(calibration + i as u64 + 1, total);
     }
     Ok(out)
 }

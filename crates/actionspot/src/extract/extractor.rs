@@ -19,6 +19,7 @@ use crate::extract::pool::{Features, PoolConfig, PoolTimes};
 use crate::extract::select::{self, threshold, Scan};
 use crate::model::ActionModel;
 use crate::params::{Checked, ParamGuard};
+use crate::progress::Progress;
 use std::collections::BTreeMap;
 use std::ops::Range;
 
@@ -38,6 +39,8 @@ pub struct Extractor<'a> {
     /// Open-world calibrations given beside the models (`evaluate`, which fits them after
     /// the models), with and without the background model; None: the models' own.
     open: Option<Vec<[&'a OpenWorld; 2]>>,
+    /// Hears the streaming pool pass (`with_progress`).
+    progress: Progress,
 }
 
 /// Where [`Extractor::time_pass`] spent its time.
@@ -111,6 +114,7 @@ impl<'a> Extractor<'a> {
             lengths: (None, None),
             period: None,
             open: None,
+            progress: Progress::default(),
         })
     }
 
@@ -139,6 +143,13 @@ impl<'a> Extractor<'a> {
     /// recording's mean step, which a stream cannot know before its end (`live`).
     pub fn with_period(mut self, seconds: Option<f64>) -> Self {
         self.period = seconds;
+        self
+    }
+
+    /// Report the streaming pool pass of each recording to `progress`: (samples of starts done,
+    /// samples) after every chunk.
+    pub fn with_progress(mut self, progress: Progress) -> Self {
+        self.progress = progress;
         self
     }
 
@@ -300,6 +311,7 @@ impl<'a> Extractor<'a> {
                 &ranges,
                 &self.pool,
                 joint_keep,
+                &self.progress,
             )?)
         } else {
             None

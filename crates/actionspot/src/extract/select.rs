@@ -10,6 +10,7 @@ use crate::extract::decode::{Decoder, Grammar, Segment};
 use crate::extract::pool::{self, combined, Features, PoolConfig};
 use crate::model::{ActionModel, Weights};
 use crate::params::{Checked, ParamGuard};
+use crate::progress::Progress;
 
 pub fn weights(m: &ActionModel) -> Weights {
     m.calibration
@@ -111,12 +112,13 @@ pub fn scan(
     tasks: &[std::ops::Range<usize>],
     cfg: &Checked<PoolConfig>,
 ) -> Result<Scan> {
-    scan_keeping(backend, rec, models, tasks, cfg, None)
+    scan_keeping(backend, rec, models, tasks, cfg, None, &Progress::default())
 }
 
 /// `scan`, also keeping each block's pool at `wide_keep` windows when that is more than
 /// `cfg.keep_per_block` (`Scan::wide`); the usual pools are narrowed from it, so they are
-/// the same as without it (`pool::narrow`).
+/// the same as without it (`pool::narrow`). `progress` hears (samples of starts done,
+/// samples) after every chunk.
 pub fn scan_keeping(
     backend: &dyn Backend,
     rec: &Recording,
@@ -124,6 +126,7 @@ pub fn scan_keeping(
     tasks: &[std::ops::Range<usize>],
     cfg: &Checked<PoolConfig>,
     wide_keep: Option<usize>,
+    progress: &Progress,
 ) -> Result<Scan> {
     let wide_cfg = wide_keep
         .filter(|&k| k > cfg.keep_per_block)
@@ -168,6 +171,7 @@ pub fn scan_keeping(
                     None => pools[i].extend(pool::retain(c, &w[i], models[i], cfg)),
                 }
             }
+            progress.report(starts.end as u64, t as u64);
             Ok(())
         },
     )?;
@@ -315,7 +319,16 @@ mod tests {
         let at = |keep: usize| small_blocks(keep, 2);
         let one_task: Vec<_> = std::iter::once(0..1).collect();
         let plain = scan(&Cpu, &rec, &[&m], &one_task, &at(12)).unwrap();
-        let wide = scan_keeping(&Cpu, &rec, &[&m], &one_task, &at(12), Some(40)).unwrap();
+        let wide = scan_keeping(
+            &Cpu,
+            &rec,
+            &[&m],
+            &one_task,
+            &at(12),
+            Some(40),
+            &Progress::default(),
+        )
+        .unwrap();
         assert_eq!(wide.pools, plain.pools);
         assert_eq!(wide.chains, plain.chains);
         assert!(plain.wide.iter().all(Vec::is_empty) && plain.wide_keep.is_none());

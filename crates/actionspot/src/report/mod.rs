@@ -136,23 +136,28 @@ fn measure(
     };
     cfg.check_ref()?;
     let backend = Cpu;
-    let mut eval_cfg = EvalConfig {
+    let eval_cfg = EvalConfig {
         seed,
         train: cfg.clone(),
         k: DEFAULT_TOP_K,
         ranking: extract::DEFAULT_RANKING,
         mode: evaluate::Scope::Full,
         pool: crate::extract::pool::PoolConfig::default(),
-        progress: Default::default(),
     };
     // One count for the whole report: the evaluation's steps, then the recognition, each
     // task's models, and the figures.
     let eval_steps = evaluate::open_steps(tasks, &eval_cfg, &[1])?;
     let total = eval_steps + 1 + tasks.len() as u64 + 1;
-    eval_cfg.progress = progress.part(0, total);
     // The per-recording evaluation and the open-world benchmark (one pass of the held-out set).
-    let (report, mixed) =
-        evaluate::evaluate_open(&backend, tasks, &eval_cfg, &[1], warn, &mut |_| {})?;
+    let (report, mixed) = evaluate::evaluate_open(
+        &backend,
+        tasks,
+        &eval_cfg,
+        &progress.part(0, total),
+        &[1],
+        warn,
+        &mut |_| {},
+    )?;
     let rargs = RecognizeArgs {
         seed,
         protocol: Protocol::Subsets,

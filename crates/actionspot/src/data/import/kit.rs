@@ -633,11 +633,15 @@ mod tests {
         write_take(dir.path(), GT, &[]);
         let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
         let s = seen.clone();
-        let opts = ImportOptions {
-            progress: crate::progress::Progress::new(move |d, t| s.lock().unwrap().push((d, t))),
-            ..opts()
-        };
-        import(dir.path(), &opts, &mut |_| {}).unwrap();
+        let progress = crate::progress::Progress::new(move |d, t| s.lock().unwrap().push((d, t)));
+        super::super::kit_source::import(
+            dir.path(),
+            &opts(),
+            &progress,
+            &mut |_, _| Ok(()),
+            &mut |_| {},
+        )
+        .unwrap();
         assert_eq!(*seen.lock().unwrap(), [(1, 1)]);
     }
 

@@ -16,6 +16,7 @@ use super::relations;
 use super::units::{self, Units, UnitsChoice};
 use crate::error::{Error, Result};
 use crate::fsutil::{check_name, DirWriter};
+use crate::progress::Progress;
 use std::path::{Path, PathBuf};
 
 /// Which semantic events the recordings get.
@@ -56,8 +57,6 @@ pub struct ImportOptions {
     /// Write one event channel per object class (`event:<class>`, [`super::kit::channel_of`]);
     /// `event` stays their OR. Only with touch events.
     pub channels: bool,
-    /// Takes imported, of all the source's takes: reported after each take.
-    pub progress: crate::progress::Progress,
 }
 
 impl Default for ImportOptions {
@@ -73,7 +72,6 @@ impl Default for ImportOptions {
                 .map(|s| s.to_string())
                 .collect(),
             channels: false,
-            progress: Default::default(),
         }
     }
 }
@@ -291,10 +289,12 @@ fn scale(frames: &mut Frames, f: f64) {
 pub const MIN_MOVEMENT_MM: f64 = 1.0;
 
 /// Import a KIT source tree, handing each recording (relative path, CSV bytes) to `sink` as
-/// soon as its take is read. `warn` receives non-fatal warnings.
+/// soon as its take is read. `progress` hears the takes imported, of all the source's takes,
+/// after each take; `warn` receives non-fatal warnings.
 pub fn import(
     src: &Path,
     opts: &ImportOptions,
+    progress: &Progress,
     sink: &mut dyn FnMut(&str, &[u8]) -> Result<()>,
     warn: &mut dyn FnMut(String),
 ) -> Result<ImportSummary> {
@@ -444,7 +444,7 @@ pub fn import(
                         median_box: median,
                     });
                 }
-                opts.progress.report(takes as u64, total);
+                progress.report(takes as u64, total);
             }
         }
     }
@@ -553,6 +553,7 @@ pub fn import_files(
     let summary = import(
         src,
         opts,
+        &Progress::default(),
         &mut |rel, bytes| {
             files.push((rel.to_string(), bytes.to_vec()));
             Ok(())
@@ -586,10 +587,17 @@ pub fn import_to_dir(
     out: &Path,
     opts: &ImportOptions,
     force: bool,
+    progress: &Progress,
     warn: &mut dyn FnMut(String),
 ) -> Result<ImportSummary> {
     let mut dir = DirWriter::new(out, force)?;
-    let summary = import(src, opts, &mut |rel, bytes| dir.add(rel, bytes), warn)?;
+    let summary = import(
+        src,
+        opts,
+        progress,
+        &mut |rel, bytes| dir.add(rel, bytes),
+        warn,
+    )?;
     dir.commit()?;
     Ok(summary)
 }

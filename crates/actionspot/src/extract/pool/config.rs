@@ -32,8 +32,6 @@ pub struct PoolConfig {
     /// only on the block's samples, so a stream can compute it (`extract::live`). The tiles
     /// then keep `psm_oversample * k * TILE_STARTS / block_starts` windows each (4..=256).
     pub psm_per_block: Option<usize>,
-    /// Called after every chunk with (samples of starts done, samples): `stream`'s progress.
-    pub progress: crate::progress::Progress,
 }
 
 impl Default for PoolConfig {
@@ -50,7 +48,6 @@ impl Default for PoolConfig {
             keep_per_block: KEEP_PER_BLOCK,
             chunk_blocks: 8,
             psm_per_block: None,
-            progress: Default::default(),
         }
     }
 }

@@ -136,9 +136,7 @@ pub fn stream(
             starts.clone(),
             times,
         )?;
-        let done = starts.end as u64;
         visit(starts, all)?;
-        cfg.progress.report(done, t as u64);
     }
     Ok(())
 }
