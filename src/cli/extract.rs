@@ -429,8 +429,7 @@ fn extract_one(
     let name = recording.display().to_string();
     match view.units {
         Some(u) => actionspot::extract::sanity::to_metres(&mut rec, u),
-        None => actionspot::extract::sanity::check_units(&rec, extractor.models())
-            .map_err(|e| Error::input(recording, e))?,
+        None => actionspot::extract::sanity::check_units(recording, &rec, extractor.models())?,
     }
     actionspot::extract::sanity::warnings(&name, &rec, extractor.models(), None)
         .into_iter()

@@ -276,7 +276,7 @@ pub fn warped_psm(
         .iter()
         .map(|&k| (k as f64 / n as f64).clamp(eps, 1.0 - eps))
         .collect();
-    crate::model::psm::Psm::new(eps, p).map_err(crate::Error::usage)
+    crate::model::psm::Psm::new(eps, p)
 }
 
 #[cfg(test)]

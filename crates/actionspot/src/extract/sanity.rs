@@ -20,7 +20,9 @@
 //! "this is probably not what the models were trained on", never a quality judgement.
 
 use crate::data::recording::Recording;
+use crate::error::{Error, Result};
 use crate::model::ActionModel;
+use std::path::Path;
 
 /// Observation movement / model spread beyond this (or below its inverse) warns.
 pub const SCALE_RATIO: f64 = 30.0;
@@ -170,14 +172,14 @@ pub fn to_metres(rec: &mut Recording, units: crate::data::import::units::Units) 
 
 /// The refusal of an observation whose positions are surely in millimetres while the models'
 /// are in metres (scale ratio above [`SCALE_REFUSE`]): extraction would only produce
-/// nonsense. The message names the remedy.
-pub fn check_units(rec: &Recording, models: &[&ActionModel]) -> Result<(), String> {
+/// nonsense. The error names the recording's `path` and the remedy.
+pub fn check_units(path: &Path, rec: &Recording, models: &[&ActionModel]) -> Result<()> {
     let s = measure(rec, models, None);
     if s.scale_ratio > SCALE_REFUSE {
-        return Err(format!(
+        return Err(Error::input(path, format!(
             "positions move {:.3e} times the models' emission spread (recordings in the models' unit give about 0.4-0.7): the recording is in millimetres; pass --units mm to convert it (or --units m to run it as it is)",
             s.scale_ratio
-        ));
+        )));
     }
     Ok(())
 }
@@ -323,12 +325,13 @@ mod tests {
         assert!(w.iter().any(|l| l.contains("event rate")), "{w:?}");
         assert_eq!(summary("t", &[rec, &mm], &refs, None).len(), 1);
         // Millimetres are refused with the remedy; converted back, they pass.
-        let e = check_units(&mm, &refs).unwrap_err();
-        assert!(e.contains("--units mm"), "{e}");
-        assert!(check_units(rec, &refs).is_ok());
+        let at = Path::new("mm.csv");
+        let e = check_units(at, &mm, &refs).unwrap_err().to_string();
+        assert!(e.starts_with("mm.csv: ") && e.contains("--units mm"), "{e}");
+        assert!(check_units(at, rec, &refs).is_ok());
         let mut back = mm.clone();
         to_metres(&mut back, crate::data::import::units::Units::Mm);
-        assert!(check_units(&back, &refs).is_ok());
+        assert!(check_units(at, &back, &refs).is_ok());
         assert!(warnings("back", &back, &refs, range).is_empty());
         // Too short or too stationary to judge: no scale warning, no refusal.
         let still = Recording::new(
@@ -340,7 +343,7 @@ mod tests {
         .unwrap();
         let w = warnings("still", &still, &refs, None);
         assert!(!w.iter().any(|l| l.contains("length unit")), "{w:?}");
-        assert!(check_units(&still, &refs).is_ok());
+        assert!(check_units(at, &still, &refs).is_ok());
         let mut frozen = rec.clone();
         frozen.xyz.iter_mut().for_each(|p| *p = [0.3, 0.1, 0.9]);
         assert!(measure(&frozen, &refs, None).scale_ratio.is_nan());

@@ -296,7 +296,8 @@ impl ModelFile {
                 ),
             ));
         }
-        let psm = Psm::new(self.psm.epsilon, self.psm.p_event).map_err(|m| fail("psm", m))?;
+        let psm =
+            Psm::new(self.psm.epsilon, self.psm.p_event).map_err(|e| fail("psm", e.to_string()))?;
         let p = self.phmm;
         if p.dim != 3 || p.param_dim != 3 {
             return Err(fail(
@@ -345,7 +346,8 @@ impl ModelFile {
             .map(|(i, m)| matrix3(m, &format!("cov[{i}]")))
             .collect::<std::result::Result<Vec<_>, _>>()
             .map_err(|m| fail("phmm.cov", m))?;
-        let phmm = Phmm::new(p.initial, p.transition, w, b, cov).map_err(|m| fail("phmm", m))?;
+        let phmm = Phmm::new(p.initial, p.transition, w, b, cov)
+            .map_err(|e| fail("phmm", e.to_string()))?;
         super::limits::check_phmm(&phmm)?;
         let duration = match self.duration {
             Some(d) if d.log_mean.is_finite() && d.log_sd.is_finite() && d.log_sd > 0.0 => d,
@@ -365,7 +367,8 @@ impl ModelFile {
                 ));
             }
             if let Some(o) = &c.open_world {
-                o.check().map_err(|m| fail("calibration.open_world", m))?;
+                o.check()
+                    .map_err(|e| fail("calibration.open_world", e.to_string()))?;
             }
         }
         if let Some(t) = &self.training {

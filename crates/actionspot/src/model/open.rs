@@ -105,8 +105,14 @@ fn keep_before() -> usize {
 
 impl OpenWorld {
     /// Every number finite and within the calibration range, the acceptance level a
-    /// probability, the background's precision symmetric with a positive diagonal.
-    pub fn check(&self) -> Result<(), String> {
+    /// probability, the background's precision symmetric with a positive diagonal; a refusal
+    /// is [`Error::Usage`](crate::Error::Usage) naming the number.
+    pub fn check(&self) -> crate::Result<()> {
+        self.refusal().map_err(crate::Error::usage)
+    }
+
+    /// `check`, its refusal as the message alone.
+    fn refusal(&self) -> Result<(), String> {
         // The range of every calibrated number (`limits::MAX_ABS_CALIBRATION`): finite is not
         // enough, a coefficient of 1e308 times a feature overflows to inf in the margin.
         let max = crate::model::limits::MAX_ABS_CALIBRATION;
@@ -185,7 +191,7 @@ mod tests {
             confidence: Some([f64::NAN, 0.0]),
             ..old.clone()
         };
-        assert!(bad.check().unwrap_err().contains("confidence"));
+        assert!(bad.check().unwrap_err().to_string().contains("confidence"));
         let new: OpenWorld = serde_json::from_str(&json("1,2,3,4,5,6,7,8")).unwrap();
         assert_eq!(new.verifier[7], 8.0);
         let err = serde_json::from_str::<OpenWorld>(&json("1,2,3")).unwrap_err();
@@ -200,14 +206,20 @@ mod tests {
                 gap_cost: gap,
                 ..new.clone()
             };
-            assert!(bad.check().unwrap_err().contains("gap_cost"), "{gap}");
+            assert!(
+                bad.check().unwrap_err().to_string().contains("gap_cost"),
+                "{gap}"
+            );
         }
         for keep in [0, MAX_JOINT_KEEP + 1] {
             let bad = OpenWorld {
                 joint_keep: keep,
                 ..new.clone()
             };
-            assert!(bad.check().unwrap_err().contains("joint_keep"), "{keep}");
+            assert!(
+                bad.check().unwrap_err().to_string().contains("joint_keep"),
+                "{keep}"
+            );
         }
     }
 }

@@ -65,8 +65,20 @@ pub struct Phmm {
 pub type Means = Vec<[f64; 3]>;
 
 impl Phmm {
-    /// Check and build a PHMM from its parameters; the error says which one is wrong.
+    /// Check and build a PHMM from its parameters; a refusal is [`Error::Usage`] saying which
+    /// one is wrong.
     pub fn new(
+        initial: Vec<f64>,
+        transition: Vec<Vec<f64>>,
+        w: Vec<[[f64; 3]; 3]>,
+        b: Vec<[f64; 3]>,
+        cov: Vec<[[f64; 3]; 3]>,
+    ) -> Result<Phmm> {
+        Phmm::build(initial, transition, w, b, cov).map_err(Error::usage)
+    }
+
+    /// `new`, its refusal as the message alone.
+    fn build(
         initial: Vec<f64>,
         transition: Vec<Vec<f64>>,
         w: Vec<[[f64; 3]; 3]>,
@@ -802,16 +814,19 @@ mod tests {
         let cov = t.cov().to_vec();
         assert!(mk(vec![0.5, 0.3, 0.0], tr.clone(), cov.clone())
             .unwrap_err()
+            .to_string()
             .contains("sums to"));
         let mut back = tr.clone();
         back[1] = vec![0.1, 0.7, 0.2];
         assert!(mk(t.initial().to_vec(), back, cov.clone())
             .unwrap_err()
+            .to_string()
             .contains("left-to-right"));
         let mut bad = cov.clone();
         bad[1] = diag(-1.0);
         assert!(mk(t.initial().to_vec(), tr.clone(), bad)
             .unwrap_err()
+            .to_string()
             .contains("positive definite"));
         let mut nan = cov.clone();
         nan[0][0][0] = f64::NAN;

@@ -32,23 +32,26 @@ pub struct Psm {
 }
 
 impl Psm {
-    /// Validate stored parameters (`p_event` must already be clamped, as stored in a model file).
-    pub fn new(epsilon: f64, p_event: Vec<f64>) -> std::result::Result<Psm, String> {
+    /// Validate stored parameters (`p_event` must already be clamped, as stored in a model file);
+    /// a refusal is [`Error::Usage`] saying which one is wrong.
+    pub fn new(epsilon: f64, p_event: Vec<f64>) -> Result<Psm> {
         let ns = p_event.len();
         if ns == 0 || ns > MAX_BINS {
-            return Err(format!("states must be in 1..={MAX_BINS}, found {ns}"));
+            return Err(Error::usage(format!(
+                "states must be in 1..={MAX_BINS}, found {ns}"
+            )));
         }
         if !(MIN_EPSILON..MAX_EPSILON).contains(&epsilon) {
-            return Err(format!(
+            return Err(Error::usage(format!(
                 "epsilon must be in [{MIN_EPSILON:e}, {MAX_EPSILON}), found {epsilon}"
-            ));
+            )));
         }
         for (i, &p) in p_event.iter().enumerate() {
             if !p.is_finite() || p < epsilon || p > 1.0 - epsilon {
-                return Err(format!(
+                return Err(Error::usage(format!(
                     "p_event[{i}] = {p} is outside [epsilon, 1 - epsilon] = [{epsilon}, {}]",
                     1.0 - epsilon
-                ));
+                )));
             }
         }
         let ln_p = p_event.iter().map(|p| p.ln()).collect();
@@ -75,7 +78,7 @@ impl Psm {
                 (count / n).clamp(epsilon, 1.0 - epsilon)
             })
             .collect();
-        Psm::new(epsilon, p).map_err(Error::usage)
+        Psm::new(epsilon, p)
     }
 
     /// Number of phase bins (Ns).
