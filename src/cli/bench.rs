@@ -7,6 +7,73 @@ use actionspot::error::{Error, Result};
 use actionspot::train::TrainConfig;
 use serde_json::json;
 
+// The arguments of `bench`; the command's doc comment (its `--help`) is on `Command`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+    pub backend: BackendKind,
+    #[arg(long, value_enum, default_value_t = crate::bench::BenchSize::Small, conflicts_with = "extraction")]
+    pub size: crate::bench::BenchSize,
+    /// Instead of the kernels: the whole extraction of one long observation (15 models),
+    /// stage by stage, on the CPU and the chosen backend.
+    #[arg(long)]
+    pub extraction: bool,
+    /// Samples of the observation of `--extraction` (default 30 minutes at 30 Hz).
+    #[arg(long, default_value_t = crate::bench::extraction::DEFAULT_SAMPLES, requires = "extraction",
+          value_parser = ranges::count::<{ ranges::MIN_BENCH_SAMPLES }, { ranges::MAX_BENCH_SAMPLES }>)]
+    pub samples: usize,
+    /// With `--extraction`: time the chosen backend only, without the CPU row (a GPU
+    /// host's long observations, where the CPU row would take most of the time).
+    #[arg(long, requires = "extraction")]
+    pub no_cpu: bool,
+    /// Instead of the kernels: live extraction (`watch`) replayed on `evaluate`'s
+    /// open-world observation: decision latency, throughput and memory per stream, per
+    /// method a stream runs (docs/live.md "Figures").
+    #[arg(long, conflicts_with_all = ["extraction", "size"])]
+    pub live: bool,
+    /// With `--live`: the dataset whose `evaluate` split gives the observation.
+    #[arg(long, value_name = "DIR", default_value = "data", requires = "live")]
+    pub data: PathBuf,
+    /// With `--live`: these models instead of training as `evaluate` trains them (they
+    /// should not have seen the split's test recordings).
+    #[arg(long, value_name = "DIR", requires = "live")]
+    pub models: Option<PathBuf>,
+    /// With `--live`: memory of one joint stream over the observation repeated to these
+    /// lengths in hours, read at each (comma-separated; e.g. 1,4,24).
+    #[arg(long, value_name = "H,...", value_delimiter = ',', requires = "live")]
+    pub hours: Vec<f64>,
+    /// With `--live`: samples per push.
+    #[arg(long, default_value_t = 30, requires = "live",
+          value_parser = ranges::count::<1, 100_000>)]
+    pub chunk: usize,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `bench`: the arguments checked and turned into the library's types, then the command.
+pub fn run(args: Args) -> Result<()> {
+    let Args {
+        backend,
+        size,
+        extraction,
+        samples,
+        no_cpu,
+        live,
+        data,
+        models,
+        hours,
+        chunk,
+        json,
+    } = args;
+    if live {
+        cmd_bench_live(backend, &data, models.as_deref(), &hours, chunk, json)
+    } else if extraction {
+        cmd_bench_extraction(backend, samples, no_cpu, json)
+    } else {
+        cmd_bench(backend, size, json)
+    }
+}
+
 pub(super) fn cmd_bench_extraction(
     kind: BackendKind,
     samples: usize,

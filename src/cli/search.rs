@@ -1,49 +1,59 @@
-//! `score` and `search`: one model over one recording, the PSM stage alone.
+//! `search`: one model's PSM search over recordings, the PSM stage alone.
 
 use super::*;
 use actionspot::backend::search::{Candidate, SearchSpec};
 use actionspot::backend::Backend;
-use actionspot::error::{Error, Result};
-use actionspot::model::phmm::theta_of;
+use actionspot::error::Result;
 use actionspot::model::ActionModel;
 use serde_json::json;
 use std::path::Path;
 
-pub(super) fn cmd_score(
-    model: &Path,
-    recording: &Path,
-    from: Option<usize>,
-    to: Option<usize>,
-    json: bool,
-) -> Result<()> {
-    let m = ActionModel::load(model)?;
-    let rec = load_recording(recording)?;
-    let a = from.unwrap_or(0);
-    let b = to.unwrap_or(rec.len() - 1);
-    if b >= rec.len() || a >= b {
-        return Err(Error::usage(format!(
-            "need 0 <= --from < --to < {} (the recording's samples), found --from {a} --to {b}",
-            rec.len()
-        )));
-    }
-    let psm = m.psm.score(&rec.event[a..=b]);
-    let xs = &rec.xyz[a..=b];
-    let theta = theta_of(xs);
-    let phmm = m.phmm.forward(xs, theta);
-    if json {
-        print_json(
-            &json!({"psm_log_likelihood": psm, "phmm_log_likelihood": phmm, "theta": theta}),
-        );
-    } else {
-        println!("window            [{a}, {b}] ({} samples)", b - a + 1);
-        println!("psm log-lik       {psm:.6}");
-        println!("phmm log-lik      {phmm:.6}");
-        println!(
-            "theta             {:.5} {:.5} {:.5}",
-            theta[0], theta[1], theta[2]
-        );
-    }
-    Ok(())
+// The arguments of `search`; the command's doc comment (its `--help`) is on `Command`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Recordings (CSV files or directories of them). Several, a directory, or `--out`:
+    /// in parallel, one JSON line per recording (docs/cli.md "Many recordings per call").
+    #[arg(required = true)]
+    pub recordings: Vec<PathBuf>,
+    /// Write the JSON lines of a batch here instead of stdout.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long = "top", default_value_t = DEFAULT_TOP_K, value_parser = ranges::count::<1, { ranges::MAX_TOP_K }>)]
+    pub top: usize,
+    #[arg(long = "min-len")]
+    pub min_len: Option<usize>,
+    #[arg(long = "max-len")]
+    pub max_len: Option<usize>,
+    /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+    #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+    pub backend: BackendKind,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `search`: the arguments checked and turned into the library's types, then the command.
+pub fn run(args: Args, backend: &dyn Backend) -> Result<()> {
+    let Args {
+        model,
+        recordings,
+        out,
+        top,
+        min_len,
+        max_len,
+        json,
+        ..
+    } = args;
+    cmd_search(
+        backend,
+        &model,
+        &Inputs::new(recordings, out, &model),
+        top,
+        min_len,
+        max_len,
+        json,
+    )
 }
 
 pub(super) fn cmd_search(

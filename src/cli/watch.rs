@@ -19,6 +19,109 @@ use serde_json::json;
 use std::io::Read;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+// The arguments of `watch`; the command's doc comment (its `--help`) is on `Command`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// A models directory (or one model file).
+    #[arg(long)]
+    pub models: PathBuf,
+    /// The recording being written (`-` or nothing: stdin).
+    pub input: Option<PathBuf>,
+    /// Every non-overlapping occurrence above each model's threshold (the default).
+    #[arg(long, conflicts_with_all = ["task", "open", "decode"])]
+    pub all: bool,
+    /// Decode the stream as task TASK's actions in their trained order.
+    #[arg(long, conflicts_with_all = ["open", "decode"])]
+    pub task: Option<String>,
+    /// Open world: verifier and competition across models.
+    #[arg(long, conflicts_with = "decode")]
+    pub open: bool,
+    /// Joint decoding with every loaded model.
+    #[arg(long)]
+    pub decode: bool,
+    /// The method by name: all, decode (with --task), open, joint (`extract --method`);
+    /// --all, --task, --open and --decode are its short forms.
+    #[arg(long, value_name = "NAME", conflicts_with_all = ["all", "open", "decode"])]
+    pub method: Option<String>,
+    /// Keep reading the file as it grows, like `tail -f`.
+    #[arg(long)]
+    pub follow: bool,
+    /// With --follow: end the stream after S seconds without a new row [default: never].
+    #[arg(long, value_name = "S", requires = "follow")]
+    pub idle: Option<f64>,
+    /// Also write the current guess for what is not final yet, marked provisional.
+    #[arg(long)]
+    pub provisional: bool,
+    /// Provisional guesses at most every S seconds of observation time.
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 1.0,
+        requires = "provisional"
+    )]
+    pub every: f64,
+    /// Seconds per sample of joint decoding's gap cost (the stream's own step is unknown
+    /// until it ends; `extract --period` gives the same answer offline).
+    #[arg(long, value_name = "S", default_value_t = 1.0 / 30.0)]
+    pub period: f64,
+    /// PSM proposals per block of 1,024 starts.
+    #[arg(long = "psm-per-block", value_name = "K", default_value_t = actionspot::extract::pool::PSM_PER_BLOCK, value_parser = ranges::count::<1, { ranges::MAX_POOL }>)]
+    pub psm_per_block: usize,
+    #[command(flatten)]
+    pub pool: PoolArgs,
+    /// Compute backend: auto = a hardware GPU if there is one, else the CPU.
+    #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+    pub backend: BackendKind,
+}
+
+/// `watch`: the arguments checked and turned into the library's types, then the command.
+pub fn run(args: Args, backend: &dyn actionspot::backend::Backend) -> Result<()> {
+    let Args {
+        models,
+        input,
+        task,
+        open,
+        decode,
+        method,
+        follow,
+        idle,
+        provisional,
+        every,
+        period,
+        psm_per_block,
+        pool,
+        ..
+    } = args;
+    let method = match task {
+        task if method.is_some() => {
+            extract::method_named(method.as_deref().unwrap_or_default(), None, None, task)?
+        }
+        _ if open => Method::Open,
+        _ if decode => Method::Joint,
+        Some(task) => Method::Decode { task },
+        None => Method::All,
+    };
+    for (flag, v) in [("--every", Some(every)), ("--idle", idle)] {
+        if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(Error::usage(format!("{flag} must be positive, found {v}")));
+        }
+    }
+    cmd_watch(
+        backend,
+        &models,
+        input.as_deref(),
+        method,
+        &pool,
+        &WatchArgs {
+            follow,
+            provisional: provisional.then_some(every),
+            idle,
+            period,
+            psm_per_block,
+        },
+    )
+}
+
 /// A step above this many seconds is reported as a gap.
 pub const GAP_WARN_S: f64 = 1.0;
 
