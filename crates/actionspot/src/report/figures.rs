@@ -174,153 +174,20 @@ fn legend<DB: DrawingBackend>(
 fn draw<DB: DrawingBackend>(plot: &Plot, root: &DrawingArea<DB, Shift>) -> R {
     root.fill(&WHITE).map_err(e)?;
     match plot {
-        Plot::PsmBars { title, panels } => {
-            let (top, rest) = root.split_vertically(36);
-            text(
-                &top,
-                title,
-                (10, 18),
-                &font(18).pos(Pos::new(HPos::Left, VPos::Center)),
-            )?;
-            let areas = rest.split_evenly((1, panels.len().max(1)));
-            for (area, (name, p)) in areas.iter().zip(panels) {
-                let ns = p.len().max(1);
-                let mut chart = ChartBuilder::on(area)
-                    .caption(name, ("sans-serif", 15))
-                    .margin(8)
-                    .x_label_area_size(36)
-                    .y_label_area_size(44)
-                    .build_cartesian_2d(0f64..ns as f64, 0f64..1f64)
-                    .map_err(e)?;
-                chart
-                    .configure_mesh()
-                    .disable_x_mesh()
-                    .x_desc("phase bin")
-                    .y_desc("P(event)")
-                    .x_labels(ns.min(10))
-                    .x_label_formatter(&|v| {
-                        let i = *v as usize;
-                        if i < ns {
-                            format!("{}", i + 1)
-                        } else {
-                            String::new()
-                        }
-                    })
-                    .draw()
-                    .map_err(e)?;
-                chart
-                    .draw_series(p.iter().enumerate().map(|(i, &v)| {
-                        Rectangle::new(
-                            [(i as f64 + 0.1, 0.0), (i as f64 + 0.9, v)],
-                            RGBColor(31, 119, 180).filled(),
-                        )
-                    }))
-                    .map_err(e)?;
-            }
-        }
+        Plot::PsmBars { title, panels } => psm_bars(root, title, panels)?,
         Plot::Events {
             title,
             x_label,
             legend: names,
             rows,
-        } => {
-            let xmax = rows
-                .iter()
-                .flat_map(|r| r.1.iter().copied().chain(r.2.iter().map(|s| s.to)))
-                .fold(1e-9, f64::max);
-            let n = rows.len().max(1) as f64;
-            let (top, rest) = root.split_vertically(56);
-            text(
-                &top,
-                title,
-                (10, 16),
-                &font(18).pos(Pos::new(HPos::Left, VPos::Center)),
-            )?;
-            legend(&top, names, (14, 42))?;
-            let mut chart = ChartBuilder::on(&rest)
-                .margin(10)
-                .x_label_area_size(36)
-                .y_label_area_size(90)
-                .build_cartesian_2d(0f64..xmax * 1.01, 0f64..n)
-                .map_err(e)?;
-            chart
-                .configure_mesh()
-                .disable_y_mesh()
-                .y_labels(0)
-                .x_desc(x_label.as_str())
-                .draw()
-                .map_err(e)?;
-            for (i, (name, evs, segs)) in rows.iter().enumerate() {
-                let y = i as f64;
-                chart
-                    .draw_series(segs.iter().map(|s| {
-                        Rectangle::new(
-                            [(s.from, y + 0.3), (s.to, y + 0.7)],
-                            kind_colour(s.kind).mix(0.6).filled(),
-                        )
-                    }))
-                    .map_err(e)?;
-                chart
-                    .draw_series(
-                        evs.iter()
-                            .map(|&t| Cross::new((t, y + 0.5), 4, BLACK.stroke_width(1))),
-                    )
-                    .map_err(e)?;
-                let p = chart.backend_coord(&(0.0, y + 0.5));
-                text(
-                    root,
-                    name,
-                    (p.0 - 6, p.1),
-                    &font(12).pos(Pos::new(HPos::Right, VPos::Center)),
-                )?;
-            }
-        }
+        } => events(root, title, x_label, names, rows)?,
         Plot::Hypotheses {
             title,
             len,
             events,
             windows,
             truth,
-        } => {
-            let k = windows.len() as f64;
-            let mut chart = ChartBuilder::on(root)
-                .caption(title, ("sans-serif", 17))
-                .margin(12)
-                .x_label_area_size(36)
-                .y_label_area_size(50)
-                .build_cartesian_2d(0f64..*len as f64, -2f64..k + 1.0)
-                .map_err(e)?;
-            chart
-                .configure_mesh()
-                .disable_mesh()
-                .x_desc("sample")
-                .y_desc("rank of PSM window")
-                .draw()
-                .map_err(e)?;
-            if let Some((a, b)) = truth {
-                chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(*a as f64, -2.0), (*b as f64, k + 1.0)],
-                        kind_colour(0).mix(0.18).filled(),
-                    )))
-                    .map_err(e)?;
-            }
-            chart
-                .draw_series(
-                    events
-                        .iter()
-                        .map(|&t| Cross::new((t as f64, -1.0), 4, BLACK.stroke_width(1))),
-                )
-                .map_err(e)?;
-            chart
-                .draw_series(windows.iter().enumerate().map(|(r, &(a, b))| {
-                    PathElement::new(
-                        vec![(a as f64, r as f64 + 1.0), (b as f64, r as f64 + 1.0)],
-                        RGBColor(31, 119, 180).stroke_width(2),
-                    )
-                }))
-                .map_err(e)?;
-        }
+        } => hypotheses(root, title, len, events, windows, truth)?,
         Plot::Trajectory {
             title,
             t,
@@ -328,86 +195,7 @@ fn draw<DB: DrawingBackend>(plot: &Plot, root: &DrawingArea<DB, Shift>) -> R {
             legend: names,
             truth,
             extracted,
-        } => {
-            let (top, rest) = root.split_vertically(56);
-            text(
-                &top,
-                title,
-                (10, 16),
-                &font(18).pos(Pos::new(HPos::Left, VPos::Center)),
-            )?;
-            legend(&top, names, (14, 42))?;
-            let (lo, hi) = xyz
-                .iter()
-                .flat_map(|p| p.iter().copied())
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-                    (a.min(v), b.max(v))
-                });
-            let (lo, hi) = if lo.is_finite() && hi > lo {
-                (lo, hi)
-            } else {
-                (0.0, 1.0)
-            };
-            let span = hi - lo;
-            let y0 = lo - 0.45 * span;
-            let tmax = t.last().copied().unwrap_or(1.0).max(1e-9);
-            let mut chart = ChartBuilder::on(&rest)
-                .margin(10)
-                .x_label_area_size(36)
-                .y_label_area_size(70)
-                .build_cartesian_2d(0f64..tmax, y0..hi + 0.05 * span)
-                .map_err(e)?;
-            chart
-                .configure_mesh()
-                .x_desc("time (s)")
-                .y_desc("position (m)")
-                .draw()
-                .map_err(e)?;
-            let axis_colour = [
-                RGBColor(200, 30, 30),
-                RGBColor(30, 140, 30),
-                RGBColor(30, 30, 200),
-            ];
-            for d in 0..3 {
-                chart
-                    .draw_series(std::iter::once(PathElement::new(
-                        t.iter()
-                            .zip(xyz)
-                            .map(|(&x, p)| (x, p[d]))
-                            .collect::<Vec<_>>(),
-                        axis_colour[d].stroke_width(1),
-                    )))
-                    .map_err(e)?;
-            }
-            let band = |row: f64| {
-                (
-                    lo - (0.12 + 0.15 * row) * span,
-                    lo - (0.02 + 0.15 * row) * span,
-                )
-            };
-            for (row, segs) in [(0.0, truth), (1.0, extracted)] {
-                let (ya, yb) = band(row);
-                chart
-                    .draw_series(segs.iter().map(|s| {
-                        Rectangle::new([(s.from, ya), (s.to, yb)], kind_colour(s.kind).filled())
-                    }))
-                    .map_err(e)?;
-                let p = chart.backend_coord(&(0.0, (ya + yb) / 2.0));
-                text(
-                    root,
-                    if row == 0.0 { "true" } else { "extracted" },
-                    (p.0 + 4, p.1),
-                    &font(11).pos(Pos::new(HPos::Left, VPos::Center)),
-                )?;
-            }
-            let p = chart.backend_coord(&(tmax, hi));
-            text(
-                root,
-                "x red, y green, z blue",
-                (p.0 - 4, p.1 + 10),
-                &font(12).pos(Pos::new(HPos::Right, VPos::Center)),
-            )?;
-        }
+        } => trajectory(root, title, t, xyz, names, truth, extracted)?,
         Plot::Heatmap {
             title,
             row_groups,
@@ -416,101 +204,379 @@ fn draw<DB: DrawingBackend>(plot: &Plot, root: &DrawingArea<DB, Shift>) -> R {
             range,
             low_is_warm,
             value_label,
-        } => {
-            let (w, h) = root.dim_in_pixel();
-            let (w, h) = (w as i32, h as i32);
-            let (left, top, right, bottom) = (230, 44, 120, 200);
-            let nr = values.len().max(1) as i32;
-            let nc = columns.len().max(1) as i32;
-            let cw = ((w - left - right) / nc).max(1);
-            let rh = ((h - top - bottom) as f64 / nr as f64).max(0.5);
-            text(
-                root,
-                title,
-                (10, 20),
-                &font(18).pos(Pos::new(HPos::Left, VPos::Center)),
-            )?;
-            let (lo, hi) = *range;
-            let scale = |v: f64| {
-                let t = if hi > lo { (v - lo) / (hi - lo) } else { 0.5 };
-                if *low_is_warm {
-                    1.0 - t
-                } else {
-                    t
-                }
-            };
-            let ry = |r: f64| top + (r * rh).round() as i32;
-            for (r, row) in values.iter().enumerate() {
-                for (c, &v) in row.iter().enumerate() {
-                    let x0 = left + c as i32 * cw;
-                    root.draw(&Rectangle::new(
-                        [
-                            (x0, ry(r as f64)),
-                            (x0 + cw, ry(r as f64 + 1.0).max(ry(r as f64) + 1)),
-                        ],
-                        colour(scale(v)).filled(),
-                    ))
-                    .map_err(e)?;
-                }
-            }
-            let bottom_y = ry(nr as f64);
-            for (name, a, b) in row_groups {
-                let (ya, yb) = (ry(*a as f64), ry(*b as f64 + 1.0));
-                root.draw(&PathElement::new(
-                    vec![(left - 6, ya), (left + nc * cw, ya)],
-                    WHITE.stroke_width(1),
-                ))
-                .map_err(e)?;
-                text(
-                    root,
-                    name,
-                    (left - 8, (ya + yb) / 2),
-                    &font(12).pos(Pos::new(HPos::Right, VPos::Center)),
-                )?;
-            }
-            let rot = TextStyle::from(
-                ("sans-serif", 12)
-                    .into_font()
-                    .transform(FontTransform::Rotate270),
-            )
-            .color(&BLACK)
-            .pos(Pos::new(HPos::Right, VPos::Center));
-            for (c, name) in columns.iter().enumerate() {
-                let x = left + c as i32 * cw + cw / 2;
-                text(root, name, (x, bottom_y + 8), &rot)?;
-            }
-            // Colour bar.
-            let (bx, by0, by1) = (w - right + 20, top, bottom_y.max(top + 40));
-            let steps = 100;
-            for s in 0..steps {
-                let t = s as f64 / steps as f64;
-                let ya = by1 - ((by1 - by0) as f64 * (t + 1.0 / steps as f64)).round() as i32;
-                let yb = by1 - ((by1 - by0) as f64 * t).round() as i32;
-                root.draw(&Rectangle::new(
-                    [(bx, ya), (bx + 18, yb)],
-                    colour(t).filled(),
-                ))
-                .map_err(e)?;
-            }
-            let (warm, cold) = if *low_is_warm { (lo, hi) } else { (hi, lo) };
-            let lab = font(11).pos(Pos::new(HPos::Left, VPos::Center));
-            text(root, &format!("{warm:.3}"), (bx + 22, by0), &lab)?;
-            text(root, &format!("{cold:.3}"), (bx + 22, by1), &lab)?;
-            text(
-                root,
-                &format!("{:.3}", (lo + hi) / 2.0),
-                (bx + 22, (by0 + by1) / 2),
-                &lab,
-            )?;
-            text(
-                root,
-                value_label,
-                (bx - 4, by1 + 16),
-                &font(11).pos(Pos::new(HPos::Left, VPos::Center)),
-            )?;
-        }
+        } => heatmap(
+            root,
+            title,
+            row_groups,
+            columns,
+            values,
+            range,
+            low_is_warm,
+            value_label,
+        )?,
     }
     root.present().map_err(e)?;
+    Ok(())
+}
+
+/// Fig. 4: one panel of P(event) per bin for each action.
+fn psm_bars<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    panels: &[(String, Vec<f64>)],
+) -> R {
+    let (top, rest) = root.split_vertically(36);
+    text(
+        &top,
+        title,
+        (10, 18),
+        &font(18).pos(Pos::new(HPos::Left, VPos::Center)),
+    )?;
+    let areas = rest.split_evenly((1, panels.len().max(1)));
+    for (area, (name, p)) in areas.iter().zip(panels) {
+        let ns = p.len().max(1);
+        let mut chart = ChartBuilder::on(area)
+            .caption(name, ("sans-serif", 15))
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(44)
+            .build_cartesian_2d(0f64..ns as f64, 0f64..1f64)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_desc("phase bin")
+            .y_desc("P(event)")
+            .x_labels(ns.min(10))
+            .x_label_formatter(&|v| {
+                let i = *v as usize;
+                if i < ns {
+                    format!("{}", i + 1)
+                } else {
+                    String::new()
+                }
+            })
+            .draw()
+            .map_err(e)?;
+        chart
+            .draw_series(p.iter().enumerate().map(|(i, &v)| {
+                Rectangle::new(
+                    [(i as f64 + 0.1, 0.0), (i as f64 + 0.9, v)],
+                    RGBColor(31, 119, 180).filled(),
+                )
+            }))
+            .map_err(e)?;
+    }
+    Ok(())
+}
+
+/// Fig. 5: rows of event times with labelled segments behind them.
+fn events<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    x_label: &str,
+    names: &[String],
+    rows: &[(String, Vec<f64>, Vec<Segment>)],
+) -> R {
+    let xmax = rows
+        .iter()
+        .flat_map(|r| r.1.iter().copied().chain(r.2.iter().map(|s| s.to)))
+        .fold(1e-9, f64::max);
+    let n = rows.len().max(1) as f64;
+    let (top, rest) = root.split_vertically(56);
+    text(
+        &top,
+        title,
+        (10, 16),
+        &font(18).pos(Pos::new(HPos::Left, VPos::Center)),
+    )?;
+    legend(&top, names, (14, 42))?;
+    let mut chart = ChartBuilder::on(&rest)
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(90)
+        .build_cartesian_2d(0f64..xmax * 1.01, 0f64..n)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .y_labels(0)
+        .x_desc(x_label)
+        .draw()
+        .map_err(e)?;
+    for (i, (name, evs, segs)) in rows.iter().enumerate() {
+        let y = i as f64;
+        chart
+            .draw_series(segs.iter().map(|s| {
+                Rectangle::new(
+                    [(s.from, y + 0.3), (s.to, y + 0.7)],
+                    kind_colour(s.kind).mix(0.6).filled(),
+                )
+            }))
+            .map_err(e)?;
+        chart
+            .draw_series(
+                evs.iter()
+                    .map(|&t| Cross::new((t, y + 0.5), 4, BLACK.stroke_width(1))),
+            )
+            .map_err(e)?;
+        let p = chart.backend_coord(&(0.0, y + 0.5));
+        text(
+            root,
+            name,
+            (p.0 - 6, p.1),
+            &font(12).pos(Pos::new(HPos::Right, VPos::Center)),
+        )?;
+    }
+    Ok(())
+}
+
+/// Fig. 6: the top-K PSM windows as lines (rank 1 at the bottom) over the event sequence.
+fn hypotheses<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    len: &usize,
+    events: &[usize],
+    windows: &[(usize, usize)],
+    truth: &Option<(usize, usize)>,
+) -> R {
+    let k = windows.len() as f64;
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 17))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0f64..*len as f64, -2f64..k + 1.0)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("sample")
+        .y_desc("rank of PSM window")
+        .draw()
+        .map_err(e)?;
+    if let Some((a, b)) = truth {
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(*a as f64, -2.0), (*b as f64, k + 1.0)],
+                kind_colour(0).mix(0.18).filled(),
+            )))
+            .map_err(e)?;
+    }
+    chart
+        .draw_series(
+            events
+                .iter()
+                .map(|&t| Cross::new((t as f64, -1.0), 4, BLACK.stroke_width(1))),
+        )
+        .map_err(e)?;
+    chart
+        .draw_series(windows.iter().enumerate().map(|(r, &(a, b))| {
+            PathElement::new(
+                vec![(a as f64, r as f64 + 1.0), (b as f64, r as f64 + 1.0)],
+                RGBColor(31, 119, 180).stroke_width(2),
+            )
+        }))
+        .map_err(e)?;
+    Ok(())
+}
+
+/// Fig. 8: x, y, z over time, true segments and extracted segments beneath.
+fn trajectory<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    t: &[f64],
+    xyz: &[[f64; 3]],
+    names: &[String],
+    truth: &[Segment],
+    extracted: &[Segment],
+) -> R {
+    let (top, rest) = root.split_vertically(56);
+    text(
+        &top,
+        title,
+        (10, 16),
+        &font(18).pos(Pos::new(HPos::Left, VPos::Center)),
+    )?;
+    legend(&top, names, (14, 42))?;
+    let (lo, hi) = xyz
+        .iter()
+        .flat_map(|p| p.iter().copied())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    let (lo, hi) = if lo.is_finite() && hi > lo {
+        (lo, hi)
+    } else {
+        (0.0, 1.0)
+    };
+    let span = hi - lo;
+    let y0 = lo - 0.45 * span;
+    let tmax = t.last().copied().unwrap_or(1.0).max(1e-9);
+    let mut chart = ChartBuilder::on(&rest)
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0f64..tmax, y0..hi + 0.05 * span)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("position (m)")
+        .draw()
+        .map_err(e)?;
+    let axis_colour = [
+        RGBColor(200, 30, 30),
+        RGBColor(30, 140, 30),
+        RGBColor(30, 30, 200),
+    ];
+    for d in 0..3 {
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                t.iter()
+                    .zip(xyz)
+                    .map(|(&x, p)| (x, p[d]))
+                    .collect::<Vec<_>>(),
+                axis_colour[d].stroke_width(1),
+            )))
+            .map_err(e)?;
+    }
+    let band = |row: f64| {
+        (
+            lo - (0.12 + 0.15 * row) * span,
+            lo - (0.02 + 0.15 * row) * span,
+        )
+    };
+    for (row, segs) in [(0.0, truth), (1.0, extracted)] {
+        let (ya, yb) = band(row);
+        chart
+            .draw_series(
+                segs.iter().map(|s| {
+                    Rectangle::new([(s.from, ya), (s.to, yb)], kind_colour(s.kind).filled())
+                }),
+            )
+            .map_err(e)?;
+        let p = chart.backend_coord(&(0.0, (ya + yb) / 2.0));
+        text(
+            root,
+            if row == 0.0 { "true" } else { "extracted" },
+            (p.0 + 4, p.1),
+            &font(11).pos(Pos::new(HPos::Left, VPos::Center)),
+        )?;
+    }
+    let p = chart.backend_coord(&(tmax, hi));
+    text(
+        root,
+        "x red, y green, z blue",
+        (p.0 - 4, p.1 + 10),
+        &font(12).pos(Pos::new(HPos::Right, VPos::Center)),
+    )?;
+    Ok(())
+}
+
+/// Figs. 18-20: a matrix with row groups, column labels and a colour bar.
+#[allow(clippy::too_many_arguments)]
+fn heatmap<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    row_groups: &[(String, usize, usize)],
+    columns: &[String],
+    values: &[Vec<f64>],
+    range: &(f64, f64),
+    low_is_warm: &bool,
+    value_label: &str,
+) -> R {
+    let (w, h) = root.dim_in_pixel();
+    let (w, h) = (w as i32, h as i32);
+    let (left, top, right, bottom) = (230, 44, 120, 200);
+    let nr = values.len().max(1) as i32;
+    let nc = columns.len().max(1) as i32;
+    let cw = ((w - left - right) / nc).max(1);
+    let rh = ((h - top - bottom) as f64 / nr as f64).max(0.5);
+    text(
+        root,
+        title,
+        (10, 20),
+        &font(18).pos(Pos::new(HPos::Left, VPos::Center)),
+    )?;
+    let (lo, hi) = *range;
+    let scale = |v: f64| {
+        let t = if hi > lo { (v - lo) / (hi - lo) } else { 0.5 };
+        if *low_is_warm {
+            1.0 - t
+        } else {
+            t
+        }
+    };
+    let ry = |r: f64| top + (r * rh).round() as i32;
+    for (r, row) in values.iter().enumerate() {
+        for (c, &v) in row.iter().enumerate() {
+            let x0 = left + c as i32 * cw;
+            root.draw(&Rectangle::new(
+                [
+                    (x0, ry(r as f64)),
+                    (x0 + cw, ry(r as f64 + 1.0).max(ry(r as f64) + 1)),
+                ],
+                colour(scale(v)).filled(),
+            ))
+            .map_err(e)?;
+        }
+    }
+    let bottom_y = ry(nr as f64);
+    for (name, a, b) in row_groups {
+        let (ya, yb) = (ry(*a as f64), ry(*b as f64 + 1.0));
+        root.draw(&PathElement::new(
+            vec![(left - 6, ya), (left + nc * cw, ya)],
+            WHITE.stroke_width(1),
+        ))
+        .map_err(e)?;
+        text(
+            root,
+            name,
+            (left - 8, (ya + yb) / 2),
+            &font(12).pos(Pos::new(HPos::Right, VPos::Center)),
+        )?;
+    }
+    let rot = TextStyle::from(
+        ("sans-serif", 12)
+            .into_font()
+            .transform(FontTransform::Rotate270),
+    )
+    .color(&BLACK)
+    .pos(Pos::new(HPos::Right, VPos::Center));
+    for (c, name) in columns.iter().enumerate() {
+        let x = left + c as i32 * cw + cw / 2;
+        text(root, name, (x, bottom_y + 8), &rot)?;
+    }
+    // Colour bar.
+    let (bx, by0, by1) = (w - right + 20, top, bottom_y.max(top + 40));
+    let steps = 100;
+    for s in 0..steps {
+        let t = s as f64 / steps as f64;
+        let ya = by1 - ((by1 - by0) as f64 * (t + 1.0 / steps as f64)).round() as i32;
+        let yb = by1 - ((by1 - by0) as f64 * t).round() as i32;
+        root.draw(&Rectangle::new(
+            [(bx, ya), (bx + 18, yb)],
+            colour(t).filled(),
+        ))
+        .map_err(e)?;
+    }
+    let (warm, cold) = if *low_is_warm { (lo, hi) } else { (hi, lo) };
+    let lab = font(11).pos(Pos::new(HPos::Left, VPos::Center));
+    text(root, &format!("{warm:.3}"), (bx + 22, by0), &lab)?;
+    text(root, &format!("{cold:.3}"), (bx + 22, by1), &lab)?;
+    text(
+        root,
+        &format!("{:.3}", (lo + hi) / 2.0),
+        (bx + 22, (by0 + by1) / 2),
+        &lab,
+    )?;
+    text(
+        root,
+        value_label,
+        (bx - 4, by1 + 16),
+        &font(11).pos(Pos::new(HPos::Left, VPos::Center)),
+    )?;
     Ok(())
 }
 
