@@ -20,7 +20,7 @@ use crate::rng::Rng;
 use crate::train::{train_task, TrainConfig};
 
 /// Folds of the cross-validation (fewer when there are fewer recordings).
-pub const FOLDS: usize = 3;
+pub(crate) const FOLDS: usize = 3;
 
 /// What calibration measured, per action.
 #[derive(Clone, Debug, serde::Serialize)]

@@ -838,7 +838,7 @@ fn overlap_v(a: &Verified, b: &Verified) -> bool {
 /// (no item still to come can conflict with it) and every better item conflicting with it is
 /// decided; by induction over the rank order, it is then decided as offline.
 #[derive(Clone, Debug)]
-pub struct Greedy<T> {
+pub(crate) struct Greedy<T> {
     /// Items not yet decided.
     pub pending: Vec<T>,
     /// Taken items a pending or later item may still conflict with.

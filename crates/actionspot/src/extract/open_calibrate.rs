@@ -48,17 +48,17 @@ pub struct TaskTraining<'a> {
 pub type Fitted = Vec<Vec<[OpenWorld; 2]>>;
 
 /// Task-switch costs tried for joint decoding (in verifier log-odds).
-pub const SWITCH_COSTS: [f64; 7] = [0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0];
+pub(crate) const SWITCH_COSTS: [f64; 7] = [0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0];
 
 /// Extra costs of any other transition tried (None: not allowed), in verifier log-odds.
-pub const JUMP_COSTS: [Option<f64>; 5] = [None, Some(0.0), Some(1.0), Some(2.0), Some(4.0)];
+pub(crate) const JUMP_COSTS: [Option<f64>; 5] = [None, Some(0.0), Some(1.0), Some(2.0), Some(4.0)];
 
 /// Chain bonuses tried, in verifier log-odds per in-task transition.
-pub const CHAIN_BONUSES: [f64; 6] = [0.0, 1.0, 2.0, 3.0, 4.0, 6.0];
+pub(crate) const CHAIN_BONUSES: [f64; 6] = [0.0, 1.0, 2.0, 3.0, 4.0, 6.0];
 
 /// Gap costs tried, in verifier log-odds per second between an action and the next one of
 /// its chain (0 first: gaps free, so it wins ties).
-pub const GAP_COSTS: [f64; 7] = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
+pub(crate) const GAP_COSTS: [f64; 7] = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
 
 /// Windows per block retained for joint decoding, tried with every grammar (the per-recording
 /// keep first, so it wins ties). Each retained window costs a rival scoring in extraction,

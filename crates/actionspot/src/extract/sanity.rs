@@ -32,15 +32,15 @@ pub const SCALE_RATIO: f64 = 30.0;
 /// (2.7 times above it; docs/extraction.md "Units", `tests/units.rs`).
 pub const SCALE_REFUSE: f64 = 150.0;
 /// Fewer samples than this (or a hand that never moves) is too little to judge the scale by.
-pub const MIN_SCALE_SAMPLES: usize = 30;
+pub(crate) const MIN_SCALE_SAMPLES: usize = 30;
 /// Distance of the observation's mean position from the training recordings' means, in their
 /// standard deviations (largest axis), that warns.
-pub const THETA_FAR: f64 = 8.0;
+pub(crate) const THETA_FAR: f64 = 8.0;
 /// Observation event rate / model event rate above this warns, and below [`EVENT_RATIO_LOW`]:
 /// measured 0.1-0.8 on same-source test data (PSM bins floor at epsilon, so rates far below
 /// the models' are common on quiet data and the low bound is loose).
-pub const EVENT_RATIO: f64 = 4.0;
-pub const EVENT_RATIO_LOW: f64 = 1.0 / 30.0;
+pub(crate) const EVENT_RATIO: f64 = 4.0;
+pub(crate) const EVENT_RATIO_LOW: f64 = 1.0 / 30.0;
 
 /// The figures the checks compare (for reports and tests).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
@@ -77,7 +77,7 @@ pub struct ThetaRange {
 
 /// Smallest sd used per axis (m in a metre dataset): one recording, or recordings that all
 /// sit in one place, still leave room for a few centimetres.
-pub const MIN_THETA_SD: f64 = 0.02;
+pub(crate) const MIN_THETA_SD: f64 = 0.02;
 
 impl ThetaRange {
     pub fn of(recs: &[&Recording]) -> Option<ThetaRange> {
