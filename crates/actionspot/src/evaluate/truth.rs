@@ -27,12 +27,13 @@ pub struct ActionTruth {
 /// holding it when that names one of the `models`' tasks (a dataset's layout,
 /// `<root>/<task>/<recording>.csv`), else the only task whose actions include every plain
 /// label. None when the labels are all `task.action` (a mixed observation: no own task) or
-/// nothing decides (`Err` with the candidates, for the caller's message).
+/// nothing decides (an [`Error::Usage`](crate::Error::Usage) naming the candidates, for the
+/// caller's message).
 pub fn own_task(
     path: &std::path::Path,
     rec: &Recording,
     models: &[(String, String)],
-) -> Result<Option<String>, String> {
+) -> crate::Result<Option<String>> {
     let names = rec.label_names();
     let qualified = |l: &String| models.iter().any(|(t, a)| *l == mixed::label(t, a));
     let plain: Vec<&String> = names.iter().filter(|l| !qualified(l)).collect();
@@ -60,7 +61,7 @@ pub fn own_task(
         .collect();
     match covering[..] {
         [t] => Ok(Some(t.to_string())),
-        _ => Err(format!(
+        _ => Err(crate::Error::usage(format!(
             "its plain labels ({}) could be actions of {}: keep the file in a folder named after its task, or label its samples `task.action`",
             plain.iter().map(|l| l.as_str()).collect::<Vec<_>>().join(", "),
             if covering.is_empty() {
@@ -68,7 +69,7 @@ pub fn own_task(
             } else {
                 covering.join(" or ")
             }
-        )),
+        ))),
     }
 }
 
@@ -219,7 +220,9 @@ mod tests {
             own_task(path, &rec, &models).unwrap().as_deref(),
             Some("milk")
         );
-        let e = own_task(std::path::Path::new("x.csv"), &rec, &models).unwrap_err();
+        let e = own_task(std::path::Path::new("x.csv"), &rec, &models)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("cereal or milk"), "{e}");
         // Peg has no pour: only milk would be left without cereal.
         assert_eq!(
