@@ -11,7 +11,7 @@
 //! - `all`: a window is taken greedily by score unless it overlaps a taken one
 //!   (`combine::occurrences`). It is final once every window that could overlap it has been
 //!   scored (it ends before the next block's first start) and every better window
-//!   overlapping it is final ([`Greedy`]).
+//!   overlapping it is final (`Greedy`).
 //! - `open`: the same rule twice, for each model's candidates and then for the competition
 //!   across models (`openworld::compete`); a model's best rejected window is known at the end.
 //! - `decode` (`--task T`) and `joint`: the partial traceback of the exact dynamic programme

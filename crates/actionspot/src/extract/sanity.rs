@@ -7,12 +7,12 @@
 //!   a ratio beyond [`SCALE_RATIO`] either way is another unit (metres vs millimetres is 1000);
 //! - **theta** (where the training recordings are known, as in `evaluate`): the observation's
 //!   mean position (the paper's theta of the whole observation) against the training
-//!   recordings' means, per axis in their standard deviations; beyond [`THETA_FAR`] is another
+//!   recordings' means, per axis in their standard deviations; beyond `THETA_FAR` is another
 //!   coordinate frame (another sensor or setup). A model file does not store its training
 //!   range, so `extract` cannot check this (the state means follow theta through W, Eq. 17,
 //!   and measured no different between same-sensor and cross-sensor data);
 //! - **event density**: the observation's events per sample against the models' PSM event
-//!   probabilities (Eq. 1-2 bins), beyond [`EVENT_RATIO`] or below [`EVENT_RATIO_LOW`] is an
+//!   probabilities (Eq. 1-2 bins), beyond `EVENT_RATIO` or below `EVENT_RATIO_LOW` is an
 //!   event source of another kind (the ZED sample has about 8 times the motion-capture
 //!   sample's touch events).
 //!
@@ -48,7 +48,7 @@ pub(crate) const EVENT_RATIO_LOW: f64 = 1.0 / 30.0;
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Sanity {
     /// Median per-sample movement of the observation / median emission sd of the models; NaN
-    /// (not judged) below [`MIN_SCALE_SAMPLES`] samples or when the positions never change.
+    /// (not judged) below `MIN_SCALE_SAMPLES` samples or when the positions never change.
     pub scale_ratio: f64,
     /// Largest per-axis distance of the observation's mean position from the training
     /// recordings' mean, in their sd (0 without a [`ThetaRange`]).
@@ -75,7 +75,7 @@ fn norm(a: [f64; 3]) -> f64 {
 pub struct ThetaRange {
     /// Mean over the recordings of their mean positions (theta, per axis).
     pub mean: [f64; 3],
-    /// Sd over the recordings of their mean positions, per axis, at least [`MIN_THETA_SD`].
+    /// Sd over the recordings of their mean positions, per axis, at least `MIN_THETA_SD`.
     pub sd: [f64; 3],
 }
 
