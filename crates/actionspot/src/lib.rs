@@ -41,11 +41,14 @@
 //! # Ok::<(), actionspot::Error>(())
 //! ```
 
+// `testkit` and `report` are behind features; without them their links in the layer list
+// above point to this page (whose features paragraph names them).
+#![cfg_attr(not(feature = "testkit"), doc = "[`testkit`]: crate")]
+#![cfg_attr(not(feature = "figures"), doc = "[`report`]: crate")]
 // Numeric code indexes several parallel arrays by state or bin; index loops read clearer there.
 #![allow(clippy::needless_range_loop)]
-// Every public item says what it is for. The modules marked `allow(missing_docs)` below still
-// have public items without a doc comment (struct fields and enum variants mostly); an allow
-// goes when its module is documented, and the lint keeps every other module so.
+// Every public item says what it is for, struct fields and enum variants included; the lint
+// keeps it so (CI's clippy runs with -D warnings).
 #![warn(missing_docs)]
 
 pub mod error;
@@ -58,23 +61,18 @@ pub mod rng;
 
 pub mod model;
 
-#[allow(missing_docs)]
 pub mod data;
 
 pub mod backend;
 
 pub mod train;
 
-#[allow(missing_docs)]
 pub mod extract;
 
-#[allow(missing_docs)]
 pub mod analysis;
-#[allow(missing_docs)]
 pub mod evaluate;
 
 #[cfg(feature = "figures")]
-#[allow(missing_docs)]
 pub mod report;
 
 #[cfg(any(test, feature = "testkit"))]

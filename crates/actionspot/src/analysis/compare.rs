@@ -7,7 +7,7 @@
 //!   sums; it is in phase units, between 0 and 1.
 //! - chi-squared: `0.5 sum_i (h_i - g_i)^2 / (h_i + g_i)`, between 0 and 1.
 //! - quadratic form: `sqrt((h - g)^T A (h - g))` with `A_ij = 1 - |i - j| / (Ns - 1)`
-//!   (A = [1] when Ns = 1); A is not positive definite, but on differences of histograms
+//!   (`A = [1]` when Ns = 1); A is not positive definite, but on differences of histograms
 //!   (which sum to 0) the form equals `(1/(Ns-1)) sum_ij |i-j| d_i d_j` negated, which is never
 //!   negative; rounding below 0 is clamped.
 //!
@@ -19,19 +19,28 @@
 use crate::error::{Error, Result};
 use serde::Serialize;
 
+/// Largest common grid of two models' bins (lcm of their Ns): bounds the work and memory of
+/// one comparison.
 pub const MAX_GRID: usize = 4096;
 
+/// A histogram distance between two PSMs' normalised event probabilities (the module doc has
+/// the formulas).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Distance {
+    /// Earth Mover's distance in phase units, in [0, 1]: how far the event mass must move.
     Emd,
+    /// Chi-squared distance, in [0, 1]: bin by bin, blind to how far apart bins are.
     ChiSquared,
+    /// Quadratic-form distance with the bins' proximity as weights.
     QuadraticForm,
 }
 
+/// Every distance, in report order.
 pub const DISTANCES: [Distance; 3] = [Distance::Emd, Distance::ChiSquared, Distance::QuadraticForm];
 
 impl Distance {
+    /// The name reports and JSON use (snake case, as serialised).
     pub fn name(self) -> &'static str {
         match self {
             Distance::Emd => "emd",

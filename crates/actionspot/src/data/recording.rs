@@ -3,7 +3,7 @@
 //! Columns, in any order, one header row: `t` (seconds, strictly increasing, finite), `event`
 //! (0 or 1), `x`, `y`, `z` (hand position, finite), optional `label` (ground-truth action, empty
 //! = none), optional event channels `event:<name>` (0 or 1 each, at most
-//! [`MAX_CHANNELS`](crate::data::channels::MAX_CHANNELS); see `data::channels`). Other columns
+//! [`MAX_CHANNELS`]; see `data::channels`). Other columns
 //! are ignored. Every defect is reported with file, line and field.
 
 use crate::data::channels::{self, Channel, COLUMN_PREFIX, MAX_CHANNELS};
@@ -27,8 +27,13 @@ const NO_LABEL: u32 = u32::MAX;
 /// One observation: per-sample time, semantic-event flag, hand position and optional label.
 #[derive(Clone, Debug)]
 pub struct Recording {
+    /// Time of each sample in seconds: finite and strictly increasing.
     pub t: Vec<f64>,
+    /// Whether a semantic event (any object) was recorded at each sample: the stream the PSM
+    /// bins into phase intervals (the paper's Eqs. 8 and 14).
     pub event: Vec<bool>,
+    /// Hand position of each sample (metres in the shipped data), each coordinate within
+    /// [`MAX_ABS_COORD`]: the PHMM's observation (Section 2.4).
     pub xyz: Vec<[f64; 3]>,
     /// Index into `label_names` per sample, `NO_LABEL` where unlabelled.
     label: Vec<u32>,
@@ -54,14 +59,18 @@ impl PartialEq for Recording {
 /// A maximal run of one label: samples `start..=end`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Run {
+    /// First sample of the run.
     pub start: usize,
+    /// Last sample of the run (inclusive, `>= start`).
     pub end: usize,
 }
 
 impl Run {
+    /// Samples in the run (at least 1: `end` is inclusive).
     pub fn len(&self) -> usize {
         self.end - self.start + 1
     }
+    /// Always false: a run holds at least one sample (for `len` without a clippy warning).
     pub fn is_empty(&self) -> bool {
         false
     }
@@ -179,14 +188,17 @@ impl Recording {
         &self.channels
     }
 
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.t.len()
     }
 
+    /// Whether the recording has no samples.
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
 
+    /// Ground-truth label of sample `k`, `None` where unlabelled. Panics if `k` is out of range.
     pub fn label(&self, k: usize) -> Option<&str> {
         match self.label[k] {
             NO_LABEL => None,

@@ -15,7 +15,7 @@
 //! every step stays within about +-15% of 1/30 s, so no irregular-step warnings).
 //!
 //! # Durations and speed variation
-//! Each task has nominal action durations (samples at 30 Hz, see [`TASKS`]). Every demonstration
+//! Each task has nominal action durations (samples at 30 Hz, see `TASKS`). Every demonstration
 //! draws one overall speed factor (`DEMO_SPEED`) and one per-action factor (`ACTION_SPEED`), so
 //! durations vary by roughly +-30% between demonstrations; they are clamped to
 //! `ACTION_LEN_RANGE`. Sub-phases of each motion (e.g. lift / transfer / tilt of a pour) have
@@ -73,21 +73,26 @@ use tasks::{ActionEvents, MainMotion, TaskProfile, TASKS};
 /// One generated recording and where it belongs.
 #[derive(Clone, Debug)]
 pub struct SynthRecording {
+    /// Task (the dataset directory) the recording belongs to.
     pub task: String,
+    /// Recording name, unique within the task: `rec_000` and on.
     pub name: String,
+    /// The generated samples, labelled.
     pub rec: Recording,
 }
 
 type V3 = [f64; 3];
 
+/// Samples per second of every generated recording (times are jittered around it).
 pub const SAMPLE_RATE_HZ: f64 = 30.0;
 /// Frame-timing jitter as a fraction of one step (t_k = (k + U[0, TIME_JITTER)) / rate).
 const TIME_JITTER: f64 = 0.15;
 /// Stream ids: task index times this plus recording index.
 const STREAM_STRIDE: u64 = 1000;
 
-/// Table geometry (metres).
+/// Centre of the table top in x and y (metres).
 pub const TABLE_CENTRE: [f64; 2] = [0.0, 0.50];
+/// Height of the table top (metres): objects rest on it.
 pub const TABLE_Z: f64 = 0.80;
 /// Objects are placed uniformly within +- this of the table centre in x and y.
 const OBJECT_SPREAD: f64 = 0.30;
@@ -155,7 +160,7 @@ pub fn generate(seed: u64) -> Vec<SynthRecording> {
     out
 }
 
-/// (relative path "<task>/<name>.csv", CSV bytes) for every recording; deterministic bytes.
+/// (relative path `<task>/<name>.csv`, CSV bytes) for every recording; deterministic bytes.
 pub fn files(seed: u64) -> Vec<(String, Vec<u8>)> {
     generate(seed)
         .into_iter()

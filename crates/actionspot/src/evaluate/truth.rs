@@ -15,11 +15,15 @@ use serde::Serialize;
 /// One action's figures in the file.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct ActionTruth {
+    /// The model's task.
     pub task: String,
+    /// The model's action.
     pub action: String,
     /// The label it was matched against.
     pub label: String,
+    /// Runs of `label` in the file: the occurrences to find.
     pub occurrences: usize,
+    /// The action's detections against those occurrences.
     pub counts: Counts,
 }
 
@@ -120,9 +124,10 @@ pub fn score(
 }
 
 /// [`score`] of an extraction's accepted detections (`extract --truth`, Python's `truth`),
-/// `names` the (task, action) of each model in [`Detection::model`] order; each is ranked by
-/// the score that decided it (margin, else combined score, else PHMM score); plain labels
-/// count for `own` task's models only ([`own_task`]).
+/// `names` the (task, action) of each model in
+/// [`Detection::model`](crate::extract::Detection::model) order; each is ranked by the score
+/// that decided it (margin, else combined score, else PHMM score); plain labels count for
+/// `own` task's models only ([`own_task`]).
 pub fn score_accepted(
     rec: &Recording,
     names: &[(String, String)],

@@ -7,12 +7,12 @@
 //!   a ratio beyond [`SCALE_RATIO`] either way is another unit (metres vs millimetres is 1000);
 //! - **theta** (where the training recordings are known, as in `evaluate`): the observation's
 //!   mean position (the paper's theta of the whole observation) against the training
-//!   recordings' means, per axis in their standard deviations; beyond [`THETA_FAR`] is another
+//!   recordings' means, per axis in their standard deviations; beyond `THETA_FAR` is another
 //!   coordinate frame (another sensor or setup). A model file does not store its training
 //!   range, so `extract` cannot check this (the state means follow theta through W, Eq. 17,
 //!   and measured no different between same-sensor and cross-sensor data);
 //! - **event density**: the observation's events per sample against the models' PSM event
-//!   probabilities (Eq. 1-2 bins), beyond [`EVENT_RATIO`] or below [`EVENT_RATIO_LOW`] is an
+//!   probabilities (Eq. 1-2 bins), beyond `EVENT_RATIO` or below `EVENT_RATIO_LOW` is an
 //!   event source of another kind (the ZED sample has about 8 times the motion-capture
 //!   sample's touch events).
 //!
@@ -36,17 +36,19 @@ pub(crate) const MIN_SCALE_SAMPLES: usize = 30;
 /// Distance of the observation's mean position from the training recordings' means, in their
 /// standard deviations (largest axis), that warns.
 pub(crate) const THETA_FAR: f64 = 8.0;
-/// Observation event rate / model event rate above this warns, and below [`EVENT_RATIO_LOW`]:
+/// Observation event rate / model event rate above this warns (as does one below
+/// [`EVENT_RATIO_LOW`]):
 /// measured 0.1-0.8 on same-source test data (PSM bins floor at epsilon, so rates far below
 /// the models' are common on quiet data and the low bound is loose).
 pub(crate) const EVENT_RATIO: f64 = 4.0;
+/// Observation event rate / model event rate below this warns.
 pub(crate) const EVENT_RATIO_LOW: f64 = 1.0 / 30.0;
 
 /// The figures the checks compare (for reports and tests).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Sanity {
     /// Median per-sample movement of the observation / median emission sd of the models; NaN
-    /// (not judged) below [`MIN_SCALE_SAMPLES`] samples or when the positions never change.
+    /// (not judged) below `MIN_SCALE_SAMPLES` samples or when the positions never change.
     pub scale_ratio: f64,
     /// Largest per-axis distance of the observation's mean position from the training
     /// recordings' mean, in their sd (0 without a [`ThetaRange`]).
@@ -71,7 +73,9 @@ fn norm(a: [f64; 3]) -> f64 {
 /// Mean and sd over training recordings of their mean positions (theta of each recording).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct ThetaRange {
+    /// Mean over the recordings of their mean positions (theta, per axis).
     pub mean: [f64; 3],
+    /// Sd over the recordings of their mean positions, per axis, at least `MIN_THETA_SD`.
     pub sd: [f64; 3],
 }
 
@@ -80,6 +84,7 @@ pub struct ThetaRange {
 pub(crate) const MIN_THETA_SD: f64 = 0.02;
 
 impl ThetaRange {
+    /// The range of the non-empty recordings of `recs`; None when there are none.
     pub fn of(recs: &[&Recording]) -> Option<ThetaRange> {
         let thetas: Vec<[f64; 3]> = recs
             .iter()
