@@ -38,11 +38,17 @@ pub struct TrainConfig {
     pub subject_folds: bool,
 }
 
+/// PSM bins (Ns) of a default training; also where `tune` starts its search.
+pub const DEFAULT_PSM_STATES: usize = 10;
+/// PSM epsilon (the paper's floor on the output probabilities B) of a default training; also
+/// where `tune` starts its search.
+pub const DEFAULT_EPSILON: f64 = 0.01;
+
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
-            psm_states: 10,
-            epsilon: 0.01,
+            psm_states: DEFAULT_PSM_STATES,
+            epsilon: DEFAULT_EPSILON,
             phmm_states: 50,
             regularisation: Regularisation::default(),
             augment: Augment::default(),

@@ -21,12 +21,10 @@ use serde::Serialize;
 pub const NS_GRID: [usize; 6] = [5, 8, 10, 12, 15, 20];
 /// Epsilon values tried per action.
 pub const EPS_GRID: [f64; 4] = [0.001, 0.01, 0.05, 0.1];
-/// Ns where coordinate ascent starts and ties are broken towards: training's default, equal
-/// to `TrainConfig::default().psm_states`.
-pub const DEFAULT_NS: usize = 10;
-/// Epsilon where coordinate ascent starts and ties are broken towards: training's default,
-/// equal to `TrainConfig::default().epsilon`.
-pub const DEFAULT_EPS: f64 = 0.01;
+/// Ns where coordinate ascent starts and ties are broken towards: training's default.
+pub const DEFAULT_NS: usize = crate::train::DEFAULT_PSM_STATES;
+/// Epsilon where coordinate ascent starts and ties are broken towards: training's default.
+pub const DEFAULT_EPS: f64 = crate::train::DEFAULT_EPSILON;
 /// Cross-validation folds of `tune` when none are given.
 pub const DEFAULT_FOLDS: usize = 4;
 
