@@ -528,6 +528,7 @@ fn evaluate_json(
         mode,
         pool: pool_config(pool_size, nms_iou, pool_keep),
         progress: Default::default(),
+        adapt: None,
     };
     // Refused before the dataset is read, as the CLI refuses its flags.
     backend::search::check_top_k(cfg.k).map_err(py_err)?;

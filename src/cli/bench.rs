@@ -87,6 +87,7 @@ pub(super) fn cmd_bench_live(
         mode: actionspot::evaluate::Scope::Full,
         pool: actionspot::extract::pool::PoolConfig::default(),
         progress: Default::default(),
+        adapt: None,
     };
     let w = bl::workload(&*backend, &tasks, &eval, given, &mut |m| warn(m))?;
     let cfg = bl::LiveBenchConfig {

@@ -43,6 +43,10 @@ pub struct Args {
     /// on this one; also the within-subject split of each subject.
     #[arg(long, conflicts_with = "train")]
     pub leave_subject_out: bool,
+    /// Adapt to each test recording and mixed observation (`extract --adapt`): a first pass,
+    /// the positions mapped and the duration priors moved, a second pass.
+    #[arg(long)]
+    pub adapt: bool,
     #[arg(long)]
     pub json: bool,
 }
@@ -62,6 +66,7 @@ pub fn run(args: Args) -> Result<()> {
         test,
         leave_subject_out,
         json,
+        adapt,
         ..
     } = args;
     check_top(top)?;
@@ -78,6 +83,7 @@ pub fn run(args: Args) -> Result<()> {
         ranking,
         mode,
         pool: params.pool.config()?,
+        adapt: adapt.then(actionspot::extract::AdaptOptions::default),
         progress: Default::default(),
     };
     let repeats: &[usize] = if mixed { &[1, 3] } else { &[1] };

@@ -98,6 +98,12 @@ pub struct Args {
     pub backend: BackendKind,
     #[arg(long)]
     pub json: bool,
+    /// Adapt to each observation before extracting: a first pass, then its positions mapped
+    /// onto the trained person (an affine map estimated from the first pass's segments) and
+    /// the duration priors moved to its tempo, then the method (docs/generalise.md). For a
+    /// person the models never saw; twice the time.
+    #[arg(long)]
+    pub adapt: bool,
 }
 
 /// `extract`: the method the flags name (`--method` or its short forms; None: the models'
@@ -127,6 +133,7 @@ pub fn run(args: Args) -> Result<()> {
         psm_per_block,
         period,
         json,
+        adapt,
         ..
     } = args;
     let mode = mode.or(per_model.then(|| "combined".to_string()));
@@ -183,6 +190,7 @@ pub fn run(args: Args) -> Result<()> {
         },
         &view,
         json,
+        adapt.then(actionspot::extract::AdaptOptions::default),
     )
 }
 
@@ -261,6 +269,7 @@ pub(super) fn cmd_extract(
     stream: &Stream,
     view: &View,
     json: bool,
+    adapt: Option<actionspot::extract::AdaptOptions>,
 ) -> Result<()> {
     if let Some(plot) = &view.plot {
         inputs.check_output(plot, "--plot")?;
@@ -307,7 +316,9 @@ pub(super) fn cmd_extract(
             ));
         }
         let extractor =
-            Extractor::new(&models, backend, pool_config()?)?.with_period(stream.period);
+            Extractor::new(&models, backend, pool_config()?)?
+            .with_period(stream.period)
+            .with_adapt(adapt);
         return inputs.run_batch("extract", &|path| {
             let (rec, found) = extract_one(&extractor, path, method, view)?;
             let names = names_of(&extractor);
@@ -326,7 +337,9 @@ pub(super) fn cmd_extract(
     let mut cfg = pool_config()?;
     let bar = progress(0, "extract");
     cfg.progress = hook(&bar);
-    let extractor = Extractor::new(&models, backend, cfg)?.with_period(stream.period);
+    let extractor = Extractor::new(&models, backend, cfg)?
+        .with_period(stream.period)
+        .with_adapt(adapt);
     let result = extract_one(&extractor, recording, method, view);
     bar.finish_and_clear();
     let (rec, found) = result?;

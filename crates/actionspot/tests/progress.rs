@@ -52,6 +52,7 @@ fn cfg(mode: Scope, progress: Progress) -> EvalConfig {
         mode,
         pool: PoolConfig::default(),
         progress,
+        adapt: None,
     }
 }
 

@@ -348,9 +348,11 @@ pub fn detect_all<'a>(
     open: &'a [[OpenWorld; 2]],
     k: usize,
     pool_cfg: &PoolConfig,
+    adapt: Option<crate::extract::AdaptOptions>,
 ) -> Result<Detected<'a>> {
     let ex = Extractor::new(models.iter().copied(), backend, pool_cfg.clone())?
-        .with_open_worlds(open)?;
+        .with_open_worlds(open)?
+        .with_adapt(adapt);
     let mut tasks: Vec<&str> = ex.models().iter().map(|m| m.task.as_str()).collect();
     tasks.dedup();
     let named = mixed_methods(&tasks, k);
@@ -434,13 +436,14 @@ pub fn run(
     seed: u64,
     k: usize,
     pool_cfg: &PoolConfig,
+    adapt: Option<crate::extract::AdaptOptions>,
 ) -> Result<MixedReport> {
     let (obs, placed) = observation(tasks, tests, repeats, seed)?;
     let Detected {
         models: ordered,
         methods: dets,
         joint,
-    } = detect_all(backend, &obs, models, open, k, pool_cfg)?;
+    } = detect_all(backend, &obs, models, open, k, pool_cfg, adapt)?;
     let frames = truth_frames(&obs, &ordered);
     let methods = dets
         .iter()

@@ -202,6 +202,8 @@ pub struct EvalConfig {
     pub ranking: Ranking,
     pub mode: Scope,
     pub pool: PoolConfig,
+    /// Adapt to each test recording and mixed observation (`Extractor::with_adapt`).
+    pub adapt: Option<crate::extract::AdaptOptions>,
     /// Recordings of the task being evaluated: the calibration's held-out recordings (full
     /// mode), then the test recordings, reported after each (the task's name comes first,
     /// through the `progress` callback of `evaluate`).
@@ -346,7 +348,7 @@ pub(crate) fn evaluate_on_trained(
     crate::extract::sanity::summary(&what, &test_recs, &refs, range.as_ref())
         .into_iter()
         .for_each(&mut *warn);
-    let ex = Extractor::new(&models, backend, cfg.pool.clone())?;
+    let ex = Extractor::new(&models, backend, cfg.pool.clone())?.with_adapt(cfg.adapt);
     let run = methods(cfg.mode, cfg.k, &task.name);
     let mut names: Vec<&str> = run.iter().map(Method::name).collect();
     names.push("label_nothing");
@@ -541,7 +543,7 @@ fn open_world(
     for (i, &r) in repeats.iter().enumerate() {
         progress(&format!("mixed observation x{r}"));
         out.push(mixed::run(
-            backend, test_tasks, tests, &models, &open, r, cfg.seed, cfg.k, &cfg.pool,
+            backend, test_tasks, tests, &models, &open, r, cfg.seed, cfg.k, &cfg.pool, cfg.adapt,
         )?);
         cfg.progress.report(steps + i as u64 + 1, total);
     }

@@ -9,6 +9,7 @@
 //! then answers each method with one small function over it.
 
 use crate::backend::Backend;
+use crate::extract::adapt::{AdaptOptions, Adaptation};
 use crate::data::recording::Recording;
 use crate::error::{Error, Result};
 use crate::extract::detection::Detection;
@@ -38,6 +39,8 @@ pub struct Extractor<'a> {
     /// Open-world calibrations given beside the models (`evaluate`, which fits them after
     /// the models), with and without the background model; None: the models' own.
     open: Option<Vec<[&'a OpenWorld; 2]>>,
+    /// Adapt to each observation before extracting (`extract::adapt`); None: one pass.
+    adapt: Option<AdaptOptions>,
 }
 
 /// The work several methods share on one recording, done once (`Extractor::plan`).
@@ -94,7 +97,50 @@ impl<'a> Extractor<'a> {
             lengths: (None, None),
             period: None,
             open: None,
+            adapt: None,
         })
+    }
+
+    /// Adapt to each observation (`extract::adapt`): a first pass, an [`Adaptation`] from its
+    /// segments, then every method on the mapped observation with the moved duration priors.
+    pub fn with_adapt(mut self, adapt: Option<AdaptOptions>) -> Self {
+        self.adapt = adapt;
+        self
+    }
+
+    /// The adaptation `with_adapt` would apply to `rec` (the identity without it). The first
+    /// pass's segments: every window `all` accepts and each model's best window (`combined`),
+    /// once each.
+    pub fn adaptation(&self, rec: &Recording) -> Result<Adaptation> {
+        let Some(opts) = &self.adapt else {
+            return Ok(Adaptation::identity());
+        };
+        self.check_lengths(rec)?;
+        let mut segments: Vec<Detection> = self
+            .run_once(rec, &[Method::Combined, Method::All])?
+            .into_iter()
+            .flatten()
+            .collect();
+        segments.sort_by_key(|d| (d.model, d.start, d.end));
+        segments.dedup_by_key(|d| (d.model, d.start, d.end));
+        Ok(Adaptation::estimate(&self.models, rec, &segments, opts))
+    }
+
+    /// This extractor over other models in the same order (the adapted ones), one pass.
+    fn over<'b>(&self, models: Vec<&'b ActionModel>) -> Extractor<'b>
+    where
+        'a: 'b,
+    {
+        Extractor {
+            models,
+            given: self.given.clone(),
+            backend: self.backend,
+            pool: self.pool.clone(),
+            lengths: self.lengths,
+            period: self.period,
+            open: self.open.clone(),
+            adapt: None,
+        }
     }
 
     /// Open-world calibrations fitted beside the models instead of the models' own:
@@ -161,6 +207,21 @@ impl<'a> Extractor<'a> {
     /// The detections of several methods on one recording, sharing the work they have in
     /// common; one list per method, in the order given.
     pub fn run_many(&self, rec: &Recording, methods: &[Method]) -> Result<Vec<Vec<Detection>>> {
+        self.check_lengths(rec)?;
+        if self.adapt.is_none() {
+            return self.run_once(rec, methods);
+        }
+        let a = self.adaptation(rec)?;
+        if a.is_identity() {
+            return self.run_once(rec, methods);
+        }
+        let models: Vec<ActionModel> = self.models.iter().map(|m| a.apply_model(m)).collect();
+        self.over(models.iter().collect())
+            .run_once(&a.apply_recording(rec), methods)
+    }
+
+    /// Every model's shortest window fits in `rec`.
+    fn check_lengths(&self, rec: &Recording) -> Result<()> {
         if let Some(m) = self.models.iter().find(|m| m.min_len > rec.len()) {
             return Err(Error::usage(format!(
                 "the observation has {} samples, fewer than the min length {} of {}/{}",
@@ -170,6 +231,11 @@ impl<'a> Extractor<'a> {
                 m.action
             )));
         }
+        Ok(())
+    }
+
+    /// One pass of every method on `rec`, sharing the work they have in common.
+    fn run_once(&self, rec: &Recording, methods: &[Method]) -> Result<Vec<Vec<Detection>>> {
         let shared = self.plan(rec, methods)?;
         let mut decoded = 0;
         let found: Vec<Vec<Detection>> = methods

@@ -4,6 +4,7 @@
 //! the one entry point over all of them: a [`Method`] (`method`) run by an [`Extractor`]
 //! (`extractor`) answers [`Detection`]s (`detection`), offline or from a stream (`live`).
 
+pub mod adapt;
 pub mod background;
 pub mod calibrate;
 pub mod combine;
@@ -21,6 +22,7 @@ pub mod rivals;
 pub mod sanity;
 pub mod select;
 
+pub use adapt::{AdaptOptions, Adaptation};
 pub use detection::{labels_per_frame, Detection};
 pub use extractor::Extractor;
 pub use method::{default_method, Method};

@@ -144,6 +144,7 @@ fn measure(
         mode: evaluate::Scope::Full,
         pool: crate::extract::pool::PoolConfig::default(),
         progress: Default::default(),
+        adapt: None,
     };
     // One count for the whole report: the evaluation's steps, then the recognition, each
     // task's models, and the figures.
