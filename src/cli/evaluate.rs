@@ -43,10 +43,11 @@ pub struct Args {
     /// on this one; also the within-subject split of each subject.
     #[arg(long, conflicts_with = "train")]
     pub leave_subject_out: bool,
-    /// Adapt to each test recording and mixed observation (`extract --adapt`): a first pass,
-    /// the positions mapped and the duration priors moved, a second pass.
-    #[arg(long)]
-    pub adapt: bool,
+    /// Adapt to each test recording and mixed observation (`extract --adapt WHAT`: both,
+    /// shift or tempo): a first pass, the positions shifted and the duration priors moved,
+    /// a second pass.
+    #[arg(long, value_name = "WHAT", num_args = 0..=1, default_missing_value = "both", value_parser = ["both", "shift", "tempo"])]
+    pub adapt: Option<String>,
     #[arg(long)]
     pub json: bool,
 }
@@ -83,7 +84,9 @@ pub fn run(args: Args) -> Result<()> {
         ranking,
         mode,
         pool: params.pool.config()?,
-        adapt: adapt.then(actionspot::extract::AdaptOptions::default),
+        adapt: adapt
+            .map(|w| actionspot::extract::AdaptOptions::named(&w))
+            .transpose()?,
         progress: Default::default(),
     };
     let repeats: &[usize] = if mixed { &[1, 3] } else { &[1] };

@@ -98,12 +98,13 @@ pub struct Args {
     pub backend: BackendKind,
     #[arg(long)]
     pub json: bool,
-    /// Adapt to each observation before extracting: a first pass, then its positions mapped
-    /// onto the trained person (an affine map estimated from the first pass's segments) and
-    /// the duration priors moved to its tempo, then the method (docs/generalise.md). For a
-    /// person the models never saw; twice the time.
-    #[arg(long)]
-    pub adapt: bool,
+    /// Adapt to each observation before extracting (unsupervised, no labels read): a first
+    /// pass, then its positions shifted onto the trained person's (estimated from the first
+    /// pass's segments) and the duration priors moved to its tempo, then the method. WHAT:
+    /// both (default), shift or tempo. Twice the time; docs/generalise.md has what it does
+    /// for a new person.
+    #[arg(long, value_name = "WHAT", num_args = 0..=1, default_missing_value = "both", value_parser = ["both", "shift", "tempo"])]
+    pub adapt: Option<String>,
 }
 
 /// `extract`: the method the flags name (`--method` or its short forms; None: the models'
@@ -190,7 +191,9 @@ pub fn run(args: Args) -> Result<()> {
         },
         &view,
         json,
-        adapt.then(actionspot::extract::AdaptOptions::default),
+        adapt
+            .map(|w| actionspot::extract::AdaptOptions::named(&w))
+            .transpose()?,
     )
 }
 
@@ -315,8 +318,7 @@ pub(super) fn cmd_extract(
                 "--plot and --frames write one recording's file: give one recording file and no --out",
             ));
         }
-        let extractor =
-            Extractor::new(&models, backend, pool_config()?)?
+        let extractor = Extractor::new(&models, backend, pool_config()?)?
             .with_period(stream.period)
             .with_adapt(adapt);
         return inputs.run_batch("extract", &|path| {

@@ -1,18 +1,26 @@
-//! Unsupervised adaptation (`extract::adapt`): the map and tempo it estimates on an observation
-//! made from a training person's recording by a known map, identity on the person's own data,
-//! deterministic, and identity when there is nothing to adapt to. Recordings are passed without
-//! labels: the API takes none.
+//! Unsupervised adaptation (`extract::adapt`): on an observation made from a training person's
+//! recording by a known height change and tempo, the estimator recovers both from the true
+//! segments; the prior, the tempo's effect on the models, determinism, and the identity when
+//! there is nothing to adapt to. Recordings are passed without labels: the API takes none.
+//! (Through the first pass's own segments the recovery is not reliable: docs/generalise.md.)
 
 use actionspot::backend::cpu::Cpu;
 use actionspot::data::dataset::{NamedRecording, Task};
 use actionspot::data::recording::Recording;
 use actionspot::extract::pool::PoolConfig;
-use actionspot::extract::{AdaptOptions, Adaptation, Extractor, Method};
+use actionspot::extract::{AdaptOptions, Adaptation, Detection, Extractor, Method};
 use actionspot::model::ActionModel;
 
 /// Uncalibrated models of one synthetic task trained on its first four recordings, and two
 /// further recordings of the same person, labels stripped.
 fn setup() -> (Vec<ActionModel>, Vec<Recording>) {
+    let (models, _, held) = setup_labelled();
+    (models, held)
+}
+
+/// As `setup`, with the held-out recordings' labelled originals (for the tests' own
+/// segments; the adaptation never sees them).
+fn setup_labelled() -> (Vec<ActionModel>, Vec<Recording>, Vec<Recording>) {
     let synth = actionspot::data::synth::generate(5);
     let cfg = actionspot::train::TrainConfig {
         phmm_states: 8,
@@ -28,7 +36,8 @@ fn setup() -> (Vec<ActionModel>, Vec<Recording>) {
             rec: r.rec.clone(),
         })
         .collect();
-    let held: Vec<Recording> = recs[4..].iter().map(|r| unlabelled(&r.rec)).collect();
+    let labelled: Vec<Recording> = recs[4..].iter().map(|r| r.rec.clone()).collect();
+    let held: Vec<Recording> = labelled.iter().map(unlabelled).collect();
     let task = Task {
         name: "milk_pouring".into(),
         recordings: recs,
@@ -36,26 +45,70 @@ fn setup() -> (Vec<ActionModel>, Vec<Recording>) {
     let models = actionspot::train::train_task(&task, &[0, 1, 2, 3], &cfg)
         .unwrap()
         .0;
-    (models, held)
+    (models, labelled, held)
+}
+
+/// Each model's true occurrences in `truth` as segments, `scale` times as long (from the
+/// same start), for the estimator alone.
+fn segments(models: &[ActionModel], truth: &Recording, scale: f64) -> Vec<Detection> {
+    let mut out = Vec::new();
+    for (i, m) in models.iter().enumerate() {
+        for run in truth.runs_of(&m.action) {
+            let start = ((run.start as f64) * scale).round() as usize;
+            let end = ((run.end as f64) * scale).round() as usize;
+            out.push(Detection {
+                task: m.task.clone(),
+                action: m.action.clone(),
+                model: i,
+                start,
+                end,
+                start_s: 0.0,
+                end_s: 0.0,
+                psm_score: 0.0,
+                phmm_score: 0.0,
+                phmm_mean: 0.0,
+                channel_score: None,
+                score: None,
+                margin: None,
+                accepted: true,
+                confidence: None,
+            });
+        }
+    }
+    out
+}
+
+#[test]
+fn on_the_true_segments_a_known_height_and_tempo_are_recovered() {
+    let (models, truth, held) = setup_labelled();
+    let refs: Vec<&ActionModel> = models.iter().collect();
+    let opts = AdaptOptions {
+        prior_samples: 0.0,
+        tempo_prior: 0.0,
+        ..Default::default()
+    };
+    // Measured: 4.8-5.0 cm of the 6, and ln 0.7 to within 0.01, relative to what the
+    // person's own recording reads (itself up to 11 cm along x, where W is near I and a
+    // shift changes little, and -0.10 to +0.15 in tempo).
+    for (t, rec) in truth.iter().zip(&held) {
+        let own = Adaptation::estimate(&refs, rec, &segments(&models, t, 1.0), &opts);
+        let up = shifted(rec, [0.0, 0.0, 0.06]);
+        let a = Adaptation::estimate(&refs, &up, &segments(&models, t, 1.0), &opts);
+        let fast = faster(rec, 0.7);
+        let f = Adaptation::estimate(&refs, &fast, &segments(&models, t, 0.7), &opts);
+        assert!(
+            (a.shift[2] - own.shift[2] + 0.06).abs() < 0.02,
+            "{a:?} {own:?}"
+        );
+        assert!(
+            (f.tempo - own.tempo - 0.7f64.ln()).abs() < 0.05,
+            "{f:?} {own:?}"
+        );
+    }
 }
 
 fn unlabelled(r: &Recording) -> Recording {
     Recording::new(r.t.clone(), r.event.clone(), r.xyz.clone(), &[]).unwrap()
-}
-
-/// `rec` with positions `o + S (x - o)`, o its mean.
-fn mapped(rec: &Recording, s: [[f64; 3]; 3]) -> Recording {
-    let n = rec.len() as f64;
-    let o = [0, 1, 2].map(|k| rec.xyz.iter().map(|p| p[k]).sum::<f64>() / n);
-    let xyz = rec
-        .xyz
-        .iter()
-        .map(|p| {
-            let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
-            [0, 1, 2].map(|r| o[r] + s[r][0] * d[0] + s[r][1] * d[1] + s[r][2] * d[2])
-        })
-        .collect();
-    Recording::new(rec.t.clone(), rec.event.clone(), xyz, &[]).unwrap()
 }
 
 /// `rec` played `1 / f` times faster (every sample at time i / f of the original, nearest).
@@ -74,24 +127,6 @@ fn faster(rec: &Recording, f: f64) -> Recording {
     Recording::new(t, event, xyz, &[]).unwrap()
 }
 
-fn rot_scale(deg: f64, s: f64) -> [[f64; 3]; 3] {
-    let (sn, c) = deg.to_radians().sin_cos();
-    [[s * c, -s * sn, 0.0], [s * sn, s * c, 0.0], [0.0, 0.0, s]]
-}
-
-/// Frobenius distance of `a * b` from the identity.
-fn off_identity(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> f64 {
-    let mut d = 0.0;
-    for r in 0..3 {
-        for c in 0..3 {
-            let v: f64 = (0..3).map(|k| a[r][k] * b[k][c]).sum();
-            let want = if r == c { 1.0 } else { 0.0 };
-            d += (v - want).powi(2);
-        }
-    }
-    d.sqrt()
-}
-
 fn adaptation(models: &[ActionModel], rec: &Recording, opts: AdaptOptions) -> Adaptation {
     Extractor::new(models, &Cpu, PoolConfig::default())
         .unwrap()
@@ -100,97 +135,58 @@ fn adaptation(models: &[ActionModel], rec: &Recording, opts: AdaptOptions) -> Ad
         .unwrap()
 }
 
+/// `rec` with every position moved by `v`.
+fn shifted(rec: &Recording, v: [f64; 3]) -> Recording {
+    let xyz = rec
+        .xyz
+        .iter()
+        .map(|p| [p[0] + v[0], p[1] + v[1], p[2] + v[2]])
+        .collect();
+    Recording::new(rec.t.clone(), rec.event.clone(), xyz, &[]).unwrap()
+}
+
 #[test]
-fn a_known_rotation_and_scale_is_recovered() {
-    let (models, held) = setup();
-    let opts = AdaptOptions {
-        prior_samples: 0.0,
-        ..Default::default()
-    };
-    for rec in &held {
-        let own = adaptation(&models, rec, opts);
-        let s = rot_scale(20.0, 1.25);
-        let a = adaptation(&models, &mapped(rec, s), opts);
-        assert!(a.samples >= opts.min_samples, "{a:?}");
-        // The estimate undoes the map far better than leaving it alone does (the
-        // identity's distance here is about 0.5), to within what the person's own data
-        // shows.
-        let undone = off_identity(&a.transform, &s);
-        let left = off_identity(&Adaptation::identity().transform, &s);
-        let own_err = off_identity(&own.transform, &Adaptation::identity().transform);
-        assert!(
-            undone < 0.12 + own_err && undone < 0.5 * left,
-            "undone {undone}, left {left}, own {own_err}: {a:?}"
-        );
+fn the_tempo_moves_the_duration_prior_and_widens_the_bounds() {
+    let (models, _) = setup();
+    for tempo in [-0.3, 0.3] {
+        let a = Adaptation {
+            tempo,
+            ..Adaptation::identity()
+        };
+        for m in &models {
+            let b = a.apply_model(m);
+            assert!((b.duration.log_mean - m.duration.log_mean - tempo).abs() < 1e-12);
+            if tempo < 0.0 {
+                assert!(b.min_len < m.min_len && b.max_len == m.max_len, "{b:?}");
+            } else {
+                assert!(b.min_len == m.min_len && b.max_len > m.max_len, "{b:?}");
+            }
+        }
     }
 }
 
 #[test]
 fn the_prior_pulls_toward_the_identity() {
     let (models, held) = setup();
-    let s = rot_scale(20.0, 1.25);
-    let obs = mapped(&held[0], s);
-    let free = adaptation(
-        &models,
-        &obs,
-        AdaptOptions {
-            prior_samples: 0.0,
-            ..Default::default()
-        },
-    );
-    let heavy = adaptation(
-        &models,
-        &obs,
-        AdaptOptions {
-            prior_samples: 1e6,
-            ..Default::default()
-        },
-    );
-    let i = Adaptation::identity().transform;
-    assert!(off_identity(&heavy.transform, &i) < 0.01, "{heavy:?}");
-    assert!(off_identity(&free.transform, &i) > 0.1, "{free:?}");
-    // Too few samples to trust: the identity.
-    let few = adaptation(
-        &models,
-        &obs,
-        AdaptOptions {
-            min_samples: usize::MAX,
-            ..Default::default()
-        },
-    );
-    assert_eq!(few.transform, i);
-}
-
-#[test]
-fn a_faster_person_gets_a_negative_tempo_and_the_own_person_about_none() {
-    let (models, held) = setup();
-    let opts = AdaptOptions {
-        tempo_prior: 0.0,
-        ..Default::default()
+    let obs = shifted(&held[0], [0.0, 0.0, 0.06]);
+    let with = |prior_samples, min_samples| {
+        adaptation(
+            &models,
+            &obs,
+            AdaptOptions {
+                prior_samples,
+                min_samples,
+                ..Default::default()
+            },
+        )
+        .shift[2]
     };
-    for rec in &held {
-        let own = adaptation(&models, rec, opts);
-        let fast = adaptation(&models, &faster(rec, 0.7), opts);
-        // ln 0.7 = -0.36; the first pass's windows lean toward the models' own durations.
-        assert!(own.tempo.abs() < 0.15, "own {own:?}");
-        assert!(
-            fast.tempo < own.tempo - 0.15 && fast.tempo > -0.6,
-            "fast {fast:?}, own {own:?}"
-        );
-        let m = fast.apply_model(&models[0]);
-        assert!((m.duration.log_mean - models[0].duration.log_mean - fast.tempo).abs() < 1e-12);
-        assert!(m.min_len <= models[0].min_len && m.max_len == models[0].max_len);
-    }
-}
-
-#[test]
-fn the_training_person_is_left_about_as_they_are() {
-    let (models, held) = setup();
-    for rec in &held {
-        let a = adaptation(&models, rec, AdaptOptions::default());
-        let d = off_identity(&a.transform, &Adaptation::identity().transform);
-        assert!(d < 0.15, "{a:?}");
-    }
+    let (free, some, heavy) = (with(0.0, 60), with(1000.0, 60), with(1e9, 60));
+    assert!(free < -0.01, "{free}");
+    assert!(free < some && some < heavy, "{free} {some} {heavy}");
+    assert!(heavy.abs() < 1e-3, "{heavy}");
+    // Too few samples to trust: the identity.
+    assert_eq!(with(0.0, usize::MAX), 0.0);
 }
 
 #[test]
@@ -199,7 +195,7 @@ fn adapting_is_deterministic_and_a_second_pass_runs_every_method() {
     let ex = Extractor::new(&models, &Cpu, PoolConfig::default())
         .unwrap()
         .with_adapt(Some(AdaptOptions::default()));
-    let obs = mapped(&held[0], rot_scale(15.0, 1.1));
+    let obs = faster(&shifted(&held[0], [0.0, 0.0, 0.05]), 0.8);
     assert_eq!(ex.adaptation(&obs).unwrap(), ex.adaptation(&obs).unwrap());
     let methods = [Method::Combined, Method::All, Method::paper()];
     let a = ex.run_many(&obs, &methods).unwrap();

@@ -4,43 +4,43 @@
 //! ([`Extractor::with_adapt`](crate::extract::Extractor::with_adapt)). No label is read: the
 //! estimate sees the observation and the first pass's detections only.
 //!
-//! **Transform** (MLLR of the means, applied inversely to the features). Trained PHMMs are
-//! not translation invariant (W is far from I; the height row of W is near 0: a state's
-//! height is absolute), so the map is affine. For each confident segment k (a window of
-//! model m) and the current map, `x' = o + M^-1 (x - o - v)` (o the observation's mean
-//! position; start M = I, v = 0), theta_k = the mean of the mapped window (Eq. 17's theta),
-//! `mu_t = mu_{s_t}(theta_k)` with s_t the Viterbi state of mapped sample t. The new person's
-//! positions are taken to be the model's means moved by one affine map,
-//! `x_t - o ~ M (mu_t - o) + v = G u_t` with `G = [M v]` and `u_t = [mu_t - o; 1]`, and G
-//! minimises
+//! **Shift** (the map of positions, `x' = A x + c`; A stays I, see below). The trained
+//! PHMMs are not translation invariant: W is far from I (the height row of W is near 0: a
+//! state's height is absolute), so where a person works matters. For each confident segment
+//! (a window of model m) the Viterbi state s_t of each sample under m's PHMM at the mapped
+//! window's theta (Eq. 17) gives the residual of the shifted sample,
+//! `r_t = x_t + c - mu_{s_t}(theta + c) = (x_t - mu_{s_t}(theta)) + K_t c`, `K_t = I - W_{s_t}`
+//! (theta the mean of the unmapped window): linear in c, so c minimises
 //!
-//! `sum_t (d_t - G u_t)^T P_t (d_t - G u_t) + (tau / n) sum_t ((G - G0) u_t)^T P_t ((G - G0) u_t)`
+//! `sum_t r_t^T P_t r_t + tau c^T P c`
 //!
-//! (`d_t = x_t - o`, P_t the inverse covariance of state s_t, n the aligned samples,
-//! `G0 = [I 0]`, tau = [`AdaptOptions::prior_samples`]: a MAP estimate whose prior is worth
-//! tau samples that fit the identity). With `g = vec(G)` row-major and `U_t = I (x) u_t^T`:
-//! `H = sum U_t^T P_t U_t`, `b = sum U_t^T P_t d_t`, and `(1 + tau/n) H g = b + (tau/n) H
-//! vec(G0)`. [`ITERATIONS`] rounds of align-then-solve; the observation is then mapped back
-//! onto the model's person by `x' = o + M^-1 (x - o - v)`.
+//! (P_t the inverse covariance of state s_t, P their mean, tau = [`AdaptOptions::
+//! prior_samples`]: a MAP estimate whose prior is worth tau samples at the identity):
+//! `(sum K_t^T P_t K_t + tau P) c = -sum K_t^T P_t (x_t - mu_t)`. Along a direction where W
+//! is I a shift changes no likelihood and the prior keeps it 0. [`ITERATIONS`] rounds of
+//! align-then-solve. A general A (MLLR's full affine map, fitted as `x_t - o ~ M (mu_t - o) +
+//! v`) was built and dropped: on the training person's own held-out recordings it moved
+//! 0.2-0.4 away from I and drifted further each round (docs/generalise.md).
 //!
-//! **Tempo.** `r_k = ln(length_k) - log_mean_m` per confident segment; the tempo is
-//! `median(r) * K / (K + tempo_prior)` for K segments (shrunk toward 0 when few), and every
-//! model's duration prior moves by it: `log_mean += tempo`, its search bounds scaled by
-//! `exp(tempo)` in the direction that widens them.
+//! **Tempo.** `r_k = ln(length_k) - log_mean_m` per confident segment, the segments found
+//! by a first pass whose duration priors are widened to [`FIRST_PASS_LOG_SD`] (with the
+//! models' own priors the windows keep the models' durations whatever the person's tempo);
+//! the tempo is `median(r) * K / (K + tempo_prior)` for K segments (shrunk toward 0 when
+//! few), and every model's duration prior moves by it: `log_mean += tempo`, its search
+//! bounds scaled by `exp(tempo)` in the direction that widens them.
 //!
-//! Below [`AdaptOptions::min_samples`] aligned samples, or when M is not a plausible person
-//! (a reflection, or a singular value outside [`MAX_SCALE`]^-1..[`MAX_SCALE`]), the transform
-//! stays the identity; with no confident segment the tempo stays 0.
+//! Below [`AdaptOptions::min_samples`] aligned samples, or a shift beyond [`MAX_SHIFT`], the
+//! map stays the identity; with no usable segment the tempo stays 0.
 
 use crate::data::recording::Recording;
 use crate::extract::detection::Detection;
 use crate::model::phmm::{theta_of, Phmm};
 use crate::model::ActionModel;
-use nalgebra::{Matrix3, SMatrix, SVector};
+use nalgebra::{Matrix3, Vector3};
 
-/// Largest scale a transform may have along any direction (and 1 / it the smallest): a
-/// person is not more than twice or half another's size; beyond it the estimate is noise.
-pub const MAX_SCALE: f64 = 2.0;
+/// Largest shift of the map along any axis, in data units (metres): half a metre is where a
+/// different person ends and a different scene begins.
+pub const MAX_SHIFT: f64 = 0.5;
 
 /// How an [`Adaptation`] is estimated. The defaults were chosen on the synthetic tuning
 /// people (`synth --subjects 3 --per-subject 4 --seed 100`, docs/generalise.md).
@@ -70,16 +70,32 @@ impl Default for AdaptOptions {
     }
 }
 
+impl AdaptOptions {
+    /// The parts named: `both` (the default), `shift` or `tempo` alone (`--adapt WHAT`).
+    pub fn named(what: &str) -> crate::error::Result<AdaptOptions> {
+        let d = AdaptOptions::default();
+        match what {
+            "both" => Ok(d),
+            "shift" => Ok(AdaptOptions { tempo: false, ..d }),
+            "tempo" => Ok(AdaptOptions {
+                transform: false,
+                ..d
+            }),
+            _ => Err(crate::error::Error::usage(format!(
+                "--adapt {what}: expected both, shift or tempo"
+            ))),
+        }
+    }
+}
+
 /// What was estimated for one observation: the map of its positions onto the model's person
 /// and the shift of its duration priors.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Adaptation {
-    /// M^-1: applied to positions about `origin` (the identity: unchanged).
+    /// A of the map `x' = A x + c` of the observation's positions (`M^-1`).
     pub transform: [[f64; 3]; 3],
-    /// o: the observation's mean position.
-    pub origin: [f64; 3],
-    /// v: subtracted before the transform.
-    pub offset: [f64; 3],
+    /// c of the map.
+    pub shift: [f64; 3],
     /// ln of the observation's durations over the models': added to every `log_mean`.
     pub tempo: f64,
     /// Confident segments used.
@@ -93,8 +109,7 @@ impl Adaptation {
     pub fn identity() -> Adaptation {
         Adaptation {
             transform: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-            origin: [0.0; 3],
-            offset: [0.0; 3],
+            shift: [0.0; 3],
             tempo: 0.0,
             segments: 0,
             samples: 0,
@@ -105,7 +120,7 @@ impl Adaptation {
     pub fn is_identity(&self) -> bool {
         self.tempo == 0.0
             && self.transform == Adaptation::identity().transform
-            && self.offset == [0.0; 3]
+            && self.shift == [0.0; 3]
     }
 
     /// Estimate from `segments` (first-pass detections of `models`, `Detection::model`
@@ -129,9 +144,7 @@ impl Adaptation {
         if opts.tempo {
             let mut r: Vec<f64> = used
                 .iter()
-                .map(|d| {
-                    ((d.end - d.start + 1) as f64).ln() - models[d.model].duration.log_mean
-                })
+                .map(|d| ((d.end - d.start + 1) as f64).ln() - models[d.model].duration.log_mean)
                 .collect();
             r.sort_by(f64::total_cmp);
             let k = r.len();
@@ -146,28 +159,21 @@ impl Adaptation {
             }
         }
         if opts.transform {
-            let o = theta_of(&rec.xyz);
-            let mut g = G0;
+            let mut map = Adaptation::identity();
             for _ in 0..ITERATIONS {
-                let Some((next, n)) = solve(models, rec, &used, o, &g, opts) else {
+                let Some((next, n)) = solve(models, rec, &used, &map, opts) else {
                     break;
                 };
+                map = next;
                 out.samples = n;
-                g = next;
             }
-            if g != G0 {
-                let (m, v) = split(&g);
-                if let Some(inv) = m.try_inverse() {
-                    out.transform = [0, 1, 2].map(|r| [0, 1, 2].map(|c| inv[(r, c)]));
-                    out.origin = o;
-                    out.offset = [v[0], v[1], v[2]];
-                }
-            }
+            out.transform = map.transform;
+            out.shift = map.shift;
         }
         out
     }
 
-    /// The observation mapped onto the model's person (`x' = o + M^-1 (x - o - v)`);
+    /// The observation mapped onto the model's person (`x' = A x + c`);
     /// everything else (times, events, labels, channels) unchanged.
     pub fn apply_recording(&self, rec: &Recording) -> Recording {
         let mut out = rec.clone();
@@ -177,11 +183,10 @@ impl Adaptation {
         out
     }
 
-    /// `o + M^-1 (x - o - v)` of one position.
+    /// `A x + c` of one position.
     pub fn map(&self, p: &[f64; 3]) -> [f64; 3] {
-        let (a, o, v) = (&self.transform, &self.origin, &self.offset);
-        let d = [0, 1, 2].map(|k| p[k] - o[k] - v[k]);
-        [0, 1, 2].map(|r| o[r] + a[r][0] * d[0] + a[r][1] * d[1] + a[r][2] * d[2])
+        let (a, c) = (&self.transform, &self.shift);
+        [0, 1, 2].map(|r| a[r][0] * p[0] + a[r][1] * p[1] + a[r][2] * p[2] + c[r])
     }
 
     /// The model with its duration prior moved by the tempo; its search bounds widened by
@@ -201,80 +206,67 @@ impl Adaptation {
     }
 }
 
+/// The first pass's duration prior spread (sd of ln length) at least: wide enough that a
+/// person 35% faster is not pulled back to the model's durations.
+pub const FIRST_PASS_LOG_SD: f64 = 1.0;
+
+/// The first pass's model: `m` with its duration prior widened to [`FIRST_PASS_LOG_SD`].
+pub fn first_pass_model(m: &ActionModel) -> ActionModel {
+    let mut out = m.clone();
+    out.duration.log_sd = out.duration.log_sd.max(FIRST_PASS_LOG_SD);
+    out
+}
+
 /// Align-then-solve rounds of the transform: the alignment moves with the map.
 pub const ITERATIONS: usize = 3;
 
-/// `[I 0]`, row-major 3x4.
-const G0: [f64; 12] = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0];
-
-/// M and v of a row-major `[M v]`.
-fn split(g: &[f64; 12]) -> (Matrix3<f64>, [f64; 3]) {
-    let m = Matrix3::new(g[0], g[1], g[2], g[4], g[5], g[6], g[8], g[9], g[10]);
-    (m, [g[3], g[7], g[11]])
-}
-
-/// One align-then-solve round from the map `g`: the new `[M v]` and the samples behind it;
-/// None when there are too few samples or the solution is no person's map.
+/// One align-then-solve round from the current map: the next map and the samples behind it;
+/// None when there are too few samples.
 fn solve(
     models: &[&ActionModel],
     rec: &Recording,
     segments: &[&Detection],
-    o: [f64; 3],
-    g: &[f64; 12],
+    now: &Adaptation,
     opts: &AdaptOptions,
-) -> Option<([f64; 12], usize)> {
-    let (m, v) = split(g);
-    let inv = m.try_inverse()?;
-    let now = Adaptation {
-        transform: [0, 1, 2].map(|r| [0, 1, 2].map(|c| inv[(r, c)])),
-        origin: o,
-        offset: v,
-        ..Adaptation::identity()
-    };
-    let mut h = SMatrix::<f64, 12, 12>::zeros();
-    let mut b = SVector::<f64, 12>::zeros();
+) -> Option<(Adaptation, usize)> {
+    // sum K^T P K + tau P and sum K^T P (x - mu) over the aligned samples, K = I - W_s,
+    // x and mu of the original positions (the map is c itself, not a step from `now`).
+    let mut lhs = Matrix3::<f64>::zeros();
+    let mut rhs = Vector3::<f64>::zeros();
+    let mut p_mean = Matrix3::<f64>::zeros();
     let mut n = 0usize;
     for d in segments {
         let x = &rec.xyz[d.start..=d.end];
         let mapped: Vec<[f64; 3]> = x.iter().map(|p| now.map(p)).collect();
         let phmm = &models[d.model].phmm;
-        let mu = phmm.means(theta_of(&mapped));
-        for (xt, s) in x.iter().zip(viterbi(phmm, &mapped, &mu)) {
+        let mu_now = phmm.means(theta_of(&mapped));
+        let mu = phmm.means(theta_of(x));
+        for (xt, s) in x.iter().zip(viterbi(phmm, &mapped, &mu_now)) {
             let p = precision(phmm, s);
-            let u = [mu[s][0] - o[0], mu[s][1] - o[1], mu[s][2] - o[2], 1.0];
-            let dx = [0, 1, 2].map(|k| xt[k] - o[k]);
-            // U^T P U and U^T P d, U = I (x) u^T (row r of G times u).
-            for r in 0..3 {
-                for c in 0..3 {
-                    for a in 0..4 {
-                        for e in 0..4 {
-                            h[(4 * r + a, 4 * c + e)] += p[(r, c)] * u[a] * u[e];
-                        }
-                        b[4 * r + a] += p[(r, c)] * u[a] * dx[c];
-                    }
-                }
-            }
+            let w = Matrix3::from_fn(|r, c| phmm.w()[s][r][c]);
+            let k = Matrix3::identity() - w;
+            let kp = k.transpose() * p;
+            lhs += kp * k;
+            rhs += kp * Vector3::new(xt[0] - mu[s][0], xt[1] - mu[s][1], xt[2] - mu[s][2]);
+            p_mean += p;
             n += 1;
         }
     }
     if n < opts.min_samples.max(1) {
         return None;
     }
-    let lambda = opts.prior_samples.max(0.0) / n as f64;
-    let g0 = SVector::<f64, 12>::from_column_slice(&G0);
-    let sol = (h * (1.0 + lambda)).lu().solve(&(b + h * g0 * lambda))?;
-    let next: [f64; 12] = sol.as_slice().try_into().ok()?;
-    plausible(&split(&next).0).then_some((next, n))
-}
-
-/// A reflection, a collapse or a blow-up is no person's movement.
-fn plausible(m: &Matrix3<f64>) -> bool {
-    if !m.iter().all(|v| v.is_finite()) || m.determinant() <= 0.0 {
-        return false;
-    }
-    let sv = m.singular_values();
-    sv.iter()
-        .all(|&s| s <= MAX_SCALE && s >= 1.0 / MAX_SCALE && s.is_finite())
+    p_mean /= n as f64;
+    let c = (lhs + p_mean * opts.prior_samples.max(0.0))
+        .lu()
+        .solve(&(-rhs))?;
+    let next = Adaptation {
+        shift: [c[0], c[1], c[2]],
+        ..Adaptation::identity()
+    };
+    next.shift
+        .iter()
+        .all(|v| v.is_finite() && v.abs() <= MAX_SHIFT)
+        .then_some((next, n))
 }
 
 /// Sigma_s^-1 from the cached factor: L^-T L^-1.
@@ -340,16 +332,8 @@ mod tests {
         let mu = phmm.means(theta_of(&x));
         let p = viterbi(&phmm, &x, &mu);
         assert_eq!(p.len(), 40);
-        assert!(p.windows(2).all(|w| w[1] >= w[0] && w[1] - w[0] <= phmm.band()));
-    }
-
-    #[test]
-    fn implausible_maps_are_refused() {
-        assert!(plausible(&Matrix3::identity()));
-        assert!(!plausible(&(Matrix3::identity() * 3.0)));
-        assert!(!plausible(&Matrix3::new(
-            -1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
-        )));
-        assert!(!plausible(&(Matrix3::identity() * f64::NAN)));
+        assert!(p
+            .windows(2)
+            .all(|w| w[1] >= w[0] && w[1] - w[0] <= phmm.band()));
     }
 }

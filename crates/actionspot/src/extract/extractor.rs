@@ -9,9 +9,9 @@
 //! then answers each method with one small function over it.
 
 use crate::backend::Backend;
-use crate::extract::adapt::{AdaptOptions, Adaptation};
 use crate::data::recording::Recording;
 use crate::error::{Error, Result};
+use crate::extract::adapt::{AdaptOptions, Adaptation};
 use crate::extract::detection::Detection;
 use crate::extract::method::Method;
 use crate::extract::openworld::{self, Evidence, OpenWorld, Verified};
@@ -109,14 +109,20 @@ impl<'a> Extractor<'a> {
     }
 
     /// The adaptation `with_adapt` would apply to `rec` (the identity without it). The first
-    /// pass's segments: every window `all` accepts and each model's best window (`combined`),
-    /// once each.
+    /// pass (duration priors widened, `adapt::first_pass_model`) gives the segments: every
+    /// window `all` accepts and each model's best window (`combined`), once each.
     pub fn adaptation(&self, rec: &Recording) -> Result<Adaptation> {
         let Some(opts) = &self.adapt else {
             return Ok(Adaptation::identity());
         };
         self.check_lengths(rec)?;
+        let wide: Vec<ActionModel> = self
+            .models
+            .iter()
+            .map(|m| crate::extract::adapt::first_pass_model(m))
+            .collect();
         let mut segments: Vec<Detection> = self
+            .over(wide.iter().collect())
             .run_once(rec, &[Method::Combined, Method::All])?
             .into_iter()
             .flatten()
