@@ -42,8 +42,8 @@ use nalgebra::{Matrix3, Vector3};
 /// different person ends and a different scene begins.
 pub const MAX_SHIFT: f64 = 0.5;
 
-/// How an [`Adaptation`] is estimated. The defaults were chosen on the synthetic tuning
-/// people (`synth --subjects 3 --per-subject 4 --seed 100`, docs/generalise.md).
+/// How an [`Adaptation`] is estimated. The defaults were set before any measurement, not
+/// tuned (docs/generalise.md has what they gave).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AdaptOptions {
     /// Fewer aligned samples than this: the transform stays the identity.
