@@ -527,6 +527,7 @@ fn evaluate_json(
         ranking,
         mode,
         pool: pool_config(pool_size, nms_iou, pool_keep),
+        adapt: None,
     };
     // Refused before the dataset is read, as the CLI refuses its flags.
     backend::search::check_top_k(cfg.k).map_err(py_err)?;

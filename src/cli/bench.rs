@@ -153,6 +153,7 @@ pub(super) fn cmd_bench_live(
         ranking: actionspot::extract::DEFAULT_RANKING,
         mode: actionspot::evaluate::Scope::Full,
         pool: actionspot::extract::pool::PoolConfig::default(),
+        adapt: None,
     };
     let w = bl::workload(&*backend, &tasks, &eval, given, &mut |m| warn(m))?;
     let cfg = bl::LiveBenchConfig {

@@ -98,6 +98,13 @@ pub struct Args {
     pub backend: BackendKind,
     #[arg(long)]
     pub json: bool,
+    /// Adapt to each observation before extracting (unsupervised, no labels read): a first
+    /// pass, then its positions shifted onto the trained person's (estimated from the first
+    /// pass's segments) and the duration priors moved to its tempo, then the method. WHAT:
+    /// both (default), shift or tempo. Twice the time; docs/generalise.md has what it does
+    /// for a new person.
+    #[arg(long, value_name = "WHAT", num_args = 0..=1, default_missing_value = "both", value_parser = ["both", "shift", "tempo"])]
+    pub adapt: Option<String>,
 }
 
 /// `extract`: the method the flags name (`--method` or its short forms; None: the models'
@@ -127,6 +134,7 @@ pub fn run(args: Args) -> Result<()> {
         psm_per_block,
         period,
         json,
+        adapt,
         ..
     } = args;
     let mode = mode.or(per_model.then(|| "combined".to_string()));
@@ -183,6 +191,9 @@ pub fn run(args: Args) -> Result<()> {
         },
         &view,
         json,
+        adapt
+            .map(|w| actionspot::extract::AdaptOptions::named(&w))
+            .transpose()?,
     )
 }
 
@@ -261,6 +272,7 @@ pub(super) fn cmd_extract(
     stream: &Stream,
     view: &View,
     json: bool,
+    adapt: Option<actionspot::extract::AdaptOptions>,
 ) -> Result<()> {
     if let Some(plot) = &view.plot {
         inputs.check_output(plot, "--plot")?;
@@ -306,8 +318,9 @@ pub(super) fn cmd_extract(
                 "--plot and --frames write one recording's file: give one recording file and no --out",
             ));
         }
-        let extractor =
-            Extractor::new(&models, backend, pool_config()?)?.with_period(stream.period);
+        let extractor = Extractor::new(&models, backend, pool_config()?)?
+            .with_period(stream.period)
+            .with_adapt(adapt);
         return inputs.run_batch("extract", &|path| {
             let (rec, found) = extract_one(&extractor, path, method, view)?;
             let names = names_of(&extractor);
@@ -326,7 +339,8 @@ pub(super) fn cmd_extract(
     let bar = progress(0, "extract");
     let extractor = Extractor::new(&models, backend, pool_config()?)?
         .with_period(stream.period)
-        .with_progress(hook(&bar));
+        .with_progress(hook(&bar))
+        .with_adapt(adapt);
     let result = extract_one(&extractor, recording, method, view);
     bar.finish_and_clear();
     let (rec, found) = result?;

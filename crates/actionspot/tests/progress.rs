@@ -51,6 +51,7 @@ fn cfg(mode: Scope) -> EvalConfig {
         ranking: actionspot::extract::DEFAULT_RANKING,
         mode,
         pool: PoolConfig::default(),
+        adapt: None,
     }
 }
 

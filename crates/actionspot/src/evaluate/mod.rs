@@ -234,6 +234,8 @@ pub struct EvalConfig {
     pub mode: Scope,
     /// Candidate pools of the calibrated methods (full mode) and of extraction.
     pub pool: PoolConfig,
+    /// Adapt to each test recording and mixed observation (`Extractor::with_adapt`).
+    pub adapt: Option<crate::extract::AdaptOptions>,
 }
 
 /// Per method: (Eq. 18 term, IoU, hits, false alarms, misses) of one (recording, action).
@@ -387,7 +389,7 @@ pub(crate) fn evaluate_on_trained(
     crate::extract::sanity::summary(&what, &test_recs, &refs, range.as_ref())
         .into_iter()
         .for_each(&mut *warn);
-    let ex = Extractor::new(&models, backend, cfg.pool.clone())?;
+    let ex = Extractor::new(&models, backend, cfg.pool.clone())?.with_adapt(cfg.adapt);
     let run = methods(cfg.mode, cfg.k, &task.name);
     let mut names: Vec<&str> = run.iter().map(Method::name).collect();
     names.push("label_nothing");
@@ -584,7 +586,7 @@ fn open_world(
     for (i, &r) in repeats.iter().enumerate() {
         progress(&format!("mixed observation x{r}"));
         out.push(mixed::run(
-            backend, test_tasks, tests, &models, &open, r, cfg.seed, cfg.k, &cfg.pool,
+            backend, test_tasks, tests, &models, &open, r, cfg.seed, cfg.k, &cfg.pool, cfg.adapt,
         )?);
         steps.report(calibration + i as u64 + 1, total);
     }

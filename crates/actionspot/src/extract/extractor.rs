@@ -11,6 +11,7 @@
 use crate::backend::Backend;
 use crate::data::recording::Recording;
 use crate::error::{Error, Result};
+use crate::extract::adapt::{AdaptOptions, Adaptation};
 use crate::extract::detection::Detection;
 use crate::extract::method::Method;
 use crate::extract::openworld::{self, Evidence, OpenWorld, Verified};
@@ -41,6 +42,8 @@ pub struct Extractor<'a> {
     open: Option<Vec<[&'a OpenWorld; 2]>>,
     /// Hears the streaming pool pass (`with_progress`).
     progress: Progress,
+    /// Adapt to each observation before extracting (`extract::adapt`); None: one pass.
+    adapt: Option<AdaptOptions>,
 }
 
 /// Where [`Extractor::time_pass`] spent its time.
@@ -115,7 +118,57 @@ impl<'a> Extractor<'a> {
             period: None,
             open: None,
             progress: Progress::default(),
+            adapt: None,
         })
+    }
+
+    /// Adapt to each observation (`extract::adapt`): a first pass, an [`Adaptation`] from its
+    /// segments, then every method on the mapped observation with the moved duration priors.
+    pub fn with_adapt(mut self, adapt: Option<AdaptOptions>) -> Self {
+        self.adapt = adapt;
+        self
+    }
+
+    /// The adaptation `with_adapt` would apply to `rec` (the identity without it). The first
+    /// pass (duration priors widened, `adapt::first_pass_model`) gives the segments: every
+    /// window `all` accepts and each model's best window (`combined`), once each.
+    pub fn adaptation(&self, rec: &Recording) -> Result<Adaptation> {
+        let Some(opts) = &self.adapt else {
+            return Ok(Adaptation::identity());
+        };
+        self.check_lengths(rec)?;
+        let wide: Vec<ActionModel> = self
+            .models
+            .iter()
+            .map(|m| crate::extract::adapt::first_pass_model(m))
+            .collect();
+        let mut segments: Vec<Detection> = self
+            .over(wide.iter().collect())
+            .run_once(rec, &[Method::Combined, Method::All])?
+            .into_iter()
+            .flatten()
+            .collect();
+        segments.sort_by_key(|d| (d.model, d.start, d.end));
+        segments.dedup_by_key(|d| (d.model, d.start, d.end));
+        Ok(Adaptation::estimate(&self.models, rec, &segments, opts))
+    }
+
+    /// This extractor over other models in the same order (the adapted ones), one pass.
+    fn over<'b>(&self, models: Vec<&'b ActionModel>) -> Extractor<'b>
+    where
+        'a: 'b,
+    {
+        Extractor {
+            models,
+            given: self.given.clone(),
+            backend: self.backend,
+            pool: self.pool.clone(),
+            lengths: self.lengths,
+            period: self.period,
+            open: self.open.clone(),
+            progress: self.progress.clone(),
+            adapt: None,
+        }
     }
 
     /// Open-world calibrations fitted beside the models instead of the models' own:
@@ -210,6 +263,21 @@ impl<'a> Extractor<'a> {
     /// The detections of several methods on one recording, sharing the work they have in
     /// common; one list per method, in the order given.
     pub fn run_many(&self, rec: &Recording, methods: &[Method]) -> Result<Vec<Vec<Detection>>> {
+        self.check_lengths(rec)?;
+        if self.adapt.is_none() {
+            return self.run_once(rec, methods);
+        }
+        let a = self.adaptation(rec)?;
+        if a.is_identity() {
+            return self.run_once(rec, methods);
+        }
+        let models: Vec<ActionModel> = self.models.iter().map(|m| a.apply_model(m)).collect();
+        self.over(models.iter().collect())
+            .run_once(&a.apply_recording(rec), methods)
+    }
+
+    /// Every model's shortest window fits in `rec`.
+    fn check_lengths(&self, rec: &Recording) -> Result<()> {
         if let Some(m) = self.models.iter().find(|m| m.min_len > rec.len()) {
             return Err(Error::usage(format!(
                 "the observation has {} samples, fewer than the min length {} of {}/{}",
@@ -219,6 +287,11 @@ impl<'a> Extractor<'a> {
                 m.action
             )));
         }
+        Ok(())
+    }
+
+    /// One pass of every method on `rec`, sharing the work they have in common.
+    fn run_once(&self, rec: &Recording, methods: &[Method]) -> Result<Vec<Vec<Detection>>> {
         let shared = self.plan(rec, methods)?;
         let mut decoded = 0;
         let found: Vec<Vec<Detection>> = methods

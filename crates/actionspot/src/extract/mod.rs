@@ -4,6 +4,7 @@
 //! the one entry point over all of them: a [`Method`] (`method`) run by an [`Extractor`]
 //! (`extractor`) answers [`Detection`]s (`detection`), offline or from a stream (`live`).
 
+pub mod adapt;
 pub(crate) mod background;
 pub mod calibrate;
 pub(crate) mod combine;
@@ -21,6 +22,7 @@ pub(crate) mod rivals;
 pub mod sanity;
 pub(crate) mod select;
 
+pub use adapt::{AdaptOptions, Adaptation};
 pub use detection::{labels_per_frame, Detection};
 pub use extractor::{Extractor, PassTimes};
 pub use method::{default_method, Method};

@@ -143,6 +143,7 @@ fn measure(
         ranking: extract::DEFAULT_RANKING,
         mode: evaluate::Scope::Full,
         pool: crate::extract::pool::PoolConfig::default(),
+        adapt: None,
     };
     // One count for the whole report: the evaluation's steps, then the recognition, each
     // task's models, and the figures.
