@@ -500,9 +500,13 @@ def _recording(recording: Union[Recording, PathLike]) -> "_native.Recording":
 
 
 def _extract_native(models, recording, method, k, task, min_len, max_len, pool_size, nms_iou,
-                    pool_keep, backend, candidates, truth) -> str:
+                    pool_keep, backend, candidates, truth, adapt=None) -> str:
     if not isinstance(candidates, bool):
         raise TypeError(f"`candidates` must be a bool, found {type(candidates).__name__}")
+    if adapt is True:
+        adapt = "both"
+    elif adapt is False:
+        adapt = None
     return _native.extract_json(
         _models(models),
         _recording(recording),
@@ -517,6 +521,7 @@ def _extract_native(models, recording, method, k, task, min_len, max_len, pool_s
         _str("backend", backend),
         candidates,
         truth,
+        _str("adapt", adapt, optional=True),
     )
 
 
@@ -564,14 +569,18 @@ def extract(
     backend: str = "cpu",
     candidates: bool = False,
     as_frame: bool = False,
+    adapt: Union[bool, str, None] = None,
 ) -> Any:
     """Detections of ``method`` (``paper``, ``paper_mean``, ``psm_only``, ``diverse``,
     ``combined``, ``all``, ``decode`` with ``task``, ``open``, ``joint``), as ``actionspot
     extract --json``: the accepted ones; ``candidates=True`` adds the rejected best windows
     (``accepted=False``), as ``--candidates``. ``as_frame=True`` returns a
-    ``pandas.DataFrame`` (one row per detection, the ``Detection`` fields as columns)."""
+    ``pandas.DataFrame`` (one row per detection, the ``Detection`` fields as columns).
+    ``adapt`` (``True`` or ``"both"``, ``"shift"``, ``"tempo"``) adapts to the recording first,
+    as ``extract --adapt``: an option that did not help a new person on the ZED people
+    (docs/generalise.md)."""
     text = _extract_native(models, recording, method, k, task, min_len, max_len, pool_size,
-                           nms_iou, pool_keep, backend, candidates, False)
+                           nms_iou, pool_keep, backend, candidates, False, adapt)
     dets = [Detection(**d) for d in json.loads(text)]
     return detections_frame(dets) if as_frame else dets
 

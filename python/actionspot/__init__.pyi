@@ -126,6 +126,7 @@ def extract(
     backend: str = "cpu",
     candidates: bool = False,
     as_frame: bool = False,
+    adapt: Union[bool, str, None] = None,
 ) -> Any: ...
 def truth(
     models: Union[Model, Sequence[Model], _Path],

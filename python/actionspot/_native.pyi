@@ -105,6 +105,7 @@ def extract_json(
     backend: str = "cpu",
     candidates: bool = False,
     truth: bool = False,
+    adapt: Optional[str] = None,
 ) -> str: ...
 def check_extract(
     method: str, k: int, task: Optional[str], pool_size: int, nms_iou: float, pool_keep: int

@@ -364,7 +364,7 @@ fn train(
 #[allow(clippy::too_many_arguments)]
 #[pyo3(signature = (models, recording, method="combined", k=defaults().k, task=None, min_len=None,
     max_len=None, pool_size=defaults().pool_size, nms_iou=defaults().nms_iou, pool_keep=defaults().pool_keep, backend="cpu", candidates=false,
-    truth=false))]
+    truth=false, adapt=None))]
 fn extract_json(
     py: Python<'_>,
     models: Vec<PyRef<'_, Model>>,
@@ -380,8 +380,13 @@ fn extract_json(
     backend: &str,
     candidates: bool,
     truth: bool,
+    adapt: Option<&str>,
 ) -> PyResult<String> {
     let method = Method::from_name(method, k, task).map_err(py_err)?;
+    let adapt = adapt
+        .map(actionspot::extract::AdaptOptions::named)
+        .transpose()
+        .map_err(py_err)?;
     let models: Vec<ActionModel> = models.iter().map(|m| m.m.clone()).collect();
     let be = backend_of(backend)?;
     let rec = recording.rec.clone();
@@ -390,7 +395,9 @@ fn extract_json(
     pool.check_ref().map_err(py_err)?;
     let (dets, names) = py
         .detach(|| {
-            let ex = Extractor::new(&models, &*be, pool)?.with_lengths(min_len, max_len);
+            let ex = Extractor::new(&models, &*be, pool)?
+                .with_lengths(min_len, max_len)
+                .with_adapt(adapt);
             let names: Vec<(String, String)> = ex
                 .models()
                 .iter()

@@ -73,6 +73,20 @@ def test_extract_equals_cli(cli_models, method):
     assert asp.extract(models, from_arrays, method, task=task) == got
 
 
+@pytest.mark.parametrize("adapt", ["both", "shift"])
+def test_extract_adapt_equals_cli(cli_models, adapt):
+    """`adapt=` is `extract --adapt`: the first pass, the estimate and the second pass."""
+    rec_path = task_recordings()[-1]
+    want = cli_json("extract", "--models", cli_models, "--backend", "cpu", "--all",
+                    "--adapt", adapt, rec_path)["actions"]
+    models = asp.load_models(cli_models)
+    got = asp.extract(models, rec_path, "all", adapt=True if adapt == "both" else adapt)
+    assert want, "the CLI found nothing: the comparison would be empty"
+    assert [d.as_dict() for d in got] == [{**ABSENT, **w} for w in want]
+    with pytest.raises(ValueError, match="expected both, shift or tempo"):
+        asp.extract(models, rec_path, "all", adapt="sideways")
+
+
 def test_search_and_score_equal_cli(cli_models):
     rec_path = task_recordings()[0]
     model_path = sorted(cli_models.rglob("*.json"))[0]
