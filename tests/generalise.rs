@@ -517,3 +517,84 @@ fn event_channels_are_validated_trained_and_optional() {
         assert!(!Path::new(&bad).exists(), "models written for {needles:?}");
     }
 }
+
+/// `train --score-norm` stores what it fitted only when asked (a normalised `--all` threshold
+/// per action, normalised verifier features), deterministically; `extract` reads it (every
+/// `--all` detection accepted, its margin in the normalised units); `watch`, which cannot
+/// know a whole observation's candidates, refuses such models; default training writes
+/// neither key.
+#[test]
+fn score_norm_is_stored_only_when_used_and_refused_by_watch() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, o) = two_subjects(dir.path(), "9");
+    for e in std::fs::read_dir(&out).unwrap() {
+        let p = e.unwrap().path();
+        let keep = ["peg_in_hole", "box_opening"];
+        if p.is_dir() && !keep.iter().any(|k| p.file_name().unwrap() == *k) {
+            std::fs::remove_dir_all(p).unwrap();
+        }
+    }
+    let train = |name: &str, extra: &[&str]| -> std::path::PathBuf {
+        let m = dir.path().join(name);
+        let ms = m.display().to_string();
+        let mut args = vec![
+            "train",
+            &o,
+            "--out",
+            &ms,
+            "--phmm-states",
+            "5",
+            "--backend",
+            "cpu",
+        ];
+        args.extend_from_slice(extra);
+        ok(&args);
+        m
+    };
+    let files = |m: &Path| -> Vec<(String, String)> {
+        let mut v: Vec<(String, String)> = std::fs::read_dir(m)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "json"))
+            .map(|p| {
+                let name = p.file_name().unwrap().to_string_lossy().to_string();
+                (name, std::fs::read_to_string(&p).unwrap())
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    let normed = train("normed", &["--score-norm", "--subject-folds"]);
+    let again = train("again", &["--score-norm", "--subject-folds"]);
+    let plain = train("plain", &["--subject-folds"]);
+    let (n, p) = (files(&normed), files(&plain));
+    assert!(!n.is_empty());
+    assert_eq!(n, files(&again), "deterministic");
+    for ((_, a), (_, b)) in n.iter().zip(&p) {
+        let (a, b): (serde_json::Value, serde_json::Value) =
+            (serde_json::from_str(a).unwrap(), serde_json::from_str(b).unwrap());
+        let cal = &a["calibration"];
+        assert!(cal["norm_threshold"].as_f64().unwrap().is_finite(), "{cal}");
+        assert_eq!(cal["open_world"]["score_norm"], serde_json::json!(true));
+        assert!(b["calibration"].get("norm_threshold").is_none());
+        assert!(b["calibration"]["open_world"].get("score_norm").is_none());
+        // What is not normalised is the same fit.
+        assert_eq!(cal["weights"], b["calibration"]["weights"]);
+        assert_eq!(cal["threshold"], b["calibration"]["threshold"]);
+    }
+    let obs = out.join("peg_in_hole/subject_1_rec_000.csv");
+    let obs = obs.display().to_string();
+    let ns = normed.display().to_string();
+    let all = json(&["extract", "--models", &ns, &obs, "--all", "--json", "--backend", "cpu"]);
+    let dets = all["actions"].as_array().unwrap();
+    for d in dets {
+        assert_eq!(d["accepted"], serde_json::json!(true), "{d}");
+        assert!(d["margin"].as_f64().unwrap() >= 0.0, "{d}");
+    }
+    let joint = json(&["extract", "--models", &ns, &obs, "--json", "--backend", "cpu"]);
+    assert_eq!(joint["method"], serde_json::json!("joint"));
+    fails_with(
+        &["watch", "--models", &ns, "--all", "--backend", "cpu"],
+        &["--score-norm"],
+    );
+}

@@ -459,14 +459,16 @@ def train(
     calibrate_shift: bool = False,
     duration_spread: float = 0.0,
     subject_folds: bool = False,
+    score_norm: bool = False,
 ) -> List[Model]:
     """Train calibrated models, as ``actionspot train``: from a dataset directory
     (``<root>/<task>/<recording>.csv`` or ``.parquet``; all tasks or ``task``), or from
     in-memory ``recordings`` (``[(name, Recording), ...]``, labelled) of one ``task``.
 
-    For models to run on other people: ``calibrate_shift``, ``duration_spread`` and
-    ``subject_folds`` are ``train --calibrate-shift``, ``--duration-spread`` and
-    ``--subject-folds`` (docs/generalise.md, "A person the models never saw")."""
+    For models to run on other people: ``calibrate_shift``, ``duration_spread``,
+    ``subject_folds`` and ``score_norm`` are ``train --calibrate-shift``,
+    ``--duration-spread``, ``--subject-folds`` and ``--score-norm`` (docs/generalise.md,
+    "A person the models never saw")."""
     models, warns = _native.train(
         None if dataset is None else _path("dataset", dataset),
         None if recordings is None else _named_recordings(recordings),
@@ -482,6 +484,7 @@ def train(
         _bool("calibrate_shift", calibrate_shift),
         _real("duration_spread", duration_spread),
         _bool("subject_folds", subject_folds),
+        _bool("score_norm", score_norm),
     )
     _warn(warns)
     return models

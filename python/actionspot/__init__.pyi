@@ -110,6 +110,7 @@ def train(
     calibrate_shift: bool = False,
     duration_spread: float = 0.0,
     subject_folds: bool = False,
+    score_norm: bool = False,
 ) -> List[Model]: ...
 def extract(
     models: Union[Model, Sequence[Model], _Path],

@@ -90,6 +90,7 @@ def train(
     calibrate_shift: bool = False,
     duration_spread: float = 0.0,
     subject_folds: bool = False,
+    score_norm: bool = False,
 ) -> Tuple[List[Model], List[str]]: ...
 def extract_json(
     models: Sequence[Model],

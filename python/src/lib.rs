@@ -284,7 +284,7 @@ fn pool_config(pool_size: usize, nms_iou: f64, pool_keep: usize) -> PoolConfig {
 #[allow(clippy::too_many_arguments)]
 #[pyo3(signature = (dataset=None, recordings=None, task=None, psm_states=defaults().psm_states, epsilon=defaults().epsilon,
     phmm_states=defaults().phmm_states, pool_size=defaults().pool_size, nms_iou=defaults().nms_iou, pool_keep=defaults().pool_keep, seed=defaults().seed, backend="cpu",
-    calibrate_shift=false, duration_spread=0.0, subject_folds=false))]
+    calibrate_shift=false, duration_spread=0.0, subject_folds=false, score_norm=false))]
 fn train(
     py: Python<'_>,
     dataset: Option<PathBuf>,
@@ -301,6 +301,7 @@ fn train(
     calibrate_shift: bool,
     duration_spread: f64,
     subject_folds: bool,
+    score_norm: bool,
 ) -> PyResult<(Vec<Model>, Vec<String>)> {
     let cfg = TrainConfig {
         psm_states,
@@ -309,6 +310,7 @@ fn train(
         calibration_shift: calibrate_shift.then_some(actionspot::data::augment::CALIBRATION_SHIFT),
         duration_spread,
         subject_folds,
+        score_norm,
         ..Default::default()
     };
     let pool = pool_config(pool_size, nms_iou, pool_keep);

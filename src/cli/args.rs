@@ -44,6 +44,11 @@ pub struct TrainArgs {
     /// training recordings name several.
     #[arg(long = "subject-folds")]
     pub subject_folds: bool,
+    /// Acceptance for a new person: fit the --all threshold and the open-world verifier on
+    /// scores normalised over each observation's own candidates (median, MAD) instead of
+    /// absolute scores (docs/generalise.md). Not for `watch`.
+    #[arg(long = "score-norm")]
+    pub score_norm: bool,
     #[command(flatten)]
     pub pool: PoolArgs,
 }
@@ -129,6 +134,7 @@ impl TrainArgs {
                 .then_some(actionspot::data::augment::CALIBRATION_SHIFT),
             duration_spread: self.duration_spread,
             subject_folds: self.subject_folds,
+            score_norm: self.score_norm,
         };
         cfg.check_ref()?;
         self.pool.config()?;

@@ -36,6 +36,10 @@ pub struct TrainConfig {
     /// name at least two, so every calibration score is of a person the fold's models never
     /// saw; otherwise (and when false) seeded random folds.
     pub subject_folds: bool,
+    /// Acceptance normalised per observation (`extract::norm`): the `--all` threshold and the
+    /// open-world verifier are fitted on, and read, quantities normalised over the
+    /// observation's own candidates rather than absolute scores.
+    pub score_norm: bool,
 }
 
 impl Default for TrainConfig {
@@ -49,6 +53,7 @@ impl Default for TrainConfig {
             calibration_shift: None,
             duration_spread: 0.0,
             subject_folds: false,
+            score_norm: false,
         }
     }
 }

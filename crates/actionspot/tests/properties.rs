@@ -97,6 +97,8 @@ fn perturbed(
         decode_value: [rng.range(0.0, 5.0), it.next().unwrap_or(-1.0)],
         restart_cost: rng.range(0.0, 50.0),
         open_world: None,
+        // `--score-norm`'s threshold, in half of the files.
+        norm_threshold: (seed % 2 == 0).then(|| rng.range(-5.0, 5.0)),
     });
     f
 }

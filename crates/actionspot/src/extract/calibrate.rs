@@ -12,6 +12,7 @@ use crate::data::recording::Recording;
 use crate::error::Result;
 use crate::extract::combine::{self, Sample, DEFAULT_WEIGHTS};
 use crate::extract::decode::{decode, Grammar, Segment};
+use crate::extract::norm;
 use crate::extract::pool::{coarse_pool, retain, PoolConfig};
 use crate::model::{ActionModel, Calibration};
 use crate::params::ParamGuard;
@@ -61,6 +62,9 @@ pub struct CvPools {
     /// With `TrainConfig::calibration_shift`: the recordings as calibration scored them
     /// (moved to a synthetic person), indexed like the task's; empty otherwise.
     pub shifted: Vec<Option<Recording>>,
+    /// `TrainConfig::score_norm`: open-world calibration fits the verifier on normalised
+    /// features (`norm`).
+    pub score_norm: bool,
 }
 
 impl CvPools {
@@ -179,6 +183,15 @@ pub fn train_calibrated_cv(
             })
             .collect();
         let (threshold, threshold_rule) = combine::fit_threshold(&retained, &weights, m);
+        // `--score-norm`: the same rule on each held-out recording's scores normalised over
+        // its own candidates (`norm`); task decoding keeps the absolute threshold.
+        let norm_threshold = cfg.score_norm.then(|| {
+            let norms: Vec<norm::Norm> = retained
+                .iter()
+                .map(|s| norm::score_norm(&s.pool, &weights, m))
+                .collect();
+            combine::fit_threshold_normed(&retained, &weights, m, Some(&norms)).0
+        });
         let decode_value = combine::fit_decode_value(&samples[i], &weights, m, threshold);
         let cal = Calibration {
             order: order.iter().position(|a| a == &m.action).unwrap_or(i),
@@ -188,6 +201,7 @@ pub fn train_calibrated_cv(
             decode_value,
             restart_cost: 0.0,
             open_world: None,
+            norm_threshold,
         };
         m.calibration = Some(cal.clone());
         report.push(ActionCalibration {
@@ -205,6 +219,7 @@ pub fn train_calibrated_cv(
         folds: held_folds,
         fold_models: fold_sets,
         shifted,
+        score_norm: cfg.score_norm,
     };
     Ok((models, report, cv))
 }

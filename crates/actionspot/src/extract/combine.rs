@@ -201,22 +201,41 @@ pub fn match_detections(detections: &[(usize, usize)], truth: &[Run]) -> (usize,
 
 /// Threshold maximising F1 of greedy detections on held-out samples, and the rule's text.
 pub fn fit_threshold(samples: &[Sample], w: &Weights, model: &ActionModel) -> (f64, String) {
+    fit_threshold_normed(samples, w, model, None)
+}
+
+/// `fit_threshold` on each sample's combined scores normalised by `norms[k]` for sample k
+/// (`extract::norm`; None: the scores as they are).
+pub fn fit_threshold_normed(
+    samples: &[Sample],
+    w: &Weights,
+    model: &ActionModel,
+    norms: Option<&[crate::extract::norm::Norm]>,
+) -> (f64, String) {
     const LIMIT: usize = 16;
+    let at = |k: usize, s: f64| norms.map_or(s, |n| n[k].apply(s));
     let lists: Vec<Vec<(Features, f64)>> = samples
         .iter()
-        .map(|s| occurrences(&s.pool, w, model, f64::NEG_INFINITY, LIMIT))
+        .enumerate()
+        .map(|(k, s)| {
+            occurrences(&s.pool, w, model, f64::NEG_INFINITY, LIMIT)
+                .into_iter()
+                .map(|(f, v)| (f, at(k, v)))
+                .collect()
+        })
         .collect();
     // Section 2.3: the lowest score of a held-out true occurrence (its best-matching window).
     let lowest_true = samples
         .iter()
-        .filter_map(|s| {
+        .enumerate()
+        .filter_map(|(k, s)| {
             s.truth
                 .iter()
                 .filter_map(|r| {
                     s.pool
                         .iter()
                         .filter(|f| interval_iou(f.start, f.end, r.start, r.end) >= HIT_IOU)
-                        .map(|f| combined(w, f, model))
+                        .map(|f| at(k, combined(w, f, model)))
                         .reduce(f64::max)
                 })
                 .reduce(f64::min)
@@ -252,7 +271,8 @@ pub fn fit_threshold(samples: &[Sample], w: &Weights, model: &ActionModel) -> (f
         );
     }
     let rule = format!(
-        "max F1 of extract --all on held-out training recordings (F1 {:.3}); Section 2.3's lowest held-out true occurrence: {}",
+        "max F1 of extract --all on held-out training recordings{} (F1 {:.3}); Section 2.3's lowest held-out true occurrence: {}",
+        if norms.is_some() { ", scores normalised per recording" } else { "" },
         best.1,
         lowest_true.map_or("none".into(), |v| format!("{v:.4}"))
     );

@@ -270,12 +270,15 @@ impl<'a> Extractor<'a> {
             .iter()
             .any(|m| matches!(m, Method::Open | Method::Joint | Method::Verified { .. }));
         let evidence = match &scan {
-            Some(scan) if verifies => Some(Evidence::score(
-                self.backend,
-                rec,
-                &self.models,
-                scan.widest(),
-            )?),
+            Some(scan) if verifies => {
+                let mut e = Evidence::score(self.backend, rec, &self.models, scan.widest())?;
+                // `score_norm`: the verifier's features over this observation's candidates.
+                if open.iter().any(|o| o.score_norm) {
+                    let norms = openworld::feature_norms(&e, &scan.pools, &self.models, &open);
+                    e.set_norms(norms);
+                }
+                Some(e)
+            }
             _ => None,
         };
         Ok(Shared {
@@ -311,12 +314,28 @@ impl<'a> Extractor<'a> {
 
     /// `all`: every non-overlapping window above its model's threshold.
     fn all(&self, rec: &Recording, shared: &Shared) -> Vec<Detection> {
-        select::all(&shared.scan().pools, &self.models)
+        select::all_margins(&shared.scan().pools, &self.models)
             .into_iter()
             .enumerate()
             .flat_map(|(i, ds)| {
+                // A normalised threshold's margin is in its own units (`all_margins`).
+                let normed = self.models[i]
+                    .calibration
+                    .as_ref()
+                    .is_some_and(|c| c.norm_threshold.is_some());
                 ds.into_iter()
-                    .map(|d| self.detection_at(i, &d.features, Some(d.score), &rec.t))
+                    .map(|(d, margin)| {
+                        let det = self.detection_at(i, &d.features, Some(d.score), &rec.t);
+                        if normed {
+                            Detection {
+                                margin: Some(margin),
+                                accepted: true,
+                                ..det
+                            }
+                        } else {
+                            det
+                        }
+                    })
                     .collect::<Vec<_>>()
             })
             .collect()

@@ -286,6 +286,18 @@ impl Live {
                 "models with event channels cannot extract from a stream (it has only `event`)",
             ));
         }
+        // Normalised acceptance (`extract::norm`) reads the whole observation's candidates.
+        let normed = |m: &&&ActionModel| {
+            m.calibration.as_ref().is_some_and(|c| {
+                c.norm_threshold.is_some() || c.open_world.as_ref().is_some_and(|o| o.score_norm)
+            })
+        };
+        if let Some(m) = models.iter().find(normed) {
+            return Err(Error::usage(format!(
+                "model {}/{} normalises its scores over the whole observation (train                  --score-norm): a stream cannot; run `extract` on the recorded file",
+                m.task, m.action
+            )));
+        }
         let n = models.len();
         let state = match &method {
             Method::All => State::All((0..n).map(|_| Greedy::default()).collect()),

@@ -13,6 +13,7 @@ pub mod detection;
 pub mod extractor;
 pub mod live;
 pub mod method;
+pub mod norm;
 pub mod open_calibrate;
 pub mod openworld;
 pub mod paper;

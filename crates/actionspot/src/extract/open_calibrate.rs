@@ -26,6 +26,7 @@ use crate::error::Result;
 use crate::extract::background;
 use crate::extract::calibrate::CvPools;
 use crate::extract::combine::HIT_IOU;
+use crate::extract::norm::FeatureNorm;
 use crate::extract::openworld::{self, Evidence, Example, GridDecoder, JointDecoder, OpenWorld};
 use crate::extract::pool::{self, combined, Features, PoolConfig, KEEP_PER_BLOCK};
 use crate::extract::rivals;
@@ -144,7 +145,10 @@ pub fn calibrate(
     let wide_pools = at_keep(widest)?;
     let pools = at_keep(pool_cfg.keep_per_block)?;
     let rivals = rivals_of(backend, &obs, &placed, tasks, &wide_pools, &step)?;
-    let evidence = Evidence::new(&obs, &wide_pools, &rivals);
+    let mut evidence = Evidence::new(&obs, &wide_pools, &rivals);
+    // `TrainConfig::score_norm`: every feature normalised over the model's candidates in the
+    // training observation (`norm`), as extraction normalises over the observation's.
+    let score_norm = tasks.iter().any(|t| t.cv.score_norm);
     let scorer = evidence.scorer();
     let mut fitted: Vec<[OpenWorld; 2]> = Vec::new();
     for (g, m) in refs.iter().enumerate() {
@@ -154,16 +158,31 @@ pub fn calibrate(
         let w = weights[g];
         let truth = obs.runs_of(&label);
         let cands = openworld::candidates(&pools[g], m);
-        let examples: Vec<Example> = openworld::label(&cands, &truth, |f| {
+        let mut examples: Vec<Example> = openworld::label(&cands, &truth, |f| {
             let b = bg
                 .as_ref()
                 .map(|b| scorer.mean_log_likelihood(b, f.start, f.end));
             openworld::features(m, f, combined(&w, f, m), b, evidence.rival(g, f))
         });
-        fitted.push([
+        if score_norm {
+            // The candidates' own features: what `openworld::feature_norms` takes.
+            let rows: Vec<_> = examples.iter().map(|e| e.x).collect();
+            let n = FeatureNorm::of(&rows);
+            for e in &mut examples {
+                e.x = n.apply(&e.x).map(|v| v.clamp(-openworld::CLAMP, openworld::CLAMP));
+            }
+        }
+        let mut pair = [
             openworld::fit(&examples, truth.len(), bg.clone(), true),
             openworld::fit(&examples, truth.len(), bg, false),
-        ]);
+        ];
+        pair.iter_mut().for_each(|o| o.score_norm = score_norm);
+        fitted.push(pair);
+    }
+    if score_norm {
+        let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
+        let norms = openworld::feature_norms(&evidence, &pools, &refs, &open);
+        evidence.set_norms(norms);
     }
     // The grammar: the successors seen in training, then the costs and keep of the best
     // joint-decoding F1 over the training observation (`choose_grammar`).

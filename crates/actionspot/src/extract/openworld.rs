@@ -20,6 +20,7 @@ use crate::error::Result;
 use crate::extract::background::BackgroundScorer;
 use crate::extract::combine::{self, HIT_IOU};
 use crate::extract::decode::{Decoder, Grammar, Segment, Sorted};
+use crate::extract::norm::FeatureNorm;
 use crate::extract::pool::{combined, Features, KEEP_PER_BLOCK};
 use crate::extract::rivals;
 pub use crate::model::open::{Background, OpenWorld, VERIFIER_LEN};
@@ -28,7 +29,7 @@ use serde::Serialize;
 use std::collections::HashMap;
 
 /// Features beyond this magnitude carry no more information (and keep -inf out of the fit).
-const CLAMP: f64 = 50.0;
+pub const CLAMP: f64 = 50.0;
 
 /// Number of verifier features.
 pub const NF: usize = VERIFIER_LEN - 1;
@@ -157,6 +158,9 @@ pub struct Verified {
 pub struct Evidence {
     scorer: BackgroundScorer,
     rival: Vec<HashMap<(usize, usize), f64>>,
+    /// Per model, the normalisation of its verifier's features over this observation
+    /// (`OpenWorld::score_norm`, `set_norms`); empty when none is normalised.
+    norms: Vec<Option<FeatureNorm<NF>>>,
 }
 
 impl Evidence {
@@ -174,7 +178,13 @@ impl Evidence {
                         .collect()
                 })
                 .collect(),
+            norms: Vec::new(),
         }
+    }
+
+    /// The per-model feature normalisations over this observation (`feature_norms`).
+    pub fn set_norms(&mut self, norms: Vec<Option<FeatureNorm<NF>>>) {
+        self.norms = norms;
     }
 
     /// Scores every pool window with the other tasks' models (`rivals::best_rival`).
@@ -193,6 +203,7 @@ impl Evidence {
         Evidence {
             scorer,
             rival: vec![HashMap::new(); models],
+            norms: Vec::new(),
         }
     }
 
@@ -253,7 +264,18 @@ impl<'a> Verifier<'a> {
         }
     }
 
+    /// The features the verifier reads: `raw_features`, normalised over the observation when
+    /// the calibration says so (`OpenWorld::score_norm`, with the evidence's `set_norms`).
     pub fn features(&self, f: &Features) -> [f64; NF] {
+        let x = self.raw_features(f);
+        match self.evidence.norms.get(self.index) {
+            Some(Some(n)) if self.open.score_norm => n.apply(&x).map(|v| v.clamp(-CLAMP, CLAMP)),
+            _ => x,
+        }
+    }
+
+    /// The window's absolute features (`features`).
+    pub fn raw_features(&self, f: &Features) -> [f64; NF] {
         let w = crate::extract::select::weights(self.model);
         let bg = self
             .open
@@ -275,6 +297,32 @@ impl<'a> Verifier<'a> {
             margin: z - logit(self.open.accept),
         }
     }
+}
+
+/// Per model, the normalisation of its verifier's features over one observation
+/// (`extract::norm`): over its candidates in `pools[i]` (the per-recording keep's pools, as
+/// calibration takes them) for a model whose calibration normalises (`OpenWorld::score_norm`),
+/// None for the others. What `Evidence::set_norms` takes.
+pub fn feature_norms(
+    evidence: &Evidence,
+    pools: &[Vec<Features>],
+    models: &[&ActionModel],
+    open: &[&OpenWorld],
+) -> Vec<Option<FeatureNorm<NF>>> {
+    pools
+        .iter()
+        .zip(models)
+        .zip(open)
+        .enumerate()
+        .map(|(i, ((pool, m), o))| {
+            o.score_norm.then(|| {
+                let v = Verifier::new(i, m, o, evidence);
+                let rows: Vec<[f64; NF]> =
+                    candidates(pool, m).iter().map(|f| v.raw_features(f)).collect();
+                FeatureNorm::of(&rows)
+            })
+        })
+        .collect()
 }
 
 /// Candidates of one model: its disjoint occurrences at any score (greedy by combined score,
@@ -485,6 +533,7 @@ pub fn fit(
         joint_train_f1: 0.0,
         joint_keep: KEEP_PER_BLOCK,
         confidence: None,
+        score_norm: false,
     }
 }
 

@@ -7,6 +7,7 @@ use crate::data::recording::Recording;
 use crate::error::Result;
 use crate::extract::combine::{self, DEFAULT_WEIGHTS};
 use crate::extract::decode::{Decoder, Grammar, Segment};
+use crate::extract::norm;
 use crate::extract::pool::{self, combined, Features, PoolConfig};
 use crate::model::{ActionModel, Weights};
 use crate::params::ParamGuard;
@@ -81,16 +82,42 @@ pub fn best(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Option<Pick
 /// Every non-overlapping occurrence above the model's threshold, per model (no cap: being
 /// disjoint, there are at most T / min_len of them).
 pub fn all(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Vec<Pick>> {
+    all_margins(pools, models)
+        .into_iter()
+        .map(|v| v.into_iter().map(|(p, _)| p).collect())
+        .collect()
+}
+
+/// `all`, each occurrence with its margin over the threshold: `score - threshold`, or for a
+/// model with a normalised threshold (`Calibration::norm_threshold`) the score normalised
+/// over the pool's candidates (`norm::score_norm`) minus that threshold.
+pub fn all_margins(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Vec<(Pick, f64)>> {
     pools
         .iter()
         .zip(models)
         .map(|(p, m)| {
-            let mut v: Vec<Pick> =
-                combine::occurrences(p, &weights(m), m, threshold(m), usize::MAX)
-                    .into_iter()
-                    .map(|(features, score)| Pick { features, score })
-                    .collect();
-            v.sort_by_key(|d| d.features.start);
+            let w = weights(m);
+            let normed = m.calibration.as_ref().and_then(|c| c.norm_threshold);
+            let mut v: Vec<(Pick, f64)> = match normed {
+                None => {
+                    let tau = threshold(m);
+                    combine::occurrences(p, &w, m, tau, usize::MAX)
+                        .into_iter()
+                        .map(|(features, score)| (Pick { features, score }, score - tau))
+                        .collect()
+                }
+                // The candidates are the occurrences at any score; those above the threshold
+                // are a prefix of them (the normalisation is increasing).
+                Some(tau) => {
+                    let n = norm::score_norm(p, &w, m);
+                    combine::occurrences(p, &w, m, f64::NEG_INFINITY, usize::MAX)
+                        .into_iter()
+                        .map(|(features, score)| (Pick { features, score }, n.apply(score) - tau))
+                        .filter(|(_, margin)| *margin >= 0.0)
+                        .collect()
+                }
+            };
+            v.sort_by_key(|d| d.0.features.start);
             v
         })
         .collect()

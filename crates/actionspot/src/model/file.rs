@@ -142,12 +142,17 @@ pub struct Calibration {
     /// models calibrated on their own task only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub open_world: Option<crate::model::open::OpenWorld>,
+    /// `train --score-norm`: the threshold of `extract --all` on the combined score normalised
+    /// over the observation's candidates (`extract::norm`), in place of `threshold`; absent
+    /// otherwise (files from before, default training).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub norm_threshold: Option<f64>,
 }
 
 impl Calibration {
     /// Every number the per-recording calibration holds (weights, threshold, decode value,
-    /// restart cost): what loading and the limits check for finiteness and range.
-    pub fn numbers(&self) -> [f64; 9] {
+    /// restart cost, normalised threshold): what loading and the limits check for finiteness and range.
+    pub fn numbers(&self) -> [f64; 10] {
         let w = self.weights;
         [
             w.phmm_mean,
@@ -159,6 +164,7 @@ impl Calibration {
             self.decode_value[0],
             self.decode_value[1],
             self.restart_cost,
+            self.norm_threshold.unwrap_or(0.0),
         ]
     }
 }
@@ -686,6 +692,29 @@ mod tests {
             e.contains("m.json") && e.contains("training.regularisation") && !e.contains('\n'),
             "{e}"
         );
+    }
+
+    /// Files written before `--score-norm` load without a normalised threshold and are written
+    /// back without the key; one with it round-trips; an out-of-range one is refused by field.
+    #[test]
+    fn old_model_files_load_without_a_norm_threshold_and_it_round_trips() {
+        let old = ActionModel::from_json(OLD, Path::new("old.json")).unwrap();
+        let cal = old.calibration.as_ref().unwrap();
+        assert_eq!(cal.norm_threshold, None);
+        assert!(!old.to_json().contains("norm_threshold"));
+        let mut m = old.clone();
+        m.calibration.as_mut().unwrap().norm_threshold = Some(1.25);
+        let text = m.to_json();
+        assert!(text.contains("\"norm_threshold\": 1.25"), "{text}");
+        assert_eq!(
+            ActionModel::from_json(&text, Path::new("m.json")).unwrap(),
+            m
+        );
+        let bad = text.replace("\"norm_threshold\": 1.25", "\"norm_threshold\": 1e300");
+        let e = ActionModel::from_json(&bad, Path::new("m.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("m.json") && e.contains("calibration"), "{e}");
     }
 
     /// Files written before channels existed load without them and are written back without

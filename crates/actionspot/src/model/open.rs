@@ -88,6 +88,11 @@ pub struct OpenWorld {
     /// training observation, `extract::open_calibrate`). Files from before: none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub confidence: Option<[f64; 2]>,
+    /// `train --score-norm`: the verifier reads every feature normalised over the model's
+    /// candidates in the observation (`extract::norm`); files from before and default
+    /// training: absolute features (the field is then not written).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub score_norm: bool,
 }
 
 /// Largest `joint_keep` a file may hold: 16 x the calibration grid's top (each retained
@@ -180,6 +185,16 @@ mod tests {
         assert_eq!(old.joint_keep, KEEP_PER_BLOCK);
         // ... and the confidence: none.
         assert_eq!(old.confidence, None);
+        // ... and `--score-norm`: absolute features, and nothing written back for it.
+        assert!(!old.score_norm);
+        assert!(!serde_json::to_string(&old).unwrap().contains("score_norm"));
+        let normed = OpenWorld {
+            score_norm: true,
+            ..old.clone()
+        };
+        let text = serde_json::to_string(&normed).unwrap();
+        assert!(text.contains("\"score_norm\":true"), "{text}");
+        assert_eq!(serde_json::from_str::<OpenWorld>(&text).unwrap(), normed);
         assert!(old.check().is_ok());
         let bad = OpenWorld {
             confidence: Some([f64::NAN, 0.0]),
