@@ -571,8 +571,10 @@ fn score_norm_is_stored_only_when_used_and_refused_by_watch() {
     assert!(!n.is_empty());
     assert_eq!(n, files(&again), "deterministic");
     for ((_, a), (_, b)) in n.iter().zip(&p) {
-        let (a, b): (serde_json::Value, serde_json::Value) =
-            (serde_json::from_str(a).unwrap(), serde_json::from_str(b).unwrap());
+        let (a, b): (serde_json::Value, serde_json::Value) = (
+            serde_json::from_str(a).unwrap(),
+            serde_json::from_str(b).unwrap(),
+        );
         let cal = &a["calibration"];
         assert!(cal["norm_threshold"].as_f64().unwrap().is_finite(), "{cal}");
         assert_eq!(cal["open_world"]["score_norm"], serde_json::json!(true));
@@ -585,13 +587,30 @@ fn score_norm_is_stored_only_when_used_and_refused_by_watch() {
     let obs = out.join("peg_in_hole/subject_1_rec_000.csv");
     let obs = obs.display().to_string();
     let ns = normed.display().to_string();
-    let all = json(&["extract", "--models", &ns, &obs, "--all", "--json", "--backend", "cpu"]);
+    let all = json(&[
+        "extract",
+        "--models",
+        &ns,
+        &obs,
+        "--all",
+        "--json",
+        "--backend",
+        "cpu",
+    ]);
     let dets = all["actions"].as_array().unwrap();
     for d in dets {
         assert_eq!(d["accepted"], serde_json::json!(true), "{d}");
         assert!(d["margin"].as_f64().unwrap() >= 0.0, "{d}");
     }
-    let joint = json(&["extract", "--models", &ns, &obs, "--json", "--backend", "cpu"]);
+    let joint = json(&[
+        "extract",
+        "--models",
+        &ns,
+        &obs,
+        "--json",
+        "--backend",
+        "cpu",
+    ]);
     assert_eq!(joint["method"], serde_json::json!("joint"));
     fails_with(
         &["watch", "--models", &ns, "--all", "--backend", "cpu"],

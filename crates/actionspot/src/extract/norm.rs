@@ -151,11 +151,20 @@ mod tests {
         // Finite: 1 2 3 5 -> median 2.5; |dev| 0.5 0.5 1.5 2.5 -> MAD 1.
         assert_eq!(n.location, 2.5);
         assert_eq!(n.spread, MAD_TO_SD);
-        assert_eq!(Norm::of([2.0, 5.0, 3.0, 1.0]), Norm::of([1.0, 2.0, 3.0, 5.0]));
+        assert_eq!(
+            Norm::of([2.0, 5.0, 3.0, 1.0]),
+            Norm::of([1.0, 2.0, 3.0, 5.0])
+        );
         // More than half equal: the mean absolute deviation; all equal: spread 1.
         let m = Norm::of([4.0, 4.0, 4.0, 8.0]);
         assert_eq!((m.location, m.spread), (4.0, 1.0));
-        assert_eq!(Norm::of([7.0; 3]), Norm { location: 7.0, spread: 1.0 });
+        assert_eq!(
+            Norm::of([7.0; 3]),
+            Norm {
+                location: 7.0,
+                spread: 1.0
+            }
+        );
         assert_eq!(Norm::of([f64::NAN]), Norm::IDENTITY);
         assert_eq!(Norm::IDENTITY.apply(-3.25), -3.25);
     }

@@ -169,7 +169,9 @@ pub fn calibrate(
             let rows: Vec<_> = examples.iter().map(|e| e.x).collect();
             let n = FeatureNorm::of(&rows);
             for e in &mut examples {
-                e.x = n.apply(&e.x).map(|v| v.clamp(-openworld::CLAMP, openworld::CLAMP));
+                e.x = n
+                    .apply(&e.x)
+                    .map(|v| v.clamp(-openworld::CLAMP, openworld::CLAMP));
             }
         }
         let mut pair = [

@@ -252,8 +252,10 @@ pub fn feature_norms(
         .map(|(i, ((pool, m), o))| {
             o.score_norm.then(|| {
                 let v = Verifier::new(i, m, o, evidence);
-                let rows: Vec<[f64; NF]> =
-                    candidates(pool, m).iter().map(|f| v.raw_features(f)).collect();
+                let rows: Vec<[f64; NF]> = candidates(pool, m)
+                    .iter()
+                    .map(|f| v.raw_features(f))
+                    .collect();
                 FeatureNorm::of(&rows)
             })
         })
