@@ -551,16 +551,22 @@ fn score_norm_is_stored_only_when_used_and_refused_by_watch() {
         ok(&args);
         m
     };
+    // Every `<task>/<action>.json` under a models directory, by path, with its text.
     let files = |m: &Path| -> Vec<(String, String)> {
-        let mut v: Vec<(String, String)> = std::fs::read_dir(m)
-            .unwrap()
-            .map(|e| e.unwrap().path())
-            .filter(|p| p.extension().is_some_and(|x| x == "json"))
-            .map(|p| {
-                let name = p.file_name().unwrap().to_string_lossy().to_string();
-                (name, std::fs::read_to_string(&p).unwrap())
-            })
-            .collect();
+        let mut v: Vec<(String, String)> = Vec::new();
+        for task in std::fs::read_dir(m).unwrap() {
+            let task = task.unwrap().path();
+            if !task.is_dir() {
+                continue;
+            }
+            for f in std::fs::read_dir(&task).unwrap() {
+                let p = f.unwrap().path();
+                if p.extension().is_some_and(|x| x == "json") {
+                    let name = p.strip_prefix(m).unwrap().display().to_string();
+                    v.push((name, std::fs::read_to_string(&p).unwrap()));
+                }
+            }
+        }
         v.sort();
         v
     };

@@ -98,7 +98,7 @@ fn perturbed(
         restart_cost: rng.range(0.0, 50.0),
         open_world: None,
         // `--score-norm`'s threshold, in half of the files.
-        norm_threshold: (seed % 2 == 0).then(|| rng.range(-5.0, 5.0)),
+        norm_threshold: seed.is_multiple_of(2).then(|| rng.range(-5.0, 5.0)),
     });
     f
 }
