@@ -88,6 +88,20 @@ fn median(sorted: &[f64]) -> f64 {
     }
 }
 
+/// Margin given to a window the models cannot score (`explained` false) under normalised
+/// acceptance: never accepted, never worth decoding, and still a finite number.
+pub const UNEXPLAINED_MARGIN: f64 = -1e6;
+
+/// Whether every score of a window is finite. An absolute threshold never reaches a window
+/// the PHMM cannot explain (log-likelihood -inf); a normalised one, relative to an observation
+/// where many candidates may be such windows, could, so normalised acceptance refuses them
+/// outright.
+pub fn explained(f: &Features) -> bool {
+    [f.psm, f.phmm_raw, f.phmm_mean, f.log_prior, f.channels]
+        .iter()
+        .all(|v| v.is_finite())
+}
+
 /// The combined scores of a model's candidates in `pool` (disjoint occurrences at any score,
 /// `combine::occurrences`), what the threshold's normalisation is taken over.
 pub fn candidate_scores(pool: &[Features], w: &Weights, m: &ActionModel) -> Vec<f64> {
@@ -142,6 +156,28 @@ mod tests {
             for (u, v) in x.iter().zip(&y) {
                 assert!(close(nx.apply(*u), ny.apply(*v)), "case {case}");
             }
+        }
+    }
+
+    #[test]
+    fn a_window_with_a_non_finite_score_is_not_explained() {
+        let f = Features {
+            start: 0,
+            end: 9,
+            psm: -3.0,
+            phmm_raw: -40.0,
+            phmm_mean: -4.0,
+            log_prior: -1.0,
+            channels: 0.0,
+        };
+        assert!(explained(&f));
+        for bad in [f64::NEG_INFINITY, f64::NAN] {
+            assert!(!explained(&Features { phmm_raw: bad, ..f }));
+            assert!(!explained(&Features {
+                phmm_mean: bad,
+                ..f
+            }));
+            assert!(!explained(&Features { psm: bad, ..f }));
         }
     }
 

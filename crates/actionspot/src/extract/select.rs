@@ -113,7 +113,7 @@ pub fn all_margins(pools: &[Vec<Features>], models: &[&ActionModel]) -> Vec<Vec<
                     combine::occurrences(p, &w, m, f64::NEG_INFINITY, usize::MAX)
                         .into_iter()
                         .map(|(features, score)| (Pick { features, score }, n.apply(score) - tau))
-                        .filter(|(_, margin)| *margin >= 0.0)
+                        .filter(|(pick, margin)| *margin >= 0.0 && norm::explained(&pick.features))
                         .collect()
                 }
             };

@@ -224,10 +224,21 @@ impl<'a> Verifier<'a> {
     pub fn verify(&self, f: &Features) -> Verified {
         let model = self.index;
         let z = log_odds(&self.open.verifier, &self.features(f));
+        let score = combined(&crate::extract::select::weights(self.model), f, self.model);
+        // Normalised acceptance refuses what the models cannot score (`norm::explained`).
+        if self.open.score_norm && !crate::extract::norm::explained(f) {
+            return Verified {
+                model,
+                features: *f,
+                score,
+                p: 0.0,
+                margin: crate::extract::norm::UNEXPLAINED_MARGIN,
+            };
+        }
         Verified {
             model,
             features: *f,
-            score: combined(&crate::extract::select::weights(self.model), f, self.model),
+            score,
             p: sigmoid(z),
             margin: z - logit(self.open.accept),
         }
