@@ -14,6 +14,7 @@ pub mod detection;
 pub mod extractor;
 pub mod live;
 pub mod method;
+pub(crate) mod norm;
 pub mod open_calibrate;
 pub mod openworld;
 pub mod paper;

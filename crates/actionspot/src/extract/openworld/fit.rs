@@ -230,6 +230,7 @@ pub fn fit(
         joint_train_f1: 0.0,
         joint_keep: KEEP_PER_BLOCK,
         confidence: None,
+        score_norm: false,
     }
 }
 

@@ -27,7 +27,9 @@ pub(crate) use joint::{
     decode_pools, decode_verified, grammar, joint_grammar, joint_keep, sort_verified, verify_pools,
     GridDecoder, JointDecoder,
 };
-pub(crate) use verifier::{candidates, features, log_odds, Evidence, Verified, Verifier, NF};
+pub(crate) use verifier::{
+    candidates, feature_norms, features, log_odds, Evidence, Verified, Verifier, CLAMP, NF,
+};
 
 /// Fixtures the open world's tests share.
 #[cfg(test)]

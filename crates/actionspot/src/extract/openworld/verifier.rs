@@ -5,6 +5,7 @@ use crate::data::recording::Recording;
 use crate::error::Result;
 use crate::extract::background::BackgroundScorer;
 use crate::extract::combine;
+use crate::extract::norm::FeatureNorm;
 use crate::extract::pool::{combined, Features};
 use crate::extract::rivals;
 use crate::model::open::{OpenWorld, VERIFIER_LEN};
@@ -13,7 +14,7 @@ use serde::Serialize;
 use std::collections::HashMap;
 
 /// Features beyond this magnitude carry no more information (and keep -inf out of the fit).
-pub(super) const CLAMP: f64 = 50.0;
+pub const CLAMP: f64 = 50.0;
 
 /// Number of verifier features.
 pub const NF: usize = VERIFIER_LEN - 1;
@@ -94,6 +95,9 @@ pub struct Verified {
 pub struct Evidence {
     scorer: BackgroundScorer,
     rival: Vec<HashMap<(usize, usize), f64>>,
+    /// Per model, the normalisation of its verifier's features over this observation
+    /// (`OpenWorld::score_norm`, `set_norms`); empty when none is normalised.
+    norms: Vec<Option<FeatureNorm<NF>>>,
 }
 
 impl Evidence {
@@ -111,7 +115,13 @@ impl Evidence {
                         .collect()
                 })
                 .collect(),
+            norms: Vec::new(),
         }
+    }
+
+    /// The per-model feature normalisations over this observation (`feature_norms`).
+    pub fn set_norms(&mut self, norms: Vec<Option<FeatureNorm<NF>>>) {
+        self.norms = norms;
     }
 
     /// Scores every pool window with the other tasks' models (`rivals::best_rival`).
@@ -130,6 +140,7 @@ impl Evidence {
         Evidence {
             scorer,
             rival: vec![HashMap::new(); models],
+            norms: Vec::new(),
         }
     }
 
@@ -194,8 +205,18 @@ impl<'a> Verifier<'a> {
         }
     }
 
-    /// The verifier features of window `f` ([`features`]), from the model and the evidence.
+    /// The features the verifier reads: `raw_features`, normalised over the observation when
+    /// the calibration says so (`OpenWorld::score_norm`, with the evidence's `set_norms`).
     pub fn features(&self, f: &Features) -> [f64; NF] {
+        let x = self.raw_features(f);
+        match self.evidence.norms.get(self.index) {
+            Some(Some(n)) if self.open.score_norm => n.apply(&x).map(|v| v.clamp(-CLAMP, CLAMP)),
+            _ => x,
+        }
+    }
+
+    /// The window's absolute features (`features`).
+    pub fn raw_features(&self, f: &Features) -> [f64; NF] {
         let w = crate::extract::select::weights(self.model);
         let bg = self
             .open
@@ -210,14 +231,53 @@ impl<'a> Verifier<'a> {
     pub fn verify(&self, f: &Features) -> Verified {
         let model = self.index;
         let z = log_odds(&self.open.verifier, &self.features(f));
+        let score = combined(&crate::extract::select::weights(self.model), f, self.model);
+        // Normalised acceptance refuses what the models cannot score (`norm::explained`).
+        if self.open.score_norm && !crate::extract::norm::explained(f) {
+            return Verified {
+                model,
+                features: *f,
+                score,
+                p: 0.0,
+                margin: crate::extract::norm::UNEXPLAINED_MARGIN,
+            };
+        }
         Verified {
             model,
             features: *f,
-            score: combined(&crate::extract::select::weights(self.model), f, self.model),
+            score,
             p: sigmoid(z),
             margin: z - logit(self.open.accept),
         }
     }
+}
+
+/// Per model, the normalisation of its verifier's features over one observation
+/// (`extract::norm`): over its candidates in `pools[i]` (the per-recording keep's pools, as
+/// calibration takes them) for a model whose calibration normalises (`OpenWorld::score_norm`),
+/// None for the others. What `Evidence::set_norms` takes.
+pub fn feature_norms(
+    evidence: &Evidence,
+    pools: &[Vec<Features>],
+    models: &[&ActionModel],
+    open: &[&OpenWorld],
+) -> Vec<Option<FeatureNorm<NF>>> {
+    pools
+        .iter()
+        .zip(models)
+        .zip(open)
+        .enumerate()
+        .map(|(i, ((pool, m), o))| {
+            o.score_norm.then(|| {
+                let v = Verifier::new(i, m, o, evidence);
+                let rows: Vec<[f64; NF]> = candidates(pool, m)
+                    .iter()
+                    .map(|f| v.raw_features(f))
+                    .collect();
+                FeatureNorm::of(&rows)
+            })
+        })
+        .collect()
 }
 
 /// Candidates of one model: its disjoint occurrences at any score (greedy by combined score,
