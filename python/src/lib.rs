@@ -316,7 +316,7 @@ fn train(
     let pool = pool_config(pool_size, nms_iou, pool_keep);
     // Every parameter is refused before anything is read or trained, as the CLI refuses it.
     cfg.check_ref().map_err(py_err)?;
-    pool.check_ref().map_err(py_err)?;
+    let pool = pool.check().map_err(py_err)?;
     let be = backend_of(backend)?;
     let mut warnings = Vec::new();
     let tasks: Vec<Task> = match (dataset, recordings) {
@@ -524,24 +524,26 @@ fn evaluate_json(
 ) -> PyResult<(String, Vec<String>)> {
     let ranking: Ranking = ranking.parse().map_err(py_err)?;
     let mode: Scope = mode.parse().map_err(py_err)?;
+    let train = TrainConfig {
+        psm_states,
+        epsilon,
+        phmm_states,
+        ..Default::default()
+    };
+    // Refused before the dataset is read, as the CLI refuses its flags.
+    backend::search::check_top_k(k).map_err(py_err)?;
+    train.check_ref().map_err(py_err)?;
     let cfg = EvalConfig {
         seed,
-        train: TrainConfig {
-            psm_states,
-            epsilon,
-            phmm_states,
-            ..Default::default()
-        },
+        train,
         k,
         ranking,
         mode,
-        pool: pool_config(pool_size, nms_iou, pool_keep),
+        pool: pool_config(pool_size, nms_iou, pool_keep)
+            .check()
+            .map_err(py_err)?,
         adapt: None,
     };
-    // Refused before the dataset is read, as the CLI refuses its flags.
-    backend::search::check_top_k(cfg.k).map_err(py_err)?;
-    cfg.train.check_ref().map_err(py_err)?;
-    cfg.pool.check_ref().map_err(py_err)?;
     let be = backend_of(backend)?;
     let mut warnings = Vec::new();
     // As `actionspot evaluate --json`: the per-recording report and, in full mode, the

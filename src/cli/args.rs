@@ -89,6 +89,13 @@ pub struct PoolArgs {
 }
 
 impl PoolArgs {
+    /// [`PoolArgs::config`], checked: what the library's runs take.
+    pub(crate) fn checked(
+        &self,
+    ) -> Result<actionspot::params::Checked<actionspot::extract::pool::PoolConfig>> {
+        actionspot::params::ParamGuard::check(self.config()?)
+    }
+
     pub(crate) fn config(&self) -> Result<actionspot::extract::pool::PoolConfig> {
         let d = actionspot::extract::pool::PoolConfig::default();
         let cfg = actionspot::extract::pool::PoolConfig {

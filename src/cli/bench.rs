@@ -152,7 +152,9 @@ pub(super) fn cmd_bench_live(
         k: DEFAULT_TOP_K,
         ranking: actionspot::extract::DEFAULT_RANKING,
         mode: actionspot::evaluate::Scope::Full,
-        pool: actionspot::extract::pool::PoolConfig::default(),
+        pool: actionspot::params::ParamGuard::check(
+            actionspot::extract::pool::PoolConfig::default(),
+        )?,
         adapt: None,
     };
     let w = bl::workload(&*backend, &tasks, &eval, given, &mut |m| warn(m))?;

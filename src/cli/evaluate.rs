@@ -83,7 +83,7 @@ pub fn run(args: Args) -> Result<()> {
         k: top,
         ranking,
         mode,
-        pool: params.pool.config()?,
+        pool: params.pool.checked()?,
         adapt: adapt
             .map(|w| actionspot::extract::AdaptOptions::named(&w))
             .transpose()?,

@@ -203,7 +203,7 @@ pub(super) fn cmd_train(
             task,
             &idx,
             &cfg,
-            &params.pool.config()?,
+            &params.pool.checked()?,
             DEFAULT_SEED,
             &mut |w| warnings.push(w),
             &whole.part(base, total),
@@ -222,7 +222,7 @@ pub(super) fn cmd_train(
     // With several tasks, each is the others' negatives: open-world calibration.
     if trained.len() >= 2 {
         bar.set_message("open-world calibration");
-        let pool_cfg = params.pool.config()?;
+        let pool_cfg = params.pool.checked()?;
         let fitted = {
             let training: Vec<actionspot::extract::open_calibrate::TaskTraining> = trained
                 .iter()

@@ -8,6 +8,7 @@ use actionspot::backend::search::DEFAULT_TOP_K;
 use actionspot::data::{dataset, synth};
 use actionspot::evaluate::{self, EvalConfig, Scope};
 use actionspot::extract::pool::PoolConfig;
+use actionspot::params::ParamGuard;
 use actionspot::progress::Progress;
 use actionspot::train::TrainConfig;
 use std::sync::{Arc, Mutex};
@@ -50,7 +51,9 @@ fn cfg(mode: Scope) -> EvalConfig {
         k: DEFAULT_TOP_K,
         ranking: actionspot::extract::DEFAULT_RANKING,
         mode,
-        pool: PoolConfig::default(),
+        pool: PoolConfig::default()
+            .check()
+            .expect("the default pool settings are valid"),
         adapt: None,
     }
 }
@@ -92,7 +95,9 @@ fn training_calibration_reports_every_recording() {
             phmm_states: 8,
             ..Default::default()
         },
-        &PoolConfig::default(),
+        &PoolConfig::default()
+            .check()
+            .expect("the default pool settings are valid"),
         3,
         &mut |_| {},
         &p,

@@ -16,6 +16,7 @@ use crate::extract::pool::PoolConfig;
 use crate::extract::{Extractor, Method, Ranking};
 use crate::metrics::{average_precision, count_hits, Scored};
 use crate::model::ActionModel;
+use crate::params::Checked;
 use serde::Serialize;
 
 /// tIoU levels of the average precision.
@@ -388,10 +389,10 @@ pub fn detect_all<'a>(
     models: &[&'a ActionModel],
     open: &'a [[OpenWorld; 2]],
     k: usize,
-    pool_cfg: &PoolConfig,
+    pool_cfg: &Checked<PoolConfig>,
     adapt: Option<crate::extract::AdaptOptions>,
 ) -> Result<Detected<'a>> {
-    let ex = Extractor::new(models.iter().copied(), backend, pool_cfg.clone())?
+    let ex = Extractor::checked(models.iter().copied(), backend, pool_cfg.clone())?
         .with_open_worlds(open)?
         .with_adapt(adapt);
     let mut tasks: Vec<&str> = ex.models().iter().map(|m| m.task.as_str()).collect();
@@ -476,7 +477,7 @@ pub fn run(
     repeats: usize,
     seed: u64,
     k: usize,
-    pool_cfg: &PoolConfig,
+    pool_cfg: &Checked<PoolConfig>,
     adapt: Option<crate::extract::AdaptOptions>,
 ) -> Result<MixedReport> {
     let (obs, placed) = observation(tasks, tests, repeats, seed)?;

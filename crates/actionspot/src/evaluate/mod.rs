@@ -20,6 +20,7 @@ use crate::extract::pool::PoolConfig;
 use crate::extract::{Extractor, Method, Ranking};
 use crate::metrics::score_detections;
 use crate::model::ActionModel;
+use crate::params::Checked;
 use crate::progress::Progress;
 use crate::rng::{fnv1a, Rng};
 use crate::train::{train_task, TrainConfig};
@@ -233,7 +234,7 @@ pub struct EvalConfig {
     /// Which methods run (paper mode trains without calibration).
     pub mode: Scope,
     /// Candidate pools of the calibrated methods (full mode) and of extraction.
-    pub pool: PoolConfig,
+    pub pool: Checked<PoolConfig>,
     /// Adapt to each test recording and mixed observation (`Extractor::with_adapt`).
     pub adapt: Option<crate::extract::AdaptOptions>,
 }
@@ -348,7 +349,6 @@ pub(crate) fn evaluate_on_trained(
     // The ranges every surface shares, refused before any training starts.
     crate::backend::search::check_top_k(cfg.k)?;
     crate::params::ParamGuard::check_ref(&cfg.train)?;
-    crate::params::ParamGuard::check_ref(&cfg.pool)?;
     let cv_n = match cfg.mode {
         Scope::Full if train.len() >= 2 => train.len() as u64,
         _ => 0,
@@ -389,7 +389,7 @@ pub(crate) fn evaluate_on_trained(
     crate::extract::sanity::summary(&what, &test_recs, &refs, range.as_ref())
         .into_iter()
         .for_each(&mut *warn);
-    let ex = Extractor::new(&models, backend, cfg.pool.clone())?.with_adapt(cfg.adapt);
+    let ex = Extractor::checked(&models, backend, cfg.pool.clone())?.with_adapt(cfg.adapt);
     let run = methods(cfg.mode, cfg.k, &task.name);
     let mut names: Vec<&str> = run.iter().map(Method::name).collect();
     names.push("label_nothing");

@@ -15,7 +15,7 @@ use crate::extract::decode::{decode, Grammar, Segment};
 use crate::extract::norm;
 use crate::extract::pool::{coarse_pool, retain, PoolConfig};
 use crate::model::{ActionModel, Calibration};
-use crate::params::ParamGuard;
+use crate::params::Checked;
 use crate::progress::Progress;
 use crate::rng::Rng;
 use crate::train::{train_task, TrainConfig};
@@ -44,7 +44,7 @@ pub fn train_calibrated(
     task: &Task,
     train: &[usize],
     cfg: &TrainConfig,
-    pool_cfg: &PoolConfig,
+    pool_cfg: &Checked<PoolConfig>,
     seed: u64,
     warn: &mut dyn FnMut(String),
 ) -> Result<(Vec<ActionModel>, Vec<ActionCalibration>)> {
@@ -96,12 +96,11 @@ pub fn train_calibrated_cv(
     task: &Task,
     train: &[usize],
     cfg: &TrainConfig,
-    pool_cfg: &PoolConfig,
+    pool_cfg: &Checked<PoolConfig>,
     seed: u64,
     warn: &mut dyn FnMut(String),
     progress: &Progress,
 ) -> Result<(Vec<ActionModel>, Vec<ActionCalibration>, CvPools)> {
-    let pool_cfg = &pool_cfg.clone().check()?;
     let (mut models, warnings) = train_task(task, train, cfg)?;
     warnings.into_iter().for_each(&mut *warn);
     let shifted = match &cfg.calibration_shift {

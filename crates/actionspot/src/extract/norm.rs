@@ -37,7 +37,7 @@ const MIN_SPREAD: f64 = 1e-9;
 pub struct Norm {
     /// The median over the observation's candidates.
     pub location: f64,
-    /// 1.4826 x the median absolute deviation (an sd for a Gaussian), at least `MIN_SPREAD`.
+    /// 1.4826 x the median absolute deviation (an sd for a Gaussian); 1 for a constant quantity.
     pub spread: f64,
 }
 

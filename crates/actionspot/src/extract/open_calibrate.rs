@@ -87,7 +87,7 @@ pub fn steps(train_sizes: &[usize]) -> u64 {
 pub fn calibrate(
     backend: &dyn Backend,
     tasks: &[TaskTraining],
-    pool_cfg: &PoolConfig,
+    pool_cfg: &Checked<PoolConfig>,
     seed: u64,
     progress: &crate::progress::Progress,
 ) -> Result<Fitted> {
@@ -107,7 +107,6 @@ pub fn calibrate(
         })
         .collect();
     let (obs, placed) = mixed::build(&parts, 1, seed)?;
-    let pool_cfg = &pool_cfg.clone().check()?;
     let refs: Vec<&ActionModel> = tasks.iter().flat_map(|t| t.models.iter()).collect();
     let weights: Vec<_> = refs.iter().map(|m| select::weights(m)).collect();
     // Pooled once at the widest keep tried; every other keep is narrowed from it (exact).

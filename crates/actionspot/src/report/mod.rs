@@ -142,7 +142,7 @@ fn measure(
         k: DEFAULT_TOP_K,
         ranking: extract::DEFAULT_RANKING,
         mode: evaluate::Scope::Full,
-        pool: crate::extract::pool::PoolConfig::default(),
+        pool: crate::extract::pool::PoolConfig::default().check()?,
         adapt: None,
     };
     // One count for the whole report: the evaluation's steps, then the recognition, each
