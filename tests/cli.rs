@@ -200,6 +200,25 @@ fn default_method_confidence_frames_and_truth() {
         &["extract", "--models", &models, &rec, "--method", "nope"],
         &["unknown method", "nope"],
     );
+    // `--adapt` takes its value only with `=`: before a recording it does not swallow it, and
+    // `--adapt` alone is `--adapt=both`.
+    let alone = json(&run(&[
+        "extract", "--models", &models, "--adapt", &rec, "--all", "--json",
+    ]));
+    let both = json(&run(&[
+        "extract",
+        "--models",
+        &models,
+        &rec,
+        "--adapt=both",
+        "--all",
+        "--json",
+    ]));
+    assert_eq!(alone, both);
+    fails_with(
+        &["extract", "--models", &models, &rec, "--adapt=sideways"],
+        &["sideways"],
+    );
     fails_with(
         &[
             "extract",

@@ -77,8 +77,9 @@ def test_extract_equals_cli(cli_models, method):
 def test_extract_adapt_equals_cli(cli_models, adapt):
     """`adapt=` is `extract --adapt`: the first pass, the estimate and the second pass."""
     rec_path = task_recordings()[-1]
-    want = cli_json("extract", "--models", cli_models, "--backend", "cpu", "--all",
-                    "--adapt", adapt, rec_path)["actions"]
+    flag = "--adapt" if adapt == "both" else f"--adapt={adapt}"
+    want = cli_json("extract", "--models", cli_models, "--backend", "cpu", "--all", flag,
+                    rec_path)["actions"]
     models = asp.load_models(cli_models)
     got = asp.extract(models, rec_path, "all", adapt=True if adapt == "both" else adapt)
     assert want, "the CLI found nothing: the comparison would be empty"

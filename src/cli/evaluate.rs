@@ -43,10 +43,10 @@ pub struct Args {
     /// on this one; also the within-subject split of each subject.
     #[arg(long, conflicts_with = "train")]
     pub leave_subject_out: bool,
-    /// Adapt to each test recording and mixed observation (`extract --adapt WHAT`: both,
+    /// Adapt to each test recording and mixed observation (`extract --adapt[=WHAT]`: both,
     /// shift or tempo): a first pass, the positions shifted and the duration priors moved,
     /// a second pass.
-    #[arg(long, value_name = "WHAT", num_args = 0..=1, default_missing_value = "both", value_parser = ["both", "shift", "tempo"])]
+    #[arg(long, value_name = "WHAT", num_args = 0..=1, require_equals = true, default_missing_value = "both", value_parser = ["both", "shift", "tempo"])]
     pub adapt: Option<String>,
     #[arg(long)]
     pub json: bool,

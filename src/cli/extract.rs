@@ -103,7 +103,7 @@ pub struct Args {
     /// pass's segments) and the duration priors moved to its tempo, then the method. WHAT:
     /// both (default), shift or tempo. Twice the time; docs/generalise.md has what it does
     /// for a new person.
-    #[arg(long, value_name = "WHAT", num_args = 0..=1, default_missing_value = "both", value_parser = ["both", "shift", "tempo"])]
+    #[arg(long, value_name = "WHAT", num_args = 0..=1, require_equals = true, default_missing_value = "both", value_parser = ["both", "shift", "tempo"])]
     pub adapt: Option<String>,
 }
 
