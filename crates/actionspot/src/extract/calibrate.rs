@@ -197,7 +197,7 @@ pub fn train_calibrated_cv(
                 .iter()
                 .map(|s| norm::score_norm(&s.pool, &weights, m))
                 .collect();
-            combine::fit_threshold_normed(&retained, &weights, m, Some(&norms)).0
+            combine::fit_threshold_normed(&retained, &weights, m, Some(&|k, s| norms[k].apply(s))).0
         });
         let decode_value = combine::fit_decode_value(&samples[i], &weights, m, threshold);
         let cal = Calibration {

@@ -206,16 +206,17 @@ pub fn fit_threshold(samples: &[Sample], w: &Weights, model: &ActionModel) -> (f
     fit_threshold_normed(samples, w, model, None)
 }
 
-/// `fit_threshold` on each sample's combined scores normalised by `norms[k]` for sample k
-/// (`extract::norm`; None: the scores as they are).
+/// `fit_threshold` on each sample's combined scores mapped by `norm(k, score)` for sample k
+/// (`extract::norm`'s per-recording normalisation, which this module does not know; None: the
+/// scores as they are).
 pub fn fit_threshold_normed(
     samples: &[Sample],
     w: &Weights,
     model: &ActionModel,
-    norms: Option<&[crate::extract::norm::Norm]>,
+    norm: Option<&dyn Fn(usize, f64) -> f64>,
 ) -> (f64, String) {
     const LIMIT: usize = 16;
-    let at = |k: usize, s: f64| norms.map_or(s, |n| n[k].apply(s));
+    let at = |k: usize, s: f64| norm.map_or(s, |f| f(k, s));
     let lists: Vec<Vec<(Features, f64)>> = samples
         .iter()
         .enumerate()
@@ -274,7 +275,7 @@ pub fn fit_threshold_normed(
     }
     let rule = format!(
         "max F1 of extract --all on held-out training recordings{} (F1 {:.3}); Section 2.3's lowest held-out true occurrence: {}",
-        if norms.is_some() { ", scores normalised per recording" } else { "" },
+        if norm.is_some() { ", scores normalised per recording" } else { "" },
         best.1,
         lowest_true.map_or("none".into(), |v| format!("{v:.4}"))
     );
