@@ -22,7 +22,7 @@ fuzz_target!(|data: &[u8]| {
             };
             for hand in [Hand::Left, Hand::Right] {
                 let (rec, stats) =
-                    kit::take_recording(&frames, &truth, hand, 60.0, kit::DEFAULT_TOUCH)
+                    kit::take_recording(&frames, &truth, hand, 60.0, kit::DEFAULT_TOUCH.into())
                         .expect("an imported take meets the data contract");
                 assert_eq!(rec.len(), 3);
                 assert!(stats.events <= 3);

@@ -36,7 +36,10 @@ pub struct Args {
     /// object class, which object's touching changed; needs --events touch).
     #[arg(long, value_enum, default_value_t = ChannelChoice::None)]
     pub channels: ChannelChoice,
-    /// Touch thresholds in millimetres: ON,OFF (start below ON, stop above OFF).
+    /// Touch rule: ON,OFF in millimetres (start below ON, stop above OFF), optionally ,FRAMES
+    /// (a change counts once the new state has held that many frames); or adaptive (per take
+    /// and hand-object pair, thresholds from the pair's own grasp distance, 15 frames; see
+    /// docs/kit.md).
     #[arg(long, default_value = "140,150")]
     pub touch: String,
     /// Replace OUT if it exists.

@@ -251,17 +251,38 @@ pub enum ChannelChoice {
 }
 
 /// `--touch ON,OFF` (millimetres): finite, positive, ON <= OFF.
-fn parse_touch(s: &str) -> Result<actionspot::data::import::kit::TouchRule> {
+fn parse_touch(s: &str) -> Result<actionspot::data::import::kit::Touch> {
+    use actionspot::data::import::kit::{Touch, TouchRule, TouchThresholds, ADAPTIVE_TOUCH};
+    if s.trim() == "adaptive" {
+        return Ok(ADAPTIVE_TOUCH);
+    }
     let bad = || {
         Error::usage(format!(
-            "--touch expects ON,OFF in mm with 0 < ON <= OFF, found {s:?}"
+            "--touch expects adaptive or ON,OFF[,FRAMES] (mm, 0 < ON <= OFF; FRAMES a whole \
+             number in 1..={}), found {s:?}",
+            actionspot::data::import::kit::MAX_FRAMES
         ))
     };
-    let (on, off) = s.split_once(',').ok_or_else(bad)?;
-    let on: f64 = on.trim().parse().map_err(|_| bad())?;
-    let off: f64 = off.trim().parse().map_err(|_| bad())?;
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let (on, off, frames) = match parts.as_slice() {
+        [on, off] => (on, off, None),
+        [on, off, frames] => (on, off, Some(frames)),
+        _ => return Err(bad()),
+    };
+    let on: f64 = on.parse().map_err(|_| bad())?;
+    let off: f64 = off.parse().map_err(|_| bad())?;
     if !(on.is_finite() && off.is_finite() && on > 0.0 && on <= off) {
         return Err(bad());
     }
-    Ok(actionspot::data::import::kit::TouchRule { on, off })
+    let min_frames = match frames {
+        None => 1,
+        Some(f) => f.parse::<usize>().map_err(|_| bad())?,
+    };
+    if !(1..=actionspot::data::import::kit::MAX_FRAMES).contains(&min_frames) {
+        return Err(bad());
+    }
+    Ok(Touch {
+        thresholds: TouchThresholds::Fixed(TouchRule { on, off }),
+        min_frames,
+    })
 }

@@ -79,6 +79,125 @@ pub const DEFAULT_TOUCH: TouchRule = TouchRule {
     off: 150.0,
 };
 
+/// How a hand-object pair's touch thresholds are set.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TouchThresholds {
+    /// The same centre distances for every take and pair.
+    Fixed(TouchRule),
+    /// Per take and hand-object pair, from that pair's own distances ([`adaptive_rule`]): a
+    /// grasp distance differs between sensors and people (motion capture 100-130 mm, the ZED
+    /// boxes 30-200 mm), so one absolute level fires for one person and not the next.
+    Adaptive,
+}
+
+/// The touching rule: thresholds, and how long a new state must hold before it counts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Touch {
+    /// Where the thresholds come from.
+    pub thresholds: TouchThresholds,
+    /// A change of a pair's touching state counts once the new state has held this many
+    /// consecutive frames (the event is placed where it began); 1 takes every crossing.
+    /// Why: a pair hovering at a threshold (a ZED grasp distance near 140 mm) flickers on and
+    /// off every few frames, which is the hand's jitter, not a touch.
+    pub min_frames: usize,
+}
+
+/// Frames a new touching state must hold under `--touch adaptive`: the debounce of relation
+/// events ([`super::relations::MIN_FRAMES`]), so both event sources ignore changes that
+/// undo themselves within a quarter second.
+pub const ADAPTIVE_MIN_FRAMES: usize = super::relations::MIN_FRAMES;
+
+/// `--touch adaptive`: per-pair thresholds, debounced.
+pub const ADAPTIVE_TOUCH: Touch = Touch {
+    thresholds: TouchThresholds::Adaptive,
+    min_frames: ADAPTIVE_MIN_FRAMES,
+};
+
+impl From<TouchRule> for Touch {
+    /// A fixed rule taking every crossing (what `--touch ON,OFF` means).
+    fn from(rule: TouchRule) -> Touch {
+        Touch {
+            thresholds: TouchThresholds::Fixed(rule),
+            min_frames: 1,
+        }
+    }
+}
+
+/// The adaptive rule's constants, fixed on motion-capture subject 0's geometry (docs/kit.md,
+/// "The touching rule"), where its grasp modes (hand-whisk 110-139 mm, hand-bottle 100-129) and
+/// its absolute rule (140 / 150 mm) give `on` about 1.25 times the mode.
+pub mod adaptive {
+    /// `on` is this many times the pair's grasp distance (the lower class's median).
+    pub const ON_OVER_GRASP: f64 = 1.25;
+    /// `off` over `on`: the absolute rule's 10 mm of hysteresis at 140 mm.
+    pub const OFF_OVER_ON: f64 = 150.0 / 140.0;
+    /// The pair is never near enough to be a grasp unless the far class's median is this many
+    /// times the near one's (a hand beside a bowl it stirs in: 1.1-1.3).
+    pub const MIN_FAR_OVER_NEAR: f64 = 1.5;
+    /// A grasp is rigid: the near class's interquartile range over its median is at most this
+    /// (motion capture's grasps: under 0.1; a hand passing an object: a spread of distances).
+    pub const MAX_NEAR_SPREAD: f64 = 0.2;
+    /// The near class holds at least this share of the pair's frames (a grasp lasts).
+    pub const MIN_NEAR_SHARE: f64 = 0.05;
+    /// Pairs seen in fewer frames get no touch (no distribution to read).
+    pub const MIN_FRAMES_SEEN: usize = 30;
+}
+
+/// Thresholds for one hand-object pair of one take from its own centre distances (mm, any
+/// order; non-finite ones ignored), or `None` when the distances show no grasp (the pair then
+/// never touches). No labels are read.
+///
+/// The distances are split in two classes at the threshold that maximises the between-class
+/// variance of ln distance (Otsu's method; exact, a sort and prefix sums). The near class is a
+/// grasp only if it is rigid (narrow), lasts, and is well apart from the far class; then
+/// `on = ON_OVER_GRASP x` its median and `off = OFF_OVER_ON x on`. Relative, so a person
+/// whose grasp reads 60 mm and one whose grasp reads 150 mm both touch at their own grasps.
+pub fn adaptive_rule(distances: &[f64]) -> Option<TouchRule> {
+    use adaptive::*;
+    let mut ln: Vec<f64> = distances
+        .iter()
+        .filter(|d| d.is_finite() && **d > 0.0)
+        .map(|d| d.ln())
+        .collect();
+    let n = ln.len();
+    if n < MIN_FRAMES_SEEN {
+        return None;
+    }
+    ln.sort_by(f64::total_cmp);
+    let total: f64 = ln.iter().sum();
+    let (mut best, mut split, mut below) = (f64::NEG_INFINITY, 0, 0.0);
+    for k in 1..n {
+        below += ln[k - 1];
+        if ln[k] == ln[k - 1] {
+            continue;
+        }
+        let (a, b) = (k as f64, (n - k) as f64);
+        let gap = below / a - (total - below) / b;
+        let between = a * b * gap * gap;
+        if between > best {
+            best = between;
+            split = k;
+        }
+    }
+    if split == 0 {
+        return None;
+    }
+    let quantile = |s: &[f64], p: f64| s[((p * s.len() as f64) as usize).min(s.len() - 1)].exp();
+    let (near, far) = ln.split_at(split);
+    let grasp = quantile(near, 0.5);
+    let spread = (quantile(near, 0.75) - quantile(near, 0.25)) / grasp;
+    let rigid = spread <= MAX_NEAR_SPREAD;
+    let lasts = split as f64 >= MIN_NEAR_SHARE * n as f64;
+    let apart = quantile(far, 0.5) >= MIN_FAR_OVER_NEAR * grasp;
+    (rigid && lasts && apart).then(|| {
+        let on = ON_OVER_GRASP * grasp;
+        TouchRule {
+            on,
+            off: OFF_OVER_ON * on,
+        }
+    })
+}
+
 /// An object's axis-aligned box as the KIT files give it, in the source's length unit
 /// (millimetres or metres, `units`).
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
@@ -421,8 +540,16 @@ pub fn channel_of(o: &Object) -> String {
 /// the first sighting: the first known one), so the trajectory has no jumps to the origin;
 /// they produce no touch changes (the state is held too). An object whose track disappears
 /// stops touching without a second event (its disappearance is the event).
-pub fn hand_track(frames: &Frames, hand: Hand, rule: TouchRule) -> HandTrack {
+pub fn hand_track(frames: &Frames, hand: Hand, touch: Touch) -> HandTrack {
     let n = frames.len();
+    let rules = pair_rules(frames, hand, touch.thresholds);
+    let min_frames = touch.min_frames.max(1);
+    // Frames with a touch change (dated where the new state began, so possibly earlier than
+    // the frame that confirmed it).
+    let mut touch_at = vec![false; n];
+    // Per instance: a change seen but not yet held `min_frames` frames (where it began, and
+    // for how many frames it has held).
+    let mut pending: BTreeMap<String, (usize, usize)> = BTreeMap::new();
     let mut xyz: Vec<Option<[f64; 3]>> = vec![None; n];
     let mut event = vec![false; n];
     let mut stats = TrackStats::default();
@@ -461,39 +588,55 @@ pub fn hand_track(frames: &Frames, hand: Hand, rule: TouchRule) -> HandTrack {
             }
         }
         touching.retain(|name, _| names.binary_search(name).is_ok());
+        pending.retain(|name, _| names.binary_search(name).is_ok());
         let me = valid.iter().find(|o| hand.is(o));
         if let Some(me) = me {
             let c = me.bounding_box.centre();
             xyz[k] = Some([c[0] / 1000.0, c[1] / 1000.0, c[2] / 1000.0]);
-            let mut changed = false;
             for o in valid.iter().filter(|o| o.instance_name != me.instance_name) {
                 let d = dist(c, o.bounding_box.centre());
                 let was = touching.get(&o.instance_name).copied();
-                let now = match was {
-                    Some(true) => d <= rule.off,
-                    _ => d < rule.on,
+                let now = match rules.get(&o.instance_name).copied().flatten() {
+                    None => false,
+                    Some(rule) => match was {
+                        Some(true) => d <= rule.off,
+                        _ => d < rule.on,
+                    },
                 };
                 // The first sighting sets the state without an event (nothing changed yet),
                 // unless the object has just appeared (counted as a track event above).
-                if was.is_some_and(|w| w != now) {
-                    changed = true;
+                let Some(w) = was else {
+                    touching.insert(o.instance_name.clone(), now);
+                    continue;
+                };
+                if w == now {
+                    pending.remove(&o.instance_name);
+                    continue;
+                }
+                let p = pending.entry(o.instance_name.clone()).or_insert((k, 0));
+                p.1 += 1;
+                if p.1 >= min_frames {
+                    let began = p.0;
+                    pending.remove(&o.instance_name);
+                    touching.insert(o.instance_name.clone(), now);
+                    touch_at[began] = true;
                     if let Some(bits) = chans.get_mut(&channel_of(o)) {
-                        bits[k] = true;
+                        bits[began] = true;
                     }
                 }
-                touching.insert(o.instance_name.clone(), now);
-            }
-            if changed {
-                stats.touch_events += 1;
-                event[k] = true;
             }
         } else {
             stats.hand_missing += 1;
             // Without the hand no relation is known: forget them, so the hand's reappearance
             // (a track event) restarts them.
             touching.clear();
+            pending.clear();
         }
         present = Some(names);
+    }
+    stats.touch_events = touch_at.iter().filter(|&&e| e).count();
+    for (e, t) in event.iter_mut().zip(&touch_at) {
+        *e |= *t;
     }
     stats.events = event.iter().filter(|&&e| e).count();
     stats.hand_missing += frames.iter().filter(|f| f.is_none()).count();
@@ -519,6 +662,39 @@ pub fn hand_track(frames: &Frames, hand: Hand, rule: TouchRule) -> HandTrack {
         channels,
         stats,
     }
+}
+
+/// Each instance's thresholds for `hand` over the take: the fixed rule for every instance, or
+/// [`adaptive_rule`] of the instance's centre distances in the frames where both are valid
+/// (`None`: it never touches).
+fn pair_rules(
+    frames: &Frames,
+    hand: Hand,
+    thresholds: TouchThresholds,
+) -> BTreeMap<String, Option<TouchRule>> {
+    let mut seen: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for objs in frames.iter().flatten() {
+        let valid = || objs.iter().filter(|o| o.certainty >= MIN_CERTAINTY);
+        let Some(me) = valid().find(|o| hand.is(o)) else {
+            continue;
+        };
+        let c = me.bounding_box.centre();
+        for o in valid().filter(|o| o.instance_name != me.instance_name) {
+            let d = seen.entry(o.instance_name.clone()).or_default();
+            if let TouchThresholds::Adaptive = thresholds {
+                d.push(dist(c, o.bounding_box.centre()));
+            }
+        }
+    }
+    seen.into_iter()
+        .map(|(name, d)| {
+            let rule = match thresholds {
+                TouchThresholds::Fixed(r) => Some(r),
+                TouchThresholds::Adaptive => adaptive_rule(&d),
+            };
+            (name, rule)
+        })
+        .collect()
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -568,9 +744,9 @@ pub fn take_recording(
     truth: &HandTruth,
     hand: Hand,
     fps: f64,
-    rule: TouchRule,
+    touch: Touch,
 ) -> Result<(Recording, TrackStats)> {
-    take_recording_from(0, frames, truth, hand, fps, rule, false)
+    take_recording_from(0, frames, truth, hand, fps, touch, false)
 }
 
 /// [`take_recording`] for frames that start at frame number `first` (`t = frame / fps`), with
@@ -581,11 +757,11 @@ pub fn take_recording_from(
     truth: &HandTruth,
     hand: Hand,
     fps: f64,
-    rule: TouchRule,
+    touch: Touch,
     channels: bool,
 ) -> Result<(Recording, TrackStats)> {
     let n = frames.len();
-    let track = hand_track(frames, hand, rule);
+    let track = hand_track(frames, hand, touch);
     let t: Vec<f64> = (0..n).map(|k| (first + k as u64) as f64 / fps).collect();
     let labels: Vec<Option<&str>> = truth.labels_from(first, n);
     let mut rec = Recording::new(t, track.event, track.xyz, &labels)?;
@@ -798,7 +974,7 @@ mod tests {
         };
         // 200 (far), 139 (touch), 145 (still touching), 139, 151 (release), 145 (still apart).
         let frames = vec![o(200.0), o(139.0), o(145.0), o(139.0), o(151.0), o(145.0)];
-        let tr = hand_track(&frames, Hand::Right, DEFAULT_TOUCH);
+        let tr = hand_track(&frames, Hand::Right, DEFAULT_TOUCH.into());
         assert_eq!(tr.event, vec![false, true, false, false, true, false]);
         assert_eq!(tr.stats.touch_events, 2);
         // One channel per class: the cup's touch changes; the hand never changed.
@@ -806,6 +982,106 @@ mod tests {
         assert_eq!(names, ["cup", "righthand"]);
         assert_eq!(tr.channels[0].bits, tr.event);
         assert!(tr.channels[1].bits.iter().all(|&b| !b));
+    }
+
+    /// Frames of the right hand at `d[k]` mm (along x) from a cup at the origin.
+    fn at_distances(d: &[f64]) -> Frames {
+        let b = |x: f64| BoundingBox {
+            x0: x - 1.0,
+            x1: x + 1.0,
+            y0: -1.0,
+            y1: 1.0,
+            z0: -1.0,
+            z1: 1.0,
+        };
+        d.iter()
+            .map(|&x| {
+                Some(vec![
+                    Object {
+                        bounding_box: b(x),
+                        certainty: 1.0,
+                        class_name: "RightHand".into(),
+                        instance_name: "RightHand_1".into(),
+                    },
+                    Object {
+                        bounding_box: b(0.0),
+                        certainty: 1.0,
+                        class_name: "cup".into(),
+                        instance_name: "cup_1".into(),
+                    },
+                ])
+            })
+            .collect()
+    }
+
+    fn event_frames(tr: &HandTrack) -> Vec<usize> {
+        (0..tr.event.len()).filter(|&k| tr.event[k]).collect()
+    }
+
+    #[test]
+    fn adaptive_touch_takes_the_grasps_and_not_a_resting_hand() {
+        // A hand resting against the cup at 80 mm (jitter +-2 mm), two grasps at 40 mm.
+        let mut d = Vec::new();
+        for (len, level) in [(100, 80.0), (40, 40.0), (100, 80.0), (40, 40.0), (100, 80.0)] {
+            d.extend((0..len).map(|k| level + if k % 2 == 0 { 2.0 } else { -2.0 }));
+        }
+        let frames = at_distances(&d);
+        let tr = hand_track(&frames, Hand::Right, ADAPTIVE_TOUCH);
+        // The grasps start at 100 and 240 and end at 140 and 280.
+        assert_eq!(event_frames(&tr), [100, 140, 240, 280]);
+        assert_eq!(tr.stats.touch_events, 4);
+        // The absolute rule reads the rest as one long touch: no event at all.
+        let fixed = hand_track(&frames, Hand::Right, DEFAULT_TOUCH.into());
+        assert!(event_frames(&fixed).is_empty());
+        // The thresholds sit just above the grasp, well below the rest.
+        let rule = adaptive_rule(&d).unwrap();
+        assert!(rule.on > 42.0 && rule.off < 78.0 && rule.on < rule.off, "{rule:?}");
+    }
+
+    #[test]
+    fn adaptive_thresholds_scale_with_the_distances_and_need_a_grasp() {
+        let mut d: Vec<f64> = (0..60).map(|k| 110.0 + (k % 5) as f64).collect();
+        d.extend((0..200).map(|k| 250.0 + (k % 40) as f64));
+        let r = adaptive_rule(&d).unwrap();
+        // Relative: every distance twice as far gives thresholds twice as far.
+        let twice: Vec<f64> = d.iter().map(|x| 2.0 * x).collect();
+        let r2 = adaptive_rule(&twice).unwrap();
+        assert!((r2.on - 2.0 * r.on).abs() < 1e-9 && (r2.off - 2.0 * r.off).abs() < 1e-9);
+        // A hand sweeping past (no rigid near class) never touches.
+        let sweep: Vec<f64> = (0..300)
+            .map(|k| 150.0 + 350.0 * (k as f64 / 300.0 * std::f64::consts::PI).sin())
+            .collect();
+        assert_eq!(adaptive_rule(&sweep), None);
+        // A hand always near one distance (stirring beside a bowl: far / near under 1.5).
+        let near: Vec<f64> = (0..300).map(|k| 180.0 + (k % 60) as f64).collect();
+        assert_eq!(adaptive_rule(&near), None);
+        // Too few frames, or only non-finite ones: no distribution to read.
+        assert_eq!(adaptive_rule(&d[..20]), None);
+        assert_eq!(adaptive_rule(&[f64::NAN; 100]), None);
+        let frames = at_distances(&sweep);
+        assert!(event_frames(&hand_track(&frames, Hand::Right, ADAPTIVE_TOUCH)).is_empty());
+    }
+
+    #[test]
+    fn a_touch_counts_once_it_has_held_min_frames_and_is_dated_where_it_began() {
+        // 200 far; a 2-frame dip (frames 3-4); a 5-frame touch (frames 8-12); far again.
+        let d = [
+            200.0, 200.0, 200.0, 100.0, 100.0, 200.0, 200.0, 200.0, 100.0, 100.0, 100.0,
+            100.0, 100.0, 200.0, 200.0, 200.0, 200.0,
+        ];
+        let frames = at_distances(&d);
+        let every = hand_track(&frames, Hand::Right, DEFAULT_TOUCH.into());
+        assert_eq!(event_frames(&every), [3, 5, 8, 13]);
+        let held = Touch {
+            thresholds: TouchThresholds::Fixed(DEFAULT_TOUCH),
+            min_frames: 3,
+        };
+        let tr = hand_track(&frames, Hand::Right, held);
+        assert_eq!(event_frames(&tr), [8, 13]);
+        assert_eq!(tr.stats.touch_events, 2);
+        // The channel is dated the same way.
+        let cup = tr.channels.iter().find(|c| c.name == "cup").unwrap();
+        assert_eq!(cup.bits, tr.event);
     }
 
     #[test]
@@ -831,7 +1107,7 @@ mod tests {
             Some(parse_frame(body.as_bytes(), Path::new("f.json")).unwrap())
         };
         let frames: Frames = vec![mk(1.0), mk(0.1), mk(0.1), mk(1.0)];
-        let tr = hand_track(&frames, Hand::Right, DEFAULT_TOUCH);
+        let tr = hand_track(&frames, Hand::Right, DEFAULT_TOUCH.into());
         assert_eq!(tr.event, vec![false, true, false, true]);
         assert_eq!(tr.stats.track_events, 2);
         // The whisk's disappearance and return are the whisk channel's events.

@@ -9,7 +9,7 @@
 
 use super::kit::{
     name_of, parse_frame_raw, parse_ground_truth, read_capped, sorted_dirs, take_recording_from,
-    Frames, Hand, HandChoice, TouchRule, MAX_FRAMES, MAX_FRAME_BYTES, MAX_GROUND_TRUTH_BYTES,
+    Frames, Hand, HandChoice, Touch, MAX_FRAMES, MAX_FRAME_BYTES, MAX_GROUND_TRUTH_BYTES,
     MAX_TAKES,
 };
 use super::relations;
@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum EventSource {
-    /// Touch changes from box-centre distances ([`TouchRule`]) and track changes.
+    /// Touch changes from box-centre distances ([`Touch`]) and track changes.
     Touch,
     /// Changes of the `spatial_relations` sets (debounced, [`relations::MIN_FRAMES`]).
     Relations,
@@ -50,8 +50,8 @@ pub struct ImportOptions {
     pub hands: HandChoice,
     /// Frames per second of the source: `t = frame / fps` (60 for the shipped samples).
     pub fps: f64,
-    /// Touch thresholds in millimetres (whatever the source's unit).
-    pub rule: TouchRule,
+    /// The touching rule; thresholds in millimetres (whatever the source's unit).
+    pub rule: Touch,
     /// The source's length unit, or `Auto` to decide it from the box sizes.
     pub units: UnitsChoice,
     /// Which changes count as semantic events.
@@ -68,7 +68,7 @@ impl Default for ImportOptions {
         ImportOptions {
             hands: HandChoice::Both,
             fps: 60.0,
-            rule: super::kit::DEFAULT_TOUCH,
+            rule: Touch::from(super::kit::DEFAULT_TOUCH),
             units: UnitsChoice::Auto,
             events: EventSource::Touch,
             relations: relations::DEFAULT_RELATIONS
