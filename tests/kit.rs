@@ -492,3 +492,53 @@ fn spatial_relations_give_debounced_events() {
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("no spatial_relations folder"));
 }
+
+#[test]
+fn touch_takes_adaptive_or_on_off_frames_and_refuses_anything_else() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("src");
+    write_source(&src, &Spec::default(), "take_0");
+    // The right hand is within 140 mm of the whisk for frames 2-4 (three frames).
+    let touches = |touch: &str, name: &str| {
+        let v = import_json(
+            &src,
+            &dir.path().join(name),
+            &["--hand", "right", &format!("--touch={touch}")],
+        );
+        v["recordings"][0]["touch_events"].as_u64().unwrap()
+    };
+    assert_eq!(touches("140,150", "a"), 2);
+    assert_eq!(touches("140,150,3", "b"), 2);
+    // A touch of three frames does not hold four.
+    assert_eq!(touches("140,150,4", "c"), 0);
+    // Eight frames are too few for a pair's own distribution: no touch, and no error.
+    assert_eq!(touches("adaptive", "d"), 0);
+    for bad in [
+        "",
+        "adaptivex",
+        "140",
+        "140,150,15,3",
+        "150,140",
+        "nan,150",
+        "140,inf",
+        "140,150,0",
+        "140,150,-1",
+        "140,150,1.5",
+        "140,150,x",
+        "140,150,99999999999999999999999",
+    ] {
+        let out = dir.path().join("bad");
+        fails_with(
+            &[
+                "import",
+                "kit-bimacs",
+                &src.display().to_string(),
+                "--out",
+                &out.display().to_string(),
+                &format!("--touch={bad}"),
+            ],
+            &["--touch"],
+        );
+        assert!(!out.exists());
+    }
+}
