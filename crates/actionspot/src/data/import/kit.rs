@@ -1022,7 +1022,13 @@ mod tests {
     fn adaptive_touch_takes_the_grasps_and_not_a_resting_hand() {
         // A hand resting against the cup at 80 mm (jitter +-2 mm), two grasps at 40 mm.
         let mut d = Vec::new();
-        for (len, level) in [(100, 80.0), (40, 40.0), (100, 80.0), (40, 40.0), (100, 80.0)] {
+        for (len, level) in [
+            (100, 80.0),
+            (40, 40.0),
+            (100, 80.0),
+            (40, 40.0),
+            (100, 80.0),
+        ] {
             d.extend((0..len).map(|k| level + if k % 2 == 0 { 2.0 } else { -2.0 }));
         }
         let frames = at_distances(&d);
@@ -1035,7 +1041,10 @@ mod tests {
         assert!(event_frames(&fixed).is_empty());
         // The thresholds sit just above the grasp, well below the rest.
         let rule = adaptive_rule(&d).unwrap();
-        assert!(rule.on > 42.0 && rule.off < 78.0 && rule.on < rule.off, "{rule:?}");
+        assert!(
+            rule.on > 42.0 && rule.off < 78.0 && rule.on < rule.off,
+            "{rule:?}"
+        );
     }
 
     #[test]
@@ -1066,8 +1075,8 @@ mod tests {
     fn a_touch_counts_once_it_has_held_min_frames_and_is_dated_where_it_began() {
         // 200 far; a 2-frame dip (frames 3-4); a 5-frame touch (frames 8-12); far again.
         let d = [
-            200.0, 200.0, 200.0, 100.0, 100.0, 200.0, 200.0, 200.0, 100.0, 100.0, 100.0,
-            100.0, 100.0, 200.0, 200.0, 200.0, 200.0,
+            200.0, 200.0, 200.0, 100.0, 100.0, 200.0, 200.0, 200.0, 100.0, 100.0, 100.0, 100.0,
+            100.0, 200.0, 200.0, 200.0, 200.0,
         ];
         let frames = at_distances(&d);
         let every = hand_track(&frames, Hand::Right, DEFAULT_TOUCH.into());
