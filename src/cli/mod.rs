@@ -250,7 +250,8 @@ pub enum ChannelChoice {
     Objects,
 }
 
-/// `--touch ON,OFF` (millimetres): finite, positive, ON <= OFF.
+/// `--touch adaptive` or `--touch ON,OFF[,FRAMES]` (millimetres: finite, positive, ON <= OFF;
+/// FRAMES a whole number of frames the new state must hold, 1 when absent).
 fn parse_touch(s: &str) -> Result<actionspot::data::import::kit::Touch> {
     use actionspot::data::import::kit::{Touch, TouchRule, TouchThresholds, ADAPTIVE_TOUCH};
     if s.trim() == "adaptive" {
