@@ -738,13 +738,42 @@ impl<P: Copy> Decoder<P> {
         grammar: Grammar,
         sorted: &Sorted<P>,
     ) -> (Vec<(Segment, P)>, f64) {
+        self.decode_sorted_by(grammar, sorted, FORGET_EVERY)
+    }
+
+    /// `decode_sorted`, dropping the running maxima no later segment reads every `every`
+    /// positions (`forget_before`, as a stream does): the rows then stay a window of the
+    /// longest segment, in cache, instead of T x A of them written out to memory per decoding.
+    fn decode_sorted_by(
+        &mut self,
+        grammar: Grammar,
+        sorted: &Sorted<P>,
+        every: usize,
+    ) -> (Vec<(Segment, P)>, f64) {
         assert_eq!(sorted.n, self.n, "segments sorted for another decoder");
         self.reset(sorted.t, grammar);
         let (segs, payloads) = (&sorted.segments, &sorted.payloads);
-        self.run(sorted.t, segs.len(), |j| segs[j], |j| payloads[j]);
+        let (mut from, mut upto) = (0, 0);
+        while upto < sorted.t {
+            upto = upto.saturating_add(every.max(1)).min(sorted.t);
+            let to = from + segs[from..].partition_point(|s| s.end < upto);
+            let first = from;
+            self.run(
+                upto,
+                to - first,
+                |j| segs[first + j],
+                |j| payloads[first + j],
+            );
+            from = to;
+            // Nothing pending: the segments left start at `first_start[from]` or later.
+            self.forget_before(sorted.first_start[from]);
+        }
         self.best_chain()
     }
 }
+
+/// Positions `Decoder::decode_sorted` makes final between two `forget_before`s.
+const FORGET_EVERY: usize = 1 << 12;
 
 /// Segments of one observation sorted by end once, push order kept among equal ends (what
 /// `Decoder::advance` sorts on every call), for `Decoder::decode_sorted`. Segments and
@@ -755,6 +784,8 @@ pub struct Sorted<P> {
     n: usize,
     segments: Vec<Segment>,
     payloads: Vec<P>,
+    /// `first_start[i]`: the earliest start among `segments[i..]` (`t` past the last).
+    first_start: Vec<usize>,
 }
 
 impl<P: Copy> Sorted<P> {
@@ -767,12 +798,17 @@ impl<P: Copy> Sorted<P> {
             .collect();
         // Stable: push order among equal ends.
         all.sort_by_key(|(s, _)| s.end);
-        let (segments, payloads) = all.into_iter().unzip();
+        let (segments, payloads): (Vec<Segment>, Vec<P>) = all.into_iter().unzip();
+        let mut first_start = vec![t; segments.len() + 1];
+        for (i, s) in segments.iter().enumerate().rev() {
+            first_start[i] = s.start.min(first_start[i + 1]);
+        }
         Sorted {
             t,
             n,
             segments,
             payloads,
+            first_start,
         }
     }
 }

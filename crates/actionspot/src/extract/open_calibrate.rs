@@ -118,26 +118,51 @@ pub fn calibrate(
         ..(**pool_cfg).clone()
     }
     .check()?;
-    let global = pool::pool(backend, &obs, &refs, &weights, &wide_cfg)?;
+    // Inside its own task's recordings, each model's pool is the held-out fold's: (task,
+    // index in its cross-validation, place in the observation), the parts `assemble` replaces.
+    let own: Vec<(usize, usize, (usize, usize))> = tasks
+        .iter()
+        .enumerate()
+        .flat_map(|(ti, t)| {
+            let placed = &placed;
+            t.cv.recordings
+                .iter()
+                .enumerate()
+                .filter_map(move |(k, &r)| {
+                    let part = placed
+                        .iter()
+                        .find(|p| p.task == t.task.name && p.recording == r)?;
+                    Some((ti, k, (part.start, part.end)))
+                })
+        })
+        .collect();
+    // A block of starts wholly inside a part of the model's own task holds only windows
+    // `assemble` drops (each overlaps the part), so the global pool does not score it.
+    let task_of: Vec<usize> = tasks
+        .iter()
+        .enumerate()
+        .flat_map(|(ti, t)| std::iter::repeat_n(ti, t.models.len()))
+        .collect();
+    let block = wide_cfg.block_starts;
+    let replaced = |g: usize, b: usize| {
+        let (lo, hi) = (b * block, (b + 1) * block - 1);
+        own.iter()
+            .any(|&(ti, _, (a, z))| ti == task_of[g] && a <= lo && hi <= z)
+    };
+    let global = pool::pool_except(backend, &obs, &refs, &weights, &wide_cfg, &replaced)?;
     step();
-    // Inside its own task's recordings, each model's pool is the held-out fold's.
     let mut held: Vec<Held> = Vec::new();
     let mut first = 0;
-    for t in tasks {
+    for (ti, t) in tasks.iter().enumerate() {
         let w: Vec<_> = t.models.iter().map(select::weights).collect();
-        for (k, &r) in t.cv.recordings.iter().enumerate() {
-            let Some(part) = placed
-                .iter()
-                .find(|p| p.task == t.task.name && p.recording == r)
-            else {
-                continue;
-            };
+        for &(_, k, part) in own.iter().filter(|o| o.0 == ti) {
+            let r = t.cv.recordings[k];
             let fold: Vec<&ActionModel> = t.cv.fold_models[t.cv.folds[k]].iter().collect();
             let pools = pool::pool(backend, t.cv.recording(t.task, r), &fold, &w, &wide_cfg)?;
             step();
             held.push(Held {
                 first,
-                part: (part.start, part.end),
+                part,
                 models: fold,
                 pools,
             });

@@ -391,6 +391,55 @@ fn settled_is_always_the_start_of_the_final_chain() {
     );
 }
 
+/// Long observations: `decode_sorted` forgetting rows and collecting kept segments (tens of
+/// thousands of them) gives the chain and value of one pass that forgets nothing, bit for bit,
+/// joint decoding with learned successors, with and without a gap cost.
+#[test]
+fn decoding_sorted_segments_forgetting_rows_equals_keeping_them() {
+    let mut rng = crate::rng::Rng::new(78);
+    let mut collected = false;
+    for case in 0..6 {
+        let t = 20_000 + rng.below(20_000) as usize;
+        let sizes = [3, 2, 4];
+        let n: usize = sizes.iter().sum();
+        let segs = (0..60_000).map(|i| {
+            let a = rng.below(t as u64) as usize;
+            let b = a + rng.below(300) as usize;
+            // Mostly positive: chains grow, so many segments set a maximum and are kept.
+            let v = (rng.range(-1.0, 3.0) * 4.0).round() / 4.0;
+            (seg(rng.below(n as u64) as usize, a, b, v), i)
+        });
+        let sorted = Sorted::new(t, n, segs.collect::<Vec<_>>());
+        let succ: Vec<Vec<bool>> = (0..n)
+            .map(|_| (0..n).map(|_| rng.bernoulli(0.4)).collect())
+            .collect();
+        let g = Grammar {
+            repeat: false,
+            restart_cost: rng.range(0.0, 2.0),
+            jump_cost: rng.range(0.0, 2.0),
+            chain_bonus: rng.range(0.0, 2.0),
+            gap_cost: if case % 2 == 0 {
+                0.0
+            } else {
+                rng.range(0.0, 0.01)
+            },
+        };
+        let mut d = Decoder::joint_learned(t, &sizes, g, succ.clone());
+        let (kept_all, v) = d.decode_sorted_by(g, &sorted, usize::MAX);
+        let held_all = d.pending();
+        // Collected far more often than by default, so collection runs here.
+        let mut d = Decoder::joint_learned(t, &sizes, g, succ);
+        d.collect_at = 256;
+        let (forgot, w) = d.decode_sorted(g, &sorted);
+        assert_eq!(w.to_bits(), v.to_bits(), "case {case}");
+        assert_eq!(forgot, kept_all, "case {case}");
+        assert!(!forgot.is_empty(), "case {case}: nothing decoded");
+        assert!(d.best.len() < t * n, "case {case}: rows not forgotten");
+        collected |= d.pending() < held_all;
+    }
+    assert!(collected, "no case collected kept segments");
+}
+
 /// `decode_sorted` (segments sorted once, one pass) gives the chain, payloads and value of
 /// streaming the same segments in batches, bit for bit, for one task and for joint decoding
 /// (fixed and learned successors, jump and gap costs), with equal ends and invalid segments
@@ -465,5 +514,10 @@ fn decoding_sorted_segments_equals_streaming() {
         let (once, w) = d.decode_sorted(g, &sorted);
         assert_eq!(w.to_bits(), v.to_bits(), "case {case}");
         assert_eq!(once, streamed, "case {case}");
+        // Forgetting rows every few positions (long observations' path) changes nothing.
+        let every = 1 + rng.below(40) as usize;
+        let (windowed, u) = d.decode_sorted_by(g, &sorted, every);
+        assert_eq!(u.to_bits(), v.to_bits(), "case {case}, every {every}");
+        assert_eq!(windowed, streamed, "case {case}, every {every}");
     }
 }

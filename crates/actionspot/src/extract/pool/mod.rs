@@ -40,7 +40,7 @@ pub(crate) use refinement::refinement_windows;
 pub(crate) use retention::{narrow, retain};
 pub(crate) use score::{score_held, score_windows, Held, Prefix};
 pub use stream::PoolTimes;
-pub(crate) use stream::{coarse_pool, pool, score_chunk, stream};
+pub(crate) use stream::{coarse_pool, pool, pool_except, score_chunk, stream};
 
 /// Fixtures the pool's tests share with `extract::select`'s.
 #[cfg(test)]
@@ -51,6 +51,11 @@ pub(crate) mod tests {
     use crate::params::{Checked, ParamGuard};
 
     pub(crate) fn model() -> ActionModel {
+        model_of("grasp")
+    }
+
+    /// A model of `action` of the synthetic milk pouring.
+    pub(crate) fn model_of(action: &str) -> ActionModel {
         let synth = crate::data::synth::generate(5);
         let recs: Vec<crate::data::dataset::NamedRecording> = synth
             .into_iter()
@@ -70,7 +75,7 @@ pub(crate) mod tests {
             phmm_states: 8,
             ..Default::default()
         };
-        crate::train::train_action(&task, "grasp", &[0, 1, 2, 3, 4, 5], &cfg)
+        crate::train::train_action(&task, action, &[0, 1, 2, 3, 4, 5], &cfg)
             .unwrap()
             .0
     }

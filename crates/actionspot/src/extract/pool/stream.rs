@@ -95,6 +95,21 @@ pub fn pool(
     weights: &[Weights],
     cfg: &Checked<PoolConfig>,
 ) -> Result<Vec<Vec<Features>>> {
+    pool_except(backend, rec, models, weights, cfg, &|_, _| false)
+}
+
+/// `pool` without the blocks of starts a caller will not read: `skip(m, b)` leaves block `b`
+/// (starts `b * block_starts..`) of model `m` unscored and empty. Every other block's windows
+/// are `pool`'s, byte for byte (a block depends only on its own windows; tested), so a caller
+/// that replaces some blocks with windows of its own does not pay for them.
+pub fn pool_except(
+    backend: &dyn Backend,
+    rec: &Recording,
+    models: &[&ActionModel],
+    weights: &[Weights],
+    cfg: &Checked<PoolConfig>,
+    skip: &(dyn Fn(usize, usize) -> bool + Sync),
+) -> Result<Vec<Vec<Features>>> {
     let mut out: Vec<Vec<Features>> = vec![Vec::new(); models.len()];
     let mut keep = |_, chunk: Vec<Vec<Features>>| {
         for (m, c) in chunk.into_iter().enumerate() {
@@ -103,7 +118,9 @@ pub fn pool(
         Ok(())
     };
     let mut times = PoolTimes::default();
-    stream(backend, rec, models, weights, cfg, &mut times, &mut keep)?;
+    stream_except(
+        backend, rec, models, weights, cfg, skip, &mut times, &mut keep,
+    )?;
     Ok(out)
 }
 
@@ -116,6 +133,30 @@ pub fn stream(
     models: &[&ActionModel],
     weights: &[Weights],
     cfg: &Checked<PoolConfig>,
+    times: &mut PoolTimes,
+    visit: &mut dyn FnMut(std::ops::Range<usize>, Vec<Vec<Features>>) -> Result<()>,
+) -> Result<()> {
+    stream_except(
+        backend,
+        rec,
+        models,
+        weights,
+        cfg,
+        &|_, _| false,
+        times,
+        visit,
+    )
+}
+
+/// `stream` without the blocks `skip` names (`pool_except`).
+#[allow(clippy::too_many_arguments)]
+fn stream_except(
+    backend: &dyn Backend,
+    rec: &Recording,
+    models: &[&ActionModel],
+    weights: &[Weights],
+    cfg: &Checked<PoolConfig>,
+    skip: &(dyn Fn(usize, usize) -> bool + Sync),
     times: &mut PoolTimes,
     visit: &mut dyn FnMut(std::ops::Range<usize>, Vec<Vec<Features>>) -> Result<()>,
 ) -> Result<()> {
@@ -133,7 +174,7 @@ pub fn stream(
     let chunk = cfg.block_starts * cfg.chunk_blocks;
     for lo in (0..t).step_by(chunk) {
         let starts = lo..(lo + chunk).min(t);
-        let all = score_chunk(
+        let all = score_chunk_except(
             backend,
             &held,
             &psm,
@@ -142,6 +183,7 @@ pub fn stream(
             t,
             cfg,
             starts.clone(),
+            skip,
             times,
         )?;
         visit(starts, all)?;
@@ -165,8 +207,32 @@ pub fn score_chunk(
     starts: std::ops::Range<usize>,
     times: &mut PoolTimes,
 ) -> Result<Vec<Vec<Features>>> {
+    let none = |_, _| false;
+    score_chunk_except(
+        backend, held, psm, models, weights, t, cfg, starts, &none, times,
+    )
+}
+
+/// `score_chunk` without the blocks `skip` names (`pool_except`): their coarse windows are
+/// not scored, so neither are refined (refinement stays in its block).
+#[allow(clippy::too_many_arguments)]
+fn score_chunk_except(
+    backend: &dyn Backend,
+    held: &Held,
+    psm: &[Vec<Candidate>],
+    models: &[&ActionModel],
+    weights: &[Weights],
+    t: usize,
+    cfg: &Checked<PoolConfig>,
+    starts: std::ops::Range<usize>,
+    skip: &(dyn Fn(usize, usize) -> bool + Sync),
+    times: &mut PoolTimes,
+) -> Result<Vec<Vec<Features>>> {
     let clock = Instant::now();
-    let windows = coarse_windows(psm, models, t, cfg, starts.clone());
+    let mut windows = coarse_windows(psm, models, t, cfg, starts.clone());
+    for (m, ws) in windows.iter_mut().enumerate() {
+        ws.retain(|w| !skip(m, w.0 / cfg.block_starts));
+    }
     times.pool_building_s += clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
@@ -198,7 +264,7 @@ mod tests {
     use crate::backend::search::interval_iou;
     use crate::backend::EndStates;
     use crate::extract::combine::DEFAULT_WEIGHTS;
-    use crate::extract::pool::tests::{long_recording, model, small_blocks};
+    use crate::extract::pool::tests::{long_recording, model, model_of, small_blocks};
     use crate::extract::pool::MAX_POOL;
     use crate::params::ParamGuard;
 
@@ -236,6 +302,37 @@ mod tests {
             let tol = 1e-4 * (f.len() as f64 + direct.abs());
             assert!((f.phmm_raw - direct).abs() <= tol || f.phmm_raw == direct);
             assert_eq!(f.psm, m.psm.score(&rec.event[f.start..=f.end]));
+        }
+    }
+
+    /// Skipping blocks leaves every other block's windows as they were, byte for byte, and
+    /// the skipped ones empty, for random sets of skipped (model, block) pairs.
+    #[test]
+    fn pools_skipping_blocks_equal_pools_without_them() {
+        let (m, n) = (model(), model_of("withdraw"));
+        let rec = long_recording(2050);
+        let models = [&m, &n];
+        let w = [DEFAULT_WEIGHTS, DEFAULT_WEIGHTS];
+        let cfg = small_blocks(20, 2);
+        let full = pool(&Cpu, &rec, &models, &w, &cfg).unwrap();
+        let mut rng = crate::rng::Rng::new(3);
+        for case in 0..4 {
+            let mask: Vec<Vec<bool>> = (0..2)
+                .map(|_| (0..7).map(|_| rng.bernoulli(0.5)).collect())
+                .collect();
+            let skip = |i: usize, b: usize| mask[i][b];
+            let part = pool_except(&Cpu, &rec, &models, &w, &cfg, &skip).unwrap();
+            for (i, (p, f)) in part.iter().zip(&full).enumerate() {
+                let want: Vec<Features> = f
+                    .iter()
+                    .filter(|x| !skip(i, x.start / cfg.block_starts))
+                    .cloned()
+                    .collect();
+                assert_eq!(*p, want, "case {case}, model {i}");
+            }
+            assert!(
+                part.iter().map(Vec::len).sum::<usize>() < full.iter().map(Vec::len).sum::<usize>()
+            );
         }
     }
 
