@@ -370,11 +370,11 @@ impl<P: Copy> Decoder<P> {
             if k > self.base {
                 self.best.extend_from_within(row - n..row);
                 if decays {
+                    // The previous row, every value less the cost per sample (copied, then
+                    // decayed in place: no per-entry capacity check, so it vectorises).
                     let gap = self.grammar.gap_cost;
-                    for a in 0..n {
-                        let (v, arg) = self.chain[row - n + a];
-                        self.chain.push((v - gap, arg));
-                    }
+                    self.chain.extend_from_within(row - n..row);
+                    self.chain[row..].iter_mut().for_each(|e| e.0 -= gap);
                 }
             } else {
                 self.best.resize(row + n, (f64::NEG_INFINITY, NONE));
