@@ -38,6 +38,10 @@ pub struct Args {
     /// should not have seen the split's test recordings).
     #[arg(long, value_name = "DIR", requires = "live")]
     pub models: Option<PathBuf>,
+    /// With `--live`, without `--models`: also write the models trained here to this
+    /// directory (as `train` writes them), so a later run reuses them with `--models`.
+    #[arg(long, value_name = "DIR", requires = "live", conflicts_with = "models")]
+    pub save_models: Option<PathBuf>,
     /// With `--live`: memory of one joint stream over the observation repeated to these
     /// lengths in hours, read at each (comma-separated; e.g. 1,4,24).
     #[arg(long, value_name = "H,...", value_delimiter = ',', requires = "live")]
@@ -61,12 +65,14 @@ pub fn run(args: Args) -> Result<()> {
         live,
         data,
         models,
+        save_models,
         hours,
         chunk,
         json,
     } = args;
     if live {
-        cmd_bench_live(backend, &data, models.as_deref(), &hours, chunk, json)
+        let dirs = (models.as_deref(), save_models.as_deref());
+        cmd_bench_live(backend, &data, dirs, &hours, chunk, json)
     } else if extraction {
         cmd_bench_extraction(backend, samples, no_cpu, json)
     } else {
@@ -129,7 +135,7 @@ pub(super) fn cmd_bench(
 pub(super) fn cmd_bench_live(
     kind: BackendKind,
     data: &Path,
-    models: Option<&Path>,
+    (models, save): (Option<&Path>, Option<&Path>),
     hours: &[f64],
     chunk: usize,
     json: bool,
@@ -158,6 +164,14 @@ pub(super) fn cmd_bench_live(
         adapt: None,
     };
     let w = bl::workload(&*backend, &tasks, &eval, given, &mut |m| warn(m))?;
+    if let Some(out) = save {
+        let files: Vec<_> = w
+            .models
+            .iter()
+            .map(|m| (m.rel_path(), m.to_json().into_bytes()))
+            .collect();
+        actionspot::fsutil::write_files_atomic(out, &files)?;
+    }
     let cfg = bl::LiveBenchConfig {
         chunk,
         ..Default::default()

@@ -145,6 +145,12 @@ pub struct Decoder<P> {
     /// Kept segments after the last collection, and the fewest ever collected.
     live: usize,
     collect_at: usize,
+    /// Joint decoding: per action, an upper bound on any segment's value (`bound_segments`;
+    /// empty: none known).
+    upper: Vec<f64>,
+    /// Joint decoding: an upper bound on the value of a chain that starts at a non-first
+    /// action and continues only by chained transitions (`fresh_prefix`); +inf: none known.
+    prefix_bound: f64,
 }
 
 impl<P: Copy> Decoder<P> {
@@ -165,7 +171,63 @@ impl<P: Copy> Decoder<P> {
             kept: Vec::new(),
             live: 0,
             collect_at: COLLECT_AT_LEAST,
+            upper: Vec::new(),
+            prefix_bound: f64::INFINITY,
         }
+    }
+
+    /// Joint decoding: every segment of action `a` pushed from now on is worth at most
+    /// `upper[a]` (a proven bound, e.g. `openworld::margin_bound`). It lets `settled` decide
+    /// before the end where a chain starting afresh at a non-first action would otherwise
+    /// keep the empty chain live (docs/live.md "When a detection is final").
+    pub fn bound_segments(&mut self, upper: Vec<f64>) {
+        assert_eq!(upper.len(), self.n, "one bound per action");
+        self.upper = upper;
+        self.prefix_bound = self.fresh_prefix();
+    }
+
+    /// The most a chain can be worth (bound, rounding covered) that starts at a non-first
+    /// action and whose every transition is chained: the longest path through the chained
+    /// transitions, each segment at its action's bound plus the chain bonus per transition
+    /// (gap costs only lower it), by Bellman-Ford; +inf when a cycle of them is not provably
+    /// worth less than nothing, or without bounds.
+    fn fresh_prefix(&self) -> f64 {
+        let Some(rules) = self.rules.as_ref().filter(|_| self.upper.len() == self.n) else {
+            return f64::INFINITY;
+        };
+        // Inflated by more than the DP's summation can round, so a cycle worth exactly
+        // nothing counts as positive (unbounded) and every path's value is covered.
+        let up = |v: f64| v + 1e-9 * (1.0 + v.abs());
+        let bonus = up(self.grammar.chain_bonus);
+        let u: Vec<f64> = self.upper.iter().map(|&v| up(v)).collect();
+        let mut best: Vec<f64> = (0..self.n)
+            .map(|a| {
+                if rules[a].first {
+                    f64::NEG_INFINITY
+                } else {
+                    u[a]
+                }
+            })
+            .collect();
+        for round in 0..=self.n {
+            let mut changed = false;
+            for to in 0..self.n {
+                for &from in &rules[to].chained_from {
+                    let v = best[from] + bonus + u[to];
+                    if v > best[to] {
+                        best[to] = v;
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+            if round == self.n || best.iter().any(|v| v.is_nan()) {
+                return f64::INFINITY;
+            }
+        }
+        best.into_iter().fold(f64::NEG_INFINITY, f64::max)
     }
 
     /// Joint decoding of several tasks (`task_sizes[i]` actions each, numbered task after
@@ -233,6 +295,7 @@ impl<P: Copy> Decoder<P> {
         self.pending.clear();
         self.ready.clear();
         self.kept.clear();
+        self.prefix_bound = self.fresh_prefix();
     }
 
     /// Chained transitions pay for their gap (joint decoding with a gap cost).
@@ -251,6 +314,10 @@ impl<P: Copy> Decoder<P> {
         debug_assert!(
             segment.start == 0 || segment.start > self.base,
             "segment starts before the kept window of running maxima"
+        );
+        debug_assert!(
+            !valid || self.upper.is_empty() || segment.value <= self.upper[segment.action],
+            "segment worth more than its action's bound"
         );
         if valid && segment.end >= self.done {
             self.pending.push((segment, payload));
@@ -662,9 +729,14 @@ impl<P: Copy> Decoder<P> {
         floor
     }
 
-    /// Whether a segment starting after position `j` might start a chain of its own (its
-    /// best predecessor worth nothing): then the empty chain is a live hypothesis. Bounded
-    /// from below by the running maxima that never decrease (chains paying a gap cost do).
+    /// Whether a segment starting after position `j` might start a chain of the final
+    /// answer of its own (its best predecessor worth nothing): then the empty chain is a live
+    /// hypothesis. Bounded from below by the running maxima that never decrease (chains
+    /// paying a gap cost do). In joint decoding a chain starting afresh at a non-first action
+    /// is also ruled out once the best chain so far (`any` at j) is worth more than such a
+    /// chain's start can be (`prefix_bound`): its first transition that is not chained reads
+    /// the best chain at its position, at least `any` at j and so not the chain's own start,
+    /// and a chain with no such transition is worth less than the best chain so far.
     fn fresh_possible(&self, j: usize) -> bool {
         if j < self.base {
             return true;
@@ -682,6 +754,9 @@ impl<P: Copy> Decoder<P> {
                 Some(rules) => {
                     let (rule, g) = (&rules[to], &self.grammar);
                     let any = self.any_at(j).0;
+                    if !rule.first && self.prefix_bound < any {
+                        return false;
+                    }
                     if rule.first {
                         bound = bound.max(any - g.restart_cost);
                     } else if (g.restart_cost + g.jump_cost).is_finite() {

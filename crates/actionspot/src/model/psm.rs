@@ -110,6 +110,18 @@ impl Psm {
         s
     }
 
+    /// The lowest and highest score any occupancy mask can have (`score_mask` of the masks
+    /// taking the smaller or larger of ln p_i and ln(1 - p_i) per bin, summed in the same
+    /// order, so every mask's score lies in it exactly): what bounds a verifier's PSM feature.
+    pub fn score_range(&self) -> (f64, f64) {
+        let (mut lo, mut hi) = (0.0, 0.0);
+        for (p, q) in self.ln_p.iter().zip(&self.ln_q) {
+            lo += p.min(*q);
+            hi += p.max(*q);
+        }
+        (lo, hi)
+    }
+
     /// Eq. (14)-(15) for a whole window of event flags.
     pub fn score(&self, events: &[bool]) -> f64 {
         self.score_mask(occupancy(events, self.states()))

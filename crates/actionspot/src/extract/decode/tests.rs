@@ -467,3 +467,121 @@ fn decoding_sorted_segments_equals_streaming() {
         assert_eq!(once, streamed, "case {case}");
     }
 }
+
+/// Joint decoding where no non-first action is reachable from any chain (jump cost "never")
+/// and chained transitions pay a gap cost, the grammar that keeps the empty chain live: with
+/// proven per-action bounds on the segments (`bound_segments`), what `settled` reports is
+/// still always the start of the final chain, and it reports some of it before the end,
+/// where without the bounds it reports nothing. Fixed and learned successors (self-loops
+/// included, which make the prefix bound infinite when a cycle is worth something).
+#[test]
+fn bounded_segments_settle_joint_chains_before_the_end() {
+    let mut rng = crate::rng::Rng::new(2023);
+    let (mut early, mut early_unbounded, mut total) = (0, 0, 0);
+    for case in 0..300 {
+        let t = 300 + rng.below(900) as usize;
+        let sizes = [2 + rng.below(2) as usize, 2];
+        let n: usize = sizes.iter().sum();
+        let mut segs: Vec<Segment> = (0..50 + rng.below(300))
+            .map(|_| {
+                let a = rng.below(t as u64) as usize;
+                let b = (a + 2 + rng.below(20) as usize).min(t - 1);
+                seg(rng.below(n as u64) as usize, a, b, rng.range(-1.0, 4.0))
+            })
+            .collect();
+        segs.sort_by_key(|s| s.start);
+        // A valid bound per action: at least every segment's value, tight in some cases.
+        let upper: Vec<f64> = (0..n)
+            .map(|a| {
+                let most = segs
+                    .iter()
+                    .filter(|s| s.action == a)
+                    .map(|s| s.value)
+                    .fold(-1.0, f64::max);
+                most + if rng.bernoulli(0.3) { 0.0 } else { rng.range(0.0, 2.0) }
+            })
+            .collect();
+        let g = Grammar {
+            repeat: false,
+            restart_cost: rng.range(0.0, 2.0),
+            jump_cost: f64::INFINITY,
+            chain_bonus: rng.range(0.0, 1.0),
+            gap_cost: rng.range(0.001, 0.1),
+        };
+        let learned = rng.bernoulli(0.3);
+        let succ: Vec<Vec<bool>> = (0..n)
+            .map(|_| (0..n).map(|_| rng.bernoulli(0.4)).collect())
+            .collect();
+        let make = |bounded: bool| {
+            let mut d = if learned {
+                Decoder::joint_learned(t, &sizes, g, succ.clone())
+            } else {
+                Decoder::joint(t, &sizes, g)
+            };
+            if bounded {
+                d.bound_segments(upper.clone());
+            }
+            d
+        };
+        let (chain, _) = push_all(make(true), &segs).finish();
+        let chain: Vec<usize> = chain.into_iter().map(|(_, i)| i).collect();
+        let (plain, _) = push_all(make(false), &segs).finish();
+        let plain: Vec<usize> = plain.into_iter().map(|(_, i)| i).collect();
+        assert_eq!(chain, plain, "case {case}: the bounds changed the answer");
+        let batch = 1 + rng.below(60) as usize;
+        for bounded in [true, false] {
+            let mut d = make(bounded);
+            let (mut i, mut shown) = (0, 0);
+            for lo in (0..t).step_by(batch) {
+                d.advance(lo);
+                d.forget_before(lo);
+                while i < segs.len() && segs[i].start < lo + batch {
+                    d.push(segs[i], i);
+                    i += 1;
+                }
+                let s: Vec<usize> = d.settled().into_iter().map(|(_, i)| i).collect();
+                assert!(
+                    chain.starts_with(&s),
+                    "case {case}: settled {s:?} is not the start of {chain:?}"
+                );
+                shown = shown.max(s.len());
+            }
+            if bounded {
+                early += shown;
+            } else {
+                early_unbounded += shown;
+            }
+        }
+        total += chain.len();
+    }
+    assert_eq!(early_unbounded, 0, "the empty chain should stay live without bounds");
+    assert!(
+        early * 4 >= total,
+        "settled {early} of {total} chain segments early with bounds: a weak test"
+    );
+}
+
+/// The prefix bound is the longest path through the chained transitions from a non-first
+/// action (by hand on a small grammar), and infinite when a chained cycle is worth anything.
+#[test]
+fn prefix_bound_is_the_longest_chained_path() {
+    let g = Grammar {
+        chain_bonus: 0.5,
+        gap_cost: 0.01,
+        ..Grammar::default()
+    };
+    // Task of 3 actions (0 -> 1 -> 2) and one of 2 (3 -> 4).
+    let mut d: Decoder<usize> = Decoder::joint(100, &[3, 2], g);
+    d.bound_segments(vec![9.0, 2.0, 3.0, 7.0, -1.0]);
+    // From a non-first action: 1 -> 2 is 2 + 0.5 + 3 = 5.5 (4 alone is -1; 2 alone is 3).
+    assert!((d.prefix_bound - 5.5).abs() < 1e-6, "{}", d.prefix_bound);
+    // Learned successors with 1 <-> 2: a cycle worth 2 + 3 + 1 > 0, unbounded.
+    let mut succ = vec![vec![false; 5]; 5];
+    (succ[1][2], succ[2][1]) = (true, true);
+    let mut d: Decoder<usize> = Decoder::joint_learned(100, &[3, 2], g, succ.clone());
+    d.bound_segments(vec![9.0, 2.0, 3.0, 7.0, -1.0]);
+    assert_eq!(d.prefix_bound, f64::INFINITY);
+    // The same cycle worth less than nothing: the longest simple path, 1 -> 2 = 5.5.
+    d.bound_segments(vec![9.0, -5.0, 3.0, 7.0, -1.0]);
+    assert!((d.prefix_bound - 3.0).abs() < 1e-6, "{}", d.prefix_bound);
+}

@@ -1,6 +1,6 @@
 //! Joint decoding: the best sequence of any task's action chains and background.
 
-use super::{Evidence, Verified, Verifier};
+use super::{margin_bound, Evidence, Verified, Verifier};
 use crate::data::recording::Recording;
 use crate::extract::decode::{Decoder, Grammar, Segment, Sorted};
 use crate::extract::pool::{Features, KEEP_PER_BLOCK};
@@ -26,7 +26,15 @@ impl JointDecoder {
         task_sizes: &[usize],
         grammar: Grammar,
     ) -> Self {
-        let decoder = joint_decoder(t, models, open, task_sizes, grammar);
+        let mut decoder = joint_decoder(t, models, open, task_sizes, grammar);
+        // A window is worth its margin: bounded per model, so a stream decides before its end.
+        decoder.bound_segments(
+            models
+                .iter()
+                .zip(open)
+                .map(|(m, o)| margin_bound(m, o))
+                .collect(),
+        );
         JointDecoder { t, decoder }
     }
 

@@ -28,7 +28,7 @@ pub(crate) use joint::{
     GridDecoder, JointDecoder,
 };
 pub(crate) use verifier::{
-    candidates, feature_norms, features, log_odds, Evidence, Verified, Verifier, CLAMP, NF,
+    candidates, feature_norms, features, log_odds, margin_bound, Evidence, Verified, Verifier, CLAMP, NF,
 };
 
 /// Fixtures the open world's tests share.

@@ -61,6 +61,124 @@ pub fn features(
     })
 }
 
+/// A closed interval of reals, for `margin_bound`'s feature ranges.
+#[derive(Clone, Copy)]
+struct Range(f64, f64);
+
+impl Range {
+    fn point(v: f64) -> Range {
+        Range(v, v)
+    }
+    /// `c * x` over the range (a zero coefficient ignores the feature, even -inf, as
+    /// `pool::weighted_sum` does).
+    fn times(self, c: f64) -> Range {
+        if c == 0.0 {
+            Range::point(0.0)
+        } else if c > 0.0 {
+            Range(c * self.0, c * self.1)
+        } else {
+            Range(c * self.1, c * self.0)
+        }
+    }
+    fn plus(self, o: Range) -> Range {
+        Range(self.0 + o.0, self.1 + o.1)
+    }
+    /// `features`' clamp (NaN becomes -CLAMP, which every clamped range holds).
+    fn clamped(self) -> Range {
+        let c = |v: f64| if v.is_nan() { -CLAMP } else { v.clamp(-CLAMP, CLAMP) };
+        Range(c(self.0).min(c(self.1)), c(self.1).max(c(self.0)))
+    }
+    const ANY: Range = Range(-CLAMP, CLAMP);
+}
+
+/// Slack on the PHMM's per-sample log-likelihood bound: transition rows and the initial
+/// distribution may sum to 1 + 1e-6 (`Phmm::new`'s check), and an f32 backend rounds.
+const PHMM_MEAN_SLACK: f64 = 1e-3;
+
+/// An upper bound on the verifier margin (`Verifier::verify`) of any window model `m` can be
+/// scored on, with its open-world calibration `open`: what joint decoding's finality needs to
+/// know of a segment not yet seen (docs/live.md "When a detection is final").
+///
+/// The log-odds are linear in the features (`log_odds`), so the bound is the intercept plus,
+/// per feature, its weight times the end of the feature's range that weight favours, minus
+/// the acceptance level's logit. The ranges, per window length n in [min_len, max_len] (every
+/// pool window's length): the duration log-prior and the log relative length are functions of
+/// n alone; the PHMM mean log-likelihood is at most the largest state's Gaussian normaliser
+/// (each emission is at most it, and the forward sum over paths of initial and transition
+/// probabilities is at most 1); the PSM score (Eq. 15) lies in `Psm::score_range`; the
+/// calibrated margin is the combined score, linear in those, over the threshold; the
+/// background and rival likelihood ratios have only the clamp. Every feature is clamped to
+/// [-CLAMP, CLAMP]. A model normalising its features over the observation has the clamp on
+/// every feature, and its unexplained windows `norm::UNEXPLAINED_MARGIN`.
+pub fn margin_bound(m: &ActionModel, open: &OpenWorld) -> f64 {
+    let v = &open.verifier;
+    let offset = v[0] - logit(open.accept);
+    let favoured = |x: &[Range; NF]| -> f64 {
+        offset
+            + v[1..]
+                .iter()
+                .zip(x)
+                .map(|(&a, r)| (a * r.0).max(a * r.1))
+                .sum::<f64>()
+    };
+    if open.score_norm {
+        return favoured(&[Range::ANY; NF]).max(crate::extract::norm::UNEXPLAINED_MARGIN);
+    }
+    let phmm = &m.phmm;
+    let top = (0..phmm.states())
+        .map(|i| phmm.ln_norm(i))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let mean = Range(f64::NEG_INFINITY, top + PHMM_MEAN_SLACK);
+    let (lo, hi) = m.psm.score_range();
+    let psm = Range(lo, hi);
+    let w = crate::extract::select::weights(m);
+    let (scale, tau) = m
+        .calibration
+        .as_ref()
+        .map_or((1.0, 0.0), |c| (c.decode_value[0], c.threshold));
+    let typical = m.duration.log_mean.exp();
+    let llr = if open.background.is_some() {
+        Range::ANY
+    } else {
+        Range::point(0.0)
+    };
+    let mut bound = f64::NEG_INFINITY;
+    for n in m.min_len.max(1)..=m.max_len {
+        let prior = m.duration.log_prior(n);
+        let rel_len = Range::point((n as f64).ln() - m.duration.log_mean);
+        // The combined score (`pool::feature_vector`): the raw log-likelihood is the mean
+        // times n.
+        let margin = if m.channels.is_some() {
+            Range::ANY
+        } else {
+            let score = mean
+                .times(w.phmm_mean)
+                .plus(mean.times(n as f64 / typical).times(w.phmm_raw))
+                .plus(psm.times(w.psm))
+                .plus(Range::point(prior).times(w.duration));
+            // A NaN sum (inf - inf) is -inf (`weighted_sum`).
+            let score = Range(
+                if score.0.is_nan() { f64::NEG_INFINITY } else { score.0 },
+                if score.1.is_nan() { f64::INFINITY } else { score.1 },
+            );
+            Range(score.0 - tau, score.1 - tau).times(scale)
+        };
+        let x = [
+            margin.clamped(),
+            llr,
+            Range::point(prior).clamped(),
+            mean.clamped(),
+            psm.clamped(),
+            rel_len.clamped(),
+            Range::ANY,
+        ];
+        bound = bound.max(favoured(&x));
+    }
+    // The margin is summed in another order than the bound: a relative slack covers the
+    // rounding.
+    bound + 1e-9 * (1.0 + bound.abs())
+}
+
 /// The verifier's log-odds of a candidate.
 pub fn log_odds(v: &[f64; VERIFIER_LEN], x: &[f64; NF]) -> f64 {
     v[0] + v[1..].iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
@@ -288,4 +406,149 @@ pub fn candidates(pool: &[Features], m: &ActionModel) -> Vec<Features> {
         .into_iter()
         .map(|(f, _)| f)
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::extract::openworld::fit;
+    use crate::model::open::Background;
+    use crate::model::{Calibration, ModelFile, Weights};
+    use crate::rng::Rng;
+
+    /// A model with random PSM, PHMM (1 to 3 states, narrow or wide covariances, means
+    /// independent of theta or not), length bounds, duration prior and calibration.
+    fn random_model(rng: &mut Rng) -> ActionModel {
+        let s = 1 + rng.below(3) as usize;
+        let norm = |v: Vec<f64>| {
+            let t: f64 = v.iter().sum();
+            v.into_iter().map(|x| x / t).collect::<Vec<f64>>()
+        };
+        let transition: Vec<Vec<f64>> = (0..s)
+            .map(|i| {
+                norm((0..s)
+                    .map(|j| if j >= i { rng.range(0.1, 1.0) } else { 0.0 })
+                    .collect())
+            })
+            .collect();
+        let w_zero = rng.bernoulli(0.5);
+        let w: Vec<[[f64; 3]; 3]> = (0..s)
+            .map(|_| [[0; 3]; 3].map(|r| r.map(|_| if w_zero { 0.0 } else { rng.range(-1.0, 1.0) })))
+            .collect();
+        let b: Vec<[f64; 3]> = (0..s).map(|_| [0; 3].map(|_| rng.range(-1.0, 1.0))).collect();
+        let cov: Vec<[[f64; 3]; 3]> = (0..s)
+            .map(|_| {
+                let v = if rng.bernoulli(0.5) { 1e-4 } else { 1.0 };
+                let d = [0; 3].map(|_| v * rng.range(0.5, 2.0));
+                [[d[0], 0.0, 0.0], [0.0, d[1], 0.0], [0.0, 0.0, d[2]]]
+            })
+            .collect();
+        let ns = 2 + rng.below(6) as usize;
+        let min = 2 + rng.below(20) as usize;
+        let max = min + rng.below(80) as usize;
+        let json = serde_json::json!({
+            "format": "actionspot.model.v1", "task": "x", "action": "a",
+            "length": {"min": min, "max": max},
+            "psm": {"states": ns, "epsilon": 0.01,
+                    "p_event": (0..ns).map(|_| rng.range(0.02, 0.98)).collect::<Vec<_>>()},
+            "phmm": {"states": s, "dim": 3, "param_dim": 3, "theta": "mean_xyz",
+                     "initial": norm((0..s).map(|_| rng.range(0.1, 1.0)).collect()),
+                     "transition": transition, "w": w, "b": b, "cov": cov},
+            "duration": {"log_mean": ((min + max) as f64 / 2.0).ln(),
+                         "log_sd": rng.range(0.1, 1.0)}
+        });
+        let file: ModelFile = serde_json::from_value(json).unwrap();
+        let mut m = file.check().unwrap();
+        let mut r = || rng.range(-3.0, 3.0);
+        m.calibration = Some(Calibration {
+            order: 0,
+            weights: Weights {
+                phmm_mean: r(),
+                phmm_raw: r(),
+                psm: r(),
+                duration: r(),
+                channels: 0.0,
+            },
+            threshold: r(),
+            threshold_rule: String::new(),
+            decode_value: [r(), r()],
+            restart_cost: 0.0,
+            open_world: None,
+            norm_threshold: None,
+        });
+        m
+    }
+
+    /// No window's verifier margin exceeds `margin_bound`: random models and calibrations,
+    /// random windows and adversarial ones (samples at a state's mean, the best and worst
+    /// PSM masks, background and rival values pushing their ratios to either clamp, NaN).
+    #[test]
+    fn no_margin_exceeds_the_bound() {
+        let mut rng = Rng::new(2323);
+        let mut closest = f64::INFINITY;
+        for case in 0..400 {
+            let m = random_model(&mut rng);
+            let background = rng.bernoulli(0.5).then_some(Background {
+                precision: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+                log_det: 0.0,
+                windows: 1,
+            });
+            let has_bg = background.is_some();
+            let mut open = fit(&[], 0, background, true);
+            let spread = if rng.bernoulli(0.5) { 0.1 } else { 3.0 };
+            open.verifier = [0; VERIFIER_LEN].map(|_| rng.range(-spread, spread));
+            open.accept = rng.range(0.05, 0.95);
+            let bound = margin_bound(&m, &open);
+            assert!(bound.is_finite(), "case {case}: bound {bound}");
+            let ns = m.psm.states();
+            let best_mask = (0..ns)
+                .filter(|&i| m.psm.score_mask(1 << i) > m.psm.score_mask(0))
+                .fold(0u64, |a, i| a | 1 << i);
+            let w = crate::extract::select::weights(&m);
+            for _ in 0..60 {
+                let n = m.min_len + rng.below((m.max_len - m.min_len + 1) as u64) as usize;
+                let at_mean = rng.bernoulli(0.5);
+                let state = rng.below(m.phmm.states() as u64) as usize;
+                let x: Vec<[f64; 3]> = (0..n)
+                    .map(|_| {
+                        let c = m.phmm.b()[state];
+                        if at_mean {
+                            c
+                        } else {
+                            c.map(|v| v + rng.gauss(0.0, 0.5))
+                        }
+                    })
+                    .collect();
+                let raw = m.phmm.forward(&x, crate::model::phmm::theta_of(&x));
+                let mask = match rng.below(3) {
+                    0 => best_mask,
+                    1 => !best_mask & ((1 << ns) - 1),
+                    _ => rng.below(1 << ns),
+                };
+                let f = Features {
+                    start: 0,
+                    end: n - 1,
+                    psm: m.psm.score_mask(mask),
+                    phmm_raw: raw,
+                    phmm_mean: raw / n as f64,
+                    log_prior: m.duration.log_prior(n),
+                    channels: 0.0,
+                };
+                let pm = f.phmm_mean;
+                let noise = rng.gauss(0.0, 5.0);
+                let (i, j) = (rng.below(4) as usize, rng.below(4) as usize);
+                let bg = has_bg.then_some([pm - 1e3, pm + 1e3, f64::NAN, noise][i]);
+                let rival = [pm - 1e3, pm + 1e3, f64::NAN, pm][j];
+                let x = features(&m, &f, combined(&w, &f, &m), bg, rival);
+                let margin = log_odds(&open.verifier, &x) - logit(open.accept);
+                assert!(
+                    margin <= bound,
+                    "case {case}: margin {margin} over the bound {bound} ({x:?})"
+                );
+                closest = closest.min(bound - margin);
+            }
+        }
+        // The adversarial windows come near the bound: it is not vacuous.
+        assert!(closest < 1.0, "closest approach {closest}");
+    }
 }
