@@ -163,6 +163,11 @@ fn the_stream_ends_with_offline_detections_decided_as_they_happen() {
             q(1.0),
             f.obs.len()
         );
+        // Joint decoding decides before the end where its chains outweigh what a chain
+        // starting afresh could be worth (the margin bound, docs/live.md).
+        if m == Method::Joint {
+            assert!(early > 0, "joint: nothing final before the end");
+        }
         if m == Method::All || m == Method::Open {
             assert!(
                 early * 2 >= got.len(),

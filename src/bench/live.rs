@@ -475,6 +475,9 @@ pub struct LiveReport {
     pub psm_per_block: usize,
     pub methods: Vec<MethodRow>,
     pub memory: Option<MemoryReport>,
+    /// Per model (task/action), the proven upper bound on its verifier margin
+    /// (`openworld::margin_bound`) that joint decoding's finality reads.
+    pub margin_bounds: Vec<(String, f64)>,
 }
 
 fn q(v: &Option<Quantiles>) -> String {

@@ -205,6 +205,15 @@ pub(super) fn cmd_bench_live(
         psm_per_block: cfg.psm_per_block,
         methods,
         memory,
+        margin_bounds: w
+            .models
+            .iter()
+            .filter_map(|m| {
+                let open = m.calibration.as_ref()?.open_world.as_ref()?;
+                let bound = actionspot::extract::openworld::margin_bound(m, open);
+                Some((format!("{}/{}", m.task, m.action), bound))
+            })
+            .collect(),
     };
     if json {
         print_json(&serde_json::to_value(&report).unwrap_or_default());
