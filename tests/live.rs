@@ -179,6 +179,33 @@ fn the_stream_ends_with_offline_detections_decided_as_they_happen() {
     }
 }
 
+/// The sample times a stream holds are those a detection not yet final can still read: for
+/// every method that decides before the end, well under the observation's length after it
+/// was pushed whole (the detections' seconds are still offline's, bit for bit: the test
+/// above).
+#[test]
+fn times_held_follow_what_is_not_final() {
+    let f = fixture();
+    let r = &f.obs;
+    for m in methods() {
+        let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+        let mut s = LiveExtractor::new(ex, m.clone(), period(r)).unwrap();
+        for a in (0..r.len()).step_by(500) {
+            let b = (a + 500).min(r.len());
+            s.push(&r.t[a..b], &r.event[a..b], &r.xyz[a..b]).unwrap();
+        }
+        assert_eq!(s.len(), r.len());
+        let held = s.times_held();
+        eprintln!("{}: {held} of {} sample times held", m.name(), r.len());
+        assert!(
+            held * 2 < r.len(),
+            "{}: {held} of {} sample times held",
+            m.name(),
+            r.len()
+        );
+    }
+}
+
 /// What a stream reports as final before its end is in the offline answer of the whole
 /// observation, for a stream cut anywhere: no later sample changed it.
 #[test]

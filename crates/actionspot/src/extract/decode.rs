@@ -599,6 +599,15 @@ impl<P: Copy> Decoder<P> {
         self.live = self.kept.len();
     }
 
+    /// The earliest start of a segment the final chain can hold after its first `depth`
+    /// (pending, or kept deeper than `depth` in its chain; None: none held). Segments pushed
+    /// later start later than every one pushed before (`push`'s contract for a stream).
+    pub fn earliest_after(&self, depth: usize) -> Option<usize> {
+        let kept = self.kept.iter().filter(|k| k.depth as usize > depth);
+        let kept = kept.map(|k| k.segment.start);
+        self.pending.iter().map(|(s, _)| s.start).chain(kept).min()
+    }
+
     /// Segments held: pushed and not yet final, or kept as part of a chain.
     pub fn pending(&self) -> usize {
         self.pending.len() + self.kept.len()

@@ -77,8 +77,8 @@ struct Live {
     weights: Vec<Weights>,
     /// Samples a block needs past its last start (the longest window).
     lookahead: usize,
-    /// Every sample's time.
-    times: Vec<f64>,
+    /// The samples' times a detection not yet final can still read.
+    times: Times,
     /// Samples from `prefix`'s origin on (the next block's first start).
     event: Vec<bool>,
     xyz: Vec<[f64; 3]>,
@@ -142,7 +142,7 @@ impl<'a> LiveExtractor<'a> {
 
     /// Whether no sample has been pushed yet.
     pub fn is_empty(&self) -> bool {
-        self.live.times.is_empty()
+        self.live.times.len() == 0
     }
 
     /// Where the scoring time went (`pool::PoolTimes`).
@@ -153,6 +153,12 @@ impl<'a> LiveExtractor<'a> {
     /// Windows held that are not final yet (the status line's open hypotheses).
     pub fn open_hypotheses(&self) -> usize {
         self.live.open_hypotheses()
+    }
+
+    /// Sample times held: those a detection not yet final, or a later one, can still read
+    /// (what of the stream's memory grows with its length while nothing becomes final).
+    pub fn times_held(&self) -> usize {
+        self.live.times.held.len()
     }
 
     /// Append samples (`t`, `event`, `xyz`: one entry per sample, the recording's contract:
@@ -238,7 +244,7 @@ impl OwnedLiveExtractor {
 
     /// Whether no sample has been pushed yet.
     pub fn is_empty(&self) -> bool {
-        self.live.times.is_empty()
+        self.live.times.len() == 0
     }
 
     /// Windows held that are not final yet.
@@ -353,7 +359,7 @@ impl Live {
             lookahead: pool::longest(models),
             method,
             cfg,
-            times: Vec::new(),
+            times: Times::default(),
             event: Vec::new(),
             xyz: Vec::new(),
             prefix: Prefix::empty(),
@@ -428,13 +434,13 @@ impl Live {
         let fin = |detection: Detection| Final {
             detection,
             decided,
-            decided_s: times[decided],
+            decided_s: times.at(decided),
         };
         match &mut self.state {
             State::All(greedy) => {
                 for (i, g) in greedy.iter_mut().enumerate() {
                     for p in g.settle(by_score, overlap, |_| false, t) {
-                        out.push(fin(ex.detection_at(i, &p.features, Some(p.score), times)));
+                        out.push(fin(times.pick(&p.features, |f, t| ex.detection_at(i, f, Some(p.score), t))));
                     }
                 }
             }
@@ -464,11 +470,11 @@ impl Live {
                 }
                 for d in compete.settle(by_margin, claims, |_| false, t) {
                     kept[d.model] = true;
-                    out.push(fin(ex.verified_at(&d, times)));
+                    out.push(fin(times.verified(&d, |d, t| ex.verified_at(d, t))));
                 }
                 for (i, r) in rejected.iter().enumerate() {
                     if let (Some(d), false) = (r, kept[i]) {
-                        out.push(fin(ex.verified_at(d, times)));
+                        out.push(fin(times.verified(d, |d, t| ex.verified_at(d, t))));
                     }
                 }
             }
@@ -497,7 +503,7 @@ impl Live {
                     g.clone()
                         .settle(by_score, overlap, |_| false, 0)
                         .into_iter()
-                        .map(move |p| ex.detection_at(i, &p.features, Some(p.score), t))
+                        .map(move |p| t.pick(&p.features, |f, t| ex.detection_at(i, f, Some(p.score), t)))
                 })
                 .collect(),
             State::Task {
@@ -526,7 +532,7 @@ impl Live {
                 }
                 c.settle(by_margin, claims, |_| false, 0)
                     .iter()
-                    .map(|d| ex.verified_at(d, t))
+                    .map(|d| t.verified(d, |d, t| ex.verified_at(d, t)))
                     .collect()
             }
             State::Joint {
@@ -550,7 +556,7 @@ impl Live {
                 ));
             }
         }
-        let mut prev = self.times.last().copied();
+        let mut prev = self.times.last;
         for (k, (&tv, p)) in t.iter().zip(xyz).enumerate() {
             let at = base + k;
             if !tv.is_finite() {
@@ -633,7 +639,7 @@ impl Live {
         let fin = |detection: Detection| Final {
             detection,
             decided,
-            decided_s: times[decided],
+            decided_s: times.at(decided),
         };
         let open_at = |end: usize| end >= frontier;
         let closing = self.finished;
@@ -658,7 +664,7 @@ impl Live {
                     out.extend(
                         taken
                             .iter()
-                            .map(|p| fin(ex.detection_at(i, &p.features, Some(p.score), times))),
+                            .map(|p| fin(times.pick(&p.features, |f, t| ex.detection_at(i, f, Some(p.score), t)))),
                     );
                 }
             }
@@ -725,7 +731,7 @@ impl Live {
                 );
                 for d in taken {
                     kept[d.model] = true;
-                    out.push(fin(ex.verified_at(&d, times)));
+                    out.push(fin(times.verified(&d, |d, t| ex.verified_at(d, t))));
                 }
             }
             State::Joint {
@@ -752,6 +758,32 @@ impl Live {
                 }
             }
         }
+        // The times a detection not yet final, or a later one, can still read.
+        let horizon = match &self.state {
+            State::All(greedy) => greedy
+                .iter()
+                .flat_map(|g| g.pending.iter().map(|p| p.features.start))
+                .min(),
+            State::Task {
+                decoder, emitted, ..
+            } => decoder.earliest_after(*emitted),
+            State::Open {
+                candidates,
+                compete,
+                rejected,
+                ..
+            } => candidates
+                .iter()
+                .chain(std::iter::once(&*compete))
+                .flat_map(|g| g.pending.iter().map(|d| d.features.start))
+                .chain(rejected.iter().flatten().map(|d| d.features.start))
+                .min(),
+            State::Joint {
+                decoder, emitted, ..
+            } => decoder.earliest_after(*emitted),
+        };
+        self.times
+            .forget_before(horizon.map_or(frontier, |h| h.min(frontier)));
         // The next block needs the samples from its first start on.
         self.next = frontier;
         let cut = frontier.min(t) - self.prefix_origin();
@@ -807,16 +839,86 @@ fn verify(
     Ok(openworld::verify_pools(evidence, pools, models, open))
 }
 
-fn task_detection(ex: &Extractor, model: usize, p: &Pick, t: &[f64]) -> Detection {
+fn task_detection(ex: &Extractor, model: usize, p: &Pick, t: &Times) -> Detection {
     Detection {
         // A decoded segment is part of the best explanation of the observation.
         accepted: true,
-        ..ex.detection_at(model, &p.features, Some(p.score), t)
+        ..t.pick(&p.features, |f, t| ex.detection_at(model, f, Some(p.score), t))
     }
 }
 
-fn joint_detection(ex: &Extractor, d: &Verified, t: &[f64]) -> Detection {
-    ex.joint_at(d, t)
+fn joint_detection(ex: &Extractor, d: &Verified, t: &Times) -> Detection {
+    t.verified(d, |d, t| ex.joint_at(d, t))
+}
+
+/// The samples' times from `base` on: every sample a detection not yet final (or a later
+/// one) can read, so a stream's times do not grow with its length once its detections become
+/// final. A detection is built over the times held by shifting its window to index them and
+/// back; nothing else of a detection depends on where its window is.
+#[derive(Default)]
+struct Times {
+    base: usize,
+    held: Vec<f64>,
+    /// The last sample's time (the next must be later).
+    last: Option<f64>,
+}
+
+impl Times {
+    /// Samples pushed so far.
+    fn len(&self) -> usize {
+        self.base + self.held.len()
+    }
+
+    fn push(&mut self, t: f64) {
+        self.held.push(t);
+        self.last = Some(t);
+    }
+
+    /// Sample k's time (k at or after `base`).
+    fn at(&self, k: usize) -> f64 {
+        self.held[k - self.base]
+    }
+
+    /// Drop the times before sample k: no detection not yet final starts there.
+    fn forget_before(&mut self, k: usize) {
+        let k = k.min(self.len());
+        if k > self.base {
+            self.held.drain(..k - self.base);
+            self.base = k;
+        }
+    }
+
+    fn shift(&self, f: &Features) -> Features {
+        Features {
+            start: f.start - self.base,
+            end: f.end - self.base,
+            ..*f
+        }
+    }
+
+    fn unshift(&self, mut d: Detection) -> Detection {
+        d.start += self.base;
+        d.end += self.base;
+        d
+    }
+
+    /// `make(window, times)`'s detection of window `f`.
+    fn pick(&self, f: &Features, make: impl FnOnce(&Features, &[f64]) -> Detection) -> Detection {
+        self.unshift(make(&self.shift(f), &self.held))
+    }
+
+    /// `make(verified, times)`'s detection of verified window `d`.
+    fn verified(
+        &self,
+        d: &Verified,
+        make: impl FnOnce(&Verified, &[f64]) -> Detection,
+    ) -> Detection {
+        let shifted = Verified {
+            features: self.shift(&d.features),
+            ..*d
+        };
+        self.unshift(make(&shifted, &self.held))
+    }
 }
 
 /// `combine::occurrences`' order: best score first, then earlier start, then earlier end.

@@ -76,6 +76,12 @@ impl JointDecoder {
         self.decoder.settled().into_iter().map(|(_, d)| d).collect()
     }
 
+    /// The earliest start of a segment the final chain can still hold after its first
+    /// `depth` (`decode::Decoder::earliest_after`).
+    pub fn earliest_after(&self, depth: usize) -> Option<usize> {
+        self.decoder.earliest_after(depth)
+    }
+
     /// Segments the decoder holds (a stream's open hypotheses).
     pub fn pending(&self) -> usize {
         self.decoder.pending()
