@@ -29,9 +29,10 @@
 //! caller that cannot hold a borrow, as a Python object cannot). Both hand the same private
 //! state (`Live`) the extractor it was made with, so there is one implementation.
 //!
-//! **Memory** is the models, the samples of the current block and its lookahead, every
-//! sample's time (8 bytes, for the detections' seconds), the windows not yet final and the
-//! decoder's live chains: bounded by the block, not by the observation's length.
+//! **Memory** is the models, the samples of the current block and its lookahead, the windows
+//! not yet final, the decoder's live chains and the sample times those can still read
+//! (`Times`): bounded by the block where detections become final, not by the observation's
+//! length.
 
 use crate::backend::Backend;
 use crate::error::{Error, Result};
@@ -103,8 +104,10 @@ enum State {
         candidates: Vec<Greedy<Verified>>,
         /// The accepted candidates of every model in competition.
         compete: Greedy<Verified>,
-        /// Per model, its best rejected candidate, and whether any of its candidates was kept.
-        rejected: Vec<Option<Verified>>,
+        /// Per model, its best rejected candidate (with its detection, built when it became
+        /// the best, so its times need not be held), and whether any of its candidates was
+        /// kept.
+        rejected: Vec<Option<(Verified, Detection)>>,
         kept: Vec<bool>,
     },
     Joint {
@@ -440,7 +443,9 @@ impl Live {
             State::All(greedy) => {
                 for (i, g) in greedy.iter_mut().enumerate() {
                     for p in g.settle(by_score, overlap, |_| false, t) {
-                        out.push(fin(times.pick(&p.features, |f, t| ex.detection_at(i, f, Some(p.score), t))));
+                        out.push(fin(times.pick(&p.features, |f, t| {
+                            ex.detection_at(i, f, Some(p.score), t)
+                        })));
                     }
                 }
             }
@@ -466,15 +471,17 @@ impl Live {
             } => {
                 for (i, g) in candidates.iter_mut().enumerate() {
                     let decided = g.settle(by_score_v, overlap_v, |_| false, t);
-                    sort_candidates(decided, i, compete, rejected);
+                    sort_candidates(decided, i, compete, rejected, |d| {
+                        times.verified(d, |d, t| ex.verified_at(d, t))
+                    });
                 }
                 for d in compete.settle(by_margin, claims, |_| false, t) {
                     kept[d.model] = true;
                     out.push(fin(times.verified(&d, |d, t| ex.verified_at(d, t))));
                 }
                 for (i, r) in rejected.iter().enumerate() {
-                    if let (Some(d), false) = (r, kept[i]) {
-                        out.push(fin(times.verified(d, |d, t| ex.verified_at(d, t))));
+                    if let (Some((_, d)), false) = (r, kept[i]) {
+                        out.push(fin(d.clone()));
                     }
                 }
             }
@@ -503,7 +510,9 @@ impl Live {
                     g.clone()
                         .settle(by_score, overlap, |_| false, 0)
                         .into_iter()
-                        .map(move |p| t.pick(&p.features, |f, t| ex.detection_at(i, f, Some(p.score), t)))
+                        .map(move |p| {
+                            t.pick(&p.features, |f, t| ex.detection_at(i, f, Some(p.score), t))
+                        })
                 })
                 .collect(),
             State::Task {
@@ -661,11 +670,9 @@ impl Live {
                             .filter(|p| p.score >= tau),
                     );
                     let taken = g.settle(by_score, overlap, |p| open_at(p.features.end), frontier);
-                    out.extend(
-                        taken
-                            .iter()
-                            .map(|p| fin(times.pick(&p.features, |f, t| ex.detection_at(i, f, Some(p.score), t)))),
-                    );
+                    out.extend(taken.iter().map(|p| {
+                        fin(times.pick(&p.features, |f, t| ex.detection_at(i, f, Some(p.score), t)))
+                    }));
                 }
             }
             State::Task {
@@ -709,7 +716,9 @@ impl Live {
                     g.pending.extend(v);
                     let decided =
                         g.settle(by_score_v, overlap_v, |d| open_at(d.features.end), frontier);
-                    sort_candidates(decided, i, compete, rejected);
+                    sort_candidates(decided, i, compete, rejected, |d| {
+                        times.verified(d, |d, t| ex.verified_at(d, t))
+                    });
                 }
                 // A window not yet decided as a candidate may still claim an accepted one's
                 // time.
@@ -770,13 +779,11 @@ impl Live {
             State::Open {
                 candidates,
                 compete,
-                rejected,
                 ..
             } => candidates
                 .iter()
                 .chain(std::iter::once(&*compete))
                 .flat_map(|g| g.pending.iter().map(|d| d.features.start))
-                .chain(rejected.iter().flatten().map(|d| d.features.start))
                 .min(),
             State::Joint {
                 decoder, emitted, ..
@@ -808,15 +815,16 @@ fn sort_candidates(
     decided: Vec<Verified>,
     i: usize,
     compete: &mut Greedy<Verified>,
-    rejected: &mut [Option<Verified>],
+    rejected: &mut [Option<(Verified, Detection)>],
+    detection: impl Fn(&Verified) -> Detection,
 ) {
     for d in decided {
         if d.margin >= 0.0 {
             compete.pending.push(d);
-        } else if rejected[i].is_none_or(|b| {
-            d.margin > b.margin || (d.margin == b.margin && by_score_v(&d, &b) == Ordering::Less)
+        } else if rejected[i].as_ref().is_none_or(|(b, _)| {
+            d.margin > b.margin || (d.margin == b.margin && by_score_v(&d, b) == Ordering::Less)
         }) {
-            rejected[i] = Some(d);
+            rejected[i] = Some((d, detection(&d)));
         }
     }
 }
@@ -843,7 +851,9 @@ fn task_detection(ex: &Extractor, model: usize, p: &Pick, t: &Times) -> Detectio
     Detection {
         // A decoded segment is part of the best explanation of the observation.
         accepted: true,
-        ..t.pick(&p.features, |f, t| ex.detection_at(model, f, Some(p.score), t))
+        ..t.pick(&p.features, |f, t| {
+            ex.detection_at(model, f, Some(p.score), t)
+        })
     }
 }
 

@@ -498,7 +498,11 @@ fn bounded_segments_settle_joint_chains_before_the_end() {
                     .filter(|s| s.action == a)
                     .map(|s| s.value)
                     .fold(-1.0, f64::max);
-                most + if rng.bernoulli(0.3) { 0.0 } else { rng.range(0.0, 2.0) }
+                most + if rng.bernoulli(0.3) {
+                    0.0
+                } else {
+                    rng.range(0.0, 2.0)
+                }
             })
             .collect();
         let g = Grammar {
@@ -554,7 +558,10 @@ fn bounded_segments_settle_joint_chains_before_the_end() {
         }
         total += chain.len();
     }
-    assert_eq!(early_unbounded, 0, "the empty chain should stay live without bounds");
+    assert_eq!(
+        early_unbounded, 0,
+        "the empty chain should stay live without bounds"
+    );
     assert!(
         early * 4 >= total,
         "settled {early} of {total} chain segments early with bounds: a weak test"

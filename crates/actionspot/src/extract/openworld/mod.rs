@@ -23,11 +23,11 @@ pub use crate::model::open::{Background, OpenWorld, VERIFIER_LEN};
 pub(crate) use detect::{claims_same, compete, detect, detect_with_rejected};
 pub(crate) use fit::{confidence, fit, fit_platt, label, Example};
 pub use joint::seconds_per_sample;
-pub use verifier::margin_bound;
 pub(crate) use joint::{
     decode_pools, decode_verified, grammar, joint_grammar, joint_keep, sort_verified, verify_pools,
     GridDecoder, JointDecoder,
 };
+pub use verifier::margin_bound;
 pub(crate) use verifier::{
     candidates, feature_norms, features, log_odds, Evidence, Verified, Verifier, CLAMP, NF,
 };

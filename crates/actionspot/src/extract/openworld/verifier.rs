@@ -85,7 +85,13 @@ impl Range {
     }
     /// `features`' clamp (NaN becomes -CLAMP, which every clamped range holds).
     fn clamped(self) -> Range {
-        let c = |v: f64| if v.is_nan() { -CLAMP } else { v.clamp(-CLAMP, CLAMP) };
+        let c = |v: f64| {
+            if v.is_nan() {
+                -CLAMP
+            } else {
+                v.clamp(-CLAMP, CLAMP)
+            }
+        };
         Range(c(self.0).min(c(self.1)), c(self.1).max(c(self.0)))
     }
     const ANY: Range = Range(-CLAMP, CLAMP);
@@ -158,8 +164,16 @@ pub fn margin_bound(m: &ActionModel, open: &OpenWorld) -> f64 {
                 .plus(Range::point(prior).times(w.duration));
             // A NaN sum (inf - inf) is -inf (`weighted_sum`).
             let score = Range(
-                if score.0.is_nan() { f64::NEG_INFINITY } else { score.0 },
-                if score.1.is_nan() { f64::INFINITY } else { score.1 },
+                if score.0.is_nan() {
+                    f64::NEG_INFINITY
+                } else {
+                    score.0
+                },
+                if score.1.is_nan() {
+                    f64::INFINITY
+                } else {
+                    score.1
+                },
             );
             Range(score.0 - tau, score.1 - tau).times(scale)
         };
@@ -426,16 +440,22 @@ mod tests {
         };
         let transition: Vec<Vec<f64>> = (0..s)
             .map(|i| {
-                norm((0..s)
-                    .map(|j| if j >= i { rng.range(0.1, 1.0) } else { 0.0 })
-                    .collect())
+                norm(
+                    (0..s)
+                        .map(|j| if j >= i { rng.range(0.1, 1.0) } else { 0.0 })
+                        .collect(),
+                )
             })
             .collect();
         let w_zero = rng.bernoulli(0.5);
         let w: Vec<[[f64; 3]; 3]> = (0..s)
-            .map(|_| [[0; 3]; 3].map(|r| r.map(|_| if w_zero { 0.0 } else { rng.range(-1.0, 1.0) })))
+            .map(|_| {
+                [[0; 3]; 3].map(|r| r.map(|_| if w_zero { 0.0 } else { rng.range(-1.0, 1.0) }))
+            })
             .collect();
-        let b: Vec<[f64; 3]> = (0..s).map(|_| [0; 3].map(|_| rng.range(-1.0, 1.0))).collect();
+        let b: Vec<[f64; 3]> = (0..s)
+            .map(|_| [0; 3].map(|_| rng.range(-1.0, 1.0)))
+            .collect();
         let cov: Vec<[[f64; 3]; 3]> = (0..s)
             .map(|_| {
                 let v = if rng.bernoulli(0.5) { 1e-4 } else { 1.0 };
