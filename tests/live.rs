@@ -206,6 +206,39 @@ fn times_held_follow_what_is_not_final() {
     }
 }
 
+/// The bound joint decoding's finality reads holds on real models and windows: every
+/// verifier margin `open` and `joint` report offline is at most its model's
+/// `openworld::margin_bound`.
+#[test]
+fn real_margins_stay_within_their_bounds() {
+    let f = fixture();
+    let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+    let models = ex.models().to_vec();
+    let mut checked = 0;
+    for m in [Method::Open, Method::Joint] {
+        for d in offline(f, &f.obs, &m) {
+            let model = models[d.model];
+            let open = model
+                .calibration
+                .as_ref()
+                .unwrap()
+                .open_world
+                .as_ref()
+                .unwrap();
+            let bound = actionspot::extract::openworld::margin_bound(model, open);
+            let margin = d.margin.unwrap();
+            assert!(
+                margin <= bound,
+                "{}/{}: margin {margin} over {bound}",
+                d.task,
+                d.action
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 20, "{checked} margins: a weak test");
+}
+
 /// What a stream reports as final before its end is in the offline answer of the whole
 /// observation, for a stream cut anywhere: no later sample changed it.
 #[test]

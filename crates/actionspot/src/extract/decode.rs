@@ -315,10 +315,15 @@ impl<P: Copy> Decoder<P> {
             segment.start == 0 || segment.start > self.base,
             "segment starts before the kept window of running maxima"
         );
-        debug_assert!(
-            !valid || self.upper.is_empty() || segment.value <= self.upper[segment.action],
-            "segment worth more than its action's bound"
-        );
+        // A segment over its bound (a caller's error) ends the early decisions the bound
+        // allowed: from then on only the rules that need no bound decide.
+        if valid
+            && !self.upper.is_empty()
+            && (segment.value > self.upper[segment.action] || segment.value.is_nan())
+        {
+            self.upper.clear();
+            self.prefix_bound = f64::INFINITY;
+        }
         if valid && segment.end >= self.done {
             self.pending.push((segment, payload));
         }

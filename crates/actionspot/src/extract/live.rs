@@ -782,7 +782,7 @@ impl Live {
                 ..
             } => candidates
                 .iter()
-                .chain(std::iter::once(&*compete))
+                .chain(std::iter::once(compete))
                 .flat_map(|g| g.pending.iter().map(|d| d.features.start))
                 .min(),
             State::Joint {
