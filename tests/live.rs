@@ -163,6 +163,11 @@ fn the_stream_ends_with_offline_detections_decided_as_they_happen() {
             q(1.0),
             f.obs.len()
         );
+        // Joint decoding decides before the end where its chains outweigh what a chain
+        // starting afresh could be worth (the margin bound, docs/live.md).
+        if m == Method::Joint {
+            assert!(early > 0, "joint: nothing final before the end");
+        }
         if m == Method::All || m == Method::Open {
             assert!(
                 early * 2 >= got.len(),
@@ -172,6 +177,66 @@ fn the_stream_ends_with_offline_detections_decided_as_they_happen() {
             );
         }
     }
+}
+
+/// The sample times a stream holds are those a detection not yet final can still read: for
+/// every method that decides before the end, well under the observation's length after it
+/// was pushed whole (the detections' seconds are still offline's, bit for bit: the test
+/// above).
+#[test]
+fn times_held_follow_what_is_not_final() {
+    let f = fixture();
+    let r = &f.obs;
+    for m in methods() {
+        let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+        let mut s = LiveExtractor::new(ex, m.clone(), period(r)).unwrap();
+        for a in (0..r.len()).step_by(500) {
+            let b = (a + 500).min(r.len());
+            s.push(&r.t[a..b], &r.event[a..b], &r.xyz[a..b]).unwrap();
+        }
+        assert_eq!(s.len(), r.len());
+        let held = s.times_held();
+        eprintln!("{}: {held} of {} sample times held", m.name(), r.len());
+        assert!(
+            held * 2 < r.len(),
+            "{}: {held} of {} sample times held",
+            m.name(),
+            r.len()
+        );
+    }
+}
+
+/// The bound joint decoding's finality reads holds on real models and windows: every
+/// verifier margin `open` and `joint` report offline is at most its model's
+/// `openworld::margin_bound`.
+#[test]
+fn real_margins_stay_within_their_bounds() {
+    let f = fixture();
+    let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+    let models = ex.models().to_vec();
+    let mut checked = 0;
+    for m in [Method::Open, Method::Joint] {
+        for d in offline(f, &f.obs, &m) {
+            let model = models[d.model];
+            let open = model
+                .calibration
+                .as_ref()
+                .unwrap()
+                .open_world
+                .as_ref()
+                .unwrap();
+            let bound = actionspot::extract::openworld::margin_bound(model, open);
+            let margin = d.margin.unwrap();
+            assert!(
+                margin <= bound,
+                "{}/{}: margin {margin} over {bound}",
+                d.task,
+                d.action
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 20, "{checked} margins: a weak test");
 }
 
 /// What a stream reports as final before its end is in the offline answer of the whole

@@ -29,9 +29,10 @@
 //! caller that cannot hold a borrow, as a Python object cannot). Both hand the same private
 //! state (`Live`) the extractor it was made with, so there is one implementation.
 //!
-//! **Memory** is the models, the samples of the current block and its lookahead, every
-//! sample's time (8 bytes, for the detections' seconds), the windows not yet final and the
-//! decoder's live chains: bounded by the block, not by the observation's length.
+//! **Memory** is the models, the samples of the current block and its lookahead, the windows
+//! not yet final, the decoder's live chains and the sample times those can still read
+//! (`Times`): bounded by the block where detections become final, not by the observation's
+//! length.
 
 use crate::backend::Backend;
 use crate::error::{Error, Result};
@@ -77,8 +78,8 @@ struct Live {
     weights: Vec<Weights>,
     /// Samples a block needs past its last start (the longest window).
     lookahead: usize,
-    /// Every sample's time.
-    times: Vec<f64>,
+    /// The samples' times a detection not yet final can still read.
+    times: Times,
     /// Samples from `prefix`'s origin on (the next block's first start).
     event: Vec<bool>,
     xyz: Vec<[f64; 3]>,
@@ -103,8 +104,10 @@ enum State {
         candidates: Vec<Greedy<Verified>>,
         /// The accepted candidates of every model in competition.
         compete: Greedy<Verified>,
-        /// Per model, its best rejected candidate, and whether any of its candidates was kept.
-        rejected: Vec<Option<Verified>>,
+        /// Per model, its best rejected candidate (with its detection, built when it became
+        /// the best, so its times need not be held), and whether any of its candidates was
+        /// kept.
+        rejected: Vec<Option<(Verified, Detection)>>,
         kept: Vec<bool>,
     },
     Joint {
@@ -142,7 +145,7 @@ impl<'a> LiveExtractor<'a> {
 
     /// Whether no sample has been pushed yet.
     pub fn is_empty(&self) -> bool {
-        self.live.times.is_empty()
+        self.live.times.len() == 0
     }
 
     /// Where the scoring time went (`pool::PoolTimes`).
@@ -153,6 +156,12 @@ impl<'a> LiveExtractor<'a> {
     /// Windows held that are not final yet (the status line's open hypotheses).
     pub fn open_hypotheses(&self) -> usize {
         self.live.open_hypotheses()
+    }
+
+    /// Sample times held: those a detection not yet final, or a later one, can still read
+    /// (what of the stream's memory grows with its length while nothing becomes final).
+    pub fn times_held(&self) -> usize {
+        self.live.times.held.len()
     }
 
     /// Append samples (`t`, `event`, `xyz`: one entry per sample, the recording's contract:
@@ -238,7 +247,7 @@ impl OwnedLiveExtractor {
 
     /// Whether no sample has been pushed yet.
     pub fn is_empty(&self) -> bool {
-        self.live.times.is_empty()
+        self.live.times.len() == 0
     }
 
     /// Windows held that are not final yet.
@@ -353,7 +362,7 @@ impl Live {
             lookahead: pool::longest(models),
             method,
             cfg,
-            times: Vec::new(),
+            times: Times::default(),
             event: Vec::new(),
             xyz: Vec::new(),
             prefix: Prefix::empty(),
@@ -428,13 +437,15 @@ impl Live {
         let fin = |detection: Detection| Final {
             detection,
             decided,
-            decided_s: times[decided],
+            decided_s: times.at(decided),
         };
         match &mut self.state {
             State::All(greedy) => {
                 for (i, g) in greedy.iter_mut().enumerate() {
                     for p in g.settle(by_score, overlap, |_| false, t) {
-                        out.push(fin(ex.detection_at(i, &p.features, Some(p.score), times)));
+                        out.push(fin(times.pick(&p.features, |f, t| {
+                            ex.detection_at(i, f, Some(p.score), t)
+                        })));
                     }
                 }
             }
@@ -460,15 +471,17 @@ impl Live {
             } => {
                 for (i, g) in candidates.iter_mut().enumerate() {
                     let decided = g.settle(by_score_v, overlap_v, |_| false, t);
-                    sort_candidates(decided, i, compete, rejected);
+                    sort_candidates(decided, i, compete, rejected, |d| {
+                        times.verified(d, |d, t| ex.verified_at(d, t))
+                    });
                 }
                 for d in compete.settle(by_margin, claims, |_| false, t) {
                     kept[d.model] = true;
-                    out.push(fin(ex.verified_at(&d, times)));
+                    out.push(fin(times.verified(&d, |d, t| ex.verified_at(d, t))));
                 }
                 for (i, r) in rejected.iter().enumerate() {
-                    if let (Some(d), false) = (r, kept[i]) {
-                        out.push(fin(ex.verified_at(d, times)));
+                    if let (Some((_, d)), false) = (r, kept[i]) {
+                        out.push(fin(d.clone()));
                     }
                 }
             }
@@ -497,7 +510,9 @@ impl Live {
                     g.clone()
                         .settle(by_score, overlap, |_| false, 0)
                         .into_iter()
-                        .map(move |p| ex.detection_at(i, &p.features, Some(p.score), t))
+                        .map(move |p| {
+                            t.pick(&p.features, |f, t| ex.detection_at(i, f, Some(p.score), t))
+                        })
                 })
                 .collect(),
             State::Task {
@@ -526,7 +541,7 @@ impl Live {
                 }
                 c.settle(by_margin, claims, |_| false, 0)
                     .iter()
-                    .map(|d| ex.verified_at(d, t))
+                    .map(|d| t.verified(d, |d, t| ex.verified_at(d, t)))
                     .collect()
             }
             State::Joint {
@@ -550,7 +565,7 @@ impl Live {
                 ));
             }
         }
-        let mut prev = self.times.last().copied();
+        let mut prev = self.times.last;
         for (k, (&tv, p)) in t.iter().zip(xyz).enumerate() {
             let at = base + k;
             if !tv.is_finite() {
@@ -633,7 +648,7 @@ impl Live {
         let fin = |detection: Detection| Final {
             detection,
             decided,
-            decided_s: times[decided],
+            decided_s: times.at(decided),
         };
         let open_at = |end: usize| end >= frontier;
         let closing = self.finished;
@@ -655,11 +670,9 @@ impl Live {
                             .filter(|p| p.score >= tau),
                     );
                     let taken = g.settle(by_score, overlap, |p| open_at(p.features.end), frontier);
-                    out.extend(
-                        taken
-                            .iter()
-                            .map(|p| fin(ex.detection_at(i, &p.features, Some(p.score), times))),
-                    );
+                    out.extend(taken.iter().map(|p| {
+                        fin(times.pick(&p.features, |f, t| ex.detection_at(i, f, Some(p.score), t)))
+                    }));
                 }
             }
             State::Task {
@@ -703,7 +716,9 @@ impl Live {
                     g.pending.extend(v);
                     let decided =
                         g.settle(by_score_v, overlap_v, |d| open_at(d.features.end), frontier);
-                    sort_candidates(decided, i, compete, rejected);
+                    sort_candidates(decided, i, compete, rejected, |d| {
+                        times.verified(d, |d, t| ex.verified_at(d, t))
+                    });
                 }
                 // A window not yet decided as a candidate may still claim an accepted one's
                 // time.
@@ -725,7 +740,7 @@ impl Live {
                 );
                 for d in taken {
                     kept[d.model] = true;
-                    out.push(fin(ex.verified_at(&d, times)));
+                    out.push(fin(times.verified(&d, |d, t| ex.verified_at(d, t))));
                 }
             }
             State::Joint {
@@ -752,6 +767,30 @@ impl Live {
                 }
             }
         }
+        // The times a detection not yet final, or a later one, can still read.
+        let horizon = match &self.state {
+            State::All(greedy) => greedy
+                .iter()
+                .flat_map(|g| g.pending.iter().map(|p| p.features.start))
+                .min(),
+            State::Task {
+                decoder, emitted, ..
+            } => decoder.earliest_after(*emitted),
+            State::Open {
+                candidates,
+                compete,
+                ..
+            } => candidates
+                .iter()
+                .chain(std::iter::once(compete))
+                .flat_map(|g| g.pending.iter().map(|d| d.features.start))
+                .min(),
+            State::Joint {
+                decoder, emitted, ..
+            } => decoder.earliest_after(*emitted),
+        };
+        self.times
+            .forget_before(horizon.map_or(frontier, |h| h.min(frontier)));
         // The next block needs the samples from its first start on.
         self.next = frontier;
         let cut = frontier.min(t) - self.prefix_origin();
@@ -776,15 +815,16 @@ fn sort_candidates(
     decided: Vec<Verified>,
     i: usize,
     compete: &mut Greedy<Verified>,
-    rejected: &mut [Option<Verified>],
+    rejected: &mut [Option<(Verified, Detection)>],
+    detection: impl Fn(&Verified) -> Detection,
 ) {
     for d in decided {
         if d.margin >= 0.0 {
             compete.pending.push(d);
-        } else if rejected[i].is_none_or(|b| {
-            d.margin > b.margin || (d.margin == b.margin && by_score_v(&d, &b) == Ordering::Less)
+        } else if rejected[i].as_ref().is_none_or(|(b, _)| {
+            d.margin > b.margin || (d.margin == b.margin && by_score_v(&d, b) == Ordering::Less)
         }) {
-            rejected[i] = Some(d);
+            rejected[i] = Some((d, detection(&d)));
         }
     }
 }
@@ -807,16 +847,88 @@ fn verify(
     Ok(openworld::verify_pools(evidence, pools, models, open))
 }
 
-fn task_detection(ex: &Extractor, model: usize, p: &Pick, t: &[f64]) -> Detection {
+fn task_detection(ex: &Extractor, model: usize, p: &Pick, t: &Times) -> Detection {
     Detection {
         // A decoded segment is part of the best explanation of the observation.
         accepted: true,
-        ..ex.detection_at(model, &p.features, Some(p.score), t)
+        ..t.pick(&p.features, |f, t| {
+            ex.detection_at(model, f, Some(p.score), t)
+        })
     }
 }
 
-fn joint_detection(ex: &Extractor, d: &Verified, t: &[f64]) -> Detection {
-    ex.joint_at(d, t)
+fn joint_detection(ex: &Extractor, d: &Verified, t: &Times) -> Detection {
+    t.verified(d, |d, t| ex.joint_at(d, t))
+}
+
+/// The samples' times from `base` on: every sample a detection not yet final (or a later
+/// one) can read, so a stream's times do not grow with its length once its detections become
+/// final. A detection is built over the times held by shifting its window to index them and
+/// back; nothing else of a detection depends on where its window is.
+#[derive(Default)]
+struct Times {
+    base: usize,
+    held: Vec<f64>,
+    /// The last sample's time (the next must be later).
+    last: Option<f64>,
+}
+
+impl Times {
+    /// Samples pushed so far.
+    fn len(&self) -> usize {
+        self.base + self.held.len()
+    }
+
+    fn push(&mut self, t: f64) {
+        self.held.push(t);
+        self.last = Some(t);
+    }
+
+    /// Sample k's time (k at or after `base`).
+    fn at(&self, k: usize) -> f64 {
+        self.held[k - self.base]
+    }
+
+    /// Drop the times before sample k: no detection not yet final starts there.
+    fn forget_before(&mut self, k: usize) {
+        let k = k.min(self.len());
+        if k > self.base {
+            self.held.drain(..k - self.base);
+            self.base = k;
+        }
+    }
+
+    fn shift(&self, f: &Features) -> Features {
+        Features {
+            start: f.start - self.base,
+            end: f.end - self.base,
+            ..*f
+        }
+    }
+
+    fn unshift(&self, mut d: Detection) -> Detection {
+        d.start += self.base;
+        d.end += self.base;
+        d
+    }
+
+    /// `make(window, times)`'s detection of window `f`.
+    fn pick(&self, f: &Features, make: impl FnOnce(&Features, &[f64]) -> Detection) -> Detection {
+        self.unshift(make(&self.shift(f), &self.held))
+    }
+
+    /// `make(verified, times)`'s detection of verified window `d`.
+    fn verified(
+        &self,
+        d: &Verified,
+        make: impl FnOnce(&Verified, &[f64]) -> Detection,
+    ) -> Detection {
+        let shifted = Verified {
+            features: self.shift(&d.features),
+            ..*d
+        };
+        self.unshift(make(&shifted, &self.held))
+    }
 }
 
 /// `combine::occurrences`' order: best score first, then earlier start, then earlier end.

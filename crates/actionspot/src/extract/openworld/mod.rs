@@ -27,6 +27,7 @@ pub(crate) use joint::{
     decode_pools, decode_verified, grammar, joint_grammar, joint_keep, sort_verified, verify_pools,
     GridDecoder, JointDecoder,
 };
+pub use verifier::margin_bound;
 pub(crate) use verifier::{
     candidates, feature_norms, features, log_odds, Evidence, Verified, Verifier, CLAMP, NF,
 };
