@@ -889,9 +889,11 @@ impl Times {
         self.held[k - self.base]
     }
 
-    /// Drop the times before sample k: no detection not yet final starts there.
+    /// Drop the times before sample k: no detection not yet final starts there. The last
+    /// sample's time stays: it is the decision time (`decided_s`) of whatever becomes final
+    /// next, the end's included.
     fn forget_before(&mut self, k: usize) {
-        let k = k.min(self.len());
+        let k = k.min(self.len().saturating_sub(1));
         if k > self.base {
             self.held.drain(..k - self.base);
             self.base = k;
@@ -1074,5 +1076,36 @@ impl<'a> LiveExtractor<'a> {
         }
         out.extend(self.finish()?);
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Times;
+
+    /// Forgetting everything a detection could read still keeps the last sample's time, the
+    /// decision time of whatever becomes final next (a stream whose detections were all final
+    /// before its end reads it at `finish`).
+    #[test]
+    fn times_keep_the_last_sample_when_everything_is_forgotten() {
+        let mut t = Times::default();
+        for k in 0..5 {
+            t.push(k as f64 * 0.5);
+        }
+        t.forget_before(2);
+        assert_eq!((t.base, t.at(2), t.at(4)), (2, 1.0, 2.0));
+        t.forget_before(5);
+        assert_eq!((t.base, t.len(), t.at(4)), (4, 5, 2.0));
+        t.forget_before(usize::MAX);
+        assert_eq!((t.base, t.at(4)), (4, 2.0));
+        t.push(2.5);
+        t.forget_before(6);
+        assert_eq!((t.base, t.len(), t.at(5)), (5, 6, 2.5));
+        let empty = {
+            let mut e = Times::default();
+            e.forget_before(3);
+            e
+        };
+        assert_eq!((empty.base, empty.len()), (0, 0));
     }
 }
