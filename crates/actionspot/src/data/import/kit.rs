@@ -942,38 +942,8 @@ mod tests {
 
     #[test]
     fn hysteresis_keeps_contact_between_on_and_off() {
-        let o = |x: f64| {
-            Some(vec![
-                Object {
-                    bounding_box: BoundingBox {
-                        x0: x - 1.0,
-                        x1: x + 1.0,
-                        y0: -1.0,
-                        y1: 1.0,
-                        z0: -1.0,
-                        z1: 1.0,
-                    },
-                    certainty: 1.0,
-                    class_name: "RightHand".into(),
-                    instance_name: "RightHand_1".into(),
-                },
-                Object {
-                    bounding_box: BoundingBox {
-                        x0: -1.0,
-                        x1: 1.0,
-                        y0: -1.0,
-                        y1: 1.0,
-                        z0: -1.0,
-                        z1: 1.0,
-                    },
-                    certainty: 1.0,
-                    class_name: "cup".into(),
-                    instance_name: "cup_1".into(),
-                },
-            ])
-        };
         // 200 (far), 139 (touch), 145 (still touching), 139, 151 (release), 145 (still apart).
-        let frames = vec![o(200.0), o(139.0), o(145.0), o(139.0), o(151.0), o(145.0)];
+        let frames = at_distances(&[200.0, 139.0, 145.0, 139.0, 151.0, 145.0]);
         let tr = hand_track(&frames, Hand::Right, DEFAULT_TOUCH.into());
         assert_eq!(tr.event, vec![false, true, false, false, true, false]);
         assert_eq!(tr.stats.touch_events, 2);
