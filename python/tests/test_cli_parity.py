@@ -185,15 +185,20 @@ def test_the_gil_is_released_during_compute(cli_models):
         time.sleep(0.05)
         before = ticks[0]
         start = time.perf_counter()
-        asp.extract(models, rec, "all")
+        calls = 0
+        # One call can take under 20 ms on a fast machine: repeat until the span is long
+        # enough to tell a released GIL (about one tick per ms) from a held one.
+        while calls == 0 or time.perf_counter() - start < 0.2:
+            asp.extract(models, rec, "all")
+            calls += 1
         elapsed = time.perf_counter() - start
         during = ticks[0] - before
     finally:
         done.set()
         th.join()
-    assert elapsed > 0.02, "the call was too quick to tell"
-    # Held GIL: the spinner gets at most a switch interval (5 ms) per call, a few ticks.
-    assert during >= 5, f"{during} ticks in {elapsed:.3f} s"
+    # Held GIL: the spinner runs only between calls, about one tick per call; released, it
+    # ticks through every call.
+    assert during >= 5 * calls and during >= 20, f"{during} ticks in {calls} calls, {elapsed:.3f} s"
 
 
 def test_extract_returns_what_the_cli_returns_by_default(open_world_models):
