@@ -644,8 +644,8 @@ impl Stream {
     }
 
     /// The current guess for what is not final yet (JSON text of detections).
-    fn provisional(&self, py: Python<'_>) -> PyResult<String> {
-        let live = &self.live;
+    fn provisional(&mut self, py: Python<'_>) -> PyResult<String> {
+        let live = &mut self.live;
         let dets = py.detach(|| live.provisional()).map_err(py_err)?;
         serde_json::to_string(&dets).map_err(json_err)
     }

@@ -11,7 +11,8 @@
 //!   or the final answer held a window of the same model at IoU >= 0.5 with it;
 //! - **throughput**: samples per second of wall time for one stream pushed in chunks of
 //!   `chunk` samples (the polls of the guesses not counted), and so how many 30 Hz streams the
-//!   machine keeps up with;
+//!   machine keeps up with; and per CPU second with the polls counted (a stream whose guesses
+//!   are read);
 //! - **streamed equals offline**: the final detections against `Extractor::run` of the whole
 //!   observation with the stream's two settings (`psm_per_block`, the period), detection by
 //!   detection;
@@ -192,6 +193,12 @@ pub struct MethodRow {
     pub samples_per_cpu_s: Option<f64>,
     /// `samples_per_cpu_s * 2 / 30`: 30 Hz streams two fully used cores keep up with.
     pub streams_30hz_2_cores: Option<f64>,
+    /// Polls of the guess, their wall and CPU seconds, and the samples per CPU second of
+    /// pushes, finish and polls together (a stream whose guesses are read).
+    pub polls: usize,
+    pub poll_wall_s: f64,
+    pub poll_cpu_s: Option<f64>,
+    pub samples_per_cpu_s_polled: Option<f64>,
     /// The final detections are `Extractor::run`'s of the whole observation, one by one.
     pub equals_offline: bool,
 }
@@ -231,6 +238,7 @@ pub fn run_method(
     let mut next_poll = obs.t[0];
     let mut wall = 0.0;
     let mut cpu = Some(0.0);
+    let (mut polls, mut poll_wall, mut poll_cpu) = (0, 0.0, Some(0.0));
     let mut a = 0;
     while a < obs.len() {
         let b = (a + chunk).min(obs.len());
@@ -241,7 +249,12 @@ pub fn run_method(
         let now = obs.t[b - 1];
         if now >= next_poll {
             next_poll = now + cfg.every_s;
-            for d in live.provisional() {
+            let (clock, c0) = (Instant::now(), cpu_s());
+            let guess = live.provisional()?;
+            poll_wall += clock.elapsed().as_secs_f64();
+            poll_cpu = poll_cpu.zip(c0.zip(cpu_s())).map(|(c, (x, y))| c + y - x);
+            polls += 1;
+            for d in guess {
                 first_guess.entry((d.model, d.start, d.end)).or_insert(now);
             }
         }
@@ -324,6 +337,12 @@ pub fn run_method(
         cpu_s: cpu,
         samples_per_cpu_s: cpu.map(|c| obs.len() as f64 / c.max(1e-9)),
         streams_30hz_2_cores: cpu.map(|c| obs.len() as f64 / c.max(1e-9) * 2.0 / 30.0),
+        polls,
+        poll_wall_s: poll_wall,
+        poll_cpu_s: poll_cpu,
+        samples_per_cpu_s_polled: cpu
+            .zip(poll_cpu)
+            .map(|(c, p)| obs.len() as f64 / (c + p).max(1e-9)),
         equals_offline: streamed == off,
     })
 }
@@ -505,7 +524,7 @@ pub fn table(r: &LiveReport) -> String {
         r.every_s
     );
     s += &format!(
-        "{:<24} {:>6} {:>6} {:>11}  {:>22}  {:>22}  {:>9} {:>7} {:>9} {:>8}  {}\n",
+        "{:<24} {:>6} {:>6} {:>11}  {:>22}  {:>22}  {:>9} {:>7} {:>9} {:>8} {:>9}  {}\n",
         "method",
         "dets",
         "early",
@@ -516,11 +535,12 @@ pub fn table(r: &LiveReport) -> String {
         "streams",
         "per cpu s",
         "2 cores",
+        "polled/cpu",
         "= offline"
     );
     for m in &r.methods {
         s += &format!(
-            "{:<24} {:>6} {:>6} {:>11}  {}  {}  {:>9.0} {:>7.0} {:>9} {:>8}  {}\n",
+            "{:<24} {:>6} {:>6} {:>11}  {}  {}  {:>9.0} {:>7.0} {:>9} {:>8} {:>9}  {}\n",
             m.method,
             m.detections,
             m.final_before_end,
@@ -532,6 +552,8 @@ pub fn table(r: &LiveReport) -> String {
             m.samples_per_cpu_s
                 .map_or("-".into(), |v| format!("{v:.0}")),
             m.streams_30hz_2_cores
+                .map_or("-".into(), |v| format!("{v:.0}")),
+            m.samples_per_cpu_s_polled
                 .map_or("-".into(), |v| format!("{v:.0}")),
             if m.equals_offline { "yes" } else { "NO" }
         );

@@ -389,7 +389,7 @@ pub(super) fn cmd_watch(
         if let Some(every) = args.provisional {
             if last_guess.is_none_or(|g| t - g >= every) {
                 last_guess = Some(t);
-                for d in live.provisional() {
+                for d in live.provisional()? {
                     emit_provisional(&d, t);
                 }
             }

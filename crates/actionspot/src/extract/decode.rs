@@ -97,6 +97,7 @@ const NONE: u32 = u32::MAX;
 const COLLECT_AT_LEAST: usize = 1 << 14;
 
 /// A segment that set a running maximum, with its payload and its chain's predecessor.
+#[derive(Clone)]
 struct Kept<P> {
     segment: Segment,
     payload: P,
@@ -106,6 +107,7 @@ struct Kept<P> {
 }
 
 /// Joint decoding: how chains may reach an action.
+#[derive(Clone)]
 struct Rule {
     /// The actions it may follow as the next of their chain: free, with the chain bonus, paying
     /// the gap cost.
@@ -118,6 +120,8 @@ struct Rule {
 
 /// The streaming DP. Push segments (any order among those not yet final), `advance` to a
 /// position once every segment ending before it has been pushed, `finish` at the end.
+/// Cloned by a stream to try windows for its guess without changing its own decoder.
+#[derive(Clone)]
 pub struct Decoder<P> {
     n: usize,
     /// Joint decoding: per action, how it may follow the others; None for one task (`follows`).

@@ -11,6 +11,7 @@ use crate::model::ActionModel;
 /// best sequence of any task's action chains and background, exact over the windows pushed
 /// (`decode::Decoder::joint`), a window worth its verifier margin. Models must be grouped by
 /// task, each task's actions in task order; `task_sizes` gives the group sizes.
+#[derive(Clone)]
 pub struct JointDecoder {
     t: usize,
     decoder: Decoder<Verified>,

@@ -292,6 +292,14 @@ impl Evidence {
         self.scorer.forget_before(k);
     }
 
+    /// Drop the rival values of windows starting at `k` or later: a stream's guess adds those
+    /// of windows its blocks have not scored yet, and takes them back (`extract::live`).
+    pub fn forget_from(&mut self, k: usize) {
+        for m in &mut self.rival {
+            m.retain(|&(a, _), _| a < k);
+        }
+    }
+
     /// The background scorer, to push a stream's new samples.
     pub fn scorer_mut(&mut self) -> &mut BackgroundScorer {
         &mut self.scorer

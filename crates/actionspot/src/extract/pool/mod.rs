@@ -40,7 +40,7 @@ pub(crate) use refinement::refinement_windows;
 pub(crate) use retention::{narrow, retain};
 pub(crate) use score::{score_held, score_windows, Held, Prefix};
 pub use stream::PoolTimes;
-pub(crate) use stream::{coarse_pool, pool, pool_except, score_chunk, stream};
+pub(crate) use stream::{coarse_pool, grid_ended, pool, pool_except, score_chunk, stream};
 
 /// Fixtures the pool's tests share with `extract::select`'s.
 #[cfg(test)]

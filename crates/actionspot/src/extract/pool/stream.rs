@@ -1,6 +1,6 @@
 //! Building pools chunk by chunk of starts: coarse windows, scoring, refinement.
 
-use super::grid::{dedup, grid_in};
+use super::grid::{dedup, grid_in, longest};
 use super::{
     psm_proposals, psm_tiles, refinement_windows, retain, score_held, score_windows, thin,
     Features, Held, PoolConfig, Prefix,
@@ -47,6 +47,28 @@ pub fn coarse_windows(
                 .map(|c| (c.start, c.end))
                 .collect();
             ws.extend(grid_in(m, t, cfg, starts.clone()));
+            dedup(&mut ws);
+            ws
+        })
+        .collect()
+}
+
+/// The grid windows starting in `starts` and ending in `ends` that a stream's blocks will
+/// hold once complete (`grid_in` of an observation reaching every window of `starts`): the
+/// windows a stream's guess can score before their block is (`extract::live`).
+pub fn grid_ended(
+    models: &[&ActionModel],
+    cfg: &PoolConfig,
+    starts: std::ops::Range<usize>,
+    ends: std::ops::Range<usize>,
+) -> Vec<Vec<(usize, usize)>> {
+    // Long enough for every window of `starts`, so no window touches its end.
+    let t = starts.end.saturating_add(longest(models)).saturating_add(1);
+    models
+        .iter()
+        .map(|m| {
+            let mut ws = grid_in(m, t, cfg, starts.clone());
+            ws.retain(|w| ends.contains(&w.1));
             dedup(&mut ws);
             ws
         })
