@@ -263,6 +263,64 @@ fn final_means_no_later_sample_changes_it() {
     }
 }
 
+fn iou(a: &Detection, b: &Detection) -> f64 {
+    let inter = (a.end.min(b.end) + 1).saturating_sub(a.start.max(b.start));
+    inter as f64 / ((a.end.max(b.end) + 1) - a.start.min(b.start)) as f64
+}
+
+/// The guess (`provisional`) reads the blocks not yet scored without changing the stream: a
+/// stream polled after every sample ends with the finals and decision samples of one never
+/// polled; every guess ends by the latest sample; and, per method, some final detection was
+/// guessed (same model, IoU >= 0.5) before its block of starts was complete, i.e. before a
+/// guess over the scored blocks alone could hold it.
+#[test]
+fn guesses_come_before_their_block_and_change_no_final() {
+    let f = fixture();
+    let r = &f.obs;
+    let block = config().block_starts;
+    let lookahead = f.models.iter().map(|m| m.max_len).max().unwrap();
+    for m in methods() {
+        let quiet = stream(f, &m, &[1]);
+        let ex = Extractor::new(&f.models, &Cpu, config()).unwrap();
+        let mut s = LiveExtractor::new(ex, m.clone(), period(r)).unwrap();
+        let mut polled = Vec::new();
+        // Per guessed window, the first sample at whose poll it was guessed.
+        let mut first: Vec<(Detection, usize)> = Vec::new();
+        for k in 0..r.len() {
+            polled.extend(s.push(&r.t[k..=k], &r.event[k..=k], &r.xyz[k..=k]).unwrap());
+            for d in s.provisional().unwrap() {
+                assert!(d.end <= k, "{}: a guess ends after the latest sample", m.name());
+                let key = |x: &Detection| (x.model, x.start, x.end);
+                if !first.iter().any(|(g, _)| key(g) == key(&d)) {
+                    first.push((d, k));
+                }
+            }
+        }
+        polled.extend(s.finish().unwrap());
+        assert_eq!(polled, quiet, "{}: polling changed the finals", m.name());
+        // The sample that completes the block of a window's start (`push` scores it then).
+        let complete = |d: &Detection| (d.start / block + 1) * block + lookahead - 1;
+        let early = polled
+            .iter()
+            .filter(|fin| fin.detection.accepted)
+            .filter(|fin| {
+                first.iter().any(|(g, k)| {
+                    g.model == fin.detection.model
+                        && iou(g, &fin.detection) >= 0.5
+                        && *k < complete(&fin.detection)
+                        && *k < complete(g)
+                })
+            })
+            .count();
+        eprintln!(
+            "{}: {early} of {} final detections guessed before their block was complete",
+            m.name(),
+            polled.len()
+        );
+        assert!(early > 0, "{}: no guess before its block", m.name());
+    }
+}
+
 /// Defects refuse the chunk, naming the field and the sample, and change nothing: the
 /// stream carries on to the offline answer.
 #[test]

@@ -10,7 +10,7 @@
 //!   `every_s` of observation time) at which the current guess (`LiveExtractor::provisional`)
 //!   or the final answer held a window of the same model at IoU >= 0.5 with it;
 //! - **throughput**: samples per second of wall time for one stream pushed in chunks of
-//!   `chunk` samples (the polls of the guesses not counted), and so how many 30 Hz streams the
+//!   `chunk` samples, cut where a poll is due (the polls of the guesses not counted), and so how many 30 Hz streams the
 //!   machine keeps up with; and per CPU second with the polls counted (a stream whose guesses
 //!   are read);
 //! - **streamed equals offline**: the final detections against `Extractor::run` of the whole
@@ -241,7 +241,11 @@ pub fn run_method(
     let (mut polls, mut poll_wall, mut poll_cpu) = (0, 0.0, Some(0.0));
     let mut a = 0;
     while a < obs.len() {
-        let b = (a + chunk).min(obs.len());
+        let mut b = (a + chunk).min(obs.len());
+        // A push ends at the sample a poll is due, so the guess is read every `every_s`.
+        if let Some(k) = (a..b).find(|&k| obs.t[k] >= next_poll) {
+            b = k + 1;
+        }
         let (clock, c0) = (Instant::now(), cpu_s());
         finals.extend(live.push(&obs.t[a..b], &obs.event[a..b], &obs.xyz[a..b])?);
         wall += clock.elapsed().as_secs_f64();
