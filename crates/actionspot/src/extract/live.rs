@@ -582,11 +582,14 @@ impl Live {
             .collect())
     }
 
-    /// The guess's retained windows verified (`open`, `joint`): their rival values scored
-    /// once and kept in `Guess`, lent to the stream's evidence for the verifier and taken
-    /// back, so the evidence is as it was.
-    fn guess_verified(&mut self, ex: &Extractor, keep: usize) -> Result<Vec<Vec<Verified>>> {
-        let pools = self.guess_retained(ex, keep)?;
+    /// Windows of the guess verified (`open`, `joint`): their rival values scored once and
+    /// kept in `Guess`, lent to the stream's evidence for the verifier and taken back, so the
+    /// evidence is as it was.
+    fn guess_verified(
+        &mut self,
+        ex: &Extractor,
+        pools: Vec<Vec<Features>>,
+    ) -> Result<Vec<Vec<Verified>>> {
         let models = ex.models();
         let g = &mut self.guess;
         let missing: Vec<Vec<Features>> = pools
@@ -631,8 +634,37 @@ impl Live {
         self.speculate(ex)?;
         let (models, t, from) = (ex.models(), self.times.len(), self.next);
         let verified = match &self.state {
-            State::Open { .. } => self.guess_verified(ex, self.cfg.keep_per_block)?,
-            State::Joint { keep, .. } => self.guess_verified(ex, *keep)?,
+            State::Open { candidates, .. } => {
+                // A model's candidates are chosen by score alone, so only the windows of
+                // the guess that its greedy selection takes need a verifier (and rival
+                // values); the others are ranked with their score and no margin.
+                let pools = self.guess_retained(ex, self.cfg.keep_per_block)?;
+                let taken: Vec<Vec<Features>> = candidates
+                    .iter()
+                    .zip(pools)
+                    .enumerate()
+                    .map(|(i, (g, c))| {
+                        let mut g = g.clone();
+                        g.pending.extend(c.into_iter().map(|f| Verified {
+                            model: i,
+                            score: pool::combined(&self.weights[i], &f, models[i]),
+                            features: f,
+                            p: f64::NAN,
+                            margin: f64::NAN,
+                        }));
+                        g.settle(by_score_v, overlap_v, |_| false, 0)
+                            .into_iter()
+                            .filter(|d| d.margin.is_nan() && d.features.start >= from)
+                            .map(|d| d.features)
+                            .collect()
+                    })
+                    .collect();
+                self.guess_verified(ex, taken)?
+            }
+            State::Joint { keep, .. } => {
+                let pools = self.guess_retained(ex, *keep)?;
+                self.guess_verified(ex, pools)?
+            }
             _ => Vec::new(),
         };
         let times = &self.times;
