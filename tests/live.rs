@@ -571,3 +571,59 @@ fn watch_equals_extract_and_answers_every_anomaly() {
         "a detection written was not final"
     );
 }
+
+/// `watch --provisional` writes guesses, each marked and ending by the time it was written at,
+/// some of them before the final detection they guess; its final lines are those of `watch`
+/// without guesses, decided at the same samples.
+#[test]
+fn watch_guesses_and_keeps_its_finals() {
+    use std::io::Write;
+    let f = fixture();
+    let csv = f.obs.to_csv();
+    let models = f.dir.path().join("models");
+    let lines = |flags: &[&str]| -> Vec<serde_json::Value> {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_actionspot"))
+            .args(["watch", "--models", models.to_str().unwrap(), "--all"])
+            .args(flags)
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut stdin = child.stdin.take().unwrap();
+        let text = csv.clone();
+        let writer = std::thread::spawn(move || stdin.write_all(text.as_bytes()));
+        let o = child.wait_with_output().unwrap();
+        writer.join().unwrap().unwrap();
+        assert!(o.status.success(), "{}", common::stderr(&o));
+        String::from_utf8(o.stdout)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("one JSON object a line"))
+            .collect()
+    };
+    // A final line without its wall-clock time (which differs from run to run).
+    let fixed = |mut v: serde_json::Value| {
+        v.as_object_mut().unwrap().remove("wall_s");
+        v
+    };
+    let quiet: Vec<_> = lines(&[]).into_iter().map(fixed).collect();
+    let (guesses, finals): (Vec<_>, Vec<_>) = lines(&["--provisional", "--every", "0.5"])
+        .into_iter()
+        .partition(|v| v["provisional"] == true);
+    let finals: Vec<_> = finals.into_iter().map(fixed).collect();
+    assert_eq!(finals, quiet, "the guesses changed the finals");
+    assert!(!guesses.is_empty(), "no guess written");
+    for g in &guesses {
+        assert!(g["end_s"].as_f64().unwrap() <= g["at_s"].as_f64().unwrap(), "{g}");
+    }
+    let early = finals.iter().any(|d| {
+        guesses.iter().any(|g| {
+            g["action"] == d["action"]
+                && g["start"] == d["start"]
+                && g["end"] == d["end"]
+                && g["at_s"].as_f64().unwrap() < d["decided_s"].as_f64().unwrap()
+        })
+    });
+    assert!(early, "no final detection was guessed before it was decided");
+}
