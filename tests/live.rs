@@ -289,7 +289,11 @@ fn guesses_come_before_their_block_and_change_no_final() {
         for k in 0..r.len() {
             polled.extend(s.push(&r.t[k..=k], &r.event[k..=k], &r.xyz[k..=k]).unwrap());
             for d in s.provisional().unwrap() {
-                assert!(d.end <= k, "{}: a guess ends after the latest sample", m.name());
+                assert!(
+                    d.end <= k,
+                    "{}: a guess ends after the latest sample",
+                    m.name()
+                );
                 let key = |x: &Detection| (x.model, x.start, x.end);
                 if !first.iter().any(|(g, _)| key(g) == key(&d)) {
                     first.push((d, k));
@@ -615,7 +619,10 @@ fn watch_guesses_and_keeps_its_finals() {
     assert_eq!(finals, quiet, "the guesses changed the finals");
     assert!(!guesses.is_empty(), "no guess written");
     for g in &guesses {
-        assert!(g["end_s"].as_f64().unwrap() <= g["at_s"].as_f64().unwrap(), "{g}");
+        assert!(
+            g["end_s"].as_f64().unwrap() <= g["at_s"].as_f64().unwrap(),
+            "{g}"
+        );
     }
     let early = finals.iter().any(|d| {
         guesses.iter().any(|g| {
@@ -625,5 +632,8 @@ fn watch_guesses_and_keeps_its_finals() {
                 && g["at_s"].as_f64().unwrap() < d["decided_s"].as_f64().unwrap()
         })
     });
-    assert!(early, "no final detection was guessed before it was decided");
+    assert!(
+        early,
+        "no final detection was guessed before it was decided"
+    );
 }
