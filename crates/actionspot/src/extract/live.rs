@@ -20,6 +20,10 @@
 //! The methods with one window per model over the whole observation (the paper's, `psm_only`,
 //! `diverse`, `combined`) cannot answer before the end and are refused.
 //!
+//! The guess (`provisional`) also reads the grid windows of the blocks not yet complete whose
+//! ends are in, scored speculatively and kept apart from the stream's state (`Guess`), so it
+//! holds an occurrence soon after it ends while the finals stay offline's.
+//!
 //! Two things offline extraction reads from the whole observation a stream cannot know, so a
 //! stream fixes them and `Extractor` does the same when asked: the PSM proposals are each
 //! block's own (`PoolConfig::psm_per_block`) and joint decoding's gap cost counts samples of a
