@@ -86,7 +86,7 @@ mod tests {
     /// decision time of whatever becomes final next (a stream whose detections were all final
     /// before its end reads it at `finish`).
     #[test]
-    pub(super) fn times_keep_the_last_sample_when_everything_is_forgotten() {
+    fn times_keep_the_last_sample_when_everything_is_forgotten() {
         let mut t = Times::default();
         for k in 0..5 {
             t.push(k as f64 * 0.5);
