@@ -425,9 +425,8 @@ proptest! {
 /// Detections as (task, action, start, end), sorted.
 type Found = Vec<(String, String, u64, u64)>;
 
-/// `watch` on stdin with `flags`: (exit code, final detections as (task, action, start, end),
-/// stderr).
-fn watch(f: &Fixture, csv: &str, flags: &[&str]) -> (i32, Found, String) {
+/// `watch --models` (the fixture's) with `flags`, `csv` on its stdin, run to its end.
+fn run_watch(f: &Fixture, csv: &str, flags: &[&str]) -> std::process::Output {
     use std::io::Write;
     let models = f.dir.path().join("models");
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_actionspot"))
@@ -443,6 +442,13 @@ fn watch(f: &Fixture, csv: &str, flags: &[&str]) -> (i32, Found, String) {
     let writer = std::thread::spawn(move || stdin.write_all(text.as_bytes()));
     let o = child.wait_with_output().unwrap();
     writer.join().unwrap().unwrap();
+    o
+}
+
+/// `watch` on stdin with `flags`: (exit code, final detections as (task, action, start, end),
+/// stderr).
+fn watch(f: &Fixture, csv: &str, flags: &[&str]) -> (i32, Found, String) {
+    let o = run_watch(f, csv, flags);
     let mut dets: Found = String::from_utf8(o.stdout.clone())
         .unwrap()
         .lines()
@@ -581,24 +587,10 @@ fn watch_equals_extract_and_answers_every_anomaly() {
 /// without guesses, decided at the same samples.
 #[test]
 fn watch_guesses_and_keeps_its_finals() {
-    use std::io::Write;
     let f = fixture();
     let csv = f.obs.to_csv();
-    let models = f.dir.path().join("models");
     let lines = |flags: &[&str]| -> Vec<serde_json::Value> {
-        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_actionspot"))
-            .args(["watch", "--models", models.to_str().unwrap(), "--all"])
-            .args(flags)
-            .stdin(std::process::Stdio::piped())
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut stdin = child.stdin.take().unwrap();
-        let text = csv.clone();
-        let writer = std::thread::spawn(move || stdin.write_all(text.as_bytes()));
-        let o = child.wait_with_output().unwrap();
-        writer.join().unwrap().unwrap();
+        let o = run_watch(f, &csv, &[&["--all"], flags].concat());
         assert!(o.status.success(), "{}", common::stderr(&o));
         String::from_utf8(o.stdout)
             .unwrap()
