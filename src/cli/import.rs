@@ -42,6 +42,12 @@ pub struct Args {
     /// docs/kit.md).
     #[arg(long, default_value = "140,150")]
     pub touch: String,
+    /// What x, y, z are: absolute (the hand's box centre), object (hand minus the nearest
+    /// object that is not a hand, the object held until another has been nearest for 15
+    /// frames) or other-hand (hand minus the other hand); metres in every case (see
+    /// docs/kit.md).
+    #[arg(long, value_enum, default_value_t = actionspot::data::import::kit::Position::Absolute)]
+    pub position: actionspot::data::import::kit::Position,
     /// Replace OUT if it exists.
     #[arg(long)]
     pub force: bool,
@@ -62,6 +68,7 @@ pub fn run(args: Args) -> Result<()> {
         relations,
         channels,
         touch,
+        position,
         force,
         json,
     } = args;
@@ -73,6 +80,7 @@ pub fn run(args: Args) -> Result<()> {
         events,
         relations,
         channels: channels == ChannelChoice::Objects,
+        position,
     };
     import::cmd_import(&src, &out, &opts, force, json)
 }

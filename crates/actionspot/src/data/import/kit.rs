@@ -701,6 +701,140 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
+/// What a recording's x, y, z are (`import --position`): the hand's box centre itself, or
+/// relative to a reference that moves with the scene, so a person who works further left or
+/// nearer the camera gives the same numbers for the same movement (docs/generalise.md,
+/// "Positions relative to the object or the other hand").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Position {
+    /// The hand's box centre in the source's frame (the paper's x, y, z).
+    #[default]
+    Absolute,
+    /// Hand centre minus the centre of the nearest object that is not a hand; a new nearest
+    /// object takes over once it has been the nearest for 15 frames.
+    Object,
+    /// Hand centre minus the other hand's centre.
+    OtherHand,
+}
+
+impl Position {
+    /// The name `--position` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Position::Absolute => "absolute",
+            Position::Object => "object",
+            Position::OtherHand => "other-hand",
+        }
+    }
+}
+
+/// A new nearest object becomes the reference of `--position object` once it has been the
+/// nearest for this many consecutive frames with the hand: the debounce of relation events
+/// ([`super::relations::MIN_FRAMES`]), so a hand passing between two objects at similar
+/// distances does not switch its reference (and jump its position) every few frames.
+pub const REFERENCE_MIN_FRAMES: usize = super::relations::MIN_FRAMES;
+
+impl Hand {
+    /// The other hand.
+    pub fn other(self) -> Hand {
+        match self {
+            Hand::Left => Hand::Right,
+            Hand::Right => Hand::Left,
+        }
+    }
+}
+
+/// The hand's position relative to `position`'s reference, metres, per frame (`Absolute`:
+/// the hand's centre, as [`hand_track`] gives it); `None` when no frame has both the hand and
+/// a reference (the caller refuses the take).
+///
+/// Frames without the hand (a missing frame file, an absent track) or without any reference
+/// (no object but the hands; the other hand absent) hold the last relative position, and the
+/// frames before the first known one take the first, as [`hand_track`] holds absolute ones.
+/// For `Object`, the reference is the nearest valid object that is neither hand (centre
+/// distance; ties by instance name); another object takes over once it has been the nearest
+/// in [`REFERENCE_MIN_FRAMES`] consecutive frames with the hand (causal: the switch is where
+/// it is confirmed), and at once when the reference's track vanishes.
+pub fn relative_positions(
+    frames: &Frames,
+    hand: Hand,
+    position: Position,
+) -> Option<Vec<[f64; 3]>> {
+    let mut reference: Option<String> = None;
+    // The nearest object other than the reference, and for how many frames it has been.
+    let mut challenger: Option<(String, usize)> = None;
+    let mut raw: Vec<Option<[f64; 3]>> = Vec::with_capacity(frames.len());
+    for frame in frames {
+        let rel = frame.as_ref().and_then(|objs| {
+            let valid = || objs.iter().filter(|o| o.certainty >= MIN_CERTAINTY);
+            let c = valid().find(|o| hand.is(o))?.bounding_box.centre();
+            let r = match position {
+                Position::Absolute => [0.0; 3],
+                Position::OtherHand => valid().find(|o| hand.other().is(o))?.bounding_box.centre(),
+                Position::Object => {
+                    let objects = || valid().filter(|o| !Hand::Left.is(o) && !Hand::Right.is(o));
+                    let d = |o: &Object| dist(c, o.bounding_box.centre());
+                    let Some(nearest) = objects().min_by(|a, b| {
+                        d(a).total_cmp(&d(b))
+                            .then_with(|| a.instance_name.cmp(&b.instance_name))
+                    }) else {
+                        reference = None;
+                        challenger = None;
+                        return None;
+                    };
+                    let current = reference
+                        .as_ref()
+                        .and_then(|r| objects().find(|o| &o.instance_name == r));
+                    let chosen = match current {
+                        Some(cur) if cur.instance_name == nearest.instance_name => {
+                            challenger = None;
+                            cur
+                        }
+                        Some(cur) => {
+                            let held = match challenger.take() {
+                                Some((name, n)) if name == nearest.instance_name => n + 1,
+                                _ => 1,
+                            };
+                            if held >= REFERENCE_MIN_FRAMES {
+                                reference = Some(nearest.instance_name.clone());
+                                nearest
+                            } else {
+                                challenger = Some((nearest.instance_name.clone(), held));
+                                cur
+                            }
+                        }
+                        None => {
+                            reference = Some(nearest.instance_name.clone());
+                            challenger = None;
+                            nearest
+                        }
+                    };
+                    chosen.bounding_box.centre()
+                }
+            };
+            Some([
+                (c[0] - r[0]) / 1000.0,
+                (c[1] - r[1]) / 1000.0,
+                (c[2] - r[2]) / 1000.0,
+            ])
+        });
+        raw.push(rel);
+    }
+    let mut last = raw.iter().flatten().next().copied()?;
+    Some(
+        raw.into_iter()
+            .map(|p| {
+                if let Some(p) = p {
+                    last = p;
+                }
+                last
+            })
+            .collect(),
+    )
+}
+
 /// Read a file after checking its size against `limit`.
 pub(crate) fn read_capped(path: &Path, limit: u64) -> Result<Vec<u8>> {
     let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
@@ -1092,6 +1226,142 @@ mod tests {
         // The whisk's disappearance and return are the whisk channel's events.
         let whisk = tr.channels.iter().find(|c| c.name == "whisk").unwrap();
         assert_eq!(whisk.bits, tr.event);
+    }
+
+    /// One frame: the right hand at `hand` (mm), the left hand at `left` and each
+    /// `(instance, centre, certainty)` object.
+    fn scene(hand: Option<f64>, left: Option<f64>, objects: &[(&str, f64, f64)]) -> Vec<Object> {
+        let b = |x: f64| BoundingBox {
+            x0: x - 10.0,
+            x1: x + 10.0,
+            y0: 40.0,
+            y1: 60.0,
+            z0: -5.0,
+            z1: 5.0,
+        };
+        let mut out = Vec::new();
+        for (name, class, x) in [
+            ("RightHand_1", "RightHand", hand),
+            ("LeftHand_1", "LeftHand", left),
+        ] {
+            if let Some(x) = x {
+                out.push(Object {
+                    bounding_box: b(x),
+                    certainty: 1.0,
+                    class_name: class.into(),
+                    instance_name: name.into(),
+                });
+            }
+        }
+        for &(name, x, certainty) in objects {
+            let mut bb = b(x);
+            // Objects sit 30 mm lower than the hands: the relative z is 30 mm.
+            bb.z0 -= 30.0;
+            bb.z1 -= 30.0;
+            out.push(Object {
+                bounding_box: bb,
+                certainty,
+                class_name: name.trim_end_matches("_1").into(),
+                instance_name: name.into(),
+            });
+        }
+        out
+    }
+
+    fn xs(p: &[[f64; 3]]) -> Vec<f64> {
+        p.iter().map(|v| (v[0] * 1000.0).round()).collect()
+    }
+
+    /// `--position object`: the nearest object (not a hand) is the reference, a new nearest
+    /// one takes over after REFERENCE_MIN_FRAMES frames, a vanished reference at once; frames
+    /// without the hand or any object hold the last relative position.
+    #[test]
+    fn object_positions_hold_the_reference_with_hysteresis() {
+        let n = REFERENCE_MIN_FRAMES;
+        // Cup at 0, bowl at 300 mm. The hand starts at 100 (cup nearest), the left hand at
+        // 110 is nearer still but is a hand, so it is never the reference.
+        let objs = [("cup_1", 0.0, 1.0), ("bowl_1", 300.0, 1.0)];
+        let mut hand = vec![100.0; 3];
+        hand.extend(vec![200.0; n - 1]); // the bowl nearest, one frame short of a switch
+        hand.extend(vec![100.0; 2]); // back to the cup: the count restarts
+        hand.extend(vec![220.0; n + 2]); // the bowl nearest long enough
+        let mut frames: Frames = hand
+            .iter()
+            .map(|&x| Some(scene(Some(x), Some(110.0), &objs)))
+            .collect();
+        let tr = relative_positions(&frames, Hand::Right, Position::Object).unwrap();
+        let mut want: Vec<f64> = hand[..3 + n - 1 + 2].to_vec();
+        let k = want.len();
+        // The switch is confirmed on the n-th frame at 220 mm.
+        want.extend(hand[k..k + n - 1].iter().copied());
+        want.extend(hand[k + n - 1..].iter().map(|x| x - 300.0));
+        assert_eq!(xs(&tr), want);
+        for p in &tr {
+            assert!(
+                (p[1]).abs() < 1e-12 && (p[2] - 0.030).abs() < 1e-12,
+                "{p:?}"
+            );
+        }
+
+        // Hostile frames: a missing frame file, a frame without the hand, a frame with only
+        // the hands; each holds the previous relative position. Then the bowl (the
+        // reference) vanishes: the cup takes over at once.
+        let last = frames.len();
+        frames.push(None);
+        frames.push(Some(scene(None, Some(110.0), &objs)));
+        frames.push(Some(scene(Some(230.0), Some(110.0), &[])));
+        frames.push(Some(scene(
+            Some(240.0),
+            Some(110.0),
+            &[("cup_1", 0.0, 1.0), ("bowl_1", 300.0, 0.1)],
+        )));
+        let tr = relative_positions(&frames, Hand::Right, Position::Object).unwrap();
+        assert_eq!(xs(&tr[last..]), [-80.0, -80.0, -80.0, 240.0]);
+
+        // Frames before the first with a reference take the first relative position.
+        let mut early: Frames = vec![Some(scene(Some(500.0), None, &[])), None];
+        early.extend(frames.iter().cloned());
+        let tr = relative_positions(&early, Hand::Right, Position::Object).unwrap();
+        assert_eq!(xs(&tr[..3]), [100.0, 100.0, 100.0]);
+
+        // No frame with the hand and an object: no relative position at all.
+        let bare: Frames = (0..5)
+            .map(|_| Some(scene(Some(100.0), Some(110.0), &[])))
+            .collect();
+        assert_eq!(
+            relative_positions(&bare, Hand::Right, Position::Object),
+            None
+        );
+    }
+
+    /// `--position other-hand` is the hand minus the other hand, held where either is absent;
+    /// `absolute` is exactly the recording's default position.
+    #[test]
+    fn other_hand_and_absolute_positions() {
+        let objs = [("cup_1", 0.0, 1.0)];
+        let frames: Frames = vec![
+            Some(scene(Some(100.0), None, &objs)),
+            Some(scene(Some(100.0), Some(-50.0), &objs)),
+            Some(scene(Some(120.0), Some(-40.0), &objs)),
+            Some(scene(Some(130.0), None, &objs)),
+            None,
+            Some(scene(Some(150.0), Some(0.0), &objs)),
+        ];
+        let right = relative_positions(&frames, Hand::Right, Position::OtherHand).unwrap();
+        assert_eq!(xs(&right), [150.0, 150.0, 160.0, 160.0, 160.0, 150.0]);
+        assert!(right.iter().all(|p| p[1] == 0.0 && p[2] == 0.0));
+        let left = relative_positions(&frames, Hand::Left, Position::OtherHand).unwrap();
+        assert_eq!(xs(&left), [-150.0, -150.0, -160.0, -160.0, -160.0, -150.0]);
+        let abs = relative_positions(&frames, Hand::Right, Position::Absolute).unwrap();
+        assert_eq!(
+            abs,
+            hand_track(&frames, Hand::Right, DEFAULT_TOUCH.into()).xyz
+        );
+        let alone: Frames = vec![Some(scene(Some(100.0), None, &objs)); 3];
+        assert_eq!(
+            relative_positions(&alone, Hand::Right, Position::OtherHand),
+            None
+        );
     }
 
     #[test]

@@ -8,9 +8,9 @@
 //! ([`crate::fsutil::check_name`]).
 
 use super::kit::{
-    name_of, parse_frame_raw, parse_ground_truth, read_capped, sorted_dirs, take_recording_from,
-    Frames, Hand, HandChoice, Touch, MAX_FRAMES, MAX_FRAME_BYTES, MAX_GROUND_TRUTH_BYTES,
-    MAX_TAKES,
+    name_of, parse_frame_raw, parse_ground_truth, read_capped, relative_positions, sorted_dirs,
+    take_recording_from, Frames, Hand, HandChoice, Position, Touch, MAX_FRAMES, MAX_FRAME_BYTES,
+    MAX_GROUND_TRUTH_BYTES, MAX_TAKES,
 };
 use super::relations;
 use super::units::{self, Units, UnitsChoice};
@@ -61,6 +61,9 @@ pub struct ImportOptions {
     /// Write one event channel per object class (`event:<class>`, [`super::kit::channel_of`]);
     /// `event` stays their OR. Only with touch events.
     pub channels: bool,
+    /// What x, y, z are: the hand's centre, or relative to the object or the other hand
+    /// ([`relative_positions`]). Events and labels do not depend on it.
+    pub position: Position,
 }
 
 impl Default for ImportOptions {
@@ -76,6 +79,7 @@ impl Default for ImportOptions {
                 .map(|s| s.to_string())
                 .collect(),
             channels: false,
+            position: Position::Absolute,
         }
     }
 }
@@ -429,6 +433,10 @@ pub fn import(
                     )
                     .map_err(|e| e.context(format!("{sname}/{tname}/{take_name}")))?;
                     check_hand(&t.frames, hand, &stats, &rec.xyz, unit, &objs_dir)?;
+                    if opts.position != Position::Absolute {
+                        rec.xyz = relative_positions(&t.frames, hand, opts.position)
+                            .ok_or_else(|| no_reference(hand, opts.position, &objs_dir))?;
+                    }
                     let mut relation_events = 0;
                     if let Some(rel) = &t.relations {
                         let ev = hand_relation_events(&t.frames, rel, hand);
@@ -543,6 +551,22 @@ fn check_hand(
         ));
     }
     Ok(())
+}
+
+/// `--position object|other-hand` on a take where no frame holds the hand and its reference.
+fn no_reference(hand: Hand, position: Position, dir: &Path) -> Error {
+    let what = match position {
+        Position::OtherHand => format!("the {} hand", hand.other().name()),
+        _ => "an object that is not a hand".to_string(),
+    };
+    Error::input(
+        dir,
+        format!(
+            "--position {}: no frame holds both the {} hand and {what}",
+            position.name(),
+            hand.name()
+        ),
+    )
 }
 
 /// Relation events of one hand: its partner set per frame, debounced.
