@@ -542,3 +542,97 @@ fn touch_takes_adaptive_or_on_off_frames_and_refuses_anything_else() {
         assert!(!out.exists());
     }
 }
+
+/// `--position object|other-hand`: the hand's x, y, z relative to the whisk or to the other
+/// hand (metres, events and labels unchanged); `absolute` is the default's bytes; a take with
+/// no object besides the hands is refused for `object` (one line naming the take, nothing
+/// written), and an unknown position is a usage error.
+#[test]
+fn position_is_relative_to_the_object_or_the_other_hand() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("src");
+    write_source(&src, &Spec::default(), "take_0");
+    for p in ["absolute", "object", "other-hand"] {
+        import_json(&src, &dir.path().join(p), &["--position", p]);
+    }
+    import_json(&src, &dir.path().join("default"), &[]);
+    let right = "kit_task_x_right/subject_0_take_0.csv";
+    let left = "kit_task_x_left/subject_0_take_0.csv";
+    for rel in [right, left] {
+        let bytes = |p: &str| std::fs::read(dir.path().join(p).join(rel)).unwrap();
+        assert_eq!(bytes("absolute"), bytes("default"));
+    }
+    let csv = |p: &str, rel: &str| read_csv(&dir.path().join(p).join(rel));
+    let num = |s: &str| s.parse::<f64>().unwrap();
+    let (abs, rel, other) = (
+        csv("absolute", right),
+        csv("object", right),
+        csv("other-hand", right),
+    );
+    let abs_left = csv("absolute", left);
+    for i in 0..abs.len() {
+        // Events and labels do not depend on the position.
+        assert_eq!((&abs[i][1], &abs[i][5]), (&rel[i][1], &rel[i][5]));
+        assert_eq!((&abs[i][1], &abs[i][5]), (&other[i][1], &other[i][5]));
+        // The whisk sits at the origin at the hands' height: relative x is the hand's x, z 0.
+        let x = HAND_X_MM[i] / 1000.0;
+        assert!((num(&rel[i][2]) - x).abs() < 1e-12, "{:?}", rel[i]);
+        assert!(num(&rel[i][4]).abs() < 1e-12, "{:?}", rel[i]);
+        assert!((num(&abs[i][4]) - 1.0).abs() < 1e-12, "{:?}", abs[i]);
+        // Minus the left hand, which is at -0.9 m - i mm.
+        let d = num(&other[i][2]) - (num(&abs[i][2]) - num(&abs_left[i][2]));
+        assert!(d.abs() < 1e-12 && (num(&other[i][2]) - x - 0.9 - i as f64 / 1000.0).abs() < 1e-12);
+    }
+
+    // Only the two hands in every frame: `object` has no reference, the others import.
+    let bare = dir.path().join("bare");
+    write_source(&bare, &Spec::default(), "take_0");
+    let frames = bare.join("derived_data/subject_0/task_x/take_0/3d_objects");
+    for k in 0..8 {
+        let body = format!(
+            "[{}, {}]",
+            obj(
+                "RightHand_4",
+                "RightHand",
+                [HAND_X_MM[k], 0.0, 0.0],
+                [50.0, 100.0, 25.0]
+            ),
+            obj(
+                "LeftHand_5",
+                "LeftHand",
+                [-900.0 - k as f64, 0.0, 0.0],
+                [50.0, 100.0, 25.0]
+            )
+        );
+        std::fs::write(frames.join(format!("frame_{k}.json")), body).unwrap();
+    }
+    let out = dir.path().join("bare_out");
+    let (s, o) = (bare.display().to_string(), out.display().to_string());
+    fails_with(
+        &[
+            "import",
+            "kit-bimacs",
+            &s,
+            "--out",
+            &o,
+            "--position",
+            "object",
+        ],
+        &["take_0/3d_objects", "--position object", "not a hand"],
+    );
+    assert!(!out.exists());
+    import_json(&bare, &out, &["--position", "other-hand"]);
+    fails_with(
+        &[
+            "import",
+            "kit-bimacs",
+            &s,
+            "--out",
+            &o,
+            "--position",
+            "sideways",
+            "--force",
+        ],
+        &["--position"],
+    );
+}
