@@ -588,13 +588,13 @@ fn position_is_relative_to_the_object_or_the_other_hand() {
     let bare = dir.path().join("bare");
     write_source(&bare, &Spec::default(), "take_0");
     let frames = bare.join("derived_data/subject_0/task_x/take_0/3d_objects");
-    for k in 0..8 {
+    for (k, &x) in HAND_X_MM.iter().enumerate() {
         let body = format!(
             "[{}, {}]",
             obj(
                 "RightHand_4",
                 "RightHand",
-                [HAND_X_MM[k], 0.0, 0.0],
+                [x, 0.0, 0.0],
                 [50.0, 100.0, 25.0]
             ),
             obj(
