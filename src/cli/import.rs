@@ -46,7 +46,7 @@ pub struct Args {
     /// object that is not a hand, the object held until another has been nearest for 15
     /// frames) or other-hand (hand minus the other hand); metres in every case (see
     /// docs/kit.md).
-    #[arg(long, value_enum, default_value_t = actionspot::data::import::kit::Position::Absolute)]
+    #[arg(long, value_enum, default_value_t = actionspot::data::import::kit::Position::default())]
     pub position: actionspot::data::import::kit::Position,
     /// Replace OUT if it exists.
     #[arg(long)]

@@ -79,7 +79,7 @@ impl Default for ImportOptions {
                 .map(|s| s.to_string())
                 .collect(),
             channels: false,
-            position: Position::Absolute,
+            position: Position::default(),
         }
     }
 }
