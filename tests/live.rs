@@ -322,6 +322,23 @@ fn guesses_come_before_their_block_and_change_no_final() {
             polled.len()
         );
         assert!(early > 0, "{}: no guess before its block", m.name());
+        // A grid window starts at a multiple of its model's stride (`pool::grid`: twice the
+        // shortest length times `grid_stride`); a guess before its block was complete that
+        // starts elsewhere is a refinement window the guess scored speculatively.
+        let order = Extractor::new(&f.models, &Cpu, config()).unwrap();
+        let stride = |d: &Detection| {
+            let min = order.models()[d.model].min_len;
+            ((2 * min) as f64 * config().grid_stride).round().max(1.0) as usize
+        };
+        let refined = first
+            .iter()
+            .filter(|(g, k)| *k < complete(g) && g.start % stride(g) != 0)
+            .count();
+        eprintln!("{}: {refined} refinement windows guessed before their block", m.name());
+        // The decoders' guesses refine speculatively (`live::Guess`).
+        if matches!(m, Method::Joint | Method::Decode { .. }) {
+            assert!(refined > 0, "{}: no refinement window guessed before its block", m.name());
+        }
     }
 }
 

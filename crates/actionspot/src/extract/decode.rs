@@ -704,6 +704,39 @@ impl<P: Copy> Decoder<P> {
         self.trace(end)
     }
 
+    /// A stream's guess: the chain decoded so far (`so_far`), then the chain in progress.
+    /// A joint chain opened by a switch pays the switch cost at its first segment and earns
+    /// it back by the chain bonus of its next transitions, so "the observation ends here"
+    /// drops a chain's first segments until their successors are in. The guess credits each
+    /// chain with the bonus of one more chained transition where its last action has a
+    /// chained successor (the chain in progress continued by its next action at a margin of
+    /// zero or more, right away) and appends, after `so_far`'s last segment, the segments of
+    /// the best chain so credited that start after it. Nothing changes for one task's
+    /// decoding (no chain bonus).
+    pub fn guess(&self) -> Vec<(Segment, P)> {
+        let mut chain = self.so_far();
+        let bonus = self.grammar.chain_bonus;
+        let Some(rules) = self.rules.as_ref().filter(|_| bonus > 0.0 && self.done > 0) else {
+            return chain;
+        };
+        let (mut end, mut total) = (NONE, 0.0);
+        for a in 0..self.n {
+            let (b, arg) = self.at(a, self.done - 1);
+            let continues = rules.iter().any(|r| r.chained_from.contains(&a));
+            let credited = if continues { b + bonus } else { b };
+            if credited > total {
+                (total, end) = (credited, arg);
+            }
+        }
+        let after = chain.last().map(|(s, _)| s.end);
+        chain.extend(
+            self.trace(end)
+                .into_iter()
+                .filter(|(s, _)| after.is_none_or(|e| s.start > e)),
+        );
+        chain
+    }
+
     /// The chain ending at kept segment `end`, in time order.
     fn trace(&self, mut end: u32) -> Vec<(Segment, P)> {
         let mut chain = Vec::new();

@@ -646,3 +646,36 @@ fn prefix_bound_is_the_longest_chained_path() {
     d.bound_segments(vec![9.0, -5.0, 3.0, 7.0, -1.0]);
     assert!((d.prefix_bound - 3.0).abs() < 1e-6, "{}", d.prefix_bound);
 }
+
+/// A stream's guess holds a chain in progress: a task's first action after a switch (worth
+/// less than the switch cost on its own) is guessed before its successor is in, where the
+/// decoded chain so far leaves it out; one worth nothing is not; once the successor is in,
+/// the guess is the decoded chain; task decoding's guess is its chain so far.
+#[test]
+fn the_guess_holds_the_chain_in_progress() {
+    let g = Grammar {
+        restart_cost: 4.0,
+        chain_bonus: 4.0,
+        ..Grammar::default()
+    };
+    let actions = |c: &[(Segment, usize)]| c.iter().map(|(s, _)| s.action).collect::<Vec<_>>();
+    let mut d = Decoder::joint(usize::MAX, &[2, 2], g);
+    d.push(seg(0, 0, 9, 1.0), 0);
+    d.push(seg(1, 10, 19, 1.0), 1);
+    d.push(seg(2, 30, 39, 1.0), 2);
+    d.push(seg(2, 45, 49, -0.5), 3);
+    d.advance(50);
+    assert_eq!(actions(&d.so_far()), [0, 1]);
+    let guess = d.guess();
+    assert_eq!(actions(&guess), [0, 1, 2]);
+    assert_eq!(guess[2].1, 2, "the guess holds the segment worth nothing");
+    d.push(seg(3, 50, 59, 0.5), 4);
+    d.advance(60);
+    assert_eq!(actions(&d.so_far()), [0, 1, 2, 3]);
+    assert_eq!(d.guess().len(), 4);
+    let mut task = Decoder::new(usize::MAX, 2, g);
+    task.push(seg(0, 0, 9, 1.0), 0);
+    task.push(seg(1, 12, 19, -0.5), 1);
+    task.advance(20);
+    assert_eq!(actions(&task.guess()), actions(&task.so_far()));
+}

@@ -14,6 +14,9 @@ pub(super) struct Guess {
     from: usize,
     upto: usize,
     windows: Vec<Vec<Features>>,
+    /// Which of `windows` are refinement windows (`speculate`), so refinement reads the grid
+    /// windows alone, as a block's reads its coarse windows.
+    refined: Vec<std::collections::HashSet<(usize, usize)>>,
     rivals: Vec<std::collections::HashMap<(usize, usize), f64>>,
 }
 
@@ -22,6 +25,7 @@ impl Guess {
     pub(super) fn new(n: usize) -> Guess {
         Guess {
             windows: vec![Vec::new(); n],
+            refined: vec![Default::default(); n],
             rivals: vec![Default::default(); n],
             ..Guess::default()
         }
@@ -39,6 +43,9 @@ impl Live {
             for w in &mut g.windows {
                 w.retain(|f| f.start >= self.next);
             }
+            for r in &mut g.refined {
+                r.retain(|&(a, _)| a >= self.next);
+            }
             for r in &mut g.rivals {
                 r.retain(|&(a, _), _| a >= self.next);
             }
@@ -47,16 +54,20 @@ impl Live {
         if self.finished || t <= g.upto {
             return Ok(());
         }
-        let mut windows = pool::grid_ended(models, &self.cfg, self.next..t, g.upto..t);
         // Task decoding reads its task's models only.
-        if let State::Task { first, decoder, .. } = &self.state {
-            let r = *first..*first + decoder.actions();
+        let scope = match &self.state {
+            State::Task { first, decoder, .. } => *first..*first + decoder.actions(),
+            _ => 0..models.len(),
+        };
+        let out_of_scope = |windows: &mut [Vec<(usize, usize)>]| {
             for (i, w) in windows.iter_mut().enumerate() {
-                if !r.contains(&i) {
+                if !scope.contains(&i) {
                     w.clear();
                 }
             }
-        }
+        };
+        let mut windows = pool::grid_ended(models, &self.cfg, self.next..t, g.upto..t);
+        out_of_scope(&mut windows);
         let held = Held {
             xyz: &self.xyz,
             event: &self.event,
@@ -68,6 +79,37 @@ impl Live {
             w.extend(s);
         }
         g.upto = t;
+        // The block's refinement, speculatively: the finer grid around the best grid windows
+        // of each block not yet scored, those ended by now and not scored before (the best
+        // change as windows end, so a later poll may add more). For the decoders only: the
+        // greedy methods' guesses were as early without it, at about four times the cost of
+        // their polls (docs/live.md "Measured").
+        if matches!(self.state, State::All(_) | State::Open { .. }) {
+            return Ok(());
+        }
+        let grid: Vec<Vec<Features>> = g
+            .windows
+            .iter()
+            .zip(&g.refined)
+            .map(|(w, r)| {
+                w.iter()
+                    .filter(|f| !r.contains(&(f.start, f.end)))
+                    .copied()
+                    .collect()
+            })
+            .collect();
+        let mut extra =
+            pool::refinement_windows(&grid, models, &self.weights, t, &self.cfg, self.next..t);
+        drop(grid);
+        out_of_scope(&mut extra);
+        for (e, r) in extra.iter_mut().zip(&g.refined) {
+            e.retain(|w| !r.contains(w));
+        }
+        let scored = pool::score_held(ex.backend(), &held, models, &extra)?;
+        for ((w, r), s) in g.windows.iter_mut().zip(&mut g.refined).zip(scored) {
+            r.extend(s.iter().map(|f| (f.start, f.end)));
+            w.extend(s);
+        }
         Ok(())
     }
 
@@ -251,7 +293,7 @@ impl Live {
                 let refs: Vec<&[Verified]> = verified.iter().map(Vec::as_slice).collect();
                 d.push_chunk(from..t, &refs);
                 d.advance(t);
-                d.so_far()
+                d.guess()
                     .iter()
                     .skip(*emitted)
                     .map(|v| joint_detection(ex, v, times))

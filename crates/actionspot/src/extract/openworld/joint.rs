@@ -88,9 +88,10 @@ impl JointDecoder {
         self.decoder.pending()
     }
 
-    /// The chain as decoded so far, if the observation ended at the samples pushed.
-    pub fn so_far(&self) -> Vec<Verified> {
-        self.decoder.so_far().into_iter().map(|(_, d)| d).collect()
+    /// A stream's guess: the chain as decoded so far, if the observation ended at the
+    /// samples pushed, then the chain in progress (`decode::Decoder::guess`).
+    pub fn guess(&self) -> Vec<Verified> {
+        self.decoder.guess().into_iter().map(|(_, d)| d).collect()
     }
 
     /// The best chain over everything pushed (`finish`, keeping the decoder).
