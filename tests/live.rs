@@ -334,10 +334,17 @@ fn guesses_come_before_their_block_and_change_no_final() {
             .iter()
             .filter(|(g, k)| *k < complete(g) && g.start % stride(g) != 0)
             .count();
-        eprintln!("{}: {refined} refinement windows guessed before their block", m.name());
+        eprintln!(
+            "{}: {refined} refinement windows guessed before their block",
+            m.name()
+        );
         // The decoders' guesses refine speculatively (`live::Guess`).
         if matches!(m, Method::Joint | Method::Decode { .. }) {
-            assert!(refined > 0, "{}: no refinement window guessed before its block", m.name());
+            assert!(
+                refined > 0,
+                "{}: no refinement window guessed before its block",
+                m.name()
+            );
         }
     }
 }

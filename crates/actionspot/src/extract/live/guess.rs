@@ -1,11 +1,12 @@
 //! The guess (`provisional`): the grid windows of the blocks not yet scored whose ends are
-//! in, scored speculatively and kept apart from the stream's state, so the finals stay
-//! offline's.
+//! in (and, for the decoders, their refinement windows), scored speculatively and kept apart
+//! from the stream's state, so the finals stay offline's.
 
 use super::*;
 
 /// What the guess (`provisional`) scored ahead of the blocks: the grid windows starting at or
-/// after `from` (the next block's first start when scored) that end before `upto`, and the
+/// after `from` (the next block's first start when scored) that end before `upto`, the
+/// refinement windows around the best of them (task and joint decoding), and the
 /// rival values of those a verifier read. Nothing else reads it: `push` and `finish` score
 /// every block afresh, so the finals stay offline's. A window's numbers depend only on its
 /// samples, so what starts in a later block stays valid when a block is scored.
@@ -34,7 +35,8 @@ impl Guess {
 
 impl Live {
     /// Score the grid windows that ended since the last guess in the blocks not yet scored
-    /// (`Guess`), and forget those of blocks scored since.
+    /// (`Guess`), then for the decoders the refinement windows around the best of them ended
+    /// and not scored yet, and forget those of blocks scored since.
     pub(super) fn speculate(&mut self, ex: &Extractor) -> Result<()> {
         let (models, g) = (ex.models(), &mut self.guess);
         if g.from != self.next {

@@ -21,8 +21,10 @@
 //! `diverse`, `combined`) cannot answer before the end and are refused.
 //!
 //! The guess (`provisional`) also reads the grid windows of the blocks not yet complete whose
-//! ends are in, scored speculatively and kept apart from the stream's state (`Guess`), so it
-//! holds an occurrence soon after it ends while the finals stay offline's.
+//! ends are in (for the decoders also their refinement), scored speculatively and kept apart
+//! from the stream's state (`Guess`), and joint decoding's guess holds the chain in progress
+//! (`Decoder::guess`), so it holds an occurrence soon after it ends while the finals stay
+//! offline's.
 //!
 //! Two things offline extraction reads from the whole observation a stream cannot know, so a
 //! stream fixes them and `Extractor` does the same when asked: the PSM proposals are each
@@ -196,9 +198,11 @@ impl<'a> LiveExtractor<'a> {
 
     /// The current best guess for what is not final yet: what the method would answer if the
     /// observation ended at the latest sample, from the blocks scored and, speculatively, the
-    /// grid windows of the blocks not yet complete that end by the latest sample (marked by
-    /// the caller as provisional). Those windows are scored once, at the first call after
-    /// their end, and kept for the guess only: no final detection changes (`Guess`).
+    /// grid windows of the blocks not yet complete that end by the latest sample (for task
+    /// and joint decoding also their refinement windows; joint decoding adds the chain in
+    /// progress, `Decoder::guess`), marked by the caller as provisional. Those windows are
+    /// scored once, at the first call after their end, and kept for the guess only: no final
+    /// detection changes (`Guess`).
     pub fn provisional(&mut self) -> Result<Vec<Detection>> {
         self.live.provisional(&self.ex)
     }
