@@ -668,7 +668,10 @@ fn the_guess_holds_the_chain_in_progress() {
     assert_eq!(actions(&d.so_far()), [0, 1]);
     let guess = d.guess();
     assert_eq!(actions(&guess), [0, 1, 2]);
-    assert_eq!(guess[2].1, 2, "the guess holds the segment worth nothing");
+    assert_eq!(
+        guess[2].1, 2,
+        "the guess holds the first action worth more than nothing, not the other"
+    );
     d.push(seg(3, 50, 59, 0.5), 4);
     d.advance(60);
     assert_eq!(actions(&d.so_far()), [0, 1, 2, 3]);

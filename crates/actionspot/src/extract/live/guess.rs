@@ -84,8 +84,8 @@ impl Live {
         // The block's refinement, speculatively: the finer grid around the best grid windows
         // of each block not yet scored, those ended by now and not scored before (the best
         // change as windows end, so a later poll may add more). For the decoders only: the
-        // greedy methods' guesses were as early without it, at about four times the cost of
-        // their polls (docs/live.md "Measured").
+        // greedy methods' guesses were as early without it, at three to four times the cost
+        // of their polls (docs/live.md "Measured").
         if matches!(self.state, State::All(_) | State::Open { .. }) {
             return Ok(());
         }
