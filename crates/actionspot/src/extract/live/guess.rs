@@ -1,11 +1,12 @@
 //! The guess (`provisional`): the grid windows of the blocks not yet scored whose ends are
-//! in, scored speculatively and kept apart from the stream's state, so the finals stay
-//! offline's.
+//! in (and, for the decoders, their refinement windows), scored speculatively and kept apart
+//! from the stream's state, so the finals stay offline's.
 
 use super::*;
 
 /// What the guess (`provisional`) scored ahead of the blocks: the grid windows starting at or
-/// after `from` (the next block's first start when scored) that end before `upto`, and the
+/// after `from` (the next block's first start when scored) that end before `upto`, the
+/// refinement windows around the best of them (task and joint decoding), and the
 /// rival values of those a verifier read. Nothing else reads it: `push` and `finish` score
 /// every block afresh, so the finals stay offline's. A window's numbers depend only on its
 /// samples, so what starts in a later block stays valid when a block is scored.
@@ -14,6 +15,9 @@ pub(super) struct Guess {
     from: usize,
     upto: usize,
     windows: Vec<Vec<Features>>,
+    /// Which of `windows` are refinement windows (`speculate`), so refinement reads the grid
+    /// windows alone, as a block's reads its coarse windows.
+    refined: Vec<std::collections::HashSet<(usize, usize)>>,
     rivals: Vec<std::collections::HashMap<(usize, usize), f64>>,
 }
 
@@ -22,6 +26,7 @@ impl Guess {
     pub(super) fn new(n: usize) -> Guess {
         Guess {
             windows: vec![Vec::new(); n],
+            refined: vec![Default::default(); n],
             rivals: vec![Default::default(); n],
             ..Guess::default()
         }
@@ -30,7 +35,8 @@ impl Guess {
 
 impl Live {
     /// Score the grid windows that ended since the last guess in the blocks not yet scored
-    /// (`Guess`), and forget those of blocks scored since.
+    /// (`Guess`), then for the decoders the refinement windows around the best of them ended
+    /// and not scored yet, and forget those of blocks scored since.
     pub(super) fn speculate(&mut self, ex: &Extractor) -> Result<()> {
         let (models, g) = (ex.models(), &mut self.guess);
         if g.from != self.next {
@@ -38,6 +44,9 @@ impl Live {
             g.upto = g.upto.max(self.next);
             for w in &mut g.windows {
                 w.retain(|f| f.start >= self.next);
+            }
+            for r in &mut g.refined {
+                r.retain(|&(a, _)| a >= self.next);
             }
             for r in &mut g.rivals {
                 r.retain(|&(a, _), _| a >= self.next);
@@ -47,16 +56,20 @@ impl Live {
         if self.finished || t <= g.upto {
             return Ok(());
         }
-        let mut windows = pool::grid_ended(models, &self.cfg, self.next..t, g.upto..t);
         // Task decoding reads its task's models only.
-        if let State::Task { first, decoder, .. } = &self.state {
-            let r = *first..*first + decoder.actions();
+        let scope = match &self.state {
+            State::Task { first, decoder, .. } => *first..*first + decoder.actions(),
+            _ => 0..models.len(),
+        };
+        let out_of_scope = |windows: &mut [Vec<(usize, usize)>]| {
             for (i, w) in windows.iter_mut().enumerate() {
-                if !r.contains(&i) {
+                if !scope.contains(&i) {
                     w.clear();
                 }
             }
-        }
+        };
+        let mut windows = pool::grid_ended(models, &self.cfg, self.next..t, g.upto..t);
+        out_of_scope(&mut windows);
         let held = Held {
             xyz: &self.xyz,
             event: &self.event,
@@ -68,6 +81,37 @@ impl Live {
             w.extend(s);
         }
         g.upto = t;
+        // The block's refinement, speculatively: the finer grid around the best grid windows
+        // of each block not yet scored, those ended by now and not scored before (the best
+        // change as windows end, so a later poll may add more). For the decoders only: the
+        // greedy methods' guesses were as early without it, at three to four times the cost
+        // of their polls (docs/live.md "Measured").
+        if matches!(self.state, State::All(_) | State::Open { .. }) {
+            return Ok(());
+        }
+        let grid: Vec<Vec<Features>> = g
+            .windows
+            .iter()
+            .zip(&g.refined)
+            .map(|(w, r)| {
+                w.iter()
+                    .filter(|f| !r.contains(&(f.start, f.end)))
+                    .copied()
+                    .collect()
+            })
+            .collect();
+        let mut extra =
+            pool::refinement_windows(&grid, models, &self.weights, t, &self.cfg, self.next..t);
+        drop(grid);
+        out_of_scope(&mut extra);
+        for (e, r) in extra.iter_mut().zip(&g.refined) {
+            e.retain(|w| !r.contains(w));
+        }
+        let scored = pool::score_held(ex.backend(), &held, models, &extra)?;
+        for ((w, r), s) in g.windows.iter_mut().zip(&mut g.refined).zip(scored) {
+            r.extend(s.iter().map(|f| (f.start, f.end)));
+            w.extend(s);
+        }
         Ok(())
     }
 
@@ -251,7 +295,7 @@ impl Live {
                 let refs: Vec<&[Verified]> = verified.iter().map(Vec::as_slice).collect();
                 d.push_chunk(from..t, &refs);
                 d.advance(t);
-                d.so_far()
+                d.guess()
                     .iter()
                     .skip(*emitted)
                     .map(|v| joint_detection(ex, v, times))
