@@ -114,6 +114,7 @@ pub fn workload(
             backend,
             &training,
             &eval.pool,
+            eval.train.grammar_search,
             eval.seed,
             &Default::default(),
         )?

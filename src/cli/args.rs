@@ -49,6 +49,11 @@ pub struct TrainArgs {
     /// absolute scores (docs/generalise.md). Not for `watch`.
     #[arg(long = "score-norm")]
     pub score_norm: bool,
+    /// How the open-world calibration searches the joint decoder's grammar grid: full (every
+    /// grammar at every keep) or ascent (coordinate ascent per keep, far fewer decodes;
+    /// docs/performance.md).
+    #[arg(long = "grammar-search", value_enum, default_value_t = actionspot::extract::open_calibrate::GrammarSearch::default())]
+    pub grammar_search: actionspot::extract::open_calibrate::GrammarSearch,
     #[command(flatten)]
     pub pool: PoolArgs,
 }
@@ -142,6 +147,7 @@ impl TrainArgs {
             duration_spread: self.duration_spread,
             subject_folds: self.subject_folds,
             score_norm: self.score_norm,
+            grammar_search: self.grammar_search,
         };
         cfg.check_ref()?;
         self.pool.config()?;

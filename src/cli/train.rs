@@ -239,6 +239,7 @@ pub(super) fn cmd_train(
                 backend,
                 &training,
                 &pool_cfg,
+                cfg.grammar_search,
                 DEFAULT_SEED,
                 &whole.part(base, total),
             )?

@@ -5,6 +5,7 @@
 use crate::data::augment::Augment;
 use crate::data::dataset::Task;
 use crate::error::{Error, Result, ResultExt};
+use crate::extract::open_calibrate::GrammarSearch;
 use crate::model::channels::ChannelPsms;
 use crate::model::phmm::{self, TrainOptions};
 use crate::model::psm::Psm;
@@ -40,6 +41,8 @@ pub struct TrainConfig {
     /// open-world verifier are fitted on, and read, quantities normalised over the
     /// observation's own candidates rather than absolute scores.
     pub score_norm: bool,
+    /// How the open-world calibration searches the joint decoder's grammar grid.
+    pub grammar_search: GrammarSearch,
 }
 
 /// PSM bins (Ns) of a default training; also where `tune` starts its search.
@@ -60,6 +63,7 @@ impl Default for TrainConfig {
             duration_spread: 0.0,
             subject_folds: false,
             score_norm: false,
+            grammar_search: GrammarSearch::default(),
         }
     }
 }

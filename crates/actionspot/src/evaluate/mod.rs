@@ -576,6 +576,7 @@ fn open_world(
         backend,
         training,
         &cfg.pool,
+        cfg.train.grammar_search,
         cfg.seed,
         &steps.part(0, total),
     )?;

@@ -82,12 +82,14 @@ pub fn steps(train_sizes: &[usize]) -> u64 {
     (1 + per_task + JOINT_KEEPS.len() + 1) as u64
 }
 
-/// Fit every model's open-world calibration. `seed` orders the training observation.
+/// Fit every model's open-world calibration. `seed` orders the training observation;
+/// `grammar_search` is how the joint grammar is searched (`TrainConfig::grammar_search`).
 /// `progress` counts [`steps`].
 pub fn calibrate(
     backend: &dyn Backend,
     tasks: &[TaskTraining],
     pool_cfg: &Checked<PoolConfig>,
+    grammar_search: GrammarSearch,
     seed: u64,
     progress: &crate::progress::Progress,
 ) -> Result<Fitted> {
@@ -231,7 +233,15 @@ pub fn calibrate(
     let best = {
         let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
         choose_grammar(
-            &obs, &evidence, &at_keep, &refs, &open, &sizes, chunk, &step,
+            grammar_search,
+            &obs,
+            &evidence,
+            &at_keep,
+            &refs,
+            &open,
+            &sizes,
+            chunk,
+            &step,
         )?
     };
     for f in fitted.iter_mut() {
@@ -274,11 +284,138 @@ pub fn calibrate(
 /// A grammar of joint decoding: switch cost, jump cost, chain bonus, gap cost per second.
 type Costs = (f64, Option<f64>, f64, f64);
 
+/// How calibration searches the joint grammar grid (the four cost grids and `JOINT_KEEPS`)
+/// for the best joint-decoding F1 over the training observation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum GrammarSearch {
+    /// Every grammar at every keep (1,470 joint decodes per keep): the grid's optimum.
+    Full,
+    /// Per keep, coordinate ascent over the four costs from the simplest grammar: each
+    /// cost's values tried with the others fixed (switch, jump, bonus, gap, in that order),
+    /// the first best taken only if strictly better, until a round moves nothing. About 50
+    /// decodes per keep; a local optimum of the grid (docs/performance.md measures how far
+    /// from the full grid's).
+    #[default]
+    Ascent,
+}
+
+/// A grammar of the grid as indices into `SWITCH_COSTS`, `JUMP_COSTS`, `CHAIN_BONUSES`,
+/// `GAP_COSTS` (0 everywhere: the simplest grammar).
+type Point = [usize; 4];
+
+/// Each cost grid's size, in `Point`'s order.
+const AXES: Point = [
+    SWITCH_COSTS.len(),
+    JUMP_COSTS.len(),
+    CHAIN_BONUSES.len(),
+    GAP_COSTS.len(),
+];
+
+fn costs(p: Point) -> Costs {
+    (
+        SWITCH_COSTS[p[0]],
+        JUMP_COSTS[p[1]],
+        CHAIN_BONUSES[p[2]],
+        GAP_COSTS[p[3]],
+    )
+}
+
+/// The best (point, keep index, F1) of the grid over `keeps` keeps, searched as `how` says;
+/// ties go to the earlier keep, then to the earlier point in the full grid's order (gap,
+/// bonus, jump, switch, the switch cost fastest). `at_keep(k)` prepares keep k once (the
+/// keeps are visited in order, each once); `f1(&prepared, points)` gives each point's F1 there;
+/// `step` is called after each keep.
+fn search_grid<E>(
+    how: GrammarSearch,
+    keeps: usize,
+    mut at_keep: impl FnMut(usize) -> Result<E>,
+    f1: impl Fn(&E, &[Point]) -> Vec<f64>,
+    step: &dyn Fn(),
+) -> Result<(Point, usize, f64)> {
+    let mut best: (Point, usize, f64) = ([0; 4], 0, -1.0);
+    let full: Vec<Point> = (0..AXES[3])
+        .flat_map(|g| {
+            (0..AXES[2]).flat_map(move |b| {
+                (0..AXES[1]).flat_map(move |j| (0..AXES[0]).map(move |s| [s, j, b, g]))
+            })
+        })
+        .collect();
+    for k in 0..keeps {
+        let e = at_keep(k)?;
+        let (p, f) = match how {
+            GrammarSearch::Full => {
+                let mut here = ([0; 4], -1.0);
+                for (&p, f) in full.iter().zip(f1(&e, &full)) {
+                    if f > here.1 {
+                        here = (p, f);
+                    }
+                }
+                here
+            }
+            GrammarSearch::Ascent => ascend(|ps| f1(&e, ps)),
+        };
+        if f > best.2 {
+            best = (p, k, f);
+        }
+        step();
+    }
+    Ok(best)
+}
+
+/// Coordinate ascent over the grid from the simplest grammar (`GrammarSearch::Ascent`):
+/// each axis's values tried with the others fixed (one call of `f1` per axis, values in
+/// order, each point's F1 asked once), a move only to a strictly better point (the first
+/// best in the axis's order), until a round over the four axes moves nothing. F1 rises
+/// strictly with every move, so it ends; the result is never below the start's.
+fn ascend(f1: impl Fn(&[Point]) -> Vec<f64>) -> (Point, f64) {
+    let mut seen: std::collections::HashMap<Point, f64> = std::collections::HashMap::new();
+    let mut cur: Point = [0; 4];
+    let mut cur_f = f1(&[cur])[0];
+    seen.insert(cur, cur_f);
+    loop {
+        let mut moved = false;
+        for axis in 0..4 {
+            let line: Vec<Point> = (0..AXES[axis])
+                .map(|v| {
+                    let mut p = cur;
+                    p[axis] = v;
+                    p
+                })
+                .collect();
+            let new: Vec<Point> = line
+                .iter()
+                .copied()
+                .filter(|p| !seen.contains_key(p))
+                .collect();
+            if !new.is_empty() {
+                seen.extend(new.iter().copied().zip(f1(&new)));
+            }
+            let mut top = (cur, cur_f);
+            for p in &line {
+                if seen[p] > top.1 {
+                    top = (*p, seen[p]);
+                }
+            }
+            if top.0 != cur {
+                (cur, cur_f) = top;
+                moved = true;
+            }
+        }
+        if !moved {
+            return (cur, cur_f);
+        }
+    }
+}
+
 /// The grammar and joint keep with the best joint-decoding F1 over the training observation
-/// (the simplest grammar and the per-recording keep first, so they win ties), and that F1.
-/// `pools_at(keep)` gives every model's pool at a keep; `step` is called after each keep.
+/// (the simplest grammar and the per-recording keep first, so they win ties), and that F1,
+/// searched as `how` says (`search_grid`). `pools_at(keep)` gives every model's pool at a
+/// keep; `step` is called after each keep.
 #[allow(clippy::too_many_arguments)]
 fn choose_grammar(
+    how: GrammarSearch,
     obs: &Recording,
     evidence: &Evidence,
     pools_at: &dyn Fn(usize) -> Result<Vec<Vec<Features>>>,
@@ -288,47 +425,33 @@ fn choose_grammar(
     chunk: usize,
     step: &dyn Fn(),
 ) -> Result<(Costs, usize, f64)> {
-    let mut best: (Costs, usize, f64) = ((0.0, None, 0.0, 0.0), KEEP_PER_BLOCK, -1.0);
-    let grid: Vec<Costs> = GAP_COSTS
-        .into_iter()
-        .flat_map(|gap| {
-            CHAIN_BONUSES.into_iter().flat_map(move |bonus| {
-                JUMP_COSTS
-                    .into_iter()
-                    .flat_map(move |jump| SWITCH_COSTS.map(|switch| (switch, jump, bonus, gap)))
-            })
-        })
-        .collect();
     let dt = openworld::seconds_per_sample(obs);
     let truth: Vec<_> = refs
         .iter()
         .map(|m| crate::metrics::truth_runs(obs, &mixed::label(&m.task, &m.action)))
         .collect();
-    for keep in JOINT_KEEPS {
-        // The verifier does not depend on the grammar: each window verified once per keep
-        // and sorted for decoding once, then every grammar decodes the same windows (in
-        // parallel, each worker reusing one decoder's memory; the first best wins).
-        let verified = openworld::verify_pools(evidence, &pools_at(keep)?, refs, open);
-        let sorted = openworld::sort_verified(obs.len(), &verified, chunk);
-        drop(verified);
-        let f1: Vec<f64> = grid
+    // The verifier does not depend on the grammar: each window verified once per keep and
+    // sorted for decoding once, then every grammar decodes the same windows (in parallel,
+    // each worker reusing one decoder's memory).
+    let at_keep = |k: usize| -> Result<openworld::SortedVerified> {
+        let verified = openworld::verify_pools(evidence, &pools_at(JOINT_KEEPS[k])?, refs, open);
+        Ok(openworld::sort_verified(obs.len(), &verified, chunk))
+    };
+    let f1 = |sorted: &openworld::SortedVerified, points: &[Point]| -> Vec<f64> {
+        points
             .par_iter()
             .map_init(
                 || GridDecoder::new(obs.len(), refs, open, sizes),
-                |d, &(switch, jump, bonus, gap)| {
+                |d, &p| {
+                    let (switch, jump, bonus, gap) = costs(p);
                     let grammar = openworld::grammar(switch, jump, bonus, gap, dt);
-                    joint_f1(&truth, &d.decode(grammar, &sorted))
+                    joint_f1(&truth, &d.decode(grammar, sorted))
                 },
             )
-            .collect();
-        for (&g, f1) in grid.iter().zip(f1) {
-            if f1 > best.2 {
-                best = (g, keep, f1);
-            }
-        }
-        step();
-    }
-    Ok(best)
+            .collect()
+    };
+    let (p, k, f) = search_grid(how, JOINT_KEEPS.len(), at_keep, f1, step)?;
+    Ok((costs(p), JOINT_KEEPS[k], f))
 }
 
 /// Joint decoding's F1 over the training observation's `task/action` truth (`truth[g]` for

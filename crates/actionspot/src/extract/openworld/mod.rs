@@ -25,7 +25,7 @@ pub(crate) use fit::{confidence, fit, fit_platt, label, Example};
 pub use joint::seconds_per_sample;
 pub(crate) use joint::{
     decode_pools, decode_verified, grammar, joint_grammar, joint_keep, sort_verified, verify_pools,
-    GridDecoder, JointDecoder,
+    GridDecoder, JointDecoder, SortedVerified,
 };
 pub use verifier::margin_bound;
 pub(crate) use verifier::{
