@@ -635,6 +635,153 @@ fn successors<'r>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::Rng;
+
+    const GRID: usize = SWITCH_COSTS.len() * JUMP_COSTS.len() * CHAIN_BONUSES.len() * GAP_COSTS.len();
+
+    /// A point's place in a table of F1 per keep and grammar.
+    fn cell(k: usize, p: Point) -> usize {
+        k * GRID + ((p[3] * AXES[2] + p[2]) * AXES[1] + p[1]) * AXES[0] + p[0]
+    }
+
+    /// `search_grid` over a table of F1 (`cell`); also the number of points asked.
+    fn search_table(how: GrammarSearch, table: &[f64]) -> ((Point, usize, f64), usize) {
+        let asked = std::cell::Cell::new(0);
+        let keeps = table.len() / GRID;
+        let best = search_grid(
+            how,
+            keeps,
+            Ok,
+            |&k, ps| {
+                asked.set(asked.get() + ps.len());
+                ps.iter().map(|&p| table[cell(k, p)]).collect()
+            },
+            &|| {},
+        )
+        .unwrap();
+        (best, asked.get())
+    }
+
+    /// `choose_grammar`'s loop before `GrammarSearch` (the product of the grids built from
+    /// their values, keep after keep, the first strictly better point kept), over a table.
+    fn full_product_reference(table: &[f64]) -> (Costs, usize, f64) {
+        let index = |c: Costs| -> Point {
+            [
+                SWITCH_COSTS.iter().position(|&v| v == c.0).unwrap(),
+                JUMP_COSTS.iter().position(|&v| v == c.1).unwrap(),
+                CHAIN_BONUSES.iter().position(|&v| v == c.2).unwrap(),
+                GAP_COSTS.iter().position(|&v| v == c.3).unwrap(),
+            ]
+        };
+        let mut best: (Costs, usize, f64) = ((0.0, None, 0.0, 0.0), KEEP_PER_BLOCK, -1.0);
+        let grid: Vec<Costs> = GAP_COSTS
+            .into_iter()
+            .flat_map(|gap| {
+                CHAIN_BONUSES.into_iter().flat_map(move |bonus| {
+                    JUMP_COSTS
+                        .into_iter()
+                        .flat_map(move |jump| SWITCH_COSTS.map(|switch| (switch, jump, bonus, gap)))
+                })
+            })
+            .collect();
+        for (k, keep) in JOINT_KEEPS.into_iter().enumerate() {
+            for &g in &grid {
+                let f1 = table[cell(k, index(g))];
+                if f1 > best.2 {
+                    best = (g, keep, f1);
+                }
+            }
+        }
+        best
+    }
+
+    /// A table of F1 in steps of 1/levels (few levels: many ties).
+    fn random_table(rng: &mut Rng, levels: u64) -> Vec<f64> {
+        (0..JOINT_KEEPS.len() * GRID)
+            .map(|_| rng.below(levels + 1) as f64 / levels as f64)
+            .collect()
+    }
+
+    /// The full search is the loop it replaced: the same grammar, keep and F1, ties included
+    /// (few F1 levels, a flat table).
+    #[test]
+    fn full_grammar_search_equals_the_product_loop() {
+        let mut rng = Rng::new(11);
+        let mut tables: Vec<Vec<f64>> = [2, 3, 10, 1000]
+            .into_iter()
+            .flat_map(|l| (0..5).map(move |_| l))
+            .map(|l| random_table(&mut rng, l))
+            .collect();
+        tables.push(vec![0.5; JOINT_KEEPS.len() * GRID]);
+        for (i, table) in tables.iter().enumerate() {
+            let ((p, k, f), asked) = search_table(GrammarSearch::Full, table);
+            assert_eq!(asked, JOINT_KEEPS.len() * GRID);
+            assert_eq!((costs(p), JOINT_KEEPS[k], f), full_product_reference(table), "table {i}");
+        }
+    }
+
+    /// The ascent: the same answer twice, never below the simplest grammar's F1 at any keep,
+    /// a point no single cost's change improves at its keep, the F1 it reports that point's,
+    /// and far fewer points asked than the grid holds; on rugged tables with many ties.
+    #[test]
+    fn grammar_ascent_is_deterministic_local_and_never_below_its_start() {
+        let mut rng = Rng::new(12);
+        for case in 0..40 {
+            let table = random_table(&mut rng, [2, 5, 50, 10_000][case % 4]);
+            let ((p, k, f), asked) = search_table(GrammarSearch::Ascent, &table);
+            assert_eq!(search_table(GrammarSearch::Ascent, &table), ((p, k, f), asked));
+            assert_eq!(f, table[cell(k, p)], "case {case}");
+            for kk in 0..JOINT_KEEPS.len() {
+                assert!(f >= table[cell(kk, [0; 4])], "case {case}: keep {kk}");
+            }
+            for axis in 0..4 {
+                for v in 0..AXES[axis] {
+                    let mut q = p;
+                    q[axis] = v;
+                    assert!(table[cell(k, q)] <= f, "case {case}: {q:?} beats {p:?}");
+                }
+            }
+            assert!(asked * 10 < JOINT_KEEPS.len() * GRID, "case {case}: {asked}");
+        }
+    }
+
+    /// Where the F1 surface has one best (a peak per cost and keep, falling away from it on
+    /// both sides, with cross-terms too small to move any cost's best), the ascent finds the
+    /// full grid's best.
+    #[test]
+    fn grammar_ascent_finds_the_single_best_of_a_peaked_surface() {
+        let mut rng = Rng::new(13);
+        for case in 0..50 {
+            let peak: Point = std::array::from_fn(|a| rng.below(AXES[a] as u64) as usize);
+            let w: [f64; 4] = std::array::from_fn(|_| rng.range(0.01, 0.05));
+            let keep_peak = rng.below(JOINT_KEEPS.len() as u64) as usize;
+            let keep_w = rng.range(0.01, 0.05);
+            let least = w.iter().fold(keep_w, |a, &b| a.min(b));
+            let cross: Vec<f64> = (0..JOINT_KEEPS.len() * GRID)
+                .map(|_| rng.range(0.0, 0.2 * least))
+                .collect();
+            let mut table = vec![0.0; JOINT_KEEPS.len() * GRID];
+            for k in 0..JOINT_KEEPS.len() {
+                for (i, p) in (0..GRID).map(|i| {
+                    let mut r = i;
+                    let p: Point = std::array::from_fn(|a| {
+                        let v = r % AXES[a];
+                        r /= AXES[a];
+                        v
+                    });
+                    (i, p)
+                }) {
+                    let fall: f64 = (0..4).map(|a| w[a] * p[a].abs_diff(peak[a]) as f64).sum();
+                    let c = cell(k, p);
+                    assert_eq!(c, k * GRID + i);
+                    table[c] = 0.8 - fall - keep_w * k.abs_diff(keep_peak) as f64 + cross[c];
+                }
+            }
+            let full = search_table(GrammarSearch::Full, &table).0;
+            assert_eq!((full.0, full.1), (peak, keep_peak), "case {case}");
+            assert_eq!(search_table(GrammarSearch::Ascent, &table).0, full, "case {case}");
+        }
+    }
 
     #[test]
     fn successors_are_the_next_labelled_runs_repeats_included() {
