@@ -637,7 +637,8 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
 
-    const GRID: usize = SWITCH_COSTS.len() * JUMP_COSTS.len() * CHAIN_BONUSES.len() * GAP_COSTS.len();
+    const GRID: usize =
+        SWITCH_COSTS.len() * JUMP_COSTS.len() * CHAIN_BONUSES.len() * GAP_COSTS.len();
 
     /// A point's place in a table of F1 per keep and grammar.
     fn cell(k: usize, p: Point) -> usize {
@@ -716,7 +717,11 @@ mod tests {
         for (i, table) in tables.iter().enumerate() {
             let ((p, k, f), asked) = search_table(GrammarSearch::Full, table);
             assert_eq!(asked, JOINT_KEEPS.len() * GRID);
-            assert_eq!((costs(p), JOINT_KEEPS[k], f), full_product_reference(table), "table {i}");
+            assert_eq!(
+                (costs(p), JOINT_KEEPS[k], f),
+                full_product_reference(table),
+                "table {i}"
+            );
         }
     }
 
@@ -729,7 +734,10 @@ mod tests {
         for case in 0..40 {
             let table = random_table(&mut rng, [2, 5, 50, 10_000][case % 4]);
             let ((p, k, f), asked) = search_table(GrammarSearch::Ascent, &table);
-            assert_eq!(search_table(GrammarSearch::Ascent, &table), ((p, k, f), asked));
+            assert_eq!(
+                search_table(GrammarSearch::Ascent, &table),
+                ((p, k, f), asked)
+            );
             assert_eq!(f, table[cell(k, p)], "case {case}");
             for kk in 0..JOINT_KEEPS.len() {
                 assert!(f >= table[cell(kk, [0; 4])], "case {case}: keep {kk}");
@@ -741,7 +749,10 @@ mod tests {
                     assert!(table[cell(k, q)] <= f, "case {case}: {q:?} beats {p:?}");
                 }
             }
-            assert!(asked * 10 < JOINT_KEEPS.len() * GRID, "case {case}: {asked}");
+            assert!(
+                asked * 10 < JOINT_KEEPS.len() * GRID,
+                "case {case}: {asked}"
+            );
         }
     }
 
@@ -779,7 +790,11 @@ mod tests {
             }
             let full = search_table(GrammarSearch::Full, &table).0;
             assert_eq!((full.0, full.1), (peak, keep_peak), "case {case}");
-            assert_eq!(search_table(GrammarSearch::Ascent, &table).0, full, "case {case}");
+            assert_eq!(
+                search_table(GrammarSearch::Ascent, &table).0,
+                full,
+                "case {case}"
+            );
         }
     }
 
