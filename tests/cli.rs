@@ -872,6 +872,15 @@ fn bad_flags_and_requests() {
         &["score", "--model", &model, &rec, "--to", "999999"],
         &["--to"],
     );
+    // The grammar search is one of the library's `GrammarSearch` values, for train and evaluate.
+    let (data, never) = (f.s("data"), f.s("never"));
+    for args in [
+        vec!["train", &data, "--out", &never],
+        vec!["evaluate", &data],
+    ] {
+        let args = [args, vec!["--grammar-search", "coarse"]].concat();
+        fails_with(&args, &["--grammar-search", "coarse"]);
+    }
     let o = run(&["search", "--model", &model, &rec, "--bogus"]);
     assert_eq!(o.status.code(), Some(2));
     let o = run(&["search", "--model", &model, &rec, "--top", "x"]);

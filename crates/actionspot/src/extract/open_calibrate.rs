@@ -290,14 +290,15 @@ type Costs = (f64, Option<f64>, f64, f64);
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum GrammarSearch {
-    /// Every grammar at every keep (1,470 joint decodes per keep): the grid's optimum.
+    /// Every grammar at every keep (1,470 joint decodes per keep): the grid's optimum. The
+    /// default: the ascent's grammar scored below it on data/ (docs/performance.md).
+    #[default]
     Full,
     /// Per keep, coordinate ascent over the four costs from the simplest grammar: each
     /// cost's values tried with the others fixed (switch, jump, bonus, gap, in that order),
-    /// the first best taken only if strictly better, until a round moves nothing. About 50
-    /// decodes per keep; a local optimum of the grid (docs/performance.md measures how far
-    /// from the full grid's).
-    #[default]
+    /// the first best taken only if strictly better, until a round moves nothing (at most 22
+    /// new decodes a round, against 1,470 per keep): a local optimum of the grid
+    /// (docs/performance.md measures how far from the full grid's).
     Ascent,
 }
 
