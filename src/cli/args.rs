@@ -52,8 +52,8 @@ pub struct TrainArgs {
     /// How the open-world calibration searches the joint decoder's grammar grid: full (every
     /// grammar at every keep) or ascent (coordinate ascent per keep, far fewer decodes;
     /// docs/performance.md).
-    #[arg(long = "grammar-search", value_enum, default_value_t = actionspot::extract::open_calibrate::GrammarSearch::default())]
-    pub grammar_search: actionspot::extract::open_calibrate::GrammarSearch,
+    #[arg(long = "grammar-search", value_enum, default_value_t = actionspot::train::GrammarSearch::default())]
+    pub grammar_search: actionspot::train::GrammarSearch,
     #[command(flatten)]
     pub pool: PoolArgs,
 }

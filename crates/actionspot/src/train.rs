@@ -5,7 +5,6 @@
 use crate::data::augment::Augment;
 use crate::data::dataset::Task;
 use crate::error::{Error, Result, ResultExt};
-use crate::extract::open_calibrate::GrammarSearch;
 use crate::model::channels::ChannelPsms;
 use crate::model::phmm::{self, TrainOptions};
 use crate::model::psm::Psm;
@@ -43,6 +42,25 @@ pub struct TrainConfig {
     pub score_norm: bool,
     /// How the open-world calibration searches the joint decoder's grammar grid.
     pub grammar_search: GrammarSearch,
+}
+
+/// How the open-world calibration searches the joint grammar grid (the four cost grids and
+/// `extract::open_calibrate::JOINT_KEEPS`) for the best joint-decoding F1 over the training
+/// observation. A training parameter: defined here, below `extract` in the layer order.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum GrammarSearch {
+    /// Every grammar at every keep (1,470 joint decodes per keep): the grid's optimum. The
+    /// default: the ascent's grammar scored below it on data/ (docs/performance.md).
+    #[default]
+    Full,
+    /// Per keep, coordinate ascent over the four costs from the simplest grammar: each
+    /// cost's values tried with the others fixed (switch, jump, bonus, gap, in that order),
+    /// the first best taken only if strictly better, until a round moves nothing (at most 22
+    /// new decodes a round, against 1,470 per keep): a local optimum of the grid
+    /// (docs/performance.md measures how far from the full grid's).
+    Ascent,
 }
 
 /// PSM bins (Ns) of a default training; also where `tune` starts its search.

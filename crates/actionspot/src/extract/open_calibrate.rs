@@ -34,6 +34,7 @@ use crate::extract::select;
 use crate::metrics::{count_hits, Scored};
 use crate::model::ActionModel;
 use crate::params::{Checked, ParamGuard};
+use crate::train::GrammarSearch;
 use rayon::prelude::*;
 
 /// One task's training side: its recordings, training split, final models and CV pools.
@@ -283,24 +284,6 @@ pub fn calibrate(
 
 /// A grammar of joint decoding: switch cost, jump cost, chain bonus, gap cost per second.
 type Costs = (f64, Option<f64>, f64, f64);
-
-/// How calibration searches the joint grammar grid (the four cost grids and `JOINT_KEEPS`)
-/// for the best joint-decoding F1 over the training observation.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "lowercase")]
-pub enum GrammarSearch {
-    /// Every grammar at every keep (1,470 joint decodes per keep): the grid's optimum. The
-    /// default: the ascent's grammar scored below it on data/ (docs/performance.md).
-    #[default]
-    Full,
-    /// Per keep, coordinate ascent over the four costs from the simplest grammar: each
-    /// cost's values tried with the others fixed (switch, jump, bonus, gap, in that order),
-    /// the first best taken only if strictly better, until a round moves nothing (at most 22
-    /// new decodes a round, against 1,470 per keep): a local optimum of the grid
-    /// (docs/performance.md measures how far from the full grid's).
-    Ascent,
-}
 
 /// A grammar of the grid as indices into `SWITCH_COSTS`, `JUMP_COSTS`, `CHAIN_BONUSES`,
 /// `GAP_COSTS` (0 everywhere: the simplest grammar).
