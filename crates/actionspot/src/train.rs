@@ -40,6 +40,27 @@ pub struct TrainConfig {
     /// open-world verifier are fitted on, and read, quantities normalised over the
     /// observation's own candidates rather than absolute scores.
     pub score_norm: bool,
+    /// How the open-world calibration searches the joint decoder's grammar grid.
+    pub grammar_search: GrammarSearch,
+}
+
+/// How the open-world calibration searches the joint grammar grid (the four cost grids and
+/// `extract::open_calibrate::JOINT_KEEPS`) for the best joint-decoding F1 over the training
+/// observation. A training parameter: defined here, below `extract` in the layer order.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum GrammarSearch {
+    /// Every grammar at every keep (1,470 joint decodes per keep): the grid's optimum. The
+    /// default: the ascent's grammar scored below it on data/ (docs/performance.md).
+    #[default]
+    Full,
+    /// Per keep, coordinate ascent over the four costs from the simplest grammar: each
+    /// cost's values tried with the others fixed (switch, jump, bonus, gap, in that order),
+    /// the first best taken only if strictly better, until a round moves nothing (at most 22
+    /// new decodes a round, against 1,470 per keep): a local optimum of the grid
+    /// (docs/performance.md measures how far from the full grid's).
+    Ascent,
 }
 
 /// PSM bins (Ns) of a default training; also where `tune` starts its search.
@@ -60,6 +81,7 @@ impl Default for TrainConfig {
             duration_spread: 0.0,
             subject_folds: false,
             score_norm: false,
+            grammar_search: GrammarSearch::default(),
         }
     }
 }

@@ -34,6 +34,7 @@ use crate::extract::select;
 use crate::metrics::{count_hits, Scored};
 use crate::model::ActionModel;
 use crate::params::{Checked, ParamGuard};
+use crate::train::GrammarSearch;
 use rayon::prelude::*;
 
 /// One task's training side: its recordings, training split, final models and CV pools.
@@ -82,12 +83,14 @@ pub fn steps(train_sizes: &[usize]) -> u64 {
     (1 + per_task + JOINT_KEEPS.len() + 1) as u64
 }
 
-/// Fit every model's open-world calibration. `seed` orders the training observation.
+/// Fit every model's open-world calibration. `seed` orders the training observation;
+/// `grammar_search` is how the joint grammar is searched (`TrainConfig::grammar_search`).
 /// `progress` counts [`steps`].
 pub fn calibrate(
     backend: &dyn Backend,
     tasks: &[TaskTraining],
     pool_cfg: &Checked<PoolConfig>,
+    grammar_search: GrammarSearch,
     seed: u64,
     progress: &crate::progress::Progress,
 ) -> Result<Fitted> {
@@ -231,7 +234,15 @@ pub fn calibrate(
     let best = {
         let open: Vec<&OpenWorld> = fitted.iter().map(|f| &f[0]).collect();
         choose_grammar(
-            &obs, &evidence, &at_keep, &refs, &open, &sizes, chunk, &step,
+            grammar_search,
+            &obs,
+            &evidence,
+            &at_keep,
+            &refs,
+            &open,
+            &sizes,
+            chunk,
+            &step,
         )?
     };
     for f in fitted.iter_mut() {
@@ -274,11 +285,121 @@ pub fn calibrate(
 /// A grammar of joint decoding: switch cost, jump cost, chain bonus, gap cost per second.
 type Costs = (f64, Option<f64>, f64, f64);
 
+/// A grammar of the grid as indices into `SWITCH_COSTS`, `JUMP_COSTS`, `CHAIN_BONUSES`,
+/// `GAP_COSTS` (0 everywhere: the simplest grammar).
+type Point = [usize; 4];
+
+/// Each cost grid's size, in `Point`'s order.
+const AXES: Point = [
+    SWITCH_COSTS.len(),
+    JUMP_COSTS.len(),
+    CHAIN_BONUSES.len(),
+    GAP_COSTS.len(),
+];
+
+fn costs(p: Point) -> Costs {
+    (
+        SWITCH_COSTS[p[0]],
+        JUMP_COSTS[p[1]],
+        CHAIN_BONUSES[p[2]],
+        GAP_COSTS[p[3]],
+    )
+}
+
+/// The best (point, keep index, F1) of the grid over `keeps` keeps, searched as `how` says;
+/// ties go to the earlier keep, then to the earlier point in the full grid's order (gap,
+/// bonus, jump, switch, the switch cost fastest). `at_keep(k)` prepares keep k once (the
+/// keeps are visited in order, each once); `f1(&prepared, points)` gives each point's F1 there;
+/// `step` is called after each keep.
+fn search_grid<E>(
+    how: GrammarSearch,
+    keeps: usize,
+    mut at_keep: impl FnMut(usize) -> Result<E>,
+    f1: impl Fn(&E, &[Point]) -> Vec<f64>,
+    step: &dyn Fn(),
+) -> Result<(Point, usize, f64)> {
+    let mut best: (Point, usize, f64) = ([0; 4], 0, -1.0);
+    let full: Vec<Point> = (0..AXES[3])
+        .flat_map(|g| {
+            (0..AXES[2]).flat_map(move |b| {
+                (0..AXES[1]).flat_map(move |j| (0..AXES[0]).map(move |s| [s, j, b, g]))
+            })
+        })
+        .collect();
+    for k in 0..keeps {
+        let e = at_keep(k)?;
+        let (p, f) = match how {
+            GrammarSearch::Full => {
+                let mut here = ([0; 4], -1.0);
+                for (&p, f) in full.iter().zip(f1(&e, &full)) {
+                    if f > here.1 {
+                        here = (p, f);
+                    }
+                }
+                here
+            }
+            GrammarSearch::Ascent => ascend(|ps| f1(&e, ps)),
+        };
+        if f > best.2 {
+            best = (p, k, f);
+        }
+        step();
+    }
+    Ok(best)
+}
+
+/// Coordinate ascent over the grid from the simplest grammar (`GrammarSearch::Ascent`):
+/// each axis's values tried with the others fixed (one call of `f1` per axis, values in
+/// order, each point's F1 asked once), a move only to a strictly better point (the first
+/// best in the axis's order), until a round over the four axes moves nothing. F1 rises
+/// strictly with every move, so it ends; the result is never below the start's.
+fn ascend(f1: impl Fn(&[Point]) -> Vec<f64>) -> (Point, f64) {
+    let mut seen: std::collections::HashMap<Point, f64> = std::collections::HashMap::new();
+    let mut cur: Point = [0; 4];
+    let mut cur_f = f1(&[cur])[0];
+    seen.insert(cur, cur_f);
+    loop {
+        let mut moved = false;
+        for axis in 0..4 {
+            let line: Vec<Point> = (0..AXES[axis])
+                .map(|v| {
+                    let mut p = cur;
+                    p[axis] = v;
+                    p
+                })
+                .collect();
+            let new: Vec<Point> = line
+                .iter()
+                .copied()
+                .filter(|p| !seen.contains_key(p))
+                .collect();
+            if !new.is_empty() {
+                seen.extend(new.iter().copied().zip(f1(&new)));
+            }
+            let mut top = (cur, cur_f);
+            for p in &line {
+                if seen[p] > top.1 {
+                    top = (*p, seen[p]);
+                }
+            }
+            if top.0 != cur {
+                (cur, cur_f) = top;
+                moved = true;
+            }
+        }
+        if !moved {
+            return (cur, cur_f);
+        }
+    }
+}
+
 /// The grammar and joint keep with the best joint-decoding F1 over the training observation
-/// (the simplest grammar and the per-recording keep first, so they win ties), and that F1.
-/// `pools_at(keep)` gives every model's pool at a keep; `step` is called after each keep.
+/// (the simplest grammar and the per-recording keep first, so they win ties), and that F1,
+/// searched as `how` says (`search_grid`). `pools_at(keep)` gives every model's pool at a
+/// keep; `step` is called after each keep.
 #[allow(clippy::too_many_arguments)]
 fn choose_grammar(
+    how: GrammarSearch,
     obs: &Recording,
     evidence: &Evidence,
     pools_at: &dyn Fn(usize) -> Result<Vec<Vec<Features>>>,
@@ -288,47 +409,33 @@ fn choose_grammar(
     chunk: usize,
     step: &dyn Fn(),
 ) -> Result<(Costs, usize, f64)> {
-    let mut best: (Costs, usize, f64) = ((0.0, None, 0.0, 0.0), KEEP_PER_BLOCK, -1.0);
-    let grid: Vec<Costs> = GAP_COSTS
-        .into_iter()
-        .flat_map(|gap| {
-            CHAIN_BONUSES.into_iter().flat_map(move |bonus| {
-                JUMP_COSTS
-                    .into_iter()
-                    .flat_map(move |jump| SWITCH_COSTS.map(|switch| (switch, jump, bonus, gap)))
-            })
-        })
-        .collect();
     let dt = openworld::seconds_per_sample(obs);
     let truth: Vec<_> = refs
         .iter()
         .map(|m| crate::metrics::truth_runs(obs, &mixed::label(&m.task, &m.action)))
         .collect();
-    for keep in JOINT_KEEPS {
-        // The verifier does not depend on the grammar: each window verified once per keep
-        // and sorted for decoding once, then every grammar decodes the same windows (in
-        // parallel, each worker reusing one decoder's memory; the first best wins).
-        let verified = openworld::verify_pools(evidence, &pools_at(keep)?, refs, open);
-        let sorted = openworld::sort_verified(obs.len(), &verified, chunk);
-        drop(verified);
-        let f1: Vec<f64> = grid
+    // The verifier does not depend on the grammar: each window verified once per keep and
+    // sorted for decoding once, then every grammar decodes the same windows (in parallel,
+    // each worker reusing one decoder's memory).
+    let at_keep = |k: usize| -> Result<openworld::SortedVerified> {
+        let verified = openworld::verify_pools(evidence, &pools_at(JOINT_KEEPS[k])?, refs, open);
+        Ok(openworld::sort_verified(obs.len(), &verified, chunk))
+    };
+    let f1 = |sorted: &openworld::SortedVerified, points: &[Point]| -> Vec<f64> {
+        points
             .par_iter()
             .map_init(
                 || GridDecoder::new(obs.len(), refs, open, sizes),
-                |d, &(switch, jump, bonus, gap)| {
+                |d, &p| {
+                    let (switch, jump, bonus, gap) = costs(p);
                     let grammar = openworld::grammar(switch, jump, bonus, gap, dt);
-                    joint_f1(&truth, &d.decode(grammar, &sorted))
+                    joint_f1(&truth, &d.decode(grammar, sorted))
                 },
             )
-            .collect();
-        for (&g, f1) in grid.iter().zip(f1) {
-            if f1 > best.2 {
-                best = (g, keep, f1);
-            }
-        }
-        step();
-    }
-    Ok(best)
+            .collect()
+    };
+    let (p, k, f) = search_grid(how, JOINT_KEEPS.len(), at_keep, f1, step)?;
+    Ok((costs(p), JOINT_KEEPS[k], f))
 }
 
 /// Joint decoding's F1 over the training observation's `task/action` truth (`truth[g]` for
@@ -512,6 +619,168 @@ fn successors<'r>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::Rng;
+
+    const GRID: usize =
+        SWITCH_COSTS.len() * JUMP_COSTS.len() * CHAIN_BONUSES.len() * GAP_COSTS.len();
+
+    /// A point's place in a table of F1 per keep and grammar.
+    fn cell(k: usize, p: Point) -> usize {
+        k * GRID + ((p[3] * AXES[2] + p[2]) * AXES[1] + p[1]) * AXES[0] + p[0]
+    }
+
+    /// `search_grid` over a table of F1 (`cell`); also the number of points asked.
+    fn search_table(how: GrammarSearch, table: &[f64]) -> ((Point, usize, f64), usize) {
+        let asked = std::cell::Cell::new(0);
+        let keeps = table.len() / GRID;
+        let best = search_grid(
+            how,
+            keeps,
+            Ok,
+            |&k, ps| {
+                asked.set(asked.get() + ps.len());
+                ps.iter().map(|&p| table[cell(k, p)]).collect()
+            },
+            &|| {},
+        )
+        .unwrap();
+        (best, asked.get())
+    }
+
+    /// `choose_grammar`'s loop before `GrammarSearch` (the product of the grids built from
+    /// their values, keep after keep, the first strictly better point kept), over a table.
+    fn full_product_reference(table: &[f64]) -> (Costs, usize, f64) {
+        let index = |c: Costs| -> Point {
+            [
+                SWITCH_COSTS.iter().position(|&v| v == c.0).unwrap(),
+                JUMP_COSTS.iter().position(|&v| v == c.1).unwrap(),
+                CHAIN_BONUSES.iter().position(|&v| v == c.2).unwrap(),
+                GAP_COSTS.iter().position(|&v| v == c.3).unwrap(),
+            ]
+        };
+        let mut best: (Costs, usize, f64) = ((0.0, None, 0.0, 0.0), KEEP_PER_BLOCK, -1.0);
+        let grid: Vec<Costs> = GAP_COSTS
+            .into_iter()
+            .flat_map(|gap| {
+                CHAIN_BONUSES.into_iter().flat_map(move |bonus| {
+                    JUMP_COSTS
+                        .into_iter()
+                        .flat_map(move |jump| SWITCH_COSTS.map(|switch| (switch, jump, bonus, gap)))
+                })
+            })
+            .collect();
+        for (k, keep) in JOINT_KEEPS.into_iter().enumerate() {
+            for &g in &grid {
+                let f1 = table[cell(k, index(g))];
+                if f1 > best.2 {
+                    best = (g, keep, f1);
+                }
+            }
+        }
+        best
+    }
+
+    /// A table of F1 in steps of 1/levels (few levels: many ties).
+    fn random_table(rng: &mut Rng, levels: u64) -> Vec<f64> {
+        (0..JOINT_KEEPS.len() * GRID)
+            .map(|_| rng.below(levels + 1) as f64 / levels as f64)
+            .collect()
+    }
+
+    /// The full search is the loop it replaced: the same grammar, keep and F1, ties included
+    /// (few F1 levels, a flat table).
+    #[test]
+    fn full_grammar_search_equals_the_product_loop() {
+        let mut rng = Rng::new(11);
+        let mut tables: Vec<Vec<f64>> = [2, 3, 10, 1000]
+            .into_iter()
+            .flat_map(|l| (0..5).map(move |_| l))
+            .map(|l| random_table(&mut rng, l))
+            .collect();
+        tables.push(vec![0.5; JOINT_KEEPS.len() * GRID]);
+        for (i, table) in tables.iter().enumerate() {
+            let ((p, k, f), asked) = search_table(GrammarSearch::Full, table);
+            assert_eq!(asked, JOINT_KEEPS.len() * GRID);
+            assert_eq!(
+                (costs(p), JOINT_KEEPS[k], f),
+                full_product_reference(table),
+                "table {i}"
+            );
+        }
+    }
+
+    /// The ascent: the same answer twice, never below the simplest grammar's F1 at any keep,
+    /// a point no single cost's change improves at its keep, the F1 it reports that point's,
+    /// and far fewer points asked than the grid holds; on rugged tables with many ties.
+    #[test]
+    fn grammar_ascent_is_deterministic_local_and_never_below_its_start() {
+        let mut rng = Rng::new(12);
+        for case in 0..40 {
+            let table = random_table(&mut rng, [2, 5, 50, 10_000][case % 4]);
+            let ((p, k, f), asked) = search_table(GrammarSearch::Ascent, &table);
+            assert_eq!(
+                search_table(GrammarSearch::Ascent, &table),
+                ((p, k, f), asked)
+            );
+            assert_eq!(f, table[cell(k, p)], "case {case}");
+            for kk in 0..JOINT_KEEPS.len() {
+                assert!(f >= table[cell(kk, [0; 4])], "case {case}: keep {kk}");
+            }
+            for axis in 0..4 {
+                for v in 0..AXES[axis] {
+                    let mut q = p;
+                    q[axis] = v;
+                    assert!(table[cell(k, q)] <= f, "case {case}: {q:?} beats {p:?}");
+                }
+            }
+            assert!(
+                asked * 10 < JOINT_KEEPS.len() * GRID,
+                "case {case}: {asked}"
+            );
+        }
+    }
+
+    /// Where the F1 surface has one best (a peak per cost and keep, falling away from it on
+    /// both sides, with cross-terms too small to move any cost's best), the ascent finds the
+    /// full grid's best.
+    #[test]
+    fn grammar_ascent_finds_the_single_best_of_a_peaked_surface() {
+        let mut rng = Rng::new(13);
+        for case in 0..50 {
+            let peak: Point = std::array::from_fn(|a| rng.below(AXES[a] as u64) as usize);
+            let w: [f64; 4] = std::array::from_fn(|_| rng.range(0.01, 0.05));
+            let keep_peak = rng.below(JOINT_KEEPS.len() as u64) as usize;
+            let keep_w = rng.range(0.01, 0.05);
+            let least = w.iter().fold(keep_w, |a, &b| a.min(b));
+            let cross: Vec<f64> = (0..JOINT_KEEPS.len() * GRID)
+                .map(|_| rng.range(0.0, 0.2 * least))
+                .collect();
+            let mut table = vec![0.0; JOINT_KEEPS.len() * GRID];
+            for k in 0..JOINT_KEEPS.len() {
+                for (i, p) in (0..GRID).map(|i| {
+                    let mut r = i;
+                    let p: Point = std::array::from_fn(|a| {
+                        let v = r % AXES[a];
+                        r /= AXES[a];
+                        v
+                    });
+                    (i, p)
+                }) {
+                    let fall: f64 = (0..4).map(|a| w[a] * p[a].abs_diff(peak[a]) as f64).sum();
+                    let c = cell(k, p);
+                    assert_eq!(c, k * GRID + i);
+                    table[c] = 0.8 - fall - keep_w * k.abs_diff(keep_peak) as f64 + cross[c];
+                }
+            }
+            let full = search_table(GrammarSearch::Full, &table).0;
+            assert_eq!((full.0, full.1), (peak, keep_peak), "case {case}");
+            assert_eq!(
+                search_table(GrammarSearch::Ascent, &table).0,
+                full,
+                "case {case}"
+            );
+        }
+    }
 
     #[test]
     fn successors_are_the_next_labelled_runs_repeats_included() {
