@@ -6,7 +6,7 @@
 use actionspot::backend::cpu::Cpu;
 use actionspot::data::recording::Recording;
 use actionspot::extract::live::{Final, LiveExtractor};
-use actionspot::extract::pool::{PoolConfig, PSM_PER_BLOCK};
+use actionspot::extract::pool::{grid_stride, PoolConfig, PSM_PER_BLOCK};
 use actionspot::extract::{Detection, Extractor, Method};
 use actionspot::model::ActionModel;
 use proptest::prelude::*;
@@ -326,10 +326,7 @@ fn guesses_come_before_their_block_and_change_no_final() {
         // shortest length times `grid_stride`); a guess before its block was complete that
         // starts elsewhere is a refinement window the guess scored speculatively.
         let order = Extractor::new(&f.models, &Cpu, config()).unwrap();
-        let stride = |d: &Detection| {
-            let min = order.models()[d.model].min_len;
-            ((2 * min) as f64 * config().grid_stride).round().max(1.0) as usize
-        };
+        let stride = |d: &Detection| grid_stride(order.models()[d.model], &config());
         let refined = first
             .iter()
             .filter(|(g, k)| *k < complete(g) && g.start % stride(g) != 0)

@@ -9,7 +9,7 @@ pub(super) fn bounds(model: &ActionModel, t: usize) -> Option<(usize, usize)> {
 }
 
 /// Grid step for a model: a fraction of its shortest typical length.
-pub(super) fn stride(model: &ActionModel, cfg: &PoolConfig) -> usize {
+pub fn grid_stride(model: &ActionModel, cfg: &PoolConfig) -> usize {
     ((2 * model.min_len) as f64 * cfg.grid_stride)
         .round()
         .max(1.0) as usize
@@ -46,7 +46,7 @@ pub(super) fn grid_in(
     let Some((lo, hi)) = bounds(model, t) else {
         return Vec::new();
     };
-    let s = stride(model, cfg);
+    let s = grid_stride(model, cfg);
     let mut out = Vec::new();
     for len in grid_lens(lo, hi, cfg) {
         let mut a = starts.start.div_ceil(s) * s;

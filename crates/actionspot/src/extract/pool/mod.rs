@@ -34,6 +34,7 @@ mod stream;
 pub use config::{PoolConfig, KEEP_PER_BLOCK, MAX_POOL, PSM_PER_BLOCK};
 pub use features::Features;
 pub(crate) use features::{combined, feature_vector, weighted_sum, NUM_FEATURES};
+pub use grid::grid_stride;
 pub(crate) use grid::longest;
 pub(crate) use proposals::{psm_blocks, psm_proposals, psm_tiles, thin};
 pub(crate) use refinement::refinement_windows;

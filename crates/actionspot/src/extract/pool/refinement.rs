@@ -1,6 +1,6 @@
 //! Refinement: a finer local grid around each block's best windows.
 
-use super::grid::{bounds, dedup, stride};
+use super::grid::{bounds, dedup, grid_stride};
 use super::{combined, Features, PoolConfig};
 use crate::backend::search::{nms, rank_order, Candidate};
 use crate::model::{ActionModel, Weights};
@@ -25,7 +25,7 @@ pub fn refinement_windows(
             let Some((lo, hi)) = bounds(model, t) else {
                 return Vec::new();
             };
-            let step = (stride(model, cfg) / 2).max(1) as i64;
+            let step = (grid_stride(model, cfg) / 2).max(1) as i64;
             let r = cfg.refine_radius as i64;
             let mut ws = Vec::new();
             let mut b0 = starts.start / block * block;
