@@ -2,7 +2,8 @@
 //! recording by a known height change and tempo, the estimator recovers both from the true
 //! segments; the prior, the tempo's effect on the models, determinism, and the identity when
 //! there is nothing to adapt to. Recordings are passed without labels: the API takes none.
-//! (Through the first pass's own segments the recovery is not reliable: docs/generalise.md.)
+//! Through the first pass's own segments: with open-world models the verified first pass
+//! recovers the height where the windows' first pass did not (docs/generalise.md).
 
 use actionspot::backend::cpu::Cpu;
 use actionspot::data::dataset::{NamedRecording, Task};
@@ -238,4 +239,134 @@ fn nothing_to_adapt_to_is_the_identity() {
     let adapted = ex.with_adapt(Some(AdaptOptions::default()));
     assert!(adapted.run(&short, &Method::Combined).is_err());
     assert!(adapted.adaptation(&short).is_err());
+}
+
+/// Models of two synthetic tasks (milk_pouring, box_opening), each trained and calibrated on
+/// its first four recordings, then calibrated together with negatives (open world, as `train`
+/// with several tasks), and milk_pouring's next two recordings, labelled (for the tests' own
+/// truth) and unlabelled (what the adaptation sees).
+fn setup_open() -> (Vec<ActionModel>, Vec<Recording>, Vec<Recording>) {
+    use actionspot::extract::open_calibrate::{self, TaskTraining};
+    use actionspot::params::ParamGuard;
+    let synth = actionspot::data::synth::generate(5);
+    let cfg = actionspot::train::TrainConfig {
+        phmm_states: 8,
+        ..Default::default()
+    };
+    let pool = PoolConfig::default().check().unwrap();
+    let tasks: Vec<Task> = ["box_opening", "milk_pouring"]
+        .iter()
+        .map(|name| {
+            let recs = synth
+                .iter()
+                .filter(|r| r.task == *name)
+                .take(6)
+                .map(|r| (r.name.clone(), r.rec.clone()))
+                .collect();
+            Task::from_recordings(name, recs).unwrap()
+        })
+        .collect();
+    let train = [0, 1, 2, 3];
+    let trained: Vec<_> = tasks
+        .iter()
+        .map(|t| {
+            actionspot::extract::calibrate::train_calibrated_cv(
+                &Cpu,
+                t,
+                &train,
+                &cfg,
+                &pool,
+                1,
+                &mut |_| {},
+                &Default::default(),
+            )
+            .unwrap()
+        })
+        .collect();
+    let training: Vec<TaskTraining> = tasks
+        .iter()
+        .zip(&trained)
+        .map(|(task, (models, _, cv))| TaskTraining {
+            task,
+            train: &train,
+            models,
+            cv,
+        })
+        .collect();
+    let fitted = open_calibrate::calibrate(
+        &Cpu,
+        &training,
+        &pool,
+        Default::default(),
+        1,
+        &Default::default(),
+    )
+    .unwrap();
+    let mut models = Vec::new();
+    for ((ms, _, _), per_model) in trained.into_iter().zip(fitted) {
+        for (mut m, [open, _]) in ms.into_iter().zip(per_model) {
+            m.calibration.as_mut().unwrap().open_world = Some(open);
+            models.push(m);
+        }
+    }
+    let labelled: Vec<Recording> = tasks[1].recordings[4..]
+        .iter()
+        .map(|r| r.rec.clone())
+        .collect();
+    let held = labelled.iter().map(unlabelled).collect();
+    (models, labelled, held)
+}
+
+/// What an adaptation under `opts` reads on `rec` raised by 6 cm and on `rec` played at
+/// x0.7, each relative to `rec` itself, every estimate from `ex`'s own first pass: (rise,
+/// ln tempo).
+fn recovered(ex: &Extractor, rec: &Recording, opts: &AdaptOptions) -> (f64, f64) {
+    let est = |r: &Recording| {
+        let s = ex.first_pass(r, opts).unwrap();
+        Adaptation::estimate(ex.models(), r, &s, opts)
+    };
+    let own = est(rec);
+    let up = est(&shifted(rec, [0.0, 0.0, 0.06]));
+    let fast = est(&faster(rec, 0.7));
+    (own.shift[2] - up.shift[2], fast.tempo - own.tempo)
+}
+
+#[test]
+fn the_verified_first_pass_recovers_a_known_height_where_the_windows_did_not() {
+    use actionspot::extract::FirstPass;
+    let (models, _, held) = setup_open();
+    let ex = Extractor::new(&models, &Cpu, PoolConfig::default()).unwrap();
+    let with = |first_pass| AdaptOptions {
+        first_pass,
+        ..Default::default()
+    };
+    // Measured (docs/generalise.md): 5.0 and 5.8 cm of the 6, ln tempo -0.15 and -0.13 of
+    // -0.36, against 1.3 and 2.4 cm, -0.09 and +0.02 from the windows. The tolerance is the
+    // true segments' test's.
+    let mut windows_missed = false;
+    for rec in &held {
+        let (rise, tempo) = recovered(&ex, rec, &with(FirstPass::Verified));
+        assert!((rise - 0.06).abs() < 0.02, "{rise}");
+        assert!(tempo < 0.0, "{tempo}");
+        let (rise, _) = recovered(&ex, rec, &with(FirstPass::Windows));
+        windows_missed |= (rise - 0.06).abs() >= 0.02;
+    }
+    assert!(windows_missed);
+}
+
+#[test]
+fn without_open_world_calibration_the_first_pass_is_the_windows() {
+    use actionspot::extract::FirstPass;
+    let (models, held) = setup();
+    let ex = Extractor::new(&models, &Cpu, PoolConfig::default()).unwrap();
+    let fp = |first_pass| {
+        let opts = AdaptOptions {
+            first_pass,
+            ..Default::default()
+        };
+        ex.first_pass(&held[0], &opts).unwrap()
+    };
+    let windows = fp(FirstPass::Windows);
+    assert!(!windows.is_empty());
+    assert_eq!(fp(FirstPass::Verified), windows);
 }

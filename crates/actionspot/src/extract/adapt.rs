@@ -56,6 +56,21 @@ pub struct AdaptOptions {
     pub transform: bool,
     /// Estimate the tempo (off: the transform alone).
     pub tempo: bool,
+    /// Where the segments come from.
+    pub first_pass: FirstPass,
+}
+
+/// The first pass that gives the estimate its segments (`Extractor::first_pass`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FirstPass {
+    /// The windows `open` accepts (each model's verifier, then competition across models for
+    /// shared time) under the models' own duration priors, when every model carries an
+    /// open-world calibration: fewer, surer segments, one model per stretch of time;
+    /// otherwise [`FirstPass::Windows`]. Chosen on the estimator test (docs/generalise.md).
+    Verified,
+    /// Each model's `combined` best window and every window `all` accepts, duration priors
+    /// widened ([`first_pass_model`]).
+    Windows,
 }
 
 impl Default for AdaptOptions {
@@ -66,6 +81,7 @@ impl Default for AdaptOptions {
             tempo_prior: 2.0,
             transform: true,
             tempo: true,
+            first_pass: FirstPass::Verified,
         }
     }
 }

@@ -11,7 +11,7 @@
 use crate::backend::Backend;
 use crate::data::recording::Recording;
 use crate::error::{Error, Result};
-use crate::extract::adapt::{AdaptOptions, Adaptation};
+use crate::extract::adapt::{AdaptOptions, Adaptation, FirstPass};
 use crate::extract::detection::Detection;
 use crate::extract::method::Method;
 use crate::extract::openworld::{self, Evidence, OpenWorld, Verified};
@@ -129,14 +129,27 @@ impl<'a> Extractor<'a> {
         self
     }
 
-    /// The adaptation `with_adapt` would apply to `rec` (the identity without it). The first
-    /// pass (duration priors widened, `adapt::first_pass_model`) gives the segments: every
-    /// window `all` accepts and each model's best window (`combined`), once each.
+    /// The adaptation `with_adapt` would apply to `rec` (the identity without it), estimated
+    /// from [`Extractor::first_pass`]'s segments.
     pub fn adaptation(&self, rec: &Recording) -> Result<Adaptation> {
         let Some(opts) = &self.adapt else {
             return Ok(Adaptation::identity());
         };
+        let segments = self.first_pass(rec, opts)?;
+        Ok(Adaptation::estimate(&self.models, rec, &segments, opts))
+    }
+
+    /// The segments an adaptation under `opts` is estimated from (`adapt::FirstPass`): with
+    /// [`FirstPass::Verified`] and every model's open-world calibration, the windows `open`
+    /// accepts; otherwise every window `all` accepts and each model's best window
+    /// (`combined`), once each, under duration priors widened (`adapt::first_pass_model`).
+    pub fn first_pass(&self, rec: &Recording, opts: &AdaptOptions) -> Result<Vec<Detection>> {
         self.check_lengths(rec)?;
+        let calibrated = (0..self.models.len()).all(|i| self.open_world(i).is_some());
+        if calibrated && opts.first_pass == FirstPass::Verified {
+            let open = self.run_once(rec, &[Method::Open])?.remove(0);
+            return Ok(open.into_iter().filter(|d| d.accepted).collect());
+        }
         let wide: Vec<ActionModel> = self
             .models
             .iter()
@@ -150,7 +163,7 @@ impl<'a> Extractor<'a> {
             .collect();
         segments.sort_by_key(|d| (d.model, d.start, d.end));
         segments.dedup_by_key(|d| (d.model, d.start, d.end));
-        Ok(Adaptation::estimate(&self.models, rec, &segments, opts))
+        Ok(segments)
     }
 
     /// This extractor over other models in the same order (the adapted ones), one pass.

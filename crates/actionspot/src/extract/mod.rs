@@ -23,7 +23,7 @@ pub(crate) mod rivals;
 pub mod sanity;
 pub(crate) mod select;
 
-pub use adapt::{AdaptOptions, Adaptation};
+pub use adapt::{AdaptOptions, Adaptation, FirstPass};
 pub use detection::{labels_per_frame, Detection};
 pub use extractor::{Extractor, PassTimes};
 pub use method::{default_method, Method};
