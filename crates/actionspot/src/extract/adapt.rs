@@ -2,7 +2,10 @@
 //! a first pass, an [`Adaptation`] estimated from its confident segments, a second pass with
 //! the observation's positions transformed and the models' duration priors moved
 //! ([`Extractor::with_adapt`](crate::extract::Extractor::with_adapt)). No label is read: the
-//! estimate sees the observation and the first pass's detections only.
+//! estimate sees the observation and the first pass's detections only. The first pass
+//! ([`FirstPass`]): with open-world models, the windows `open` accepts (each model's
+//! verifier, then one model per stretch of time); otherwise each model's best window and
+//! every window `all` accepts under widened duration priors.
 //!
 //! **Shift** (the map of positions, `x' = A x + c`; A stays I, see below). The trained
 //! PHMMs are not translation invariant: W is far from I (the height row of W is near 0: a
@@ -22,9 +25,10 @@
 //! v`) was built and dropped: on the training person's own held-out recordings it moved
 //! 0.2-0.4 away from I and drifted further each round (docs/generalise.md).
 //!
-//! **Tempo.** `r_k = ln(length_k) - log_mean_m` per confident segment, the segments found
-//! by a first pass whose duration priors are widened to [`FIRST_PASS_LOG_SD`] (with the
-//! models' own priors the windows keep the models' durations whatever the person's tempo);
+//! **Tempo.** `r_k = ln(length_k) - log_mean_m` per confident segment (the windows' first
+//! pass widens the duration priors to [`FIRST_PASS_LOG_SD`]: with the models' own priors its
+//! windows keep the models' durations whatever the person's tempo; the verified first pass
+//! keeps the models' own and reads a x0.7 tempo at about 40% of its size, docs/generalise.md);
 //! the tempo is `median(r) * K / (K + tempo_prior)` for K segments (shrunk toward 0 when
 //! few), and every model's duration prior moves by it: `log_mean += tempo`, its search
 //! bounds scaled by `exp(tempo)` in the direction that widens them.
