@@ -93,6 +93,11 @@ fn follows(from: usize, to: usize, n: usize, g: &Grammar) -> Option<f64> {
 
 const NONE: u32 = u32::MAX;
 
+/// How many chained transitions' bonus `Decoder::guess` credits a chain in progress with (each
+/// only where the chain can continue that far): 1, the chain continued by its next action
+/// (docs/live.md "The guess").
+pub const GUESS_CREDIT: f64 = 1.0;
+
 /// Kept segments below this many are never collected (`Decoder::collect`).
 const COLLECT_AT_LEAST: usize = 1 << 14;
 
@@ -155,6 +160,8 @@ pub struct Decoder<P> {
     /// Joint decoding: an upper bound on the value of a chain that starts at a non-first
     /// action and continues only by chained transitions (`fresh_prefix`); +inf: none known.
     prefix_bound: f64,
+    /// Chained transitions' bonus the guess credits a chain in progress with (`guess`).
+    guess_credit: f64,
 }
 
 impl<P: Copy> Decoder<P> {
@@ -177,6 +184,16 @@ impl<P: Copy> Decoder<P> {
             collect_at: COLLECT_AT_LEAST,
             upper: Vec::new(),
             prefix_bound: f64::INFINITY,
+            guess_credit: GUESS_CREDIT,
+        }
+    }
+
+    /// `guess` credits a chain in progress with the bonus of up to `credit` more chained
+    /// transitions (`GUESS_CREDIT` unless set; finite, at least 0, else ignored). The final
+    /// answer does not read it.
+    pub fn set_guess_credit(&mut self, credit: f64) {
+        if credit.is_finite() && credit >= 0.0 {
+            self.guess_credit = credit;
         }
     }
 
@@ -708,22 +725,35 @@ impl<P: Copy> Decoder<P> {
     /// A joint chain opened by a switch pays the switch cost at its first segment and earns
     /// it back by the chain bonus of its next transitions, so "the observation ends here"
     /// drops a chain's first segments until their successors are in. The guess credits each
-    /// chain with the bonus of one more chained transition where its last action has a
-    /// chained successor (the chain in progress continued by its next action at a margin of
-    /// zero or more, right away) and appends, after `so_far`'s last segment, the segments of
-    /// the best chain so credited that start after it. Nothing changes for one task's
-    /// decoding (no chain bonus).
+    /// chain with the bonus of `guess_credit` more chained transitions, as far as its last
+    /// action's chained successors go (the chain in progress continued by its next actions
+    /// at a margin of zero or more, right away: with the default 1, where its last action has
+    /// a chained successor) and appends, after `so_far`'s last segment, the segments of the
+    /// best chain so credited that start after it. Nothing changes for one task's decoding
+    /// (no chain bonus).
     pub fn guess(&self) -> Vec<(Segment, P)> {
         let mut chain = self.so_far();
         let bonus = self.grammar.chain_bonus;
         let Some(rules) = self.rules.as_ref().filter(|_| bonus > 0.0 && self.done > 0) else {
             return chain;
         };
+        // Per action, the most chained transitions that can follow it, up to the credit's
+        // (and, for a cycle, the actions') number.
+        let rounds = (self.guess_credit.ceil() as usize).min(self.n);
+        let mut further = vec![0usize; self.n];
+        for _ in 0..rounds {
+            let mut next = further.clone();
+            for (to, r) in rules.iter().enumerate() {
+                for &from in &r.chained_from {
+                    next[from] = next[from].max(further[to] + 1);
+                }
+            }
+            further = next;
+        }
         let (mut end, mut total) = (NONE, 0.0);
-        for a in 0..self.n {
+        for (a, &k) in further.iter().enumerate() {
             let (b, arg) = self.at(a, self.done - 1);
-            let continues = rules.iter().any(|r| r.chained_from.contains(&a));
-            let credited = if continues { b + bonus } else { b };
+            let credited = b + bonus * self.guess_credit.min(k as f64);
             if credited > total {
                 (total, end) = (credited, arg);
             }

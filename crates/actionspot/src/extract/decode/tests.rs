@@ -682,3 +682,44 @@ fn the_guess_holds_the_chain_in_progress() {
     task.advance(20);
     assert_eq!(actions(&task.guess()), actions(&task.so_far()));
 }
+
+/// The guess's credit: a task's first action worth less than nothing on its own is guessed
+/// once the chain in progress is credited with more transitions than one, as far as its
+/// task's chain goes (a 3-action task: 2); one worth less than minus that credit is not;
+/// the final chain does not read the credit.
+#[test]
+fn the_guess_credit_counts_the_rest_of_the_chain() {
+    let g = Grammar {
+        restart_cost: 4.0,
+        chain_bonus: 4.0,
+        ..Grammar::default()
+    };
+    let actions = |c: &[(Segment, usize)]| c.iter().map(|(s, _)| s.action).collect::<Vec<_>>();
+    // Tasks 0 -> 1 and 2 -> 3 -> 4; the first chain is worth 1 + 1 + 4 = 6 and its last
+    // action has no successor, so it is not credited.
+    let at = |credit: Option<f64>, grasp: f64| {
+        let mut d = Decoder::joint(100, &[2, 3], g);
+        if let Some(c) = credit {
+            d.set_guess_credit(c);
+        }
+        d.push(seg(0, 0, 9, 1.0), 0);
+        d.push(seg(1, 10, 19, 1.0), 1);
+        // Worth 6 - 4 + grasp after the switch.
+        d.push(seg(2, 30, 39, grasp), 2);
+        d.advance(40);
+        let guess = actions(&d.guess());
+        (guess, d.finish())
+    };
+    let (default, final_default) = at(None, -1.0);
+    assert_eq!(default, [0, 1], "1 + 4 = 5 is less than 6");
+    assert_eq!(at(Some(GUESS_CREDIT), -1.0).0, default);
+    assert_eq!(at(Some(1.5), -1.0).0, [0, 1, 2], "1 + 6 = 7 beats 6");
+    let (two, final_two) = at(Some(2.0), -1.0);
+    assert_eq!(two, [0, 1, 2], "1 + 8 = 9 beats 6");
+    assert_eq!(final_two, final_default, "the final chain does not read the credit");
+    // Capped at the task's two transitions: -3 + 8 = 5 < 6 at any credit.
+    assert_eq!(at(Some(5.0), -5.0).0, [0, 1]);
+    assert_eq!(at(Some(5.0), -3.5).0, [0, 1, 2], "-1.5 + 8 = 6.5 beats 6");
+    assert_eq!(at(Some(2.0), -3.5).0, [0, 1, 2]);
+    assert_eq!(at(Some(1.5), -3.5).0, [0, 1], "-1.5 + 6 = 4.5 is less than 6");
+}

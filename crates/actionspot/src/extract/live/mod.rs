@@ -206,6 +206,13 @@ impl<'a> LiveExtractor<'a> {
     pub fn provisional(&mut self) -> Result<Vec<Detection>> {
         self.live.provisional(&self.ex)
     }
+
+    /// Joint decoding's guess credits a chain in progress with the bonus of up to `credit`
+    /// more chained transitions (`decode::GUESS_CREDIT` unless set; `Decoder::guess`); other
+    /// methods have no chain bonus. No final detection reads it.
+    pub fn set_guess_credit(&mut self, credit: f64) -> Result<()> {
+        self.live.set_guess_credit(credit)
+    }
 }
 
 /// A [`LiveExtractor`] that owns its models and backend, for a caller that cannot hold a
@@ -293,6 +300,11 @@ impl OwnedLiveExtractor {
     pub fn provisional(&mut self) -> Result<Vec<Detection>> {
         let ex = lend(&self.models, &*self.backend, &self.pool)?;
         self.live.provisional(&ex)
+    }
+
+    /// [`LiveExtractor::set_guess_credit`].
+    pub fn set_guess_credit(&mut self, credit: f64) -> Result<()> {
+        self.live.set_guess_credit(credit)
     }
 }
 
@@ -394,6 +406,18 @@ impl Live {
             finished: false,
             guess: Guess::new(n),
         })
+    }
+
+    fn set_guess_credit(&mut self, credit: f64) -> Result<()> {
+        if !(credit.is_finite() && credit >= 0.0) {
+            return Err(Error::usage(format!(
+                "guess credit must be a finite number of transitions >= 0, found {credit}"
+            )));
+        }
+        if let State::Joint { decoder, .. } = &mut self.state {
+            decoder.set_guess_credit(credit);
+        }
+        Ok(())
     }
 
     fn open_hypotheses(&self) -> usize {

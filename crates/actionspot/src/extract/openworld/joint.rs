@@ -94,6 +94,11 @@ impl JointDecoder {
         self.decoder.guess().into_iter().map(|(_, d)| d).collect()
     }
 
+    /// The guess's credit for a chain in progress (`decode::Decoder::set_guess_credit`).
+    pub fn set_guess_credit(&mut self, credit: f64) {
+        self.decoder.set_guess_credit(credit);
+    }
+
     /// The best chain over everything pushed (`finish`, keeping the decoder).
     pub fn best_chain(&mut self) -> Vec<Verified> {
         let (chain, _) = self.decoder.best_chain();
