@@ -9,6 +9,10 @@
 //! - **provisional latency**: for the same detections, from `end_s` to the first poll (every
 //!   `every_s` of observation time) at which the current guess (`LiveExtractor::provisional`)
 //!   or the final answer held a window of the same model at IoU >= 0.5 with it;
+//! - **guess precision** ([`guess_precision`]): of the guessed segments (maximal runs of
+//!   polls whose guess holds an accepted window of one model, each poll's window at IoU >= 0.5
+//!   with the previous poll's), those none of whose windows overlaps an accepted final
+//!   detection of that model at IoU >= 0.5: their share, and per minute of observation;
 //! - **throughput**: samples per second of wall time for one stream pushed in chunks of
 //!   `chunk` samples, cut where a poll is due (the polls of the guesses not counted), and so how many 30 Hz streams the
 //!   machine keeps up with; and per CPU second with the polls counted (a stream whose guesses
@@ -48,6 +52,9 @@ pub struct LiveBenchConfig {
     pub chunk: usize,
     /// Observation seconds between polls of the current guess.
     pub every_s: f64,
+    /// Joint decoding's guess credit (`LiveExtractor::set_guess_credit`); None: the
+    /// library's (`decode::GUESS_CREDIT`).
+    pub guess_credit: Option<f64>,
 }
 
 impl Default for LiveBenchConfig {
@@ -57,6 +64,7 @@ impl Default for LiveBenchConfig {
             psm_per_block: actionspot::extract::pool::PSM_PER_BLOCK,
             chunk: 30,
             every_s: 0.5,
+            guess_credit: None,
         }
     }
 }
@@ -183,6 +191,14 @@ pub struct MethodRow {
     pub latency_s: Option<Quantiles>,
     /// First guess or decision holding the window, minus `end_s`, over the same.
     pub provisional_latency_s: Option<Quantiles>,
+    /// Joint decoding's guess credit the stream ran with (None: the library's).
+    pub guess_credit: Option<f64>,
+    /// Guessed segments over the stream and the false ones (`guess_precision`), their share
+    /// (None without guesses) and per minute of observation.
+    pub guessed_segments: usize,
+    pub false_guesses: usize,
+    pub false_share: Option<f64>,
+    pub false_per_min: f64,
     /// Wall seconds of the pushes and the finish (the guesses' polls not counted).
     pub wall_s: f64,
     pub samples_per_s: f64,
@@ -232,8 +248,13 @@ pub fn run_method(
     let ex = Extractor::new(models, backend, pool.clone())?;
     let order: Vec<&ActionModel> = ex.models().to_vec();
     let mut live = LiveExtractor::new(ex, method.clone(), cfg.period)?;
+    if let Some(c) = cfg.guess_credit {
+        live.set_guess_credit(c)?;
+    }
     let chunk = cfg.chunk.max(1);
     let mut finals = Vec::new();
+    // Per poll, the accepted windows its guess held (model, start, end).
+    let mut guessed: Vec<Vec<(usize, usize, usize)>> = Vec::new();
     // Per window guessed: the first poll time it was guessed.
     let mut first_guess: HashMap<(usize, usize, usize), f64> = HashMap::new();
     let mut next_poll = obs.t[0];
@@ -259,6 +280,13 @@ pub fn run_method(
             poll_wall += clock.elapsed().as_secs_f64();
             poll_cpu = poll_cpu.zip(c0.zip(cpu_s())).map(|(c, (x, y))| c + y - x);
             polls += 1;
+            guessed.push(
+                guess
+                    .iter()
+                    .filter(|d| d.accepted)
+                    .map(|d| (d.model, d.start, d.end))
+                    .collect(),
+            );
             for d in guess {
                 first_guess.entry((d.model, d.start, d.end)).or_insert(now);
             }
@@ -313,6 +341,14 @@ pub fn run_method(
         }
     }
     let found = latency.len();
+    let accepted: Vec<(usize, usize, usize)> = finals
+        .iter()
+        .map(|f| &f.detection)
+        .filter(|d| d.accepted)
+        .map(|d| (d.model, d.start, d.end))
+        .collect();
+    let precision = guess_precision(&guessed, &accepted);
+    let minutes = (obs.t[last] - obs.t[0]) / 60.0;
 
     // The offline twin, detection by detection (time order per model on both sides).
     let offline = Extractor::new(models, backend, pool)?
@@ -325,9 +361,10 @@ pub fn run_method(
     off.sort_by_key(|d| key(d));
 
     Ok(MethodRow {
-        method: match method {
-            Method::Decode { task } => format!("decode:{task}"),
-            m => m.name().to_string(),
+        method: match (method, cfg.guess_credit) {
+            (Method::Decode { task }, _) => format!("decode:{task}"),
+            (m, Some(c)) => format!("{} credit {c}", m.name()),
+            (m, None) => m.name().to_string(),
         },
         samples: obs.len(),
         detections: finals.len(),
@@ -336,6 +373,12 @@ pub fn run_method(
         found,
         latency_s: quantiles(latency),
         provisional_latency_s: quantiles(provisional),
+        guess_credit: cfg.guess_credit,
+        guessed_segments: precision.segments,
+        false_guesses: precision.false_segments,
+        false_share: (precision.segments > 0)
+            .then(|| precision.false_segments as f64 / precision.segments as f64),
+        false_per_min: precision.false_segments as f64 / minutes.max(1e-9),
         wall_s: wall,
         samples_per_s: obs.len() as f64 / wall.max(1e-9),
         streams_30hz: obs.len() as f64 / wall.max(1e-9) / 30.0,
@@ -350,6 +393,72 @@ pub fn run_method(
             .map(|(c, p)| obs.len() as f64 / (c + p).max(1e-9)),
         equals_offline: streamed == off,
     })
+}
+
+/// Guessed segments and the false ones among them ([`guess_precision`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GuessPrecision {
+    pub segments: usize,
+    pub false_segments: usize,
+}
+
+/// The guessed segments of a stream and the false ones, from the accepted windows
+/// `(model, start, end)` each poll's guess held, in poll order, and the accepted final
+/// detections. A guessed segment is a maximal run of consecutive polls holding a window of one
+/// model, each poll's window at IoU >= 0.5 with the segment's window at the poll before (a
+/// window continues the segment of the previous poll it overlaps most, one window per
+/// segment; otherwise it starts one), so a guess whose window moves as it is refined counts
+/// once and one that drops out and comes back counts twice. It is false when none of its
+/// windows overlaps a final detection of that model at IoU >= 0.5.
+pub fn guess_precision(
+    polls: &[Vec<(usize, usize, usize)>],
+    finals: &[(usize, usize, usize)],
+) -> GuessPrecision {
+    let true_window = |&(m, s, e): &(usize, usize, usize)| {
+        finals
+            .iter()
+            .any(|&(fm, fs, fe)| fm == m && iou((s, e), (fs, fe)) >= 0.5)
+    };
+    // The segments open at the previous poll: (window there, whether any window was true).
+    let mut open: Vec<((usize, usize, usize), bool)> = Vec::new();
+    let (mut segments, mut false_segments) = (0, 0);
+    for poll in polls {
+        let mut windows = poll.clone();
+        windows.sort_unstable();
+        windows.dedup();
+        let mut taken = vec![false; open.len()];
+        let mut now = Vec::with_capacity(windows.len());
+        for w in windows {
+            let link = open
+                .iter()
+                .enumerate()
+                .filter(|(k, (o, _))| !taken[*k] && o.0 == w.0)
+                .map(|(k, (o, _))| (k, iou((o.1, o.2), (w.1, w.2))))
+                .filter(|&(_, v)| v >= 0.5)
+                .max_by(|x, y| x.1.total_cmp(&y.1).then(y.0.cmp(&x.0)));
+            let was_true = match link {
+                Some((k, _)) => {
+                    taken[k] = true;
+                    open[k].1
+                }
+                None => false,
+            };
+            now.push((w, was_true || true_window(&w)));
+        }
+        for (k, (_, t)) in open.iter().enumerate() {
+            if !taken[k] {
+                segments += 1;
+                false_segments += usize::from(!t);
+            }
+        }
+        open = now;
+    }
+    segments += open.len();
+    false_segments += open.iter().filter(|(_, t)| !t).count();
+    GuessPrecision {
+        segments,
+        false_segments,
+    }
 }
 
 /// CPU seconds (user and system, all threads) this process has used, from `/proc/self/stat`
@@ -529,13 +638,16 @@ pub fn table(r: &LiveReport) -> String {
         r.every_s
     );
     s += &format!(
-        "{:<24} {:>6} {:>6} {:>11}  {:>22}  {:>22}  {:>9} {:>7} {:>9} {:>8} {:>9}  {}\n",
+        "{:<24} {:>6} {:>6} {:>11}  {:>22}  {:>22}  {:>7} {:>6} {:>6}  {:>9} {:>7} {:>9} {:>8} {:>9}  {}\n",
         "method",
         "dets",
         "early",
         "found/true",
         "latency p50 p95 max s",
         "guess p50 p95 max s",
+        "guesses",
+        "false%",
+        "f/min",
         "samples/s",
         "streams",
         "per cpu s",
@@ -545,13 +657,17 @@ pub fn table(r: &LiveReport) -> String {
     );
     for m in &r.methods {
         s += &format!(
-            "{:<24} {:>6} {:>6} {:>11}  {}  {}  {:>9.0} {:>7.0} {:>9} {:>8} {:>9}  {}\n",
+            "{:<24} {:>6} {:>6} {:>11}  {}  {}  {:>7} {:>6} {:>6.2}  {:>9.0} {:>7.0} {:>9} {:>8} {:>9}  {}\n",
             m.method,
             m.detections,
             m.final_before_end,
             format!("{}/{}", m.found, m.occurrences),
             q(&m.latency_s),
             q(&m.provisional_latency_s),
+            m.guessed_segments,
+            m.false_share
+                .map_or("-".into(), |v| format!("{:.1}", v * 100.0)),
+            m.false_per_min,
             m.samples_per_s,
             m.streams_30hz,
             m.samples_per_cpu_s
@@ -599,5 +715,44 @@ mod tests {
         assert!(quantiles(Vec::new()).is_none());
         assert_eq!(iou((0, 9), (5, 14)), 5.0 / 15.0);
         assert_eq!(iou((0, 4), (5, 9)), 0.0);
+    }
+
+    /// Polls built so the count is known: a true guess whose window moves as it is refined
+    /// (one segment), the same model's false guess beside it, a guess that drops out and
+    /// comes back (two segments, both false), one that jumps to a window not overlapping its
+    /// last (two), and another model's window over a final detection of the first (false).
+    #[test]
+    fn guessed_segments_count_runs_of_polls() {
+        let finals = [(0, 100, 199), (1, 500, 599)];
+        let polls = vec![
+            vec![(0, 90, 180), (0, 300, 350), (1, 100, 199)],
+            vec![(0, 95, 190), (0, 300, 350), (2, 700, 750)],
+            // The true one refined; the false one at (0, 300, 350) dropped out.
+            vec![(0, 100, 199), (2, 700, 750), (1, 500, 560)],
+            vec![(0, 300, 350), (0, 100, 199), (1, 560, 700)],
+            vec![],
+            vec![(2, 700, 750)],
+        ];
+        // Model 0: [90..180 -> 100..199] true, 300..350 twice, both false. Model 1:
+        // 100..199 (model 0's final) false; 500..560 true (IoU 0.61), then 560..700 (IoU
+        // 0.36 with 500..560) a new one, false (IoU 0.2 with 500..599). Model 2: twice, false.
+        let p = guess_precision(&polls, &finals);
+        assert_eq!(
+            p,
+            GuessPrecision {
+                segments: 8,
+                false_segments: 6
+            }
+        );
+        assert_eq!(guess_precision(&[], &finals).segments, 0);
+        // A window held at every poll is one segment, however many polls.
+        let same = vec![vec![(1, 500, 599)]; 5];
+        assert_eq!(
+            guess_precision(&same, &finals),
+            GuessPrecision {
+                segments: 1,
+                false_segments: 0
+            }
+        );
     }
 }

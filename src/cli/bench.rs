@@ -46,6 +46,11 @@ pub struct Args {
     /// lengths in hours, read at each (comma-separated; e.g. 1,4,24).
     #[arg(long, value_name = "H,...", value_delimiter = ',', requires = "live")]
     pub hours: Vec<f64>,
+    /// With `--live`: also stream joint decoding with its guess crediting a chain in progress
+    /// with the bonus of up to C more chained transitions, one row per C (comma-separated;
+    /// the library's default is 1; docs/live.md "The guess").
+    #[arg(long, value_name = "C,...", value_delimiter = ',', requires = "live")]
+    pub guess_credits: Vec<f64>,
     /// With `--live`: samples per push.
     #[arg(long, default_value_t = 30, requires = "live",
           value_parser = ranges::count::<1, 100_000>)]
@@ -67,12 +72,13 @@ pub fn run(args: Args) -> Result<()> {
         models,
         save_models,
         hours,
+        guess_credits,
         chunk,
         json,
     } = args;
     if live {
         let dirs = (models.as_deref(), save_models.as_deref());
-        cmd_bench_live(backend, &data, dirs, &hours, chunk, json)
+        cmd_bench_live(backend, &data, dirs, &hours, &guess_credits, chunk, json)
     } else if extraction {
         cmd_bench_extraction(backend, samples, no_cpu, json)
     } else {
@@ -137,10 +143,16 @@ pub(super) fn cmd_bench_live(
     data: &Path,
     (models, save): (Option<&Path>, Option<&Path>),
     hours: &[f64],
+    credits: &[f64],
     chunk: usize,
     json: bool,
 ) -> Result<()> {
     use crate::bench::live as bl;
+    if let Some(c) = credits.iter().find(|c| !(c.is_finite() && **c >= 0.0)) {
+        return Err(Error::usage(format!(
+            "--guess-credits must be finite and >= 0, found {c}"
+        )));
+    }
     if let Some(h) = hours
         .iter()
         .find(|h| !(h.is_finite() && **h > 0.0 && **h <= 240.0))
@@ -176,10 +188,20 @@ pub(super) fn cmd_bench_live(
         chunk,
         ..Default::default()
     };
-    let methods = bl::methods(&w.models)
+    let mut methods = bl::methods(&w.models)
         .iter()
         .map(|m| bl::run_method(&*backend, &w.obs, &w.models, &eval.pool, m, &cfg))
         .collect::<Result<Vec<_>>>()?;
+    for &c in credits {
+        let cfg = bl::LiveBenchConfig {
+            guess_credit: Some(c),
+            ..cfg.clone()
+        };
+        let joint = actionspot::extract::Method::Joint;
+        methods.push(bl::run_method(
+            &*backend, &w.obs, &w.models, &eval.pool, &joint, &cfg,
+        )?);
+    }
     let memory = if hours.is_empty() {
         None
     } else {

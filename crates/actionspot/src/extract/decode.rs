@@ -94,9 +94,11 @@ fn follows(from: usize, to: usize, n: usize, g: &Grammar) -> Option<f64> {
 const NONE: u32 = u32::MAX;
 
 /// How many chained transitions' bonus `Decoder::guess` credits a chain in progress with (each
-/// only where the chain can continue that far): 1, the chain continued by its next action
-/// (docs/live.md "The guess").
-pub const GUESS_CREDIT: f64 = 1.0;
+/// only where the chain can continue that far): 1.5, the chain continued by its next action
+/// and half the bonus of the one after. Chosen on `bench --live` among 1, 1.5 and 2 by a rule
+/// fixed before the run: guess p95 4.8 s -> 3.8 s with fewer false guesses than 1
+/// (docs/live.md "Measured").
+pub const GUESS_CREDIT: f64 = 1.5;
 
 /// Kept segments below this many are never collected (`Decoder::collect`).
 const COLLECT_AT_LEAST: usize = 1 << 14;
@@ -727,8 +729,7 @@ impl<P: Copy> Decoder<P> {
     /// drops a chain's first segments until their successors are in. The guess credits each
     /// chain with the bonus of `guess_credit` more chained transitions, as far as its last
     /// action's chained successors go (the chain in progress continued by its next actions
-    /// at a margin of zero or more, right away: with the default 1, where its last action has
-    /// a chained successor) and appends, after `so_far`'s last segment, the segments of the
+    /// at a margin of zero or more, right away) and appends, after `so_far`'s last segment, the segments of the
     /// best chain so credited that start after it. Nothing changes for one task's decoding
     /// (no chain bonus).
     pub fn guess(&self) -> Vec<(Segment, P)> {

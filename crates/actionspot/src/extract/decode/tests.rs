@@ -710,16 +710,23 @@ fn the_guess_credit_counts_the_rest_of_the_chain() {
         let guess = actions(&d.guess());
         (guess, d.finish())
     };
-    let (default, final_default) = at(None, -1.0);
-    assert_eq!(default, [0, 1], "1 + 4 = 5 is less than 6");
-    assert_eq!(at(Some(GUESS_CREDIT), -1.0).0, default);
+    let (one, final_one) = at(Some(1.0), -1.0);
+    assert_eq!(one, [0, 1], "1 + 4 = 5 is less than 6");
+    assert_eq!(at(None, -1.0).0, at(Some(GUESS_CREDIT), -1.0).0);
     assert_eq!(at(Some(1.5), -1.0).0, [0, 1, 2], "1 + 6 = 7 beats 6");
     let (two, final_two) = at(Some(2.0), -1.0);
     assert_eq!(two, [0, 1, 2], "1 + 8 = 9 beats 6");
-    assert_eq!(final_two, final_default, "the final chain does not read the credit");
+    assert_eq!(
+        final_two, final_one,
+        "the final chain does not read the credit"
+    );
     // Capped at the task's two transitions: -3 + 8 = 5 < 6 at any credit.
     assert_eq!(at(Some(5.0), -5.0).0, [0, 1]);
     assert_eq!(at(Some(5.0), -3.5).0, [0, 1, 2], "-1.5 + 8 = 6.5 beats 6");
     assert_eq!(at(Some(2.0), -3.5).0, [0, 1, 2]);
-    assert_eq!(at(Some(1.5), -3.5).0, [0, 1], "-1.5 + 6 = 4.5 is less than 6");
+    assert_eq!(
+        at(Some(1.5), -3.5).0,
+        [0, 1],
+        "-1.5 + 6 = 4.5 is less than 6"
+    );
 }
