@@ -729,9 +729,9 @@ impl<P: Copy> Decoder<P> {
     /// drops a chain's first segments until their successors are in. The guess credits each
     /// chain with the bonus of `guess_credit` more chained transitions, as far as its last
     /// action's chained successors go (the chain in progress continued by its next actions
-    /// at a margin of zero or more, right away) and appends, after `so_far`'s last segment, the segments of the
-    /// best chain so credited that start after it. Nothing changes for one task's decoding
-    /// (no chain bonus).
+    /// at a margin of zero or more, right away) and appends, after `so_far`'s last segment,
+    /// the segments of the best chain so credited that start after it. Nothing changes for
+    /// one task's decoding (no chain bonus).
     pub fn guess(&self) -> Vec<(Segment, P)> {
         let mut chain = self.so_far();
         let bonus = self.grammar.chain_bonus;
