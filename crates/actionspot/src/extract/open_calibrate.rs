@@ -348,49 +348,87 @@ fn search_grid<E>(
     Ok(best)
 }
 
-/// Coordinate ascent over the grid from the simplest grammar (`GrammarSearch::Ascent`):
-/// each axis's values tried with the others fixed (one call of `f1` per axis, values in
-/// order, each point's F1 asked once), a move only to a strictly better point (the first
-/// best in the axis's order), until a round over the four axes moves nothing. F1 rises
-/// strictly with every move, so it ends; the result is never below the start's.
+/// The ascent's pair move (`Point` indices changed together): the switch cost and the chain
+/// bonus jointly (7 x 6 = 42 grammars). On the training observations a higher switch cost
+/// pays only with a higher bonus, so neither alone improves where the single costs stall
+/// (docs/performance.md).
+const ASCENT_PAIR: [usize; 2] = [0, 2];
+
+/// The points a move over `axes` reaches from `from` (itself included), in the full grid's
+/// order (the lowest axis fastest).
+fn move_points(from: Point, axes: &[usize]) -> Vec<Point> {
+    let n: usize = axes.iter().map(|&a| AXES[a]).product();
+    (0..n)
+        .map(|mut i| {
+            let mut p = from;
+            for &a in axes {
+                p[a] = i % AXES[a];
+                i /= AXES[a];
+            }
+            p
+        })
+        .collect()
+}
+
+/// A point's place in the full grid's order (gap, bonus, jump, switch, the switch cost
+/// fastest): the earlier point wins ties there.
+fn grid_order(p: Point) -> usize {
+    ((p[3] * AXES[2] + p[2]) * AXES[1] + p[1]) * AXES[0] + p[0]
+}
+
+/// Ascent over the grid from the simplest grammar (`GrammarSearch::Ascent`): coordinate
+/// ascent (each cost's values with the others fixed: switch, jump, bonus, gap, rounds until
+/// one moves nothing), then the (switch, bonus) pair (`ASCENT_PAIR`); where the pair moves,
+/// coordinate ascent again, else the end. One call of `f1` per move, each point's F1 asked
+/// once; a move only to a strictly better point (the first best in the full grid's order),
+/// so F1 rises with every move, it ends, and never below the start's. Of the points asked
+/// with the best F1 the earliest in the full grid's order is returned, so where the full
+/// grid's best is among them the answer is the full search's.
 fn ascend(f1: impl Fn(&[Point]) -> Vec<f64>) -> (Point, f64) {
     let mut seen: std::collections::HashMap<Point, f64> = std::collections::HashMap::new();
     let mut cur: Point = [0; 4];
     let mut cur_f = f1(&[cur])[0];
     seen.insert(cur, cur_f);
-    loop {
+    let mut step = |axes: &[usize], cur: &mut Point, cur_f: &mut f64| -> bool {
+        let reach = move_points(*cur, axes);
+        let new: Vec<Point> = reach
+            .iter()
+            .copied()
+            .filter(|p| !seen.contains_key(p))
+            .collect();
+        if !new.is_empty() {
+            seen.extend(new.iter().copied().zip(f1(&new)));
+        }
         let mut moved = false;
-        for axis in 0..4 {
-            let line: Vec<Point> = (0..AXES[axis])
-                .map(|v| {
-                    let mut p = cur;
-                    p[axis] = v;
-                    p
-                })
-                .collect();
-            let new: Vec<Point> = line
-                .iter()
-                .copied()
-                .filter(|p| !seen.contains_key(p))
-                .collect();
-            if !new.is_empty() {
-                seen.extend(new.iter().copied().zip(f1(&new)));
-            }
-            let mut top = (cur, cur_f);
-            for p in &line {
-                if seen[p] > top.1 {
-                    top = (*p, seen[p]);
-                }
-            }
-            if top.0 != cur {
-                (cur, cur_f) = top;
+        for p in &reach {
+            if seen[p] > *cur_f {
+                (*cur, *cur_f) = (*p, seen[p]);
                 moved = true;
             }
         }
-        if !moved {
-            return (cur, cur_f);
+        moved
+    };
+    loop {
+        loop {
+            let mut moved = false;
+            for axis in 0..4 {
+                moved |= step(&[axis], &mut cur, &mut cur_f);
+            }
+            if !moved {
+                break;
+            }
+        }
+        if !step(&ASCENT_PAIR, &mut cur, &mut cur_f) {
+            break;
         }
     }
+    let first = seen
+        .iter()
+        .filter(|&(_, &f)| f == cur_f)
+        .map(|(&p, _)| p)
+        .min_by_key(|&p| grid_order(p))
+        .unwrap_or(cur);
+    (first, cur_f)
 }
 
 /// The grammar and joint keep with the best joint-decoding F1 over the training observation
@@ -626,25 +664,28 @@ mod tests {
 
     /// A point's place in a table of F1 per keep and grammar.
     fn cell(k: usize, p: Point) -> usize {
-        k * GRID + ((p[3] * AXES[2] + p[2]) * AXES[1] + p[1]) * AXES[0] + p[0]
+        k * GRID + grid_order(p)
     }
 
-    /// `search_grid` over a table of F1 (`cell`); also the number of points asked.
-    fn search_table(how: GrammarSearch, table: &[f64]) -> ((Point, usize, f64), usize) {
-        let asked = std::cell::Cell::new(0);
+    /// `search_grid` over a table of F1 (`cell`); also the (keep, point) pairs asked, in order.
+    fn search_table(
+        how: GrammarSearch,
+        table: &[f64],
+    ) -> ((Point, usize, f64), Vec<(usize, Point)>) {
+        let asked = std::cell::RefCell::new(Vec::new());
         let keeps = table.len() / GRID;
         let best = search_grid(
             how,
             keeps,
             Ok,
             |&k, ps| {
-                asked.set(asked.get() + ps.len());
+                asked.borrow_mut().extend(ps.iter().map(|&p| (k, p)));
                 ps.iter().map(|&p| table[cell(k, p)]).collect()
             },
             &|| {},
         )
         .unwrap();
-        (best, asked.get())
+        (best, asked.into_inner())
     }
 
     /// `choose_grammar`'s loop before `GrammarSearch` (the product of the grids built from
@@ -700,7 +741,7 @@ mod tests {
         tables.push(vec![0.5; JOINT_KEEPS.len() * GRID]);
         for (i, table) in tables.iter().enumerate() {
             let ((p, k, f), asked) = search_table(GrammarSearch::Full, table);
-            assert_eq!(asked, JOINT_KEEPS.len() * GRID);
+            assert_eq!(asked.len(), JOINT_KEEPS.len() * GRID);
             assert_eq!(
                 (costs(p), JOINT_KEEPS[k], f),
                 full_product_reference(table),
@@ -709,35 +750,107 @@ mod tests {
         }
     }
 
-    /// The ascent: the same answer twice, never below the simplest grammar's F1 at any keep,
-    /// a point no single cost's change improves at its keep, the F1 it reports that point's,
-    /// and far fewer points asked than the grid holds; on rugged tables with many ties.
+    /// The ascent: the same answer twice; the best of the points it asked, ties going to
+    /// the earlier keep and then to the earlier point in the full grid's order (as the full
+    /// search breaks them), so never below the simplest grammar's F1 at any keep; a point no
+    /// single cost's change nor any (switch, bonus) pair improves at its keep; each point
+    /// asked once; and under a fifth of the grid asked. On rugged tables with many ties.
     #[test]
     fn grammar_ascent_is_deterministic_local_and_never_below_its_start() {
         let mut rng = Rng::new(12);
+        let mut most = 0;
         for case in 0..40 {
             let table = random_table(&mut rng, [2, 5, 50, 10_000][case % 4]);
             let ((p, k, f), asked) = search_table(GrammarSearch::Ascent, &table);
             assert_eq!(
                 search_table(GrammarSearch::Ascent, &table),
-                ((p, k, f), asked)
+                ((p, k, f), asked.clone())
             );
             assert_eq!(f, table[cell(k, p)], "case {case}");
             for kk in 0..JOINT_KEEPS.len() {
                 assert!(f >= table[cell(kk, [0; 4])], "case {case}: keep {kk}");
+                assert!(asked.contains(&(kk, [0; 4])), "case {case}: keep {kk}");
             }
-            for axis in 0..4 {
-                for v in 0..AXES[axis] {
-                    let mut q = p;
-                    q[axis] = v;
+            for &(kk, q) in &asked {
+                let g = table[cell(kk, q)];
+                assert!(g <= f, "case {case}: {q:?} at keep {kk} beats {p:?}");
+                if g == f {
+                    assert!(
+                        kk > k || (kk == k && grid_order(q) >= grid_order(p)),
+                        "case {case}: {q:?} at keep {kk} ties {p:?} at {k} earlier"
+                    );
+                }
+            }
+            let mut once = asked.clone();
+            once.sort();
+            once.dedup();
+            assert_eq!(once.len(), asked.len(), "case {case}");
+            for axes in [&[0][..], &[1], &[2], &[3], &ASCENT_PAIR] {
+                for q in move_points(p, axes) {
                     assert!(table[cell(k, q)] <= f, "case {case}: {q:?} beats {p:?}");
                 }
             }
             assert!(
-                asked * 10 < JOINT_KEEPS.len() * GRID,
-                "case {case}: {asked}"
+                asked.len() * 5 < JOINT_KEEPS.len() * GRID,
+                "case {case}: {}",
+                asked.len()
             );
+            most = most.max(asked.len());
         }
+        assert!(most > 0);
+    }
+
+    /// Where the switch cost and the chain bonus pay only together (every single cost's
+    /// change from the simplest grammar scores lower, so an ascent by single costs stalls
+    /// there), the ascent takes the pair move and then climbs the other costs to the full
+    /// grid's best, at whichever keep holds it.
+    #[test]
+    fn grammar_ascent_takes_the_pair_move_a_single_cost_misses() {
+        let mut rng = Rng::new(14);
+        for case in 0..40 {
+            let mut table: Vec<f64> = (0..JOINT_KEEPS.len() * GRID)
+                .map(|_| rng.range(0.0, 0.45))
+                .collect();
+            let best: Point = [
+                1 + rng.below(AXES[0] as u64 - 1) as usize,
+                rng.below(AXES[1] as u64) as usize,
+                1 + rng.below(AXES[2] as u64 - 1) as usize,
+                rng.below(AXES[3] as u64) as usize,
+            ];
+            let at = rng.below(JOINT_KEEPS.len() as u64) as usize;
+            for k in 0..JOINT_KEEPS.len() {
+                table[cell(k, [0; 4])] = 0.5;
+            }
+            let pair = [best[0], 0, best[2], 0];
+            table[cell(at, pair)] = 0.7;
+            table[cell(at, [best[0], best[1], best[2], 0])] = table[cell(at, pair)].max(0.8);
+            table[cell(at, best)] = 0.9;
+            for axis in 0..4 {
+                for q in move_points([0; 4], &[axis]) {
+                    if q != [0; 4] {
+                        assert!(table[cell(at, q)] < 0.5, "case {case}");
+                    }
+                }
+            }
+            let full = search_table(GrammarSearch::Full, &table).0;
+            assert_eq!(full, (best, at, 0.9), "case {case}");
+            let (found, asked) = search_table(GrammarSearch::Ascent, &table);
+            assert_eq!(found, full, "case {case}");
+            assert!(asked.len() * 5 < JOINT_KEEPS.len() * GRID, "case {case}");
+        }
+    }
+
+    /// A flat table: every grammar ties, so the simplest grammar at the per-recording keep,
+    /// as the full search chooses, after one round of the four costs and the pair per keep.
+    #[test]
+    fn grammar_ascent_of_a_flat_table_is_the_simplest_grammar_at_the_first_keep() {
+        let table = vec![0.5; JOINT_KEEPS.len() * GRID];
+        let full = search_table(GrammarSearch::Full, &table).0;
+        assert_eq!(full, ([0; 4], 0, 0.5));
+        let (found, asked) = search_table(GrammarSearch::Ascent, &table);
+        assert_eq!(found, full);
+        let round = 1 + AXES.iter().map(|n| n - 1).sum::<usize>() + (AXES[0] - 1) * (AXES[2] - 1);
+        assert_eq!(asked.len(), JOINT_KEEPS.len() * round);
     }
 
     /// Where the F1 surface has one best (a peak per cost and keep, falling away from it on
