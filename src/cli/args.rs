@@ -50,8 +50,8 @@ pub struct TrainArgs {
     #[arg(long = "score-norm")]
     pub score_norm: bool,
     /// How the open-world calibration searches the joint decoder's grammar grid: full (every
-    /// grammar at every keep) or ascent (coordinate ascent per keep, far fewer decodes;
-    /// docs/performance.md).
+    /// grammar at every keep) or ascent (per keep, coordinate ascent and a joint move of the
+    /// switch cost and chain bonus; far fewer decodes; docs/performance.md).
     #[arg(long = "grammar-search", value_enum, default_value_t = actionspot::train::GrammarSearch::default())]
     pub grammar_search: actionspot::train::GrammarSearch,
     #[command(flatten)]

@@ -55,11 +55,13 @@ pub enum GrammarSearch {
     /// default: the ascent's grammar scored below it on data/ (docs/performance.md).
     #[default]
     Full,
-    /// Per keep, coordinate ascent over the four costs from the simplest grammar: each
-    /// cost's values tried with the others fixed (switch, jump, bonus, gap, in that order),
-    /// the first best taken only if strictly better, until a round moves nothing (at most 22
-    /// new decodes a round, against 1,470 per keep): a local optimum of the grid
-    /// (docs/performance.md measures how far from the full grid's).
+    /// Per keep, from the simplest grammar: coordinate ascent over the four costs (each
+    /// cost's values tried with the others fixed, switch, jump, bonus, gap, the first best
+    /// taken only if strictly better, until a round moves nothing), then the switch cost and
+    /// the chain bonus tried jointly (42 grammars), and coordinate ascent again wherever that
+    /// moved; ties to the earliest grammar asked in the full grid's order. About 80-110
+    /// decodes per keep against 1,470: a local optimum of the grid (docs/performance.md
+    /// measures how far from the full grid's).
     Ascent,
 }
 
