@@ -49,9 +49,10 @@ pub struct TrainArgs {
     /// absolute scores (docs/generalise.md). Not for `watch`.
     #[arg(long = "score-norm")]
     pub score_norm: bool,
-    /// How the open-world calibration searches the joint decoder's grammar grid: full (every
-    /// grammar at every keep) or ascent (per keep, coordinate ascent and a joint move of the
-    /// switch cost and chain bonus; far fewer decodes; docs/performance.md).
+    /// How the open-world calibration searches the joint decoder's grammar grid: ascent (per
+    /// keep, coordinate ascent and a joint move of the switch cost and chain bonus; about a
+    /// fifteenth of the decodes) or full (every grammar at every keep: the grid's optimum;
+    /// docs/performance.md).
     #[arg(long = "grammar-search", value_enum, default_value_t = actionspot::train::GrammarSearch::default())]
     pub grammar_search: actionspot::train::GrammarSearch,
     #[command(flatten)]

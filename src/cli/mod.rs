@@ -82,7 +82,9 @@ pub enum Command {
     /// (on the ZED people, three takes raise joint decoding's F1 from 0.29-0.43 to 0.80-0.81);
     /// with none, train with `--calibrate-shift` or `--duration-spread 0.2` (F1 0.29 -> 0.66-0.68
     /// one way, unchanged the other; both cost within one person). `train --score-norm` lifts it
-    /// one way only (0.29 -> 0.49) and `--adapt` not at all. docs/generalise.md.
+    /// one way only (0.29 -> 0.49) and `--adapt` not at all. Where several people were
+    /// recorded, train on all of them (synthetic people, 18 recordings per task from three
+    /// against one: joint F1 on a fourth 0.43-0.50 -> 0.52-0.83). docs/generalise.md.
     Extract(extract::Args),
     /// Live extraction: CSV rows (header first) from stdin or a file being written, one JSON
     /// line per detection once it is final (docs/live.md).

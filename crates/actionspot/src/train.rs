@@ -51,17 +51,19 @@ pub struct TrainConfig {
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum GrammarSearch {
-    /// Every grammar at every keep (1,470 joint decodes per keep): the grid's optimum. The
-    /// default: the ascent's grammar scored below it on data/ (docs/performance.md).
-    #[default]
+    /// Every grammar at every keep (1,470 joint decodes per keep): the grid's optimum, at
+    /// about 15 times the ascent's decodes.
     Full,
     /// Per keep, from the simplest grammar: coordinate ascent over the four costs (each
     /// cost's values tried with the others fixed, switch, jump, bonus, gap, the first best
     /// taken only if strictly better, until a round moves nothing), then the switch cost and
     /// the chain bonus tried jointly (42 grammars), and coordinate ascent again wherever that
     /// moved; ties to the earliest grammar asked in the full grid's order. About 80-110
-    /// decodes per keep against 1,470: a local optimum of the grid (docs/performance.md
-    /// measures how far from the full grid's).
+    /// decodes per keep against 1,470: a local optimum of the grid. The default: it chose
+    /// the full grid's grammar on 7 of the 8 training observations measured, the shipped
+    /// data's among them, and fell 0.005 short of its training F1 on the eighth
+    /// (docs/performance.md).
+    #[default]
     Ascent,
 }
 
