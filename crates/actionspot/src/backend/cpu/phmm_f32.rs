@@ -3,22 +3,25 @@
 //!
 //! f32 cannot hold ln alpha itself (it grows like -3 per sample, so at 5,000 samples an ulp is
 //! 1e-3), so the recursion keeps `ln alpha_t(j) = O_t + r_t(j)`: the offset `O_t` in f64, `r_t`
-//! in f32 and small. Per sample, with `e_t(j)` the emission (f64) and
+//! in f32 and small. Per sample, with `e_t(j)` the emission and
 //! `K_t = max_j (r_{t-1}(j) + e_t(j))`:
 //!
 //! ```text
-//! r_t(j) = lse(r_{t-1}(j) + ln a_jj, r_{t-1}(j-1) + ln a_{j-1,j}) + f32(e_t(j) - K_t)
+//! r_t(j) = lse(r_{t-1}(j) + ln a_jj, r_{t-1}(j-1) + ln a_{j-1,j}) + (e_t(j) - K_t)
 //! O_t    = O_{t-1} + K_t
 //! ```
 //!
 //! the forward recursion (paper Eq. 5) with the per-sample maximum moved into `O`, so the
-//! states that dominate have `r` and `f32(e - K)` near 0 and f32 rounds them to ~1e-7
+//! states that dominate have `r` and `e - K` near 0 and f32 rounds them to ~1e-7
 //! absolute per sample; a state far below keeps its own magnitude (log space: nothing is
 //! flushed, unlike a linear-domain scaled forward), with f32's ulp at that magnitude. That is
 //! the error that shows: `EndStates::Tail` of a window that ends before the model's last
 //! states reads states hundreds below the maximum (ulp ~3e-5, accumulated over the window).
-//! The emission (`phmm_fast::emissions`, the emission split) stays f64 (`|L x - c|^2`
-//! cancels), computed `BLOCK` samples ahead of the recursion.
+//! The emission (the emission split, `phmm_prep::emissions32`) is f32 as well, computed
+//! `BLOCK` samples ahead of the recursion, on the sample centred on theta: `L x` and `c`
+//! cancel (both of the size of the position over the state's spread), `L (x - theta)` and the
+//! centred offset do not, so f32 rounds `z` relative to itself. f32 emissions made the
+//! kernel 1.25-1.35x faster at the same error (docs/performance.md "PHMM forward on the CPU").
 //! Two-term log-sum-exp as `max + ln(1 + exp(min - max))`, `min - max` clamped at `MIN_GAP`
 //! so no intermediate is a denormal, with f32 polynomials, no division
 //! (`exp` degree 6, `ln(1 + u)` degree 8), evaluated by Estrin's scheme (a shallower
@@ -29,7 +32,7 @@
 //! means, both end-state sets, a trained model); docs/performance.md "PHMM forward on the CPU" has the
 //! measured figures and what it does to detections.
 
-use super::phmm_prep::{emissions, theta_offsets, Madd, Prepared, Scratch};
+use super::phmm_prep::{centred_offsets32, emissions32, Madd, Prepared, Scratch};
 use crate::backend::EndStates;
 
 const NEG: f32 = f32::NEG_INFINITY;
@@ -115,6 +118,19 @@ fn max_of(v: &[f64]) -> f64 {
         .fold(f64::NEG_INFINITY, |m, &x| if x > m { x } else { m })
 }
 
+/// `max_j (r(j) + e(j))` over whole vectors of eight (-inf when every term is).
+#[inline(always)]
+fn max_sum(r: &[f32], e: &[f32]) -> f32 {
+    let mut acc = [NEG; 8];
+    for (ch, pr) in e.chunks_exact(8).zip(r.chunks_exact(8)) {
+        for q in 0..8 {
+            let v = pr[q] + ch[q];
+            acc[q] = if v > acc[q] { v } else { acc[q] };
+        }
+    }
+    acc.iter().fold(NEG, |a, &v| if v > a { v } else { a })
+}
+
 /// ln P(x | theta) over the chosen end states of a band-1 model (module doc).
 #[inline(always)]
 pub(super) fn forward<M: Madd>(
@@ -129,60 +145,52 @@ pub(super) fn forward<M: Madd>(
     if x.is_empty() {
         return f64::NEG_INFINITY;
     }
-    theta_offsets(p, theta, &mut sc.c);
-    sc.em.resize(BLOCK * sp, 0.0);
-    sc.em32.resize(sp, 0.0);
+    centred_offsets32(p, theta, &mut sc.c32);
+    sc.em32.resize(BLOCK * sp, 0.0);
     for v in [&mut sc.a32, &mut sc.b32] {
         v.clear();
         v.resize(sp + 1, NEG);
     }
-    // t = 0: r_0(j) = ln pi_j + e_0(j) - O_0, O_0 their maximum.
-    emissions::<M>(p, &sc.c, x[0], &mut sc.em[..sp]);
-    for (e, &a) in sc.em[..s].iter_mut().zip(&p.ln_init) {
-        *e += a;
-    }
-    let mut off = max_of(&sc.em[..s]);
+    let centred = |xt: &[f64; 3]| [0, 1, 2].map(|a| (xt[a] - theta[a]) as f32);
+    // t = 0: r_0(j) = ln pi_j + e_0(j) - O_0, O_0 their maximum (in f64: it is the offset).
+    emissions32::<M>(p, &sc.c32, centred(&x[0]), &mut sc.em32[..sp]);
+    sc.em.clear();
+    sc.em.extend(
+        sc.em32[..s]
+            .iter()
+            .zip(&p.ln_init)
+            .map(|(&e, &a)| e as f64 + a),
+    );
+    let mut off = max_of(&sc.em);
     if off == f64::NEG_INFINITY {
         return f64::NEG_INFINITY;
     }
     let (mut cur, mut prev) = (&mut sc.a32, &mut sc.b32);
-    for (r, &e) in cur[1..1 + s].iter_mut().zip(&sc.em[..s]) {
+    for (r, &e) in cur[1..1 + s].iter_mut().zip(&sc.em) {
         *r = (e - off) as f32;
     }
     let mut hi = cur[1..1 + s].iter().rposition(|&v| v > NEG).unwrap_or(0);
     let mut t = 1;
     while t < x.len() {
-        // Emissions (f64) of a block of samples first: they do not depend on the recursion.
+        // Emissions of a block of samples first: they do not depend on the recursion.
         let nb = (x.len() - t).min(BLOCK);
         let w = ((hi + nb).min(s - 1) + 1).div_ceil(8) * 8;
-        sc.em.resize(BLOCK * sp, 0.0);
         for (k, xt) in x[t..t + nb].iter().enumerate() {
-            emissions::<M>(p, &sc.c, *xt, &mut sc.em[k * sp..k * sp + w]);
+            emissions32::<M>(p, &sc.c32, centred(xt), &mut sc.em32[k * sp..k * sp + w]);
         }
         for k in 0..nb {
             std::mem::swap(&mut cur, &mut prev);
             let n = (hi + 1).min(s - 1) + 1;
             // Whole vectors: the extra states are unreachable (-inf predecessors) or padding.
             let n8 = n.div_ceil(8) * 8;
-            let em = &sc.em[k * sp..k * sp + n8];
+            let em = &sc.em32[k * sp..k * sp + n8];
             // The offset K_t (module doc): not the largest emission, which may belong to a
             // state with no mass and would leave the dominant states' f32 values large.
-            let mut acc = [f64::NEG_INFINITY; 4];
-            for (ch, pr) in em.chunks_exact(4).zip(prev[1..1 + n8].chunks_exact(4)) {
-                for q in 0..4 {
-                    let v = pr[q] as f64 + ch[q];
-                    acc[q] = if v > acc[q] { v } else { acc[q] };
-                }
-            }
-            let kt = max_of(&acc);
-            if kt == f64::NEG_INFINITY {
+            let kt = max_sum(&prev[1..1 + n8], em);
+            if kt == NEG {
                 return f64::NEG_INFINITY;
             }
-            off += kt;
-            let em32 = &mut sc.em32[..n8];
-            for (o, &e) in em32.iter_mut().zip(em) {
-                *o = (e - kt) as f32;
-            }
+            off += kt as f64;
             let (ls, lm) = (&p.ln_stay32[..n8], &p.ln_move32[..n8]);
             let (p0, p1) = (&prev[1..1 + n8], &prev[..n8]);
             let out = &mut cur[1..1 + n8];
@@ -194,7 +202,7 @@ pub(super) fn forward<M: Madd>(
                 // ... stays -inf then).
                 let d = l - h;
                 let d = if d >= MIN_GAP { d } else { MIN_GAP };
-                out[i] = h + ln1p32::<M>(exp32::<M>(d)) + em32[i];
+                out[i] = h + ln1p32::<M>(exp32::<M>(d)) + (em[i] - kt);
             }
             hi = n - 1;
         }

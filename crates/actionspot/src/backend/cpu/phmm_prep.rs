@@ -24,10 +24,16 @@ pub struct Prepared {
     /// `ln_trans[0]` and `ln_trans[1]` in f32, padded with -inf (band 1 only, else empty).
     pub(super) ln_stay32: Vec<f32>,
     pub(super) ln_move32: Vec<f32>,
+    /// `l` and `ln_norm` in f32, padded like them (band 1 only, else empty): the f32
+    /// kernel's emission (`emissions32`).
+    pub(super) l32: [Vec<f32>; 6],
+    pub(super) ln_norm32: Vec<f32>,
     /// `L W` and `L b`, entry by entry over the states: `c_j(theta) = lw_j theta + lb_j`
     /// (`lw[3 r + k][j]`, `lb[r][j]`), so the offsets of a window vectorise.
     lw: [Vec<f64>; 9],
     lb: [Vec<f64>; 3],
+    /// `L (W - I)`, entry by entry like `lw`: the centred offsets (`centred_offsets32`).
+    lwi: [Vec<f64>; 9],
 }
 
 impl Prepared {
@@ -38,6 +44,7 @@ impl Prepared {
         let mut l: [Vec<f64>; 6] = Default::default();
         let mut lw: [Vec<f64>; 9] = Default::default();
         let mut lb: [Vec<f64>; 3] = Default::default();
+        let mut lwi: [Vec<f64>; 9] = Default::default();
         for j in 0..s {
             let c = m.chol_inv(j);
             for (k, v) in c.iter().enumerate() {
@@ -49,6 +56,8 @@ impl Prepared {
             for r in 0..3 {
                 for k in 0..3 {
                     lw[3 * r + k].push((0..3).map(|q| lm[r][q] * w[q][k]).sum::<f64>());
+                    let wi = |q: usize| w[q][k] - if q == k { 1.0 } else { 0.0 };
+                    lwi[3 * r + k].push((0..3).map(|q| lm[r][q] * wi(q)).sum::<f64>());
                 }
                 lb[r].push((0..3).map(|q| lm[r][q] * b[q]).sum::<f64>());
             }
@@ -82,6 +91,14 @@ impl Prepared {
         } else {
             (Vec::new(), Vec::new())
         };
+        let (l32, ln_norm32) = if band == 1 {
+            (
+                l.clone().map(|v| v.iter().map(|&x| x as f32).collect()),
+                ln_norm.iter().map(|&x| x as f32).collect(),
+            )
+        } else {
+            Default::default()
+        };
         Prepared {
             states: s,
             padded,
@@ -93,8 +110,11 @@ impl Prepared {
             ln_trans,
             ln_stay32,
             ln_move32,
+            l32,
+            ln_norm32,
             lw,
             lb,
+            lwi,
         }
     }
 }
@@ -113,6 +133,8 @@ pub struct Scratch {
     pub(super) a32: Vec<f32>,
     pub(super) b32: Vec<f32>,
     pub(super) em32: Vec<f32>,
+    /// The f32 kernel's centred offsets (`centred_offsets32`).
+    pub(super) c32: [Vec<f32>; 3],
 }
 
 /// `a * b + c`, fused where the instantiation has FMA (a libm call otherwise, so not there).
@@ -177,5 +199,50 @@ pub(super) fn theta_offsets(p: &Prepared, theta: [f64; 3], c: &mut [Vec<f64>; 3]
         for (j, (o, &b)) in v[..s].iter_mut().zip(&p.lb[r][..s]).enumerate() {
             *o = w0[j] * theta[0] + w1[j] * theta[1] + w2[j] * theta[2] + b;
         }
+    }
+}
+
+/// The f32 kernel's offsets, centred on theta: `c'_j = L (W - I) theta + L b`, so that
+/// `L x - c_j(theta) = L (x - theta) - c'_j` (`emissions32`). Computed in f64 and rounded
+/// once; 0 for the padding states.
+pub(super) fn centred_offsets32(p: &Prepared, theta: [f64; 3], out: &mut [Vec<f32>; 3]) {
+    let s = p.states;
+    for (r, v) in out.iter_mut().enumerate() {
+        v.clear();
+        v.resize(p.padded, 0.0);
+        let (w0, w1, w2) = (
+            &p.lwi[3 * r][..s],
+            &p.lwi[3 * r + 1][..s],
+            &p.lwi[3 * r + 2][..s],
+        );
+        for (j, (o, &b)) in v[..s].iter_mut().zip(&p.lb[r][..s]).enumerate() {
+            *o = (w0[j] * theta[0] + w1[j] * theta[1] + w2[j] * theta[2] + b) as f32;
+        }
+    }
+}
+
+/// `emissions` in f32 for the sample `d = x - theta` (f64 difference, rounded once) with the
+/// centred offsets of `centred_offsets32`: `ln_norm - |L d - c'|^2 / 2`. Centring is what
+/// makes f32 enough: `L x` and `c` are both of the size of the position over the state's
+/// spread (tens to thousands) and cancel, while `L d` and `c'` are of the size of the
+/// window's excursion, so the rounding of `z` is relative to `z` itself.
+#[inline(always)]
+pub(super) fn emissions32<M: Madd>(p: &Prepared, c: &[Vec<f32>; 3], d: [f32; 3], em: &mut [f32]) {
+    let n = em.len();
+    let [x0, x1, x2] = d;
+    let (l0, l1, l2) = (&p.l32[0][..n], &p.l32[1][..n], &p.l32[2][..n]);
+    let (l3, l4, l5) = (&p.l32[3][..n], &p.l32[4][..n], &p.l32[5][..n]);
+    let (c0, c1, c2) = (&c[0][..n], &c[1][..n], &c[2][..n]);
+    let k = &p.ln_norm32[..n];
+    for i in 0..n {
+        let z0 = M::madd32(l0[i], x0, -c0[i]);
+        let z1 = M::madd32(l2[i], x1, M::madd32(l1[i], x0, -c1[i]));
+        let z2 = M::madd32(
+            l5[i],
+            x2,
+            M::madd32(l4[i], x1, M::madd32(l3[i], x0, -c2[i])),
+        );
+        let q = M::madd32(z2, z2, M::madd32(z1, z1, z0 * z0));
+        em[i] = M::madd32(-0.5, q, k[i]);
     }
 }
