@@ -187,30 +187,36 @@ pub(super) fn cmd_train(
     let total = sizes.iter().sum::<usize>() as u64 + open_steps;
     let bar = progress(total, "train");
     let whole = hook(&bar);
-    let mut base = 0u64;
     let mut models: Vec<ActionModel> = Vec::new();
     let mut calibrations = Vec::new();
     // Per trained task: (task index, training recordings, its models' range, CV pools).
     let mut trained = Vec::new();
-    for (ti, (task, idx)) in tasks.iter().zip(selected).enumerate() {
-        if idx.is_empty() {
-            continue;
-        }
-        bar.set_message(task.name.clone());
-        let mut warnings = Vec::new();
-        let (ms, reports, cv) = actionspot::extract::calibrate::train_calibrated_cv(
-            backend,
-            task,
-            &idx,
-            &cfg,
-            &params.pool.checked()?,
-            DEFAULT_SEED,
-            &mut |w| warnings.push(w),
-            &whole.part(base, total),
-        )?;
-        base += idx.len() as u64;
-        let ms = actionspot::analysis::recognize_run::apply_phase(task, &idx, ms, phase, &cfg)?;
-        warnings.into_iter().for_each(|w| bar.suspend(|| warn(w)));
+    let jobs: Vec<(usize, Vec<usize>)> = selected
+        .into_iter()
+        .enumerate()
+        .filter(|(_, idx)| !idx.is_empty())
+        .collect();
+    let names: Vec<&str> = jobs
+        .iter()
+        .map(|(ti, _)| tasks[*ti].name.as_str())
+        .collect();
+    bar.set_message(names.join(", "));
+    let calibrated = actionspot::extract::calibrate::train_calibrated_tasks(
+        backend,
+        &jobs
+            .iter()
+            .map(|(ti, idx)| (&tasks[*ti], idx.as_slice()))
+            .collect::<Vec<_>>(),
+        &cfg,
+        &params.pool.checked()?,
+        DEFAULT_SEED,
+        &mut |w| bar.suspend(|| warn(w)),
+        &whole.part(0, total),
+    )?;
+    let base = jobs.iter().map(|(_, idx)| idx.len() as u64).sum::<u64>();
+    for ((ti, idx), (ms, reports, cv)) in jobs.into_iter().zip(calibrated) {
+        let ms =
+            actionspot::analysis::recognize_run::apply_phase(&tasks[ti], &idx, ms, phase, &cfg)?;
         trained.push((ti, idx, models.len()..models.len() + ms.len(), cv));
         models.extend(ms);
         calibrations.extend(reports);

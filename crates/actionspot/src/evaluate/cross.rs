@@ -31,26 +31,47 @@ pub fn cross_dataset(
     warn: &mut dyn FnMut(String),
     progress: &mut dyn FnMut(&str),
 ) -> Result<(Report, Vec<MixedReport>)> {
-    let mut reports = Vec::new();
-    // Per task found on both sides: (training task, its recordings, models, held-out pools).
-    let mut fitted = Vec::new();
-    let mut test_tasks = Vec::new();
-    for t in train {
+    let names: Vec<&str> = train
+        .iter()
+        .filter(|t| test.iter().any(|b| b.name == t.name))
+        .map(|t| t.name.as_str())
+        .collect();
+    progress(&names.join(", "));
+    // Every task trained and tested at once, as if one after the other (`concurrently`).
+    let total = train
+        .iter()
+        .filter_map(|t| {
+            let b = test.iter().find(|b| b.name == t.name)?;
+            Some(super::task_steps(
+                t.recordings.len(),
+                b.recordings.len(),
+                cfg.mode,
+            ))
+        })
+        .sum();
+    let done = crate::progress::concurrently(train.len(), steps, total, warn, |k, warn, hook| {
+        let t = &train[k];
         let Some(b) = test.iter().find(|b| b.name == t.name) else {
             warn(format!(
                 "warning: task {} is only in the training dataset; skipped",
                 t.name
             ));
-            continue;
+            return Ok(None);
         };
         let tr: Vec<usize> = (0..t.recordings.len()).collect();
         let te: Vec<usize> = (0..b.recordings.len()).collect();
         check_labelled(t, b, &te)?;
-        progress(&t.name);
-        let (report, models, cv) = evaluate_on_trained(backend, t, &tr, b, &te, cfg, steps, warn)?;
+        let (report, models, cv) = evaluate_on_trained(backend, t, &tr, b, &te, cfg, hook, warn)?;
+        Ok(Some((report, (t, tr, models, cv), b.clone())))
+    })?;
+    let mut reports = Vec::new();
+    // Per task found on both sides: (training task, its recordings, models, held-out pools).
+    let mut fitted = Vec::new();
+    let mut test_tasks = Vec::new();
+    for (report, f, b) in done.into_iter().flatten() {
         reports.push(report);
-        fitted.push((t, tr, models, cv));
-        test_tasks.push(b.clone());
+        fitted.push(f);
+        test_tasks.push(b);
     }
     for b in test {
         if !train.iter().any(|t| t.name == b.name) {
@@ -185,37 +206,81 @@ pub fn leave_subject_out(
     let mut within = Vec::new();
     let mut open_world_reports = Vec::new();
     for s in &subjects {
+        // Per task: its test recordings (this subject's) and training recordings (the others').
+        let sides: Vec<(Vec<usize>, Vec<usize>)> = tasks
+            .iter()
+            .map(|t| {
+                let of = |i: &usize| subject_of(&t.recordings[*i].name) == Some(s.as_str());
+                (0..t.recordings.len()).partition(of)
+            })
+            .collect();
+        let names: Vec<String> = tasks
+            .iter()
+            .zip(&sides)
+            .filter(|(_, (te, tr))| !te.is_empty() && !tr.is_empty())
+            .map(|(t, _)| format!("{s} {}", t.name))
+            .collect();
+        progress(&names.join(", "));
+        // Steps of each task: held out, then within the subject (a split of two or more).
+        let total = sides
+            .iter()
+            .filter(|(te, tr)| !te.is_empty() && !tr.is_empty())
+            .map(|(te, tr)| {
+                let own = super::split(te.len(), cfg.seed, "")
+                    .map_or(0, |(a, b)| super::task_steps(a.len(), b.len(), cfg.mode));
+                super::task_steps(tr.len(), te.len(), cfg.mode) + own
+            })
+            .sum();
+        // Every task's two evaluations at once, as if one after the other (`concurrently`).
+        let done =
+            crate::progress::concurrently(tasks.len(), steps, total, warn, |k, warn, hook| {
+                let t = &tasks[k];
+                let (te, tr) = &sides[k];
+                if te.is_empty() || tr.is_empty() {
+                    warn(format!(
+                        "warning: task {}: subject {s} has {} of its {} recordings; skipped",
+                        t.name,
+                        te.len(),
+                        t.recordings.len()
+                    ));
+                    return Ok(None);
+                }
+                let (report, models, cv) =
+                    evaluate_on_trained(backend, t, tr, t, te, cfg, hook, warn)?;
+                let held_steps = super::task_steps(tr.len(), te.len(), cfg.mode);
+                let own = Task {
+                    name: t.name.clone(),
+                    recordings: te.iter().map(|&i| t.recordings[i].clone()).collect(),
+                };
+                let within = if own.recordings.len() >= 2 {
+                    Some(evaluate_task(
+                        backend,
+                        &own,
+                        cfg,
+                        &hook.part(held_steps, 0),
+                        warn,
+                    )?)
+                } else {
+                    None
+                };
+                Ok(Some((
+                    report,
+                    within,
+                    (t, tr.clone(), models, cv),
+                    te.clone(),
+                )))
+            })?;
         let mut held_tasks: Vec<TaskReport> = Vec::new();
         let mut within_tasks: Vec<TaskReport> = Vec::new();
         // Per task with recordings on both sides: (task, train, models, cv pools), and its
         // test recordings.
         let mut fitted = Vec::new();
         let mut tests: Vec<Vec<usize>> = Vec::new();
-        for t in tasks {
-            let of = |i: &usize| subject_of(&t.recordings[*i].name) == Some(s.as_str());
-            let (te, tr): (Vec<usize>, Vec<usize>) = (0..t.recordings.len()).partition(of);
-            if te.is_empty() || tr.is_empty() {
-                warn(format!(
-                    "warning: task {}: subject {s} has {} of its {} recordings; skipped",
-                    t.name,
-                    te.len(),
-                    t.recordings.len()
-                ));
-                continue;
-            }
-            progress(&format!("{s} {}", t.name));
-            let (report, models, cv) =
-                evaluate_on_trained(backend, t, &tr, t, &te, cfg, steps, warn)?;
+        for (report, within, f, te) in done.into_iter().flatten() {
             held_tasks.push(report);
-            fitted.push((t, tr, models, cv));
-            tests.push(te.clone());
-            let own = Task {
-                name: t.name.clone(),
-                recordings: te.iter().map(|&i| t.recordings[i].clone()).collect(),
-            };
-            if own.recordings.len() >= 2 {
-                within_tasks.push(evaluate_task(backend, &own, cfg, steps, warn)?);
-            }
+            within_tasks.extend(within);
+            fitted.push(f);
+            tests.push(te);
         }
         held.push(as_row(s, summarise(held_tasks, cfg)));
         within.push(as_row(s, summarise(within_tasks, cfg)));

@@ -462,8 +462,8 @@ fn metrics(per_rec: &[f64], rows: &[Row]) -> Metrics {
 }
 
 /// Evaluate every task of `tasks` ([`evaluate_task`]) and the means over tasks; `steps`
-/// hears each task's recordings as [`evaluate_task`] reports them, `progress` gets each
-/// task's name before it starts.
+/// hears the recordings of all tasks (each task's as [`evaluate_task`] reports them, summed
+/// over the tasks), `progress` gets the tasks' names before they start.
 pub fn evaluate(
     backend: &dyn Backend,
     tasks: &[Task],
@@ -472,12 +472,36 @@ pub fn evaluate(
     warn: &mut dyn FnMut(String),
     progress: &mut dyn FnMut(&str),
 ) -> Result<Report> {
-    let mut reports = Vec::new();
-    for task in tasks {
-        progress(&task.name);
-        reports.push(evaluate_task(backend, task, cfg, steps, warn)?);
-    }
+    // A task whose split fails counts nothing: its error comes in task order.
+    let total = tasks
+        .iter()
+        .filter_map(|t| split(t.recordings.len(), cfg.seed, &t.name).ok())
+        .map(|(train, test)| task_steps(train.len(), test.len(), cfg.mode))
+        .sum();
+    let reports = evaluate_tasks(backend, tasks, cfg, steps, total, warn, progress)?
+        .into_iter()
+        .map(|t| t.report)
+        .collect();
     Ok(summarise(reports, cfg))
+}
+
+/// [`evaluate_task_trained`] of every task at once (`progress::concurrently`): the results,
+/// warnings and the first error in task order, `steps` hearing the sum of the tasks' steps
+/// of `total`, `progress` the tasks' names.
+fn evaluate_tasks(
+    backend: &dyn Backend,
+    tasks: &[Task],
+    cfg: &EvalConfig,
+    steps: &Progress,
+    total: u64,
+    warn: &mut dyn FnMut(String),
+    progress: &mut dyn FnMut(&str),
+) -> Result<Vec<Trained>> {
+    let names: Vec<&str> = tasks.iter().map(|t| t.name.as_str()).collect();
+    progress(&names.join(", "));
+    crate::progress::concurrently(tasks.len(), steps, total, warn, |k, warn, hook| {
+        evaluate_task_trained(backend, &tasks[k], cfg, hook, warn)
+    })
 }
 
 /// The per-recording report of every task, and (full mode) the open-world benchmark: the
@@ -494,14 +518,11 @@ pub fn evaluate_open(
 ) -> Result<(Report, Vec<mixed::MixedReport>)> {
     // One count for all the work (`open_steps`): each task's part, then the open world's.
     let total = open_steps(tasks, cfg, repeats)?;
-    let mut base = 0;
-    let mut trained = Vec::new();
-    for task in tasks {
-        progress(&task.name);
-        let t = evaluate_task_trained(backend, task, cfg, &steps.part(base, total), warn)?;
-        base += task_steps(t.train.len(), t.test.len(), cfg.mode);
-        trained.push(t);
-    }
+    let trained = evaluate_tasks(backend, tasks, cfg, steps, total, warn, progress)?;
+    let base = trained
+        .iter()
+        .map(|t| task_steps(t.train.len(), t.test.len(), cfg.mode))
+        .sum();
     let steps = &steps.part(base, total);
     let reports = trained.iter().map(|t| t.report.clone()).collect();
     let report = summarise(reports, cfg);

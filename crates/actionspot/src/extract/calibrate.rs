@@ -101,7 +101,38 @@ pub fn train_calibrated_cv(
     warn: &mut dyn FnMut(String),
     progress: &Progress,
 ) -> Result<(Vec<ActionModel>, Vec<ActionCalibration>, CvPools)> {
-    let (mut models, warnings) = train_task(task, train, cfg)?;
+    let fold_sets_of = folds_of(task, train, cfg.subject_folds, seed);
+    // Each fold's training recordings: the others', sorted.
+    let rests: Vec<Vec<usize>> = if fold_sets_of.len() >= 2 {
+        fold_sets_of
+            .iter()
+            .map(|held| {
+                let mut rest: Vec<usize> = train
+                    .iter()
+                    .filter(|i| !held.contains(i))
+                    .copied()
+                    .collect();
+                rest.sort_unstable();
+                rest
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    // The final models and every fold's are independent: trained at once.
+    let (trained, fold_trained) = {
+        use rayon::prelude::*;
+        rayon::join(
+            || train_task(task, train, cfg),
+            || {
+                rests
+                    .par_iter()
+                    .map(|rest| train_task(task, rest, cfg).map(|(m, _)| m))
+                    .collect::<Vec<_>>()
+            },
+        )
+    };
+    let (mut models, warnings) = trained?;
     warnings.into_iter().for_each(&mut *warn);
     let shifted = match &cfg.calibration_shift {
         Some(a) => a.shifted(task, train)?,
@@ -117,16 +148,11 @@ pub fn train_calibrated_cv(
     let mut samples: Vec<Vec<Sample>> = vec![Vec::new(); models.len()];
     let mut held_recordings = Vec::new();
     let (mut held_folds, mut fold_sets) = (Vec::new(), Vec::new());
-    let fold_sets_of = folds_of(task, train, cfg.subject_folds, seed);
     let mut scored = 0u64;
     if fold_sets_of.len() >= 2 {
-        for (f, held) in fold_sets_of.iter().enumerate() {
-            let held = held.clone();
-            let idx = train;
-            let mut rest: Vec<usize> = idx.iter().filter(|i| !held.contains(i)).copied().collect();
-            rest.sort_unstable();
-            let fold_models = match train_task(task, &rest, cfg) {
-                Ok((m, _)) => m,
+        for (f, (held, trained)) in fold_sets_of.iter().zip(fold_trained).enumerate() {
+            let fold_models = match trained {
+                Ok(m) => m,
                 Err(e) => {
                     warn(format!(
                         "warning: task {:?}: calibration fold {f} skipped: {e}",
@@ -138,7 +164,7 @@ pub fn train_calibrated_cv(
                 }
             };
             let mut set: Option<usize> = None;
-            for &r in &held {
+            for &r in held {
                 scored += 1;
                 let rec = at(r);
                 // Pools of the fold's models for the actions that the final models have.
@@ -231,6 +257,34 @@ pub fn train_calibrated_cv(
     Ok((models, report, cv))
 }
 
+/// One task's `train_calibrated_cv`: its models, what calibration measured, its held-out pools.
+pub type Calibrated = (Vec<ActionModel>, Vec<ActionCalibration>, CvPools);
+
+/// `train_calibrated_cv` of several tasks at once (`jobs[k]`: a task and its training
+/// recordings), as if one after the other: the results in job order, each task's warnings
+/// handed to `warn` in job order, the first failing task's error in job order.
+/// `progress` counts the held-out recordings scored over all tasks (of the sum of
+/// `train.len()` of those with two or more).
+pub fn train_calibrated_tasks(
+    backend: &dyn Backend,
+    jobs: &[(&Task, &[usize])],
+    cfg: &TrainConfig,
+    pool_cfg: &Checked<PoolConfig>,
+    seed: u64,
+    warn: &mut dyn FnMut(String),
+    progress: &Progress,
+) -> Result<Vec<Calibrated>> {
+    let total = jobs
+        .iter()
+        .map(|(_, train)| train.len())
+        .filter(|&n| n >= 2)
+        .sum::<usize>() as u64;
+    crate::progress::concurrently(jobs.len(), progress, total, warn, |k, warn, hook| {
+        let (task, train) = jobs[k];
+        train_calibrated_cv(backend, task, train, cfg, pool_cfg, seed, warn, hook)
+    })
+}
+
 /// Calibration's folds over `train`: one per subject when `by_subject` and the recordings
 /// name at least two subjects (`subject_of`), else `FOLDS` seeded random ones (fewer with
 /// fewer recordings; none below two).
@@ -274,6 +328,23 @@ fn folds_of(task: &Task, train: &[usize], by_subject: bool, seed: u64) -> Vec<Ve
         .collect()
 }
 
+/// Restart costs `tune_decode_offset` tries with each offset.
+const OFFSET_RESTART_COSTS: [f64; 8] = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 64.0];
+
+/// Index of the first maximum: where a loop from -inf that keeps a value only when it is
+/// strictly greater than the best so far ends, so ties go to the earliest and NaN never
+/// wins. None when no value beats -inf.
+fn first_max(values: &[f64]) -> Option<usize> {
+    let mut best: Option<usize> = None;
+    let mut top = f64::NEG_INFINITY;
+    for (k, &v) in values.iter().enumerate() {
+        if v > top {
+            (best, top) = (Some(k), v);
+        }
+    }
+    best
+}
+
 /// The task's "no action" offset (subtracted from every segment's value, folded into
 /// `decode_value`) and restart cost, chosen together to maximise the mean IoU of task decoding
 /// on the held-out recordings.
@@ -295,51 +366,60 @@ fn tune_decode_offset(
         c.decode_value[0] * crate::extract::pool::combined(&c.weights, f, m) + c.decode_value[1]
             - delta
     };
-    let mut best = (0.0, 0.0, f64::NEG_INFINITY);
-    let costs = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 64.0];
-    for (step, &restart_cost) in (-8..=16).flat_map(|s| costs.iter().map(move |c| (s, c))) {
-        let delta = step as f64 * 0.5;
-        let grammar = Grammar {
-            restart_cost,
-            ..Grammar::default()
-        };
-        let mut total = 0.0;
-        let mut count = 0;
-        for r in 0..n_rec {
-            let t = samples[0][r].t;
-            let mut segs = Vec::new();
-            for (pos, &i) in by_order.iter().enumerate() {
-                for f in &samples[i][r].pool {
-                    segs.push(Segment {
-                        action: pos,
-                        start: f.start,
-                        end: f.end,
-                        value: value(i, f, delta),
-                    });
+    // The (offset step, restart cost) grid in the order it is searched; its decodes are
+    // independent, so they run at once and the first best in this order is kept.
+    let grid: Vec<(i32, f64)> = (-8..=16)
+        .flat_map(|s| OFFSET_RESTART_COSTS.iter().map(move |&c| (s, c)))
+        .collect();
+    let means: Vec<f64> = {
+        use rayon::prelude::*;
+        grid.par_iter()
+            .map(|&(step, restart_cost)| {
+                let delta = step as f64 * 0.5;
+                let grammar = Grammar {
+                    restart_cost,
+                    ..Grammar::default()
+                };
+                let mut total = 0.0;
+                let mut count = 0;
+                for r in 0..n_rec {
+                    let t = samples[0][r].t;
+                    let mut segs = Vec::new();
+                    for (pos, &i) in by_order.iter().enumerate() {
+                        for f in &samples[i][r].pool {
+                            segs.push(Segment {
+                                action: pos,
+                                start: f.start,
+                                end: f.end,
+                                value: value(i, f, delta),
+                            });
+                        }
+                    }
+                    let (chain, _) = decode(&segs, t, by_order.len(), &grammar);
+                    for (pos, &i) in by_order.iter().enumerate() {
+                        let det: Vec<(usize, usize)> = chain
+                            .iter()
+                            .filter(|&&k| segs[k].action == pos)
+                            .map(|&k| (segs[k].start, segs[k].end))
+                            .collect();
+                        let mut truth = vec![false; t];
+                        for run in &samples[i][r].truth {
+                            truth[run.start..=run.end]
+                                .iter_mut()
+                                .for_each(|v| *v = true);
+                        }
+                        total += crate::metrics::score_detections(&truth, &det).1;
+                        count += 1;
+                    }
                 }
-            }
-            let (chain, _) = decode(&segs, t, by_order.len(), &grammar);
-            for (pos, &i) in by_order.iter().enumerate() {
-                let det: Vec<(usize, usize)> = chain
-                    .iter()
-                    .filter(|&&k| segs[k].action == pos)
-                    .map(|&k| (segs[k].start, segs[k].end))
-                    .collect();
-                let mut truth = vec![false; t];
-                for run in &samples[i][r].truth {
-                    truth[run.start..=run.end]
-                        .iter_mut()
-                        .for_each(|v| *v = true);
-                }
-                total += crate::metrics::score_detections(&truth, &det).1;
-                count += 1;
-            }
-        }
-        let mean = total / count.max(1) as f64;
-        if mean > best.2 {
-            best = (delta, restart_cost, mean);
-        }
-    }
+                total / count.max(1) as f64
+            })
+            .collect()
+    };
+    let best = match first_max(&means) {
+        Some(k) => (grid[k].0 as f64 * 0.5, grid[k].1, means[k]),
+        None => (0.0, 0.0, f64::NEG_INFINITY),
+    };
     for (m, r) in models.iter_mut().zip(report.iter_mut()) {
         if let Some(c) = m.calibration.as_mut() {
             c.decode_value[1] -= best.0;
@@ -392,6 +472,168 @@ mod tests {
         let mut flat: Vec<usize> = r.concat();
         flat.sort_unstable();
         assert_eq!(flat, all);
+    }
+
+    #[test]
+    fn the_first_maximum_wins_ties() {
+        assert_eq!(first_max(&[1.0, 3.0, 3.0, 2.0]), Some(1));
+        assert_eq!(first_max(&[f64::NAN, 2.0, f64::NAN, 2.0, 1.0]), Some(1));
+        assert_eq!(first_max(&[0.5, 0.5]), Some(0));
+        assert_eq!(first_max(&[f64::NEG_INFINITY, f64::NAN]), None);
+        assert_eq!(first_max(&[]), None);
+    }
+
+    /// The choice the offset search made as one loop over the grid, keeping a point only when
+    /// strictly better: (offset, restart cost, mean IoU) and every point's mean.
+    fn offset_by_loop(
+        models: &[ActionModel],
+        samples: &[Vec<Sample>],
+    ) -> ((f64, f64, f64), Vec<f64>) {
+        let n_rec = samples[0].len();
+        let mut best = (0.0, 0.0, f64::NEG_INFINITY);
+        let mut means = Vec::new();
+        for step in -8..=16 {
+            for &restart_cost in &OFFSET_RESTART_COSTS {
+                let delta = step as f64 * 0.5;
+                let grammar = Grammar {
+                    restart_cost,
+                    ..Grammar::default()
+                };
+                let (mut total, mut count) = (0.0, 0);
+                for r in 0..n_rec {
+                    let t = samples[0][r].t;
+                    let mut segs = Vec::new();
+                    for (i, m) in models.iter().enumerate() {
+                        let c = m.calibration.as_ref().unwrap();
+                        for f in &samples[i][r].pool {
+                            let v = c.decode_value[0]
+                                * crate::extract::pool::combined(&c.weights, f, m)
+                                + c.decode_value[1];
+                            segs.push(Segment {
+                                action: i,
+                                start: f.start,
+                                end: f.end,
+                                value: v - delta,
+                            });
+                        }
+                    }
+                    let (chain, _) = decode(&segs, t, models.len(), &grammar);
+                    for i in 0..models.len() {
+                        let det: Vec<(usize, usize)> = chain
+                            .iter()
+                            .filter(|&&k| segs[k].action == i)
+                            .map(|&k| (segs[k].start, segs[k].end))
+                            .collect();
+                        let mut truth = vec![false; t];
+                        for run in &samples[i][r].truth {
+                            truth[run.start..=run.end]
+                                .iter_mut()
+                                .for_each(|v| *v = true);
+                        }
+                        total += crate::metrics::score_detections(&truth, &det).1;
+                        count += 1;
+                    }
+                }
+                let mean = total / count as f64;
+                means.push(mean);
+                if mean > best.2 {
+                    best = (delta, restart_cost, mean);
+                }
+            }
+        }
+        (best, means)
+    }
+
+    /// Hand-made pools where many (offset, restart cost) points tie for the best mean IoU: the
+    /// parallel search picks the loop's point, the earliest of the tied ones.
+    #[test]
+    fn parallel_offset_search_picks_the_loops_point_among_ties() {
+        let recs: Vec<(String, Recording)> = crate::data::synth::generate(5)
+            .into_iter()
+            .filter(|r| r.task == "peg_in_hole")
+            .take(4)
+            .map(|r| (r.name, r.rec))
+            .collect();
+        let task = Task::from_recordings("peg_in_hole", recs).unwrap();
+        let cfg = TrainConfig {
+            phmm_states: 4,
+            ..Default::default()
+        };
+        let (mut models, _) = train_task(&task, &[0, 1, 2, 3], &cfg).unwrap();
+        models.truncate(2);
+        assert_eq!(models.len(), 2, "two actions to decode");
+        for (i, m) in models.iter_mut().enumerate() {
+            m.calibration = Some(Calibration {
+                order: i,
+                weights: crate::model::Weights {
+                    phmm_mean: 0.0,
+                    phmm_raw: 0.0,
+                    psm: 1.0,
+                    duration: 0.0,
+                    channels: 0.0,
+                },
+                threshold: 0.0,
+                threshold_rule: String::new(),
+                decode_value: [1.0, 0.25],
+                restart_cost: 0.0,
+                open_world: None,
+                norm_threshold: None,
+            });
+        }
+        let window = |start: usize, end: usize, psm: f64| crate::extract::pool::Features {
+            start,
+            end,
+            psm,
+            phmm_raw: 0.0,
+            phmm_mean: 0.0,
+            log_prior: 0.0,
+            channels: 0.0,
+        };
+        let run = |start, end| crate::data::recording::Run { start, end };
+        // Per recording: each action's true window, a decoy and an overlapping near miss.
+        let samples: Vec<Vec<Sample>> = (0..2)
+            .map(|i| {
+                (0..3)
+                    .map(|r| {
+                        let at = 10 + 40 * i + 3 * r;
+                        Sample {
+                            pool: vec![
+                                window(at, at + 19, 2.0 + r as f64),
+                                window(at + 5, at + 24, 1.0),
+                                window(120 + 10 * i, 129 + 10 * i, 0.5 + i as f64),
+                            ],
+                            truth: vec![run(at, at + 19)],
+                            t: 200,
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let (want, means) = offset_by_loop(&models, &samples);
+        let top = means.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let tied = means.iter().filter(|&&m| m == top).count();
+        assert!(tied >= 2, "the pools must tie: {means:?}");
+        assert!(
+            means[0] < top,
+            "the first point must not be the best: {means:?}"
+        );
+        let mut report: Vec<ActionCalibration> = models
+            .iter()
+            .map(|m| ActionCalibration {
+                action: m.action.clone(),
+                held_out: 3,
+                mean_iou: 0.0,
+                decode_iou: 0.0,
+                calibration: m.calibration.clone().unwrap(),
+            })
+            .collect();
+        tune_decode_offset(&mut models, &samples, &mut report);
+        for (m, r) in models.iter().zip(&report) {
+            let c = m.calibration.as_ref().unwrap();
+            assert_eq!(c.restart_cost, want.1);
+            assert_eq!(c.decode_value[1], 0.25 - want.0);
+            assert_eq!(r.decode_iou, want.2);
+        }
     }
 
     #[test]
