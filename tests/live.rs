@@ -206,6 +206,46 @@ fn times_held_follow_what_is_not_final() {
     }
 }
 
+/// Joint decoding alone runs in the pool pass (`openworld::decode_stream`), each chunk dropped
+/// once decoded; beside another method it decodes the planned pools. Both give the same
+/// detections, bit for bit, whether the joint keep is below, at or above the pool's keep,
+/// with small blocks and chunks or the defaults.
+#[test]
+fn joint_decoded_in_the_pool_pass_equals_the_planned_joint() {
+    let f = fixture();
+    let jk = f.models[0]
+        .calibration
+        .as_ref()
+        .unwrap()
+        .open_world
+        .as_ref()
+        .unwrap()
+        .joint_keep;
+    let mut checked = 0;
+    for (block_starts, chunk_blocks) in [(256, 1), (256, 3), (1024, 16)] {
+        for keep in [1, jk, 2 * jk] {
+            let cfg = PoolConfig {
+                block_starts,
+                chunk_blocks,
+                keep_per_block: keep,
+                ..Default::default()
+            };
+            let ex = Extractor::new(&f.models, &Cpu, cfg).unwrap();
+            let alone = ex.run(&f.obs, &Method::Joint).unwrap();
+            let planned = ex
+                .run_many(&f.obs, &[Method::Joint, Method::Open])
+                .unwrap()
+                .swap_remove(0);
+            assert_eq!(
+                alone, planned,
+                "blocks {block_starts} x {chunk_blocks}, keep {keep}"
+            );
+            checked += alone.len();
+        }
+    }
+    assert!(checked > 20, "{checked} detections: a weak test");
+}
+
 /// The bound joint decoding's finality reads holds on real models and windows: every
 /// verifier margin `open` and `joint` report offline is at most its model's
 /// `openworld::margin_bound`.

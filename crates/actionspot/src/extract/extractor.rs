@@ -305,6 +305,12 @@ impl<'a> Extractor<'a> {
 
     /// One pass of every method on `rec`, sharing the work they have in common.
     fn run_once(&self, rec: &Recording, methods: &[Method]) -> Result<Vec<Vec<Detection>>> {
+        if let [Method::Joint] = methods {
+            if let Some(found) = self.joint_streamed(rec)? {
+                found.iter().try_for_each(Detection::check_finite)?;
+                return Ok(vec![found]);
+            }
+        }
         let shared = self.plan(rec, methods)?;
         let mut decoded = 0;
         let found: Vec<Vec<Detection>> = methods
@@ -592,6 +598,31 @@ impl<'a> Extractor<'a> {
         let mut v: Vec<Detection> = chain.iter().map(|d| self.joint_at(d, &rec.t)).collect();
         v.sort_by_key(|d| (d.model, d.start));
         Ok(v)
+    }
+
+    /// `joint` when it is the only method: decoded in the pool pass itself
+    /// (`openworld::decode_stream`), so memory follows a chunk, not the observation; the same
+    /// detections as the planned path. None for normalised verifiers, which read the whole
+    /// observation's candidates first.
+    fn joint_streamed(&self, rec: &Recording) -> Result<Option<Vec<Detection>>> {
+        let open = self.open_worlds()?;
+        if open.iter().any(|o| o.score_norm) {
+            return Ok(None);
+        }
+        let chain = openworld::decode_stream(
+            self.backend,
+            rec,
+            self.period(rec),
+            &self.models,
+            &open,
+            &self.task_sizes(),
+            &self.pool,
+            openworld::joint_keep(&open),
+            &self.progress,
+        )?;
+        let mut v: Vec<Detection> = chain.iter().map(|d| self.joint_at(d, &rec.t)).collect();
+        v.sort_by_key(|d| (d.model, d.start));
+        Ok(Some(v))
     }
 
     /// Every model's open-world calibration (given beside the models, else the model's own),

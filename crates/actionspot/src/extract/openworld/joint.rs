@@ -1,11 +1,17 @@
 //! Joint decoding: the best sequence of any task's action chains and background.
 
 use super::{margin_bound, Evidence, Verified, Verifier};
+use crate::backend::Backend;
 use crate::data::recording::Recording;
+use crate::error::Result;
+use crate::extract::background::BackgroundScorer;
 use crate::extract::decode::{Decoder, Grammar, Segment, Sorted};
-use crate::extract::pool::{Features, KEEP_PER_BLOCK};
+use crate::extract::pool::{self, Features, PoolConfig, PoolTimes, KEEP_PER_BLOCK};
+use crate::extract::{rivals, select};
 use crate::model::open::OpenWorld;
-use crate::model::ActionModel;
+use crate::model::{ActionModel, Weights};
+use crate::params::{Checked, ParamGuard};
+use crate::progress::Progress;
 
 /// Joint decoding of an observation with every model (`extract --decode` with all models): the
 /// best sequence of any task's action chains and background, exact over the windows pushed
@@ -262,6 +268,85 @@ pub fn decode_pools(
         },
     );
     d.finish()
+}
+
+/// Joint decoding of a whole observation in one streaming pool pass (`pool::stream`, windows
+/// from `cfg`), each chunk of windows retained at `keep` per block, given its rivals,
+/// verified and pushed, then dropped: memory follows a chunk, not the observation, as the
+/// planned path (`select::scan_keeping`, `Evidence::score`, `decode_pools`) holds every
+/// window, rival and margin of it at once. The same windows (retention is per block), rival
+/// values (each window's own forward passes), margins and pushes in the same order: the same
+/// chain, bit for bit (tests/live.rs). Not for normalised verifiers (`OpenWorld::score_norm`):
+/// their features read every candidate of the observation.
+#[allow(clippy::too_many_arguments)]
+pub fn decode_stream(
+    backend: &dyn Backend,
+    rec: &Recording,
+    dt: f64,
+    models: &[&ActionModel],
+    open: &[&OpenWorld],
+    task_sizes: &[usize],
+    cfg: &Checked<PoolConfig>,
+    keep: usize,
+    progress: &Progress,
+) -> Result<Vec<Verified>> {
+    debug_assert!(open.iter().all(|o| !o.score_norm));
+    let at = |k: usize| {
+        PoolConfig {
+            keep_per_block: k,
+            ..(**cfg).clone()
+        }
+        .check()
+    };
+    // As the planned path: retained at the wider of the two keeps, then narrowed to `keep`.
+    let (wide, narrow) = (at(keep.max(cfg.keep_per_block))?, at(keep)?);
+    let w: Vec<Weights> = models.iter().map(|m| select::weights(m)).collect();
+    let prefix = pool::Prefix::new(rec);
+    let held = pool::Held::all(rec, &prefix);
+    // The background's sums as far as the chunk's windows reach, dropped behind them: the
+    // same sums `BackgroundScorer::new` holds for the whole observation.
+    let mut evidence = Evidence::streaming(BackgroundScorer::empty(), models.len());
+    let mut summed = 0;
+    let grammar = joint_grammar(open, dt);
+    let mut d = JointDecoder::new(rec.len(), models, open, task_sizes, grammar);
+    let mut times = PoolTimes::default();
+    pool::stream(
+        backend,
+        rec,
+        models,
+        &w,
+        cfg,
+        &mut times,
+        &mut |starts, chunk| {
+            let kept: Vec<Vec<Features>> = chunk
+                .into_iter()
+                .zip(models.iter().zip(&w))
+                .map(|(c, (m, w))| {
+                    let c = pool::retain(c, w, m, &wide);
+                    if keep < wide.keep_per_block {
+                        pool::retain(c, w, m, &narrow)
+                    } else {
+                        c
+                    }
+                })
+                .collect();
+            let reach = kept.iter().flatten().map(|f| f.end + 1).max().unwrap_or(0);
+            for x in rec.xyz.get(summed..reach).unwrap_or_default() {
+                evidence.scorer_mut().push(*x);
+            }
+            summed = summed.max(reach);
+            let r = rivals::best_rival_held(backend, &held, models, &kept)?;
+            evidence.add_rivals(&kept, &r);
+            let verified = verify_pools(&evidence, &kept, models, open);
+            let refs: Vec<&[Verified]> = verified.iter().map(Vec::as_slice).collect();
+            d.push_chunk(starts.clone(), &refs);
+            // Every window starting before `starts.end` is verified.
+            evidence.forget_before(starts.end.min(summed));
+            progress.report(starts.end as u64, rec.len() as u64);
+            Ok(())
+        },
+    )?;
+    Ok(d.finish())
 }
 
 /// `decode_pools` over windows already verified (`verify_pools`), by a decoder made for their

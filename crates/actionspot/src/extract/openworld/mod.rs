@@ -24,8 +24,8 @@ pub(crate) use detect::{claims_same, compete, detect, detect_with_rejected};
 pub(crate) use fit::{confidence, fit, fit_platt, label, Example};
 pub use joint::seconds_per_sample;
 pub(crate) use joint::{
-    decode_pools, decode_verified, grammar, joint_grammar, joint_keep, sort_verified, verify_pools,
-    GridDecoder, JointDecoder, SortedVerified,
+    decode_pools, decode_stream, decode_verified, grammar, joint_grammar, joint_keep,
+    sort_verified, verify_pools, GridDecoder, JointDecoder, SortedVerified,
 };
 pub use verifier::margin_bound;
 pub(crate) use verifier::{
