@@ -13,7 +13,7 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = actionspot::analysis::recognize::Protocol::Subsets)]
     pub protocol: actionspot::analysis::recognize::Protocol,
     /// dtw also scores DTW-warped PSMs and compares them with the uniform ones (Sec. 3.3).
-    #[arg(long, value_enum, default_value_t = actionspot::analysis::recognize::PhaseMode::Uniform)]
+    #[arg(long, value_enum, default_value_t = actionspot::analysis::recognize::PhaseMode::default())]
     pub phase: actionspot::analysis::recognize::PhaseMode,
     /// Only these tasks (repeatable; default all).
     #[arg(long = "task")]

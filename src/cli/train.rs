@@ -4,7 +4,6 @@ use super::*;
 use actionspot::backend::Backend;
 use actionspot::data::dataset;
 use actionspot::error::{Error, Result};
-use actionspot::model::ActionModel;
 use actionspot::rng::DEFAULT_SEED;
 use serde_json::json;
 use std::path::Path;
@@ -26,7 +25,7 @@ pub struct Args {
     pub params: TrainArgs,
     /// Phase mapping of the PSM: uniform (Eq. 2) or dtw (Section 3.3; search still maps
     /// windows uniformly, so dtw models are for analysis).
-    #[arg(long, value_enum, default_value_t = actionspot::analysis::recognize::PhaseMode::Uniform)]
+    #[arg(long, value_enum, default_value_t = actionspot::analysis::recognize::PhaseMode::default())]
     pub phase: actionspot::analysis::recognize::PhaseMode,
     /// Compute backend of the calibration (pools on held-out recordings).
     #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
@@ -176,89 +175,39 @@ pub(super) fn cmd_train(
                 .collect()
         })
         .collect();
-    // One bar for all the work: each task's calibration (a step per held-out recording), then
-    // the open-world calibration's steps (`open_calibrate::steps`).
-    let sizes: Vec<usize> = selected.iter().map(Vec::len).filter(|&n| n > 0).collect();
-    let open_steps = if sizes.len() >= 2 {
-        actionspot::extract::open_calibrate::steps(&sizes)
-    } else {
-        0
-    };
-    let total = sizes.iter().sum::<usize>() as u64 + open_steps;
-    let bar = progress(total, "train");
-    let whole = hook(&bar);
-    let mut models: Vec<ActionModel> = Vec::new();
-    let mut calibrations = Vec::new();
-    // Per trained task: (task index, training recordings, its models' range, CV pools).
-    let mut trained = Vec::new();
-    let jobs: Vec<(usize, Vec<usize>)> = selected
-        .into_iter()
-        .enumerate()
-        .filter(|(_, idx)| !idx.is_empty())
-        .collect();
-    let names: Vec<&str> = jobs
+    // One bar for all the work: each task's calibration, then the open-world calibration's
+    // steps (`train_run::train_steps`).
+    let [base, open] = actionspot::analysis::train_run::train_steps(&selected);
+    let bar = progress(base + open, "train");
+    let names: Vec<&str> = tasks
         .iter()
-        .map(|(ti, _)| tasks[*ti].name.as_str())
+        .zip(&selected)
+        .filter(|(_, idx)| !idx.is_empty())
+        .map(|(t, _)| t.name.as_str())
         .collect();
     bar.set_message(names.join(", "));
-    let calibrated = actionspot::extract::calibrate::train_calibrated_tasks(
+    let whole = {
+        let (inner, b) = (hook(&bar), bar.clone());
+        actionspot::progress::Progress::new(move |done, total| {
+            if open > 0 && done >= base {
+                b.set_message("open-world calibration");
+            }
+            inner.report(done, total);
+        })
+    };
+    let trained = actionspot::analysis::train_run::train_dataset(
         backend,
-        &jobs
-            .iter()
-            .map(|(ti, idx)| (&tasks[*ti], idx.as_slice()))
-            .collect::<Vec<_>>(),
+        &tasks,
+        &selected,
         &cfg,
         &params.pool.checked()?,
+        phase,
         DEFAULT_SEED,
         &mut |w| bar.suspend(|| warn(w)),
-        &whole.part(0, total),
-    )?;
-    let base = jobs.iter().map(|(_, idx)| idx.len() as u64).sum::<u64>();
-    for ((ti, idx), (ms, reports, cv)) in jobs.into_iter().zip(calibrated) {
-        let ms =
-            actionspot::analysis::recognize_run::apply_phase(&tasks[ti], &idx, ms, phase, &cfg)?;
-        trained.push((ti, idx, models.len()..models.len() + ms.len(), cv));
-        models.extend(ms);
-        calibrations.extend(reports);
-    }
-    if models.is_empty() {
-        bar.finish_and_clear();
-        return Err(Error::usage("no recordings selected for training"));
-    }
-    // With several tasks, each is the others' negatives: open-world calibration.
-    if trained.len() >= 2 {
-        bar.set_message("open-world calibration");
-        let pool_cfg = params.pool.checked()?;
-        let fitted = {
-            let training: Vec<actionspot::extract::open_calibrate::TaskTraining> = trained
-                .iter()
-                .map(
-                    |(ti, idx, range, cv)| actionspot::extract::open_calibrate::TaskTraining {
-                        task: &tasks[*ti],
-                        train: idx,
-                        models: &models[range.clone()],
-                        cv,
-                    },
-                )
-                .collect();
-            actionspot::extract::open_calibrate::calibrate(
-                backend,
-                &training,
-                &pool_cfg,
-                cfg.grammar_search,
-                DEFAULT_SEED,
-                &whole.part(base, total),
-            )?
-        };
-        for ((_, _, range, _), per_model) in trained.iter().zip(fitted) {
-            for (m, [open, _]) in models[range.clone()].iter_mut().zip(per_model) {
-                if let Some(c) = m.calibration.as_mut() {
-                    c.open_world = Some(open);
-                }
-            }
-        }
-    }
+        &whole,
+    );
     bar.finish_and_clear();
+    let (models, calibrations) = trained?;
     // Everything trained: only now write, all files or none.
     let files: Vec<_> = models
         .iter()

@@ -179,14 +179,30 @@ impl Protocol {
 }
 
 /// Phase mapping used for the PSM masks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum PhaseMode {
-    /// Eq. (2): uniform scaling of time.
+    /// Eq. (2): uniform scaling of time. The default: the search maps windows uniformly.
+    #[default]
     Uniform,
     /// Section 3.3: DTW onto the action's medoid trajectory (see `dtw.rs`).
     Dtw,
+}
+
+impl std::str::FromStr for PhaseMode {
+    type Err = crate::error::Error;
+
+    /// The names the CLI's `--phase` and Python's `phase=` take.
+    fn from_str(s: &str) -> crate::error::Result<Self> {
+        match s {
+            "uniform" => Ok(PhaseMode::Uniform),
+            "dtw" => Ok(PhaseMode::Dtw),
+            o => Err(crate::error::Error::usage(format!(
+                "unknown phase mapping {o:?} (uniform, dtw)"
+            ))),
+        }
+    }
 }
 
 /// ln n! for n = 0..=max.
