@@ -460,10 +460,17 @@ def train(
     duration_spread: float = 0.0,
     subject_folds: bool = False,
     score_norm: bool = False,
+    phase: str = _D["phase"],
 ) -> List[Model]:
-    """Train calibrated models, as ``actionspot train``: from a dataset directory
-    (``<root>/<task>/<recording>.csv`` or ``.parquet``; all tasks or ``task``), or from
-    in-memory ``recordings`` (``[(name, Recording), ...]``, labelled) of one ``task``.
+    """Train calibrated models, as ``actionspot train`` (the same library call, so the same
+    model files): from a dataset directory (``<root>/<task>/<recording>.csv`` or
+    ``.parquet``; all tasks or ``task``), or from in-memory ``recordings``
+    (``[(name, Recording), ...]``, labelled) of one ``task``. With two or more tasks each is
+    the others' negatives: every model gets the open-world calibration that joint decoding
+    (``method="joint"``) and the open-world verifier (``method="open"``) read.
+
+    ``phase`` is ``train --phase``: ``"uniform"`` (Eq. 2) or ``"dtw"`` (Section 3.3; the
+    search still maps windows uniformly, so dtw models are for analysis).
 
     For models to run on other people: ``calibrate_shift``, ``duration_spread``,
     ``subject_folds`` and ``score_norm`` are ``train --calibrate-shift``,
@@ -485,6 +492,7 @@ def train(
         _real("duration_spread", duration_spread),
         _bool("subject_folds", subject_folds),
         _bool("score_norm", score_norm),
+        _str("phase", phase),
     )
     _warn(warns)
     return models

@@ -111,6 +111,7 @@ def train(
     duration_spread: float = 0.0,
     subject_folds: bool = False,
     score_norm: bool = False,
+    phase: str = ...,
 ) -> List[Model]: ...
 def extract(
     models: Union[Model, Sequence[Model], _Path],

@@ -91,6 +91,7 @@ def train(
     duration_spread: float = 0.0,
     subject_folds: bool = False,
     score_norm: bool = False,
+    phase: Optional[str] = None,
 ) -> Tuple[List[Model], List[str]]: ...
 def extract_json(
     models: Sequence[Model],

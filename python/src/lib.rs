@@ -5,6 +5,7 @@
 //! for I/O) with the message the CLI prints after `error: `. The Python facade is
 //! `actionspot/__init__.py`; the stubs are `actionspot/_native.pyi`.
 
+use actionspot::analysis::recognize::PhaseMode;
 use actionspot::backend::search::SearchSpec;
 use actionspot::backend::{self, Backend, BackendKind};
 use actionspot::data::channels::Channel;
@@ -279,12 +280,14 @@ fn pool_config(pool_size: usize, nms_iou: f64, pool_keep: usize) -> PoolConfig {
 }
 
 /// The CLI's `train` for one dataset (all tasks, or `task`), or for in-memory recordings of
-/// one task (`recordings`: list of (name, Recording)). Returns (models, warnings).
+/// one task (`recordings`: list of (name, Recording)): the same library call
+/// (`train_run::train_dataset`), so two or more tasks get the open-world calibration.
+/// `phase`: `train --phase` (None: its default). Returns (models, warnings).
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
 #[pyo3(signature = (dataset=None, recordings=None, task=None, psm_states=defaults().psm_states, epsilon=defaults().epsilon,
     phmm_states=defaults().phmm_states, pool_size=defaults().pool_size, nms_iou=defaults().nms_iou, pool_keep=defaults().pool_keep, seed=defaults().seed, backend="cpu",
-    calibrate_shift=false, duration_spread=0.0, subject_folds=false, score_norm=false))]
+    calibrate_shift=false, duration_spread=0.0, subject_folds=false, score_norm=false, phase=None))]
 fn train(
     py: Python<'_>,
     dataset: Option<PathBuf>,
@@ -302,6 +305,7 @@ fn train(
     duration_spread: f64,
     subject_folds: bool,
     score_norm: bool,
+    phase: Option<&str>,
 ) -> PyResult<(Vec<Model>, Vec<String>)> {
     let cfg = TrainConfig {
         psm_states,
@@ -317,6 +321,10 @@ fn train(
     // Every parameter is refused before anything is read or trained, as the CLI refuses it.
     cfg.check_ref().map_err(py_err)?;
     let pool = pool.check().map_err(py_err)?;
+    let phase: PhaseMode = match phase {
+        Some(p) => p.parse().map_err(py_err)?,
+        None => PhaseMode::default(),
+    };
     let be = backend_of(backend)?;
     let mut warnings = Vec::new();
     let tasks: Vec<Task> = match (dataset, recordings) {
@@ -339,23 +347,24 @@ fn train(
             ))
         }
     };
-    let models = py
-        .detach(|| -> actionspot::Result<Vec<ActionModel>> {
-            let mut out = Vec::new();
-            for t in &tasks {
-                let idx: Vec<usize> = (0..t.recordings.len()).collect();
-                let (ms, _) = actionspot::extract::calibrate::train_calibrated(
-                    &*be,
-                    t,
-                    &idx,
-                    &cfg,
-                    &pool,
-                    seed,
-                    &mut |w| warnings.push(w),
-                )?;
-                out.extend(ms);
-            }
-            Ok(out)
+    // Every recording of every task trains, as `actionspot train` without `--recordings`.
+    let selected: Vec<Vec<usize>> = tasks
+        .iter()
+        .map(|t| (0..t.recordings.len()).collect())
+        .collect();
+    let (models, _) = py
+        .detach(|| {
+            actionspot::analysis::train_run::train_dataset(
+                &*be,
+                &tasks,
+                &selected,
+                &cfg,
+                &pool,
+                phase,
+                seed,
+                &mut |w| warnings.push(w),
+                &Default::default(),
+            )
         })
         .map_err(py_err)?;
     Ok((models.into_iter().map(|m| Model { m }).collect(), warnings))
@@ -571,7 +580,11 @@ fn evaluate_json(
 /// which the Python wrappers show as theirs.
 #[pyfunction]
 fn defaults_json() -> String {
-    serde_json::to_string(&defaults()).unwrap_or_default()
+    let mut v = serde_json::to_value(defaults()).unwrap_or_default();
+    // `phase` is an analysis-layer choice, so not in `extract::defaults`: its one definition
+    // is `PhaseMode`'s default, as the CLI's `--phase` default.
+    v["phase"] = serde_json::to_value(PhaseMode::default()).unwrap_or_default();
+    v.to_string()
 }
 
 /// The CLI's `watch` as an object: samples pushed in chunks, detections returned as JSON text
