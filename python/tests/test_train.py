@@ -59,7 +59,7 @@ def test_one_task_and_phase_equal_cli(two_tasks, tmp_path):
             "--phmm-states", PHMM_STATES, "--backend", "cpu")
     models = asp.train(two_tasks, task=TASKS[0], phase="dtw", phmm_states=int(PHMM_STATES))
     assert {m.rel_path(): m.to_json().encode() for m in models} == files(out)
-    assert all(json.loads(m.to_json())["calibration"]["open_world"] is None for m in models)
+    assert all("open_world" not in json.loads(m.to_json())["calibration"] for m in models)
     uniform = asp.train(two_tasks, task=TASKS[0], phmm_states=int(PHMM_STATES))
     assert [m.to_json() for m in uniform] != [m.to_json() for m in models]
     with pytest.raises(ValueError, match="unknown phase mapping"):
