@@ -113,19 +113,20 @@ fn by_pieces(
             &Default::default(),
         )
         .unwrap();
-        let mut models = models.clone();
         for ((range, _), per_model) in parts.iter().zip(fitted) {
             for (m, [open, _]) in models[range.clone()].iter_mut().zip(per_model) {
                 m.calibration.as_mut().unwrap().open_world = Some(open);
             }
         }
-        return (models, reports);
     }
     (models, reports)
 }
 
-/// A recording-level progress hook that records what it hears.
-fn recorder() -> (Progress, Arc<Mutex<Vec<(u64, u64)>>>) {
+/// What a progress hook heard: (done, total) per report.
+type Heard = Arc<Mutex<Vec<(u64, u64)>>>;
+
+/// A progress hook that records what it hears.
+fn recorder() -> (Progress, Heard) {
     let seen = Arc::new(Mutex::new(Vec::new()));
     let s = seen.clone();
     (
