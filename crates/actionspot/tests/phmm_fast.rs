@@ -252,3 +252,111 @@ fn mixed_precision_on_a_trained_model() {
         );
     }
 }
+
+/// With a floor (`forward_above`, what the rivals run): every value is the unfloored pass's
+/// bit for bit, or -inf where that value is below the floor. Floors a hair below the value,
+/// at it, above it and far above it; both instantiations, both end-state sets, observations
+/// near and far from the means.
+fn floored_forward_is_the_pass_or_below_its_floor(
+    model: &Phmm,
+    x: &[[f64; 3]],
+    theta: [f64; 3],
+    end: EndStates,
+) -> Result<usize, String> {
+    use actionspot::backend::cpu::phmm_fast::forward_above;
+    let prep = Prepared::new(model);
+    let mut sc = Scratch::default();
+    let len = x.len() as f64;
+    let mut stopped = 0;
+    for isa in [Isa::Best, Isa::Portable] {
+        let v = forward_with(Precision::Mixed, isa, &prep, x, theta, end, &mut sc);
+        let floors = [
+            f64::NEG_INFINITY,
+            v - 1e-12 * (1.0 + v.abs()),
+            v,
+            v + 1.0,
+            v + 10.0 * len,
+            v + 1e3 * len,
+            if v.is_finite() {
+                v.abs() * 2.0 + 1e4
+            } else {
+                0.0
+            },
+        ];
+        for floor in floors {
+            let f = forward_above(Precision::Mixed, isa, &prep, x, theta, end, floor, &mut sc);
+            if f == f64::NEG_INFINITY && v != f64::NEG_INFINITY {
+                if v >= floor {
+                    return Err(format!(
+                        "{isa:?}: stopped at floor {floor}, the pass gives {v}"
+                    ));
+                }
+                stopped += 1;
+            } else if f.to_bits() != v.to_bits() {
+                return Err(format!("{isa:?} floor {floor}: {f}, the pass gives {v}"));
+            }
+        }
+    }
+    Ok(stopped)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    #[test]
+    fn floored_forward_matches_the_pass_above_its_floor(
+        states in 1usize..60,
+        seed in 0u64..1_000_000,
+        len in prop_oneof![1usize..20, 20usize..400, 400usize..3_000],
+        far in 0u8..3,
+        tail in any::<bool>(),
+    ) {
+        let band = if seed % 3 == 0 { 2 } else { 1 };
+        let model = testkit::random_phmm(states, band, seed);
+        let x = observation(len, far, seed);
+        let end = if tail { EndStates::Tail } else { EndStates::All };
+        let r = floored_forward_is_the_pass_or_below_its_floor(&model, &x, theta_of(&x), end);
+        prop_assert!(r.is_ok(), "{} (states {states}, band {band}, len {len}, far {far})", r.unwrap_err());
+    }
+}
+
+/// The floor stops passes (so the test above is not vacuous) and the batched entry point
+/// agrees: a trained-like model on its trajectory and on the same trajectory moved 30 cm.
+#[test]
+fn floored_forward_stops_passes_that_cannot_reach_their_floor() {
+    use actionspot::backend::cpu::phmm_forward::phmm_forward_above;
+    let model = testkit::phmm(50, 3);
+    let near = testkit::trajectory(6_000, 4);
+    let moved: Vec<[f64; 3]> = near
+        .iter()
+        .map(|p| [p[0] + 0.3, p[1], p[2] - 0.3])
+        .collect();
+    let mut stopped = 0;
+    for x in [&near, &moved] {
+        for len in [30, 300, 3_000] {
+            let theta = [0.0, 0.0, 0.8];
+            for end in [EndStates::All, EndStates::Tail] {
+                stopped +=
+                    floored_forward_is_the_pass_or_below_its_floor(&model, &x[..len], theta, end)
+                        .unwrap_or_else(|e| panic!("len {len} {end:?}: {e}"));
+            }
+        }
+        let windows = testkit::windows(x, 200, 20, 900, 1, 8);
+        let plain = phmm_forward(x, &[&model], &windows).unwrap();
+        let floors: Vec<f64> = plain
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + [-1.0, 0.0, 5.0, 50.0 * windows[i].len as f64][i % 4])
+            .collect();
+        let floored = phmm_forward_above(x, &[&model], &windows, &floors).unwrap();
+        for (i, ((p, f), fl)) in plain.iter().zip(&floored).zip(&floors).enumerate() {
+            assert!(
+                f.to_bits() == p.to_bits() || (*f == f64::NEG_INFINITY && p < fl),
+                "window {i}: {f} with floor {fl}, the pass gives {p}"
+            );
+            stopped += usize::from(*f == f64::NEG_INFINITY && p.is_finite());
+        }
+        assert!(phmm_forward_above(x, &[&model], &windows, &floors[1..]).is_err());
+    }
+    assert!(stopped > 20, "only {stopped} passes stopped: a weak test");
+}

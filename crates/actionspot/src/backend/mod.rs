@@ -61,6 +61,21 @@ pub trait Backend: Send + Sync {
         models: &[&Phmm],
         windows: &[Window],
     ) -> Result<Vec<f64>>;
+
+    /// `phmm_forward`, except that a window whose log-likelihood is below `floors[i]` may
+    /// come out -inf instead: the CPU kernel stops a pass once a bound on the rest of the
+    /// window proves it cannot reach its floor. What a maximum over models needs
+    /// (`extract::rivals`). The default runs every pass to its end.
+    fn phmm_forward_above(
+        &self,
+        xyz: &[[f64; 3]],
+        models: &[&Phmm],
+        windows: &[Window],
+        floors: &[f64],
+    ) -> Result<Vec<f64>> {
+        let _ = floors;
+        self.phmm_forward(xyz, models, windows)
+    }
 }
 
 /// Which backend [`select`] builds (the CLI's `--backend`).
@@ -174,6 +189,21 @@ impl Backend for CpuFallback {
             r => r,
         }
     }
+
+    fn phmm_forward_above(
+        &self,
+        xyz: &[[f64; 3]],
+        models: &[&Phmm],
+        windows: &[Window],
+        floors: &[f64],
+    ) -> Result<Vec<f64>> {
+        match self.0.phmm_forward_above(xyz, models, windows, floors) {
+            Err(e) if e.kind() == ErrorKind::Gpu => {
+                cpu::Cpu.phmm_forward_above(xyz, models, windows, floors)
+            }
+            r => r,
+        }
+    }
 }
 
 /// So a `Box<dyn Backend>` from [`select`] goes wherever a backend is expected.
@@ -201,5 +231,15 @@ impl<B: Backend + ?Sized> Backend for Box<B> {
         windows: &[Window],
     ) -> Result<Vec<f64>> {
         (**self).phmm_forward(xyz, models, windows)
+    }
+
+    fn phmm_forward_above(
+        &self,
+        xyz: &[[f64; 3]],
+        models: &[&Phmm],
+        windows: &[Window],
+        floors: &[f64],
+    ) -> Result<Vec<f64>> {
+        (**self).phmm_forward_above(xyz, models, windows, floors)
     }
 }

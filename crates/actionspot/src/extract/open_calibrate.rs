@@ -587,47 +587,51 @@ fn rivals_of(
         .enumerate()
         .flat_map(|(ti, t)| std::iter::repeat_n(ti, t.models.len()))
         .collect();
-    let mut acc: Vec<Vec<f64>> = pools.iter().map(|p| vec![f64::NAN; p.len()]).collect();
+    // (start, end, fold) of each task's recordings in the observation, by start.
+    let parts: Vec<Vec<(usize, usize, usize)>> = tasks
+        .iter()
+        .map(|t| {
+            let mut parts: Vec<(usize, usize, usize)> = placed
+                .iter()
+                .filter(|p| p.task == t.task.name)
+                .filter_map(|p| {
+                    let k = t.cv.recordings.iter().position(|&r| r == p.recording)?;
+                    Some((p.start, p.end, t.cv.folds[k]))
+                })
+                .collect();
+            parts.sort_unstable();
+            parts
+        })
+        .collect();
+    let fold_of = |ti: usize, f: &Features| -> Option<usize> {
+        let parts = &parts[ti];
+        let mid = (f.start + f.end) / 2;
+        let k = parts.partition_point(|p| p.0 <= mid).checked_sub(1)?;
+        (parts[k].1 >= mid).then_some(parts[k].2)
+    };
+    // Per task, its final models (None) and then each fold's models (Some(fold)).
+    let mut groups: Vec<Vec<&ActionModel>> = Vec::new();
+    let mut whose: Vec<(usize, Option<usize>)> = Vec::new();
     for (ti, t) in tasks.iter().enumerate() {
-        // (start, end, fold) of this task's recordings in the observation, by start.
-        let mut parts: Vec<(usize, usize, usize)> = placed
-            .iter()
-            .filter(|p| p.task == t.task.name)
-            .filter_map(|p| {
-                let k = t.cv.recordings.iter().position(|&r| r == p.recording)?;
-                Some((p.start, p.end, t.cv.folds[k]))
-            })
-            .collect();
-        parts.sort_unstable();
-        let fold_of = |f: &Features| -> Option<usize> {
-            let mid = (f.start + f.end) / 2;
-            let k = parts.partition_point(|p| p.0 <= mid).checked_sub(1)?;
-            (parts[k].1 >= mid).then_some(parts[k].2)
-        };
-        let finals: Vec<&ActionModel> = t.models.iter().collect();
-        let vals = rivals::group_best(
-            backend,
-            obs,
-            pools,
-            |i, f| owner[i] != ti && fold_of(f).is_none(),
-            &finals,
-        )?;
-        rivals::fold_max(&mut acc, &vals);
-        step();
+        groups.push(t.models.iter().collect());
+        whose.push((ti, None));
         for (fold, models) in t.cv.fold_models.iter().enumerate() {
-            let group: Vec<&ActionModel> = models.iter().collect();
-            let vals = rivals::group_best(
-                backend,
-                obs,
-                pools,
-                |i, f| owner[i] != ti && fold_of(f) == Some(fold),
-                &group,
-            )?;
-            rivals::fold_max(&mut acc, &vals);
-            step();
+            groups.push(models.iter().collect());
+            whose.push((ti, Some(fold)));
         }
     }
-    Ok(acc)
+    let prefix = pool::Prefix::new(obs);
+    rivals::best_of_groups(
+        backend,
+        &pool::Held::all(obs, &prefix),
+        pools,
+        &groups,
+        |i, f, g| {
+            let (ti, fold) = whose[g];
+            owner[i] != ti && fold_of(ti, f) == fold
+        },
+        step,
+    )
 }
 
 /// The actions of `actions` seen directly after `action` in `recordings` (the next labelled

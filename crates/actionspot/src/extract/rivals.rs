@@ -8,97 +8,135 @@
 //! per-sample log-likelihood ratio between two explanations of the window, and the verifier
 //! (`openworld`) weighs it as one feature.
 //!
-//! Cost: each distinct window of a pool is scored once by every model of every other task
-//! (one batched forward pass per piece of `PIECE` windows, so memory stays bounded).
+//! Cost: each distinct window of a pool is scored by every model of every other task, one
+//! model after the other (one batched forward pass per model and piece of `PIECE` windows, so
+//! memory stays bounded), each pass with a floor below which its value changes nothing
+//! (`best_of_groups`): on the shipped data's training the kernel stops 61% of the passes and
+//! runs 56% of the samples (docs/performance.md "Rivals where the verifier reads them").
 
-use crate::backend::Backend;
+use crate::backend::{Backend, EndStates, Window};
 use crate::data::recording::Recording;
 use crate::error::Result;
+use crate::extract::openworld::CLAMP;
 use crate::extract::pool::{self, Features};
 use crate::model::ActionModel;
 
 /// Distinct windows scored per batched forward pass.
 const PIECE: usize = 1 << 14;
 
-/// Per pool window (`pools[i]` of the caller's model i), the best PHMM mean log-likelihood of
-/// any of `group`'s models on the same samples, for the windows `select(i, window)` picks;
-/// NaN for the others.
-pub fn group_best(
-    backend: &dyn Backend,
-    rec: &Recording,
-    pools: &[Vec<Features>],
-    select: impl Fn(usize, &Features) -> bool,
-    group: &[&ActionModel],
-) -> Result<Vec<Vec<f64>>> {
-    let prefix = pool::Prefix::new(rec);
-    group_best_held(
-        backend,
-        &pool::Held::all(rec, &prefix),
-        pools,
-        select,
-        group,
-    )
-}
-
-/// `group_best` over the samples an observation holds (`pool::Held`: a stream's).
-pub fn group_best_held(
+/// Per pool window (`pools[i]` of the caller's model i), the best PHMM mean log-likelihood on
+/// the same samples of any model of the groups it asks (`asks(i, window, g)`, of `groups[g]`),
+/// wherever that changes the verifier's feature; NaN for a window that asks none. `step` is
+/// called after each group.
+///
+/// The verifier reads a rival only as `phmm_mean - rival`, clamped at `CLAMP`
+/// (`openworld::features`), so a best at or below the window's level `phmm_mean - CLAMP`
+/// gives the same feature as any other: it comes back -inf. Above its level a window's value
+/// is the exact best. The models run one after the other, each pass of a span with a floor,
+/// the lowest over the windows asking for it of their level or their best so far, whichever
+/// is higher, and the CPU kernel stops a pass once it has proved the pass cannot end above
+/// its floor (`Backend::phmm_forward_above`): a model below the floor changes no window's
+/// value, so the values do not depend on which passes stopped, nor where.
+pub fn best_of_groups(
     backend: &dyn Backend,
     held: &pool::Held,
     pools: &[Vec<Features>],
-    select: impl Fn(usize, &Features) -> bool,
-    group: &[&ActionModel],
+    groups: &[Vec<&ActionModel>],
+    asks: impl Fn(usize, &Features, usize) -> bool,
+    step: &dyn Fn(),
 ) -> Result<Vec<Vec<f64>>> {
-    let mut spans: Vec<(usize, usize)> = pools
+    // Every pool window, by span: (start, end, pool, index).
+    let mut by_span: Vec<(usize, usize, usize, usize)> = pools
         .iter()
         .enumerate()
         .flat_map(|(i, p)| {
             p.iter()
-                .filter(|f| select(i, f))
-                .map(|f| (f.start, f.end))
-                .collect::<Vec<_>>()
+                .enumerate()
+                .map(move |(k, f)| (f.start, f.end, i, k))
         })
         .collect();
-    spans.sort_unstable();
-    spans.dedup();
-    let mut best = vec![f64::NEG_INFINITY; spans.len()];
-    for (piece, out) in spans.chunks(PIECE).zip(best.chunks_mut(PIECE)) {
-        if group.is_empty() {
-            break;
+    by_span.sort_unstable();
+    let mut best: Vec<Vec<f64>> = pools.iter().map(|p| vec![f64::NAN; p.len()]).collect();
+    let (prefix, origin) = (held.prefix, held.origin());
+    for (g, group) in groups.iter().enumerate() {
+        // The spans this group is asked for, with the windows asking (runs of `by_span`).
+        let mut spans: Vec<(usize, usize)> = Vec::new();
+        let mut askers: Vec<(usize, usize)> = Vec::new();
+        let mut bounds: Vec<usize> = vec![0];
+        for run in by_span.chunk_by(|a, b| (a.0, a.1) == (b.0, b.1)) {
+            let before = askers.len();
+            askers.extend(
+                run.iter()
+                    .filter(|&&(_, _, i, k)| asks(i, &pools[i][k], g))
+                    .map(|&(_, _, i, k)| (i, k)),
+            );
+            if askers.len() > before {
+                spans.push((run[0].0, run[0].1));
+                bounds.push(askers.len());
+            }
         }
-        let per_model = vec![piece.to_vec(); group.len()];
-        for scored in pool::score_held(backend, held, group, &per_model)? {
-            for (b, f) in out.iter_mut().zip(&scored) {
-                *b = b.max(f.phmm_mean);
+        for &(i, k) in &askers {
+            if best[i][k].is_nan() {
+                best[i][k] = f64::NEG_INFINITY;
+            }
+        }
+        for (piece, ranges) in spans
+            .chunks(PIECE)
+            .zip(bounds.windows(2).collect::<Vec<_>>().chunks(PIECE))
+        {
+            let windows: Vec<Window> = piece
+                .iter()
+                .map(|&(a, b)| Window {
+                    end: EndStates::Tail,
+                    model: 0,
+                    start: a - origin,
+                    len: b - a + 1,
+                    theta: prefix.theta(a, b),
+                })
+                .collect();
+            for m in group {
+                // Raw log-likelihood floors: the lowest of the askers' means, times the length.
+                let floors: Vec<f64> = ranges
+                    .iter()
+                    .zip(&windows)
+                    .map(|(r, w)| {
+                        let lowest = askers[r[0]..r[1]]
+                            .iter()
+                            .map(|&(i, k)| level(&pools[i][k]).max(best[i][k]))
+                            .fold(f64::INFINITY, f64::min);
+                        lowest * w.len as f64
+                    })
+                    .collect();
+                let ll = backend.phmm_forward_above(held.xyz, &[&m.phmm], &windows, &floors)?;
+                for ((r, v), w) in ranges.iter().zip(ll).zip(&windows) {
+                    let v = v / w.len as f64;
+                    for &(i, k) in &askers[r[0]..r[1]] {
+                        let b = &mut best[i][k];
+                        *b = b.max(v);
+                    }
+                }
+            }
+        }
+        step();
+    }
+    for (p, b) in pools.iter().zip(&mut best) {
+        for (f, v) in p.iter().zip(b.iter_mut()) {
+            if *v <= level(f) {
+                *v = f64::NEG_INFINITY;
             }
         }
     }
-    Ok(pools
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            p.iter()
-                .map(|f| {
-                    if !select(i, f) {
-                        return f64::NAN;
-                    }
-                    let k = spans
-                        .binary_search(&(f.start, f.end))
-                        .expect("every selected span was scored");
-                    best[k]
-                })
-                .collect()
-        })
-        .collect())
+    Ok(best)
 }
 
-/// Fold `other` into `acc`, window by window: the larger value, NaN meaning "no value".
-pub fn fold_max(acc: &mut [Vec<f64>], other: &[Vec<f64>]) {
-    for (a, o) in acc.iter_mut().zip(other) {
-        for (x, y) in a.iter_mut().zip(o) {
-            if x.is_nan() || (!y.is_nan() && *y > *x) {
-                *x = *y;
-            }
-        }
+/// The rival level at or below which window `f`'s verifier feature is the same
+/// (`phmm_mean - rival >= CLAMP`); -inf where there is none (a -inf or NaN mean).
+fn level(f: &Features) -> f64 {
+    let v = f.phmm_mean - CLAMP;
+    if v.is_nan() {
+        f64::NEG_INFINITY
+    } else {
+        v
     }
 }
 
@@ -132,13 +170,19 @@ pub fn best_rival_held(
     models: &[&ActionModel],
     pools: &[Vec<Features>],
 ) -> Result<Vec<Vec<f64>>> {
-    let mut acc: Vec<Vec<f64>> = pools.iter().map(|p| vec![f64::NAN; p.len()]).collect();
-    for task in tasks(models) {
-        let group: Vec<&ActionModel> = models.iter().copied().filter(|m| m.task == task).collect();
-        let vals = group_best_held(backend, held, pools, |i, _| models[i].task != task, &group)?;
-        fold_max(&mut acc, &vals);
-    }
-    Ok(acc)
+    let names = tasks(models);
+    let groups: Vec<Vec<&ActionModel>> = names
+        .iter()
+        .map(|t| models.iter().copied().filter(|m| &m.task == t).collect())
+        .collect();
+    best_of_groups(
+        backend,
+        held,
+        pools,
+        &groups,
+        |i, _, g| models[i].task != names[g],
+        &|| {},
+    )
 }
 
 #[cfg(test)]
@@ -174,31 +218,61 @@ mod tests {
             .0
     }
 
+    /// Every window's rival against brute force (each other task's model scored on the
+    /// window alone): the exact best where it is above the window's level, -inf at or below
+    /// it, NaN with no other task; so the verifier's rival feature is brute force's, exactly.
+    /// Random spans, some shared between models, over three tasks, a third of the windows
+    /// with their own means raised; both cases occur.
     #[test]
-    fn the_rival_is_the_best_other_task_model_on_the_same_samples() {
-        let (milk, cereal) = (task("milk_pouring"), task("cereal_pouring"));
-        let (a, b, c) = (
+    fn the_rival_is_the_best_other_task_model_wherever_the_verifier_reads_it() {
+        use crate::extract::openworld::features;
+        use crate::rng::Rng;
+        let (milk, cereal, peg) = (
+            task("milk_pouring"),
+            task("cereal_pouring"),
+            task("peg_in_hole"),
+        );
+        let models = [
             train(&milk, "grasp"),
             train(&milk, "pour"),
             train(&cereal, "grasp"),
-        );
-        let rec = milk.recordings[0].rec.clone();
-        let models = [&a, &b, &c];
-        let wins = vec![
-            vec![(3usize, 30usize), (10, 60)],
-            vec![(0, 25)],
-            vec![(5, 40)],
+            train(&peg, "grasp"),
         ];
-        let pools = pool::score_windows(&Cpu, &rec, &models, &wins).unwrap();
-        let r = best_rival(&Cpu, &rec, &models, &pools).unwrap();
-        // Brute force: every other task's model scored directly on each window.
+        let refs: Vec<&ActionModel> = models.iter().collect();
+        let rec = milk.recordings[0].rec.clone();
+        let mut rng = Rng::new(3);
+        let t = rec.len();
+        let mut shared = Vec::new();
+        let wins: Vec<Vec<(usize, usize)>> = (0..refs.len())
+            .map(|_| {
+                (0..60)
+                    .map(|k| {
+                        if k % 5 == 0 && !shared.is_empty() {
+                            return shared[rng.below(shared.len() as u64) as usize];
+                        }
+                        let len = 5 + rng.below(120) as usize;
+                        let a = rng.below((t - len) as u64) as usize;
+                        shared.push((a, a + len - 1));
+                        (a, a + len - 1)
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut pools = pool::score_windows(&Cpu, &rec, &refs, &wins).unwrap();
+        // Raise a third of the windows' own means, as a window its model explains far better
+        // than any rival: their levels rise above every rival (and differ between the models
+        // sharing a span).
+        for p in &mut pools {
+            for f in p.iter_mut().step_by(3) {
+                f.phmm_mean += 100.0;
+            }
+        }
+        let r = best_rival(&Cpu, &rec, &refs, &pools).unwrap();
+        let (mut exact, mut below) = (0, 0);
         for (i, p) in pools.iter().enumerate() {
             for (k, f) in p.iter().enumerate() {
                 let mut want = f64::NAN;
-                for m in models.iter() {
-                    if m.task == models[i].task {
-                        continue;
-                    }
+                for m in refs.iter().filter(|m| m.task != refs[i].task) {
                     let s = pool::score_windows(&Cpu, &rec, &[m], &[vec![(f.start, f.end)]])
                         .unwrap()[0][0]
                         .phmm_mean;
@@ -206,19 +280,29 @@ mod tests {
                         want = s;
                     }
                 }
-                if want.is_nan() {
-                    assert!(r[i][k].is_nan(), "model {i} window {k}: no rival expected");
+                let got = r[i][k];
+                if want > level(f) {
+                    assert_eq!(got.to_bits(), want.to_bits(), "model {i} window {k}");
+                    exact += 1;
                 } else {
-                    assert!((r[i][k] - want).abs() <= 1e-12 * want.abs().max(1.0));
+                    assert_eq!(got, f64::NEG_INFINITY, "model {i} window {k}: {want}");
+                    below += 1;
                 }
+                let (a, b) = (
+                    features(refs[i], f, 0.0, None, got),
+                    features(refs[i], f, 0.0, None, want),
+                );
+                assert_eq!(a, b, "model {i} window {k}: the verifier's features differ");
             }
         }
-    }
-
-    #[test]
-    fn fold_max_keeps_the_larger_value_and_fills_gaps() {
-        let mut acc = vec![vec![f64::NAN, 1.0, 3.0]];
-        fold_max(&mut acc, &[vec![2.0, f64::NAN, 4.0]]);
-        assert_eq!(acc, vec![vec![2.0, 1.0, 4.0]]);
+        assert!(
+            exact > 20 && below > 20,
+            "{exact} exact, {below} below: a weak test"
+        );
+        let one = best_rival(&Cpu, &rec, &refs[..2], &pools[..2]).unwrap();
+        assert!(
+            one.iter().flatten().all(|v| v.is_nan()),
+            "one task: no rival"
+        );
     }
 }

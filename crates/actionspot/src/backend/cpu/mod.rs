@@ -33,4 +33,14 @@ impl Backend for Cpu {
     ) -> Result<Vec<f64>> {
         phmm_forward::phmm_forward(xyz, models, windows)
     }
+
+    fn phmm_forward_above(
+        &self,
+        xyz: &[[f64; 3]],
+        models: &[&Phmm],
+        windows: &[Window],
+        floors: &[f64],
+    ) -> Result<Vec<f64>> {
+        phmm_forward::phmm_forward_above(xyz, models, windows, floors)
+    }
 }

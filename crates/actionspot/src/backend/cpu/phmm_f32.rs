@@ -131,13 +131,25 @@ fn max_sum(r: &[f32], e: &[f32]) -> f32 {
     acc.iter().fold(NEG, |a, &v| if v > a { v } else { a })
 }
 
-/// ln P(x | theta) over the chosen end states of a band-1 model (module doc).
+/// Relative and absolute slack of `forward`'s floor test: ten times the error the kernel is
+/// held to against the f64 oracle (`1e-4 (len + |oracle|)`, tests/phmm_fast.rs), plus one nat,
+/// so a window the test stops would have come out below its floor here as well.
+const FLOOR_SLACK: (f64, f64) = (1e-3, 1.0);
+
+/// ln P(x | theta) over the chosen end states of a band-1 model (module doc); -inf as soon as
+/// it is proved below `floor` (-inf: never).
+///
+/// The floor test, after each block of samples: the mass of alpha_t over all states is at
+/// most `O_t + max_j r_t(j) + ln(live states)`, and each later sample multiplies it by at
+/// most the largest emission times a transition row's sum (1, to `Phmm::new`'s 1e-6), so
+/// ln P over any end states is at most that plus `(len - t) (ln_norm_max + 1e-6)`.
 #[inline(always)]
 pub(super) fn forward<M: Madd>(
     p: &Prepared,
     x: &[[f64; 3]],
     theta: [f64; 3],
     end: EndStates,
+    floor: f64,
     sc: &mut Scratch,
 ) -> f64 {
     debug_assert_eq!(p.band, 1);
@@ -207,6 +219,18 @@ pub(super) fn forward<M: Madd>(
             hi = n - 1;
         }
         t += nb;
+        if floor > f64::NEG_INFINITY && t < x.len() {
+            let live = &cur[1..2 + hi];
+            let top = live.iter().fold(NEG, |a, &v| if v > a { v } else { a }) as f64;
+            let bound = off
+                + top
+                + (live.len() as f64).ln()
+                + (x.len() - t) as f64 * (p.ln_norm_max + 1e-6);
+            let slack = FLOOR_SLACK.0 * (x.len() as f64 + bound.abs()) + FLOOR_SLACK.1;
+            if bound + slack < floor {
+                return f64::NEG_INFINITY;
+            }
+        }
     }
     let r = match end {
         EndStates::All => &cur[1..2 + hi],

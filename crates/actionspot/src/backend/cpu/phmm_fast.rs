@@ -65,13 +65,39 @@ pub fn forward_with(
     end: EndStates,
     scratch: &mut Scratch,
 ) -> f64 {
+    forward_above(
+        precision,
+        isa,
+        prep,
+        x,
+        theta,
+        end,
+        f64::NEG_INFINITY,
+        scratch,
+    )
+}
+
+/// `forward_with`, except that the pass may stop and return -inf once it has proved the
+/// log-likelihood below `floor` (`Backend::phmm_forward_above`; the mixed band-1 kernel
+/// checks, the f64 kernel runs to the end).
+#[allow(clippy::too_many_arguments)]
+pub fn forward_above(
+    precision: Precision,
+    isa: Isa,
+    prep: &Prepared,
+    x: &[[f64; 3]],
+    theta: [f64; 3],
+    end: EndStates,
+    floor: f64,
+    scratch: &mut Scratch,
+) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if isa == Isa::Best && has_avx2_fma() {
         // SAFETY: the CPU supports AVX2 and FMA (checked just above), the only requirement of
         // a `target_feature` function; its body is safe Rust.
-        return unsafe { forward_avx2(precision, prep, x, theta, end, scratch) };
+        return unsafe { forward_avx2(precision, prep, x, theta, end, floor, scratch) };
     }
-    kernel::<Plain>(precision, prep, x, theta, end, scratch)
+    kernel::<Plain>(precision, prep, x, theta, end, floor, scratch)
 }
 
 /// Whether `forward` runs the AVX2+FMA instantiation on this CPU.
@@ -93,10 +119,11 @@ fn kernel<M: Madd>(
     x: &[[f64; 3]],
     theta: [f64; 3],
     end: EndStates,
+    floor: f64,
     scratch: &mut Scratch,
 ) -> f64 {
     if precision == Precision::Mixed && prep.band == 1 {
-        super::phmm_f32::forward::<M>(prep, x, theta, end, scratch)
+        super::phmm_f32::forward::<M>(prep, x, theta, end, floor, scratch)
     } else {
         forward_impl::<M>(prep, x, theta, end, scratch)
     }
@@ -110,9 +137,10 @@ unsafe fn forward_avx2(
     x: &[[f64; 3]],
     theta: [f64; 3],
     end: EndStates,
+    floor: f64,
     scratch: &mut Scratch,
 ) -> f64 {
-    kernel::<Fused>(precision, prep, x, theta, end, scratch)
+    kernel::<Fused>(precision, prep, x, theta, end, floor, scratch)
 }
 
 /// `exp(x)` for x <= 0, branch-free so loops over it vectorise; below -708 it returns
@@ -285,13 +313,26 @@ pub fn score(
     w: &Window,
     scratch: &mut Scratch,
 ) -> f64 {
-    forward_with(
+    score_above(precision, prepared, xyz, w, f64::NEG_INFINITY, scratch)
+}
+
+/// `score` with a floor (`forward_above`).
+pub fn score_above(
+    precision: Precision,
+    prepared: &[Prepared],
+    xyz: &[[f64; 3]],
+    w: &Window,
+    floor: f64,
+    scratch: &mut Scratch,
+) -> f64 {
+    forward_above(
         precision,
         Isa::Best,
         &prepared[w.model],
         &xyz[w.start..w.start + w.len],
         w.theta,
         w.end,
+        floor,
         scratch,
     )
 }

@@ -33,6 +33,33 @@ pub fn phmm_forward_with(
         .collect())
 }
 
+/// `phmm_forward`, except that a window may come out -inf once the kernel has proved its
+/// log-likelihood below `floors[i]` (`Backend::phmm_forward_above`).
+pub fn phmm_forward_above(
+    xyz: &[[f64; 3]],
+    models: &[&Phmm],
+    windows: &[Window],
+    floors: &[f64],
+) -> Result<Vec<f64>> {
+    check_windows(xyz.len(), models.len(), windows)?;
+    if floors.len() != windows.len() {
+        return Err(Error::usage(format!(
+            "{} floors for {} windows",
+            floors.len(),
+            windows.len()
+        )));
+    }
+    let prepared: Vec<Prepared> = models.iter().map(|m| Prepared::new(m)).collect();
+    Ok(windows
+        .par_iter()
+        .zip(floors)
+        .with_min_len(4)
+        .map_init(Scratch::default, |sc, (w, &floor)| {
+            phmm_fast::score_above(Precision::Mixed, &prepared, xyz, w, floor, sc)
+        })
+        .collect())
+}
+
 /// The oracle: every window by `Phmm::forward_to`.
 pub fn phmm_forward_oracle(
     xyz: &[[f64; 3]],

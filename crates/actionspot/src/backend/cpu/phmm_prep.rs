@@ -28,6 +28,9 @@ pub struct Prepared {
     /// kernel's emission (`emissions32`).
     pub(super) l32: [Vec<f32>; 6],
     pub(super) ln_norm32: Vec<f32>,
+    /// The largest `ln_norm`: no emission exceeds it, so no sample adds more to ln alpha's
+    /// mass (`phmm_f32::forward`'s floor).
+    pub(super) ln_norm_max: f64,
     /// `L W` and `L b`, entry by entry over the states: `c_j(theta) = lw_j theta + lb_j`
     /// (`lw[3 r + k][j]`, `lb[r][j]`), so the offsets of a window vectorise.
     lw: [Vec<f64>; 9],
@@ -80,6 +83,7 @@ impl Prepared {
             v.resize(padded, 0.0);
         }
         let mut ln_norm: Vec<f64> = (0..s).map(|j| m.ln_norm(j)).collect();
+        let ln_norm_max = ln_norm.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         ln_norm.resize(padded, f64::NEG_INFINITY);
         let to32 = |d: usize| -> Vec<f32> {
             let mut v: Vec<f32> = ln_trans[d].iter().map(|&x| x as f32).collect();
@@ -112,6 +116,7 @@ impl Prepared {
             ln_move32,
             l32,
             ln_norm32,
+            ln_norm_max,
             lw,
             lb,
             lwi,

@@ -68,7 +68,7 @@ impl Prefix {
     }
 
     /// Theta of Eq. (17): the mean position over window [a, b].
-    fn theta(&self, a: usize, b: usize) -> [f64; 3] {
+    pub fn theta(&self, a: usize, b: usize) -> [f64; 3] {
         let n = (b - a + 1) as f64;
         let (a, b) = (a - self.origin, b - self.origin);
         [0, 1, 2].map(|k| (self.pos[b + 1][k] - self.pos[a][k]) / n)
