@@ -17,8 +17,8 @@
 use crate::backend::{Backend, EndStates, Window};
 use crate::data::recording::Recording;
 use crate::error::Result;
-use crate::extract::openworld::CLAMP;
 use crate::extract::pool::{self, Features};
+use crate::model::open::CLAMP;
 use crate::model::ActionModel;
 
 /// Distinct windows scored per batched forward pass.

@@ -7,6 +7,10 @@ use serde::{Deserialize, Deserializer, Serialize};
 /// (`extract::openworld::features`).
 pub const VERIFIER_LEN: usize = 8;
 
+/// Verifier features beyond this magnitude carry no more information (and keep -inf out of
+/// the fit): `extract::openworld::features` clamps every feature to it.
+pub const CLAMP: f64 = 50.0;
+
 /// Model files written before the rival feature hold 7 coefficients: the missing rival
 /// coefficient is 0, so such a file scores exactly as it did.
 fn verifier_compat<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; VERIFIER_LEN], D::Error> {

@@ -8,13 +8,11 @@ use crate::extract::combine;
 use crate::extract::norm::FeatureNorm;
 use crate::extract::pool::{combined, Features};
 use crate::extract::rivals;
+pub use crate::model::open::CLAMP;
 use crate::model::open::{OpenWorld, VERIFIER_LEN};
 use crate::model::ActionModel;
 use serde::Serialize;
 use std::collections::HashMap;
-
-/// Features beyond this magnitude carry no more information (and keep -inf out of the fit).
-pub const CLAMP: f64 = 50.0;
 
 /// Number of verifier features.
 pub const NF: usize = VERIFIER_LEN - 1;
