@@ -7,7 +7,7 @@ use actionspot::analysis::recognize::PhaseMode;
 use actionspot::analysis::recognize_run::apply_phase;
 use actionspot::analysis::train_run::{train_dataset, train_steps};
 use actionspot::backend::cpu::Cpu;
-use actionspot::data::{dataset, synth};
+use actionspot::data::dataset;
 use actionspot::error::ErrorKind;
 use actionspot::extract::calibrate::{self, ActionCalibration};
 use actionspot::extract::open_calibrate::{self, TaskTraining};
@@ -19,29 +19,10 @@ use actionspot::progress::Progress;
 use actionspot::train::TrainConfig;
 use std::sync::{Arc, Mutex};
 
-const SEED: u64 = 11;
+mod common;
+use common::tasks;
 
-/// Three tasks of the generated dataset, their first `n` recordings each.
-fn tasks(n: usize) -> (tempfile::TempDir, Vec<dataset::Task>) {
-    let dir = tempfile::tempdir().unwrap();
-    let mut kept = std::collections::HashMap::new();
-    for (rel, bytes) in synth::files(5) {
-        let task = rel.split('/').next().unwrap().to_string();
-        if !["milk_pouring", "box_opening", "peg_in_hole"].contains(&task.as_str()) {
-            continue;
-        }
-        let k = kept.entry(task).or_insert(0);
-        if *k < n {
-            let p = dir.path().join(&rel);
-            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-            std::fs::write(p, bytes).unwrap();
-            *k += 1;
-        }
-    }
-    let tasks = dataset::load(dir.path(), None, &mut |_| {}).unwrap();
-    assert_eq!(tasks.len(), 3);
-    (dir, tasks)
-}
+const SEED: u64 = 11;
 
 fn cfg() -> TrainConfig {
     TrainConfig {

@@ -305,18 +305,8 @@ fn lse(v: &[f64]) -> f64 {
     crate::model::phmm::log_sum_exp(v)
 }
 
-/// `Window` scoring through the fast path (what the CPU backend runs).
-pub fn score(
-    precision: Precision,
-    prepared: &[Prepared],
-    xyz: &[[f64; 3]],
-    w: &Window,
-    scratch: &mut Scratch,
-) -> f64 {
-    score_above(precision, prepared, xyz, w, f64::NEG_INFINITY, scratch)
-}
-
-/// `score` with a floor (`forward_above`).
+/// `Window` scoring through the fast path (what the CPU backend runs), with a floor
+/// (`forward_above`; -inf: none).
 pub fn score_above(
     precision: Precision,
     prepared: &[Prepared],

@@ -22,13 +22,25 @@ pub fn phmm_forward_with(
     models: &[&Phmm],
     windows: &[Window],
 ) -> Result<Vec<f64>> {
+    forward_batch(precision, xyz, models, windows, |_| f64::NEG_INFINITY)
+}
+
+/// Every window through the fast kernel, in parallel, window `i` with floor `floor(i)`.
+fn forward_batch(
+    precision: Precision,
+    xyz: &[[f64; 3]],
+    models: &[&Phmm],
+    windows: &[Window],
+    floor: impl Fn(usize) -> f64 + Sync,
+) -> Result<Vec<f64>> {
     check_windows(xyz.len(), models.len(), windows)?;
     let prepared: Vec<Prepared> = models.iter().map(|m| Prepared::new(m)).collect();
     Ok(windows
         .par_iter()
+        .enumerate()
         .with_min_len(4)
-        .map_init(Scratch::default, |sc, w| {
-            phmm_fast::score(precision, &prepared, xyz, w, sc)
+        .map_init(Scratch::default, |sc, (i, w)| {
+            phmm_fast::score_above(precision, &prepared, xyz, w, floor(i), sc)
         })
         .collect())
 }
@@ -41,7 +53,6 @@ pub fn phmm_forward_above(
     windows: &[Window],
     floors: &[f64],
 ) -> Result<Vec<f64>> {
-    check_windows(xyz.len(), models.len(), windows)?;
     if floors.len() != windows.len() {
         return Err(Error::usage(format!(
             "{} floors for {} windows",
@@ -49,15 +60,7 @@ pub fn phmm_forward_above(
             windows.len()
         )));
     }
-    let prepared: Vec<Prepared> = models.iter().map(|m| Prepared::new(m)).collect();
-    Ok(windows
-        .par_iter()
-        .zip(floors)
-        .with_min_len(4)
-        .map_init(Scratch::default, |sc, (w, &floor)| {
-            phmm_fast::score_above(Precision::Mixed, &prepared, xyz, w, floor, sc)
-        })
-        .collect())
+    forward_batch(Precision::Mixed, xyz, models, windows, |i| floors[i])
 }
 
 /// The oracle: every window by `Phmm::forward_to`.
