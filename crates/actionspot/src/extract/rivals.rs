@@ -8,11 +8,11 @@
 //! per-sample log-likelihood ratio between two explanations of the window, and the verifier
 //! (`openworld`) weighs it as one feature.
 //!
-//! Cost: each distinct window of a pool is scored by every model of every other task, one
-//! model after the other (one batched forward pass per model and piece of `PIECE` windows, so
-//! memory stays bounded), each pass with a floor below which its value changes nothing
-//! (`best_of_groups`): on the shipped data's training the kernel stops 61% of the passes and
-//! runs 56% of the samples (docs/performance.md "Rivals where the verifier reads them").
+//! Cost: each distinct window of a pool is scored by every model of every other task (one
+//! batched forward pass per model and piece of `PIECE` windows, so memory stays bounded), each
+//! pass with a floor below which its value changes nothing (`best_of_groups`), the model
+//! likeliest to be a window's best first, so the others meet a high floor
+//! (docs/performance.md "Rivals where the verifier reads them").
 
 use crate::backend::{Backend, EndStates, Window};
 use crate::data::recording::Recording;
@@ -32,11 +32,14 @@ const PIECE: usize = 1 << 14;
 /// The verifier reads a rival only as `phmm_mean - rival`, clamped at `CLAMP`
 /// (`openworld::features`), so a best at or below the window's level `phmm_mean - CLAMP`
 /// gives the same feature as any other: it comes back -inf. Above its level a window's value
-/// is the exact best. The models run one after the other, each pass of a span with a floor,
-/// the lowest over the windows asking for it of their level or their best so far, whichever
-/// is higher, and the CPU kernel stops a pass once it has proved the pass cannot end above
-/// its floor (`Backend::phmm_forward_above`): a model below the floor changes no window's
-/// value, so the values do not depend on which passes stopped, nor where.
+/// is the exact best. Each pass of a span has a floor, the lowest over the windows asking for
+/// it of their level or their best so far, whichever is higher, and the CPU kernel stops a
+/// pass once it has proved the pass cannot end above its floor
+/// (`Backend::phmm_forward_above`): a model below the floor changes no window's value, so the
+/// values do not depend on which passes stopped, nor where, nor on the order of the passes.
+/// The order only decides how many stop: every model first on one span in `PILOT` (by start),
+/// then on each other span its last pilot's best model, then the rest against floors that
+/// are mostly already the span's best.
 pub fn best_of_groups(
     backend: &dyn Backend,
     held: &pool::Held,
@@ -45,7 +48,7 @@ pub fn best_of_groups(
     asks: impl Fn(usize, &Features, usize) -> bool,
     step: &dyn Fn(),
 ) -> Result<Vec<Vec<f64>>> {
-    // Every pool window, by span: (start, end, pool, index).
+    // Every pool window, by span: (start, end, pool, index); a run of one span is a "run".
     let mut by_span: Vec<(usize, usize, usize, usize)> = pools
         .iter()
         .enumerate()
@@ -56,66 +59,129 @@ pub fn best_of_groups(
         })
         .collect();
     by_span.sort_unstable();
-    let mut best: Vec<Vec<f64>> = pools.iter().map(|p| vec![f64::NAN; p.len()]).collect();
-    let (prefix, origin) = (held.prefix, held.origin());
-    for (g, group) in groups.iter().enumerate() {
-        // The spans this group is asked for, with the windows asking (runs of `by_span`).
-        let mut spans: Vec<(usize, usize)> = Vec::new();
-        let mut askers: Vec<(usize, usize)> = Vec::new();
-        let mut bounds: Vec<usize> = vec![0];
-        for run in by_span.chunk_by(|a, b| (a.0, a.1) == (b.0, b.1)) {
-            let before = askers.len();
-            askers.extend(
+    let runs: Vec<&[(usize, usize, usize, usize)]> =
+        by_span.chunk_by(|a, b| (a.0, a.1) == (b.0, b.1)).collect();
+    // The runs `which` selects that group `g` is asked for, with the windows asking; built
+    // per round and group, so one group's lists exist at a time.
+    let asked = |g: usize, which: &dyn Fn(usize) -> bool| {
+        let mut a = Asked {
+            runs: Vec::new(),
+            askers: Vec::new(),
+            bounds: vec![0],
+        };
+        for (r, run) in runs.iter().enumerate().filter(|(r, _)| which(*r)) {
+            let before = a.askers.len();
+            a.askers.extend(
                 run.iter()
                     .filter(|&&(_, _, i, k)| asks(i, &pools[i][k], g))
                     .map(|&(_, _, i, k)| (i, k)),
             );
-            if askers.len() > before {
-                spans.push((run[0].0, run[0].1));
-                bounds.push(askers.len());
+            if a.askers.len() > before {
+                a.runs.push(r);
+                a.bounds.push(a.askers.len());
             }
         }
-        for &(i, k) in &askers {
-            if best[i][k].is_nan() {
-                best[i][k] = f64::NEG_INFINITY;
-            }
+        a
+    };
+    let mut best: Vec<Vec<f64>> = pools.iter().map(|p| vec![f64::NAN; p.len()]).collect();
+    // A window that asks is -inf until a pass beats that (NaN: it asks none).
+    let asking = |a: &Asked, best: &mut Vec<Vec<f64>>| {
+        for &(i, k) in &a.askers {
+            best[i][k] = best[i][k].max(f64::NEG_INFINITY);
         }
-        for (piece, ranges) in spans
-            .chunks(PIECE)
-            .zip(bounds.windows(2).collect::<Vec<_>>().chunks(PIECE))
-        {
+    };
+    // Per run, the model (group, index) with the best value so far: the pilot runs' winners
+    // predict their neighbours'.
+    let mut winner: Vec<Option<(f64, usize, usize)>> = vec![None; runs.len()];
+    let (prefix, origin) = (held.prefix, held.origin());
+    let pass = |a: &Asked,
+                g: usize,
+                m: usize,
+                positions: &[usize],
+                best: &mut Vec<Vec<f64>>,
+                winner: &mut Vec<Option<(f64, usize, usize)>>|
+     -> Result<()> {
+        for piece in positions.chunks(PIECE) {
             let windows: Vec<Window> = piece
                 .iter()
-                .map(|&(a, b)| Window {
-                    end: EndStates::Tail,
-                    model: 0,
-                    start: a - origin,
-                    len: b - a + 1,
-                    theta: prefix.theta(a, b),
+                .map(|&p| {
+                    let (s, e) = (runs[a.runs[p]][0].0, runs[a.runs[p]][0].1);
+                    Window {
+                        end: EndStates::Tail,
+                        model: 0,
+                        start: s - origin,
+                        len: e - s + 1,
+                        theta: prefix.theta(s, e),
+                    }
                 })
                 .collect();
-            for m in group {
-                // Raw log-likelihood floors: the lowest of the askers' means, times the length.
-                let floors: Vec<f64> = ranges
-                    .iter()
-                    .zip(&windows)
-                    .map(|(r, w)| {
-                        let lowest = askers[r[0]..r[1]]
-                            .iter()
-                            .map(|&(i, k)| level(&pools[i][k]).max(best[i][k]))
-                            .fold(f64::INFINITY, f64::min);
-                        lowest * w.len as f64
-                    })
-                    .collect();
-                let ll = backend.phmm_forward_above(held.xyz, &[&m.phmm], &windows, &floors)?;
-                for ((r, v), w) in ranges.iter().zip(ll).zip(&windows) {
-                    let v = v / w.len as f64;
-                    for &(i, k) in &askers[r[0]..r[1]] {
-                        let b = &mut best[i][k];
-                        *b = b.max(v);
-                    }
+            // Raw log-likelihood floors: the lowest of the askers' means, times the length.
+            let floors: Vec<f64> = piece
+                .iter()
+                .zip(&windows)
+                .map(|(&p, w)| {
+                    let lowest = a.askers[a.bounds[p]..a.bounds[p + 1]]
+                        .iter()
+                        .map(|&(i, k)| level(&pools[i][k]).max(best[i][k]))
+                        .fold(f64::INFINITY, f64::min);
+                    lowest * w.len as f64
+                })
+                .collect();
+            let ll =
+                backend.phmm_forward_above(held.xyz, &[&groups[g][m].phmm], &windows, &floors)?;
+            for ((&p, v), w) in piece.iter().zip(ll).zip(&windows) {
+                let v = v / w.len as f64;
+                for &(i, k) in &a.askers[a.bounds[p]..a.bounds[p + 1]] {
+                    let b = &mut best[i][k];
+                    *b = b.max(v);
+                }
+                let win = &mut winner[a.runs[p]];
+                if v > f64::NEG_INFINITY && win.is_none_or(|(u, _, _)| v > u) {
+                    *win = Some((v, g, m));
                 }
             }
+        }
+        Ok(())
+    };
+    // The order of the passes changes no value (a pass stopped below its floor changes
+    // nothing), only how many stop: first every model on the pilot runs (one in `PILOT`),
+    // then each other run's predicted best (its last pilot's winner), so the remaining
+    // passes meet floors near their best.
+    let pilot = |r: usize| r.is_multiple_of(PILOT);
+    for (g, group) in groups.iter().enumerate() {
+        let a = asked(g, &pilot);
+        asking(&a, &mut best);
+        let all: Vec<usize> = (0..a.runs.len()).collect();
+        for m in 0..group.len() {
+            pass(&a, g, m, &all, &mut best, &mut winner)?;
+        }
+    }
+    let mut predicted: Vec<Option<(usize, usize)>> = vec![None; runs.len()];
+    let mut last = None;
+    for (r, pred) in predicted.iter_mut().enumerate() {
+        if pilot(r) {
+            last = winner[r].map(|(_, g, m)| (g, m));
+        } else {
+            *pred = last;
+        }
+    }
+    for (g, group) in groups.iter().enumerate() {
+        let a = asked(g, &|r| predicted[r].is_some_and(|(h, _)| h == g));
+        for m in 0..group.len() {
+            let positions: Vec<usize> = (0..a.runs.len())
+                .filter(|&p| predicted[a.runs[p]] == Some((g, m)))
+                .collect();
+            pass(&a, g, m, &positions, &mut best, &mut winner)?;
+        }
+    }
+    for (g, group) in groups.iter().enumerate() {
+        let a = asked(g, &|r| !pilot(r));
+        asking(&a, &mut best);
+        for m in 0..group.len() {
+            let positions: Vec<usize> = (0..a.runs.len())
+                .filter(|&p| predicted[a.runs[p]] != Some((g, m)))
+                .collect();
+            pass(&a, g, m, &positions, &mut best, &mut winner)?;
         }
         step();
     }
@@ -127,6 +193,17 @@ pub fn best_of_groups(
         }
     }
     Ok(best)
+}
+
+/// One run in `PILOT` (of the distinct spans, by start) is scored by every model first.
+const PILOT: usize = 8;
+
+/// The runs (distinct spans) one group is asked for, and the windows asking each:
+/// `askers[bounds[p]..bounds[p + 1]]` ask for `runs[p]`.
+struct Asked {
+    runs: Vec<usize>,
+    askers: Vec<(usize, usize)>,
+    bounds: Vec<usize>,
 }
 
 /// The rival level at or below which window `f`'s verifier feature is the same
