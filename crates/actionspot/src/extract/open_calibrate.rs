@@ -161,7 +161,11 @@ pub fn calibrate(
         for &(_, k, part) in own.iter().filter(|o| o.0 == ti) {
             let r = t.cv.recordings[k];
             let fold: Vec<&ActionModel> = t.cv.fold_models[t.cv.folds[k]].iter().collect();
-            let pools = pool::pool(backend, t.cv.recording(t.task, r), &fold, &w, &wide_cfg)?;
+            // The cross-validation pooled this recording coarse with these models.
+            let coarse: Vec<Vec<Features>> =
+                t.cv.samples.iter().map(|s| s[k].pool.clone()).collect();
+            let rec = t.cv.recording(t.task, r);
+            let pools = pool::pool_of_coarse(backend, rec, &fold, &w, &wide_cfg, &coarse)?;
             step();
             held.push(Held {
                 first,

@@ -40,8 +40,12 @@ pub(crate) use proposals::{psm_blocks, psm_proposals, psm_tiles, thin};
 pub(crate) use refinement::refinement_windows;
 pub(crate) use retention::{narrow, retain};
 pub(crate) use score::{score_held, score_windows, Held, Prefix};
+#[cfg(test)]
+pub(crate) use stream::pool;
 pub use stream::PoolTimes;
-pub(crate) use stream::{coarse_pool, grid_ended, pool, pool_except, score_chunk, stream};
+pub(crate) use stream::{
+    coarse_pool, grid_ended, pool_except, pool_of_coarse, score_chunk, stream,
+};
 
 /// Fixtures the pool's tests share with `extract::select`'s.
 #[cfg(test)]

@@ -109,7 +109,9 @@ impl PoolTimes {
 
 /// The full pool: per block, the coarse pool and a finer grid around its best windows by
 /// `weights[m]`, then the block's retained windows (`retain`). Sorted by (start, end).
-/// (`extract::select::scan` does the same pass and also feeds task decoding.)
+/// (`extract::select::scan` does the same pass and also feeds task decoding; the library
+/// calls `pool_except` and `pool_of_coarse`, the tests this.)
+#[cfg(test)]
 pub fn pool(
     backend: &dyn Backend,
     rec: &Recording,
@@ -143,6 +145,44 @@ pub fn pool_except(
     stream_except(
         backend, rec, models, weights, cfg, skip, &mut times, &mut keep,
     )?;
+    Ok(out)
+}
+
+/// `pool` from its coarse windows already scored: `coarse[m]` is `coarse_pool` of the same
+/// observation, models and pool parameters (sorted by (start, end)), so only the refinement
+/// is scored, chunk by chunk as `pool` does. Equal to `pool` window for window (tested):
+/// calibration's held-out recordings are pooled coarse for the per-action fit and in full
+/// for the open-world fit.
+pub fn pool_of_coarse(
+    backend: &dyn Backend,
+    rec: &Recording,
+    models: &[&ActionModel],
+    weights: &[Weights],
+    cfg: &Checked<PoolConfig>,
+    coarse: &[Vec<Features>],
+) -> Result<Vec<Vec<Features>>> {
+    let t = rec.len();
+    let prefix = Prefix::new(rec);
+    let held = Held::all(rec, &prefix);
+    let mut out: Vec<Vec<Features>> = vec![Vec::new(); models.len()];
+    let chunk = cfg.block_starts * cfg.chunk_blocks;
+    for lo in (0..t).step_by(chunk) {
+        let starts = lo..(lo + chunk).min(t);
+        let part: Vec<Vec<Features>> = coarse
+            .iter()
+            .map(|c| {
+                let a = c.partition_point(|f| f.start < starts.start);
+                let b = c.partition_point(|f| f.start < starts.end);
+                c[a..b].to_vec()
+            })
+            .collect();
+        let extra = refinement_windows(&part, models, weights, t, cfg, starts);
+        let refined = score_held(backend, &held, models, &extra)?;
+        for (m, (mut c, r)) in part.into_iter().zip(refined).enumerate() {
+            c.extend(r);
+            out[m].extend(retain(c, &weights[m], models[m], cfg));
+        }
+    }
     Ok(out)
 }
 
@@ -356,6 +396,33 @@ mod tests {
                 part.iter().map(Vec::len).sum::<usize>() < full.iter().map(Vec::len).sum::<usize>()
             );
         }
+    }
+
+    /// Pooling from the coarse pool (`pool_of_coarse`) is `pool`, byte for byte: several
+    /// blocks and chunks (T = 2,050 is a multiple of neither), two models, keeps from 1 to
+    /// every window, and the default parameters on a recording of the shipped kind.
+    #[test]
+    fn pools_from_their_coarse_windows_equal_pools() {
+        let (m, n) = (model(), model_of("withdraw"));
+        let rec = long_recording(2050);
+        let models = [&m, &n];
+        let w = [DEFAULT_WEIGHTS, DEFAULT_WEIGHTS];
+        for (keep, chunk_blocks) in [(1, 1), (20, 2), (20, 3), (MAX_POOL, 100)] {
+            let cfg = small_blocks(keep, chunk_blocks);
+            let coarse = coarse_pool(&Cpu, &rec, &models, &cfg).unwrap();
+            let want = pool(&Cpu, &rec, &models, &w, &cfg).unwrap();
+            let got = pool_of_coarse(&Cpu, &rec, &models, &w, &cfg, &coarse).unwrap();
+            assert_eq!(got, want, "keep {keep}, chunks of {chunk_blocks} blocks");
+            assert!(want.iter().all(|p| !p.is_empty()));
+        }
+        let rec = &crate::data::synth::generate(6)[3].rec;
+        let cfg = PoolConfig::default().check().unwrap();
+        let coarse = coarse_pool(&Cpu, rec, &models, &cfg).unwrap();
+        let want = pool(&Cpu, rec, &models, &w, &cfg).unwrap();
+        assert_eq!(
+            pool_of_coarse(&Cpu, rec, &models, &w, &cfg, &coarse).unwrap(),
+            want
+        );
     }
 
     /// A block depends only on its own windows: processing the observation one block at a
