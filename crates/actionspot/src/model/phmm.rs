@@ -352,13 +352,33 @@ pub fn theta_of(x: &[[f64; 3]]) -> [f64; 3] {
 }
 
 /// ln sum exp, stable for any mix of finite values and -inf (all -inf gives -inf).
+///
+/// The term at the maximum is exp(0) = 1 and a -inf term exp(-inf) = 0, exactly, so neither
+/// calls `exp`: the same bits, and in Baum-Welch's two-term sums (band 1) half the calls
+/// (`tests::log_sum_exp_skips_only_exact_terms`).
 pub fn log_sum_exp(v: &[f64]) -> f64 {
     let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     if m == f64::NEG_INFINITY {
         return m;
     }
-    m + v.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
+    m + v.iter().map(|&x| exp_exact(x - m)).sum::<f64>().ln()
 }
+
+/// `d.exp()`, bit for bit, without the call where the answer is exact: 1 at 0, and 0 below
+/// `UNDERFLOW` (where libm's underflow path, errno included, is most of the cost).
+#[inline]
+fn exp_exact(d: f64) -> f64 {
+    if d == 0.0 {
+        1.0
+    } else if d < UNDERFLOW {
+        0.0
+    } else {
+        d.exp()
+    }
+}
+
+/// Below this `exp` rounds to +0: e^-745.14 is under half the smallest subnormal, 2^-1075.
+const UNDERFLOW: f64 = -745.2;
 
 /// Options of the parametric Baum-Welch.
 #[derive(Clone, Debug)]
@@ -569,7 +589,7 @@ fn posteriors(model: &Phmm, x: &[[f64; 3]], theta: [f64; 3]) -> Posteriors {
                 .map(|j| {
                     let v = alpha[t][j] + beta[t][j] - ll;
                     if v.is_finite() {
-                        v.exp()
+                        exp_exact(v)
                     } else {
                         0.0
                     }
@@ -588,7 +608,7 @@ fn posteriors(model: &Phmm, x: &[[f64; 3]], theta: [f64; 3]) -> Posteriors {
                         + beta[t + 1][i + d]
                         - ll;
                     if v.is_finite() {
-                        *slot += v.exp();
+                        *slot += exp_exact(v);
                     }
                 }
             }
@@ -726,6 +746,54 @@ fn m_step_transitions(stats: &[Posteriors], model: &Phmm) -> Vec<Vec<f64>> {
 mod tests {
     use super::*;
     use crate::rng::Rng;
+
+    /// The shortcut of `log_sum_exp` changes no bit: against the plain formula on random
+    /// mixes of finite values, repeats of the maximum, -0.0 and -inf, of 1 to 5 terms.
+    #[test]
+    fn log_sum_exp_skips_only_exact_terms() {
+        let plain = |v: &[f64]| {
+            let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            if m == f64::NEG_INFINITY {
+                return m;
+            }
+            m + v.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
+        };
+        let mut rng = Rng::new(11);
+        for case in 0..20_000 {
+            let n = 1 + rng.below(5) as usize;
+            let mut v: Vec<f64> = (0..n)
+                .map(|_| match rng.below(6) {
+                    0 => f64::NEG_INFINITY,
+                    1 => -0.0,
+                    2 => 1e300 * (rng.uniform() - 0.5),
+                    _ => 800.0 * (rng.uniform() - 0.5),
+                })
+                .collect();
+            if n > 1 && rng.below(3) == 0 {
+                v[n - 1] = v[0];
+            }
+            let (a, b) = (log_sum_exp(&v), plain(&v));
+            assert!(a.to_bits() == b.to_bits(), "case {case}: {v:?}: {a} vs {b}");
+        }
+        for k in 0..200_000 {
+            let d = -800.0 + k as f64 * 0.004_000_7;
+            assert_eq!(exp_exact(d).to_bits(), d.exp().to_bits(), "{d}");
+        }
+        for d in [
+            0.0,
+            -0.0,
+            UNDERFLOW,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -745.13,
+            -745.14,
+            3.0,
+        ] {
+            assert_eq!(exp_exact(d).to_bits(), d.exp().to_bits(), "{d}");
+        }
+        assert_eq!(log_sum_exp(&[]), f64::NEG_INFINITY);
+        assert_eq!(log_sum_exp(&[f64::NEG_INFINITY; 3]), f64::NEG_INFINITY);
+    }
 
     fn diag(v: f64) -> [[f64; 3]; 3] {
         [[v, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, v]]
