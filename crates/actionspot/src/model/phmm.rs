@@ -484,7 +484,7 @@ pub fn train(examples: &[&[[f64; 3]]], opts: &TrainOptions) -> Result<(Phmm, Tra
     let mut iterations = 0;
     let mut ll = f64::NEG_INFINITY;
     for _ in 0..opts.max_iter {
-        let stats: Vec<Posteriors> = examples
+        let mut stats: Vec<Posteriors> = examples
             .iter()
             .zip(&thetas)
             .map(|(x, th)| posteriors(&model, x, *th))
@@ -494,7 +494,11 @@ pub fn train(examples: &[&[[f64; 3]]], opts: &TrainOptions) -> Result<(Phmm, Tra
             break;
         }
         iterations += 1;
-        let gammas: Vec<Vec<Vec<f64>>> = stats.iter().map(|p| p.gamma.clone()).collect();
+        // Moved out: the transitions' M-step reads only `xi`.
+        let gammas: Vec<Vec<Vec<f64>>> = stats
+            .iter_mut()
+            .map(|p| std::mem::take(&mut p.gamma))
+            .collect();
         let (w, b, cov) = m_step_emissions(examples, &thetas, &gammas, s, Some(&model), reg);
         let transition = m_step_transitions(&stats, &model);
         match Phmm::new(model.initial.clone(), transition, w, b, cov) {
