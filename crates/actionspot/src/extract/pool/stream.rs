@@ -165,6 +165,7 @@ pub fn pool_of_coarse(
     let prefix = Prefix::new(rec);
     let held = Held::all(rec, &prefix);
     let mut out: Vec<Vec<Features>> = vec![Vec::new(); models.len()];
+    let mut times = PoolTimes::default();
     let chunk = cfg.block_starts * cfg.chunk_blocks;
     for lo in (0..t).step_by(chunk) {
         let starts = lo..(lo + chunk).min(t);
@@ -176,10 +177,10 @@ pub fn pool_of_coarse(
                 c[a..b].to_vec()
             })
             .collect();
-        let extra = refinement_windows(&part, models, weights, t, cfg, starts);
-        let refined = score_held(backend, &held, models, &extra)?;
-        for (m, (mut c, r)) in part.into_iter().zip(refined).enumerate() {
-            c.extend(r);
+        let all = refine(
+            backend, &held, part, models, weights, t, cfg, starts, &mut times,
+        )?;
+        for (m, c) in all.into_iter().enumerate() {
             out[m].extend(retain(c, &weights[m], models[m], cfg));
         }
     }
@@ -303,12 +304,30 @@ fn score_chunk_except(
     drop(windows);
     times.phmm_rescoring_s += clock.elapsed().as_secs_f64();
 
+    refine(
+        backend, held, coarse, models, weights, t, cfg, starts, times,
+    )
+}
+
+/// The chunk's coarse windows (`coarse[m]`, starting in `starts`) and, after them, the
+/// refinement's windows around each block's best, scored.
+#[allow(clippy::too_many_arguments)]
+fn refine(
+    backend: &dyn Backend,
+    held: &Held,
+    coarse: Vec<Vec<Features>>,
+    models: &[&ActionModel],
+    weights: &[Weights],
+    t: usize,
+    cfg: &Checked<PoolConfig>,
+    starts: std::ops::Range<usize>,
+    times: &mut PoolTimes,
+) -> Result<Vec<Vec<Features>>> {
     let clock = Instant::now();
     let extra = refinement_windows(&coarse, models, weights, t, cfg, starts);
     let refined = score_held(backend, held, models, &extra)?;
     times.count(models, &extra);
     times.refinement_s += clock.elapsed().as_secs_f64();
-
     Ok(coarse
         .into_iter()
         .zip(refined)
