@@ -162,6 +162,12 @@ pub struct Decoder<P> {
     /// Joint decoding: an upper bound on the value of a chain that starts at a non-first
     /// action and continues only by chained transitions (`fresh_prefix`); +inf: none known.
     prefix_bound: f64,
+    /// Joint decoding: the most a chain can still gain after its last segment, per kind of
+    /// running maximum (`reach`); +inf: none known.
+    reach: Reach,
+    /// The latest start pushed since the start: segments pushed later start at or after it
+    /// (`push`'s contract for a stream), so they read no position before it, less one.
+    last_start: usize,
     /// Chained transitions' bonus the guess credits a chain in progress with (`guess`).
     guess_credit: f64,
 }
@@ -186,6 +192,8 @@ impl<P: Copy> Decoder<P> {
             collect_at: COLLECT_AT_LEAST,
             upper: Vec::new(),
             prefix_bound: f64::INFINITY,
+            reach: Reach::unknown(n_actions),
+            last_start: 0,
             guess_credit: GUESS_CREDIT,
         }
     }
@@ -207,50 +215,7 @@ impl<P: Copy> Decoder<P> {
         assert_eq!(upper.len(), self.n, "one bound per action");
         self.upper = upper;
         self.prefix_bound = self.fresh_prefix();
-    }
-
-    /// The most a chain can be worth (bound, rounding covered) that starts at a non-first
-    /// action and whose every transition is chained: the longest path through the chained
-    /// transitions, each segment at its action's bound plus the chain bonus per transition
-    /// (gap costs only lower it), by Bellman-Ford; +inf when a cycle of them is not provably
-    /// worth less than nothing, or without bounds.
-    fn fresh_prefix(&self) -> f64 {
-        let Some(rules) = self.rules.as_ref().filter(|_| self.upper.len() == self.n) else {
-            return f64::INFINITY;
-        };
-        // Inflated by more than the DP's summation can round, so a cycle worth exactly
-        // nothing counts as positive (unbounded) and every path's value is covered.
-        let up = |v: f64| v + 1e-9 * (1.0 + v.abs());
-        let bonus = up(self.grammar.chain_bonus);
-        let u: Vec<f64> = self.upper.iter().map(|&v| up(v)).collect();
-        let mut best: Vec<f64> = (0..self.n)
-            .map(|a| {
-                if rules[a].first {
-                    f64::NEG_INFINITY
-                } else {
-                    u[a]
-                }
-            })
-            .collect();
-        for round in 0..=self.n {
-            let mut changed = false;
-            for to in 0..self.n {
-                for &from in &rules[to].chained_from {
-                    let v = best[from] + bonus + u[to];
-                    if v > best[to] {
-                        best[to] = v;
-                        changed = true;
-                    }
-                }
-            }
-            if !changed {
-                break;
-            }
-            if round == self.n || best.iter().any(|v| v.is_nan()) {
-                return f64::INFINITY;
-            }
-        }
-        best.into_iter().fold(f64::NEG_INFINITY, f64::max)
+        self.reach = self.reach();
     }
 
     /// Joint decoding of several tasks (`task_sizes[i]` actions each, numbered task after
@@ -318,7 +283,9 @@ impl<P: Copy> Decoder<P> {
         self.pending.clear();
         self.ready.clear();
         self.kept.clear();
+        self.last_start = 0;
         self.prefix_bound = self.fresh_prefix();
+        self.reach = self.reach();
     }
 
     /// Chained transitions pay for their gap (joint decoding with a gap cost).
@@ -346,8 +313,10 @@ impl<P: Copy> Decoder<P> {
         {
             self.upper.clear();
             self.prefix_bound = f64::INFINITY;
+            self.reach = Reach::unknown(self.n);
         }
         if valid && segment.end >= self.done {
+            self.last_start = self.last_start.max(segment.start);
             self.pending.push((segment, payload));
         }
     }
@@ -661,6 +630,12 @@ impl<P: Copy> Decoder<P> {
     /// (`fresh_possible`). Their shared start, the chain up to their deepest common segment,
     /// is in the final answer whatever comes, and it only grows.
     pub fn settled(&self) -> Vec<(Segment, P)> {
+        self.settled_by(true)
+    }
+
+    /// `settled`; without `dominance`, every running maximum above the floor is live (the
+    /// rule before dominance, for the tests to compare).
+    fn settled_by(&self, dominance: bool) -> Vec<(Segment, P)> {
         if self.done == 0 || self.kept.is_empty() {
             return Vec::new();
         }
@@ -676,21 +651,61 @@ impl<P: Copy> Decoder<P> {
         let from = (first - 1).max(self.base) - self.base;
         let floor = self.floor();
         let n = self.n;
-        let mut roots: Vec<u32> = self.best[from * n..]
-            .iter()
-            .chain(if self.decays() {
-                &self.chain[from * n..]
-            } else {
-                &[][..]
-            })
-            .chain(if self.rules.is_some() {
-                &self.any[from..]
-            } else {
-                &[][..]
-            })
-            .filter(|&&(v, id)| v > floor && id != NONE)
-            .map(|&(_, id)| id)
-            .collect();
+        // Dominance (joint decoding with bounds): a chain in the final answer is, up to its
+        // first later transition by the switch or jump rule (or to the end), the best chain at
+        // that position, which is at or after `done - 1`, so worth at least the best chain
+        // there now (`any` never decreases). A running maximum that cannot reach that value
+        // with what may follow it (`reach`) is no live hypothesis. The level is lowered by
+        // more than the DP's summation can round, so a tie stays live.
+        let level = match self.rules {
+            Some(_) if dominance => {
+                let top = self.any_at(self.done - 1).0;
+                top - 1e-9 * (1.0 + top.abs())
+            }
+            _ => f64::NEG_INFINITY,
+        };
+        let live = |v: f64, gain: f64| v > floor && (v >= level || v + gain >= level);
+        // Positions before `ahead` are read by no segment pushed later, only by those
+        // pending that start right after them: there what may follow is a pending segment at
+        // its own value (`next`). The last final position stands for every later one.
+        let last = self.done - 1 - self.base;
+        let ahead = (self.last_start.saturating_sub(1).max(self.base) - self.base)
+            .min(last)
+            .max(from);
+        let next = self.next_gains(from, ahead);
+        let rows = |r: usize| -> Option<usize> { (r < ahead).then(|| r - from) };
+        // With a gap cost chained successors read `chain`, so a `best` entry matters only as
+        // the best chain (then `any` holds it too) or as the whole answer.
+        let columns = |rows_of: &[(f64, u32)], chained: bool| -> Vec<u32> {
+            let gain = |i: usize| {
+                let (r, a) = (from + i / n, i % n);
+                match (chained, rows(r)) {
+                    (false, _) => f64::NEG_INFINITY,
+                    (true, Some(k)) => next.chained[k * n + a],
+                    (true, None) => self.reach.after[a],
+                }
+            };
+            rows_of
+                .iter()
+                .enumerate()
+                .filter(|&(i, &(v, id))| id != NONE && live(v, gain(i)))
+                .map(|(_, &(_, id))| id)
+                .collect()
+        };
+        let decays = self.decays();
+        let mut roots = columns(&self.best[from * n..], !decays);
+        if decays {
+            roots.extend(columns(&self.chain[from * n..], true));
+        }
+        if self.rules.is_some() {
+            let gain = |i: usize| match rows(from + i) {
+                Some(k) => next.switched[k],
+                None => self.reach.switched,
+            };
+            let any = self.any[from..].iter().enumerate();
+            let any = any.filter(|&(i, &(v, id))| id != NONE && live(v, gain(i)));
+            roots.extend(any.map(|(_, &(_, id))| id));
+        }
         roots.sort_unstable();
         roots.dedup();
         let Some((&head, rest)) = roots.split_first() else {
@@ -985,6 +1000,9 @@ pub fn decode(
     let (chain, total) = d.finish();
     (chain.into_iter().map(|(_, i)| i).collect(), total)
 }
+
+mod bounds;
+use bounds::Reach;
 
 #[cfg(test)]
 mod tests;

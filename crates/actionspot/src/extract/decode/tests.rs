@@ -730,3 +730,105 @@ fn the_guess_credit_counts_the_rest_of_the_chain() {
         "-1.5 + 6 = 4.5 is less than 6"
     );
 }
+
+/// Dominance: with bounds, a running maximum that cannot reach the best chain so far with
+/// what may follow it is no live hypothesis. `settled` stays the start of the final chain
+/// after every batch (random grammars: gap costs or none, jumps or none, learned successors,
+/// repeats whose cycles leave the gain unknown; bounds tight in some cases), never reports
+/// less than without dominance, and in most cases reports more of the chain sooner.
+#[test]
+fn dominated_hypotheses_settle_chains_sooner() {
+    let mut rng = crate::rng::Rng::new(4242);
+    let (mut with, mut without, mut sooner) = (0usize, 0usize, 0);
+    let cases = 300;
+    for case in 0..cases {
+        let t = 1000 + rng.below(2000) as usize;
+        let sizes = [3, 2, 2];
+        let n: usize = sizes.iter().sum();
+        let mut segs: Vec<Segment> = (0..100 + rng.below(500))
+            .map(|_| {
+                let a = rng.below(t as u64) as usize;
+                let b = (a + 2 + rng.below(40) as usize).min(t - 1);
+                seg(rng.below(n as u64) as usize, a, b, rng.range(-2.0, 6.0))
+            })
+            .collect();
+        segs.sort_by_key(|s| s.start);
+        let upper: Vec<f64> = (0..n)
+            .map(|a| {
+                let most = segs
+                    .iter()
+                    .filter(|s| s.action == a)
+                    .map(|s| s.value)
+                    .fold(-2.0, f64::max);
+                most + if rng.bernoulli(0.4) {
+                    0.0
+                } else {
+                    rng.range(0.0, 3.0)
+                }
+            })
+            .collect();
+        let g = Grammar {
+            repeat: rng.bernoulli(0.2),
+            restart_cost: rng.range(0.0, 4.0),
+            jump_cost: if rng.bernoulli(0.5) {
+                f64::INFINITY
+            } else {
+                rng.range(0.0, 2.0)
+            },
+            chain_bonus: rng.range(0.0, 4.0),
+            gap_cost: if rng.bernoulli(0.5) {
+                0.0
+            } else {
+                rng.range(0.001, 0.1)
+            },
+        };
+        let learned = rng.bernoulli(0.3);
+        let succ: Vec<Vec<bool>> = (0..n)
+            .map(|_| (0..n).map(|_| rng.bernoulli(0.3)).collect())
+            .collect();
+        let make = || {
+            let mut d = if learned {
+                Decoder::joint_learned(t, &sizes, g, succ.clone())
+            } else {
+                Decoder::joint(t, &sizes, g)
+            };
+            d.bound_segments(upper.clone());
+            d
+        };
+        let (chain, _) = push_all(make(), &segs).finish();
+        let chain: Vec<usize> = chain.into_iter().map(|(_, i)| i).collect();
+        let ids =
+            |s: Vec<(Segment, usize)>| -> Vec<usize> { s.into_iter().map(|(_, i)| i).collect() };
+        let batch = 1 + rng.below(60) as usize;
+        let mut d = make();
+        let (mut i, mut before) = (0, (0, 0));
+        for lo in (0..t).step_by(batch) {
+            d.advance(lo);
+            d.forget_before(lo);
+            while i < segs.len() && segs[i].start < lo + batch {
+                d.push(segs[i], i);
+                i += 1;
+            }
+            let (dom, plain) = (ids(d.settled_by(true)), ids(d.settled_by(false)));
+            assert!(
+                chain.starts_with(&dom),
+                "case {case} at {lo}: settled {dom:?} is not the start of {chain:?}"
+            );
+            assert!(
+                dom.len() >= plain.len(),
+                "case {case} at {lo}: dominance settled less ({} < {})",
+                dom.len(),
+                plain.len()
+            );
+            before = (before.0 + dom.len(), before.1 + plain.len());
+        }
+        with += before.0;
+        without += before.1;
+        sooner += usize::from(before.0 > before.1);
+    }
+    assert!(
+        with > without && sooner * 2 >= cases,
+        "dominance settled {with} segment-batches against {without}, sooner in {sooner} of \
+         {cases} cases: a weak test"
+    );
+}
