@@ -651,18 +651,19 @@ impl<P: Copy> Decoder<P> {
         let from = (first - 1).max(self.base) - self.base;
         let floor = self.floor();
         let n = self.n;
-        // Dominance (joint decoding with bounds): a chain in the final answer is, up to its
-        // first later transition by the switch or jump rule (or to the end), the best chain at
-        // that position, which is at or after `done - 1`, so worth at least the best chain
-        // there now (`any` never decreases). A running maximum that cannot reach that value
-        // with what may follow it (`reach`) is no live hypothesis. The level is lowered by
-        // more than the DP's summation can round, so a tie stays live.
-        let level = match self.rules {
-            Some(_) if dominance => {
-                let top = self.any_at(self.done - 1).0;
-                top - 1e-9 * (1.0 + top.abs())
-            }
-            _ => f64::NEG_INFINITY,
+        // Dominance: a chain in the final answer is, up to its first later transition by the
+        // switch or jump rule of joint decoding (or to the end), the best chain at that
+        // position, which is at or after `done - 1`, so worth at least the best chain there
+        // now (running maxima never decrease). A running maximum that cannot reach that value
+        // with what may follow it (`reach`; unbounded in task decoding) is no live hypothesis.
+        // The level is lowered by more than the DP's summation can round, so a tie stays live.
+        let level = if dominance {
+            let top = (0..n)
+                .map(|a| self.at(a, self.done - 1).0)
+                .fold(f64::NEG_INFINITY, f64::max);
+            top - 1e-9 * (1.0 + top.abs())
+        } else {
+            f64::NEG_INFINITY
         };
         let live = |v: f64, gain: f64| v > floor && (v >= level || v + gain >= level);
         // Positions before `ahead` are read by no segment pushed later, only by those

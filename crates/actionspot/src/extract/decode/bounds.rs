@@ -1,8 +1,9 @@
-//! What proven bounds on segment values let a stream decide early (docs/live.md "Joint
-//! decoding: the bound on a fresh chain" and "hypotheses that cannot catch up"): the most a
-//! chain starting afresh can be worth, and the most a chain can still gain after its last
-//! segment. Both are longest paths through the chained transitions, each segment at its
-//! action's bound, inflated by more than the DP's summation can round.
+//! What a stream may still gain, for `Decoder::settled` to decide early (docs/live.md "Joint
+//! decoding: the bound on a fresh chain" and "hypotheses that cannot catch up"): from proven
+//! bounds on segment values, the most a chain starting afresh can be worth and the most a
+//! chain can still gain after its last segment (longest paths through the chained
+//! transitions, each segment at its action's bound, inflated by more than the DP's summation
+//! can round); from the pending segments, what a chain gains by one of them.
 
 use super::Decoder;
 
@@ -150,15 +151,13 @@ pub(super) struct NextGains {
 impl<P: Copy> Decoder<P> {
     /// `NextGains` over the positions `from..ahead` (rows, relative to `base`): each pending
     /// segment starting right after one at its own value (rounding covered) plus what chained
-    /// segments may add after it (`Reach::more`), with the transition's bonus or cost.
+    /// segments may add after it (`Reach::more`), with the transition's bonus or cost; in task
+    /// decoding +inf wherever a pending segment may follow.
     pub(super) fn next_gains(&self, from: usize, ahead: usize) -> NextGains {
         let (n, rows) = (self.n, ahead.saturating_sub(from));
         let mut out = NextGains {
             chained: vec![f64::NEG_INFINITY; rows * n],
             switched: vec![f64::NEG_INFINITY; rows],
-        };
-        let Some(rules) = self.rules.as_ref() else {
-            return out;
         };
         let g = &self.grammar;
         for (s, _) in &self.pending {
@@ -169,6 +168,15 @@ impl<P: Copy> Decoder<P> {
                 continue;
             }
             let k = r - from;
+            let Some(rules) = self.rules.as_ref() else {
+                // Task decoding has no bounds: whatever may follow is unbounded.
+                for a in 0..n {
+                    if super::follows(a, s.action, n, g).is_some() {
+                        out.chained[k * n + a] = f64::INFINITY;
+                    }
+                }
+                continue;
+            };
             let tail = up(s.value) + self.reach.more[s.action].max(0.0);
             let rule = &rules[s.action];
             for &a in &rule.chained_from {
