@@ -165,8 +165,9 @@ pub struct Decoder<P> {
     /// Joint decoding: the most a chain can still gain after its last segment, per kind of
     /// running maximum (`reach`); +inf: none known.
     reach: Reach,
-    /// The latest start pushed since the start: segments pushed later start at or after it
-    /// (`push`'s contract for a stream), so they read no position before it, less one.
+    /// The latest start pushed since construction or `reset`: segments pushed later start at
+    /// or after it (`push`'s contract for a stream), so they read no position before it, less
+    /// one (`settled`).
     last_start: usize,
     /// Chained transitions' bonus the guess credits a chain in progress with (`guess`).
     guess_credit: f64,
@@ -295,6 +296,8 @@ impl<P: Copy> Decoder<P> {
 
     /// Add a candidate. Segments outside the observation, of an unknown action, or ending at a
     /// position already final (a caller's ordering error) are ignored (and flagged in debug).
+    /// A stream's contract, which `settled` and `earliest_after` rely on: a segment pushed
+    /// after a call of either starts at or after every segment pushed before that call.
     pub fn push(&mut self, segment: Segment, payload: P) {
         let valid = segment.start <= segment.end && segment.end < self.t && segment.action < self.n;
         debug_assert!(
