@@ -10,6 +10,58 @@ fn push_all(mut d: Decoder<usize>, segs: &[Segment]) -> Decoder<usize> {
     d
 }
 
+/// `count` random segments of `n` actions over `t` samples, 3 to `len` + 2 samples long (cut
+/// at the end), values uniform in `values`, sorted by start (a stream's push order).
+fn sorted_segments(
+    rng: &mut crate::rng::Rng,
+    t: usize,
+    n: usize,
+    count: u64,
+    len: u64,
+    values: (f64, f64),
+) -> Vec<Segment> {
+    let mut segs: Vec<Segment> = (0..count)
+        .map(|_| {
+            let a = rng.below(t as u64) as usize;
+            let b = (a + 2 + rng.below(len) as usize).min(t - 1);
+            seg(
+                rng.below(n as u64) as usize,
+                a,
+                b,
+                rng.range(values.0, values.1),
+            )
+        })
+        .collect();
+    segs.sort_by_key(|s| s.start);
+    segs
+}
+
+/// A valid bound per action: at least every segment's value (and `lowest`), exact with
+/// probability `tight`, else up to `slack` above.
+fn valid_bounds(
+    rng: &mut crate::rng::Rng,
+    segs: &[Segment],
+    n: usize,
+    lowest: f64,
+    tight: f64,
+    slack: f64,
+) -> Vec<f64> {
+    (0..n)
+        .map(|a| {
+            let most = segs
+                .iter()
+                .filter(|s| s.action == a)
+                .map(|s| s.value)
+                .fold(lowest, f64::max);
+            most + if rng.bernoulli(tight) {
+                0.0
+            } else {
+                rng.range(0.0, slack)
+            }
+        })
+        .collect()
+}
+
 fn seg(action: usize, start: usize, end: usize, value: f64) -> Segment {
     Segment {
         action,
@@ -536,29 +588,9 @@ fn bounded_segments_settle_joint_chains_before_the_end() {
         let t = 300 + rng.below(900) as usize;
         let sizes = [2 + rng.below(2) as usize, 2];
         let n: usize = sizes.iter().sum();
-        let mut segs: Vec<Segment> = (0..50 + rng.below(300))
-            .map(|_| {
-                let a = rng.below(t as u64) as usize;
-                let b = (a + 2 + rng.below(20) as usize).min(t - 1);
-                seg(rng.below(n as u64) as usize, a, b, rng.range(-1.0, 4.0))
-            })
-            .collect();
-        segs.sort_by_key(|s| s.start);
-        // A valid bound per action: at least every segment's value, tight in some cases.
-        let upper: Vec<f64> = (0..n)
-            .map(|a| {
-                let most = segs
-                    .iter()
-                    .filter(|s| s.action == a)
-                    .map(|s| s.value)
-                    .fold(-1.0, f64::max);
-                most + if rng.bernoulli(0.3) {
-                    0.0
-                } else {
-                    rng.range(0.0, 2.0)
-                }
-            })
-            .collect();
+        let count = 50 + rng.below(300);
+        let segs = sorted_segments(&mut rng, t, n, count, 20, (-1.0, 4.0));
+        let upper = valid_bounds(&mut rng, &segs, n, -1.0, 0.3, 2.0);
         let g = Grammar {
             repeat: false,
             restart_cost: rng.range(0.0, 2.0),
@@ -745,28 +777,9 @@ fn dominated_hypotheses_settle_chains_sooner() {
         let t = 1000 + rng.below(2000) as usize;
         let sizes = [3, 2, 2];
         let n: usize = sizes.iter().sum();
-        let mut segs: Vec<Segment> = (0..100 + rng.below(500))
-            .map(|_| {
-                let a = rng.below(t as u64) as usize;
-                let b = (a + 2 + rng.below(40) as usize).min(t - 1);
-                seg(rng.below(n as u64) as usize, a, b, rng.range(-2.0, 6.0))
-            })
-            .collect();
-        segs.sort_by_key(|s| s.start);
-        let upper: Vec<f64> = (0..n)
-            .map(|a| {
-                let most = segs
-                    .iter()
-                    .filter(|s| s.action == a)
-                    .map(|s| s.value)
-                    .fold(-2.0, f64::max);
-                most + if rng.bernoulli(0.4) {
-                    0.0
-                } else {
-                    rng.range(0.0, 3.0)
-                }
-            })
-            .collect();
+        let count = 100 + rng.below(500);
+        let segs = sorted_segments(&mut rng, t, n, count, 40, (-2.0, 6.0));
+        let upper = valid_bounds(&mut rng, &segs, n, -2.0, 0.4, 3.0);
         let g = Grammar {
             repeat: rng.bernoulli(0.2),
             restart_cost: rng.range(0.0, 4.0),
