@@ -125,6 +125,18 @@ struct Rule {
     first: bool,
 }
 
+impl Rule {
+    /// What entering this action other than by a chained transition costs: the switch cost
+    /// for a task's first action, plus the jump cost for any other (infinite: never).
+    fn entry_cost(&self, g: &Grammar) -> f64 {
+        if self.first {
+            g.restart_cost
+        } else {
+            g.restart_cost + g.jump_cost
+        }
+    }
+}
+
 /// The streaming DP. Push segments (any order among those not yet final), `advance` to a
 /// position once every segment ending before it has been pushed, `finish` at the end.
 /// Cloned by a stream to try windows for its guess without changing its own decoder.
@@ -375,10 +387,10 @@ impl<P: Copy> Decoder<P> {
             Some(rules) => {
                 let rule = &rules[s.action];
                 let g = &self.grammar;
-                if rule.first {
-                    offer(self.any_at(j), g.restart_cost);
-                } else if (g.restart_cost + g.jump_cost).is_finite() {
-                    offer(self.any_at(j), g.restart_cost + g.jump_cost);
+                let cost = rule.entry_cost(g);
+                // An infinite switch cost offers -inf, which is never taken.
+                if cost.is_finite() {
+                    offer(self.any_at(j), cost);
                 }
                 for &from in &rule.chained_from {
                     offer(self.chained_at(from, j), -self.grammar.chain_bonus);

@@ -5,7 +5,7 @@
 //! transitions, each segment at its action's bound, inflated by more than the DP's summation
 //! can round); from the pending segments, what a chain gains by one of them.
 
-use super::Decoder;
+use super::{Decoder, Rule};
 
 /// `v` inflated by more than the DP's summation can round, so a cycle worth exactly nothing
 /// counts as positive (unbounded) and every path's value is covered.
@@ -20,8 +20,7 @@ pub(super) struct Reach {
     pub(super) after: Vec<f64>,
     /// With at least one more segment, the first entered by the switch or jump rule.
     pub(super) switched: f64,
-    /// Per action: what the chained segments after one of its segments can add (at least 0:
-    /// none).
+    /// Per action: what the chained segments after one of its segments can add (0: none).
     pub(super) more: Vec<f64>,
 }
 
@@ -37,6 +36,14 @@ impl Reach {
 }
 
 impl<P: Copy> Decoder<P> {
+    /// Joint decoding with a bound for every action (none NaN): its rules and the bounds,
+    /// inflated (`up`).
+    fn bounded(&self) -> Option<(&[Rule], Vec<f64>)> {
+        let rules = self.rules.as_deref()?;
+        let known = self.upper.len() == self.n && !self.upper.iter().any(|v| v.is_nan());
+        known.then(|| (rules, self.upper.iter().map(|&v| up(v)).collect()))
+    }
+
     /// Upper bounds (rounding covered) on what a chain can gain after its last segment, action
     /// `a`, within a prefix of a later answer: `after[a]`, at least one more segment by chained
     /// transitions (the longest path from `a` through them, each segment at its bound plus the
@@ -44,14 +51,14 @@ impl<P: Copy> Decoder<P> {
     /// the switch or jump rule, then chained ones. +inf where a cycle of chained transitions is
     /// not provably worth less than nothing, or without bounds; -inf where nothing can follow.
     pub(super) fn reach(&self) -> Reach {
-        let Some(rules) = self.rules.as_ref().filter(|_| self.upper.len() == self.n) else {
+        let Some((rules, u)) = self.bounded() else {
             return Reach::unknown(self.n);
         };
         let g = &self.grammar;
-        let u: Vec<f64> = self.upper.iter().map(|&v| up(v)).collect();
-        // `more[b]`: the most the chained segments after a segment of action b add (0: none).
+        // `more[b]`: the most the chained segments after a segment of action b add (0: none;
+        // it only rises from there).
         let mut more = vec![0.0f64; self.n];
-        let step = |more: &[f64], to: usize| up(g.chain_bonus) + u[to] + more[to].max(0.0);
+        let step = |more: &[f64], to: usize| up(g.chain_bonus) + u[to] + more[to];
         let mut settled = false;
         for _ in 0..=self.n {
             let mut changed = false;
@@ -80,13 +87,9 @@ impl<P: Copy> Decoder<P> {
         }
         let mut switched = f64::NEG_INFINITY;
         for (to, rule) in rules.iter().enumerate() {
-            let cost = if rule.first {
-                g.restart_cost
-            } else {
-                g.restart_cost + g.jump_cost
-            };
+            let cost = rule.entry_cost(g);
             if cost.is_finite() {
-                switched = switched.max(up(u[to] + more[to].max(0.0) - cost));
+                switched = switched.max(up(u[to] + more[to] - cost));
             }
         }
         Reach {
@@ -102,11 +105,10 @@ impl<P: Copy> Decoder<P> {
     /// (gap costs only lower it), by Bellman-Ford; +inf when a cycle of them is not provably
     /// worth less than nothing, or without bounds.
     pub(super) fn fresh_prefix(&self) -> f64 {
-        let Some(rules) = self.rules.as_ref().filter(|_| self.upper.len() == self.n) else {
+        let Some((rules, u)) = self.bounded() else {
             return f64::INFINITY;
         };
         let bonus = up(self.grammar.chain_bonus);
-        let u: Vec<f64> = self.upper.iter().map(|&v| up(v)).collect();
         let mut best: Vec<f64> = (0..self.n)
             .map(|a| {
                 if rules[a].first {
@@ -177,17 +179,13 @@ impl<P: Copy> Decoder<P> {
                 }
                 continue;
             };
-            let tail = up(s.value) + self.reach.more[s.action].max(0.0);
+            let tail = up(s.value) + self.reach.more[s.action];
             let rule = &rules[s.action];
             for &a in &rule.chained_from {
                 let e = &mut out.chained[k * n + a];
                 *e = e.max(up(up(g.chain_bonus) + tail));
             }
-            let cost = if rule.first {
-                g.restart_cost
-            } else {
-                g.restart_cost + g.jump_cost
-            };
+            let cost = rule.entry_cost(g);
             if cost.is_finite() {
                 out.switched[k] = out.switched[k].max(up(tail - cost));
             }
