@@ -90,14 +90,15 @@ fn median(sorted: &[f64]) -> f64 {
     }
 }
 
-/// Margin given to a window the models cannot score (`explained` false) under normalised
-/// acceptance: never accepted, never worth decoding, and still a finite number.
+/// Margin a verifier gives a window the models cannot score (`explained` false): never
+/// accepted, never worth decoding, and still a finite number.
 pub const UNEXPLAINED_MARGIN: f64 = -1e6;
 
-/// Whether every score of a window is finite. An absolute threshold never reaches a window
-/// the PHMM cannot explain (log-likelihood -inf); a normalised one, relative to an observation
-/// where many candidates may be such windows, could, so normalised acceptance refuses them
-/// outright.
+/// Whether every score of a window is finite. An absolute threshold on a combined score
+/// that weighs the PHMM never reaches a window the PHMM cannot explain (log-likelihood -inf:
+/// the score is -inf); a normalised threshold, relative to an observation where many
+/// candidates may be such windows, and a verifier, whose features clamp the -inf, could, so
+/// both refuse them outright.
 pub fn explained(f: &Features) -> bool {
     [f.psm, f.phmm_raw, f.phmm_mean, f.log_prior, f.channels]
         .iter()

@@ -113,7 +113,7 @@ const PHMM_MEAN_SLACK: f64 = 1e-3;
 /// calibrated margin is the combined score, linear in those, over the threshold; the
 /// background and rival likelihood ratios have only the clamp. Every feature is clamped to
 /// [-CLAMP, CLAMP]. A model normalising its features over the observation has the clamp on
-/// every feature, and its unexplained windows `norm::UNEXPLAINED_MARGIN`.
+/// every feature. Unexplained windows get `norm::UNEXPLAINED_MARGIN`, below either bound.
 pub fn margin_bound(m: &ActionModel, open: &OpenWorld) -> f64 {
     let v = &open.verifier;
     let offset = v[0] - logit(open.accept);
@@ -370,8 +370,11 @@ impl<'a> Verifier<'a> {
         let model = self.index;
         let z = log_odds(&self.open.verifier, &self.features(f));
         let score = combined(&crate::extract::select::weights(self.model), f, self.model);
-        // Normalised acceptance refuses what the models cannot score (`norm::explained`).
-        if self.open.score_norm && !crate::extract::norm::explained(f) {
+        // A window the models cannot score (`norm::explained`) is refused: every such feature
+        // sits at the clamp, where a verifier fitted on another person's windows may still
+        // accept it (a negative coefficient on the PHMM's mean does), and its detection would
+        // carry a non-finite score.
+        if !crate::extract::norm::explained(f) {
             return Verified {
                 model,
                 features: *f,
@@ -503,6 +506,60 @@ mod tests {
             norm_threshold: None,
         });
         m
+    }
+
+    /// A window the PHMM cannot produce (log-likelihood -inf) is never accepted, even by a
+    /// verifier that its clamped features please: a negative coefficient on the PHMM's mean
+    /// (as a verifier fitted on another person can have) turns the clamp at -CLAMP into a
+    /// large positive log-odds. The same window with a finite likelihood is accepted.
+    #[test]
+    fn a_window_the_phmm_cannot_produce_is_never_accepted() {
+        let mut rng = Rng::new(77);
+        let m = random_model(&mut rng);
+        let n = m.min_len;
+        let t: Vec<f64> = (0..n).map(|i| i as f64 / 30.0).collect();
+        let rec = crate::data::recording::Recording::new(
+            t,
+            vec![false; n],
+            vec![[0.1, 0.2, 0.3]; n],
+            &vec![None; n],
+        )
+        .unwrap();
+        let explained = Features {
+            start: 0,
+            end: n - 1,
+            psm: m.psm.score_mask(0),
+            phmm_raw: -10.0 * n as f64,
+            phmm_mean: -10.0,
+            log_prior: m.duration.log_prior(n),
+            channels: 0.0,
+        };
+        let unexplained = Features {
+            phmm_raw: f64::NEG_INFINITY,
+            phmm_mean: f64::NEG_INFINITY,
+            ..explained
+        };
+        let pools = vec![vec![explained]];
+        let evidence = Evidence::new(&rec, &pools, &[vec![f64::NAN]]);
+        let mut open = fit(&[], 0, None, true);
+        // Intercept 10, -1 on the PHMM's mean (feature 4), nothing else.
+        open.verifier = [0.0; VERIFIER_LEN];
+        open.verifier[0] = 10.0;
+        open.verifier[4] = -1.0;
+        open.accept = 0.5;
+        let v = Verifier::new(0, &m, &open, &evidence);
+        let x = v.features(&unexplained);
+        assert_eq!(x[3], -CLAMP, "the PHMM mean sits at the clamp");
+        assert!(
+            log_odds(&open.verifier, &x) > 50.0,
+            "the features alone would accept"
+        );
+        let refused = v.verify(&unexplained);
+        assert_eq!(refused.margin, crate::extract::norm::UNEXPLAINED_MARGIN);
+        assert_eq!(refused.p, 0.0);
+        assert!(refused.margin <= margin_bound(&m, &open));
+        let accepted = v.verify(&explained);
+        assert!(accepted.margin > 0.0 && accepted.p > 0.5, "{accepted:?}");
     }
 
     /// No window's verifier margin exceeds `margin_bound`: random models and calibrations,
