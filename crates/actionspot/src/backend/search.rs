@@ -194,16 +194,24 @@ impl TopK {
 /// Greedy non-maximum suppression: walk `ranked` in order, keep a candidate only if its IoU
 /// with every kept one is below `max_iou`, stop at `limit`. O(n * kept).
 pub fn nms(ranked: &[Candidate], max_iou: f64, limit: usize) -> Vec<Candidate> {
-    let mut kept: Vec<Candidate> = Vec::new();
-    for c in ranked {
+    nms_indices(ranked, max_iou, limit)
+        .into_iter()
+        .map(|i| ranked[i])
+        .collect()
+}
+
+/// `nms`, as the positions in `ranked` of the candidates it keeps.
+pub fn nms_indices(ranked: &[Candidate], max_iou: f64, limit: usize) -> Vec<usize> {
+    let mut kept: Vec<usize> = Vec::new();
+    for (i, c) in ranked.iter().enumerate() {
         if kept.len() >= limit {
             break;
         }
-        if kept
-            .iter()
-            .all(|k| interval_iou(k.start, k.end, c.start, c.end) < max_iou)
-        {
-            kept.push(*c);
+        if kept.iter().all(|&k| {
+            let k = &ranked[k];
+            interval_iou(k.start, k.end, c.start, c.end) < max_iou
+        }) {
+            kept.push(i);
         }
     }
     kept

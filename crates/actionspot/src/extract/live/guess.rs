@@ -15,8 +15,11 @@ pub(super) struct Guess {
     from: usize,
     upto: usize,
     windows: Vec<Vec<Features>>,
-    /// Which of `windows` are refinement windows (`speculate`), so refinement reads the grid
-    /// windows alone, as a block's reads its coarse windows.
+    /// The grid windows of `windows` alone, which refinement reads as a block's reads its
+    /// coarse windows (kept apart so a poll does not sort them out again; empty for the
+    /// methods that do not refine).
+    grid: Vec<Vec<Features>>,
+    /// Which of `windows` are refinement windows (`speculate`).
     refined: Vec<std::collections::HashSet<(usize, usize)>>,
     rivals: Vec<std::collections::HashMap<(usize, usize), f64>>,
 }
@@ -26,6 +29,7 @@ impl Guess {
     pub(super) fn new(n: usize) -> Guess {
         Guess {
             windows: vec![Vec::new(); n],
+            grid: vec![Vec::new(); n],
             refined: vec![Default::default(); n],
             rivals: vec![Default::default(); n],
             ..Guess::default()
@@ -42,7 +46,7 @@ impl Live {
         if g.from != self.next {
             g.from = self.next;
             g.upto = g.upto.max(self.next);
-            for w in &mut g.windows {
+            for w in g.windows.iter_mut().chain(&mut g.grid) {
                 w.retain(|f| f.start >= self.next);
             }
             for r in &mut g.refined {
@@ -77,32 +81,24 @@ impl Live {
             rec: None,
         };
         let scored = pool::score_held(ex.backend(), &held, models, &windows)?;
-        for (w, s) in g.windows.iter_mut().zip(scored) {
-            w.extend(s);
-        }
-        g.upto = t;
         // The block's refinement, speculatively: the finer grid around the best grid windows
         // of each block not yet scored, those ended by now and not scored before (the best
         // change as windows end, so a later poll may add more). For the decoders only: the
         // greedy methods' guesses were as early without it, at three to four times the cost
         // of their polls (docs/live.md "Measured").
-        if matches!(self.state, State::All(_) | State::Open { .. }) {
+        let refines = !matches!(self.state, State::All(_) | State::Open { .. });
+        for ((w, gr), s) in g.windows.iter_mut().zip(&mut g.grid).zip(scored) {
+            if refines {
+                gr.extend_from_slice(&s);
+            }
+            w.extend(s);
+        }
+        g.upto = t;
+        if !refines {
             return Ok(());
         }
-        let grid: Vec<Vec<Features>> = g
-            .windows
-            .iter()
-            .zip(&g.refined)
-            .map(|(w, r)| {
-                w.iter()
-                    .filter(|f| !r.contains(&(f.start, f.end)))
-                    .copied()
-                    .collect()
-            })
-            .collect();
         let mut extra =
-            pool::refinement_windows(&grid, models, &self.weights, t, &self.cfg, self.next..t);
-        drop(grid);
+            pool::refinement_windows(&g.grid, models, &self.weights, t, &self.cfg, self.next..t);
         out_of_scope(&mut extra);
         for (e, r) in extra.iter_mut().zip(&g.refined) {
             e.retain(|w| !r.contains(w));

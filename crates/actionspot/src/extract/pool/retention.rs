@@ -1,7 +1,7 @@
 //! Retention: per block of starts, its best and its best distinct windows.
 
 use super::{combined, Features, PoolConfig};
-use crate::backend::search::{nms, rank_order, Candidate};
+use crate::backend::search::{nms_indices, rank_order, Candidate};
 use crate::error::Result;
 use crate::model::{ActionModel, Weights};
 use crate::params::{Checked, ParamGuard};
@@ -10,39 +10,58 @@ use crate::params::{Checked, ParamGuard};
 /// `keep_per_block` best mutually distinct ones (greedy NMS at `nms_iou`), so a second
 /// occurrence in the same block survives beside the near-copies of the best one. Ties by
 /// `rank_order` (earlier start, then earlier end). At most 2 x `keep_per_block` windows per
-/// block, sorted by (start, end).
+/// block, sorted by (start, end). The windows of `pool` are distinct (every caller's are: a
+/// pool's grid is deduplicated and its refinement leaves out what it holds), so a window is
+/// kept by its position, with no set of keys: this runs at every poll of a live guess.
 pub fn retain(
     pool: Vec<Features>,
     w: &Weights,
     model: &ActionModel,
     cfg: &Checked<PoolConfig>,
 ) -> Vec<Features> {
+    debug_assert!(distinct(&pool), "retention of a pool with repeated windows");
     let block = cfg.block_starts;
-    let mut ranked: Vec<(usize, Candidate)> = pool
+    let cands: Vec<Candidate> = pool
         .iter()
-        .map(|f| {
-            let c = Candidate {
-                start: f.start,
-                end: f.end,
-                score: combined(w, f, model),
-            };
-            (f.start / block, c)
+        .map(|f| Candidate {
+            start: f.start,
+            end: f.end,
+            score: combined(w, f, model),
         })
         .collect();
-    ranked.sort_by(|x, y| x.0.cmp(&y.0).then(rank_order(&x.1, &y.1)));
-    let mut keep: std::collections::HashSet<(usize, usize)> = Default::default();
-    for group in ranked.chunk_by(|x, y| x.0 == y.0) {
-        let cands: Vec<Candidate> = group.iter().map(|(_, c)| *c).collect();
-        let top = cands.iter().take(cfg.keep_per_block);
-        let distinct = nms(&cands, cfg.nms_iou, cfg.keep_per_block);
-        keep.extend(top.chain(&distinct).map(|c| (c.start, c.end)));
+    let mut order: Vec<usize> = (0..pool.len()).collect();
+    order.sort_by(|&x, &y| {
+        let (a, b) = (&cands[x], &cands[y]);
+        (a.start / block)
+            .cmp(&(b.start / block))
+            .then(rank_order(a, b))
+    });
+    let mut kept = vec![false; pool.len()];
+    let mut ranked: Vec<Candidate> = Vec::new();
+    for group in order.chunk_by(|&x, &y| cands[x].start / block == cands[y].start / block) {
+        ranked.clear();
+        ranked.extend(group.iter().map(|&i| cands[i]));
+        for &i in group.iter().take(cfg.keep_per_block) {
+            kept[i] = true;
+        }
+        for k in nms_indices(&ranked, cfg.nms_iou, cfg.keep_per_block) {
+            kept[group[k]] = true;
+        }
     }
-    let mut kept: Vec<Features> = pool
+    let mut out: Vec<Features> = pool
         .into_iter()
-        .filter(|f| keep.remove(&(f.start, f.end)))
+        .zip(kept)
+        .filter_map(|(f, k)| k.then_some(f))
         .collect();
-    kept.sort_by_key(|f| (f.start, f.end));
-    kept
+    out.sort_by_key(|f| (f.start, f.end));
+    out
+}
+
+/// Whether no two windows of `pool` share a start and an end.
+fn distinct(pool: &[Features]) -> bool {
+    let mut keys: Vec<(usize, usize)> = pool.iter().map(|f| (f.start, f.end)).collect();
+    keys.sort_unstable();
+    keys.windows(2).all(|p| p[0] != p[1])
 }
 
 /// What retention at `keep` per block would have kept, from a pool retained at a larger keep
@@ -68,7 +87,7 @@ pub fn narrow(
 mod tests {
     use super::*;
     use crate::backend::cpu::Cpu;
-    use crate::backend::search::interval_iou;
+    use crate::backend::search::{interval_iou, nms};
     use crate::extract::combine::DEFAULT_WEIGHTS;
     use crate::extract::pool::tests::{long_recording, model, small_blocks};
     use crate::extract::pool::{pool, MAX_POOL};
